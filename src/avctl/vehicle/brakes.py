@@ -1,0 +1,34 @@
+"""Friction brakes (eq. 6) with a front/rear split and a simple anti-lock limiter."""
+
+from __future__ import annotations
+
+import math
+
+from numba import njit
+
+MPA_TO_PA = 1.0e6
+
+
+def brake_torque_per_pa(friction: float, bore_m: float, pad_radius_m: float) -> float:
+    """Eq. 6 divided by pressure: ``T_b / P = f_b pi B_a^2 R_m / 2`` [N m / Pa] for one wheel."""
+    return friction * math.pi * bore_m**2 * pad_radius_m / 2.0
+
+
+@njit(cache=True)
+def abs_factor(kappa: float, slip_start: float, slip_full: float) -> float:
+    """Share of the brake torque ABS lets through at braking slip ``kappa`` (< 0 when braking).
+
+    1 below ``slip_start``, falling linearly to 0 at ``slip_full``: the wheel settles near the
+    slip where the Magic Formula peaks, as a real ABS's cycling does on average.
+    """
+    s = -kappa
+    if s <= slip_start:
+        return 1.0
+    return max(0.0, 1.0 - (s - slip_start) / (slip_full - slip_start))
+
+
+@njit(cache=True)
+def brake_torque_on_wheel(t_cmd: float, omega: float, hold_speed: float) -> float:
+    """Torque opposing wheel spin [N m]: ``t_cmd`` in full above ``hold_speed``, proportional
+    to the spin speed below it (regularised Coulomb friction: no sign chatter at rest)."""
+    return t_cmd * max(-1.0, min(1.0, omega / hold_speed))

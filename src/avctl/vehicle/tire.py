@@ -1,0 +1,74 @@
+"""Magic Formula tyre (eq. 5) with combined slip by the normalised-slip method.
+
+Pure slip: ``F = F_z D sin(C atan(B s - E (B s - atan(B s))))`` (eq. 5), ``s`` the longitudinal
+slip ratio kappa or the slip angle alpha [rad]. Combined slip: both slips are normalised by their
+peak slips, ``s_x = kappa / kappa_peak``, ``s_y = alpha / alpha_peak``, ``s = hypot(s_x, s_y)``; each
+force is its pure-slip curve evaluated at the combined ``s`` and weighted by its share ``s_i / s``.
+So the resultant stays within the friction ellipse, and either pure-slip curve is recovered exactly
+when the other slip is zero.
+
+Load and friction dependence (MF 5.2 style): the slip stiffnesses ``B C D F_z`` do not change with
+road friction mu; the peak ``D`` scales with mu, so ``B`` is recomputed from stiffness and peak.
+The lateral stiffness is degressive in load, ``K_y = p_Ky1 F_z0 sin(2 atan(F_z / (p_Ky2 F_z0)))``,
+and the lateral peak falls with load, ``D_y = D_y0 (1 + p_Dy2 (F_z - F_z0) / F_z0)``.
+"""
+
+from __future__ import annotations
+
+import math
+
+from numba import njit
+from scipy.optimize import brentq
+
+
+def peak_argument(c: float, e: float) -> float:
+    """The ``x = B s`` at which eq. 5 peaks: ``C atan(x - E (x - atan x)) = pi / 2``.
+
+    Only defined for ``C > 1``; for ``C <= 1`` the curve rises monotonically and we return a large
+    argument (the curve is then treated as saturating far out).
+    """
+    if c <= 1.0:
+        return 50.0
+    target = math.tan(math.pi / (2.0 * c))
+    return float(brentq(lambda x: x - e * (x - math.atan(x)) - target, 1e-9, 1e6))
+
+
+@njit(cache=True)
+def magic_formula(x: float, c: float, e: float) -> float:
+    """Normalised eq. 5, ``sin(C atan(x - E (x - atan x)))`` of the argument ``x = B s``."""
+    return math.sin(c * math.atan(x - e * (x - math.atan(x))))
+
+
+@njit(cache=True)
+def lateral_stiffness(fz: float, k1_fz0: float, p_ky2: float, fz0: float) -> float:
+    """Cornering stiffness of one tyre [N/rad] at vertical load ``fz`` [N] (MF 5.2 form)."""
+    return k1_fz0 * math.sin(2.0 * math.atan(fz / (p_ky2 * fz0)))
+
+
+@njit(cache=True)
+def combined_forces(kappa, alpha, fz, mu, kp):  # type: ignore[no-untyped-def]
+    """Longitudinal and lateral force of one tyre [N] at slip ratio ``kappa`` and slip angle
+    ``alpha`` [rad] (positive alpha gives a positive lateral force), load ``fz`` [N], road ``mu``.
+
+    ``kp`` is the plant's kernel parameter tuple (:func:`avctl.vehicle.dynamics.kernel_params`).
+    """
+    if fz <= 0.0:
+        return 0.0, 0.0
+    # Longitudinal: stiffness B C D F_z fixed at mu = 1; peak scales with mu.
+    dx = mu * kp.tire_long_d
+    bx = kp.tire_long_b * kp.tire_long_d / dx
+    # Lateral: degressive stiffness and load-sensitive peak.
+    dfz = (fz - kp.tire_nominal_load_n) / kp.tire_nominal_load_n
+    dy = mu * kp.tire_lat_d * (1.0 + kp.tire_lat_friction_load_sensitivity * dfz)
+    dy = max(dy, 0.05 * mu)
+    ky = lateral_stiffness(fz, kp.tire_lat_k1_fz0, kp.tire_lat_stiffness_load_curvature, kp.tire_nominal_load_n)
+    by = ky / (kp.tire_lat_c * dy * fz)
+    sx = kappa * bx / kp.tire_long_peak_x
+    sy = alpha * by / kp.tire_lat_peak_x
+    s = math.sqrt(sx * sx + sy * sy)
+    if s < 1e-9:
+        # Linear limit of eq. 5: F = B C D F_z s.
+        return bx * kp.tire_long_c * dx * fz * kappa, by * kp.tire_lat_c * dy * fz * alpha
+    fx_s = fz * dx * magic_formula(s * kp.tire_long_peak_x, kp.tire_long_c, kp.tire_long_e)
+    fy_s = fz * dy * magic_formula(s * kp.tire_lat_peak_x, kp.tire_lat_c, kp.tire_lat_e)
+    return fx_s * sx / s, fy_s * sy / s

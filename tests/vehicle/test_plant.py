@@ -1,0 +1,230 @@
+"""The plant against closed forms (issue: the simulated car)."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from avctl.errors import DivergenceError
+from avctl.vehicle import Command, Environment, Plant, load_vehicle
+from avctl.vehicle.dynamics import O, S
+from avctl.vehicle.params import GRAVITY_MPS2
+from avctl.vehicle.plant import PlantSettings
+from avctl.vehicle.tire import lateral_stiffness
+
+G = GRAVITY_MPS2
+FLAT = Environment(mu=0.95)
+
+
+@pytest.fixture(scope="module")
+def car():
+    return load_vehicle("paper_sedan")
+
+
+COAST = Command()
+
+
+def drive(plant: Plant, seconds: float, command=COAST, env=FLAT, dt=0.1, each=None):
+    for _ in range(round(seconds / dt)):
+        plant.advance(command(plant) if callable(command) else command, env, dt)
+        if each is not None:
+            each(plant)
+
+
+def test_coast_down_matches_closed_form(car):
+    """m_eff dv/dt = -1/2 rho Cd Af v^2 - m g Cr, with m_eff = m + 4 I_w / R^2 (spinning wheels)."""
+    plant = Plant(car)
+    plant.reset(speed_mps=30.0)
+    a = 0.5 * car.air_density_kgm3 * car.drag_coefficient * car.frontal_area_m2
+    b = car.mass_kg * G * car.rolling_resistance_coefficient
+    m_eff = car.mass_kg + 4 * car.wheel_inertia_kgm2 / car.wheel_radius_m**2
+    times, speeds = [], []
+    drive(plant, 40.0, each=lambda p: (times.append(p.t), speeds.append(p.state[S.VX])))
+    t = np.array(times)
+    k = math.sqrt(a / b)
+    for mass in (m_eff, car.mass_kg):
+        closed = math.sqrt(b / a) * np.tan(np.arctan(30.0 * k) - math.sqrt(a * b) * t / mass)
+        assert np.max(np.abs(np.array(speeds) - closed) / closed) < 0.01
+    # With the rotating inertia the match is much closer than the 1 % asked of the m-only form.
+    closed = math.sqrt(b / a) * np.tan(np.arctan(30.0 * k) - math.sqrt(a * b) * t / m_eff)
+    assert np.max(np.abs(np.array(speeds) - closed) / closed) < 0.002
+
+
+def hold_speed(v_ref: float, steer: float):
+    def command(p: Plant) -> Command:
+        return Command(throttle=float(np.clip(0.05 + 0.5 * (v_ref - p.state[S.VX]), 0, 1)), steer_rad=steer)
+
+    return command
+
+
+def test_steady_state_yaw_rate_gain_matches_linear_bicycle(car):
+    """At a_y <= 2 m/s^2 the yaw-rate gain r / delta is v / (L + K v^2) within 5 %."""
+    fz_f, fz_r = car.static_axle_loads_n
+    fz0, pky2 = car.tire_nominal_load_n, car.tire_lat_stiffness_load_curvature
+    k1 = car.tire_lat_b * car.tire_lat_c * car.tire_lat_d * fz0 / math.sin(2 * math.atan(1 / pky2))
+    c_f = 2 * lateral_stiffness(fz_f / 2, k1, pky2, fz0)  # axle stiffness [N/rad]
+    c_r = 2 * lateral_stiffness(fz_r / 2, k1, pky2, fz0)
+    L = car.wheelbase_m
+    understeer = car.mass_kg / L * (car.cg_to_rear_axle_m / c_f - car.cg_to_front_axle_m / c_r)
+    for v, delta in ((10.0, 0.04), (20.0, 0.012), (25.0, 0.008)):
+        plant = Plant(car)
+        plant.reset(speed_mps=v)
+        drive(plant, 12.0, hold_speed(v, delta))
+        m = plant.true_measurement()
+        assert abs(m.ay_mps2) <= 2.0
+        gain = m.r_rad_s / delta
+        linear = m.vx_mps / (L + understeer * m.vx_mps**2)
+        assert gain == pytest.approx(linear, rel=0.05), (v, gain, linear)
+
+
+def test_zero_steer_goes_straight_and_mirrored_steer_mirrors(car):
+    plant = Plant(car)
+    plant.reset(speed_mps=20.0)
+    drive(plant, 5.0, Command(throttle=0.3))
+    assert plant.state[S.Y] == 0.0 and plant.state[S.PSI] == 0.0
+    traces = {}
+    for sign in (1, -1):
+        plant = Plant(car)
+        plant.reset(speed_mps=20.0)
+        ys = []
+        drive(
+            plant,
+            6.0,
+            lambda p, s=sign: Command(throttle=0.2, steer_rad=s * 0.05 * math.sin(2 * p.t)),
+            each=lambda p, ys=ys: ys.append((p.state[S.Y], p.state[S.PSI], p.state[S.X])),
+        )
+        traces[sign] = np.array(ys)
+    assert np.max(np.abs(traces[1][:, 0])) > 1.0
+    np.testing.assert_allclose(traces[1][:, :2], -traces[-1][:, :2], atol=1e-9)
+    np.testing.assert_allclose(traces[1][:, 2], traces[-1][:, 2], atol=1e-9)
+
+
+def test_full_throttle_is_power_limited_and_reaches_100_kph(car):
+    plant = Plant(car)
+    plant.reset(speed_mps=0.0)
+    t100 = None
+    checked = 0
+    while plant.t < 20.0:
+        plant.advance(Command(throttle=1.0), FLAT, 0.1)
+        v = plant.state[S.VX]
+        if t100 is None and v >= 100 / 3.6:
+            t100 = plant.t
+        out = plant.outputs()
+        omega_m = out[O.MOTOR_SPEED]
+        if plant.state[S.THROTTLE] > 0.999 and omega_m > 1.1 * car.motor_max_power_w / car.motor_max_torque_nm:
+            # Power limit: the drive torque at the wheels is P / omega_wheel.
+            omega = plant.state[S.OMEGA_FL : S.OMEGA_RR + 1]
+            omega_w = omega_m / car.gear_ratio
+            drive_force = sum(out[O.T_DRIVE_FL + i] for i in range(4)) / car.wheel_radius_m
+            assert drive_force == pytest.approx(
+                plant.state[S.THROTTLE] * car.motor_max_power_w / (omega_w * car.wheel_radius_m), rel=1e-9
+            )
+            # At the ground it is that minus what spins the wheels up (eq. 4) ...
+            spin = plant.derivative()[S.OMEGA_FL : S.OMEGA_RR + 1]
+            losses = np.sum(car.wheel_inertia_kgm2 * spin + car.wheel_damping_nms * omega) / car.wheel_radius_m
+            tractive = sum(out[O.FX_FL + i] for i in range(4))
+            assert tractive == pytest.approx(drive_force - losses, rel=1e-3)
+            # ... and P / v up to the tyre slip (omega R > v) and those spin-up losses, a few %.
+            assert tractive == pytest.approx(car.motor_max_power_w / v, rel=0.06)
+            checked += 1
+    assert checked > 20
+    # 0-100 km/h, stated: 10.5 s with the 0.75 s throttle lag of [code] and front drive.
+    assert t100 is not None and 7.0 < t100 < 12.0
+    print(f"0-100 km/h: {t100:.2f} s")
+
+
+def stopping_distance(car, mu: float, precharged: bool) -> float:
+    plant = Plant(car)
+    plant.reset(speed_mps=100 / 3.6)
+    if precharged:
+        plant.state[S.BRAKE_MPA] = car.brake_max_pressure_mpa
+    x0 = plant.state[S.X]
+    while plant.state[S.VX] > 0.05:
+        plant.advance(Command(brake_mpa=car.brake_max_pressure_mpa), Environment(mu=mu), 0.01)
+    return plant.state[S.X] - x0
+
+
+def test_full_braking_distance_near_friction_limit(car):
+    ideal = (100 / 3.6) ** 2 / (2 * 0.95 * G)
+    d = stopping_distance(car, 0.95, precharged=True)
+    assert ideal <= d <= 1.15 * ideal, (d, ideal)
+    # With the brake actuator's 0.45 s lag the car needs a few metres more (stated, not bounded).
+    assert stopping_distance(car, 0.95, precharged=False) > d
+
+
+def test_crosswind_drifts_downwind_and_yaw_follows_centre_of_pressure(car):
+    wind = Environment(mu=0.95, wind_x_mps=0.0, wind_y_mps=-15.0)  # blows from +Y toward -Y
+    for cp, yaw_sign in ((0.3, -1.0), (-0.5, 1.0)):
+        plant = Plant(dataclasses.replace(car, center_of_pressure_ahead_of_cg_m=cp))
+        plant.reset(speed_mps=20.0)
+        drive(plant, 0.5, hold_speed(20.0, 0.0), env=wind)
+        assert plant.state[S.Y] < 0.0 and plant.state[S.VY] < 0.0  # pushed downwind first
+        assert np.sign(plant.state[S.R]) == yaw_sign  # nose downwind iff the CP is ahead
+        drive(plant, 2.5, hold_speed(20.0, 0.0), env=wind)
+        # CP ahead of the neutral-steer point: the car keeps turning downwind. Behind it, the car
+        # weathercocks into the wind and eventually heads upwind, as real cars do.
+        assert (plant.state[S.Y] < -0.3) if cp > 0 else (plant.state[S.PSI] > 0.0)
+
+
+def test_standstill_stays_still_and_standing_start_works(car):
+    plant = Plant(car)
+    plant.reset(speed_mps=0.0)
+    drive(plant, 5.0)
+    assert np.all(np.abs(plant.state) < 1e-9)
+    speeds = []
+    drive(plant, 5.0, Command(throttle=0.3), each=lambda p: speeds.append(p.state[S.VX]))
+    assert np.all(np.isfinite(plant.state))
+    assert np.all(np.diff(speeds) > 0) and speeds[-1] > 3.0
+
+
+def test_braking_to_a_stop_ends_at_rest(car):
+    plant = Plant(car)
+    plant.reset(speed_mps=10.0)
+    speeds = []
+    drive(plant, 8.0, Command(brake_mpa=2.0), each=lambda p: speeds.append(p.state[S.VX]))
+    assert min(speeds) > -0.01
+    assert abs(speeds[-1]) < 0.01
+    assert np.all(np.isfinite(plant.state))
+
+
+def sine_run(car, step: float) -> np.ndarray:
+    plant = Plant(car, PlantSettings(step_s=step))
+    plant.reset(speed_mps=15.0)
+    drive(plant, 5.0, lambda p: Command(throttle=0.4, brake_mpa=0.0, steer_rad=0.06 * math.sin(2.5 * p.t)))
+    return plant.state.copy()
+
+
+def test_one_millisecond_step_is_converged(car):
+    """RK4 at 1 ms is within 1e-4 relative of 0.25 ms; at 4 ms it is visibly worse (order check)."""
+    ref = sine_run(car, 0.00025)
+    idx = [S.X, S.Y, S.PSI, S.VX, S.VY, S.R]
+    scale = np.maximum(np.abs(ref[idx]), 0.1)
+    err_1ms = np.max(np.abs(sine_run(car, 0.001)[idx] - ref[idx]) / scale)
+    err_2ms = np.max(np.abs(sine_run(car, 0.002)[idx] - ref[idx]) / scale)
+    assert err_1ms < 1e-4
+    assert err_2ms > err_1ms
+
+
+def test_divergence_raises_with_time_and_keeps_last_state(car):
+    plant = Plant(car)
+    plant.reset(speed_mps=20.0)
+    drive(plant, 1.0)
+    plant.state[S.VX] = 1e200  # forces overflow to inf on the next step
+    with pytest.raises(DivergenceError) as info:
+        plant.advance(Command(), FLAT, 0.1)
+    assert info.value.t == pytest.approx(1.0)
+    assert np.all(np.isfinite(info.value.state))
+
+
+def test_measurement_noise_is_seeded(car):
+    settings = PlantSettings(noise=True)
+    a = Plant(car, settings, np.random.default_rng(7))
+    b = Plant(car, settings, np.random.default_rng(7))
+    for p in (a, b):
+        p.reset(speed_mps=10.0)
+    ma, mb = a.measure(), b.measure()
+    assert ma == mb
+    assert ma.vx_mps != a.true_measurement().vx_mps
