@@ -1,0 +1,1 @@
+"""Controllers, estimators and planners: PID, LPV-MPC, RLS, speed planner, the coordinator."""

@@ -1,0 +1,95 @@
+"""Curvature and friction speed planner (eq. 12) with acceleration limits.
+
+Eq. 12 caps the speed on a curve of curvature kappa, friction mu and bank phi:
+``v_max = sqrt(g / |kappa| (tan(phi) + mu) / (1 - mu tan(phi)))``, where phi counts positive when
+the road slopes down toward the inside of the curve. (The paper writes phi for tan(phi) and calls
+the bank "camber".) A forward pass then limits acceleration and a backward pass deceleration, so the
+car slows down *before* a bend; the planned speed is the smaller of the scenario's reference and
+that limit.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.ndimage import maximum_filter1d
+
+from avctl.config import check_positive, check_range
+from avctl.road.scenario import Scenario
+from avctl.vehicle.params import GRAVITY_MPS2
+
+V_CAP_MPS = 70.0
+"""Speed limit used where eq. 12 gives none (straight road, or a bank steeper than friction) [m/s]."""
+
+
+@dataclass(frozen=True)
+class PlannerSettings:
+    """Speed planner settings."""
+
+    enabled: bool = True
+    """Apply the curvature limit; off leaves the scenario's reference as it is."""
+    friction_utilisation: float = 1.0
+    """Share of mu that eq. 12 may use [-]: 1 is the paper's eq. 12 at the friction limit."""
+    accel_max_mps2: float = 2.0
+    """Longitudinal acceleration allowed by the forward pass [m/s^2]."""
+    decel_max_mps2: float = 3.0
+    """Deceleration allowed by the backward pass [m/s^2]."""
+
+    def __post_init__(self) -> None:
+        check_range(self, "friction_utilisation", 0.0, 1.0, lo_open=True)
+        check_positive(self, "accel_max_mps2", "decel_max_mps2")
+
+
+def curvature_speed_limit(kappa: np.ndarray, mu: np.ndarray, bank_rad: np.ndarray) -> np.ndarray:
+    """Eq. 12 at each point [m/s]; ``bank_rad`` positive slopes down to the left of the car.
+
+    A left turn (kappa > 0) is helped by a road sloping down to the left, so the bank that enters
+    eq. 12 is ``bank * sign(kappa)``.
+    """
+    kappa = np.asarray(kappa, dtype=float)
+    tan_phi = np.tan(np.asarray(bank_rad, dtype=float)) * np.sign(kappa)
+    num = tan_phi + mu
+    den = 1.0 - mu * tan_phi
+    with np.errstate(divide="ignore", invalid="ignore"):
+        v2 = GRAVITY_MPS2 / np.abs(kappa) * num / den
+    v = np.where((den > 0) & (v2 > 0), np.sqrt(np.abs(v2)), np.where(den <= 0, V_CAP_MPS, 0.0))
+    return np.minimum(np.nan_to_num(v, nan=V_CAP_MPS, posinf=V_CAP_MPS), V_CAP_MPS)
+
+
+def limit_accelerations(s: np.ndarray, v: np.ndarray, accel: float, decel: float) -> np.ndarray:
+    """Forward pass with ``v[i+1]^2 <= v[i]^2 + 2 a ds``, backward with the deceleration."""
+    v = np.array(v, dtype=float)
+    ds = np.diff(s)
+    for i in range(len(v) - 1):
+        v[i + 1] = min(v[i + 1], np.sqrt(v[i] ** 2 + 2 * accel * ds[i]))
+    for i in range(len(v) - 2, -1, -1):
+        v[i] = min(v[i], np.sqrt(v[i + 1] ** 2 + 2 * decel * ds[i]))
+    return v
+
+
+class SpeedPlanner:
+    """The planned speed along a scenario's path."""
+
+    def __init__(self, scenario: Scenario, settings: PlannerSettings | None = None, ds: float = 0.5) -> None:
+        self.settings = settings or PlannerSettings()
+        self.scenario = scenario
+        path = scenario.path
+        self.s = np.linspace(0.0, path.length_m, max(2, int(path.length_m / ds) + 1))
+        # The curvature limit uses the largest |kappa| within one station either side, so a sharp
+        # bend between two stations is not missed.
+        window = 2 * max(1, round(ds / path.ds)) + 1
+        kappa_abs = np.interp(self.s, path.s, maximum_filter1d(np.abs(path.curvature), size=window))
+        kappa = kappa_abs * np.where(path.curvature_at(self.s) < 0, -1.0, 1.0)
+        mu = scenario.mu(self.s) * self.settings.friction_utilisation
+        limit = curvature_speed_limit(kappa, mu, scenario.bank_rad(self.s))
+        self.v_limit = limit_accelerations(self.s, limit, self.settings.accel_max_mps2, self.settings.decel_max_mps2)
+
+    def limit(self, s: float) -> float:
+        """The planner's cap at arc length ``s`` [m/s]."""
+        return float(np.interp(s, self.s, self.v_limit))
+
+    def speed(self, t: float, s: float) -> float:
+        """The planned speed: the scenario's reference, capped by the planner when enabled [m/s]."""
+        v = self.scenario.reference_speed(t, s)
+        return min(v, self.limit(s)) if self.settings.enabled else v

@@ -1,0 +1,1 @@
+"""Paths, scenarios, wind and road profiles, and the built-in scenario library."""

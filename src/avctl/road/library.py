@@ -1,0 +1,279 @@
+"""The built-in scenarios, listed by ``avctl scenarios``.
+
+Each factory takes the run's :class:`~avctl.road.scenario.ScenarioOptions` and the car's width (for
+the ISO cone gates) and returns a :class:`~avctl.road.scenario.Scenario`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path as FsPath
+
+import numpy as np
+import pandas as pd
+
+from avctl.errors import ScenarioError
+from avctl.road.path import Path
+from avctl.road.profile import Profile
+from avctl.road.scenario import KPH, Scenario, ScenarioOptions, load_scenario_file
+from avctl.road.wind import Wind
+
+# The paper's figures (PAPER.md's table, re-derived by the data README from the authors' files).
+PAPER_LANE_CHANGE = {
+    "e-mpc": {
+        "lateral_mse_m2": 2.12e-4,
+        "lateral_max_abs_m": 0.053,
+        "heading_mse_rad2": 1.23e-4,
+        "speed_mse_mps2": 0.0213,
+    },
+    "mpc": {"lateral_mse_m2": 0.060, "lateral_max_abs_m": 0.56, "heading_mse_rad2": 6.76e-4, "speed_mse_mps2": 0.0213},
+}
+PAPER_GENERAL = {
+    "e-mpc": {
+        "global_y_mse_m2": 0.32,
+        "global_y_max_abs_m": 1.16,
+        "heading_mse_rad2": 6.56e-4,
+        "speed_mse_mps2": 0.0187,
+    },
+}
+
+
+def trace_path(name: str) -> FsPath:
+    """A shipped trace file (see ``data/traces/README.md`` for its attribution)."""
+    return FsPath(str(resources.files("avctl") / "data" / "traces" / name))
+
+
+def _wind_from_trace(t: np.ndarray, speed_kph: np.ndarray, from_deg: np.ndarray) -> Wind:
+    # The trace's wind speed is in km/h (PAPER.md / data README: "probably km/h").
+    return Wind(Profile(t, speed_kph * KPH, "wind speed"), Profile(t, np.deg2rad(from_deg), "wind direction"))
+
+
+def paper_lane_change(opts: ScenarioOptions, car_width_m: float) -> Scenario:
+    df = pd.read_csv(trace_path("kebbati_ecc2022_dlc_100hz.csv"))
+    t = df["t_s"].to_numpy()
+    return Scenario(
+        name="paper-lane-change",
+        description="the paper's lane change (Fig. 4-5): 14 -> 18 -> 15 m/s, wind 5-15 m/s from 90 sin(t) deg",
+        path=Path(df["x_m"].to_numpy(), df["y_ref_m"].to_numpy(), smoothing_m=0.002),
+        speed_mps=Profile(t, df["vx_ref_mps"].to_numpy(), "speed"),
+        speed_along="t",
+        duration_s=float(t[-1]),
+        wind=_wind_from_trace(t, df["wind_speed_raw"].to_numpy(), df["wind_dir_deg"].to_numpy()),
+        reference=df,
+        paper_metrics=PAPER_LANE_CHANGE,
+    )
+
+
+def paper_general(opts: ScenarioOptions, car_width_m: float) -> Scenario:
+    df = pd.read_csv(trace_path("kebbati_ecc2022_general_traj_20hz.csv"))
+    t = df["t_s"].to_numpy()
+    # The trace has no wind direction: we take the lane change's 90 sin(t) deg law (assumed).
+    return Scenario(
+        name="paper-general",
+        description="the paper's general trajectory (Fig. 6-8): bends over 1.2 turns, 5 -> 20 m/s, wind 7.5-15 m/s",
+        path=Path(df["X_m"].to_numpy(), df["Y_ref_m"].to_numpy(), smoothing_m=0.01),
+        speed_mps=Profile(t, df["vx_ref_mps"].to_numpy(), "speed"),
+        speed_along="t",
+        duration_s=float(t[-1]),
+        wind=_wind_from_trace(t, df["wind_speed_raw"].to_numpy(), 90.0 * np.sin(t)),
+        reference=df,
+        paper_metrics=PAPER_GENERAL,
+    )
+
+
+# ---- ISO 3888 gated tracks ---------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Gate:
+    """A straight gated section of a cone track: x from start to end, between two y edges [m]."""
+
+    x_start_m: float
+    x_end_m: float
+    y_right_m: float
+    y_left_m: float
+
+    @property
+    def width_m(self) -> float:
+        return self.y_left_m - self.y_right_m
+
+    @property
+    def y_centre_m(self) -> float:
+        return 0.5 * (self.y_left_m + self.y_right_m)
+
+
+def iso3888_1_gates(car_width_m: float) -> list[Gate]:
+    """ISO 3888-1 double lane change: sections 1, 3 and 5-6 (lengths 15, 25, 30 m; widths
+    1.1 w + 0.25, 1.2 w + 0.25, 1.3 w + 0.25; 30 m and 25 m transitions; lane offset 3.5 m).
+
+    We measure the 3.5 m offset between the right edges of lanes 1 and 3; lanes 1 and 5 share
+    their right edge. The car moves to the left.
+    """
+    w1, w3, w5 = 1.1 * car_width_m + 0.25, 1.2 * car_width_m + 0.25, 1.3 * car_width_m + 0.25
+    return [Gate(0.0, 15.0, 0.0, w1), Gate(45.0, 70.0, 3.5, 3.5 + w3), Gate(95.0, 125.0, 0.0, w5)]
+
+
+def iso3888_2_gates(car_width_m: float) -> list[Gate]:
+    """ISO 3888-2 obstacle avoidance: sections 1, 3 and 5 (lengths 12, 11, 12 m; widths 1.1 w + 0.25,
+    w + 1, 1.3 w + 0.25 but at least 3 m; transitions 13.5 m and 12.5 m; total 61 m). Lane 3's right
+    edge lies 1 m left of lane 1's left edge; lanes 1 and 5 share their right edge.
+    """
+    w1, w3, w5 = 1.1 * car_width_m + 0.25, car_width_m + 1.0, max(1.3 * car_width_m + 0.25, 3.0)
+    return [Gate(0.0, 12.0, 0.0, w1), Gate(25.5, 36.5, w1 + 1.0, w1 + 1.0 + w3), Gate(49.0, 61.0, 0.0, w5)]
+
+
+def _smoothstep(u: np.ndarray) -> np.ndarray:
+    """Quintic 0 -> 1 with zero slope and curvature at both ends."""
+    u = np.clip(u, 0.0, 1.0)
+    return u**3 * (10 - 15 * u + 6 * u**2)
+
+
+def _gated_path(gates: list[Gate], approach_m: float = 60.0, exit_m: float = 80.0) -> Path:
+    """A curvature-continuous centre line through the gates' centres, straight before and after."""
+    x = np.arange(gates[0].x_start_m - approach_m, gates[-1].x_end_m + exit_m, 0.25)
+    y = np.full_like(x, gates[0].y_centre_m)
+    for a, b in zip(gates[:-1], gates[1:], strict=True):
+        blend = _smoothstep((x - a.x_end_m) / (b.x_start_m - a.x_end_m))
+        y = np.where(x >= a.x_end_m, a.y_centre_m + (b.y_centre_m - a.y_centre_m) * blend, y)
+    return Path(x - x[0], y)
+
+
+def _cones(gates: list[Gate], x_shift: float, spacing_m: float = 3.0) -> np.ndarray:
+    pts = []
+    for g in gates:
+        n = max(2, round((g.x_end_m - g.x_start_m) / spacing_m) + 1)
+        for xc in np.linspace(g.x_start_m, g.x_end_m, n):
+            pts += [(xc + x_shift, g.y_right_m), (xc + x_shift, g.y_left_m)]
+    return np.array(pts)
+
+
+def _iso(name: str, gates: list[Gate], default_kph: float, opts: ScenarioOptions, description: str) -> Scenario:
+    approach = 60.0
+    path = _gated_path(gates, approach)
+    v = (opts.speed_kph or default_kph) * KPH
+    return Scenario(
+        name=name,
+        description=description,
+        path=path,
+        speed_mps=Profile.constant(v, "speed"),
+        speed_along="s",
+        duration_s=path.length_m / v + 2.0,
+        cones=_cones(gates, approach),
+        options_used=("speed_kph",),
+    )
+
+
+def iso3888_1(opts: ScenarioOptions, car_width_m: float) -> Scenario:
+    return _iso(
+        "iso3888-1",
+        iso3888_1_gates(car_width_m),
+        80.0,
+        opts,
+        "ISO 3888-1 double lane change, cone gates from the car's width, 80 km/h",
+    )
+
+
+def iso3888_2(opts: ScenarioOptions, car_width_m: float) -> Scenario:
+    return _iso(
+        "iso3888-2",
+        iso3888_2_gates(car_width_m),
+        70.0,
+        opts,
+        "ISO 3888-2 obstacle avoidance, cone gates from the car's width, 70 km/h",
+    )
+
+
+def falcone_reference(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The tanh double lane change of Falcone et al. (2007): y(x) [m] and psi(x) [rad]."""
+    dx1, dx2, dy1, dy2 = 25.0, 21.95, 4.05, 5.7
+    z1 = 2.4 / 25.0 * (x - 27.19) - 1.2
+    z2 = 2.4 / 21.95 * (x - 56.46) - 1.2
+    y = dy1 / 2 * (1 + np.tanh(z1)) - dy2 / 2 * (1 + np.tanh(z2))
+    psi = np.arctan(dy1 * (1 / np.cosh(z1)) ** 2 * (1.2 / dx1) - dy2 * (1 / np.cosh(z2)) ** 2 * (1.2 / dx2))
+    return y, psi
+
+
+def falcone_dlc(opts: ScenarioOptions, car_width_m: float) -> Scenario:
+    x = np.arange(0.0, 160.0, 0.25)
+    v = (opts.speed_kph or 54.0) * KPH
+    path = Path(x, falcone_reference(x)[0])
+    return Scenario(
+        name="falcone-dlc",
+        description="tanh double lane change of Falcone et al. 2007, 15 m/s",
+        path=path,
+        speed_mps=Profile.constant(v, "speed"),
+        speed_along="s",
+        duration_s=path.length_m / v + 1.0,
+        options_used=("speed_kph",),
+    )
+
+
+def circle(opts: ScenarioOptions, car_width_m: float) -> Scenario:
+    r = opts.radius_m or 50.0
+    v = (opts.speed_kph or 50.0) * KPH
+    a = np.linspace(-math.pi / 2, -math.pi / 2 + 1.5 * 2 * math.pi, 600)
+    path = Path(r * np.cos(a), r * np.sin(a) + r)  # starts at the origin heading +X, centre (0, r)
+    return Scenario(
+        name="circle",
+        description="1.5 laps of a 50 m radius circle at 50 km/h (steady-state cornering)",
+        path=path,
+        speed_mps=Profile.constant(v, "speed"),
+        speed_along="s",
+        duration_s=path.length_m / v,
+        options_used=("speed_kph", "radius_m"),
+    )
+
+
+def straight(opts: ScenarioOptions, car_width_m: float) -> Scenario:
+    if opts.speed_kph is not None:
+        speed = Profile.constant(opts.speed_kph * KPH, "speed")
+    else:
+        speed = Profile(np.array([0, 8, 14, 22, 28, 40.0]), np.array([50, 50, 80, 80, 40, 40.0]) * KPH, "speed")
+    x = np.linspace(0.0, 1200.0, 50)
+    return Scenario(
+        name="straight",
+        description="straight road, speed steps 50 -> 80 -> 40 km/h (speed tracking only)",
+        path=Path(x, np.zeros_like(x)),
+        speed_mps=speed,
+        speed_along="t",
+        duration_s=40.0,
+        options_used=("speed_kph",),
+    )
+
+
+BUILTINS: dict[str, Callable[[ScenarioOptions, float], Scenario]] = {
+    "paper-lane-change": paper_lane_change,
+    "paper-general": paper_general,
+    "iso3888-1": iso3888_1,
+    "iso3888-2": iso3888_2,
+    "falcone-dlc": falcone_dlc,
+    "circle": circle,
+    "straight": straight,
+}
+
+DESCRIPTIONS = {
+    "paper-lane-change": "the paper's lane change (Fig. 4-5): 14-18 m/s, 8.6 s, varying wind",
+    "paper-general": "the paper's general trajectory (Fig. 6-8): bends, 5-20 m/s, 84.6 s, wind",
+    "iso3888-1": "ISO 3888-1 double lane change with cone gates, 80 km/h (speed_kph)",
+    "iso3888-2": "ISO 3888-2 obstacle avoidance with cone gates, 70 km/h (speed_kph)",
+    "falcone-dlc": "Falcone et al. 2007 tanh double lane change, 54 km/h (speed_kph)",
+    "circle": "1.5 laps of a circle, 50 m at 50 km/h (radius_m, speed_kph)",
+    "straight": "straight road, speed steps 50-80-40 km/h (speed_kph for constant)",
+}
+
+
+def load_scenario(name_or_file: str, opts: ScenarioOptions | None = None, car_width_m: float = 1.85) -> Scenario:
+    """A built-in scenario by name or a scenario TOML file by path, with ``opts`` applied."""
+    opts = opts or ScenarioOptions()
+    if name_or_file in BUILTINS:
+        scenario = BUILTINS[name_or_file](opts, car_width_m)
+    elif name_or_file.endswith(".toml"):
+        scenario = load_scenario_file(name_or_file)
+    else:
+        raise ScenarioError(
+            f"unknown scenario {name_or_file!r}: give a built-in name ({', '.join(BUILTINS)}) or a .toml file"
+        )
+    return scenario.with_options(opts)

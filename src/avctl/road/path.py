@@ -1,0 +1,164 @@
+"""Reference paths: smooth, arc-length parametrised curves in the ground plane.
+
+A :class:`Path` is a parametric cubic B-spline through (or, with ``smoothing_m``, near) the given
+points, re-sampled on a uniform arc-length grid of ``ds`` metres. Position, heading and curvature
+at any arc length come from that table by linear interpolation (error ~ kappa ds^2 / 8, below a
+micrometre at the default 5 cm). Beyond either end the path continues as a straight line along its
+end tangent, so an MPC horizon that looks past the end still gets a reference.
+
+Sign conventions: heading psi is counter-clockwise from ground X and continuous (unwrapped, so a
+path that turns through more than a full circle has a heading beyond 2 pi); curvature is positive
+for left (counter-clockwise) turns; the cross-track error is positive when the car is to the left
+of the path.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.interpolate import splev, splprep
+
+from avctl.errors import ScenarioError
+
+
+def wrap_angle(a):  # type: ignore[no-untyped-def]
+    """Wrap an angle (float or array) to [-pi, pi) [rad]."""
+    return (a + np.pi) % (2.0 * np.pi) - np.pi
+
+
+@dataclass(frozen=True)
+class Projection:
+    """A pose projected onto a path."""
+
+    s_m: float
+    """Arc length of the closest point [m]."""
+    lateral_error_m: float
+    """Signed cross-track distance, positive when the pose is left of the path [m]."""
+    heading_error_rad: float
+    """Pose heading minus path heading, wrapped to (-pi, pi] [rad]."""
+
+
+def validate_points(x: np.ndarray, y: np.ndarray, what: str = "path") -> tuple[np.ndarray, np.ndarray]:
+    """Check a point list; return it as float arrays or raise :class:`ScenarioError`."""
+    try:
+        x = np.asarray(x, dtype=float).ravel()
+        y = np.asarray(y, dtype=float).ravel()
+    except (TypeError, ValueError):
+        raise ScenarioError(f"{what}: point coordinates must be numbers") from None
+    if x.shape != y.shape:
+        raise ScenarioError(f"{what}: {x.size} x values but {y.size} y values")
+    bad = ~(np.isfinite(x) & np.isfinite(y))
+    if bad.any():
+        raise ScenarioError(f"{what}: point {int(np.argmax(bad))} is not finite (NaN or infinite)")
+    if x.size < 3:
+        raise ScenarioError(f"{what}: needs at least 3 points, got {x.size}")
+    step = np.hypot(np.diff(x), np.diff(y))
+    if np.any(step < 1e-9):
+        i = int(np.argmax(step < 1e-9))
+        raise ScenarioError(f"{what}: points {i} and {i + 1} are the same ({x[i]:g}, {y[i]:g})")
+    if np.unique(np.round(np.column_stack([x, y]), 9), axis=0).shape[0] < 3:
+        raise ScenarioError(f"{what}: needs at least 3 distinct points")
+    return x, y
+
+
+class Path:
+    """A smooth path through points, parametrised by arc length.
+
+    Parameters
+    ----------
+    x, y
+        Points in the ground plane [m], in driving order.
+    smoothing_m
+        Allowed RMS distance of the curve from the points [m]; 0 interpolates them. Recorded
+        traces with piecewise-linear segments need a few centimetres to give a usable curvature.
+    ds
+        Arc-length spacing of the lookup table [m].
+    """
+
+    def __init__(self, x: np.ndarray, y: np.ndarray, smoothing_m: float = 0.0, ds: float = 0.05) -> None:
+        x, y = validate_points(x, y)
+        if not (smoothing_m >= 0 and math.isfinite(smoothing_m)):
+            raise ScenarioError(f"path: smoothing_m must be >= 0, got {smoothing_m}")
+        k = min(3, x.size - 1)
+        try:
+            tck, _ = splprep([x, y], s=x.size * smoothing_m**2, k=k)
+        except Exception as exc:  # scipy's fitpack errors are ValueError / TypeError mixes
+            raise ScenarioError(f"path: cannot fit a spline through the points ({exc})") from None
+        # Arc length s(u) on a dense grid of the spline parameter.
+        uu = np.linspace(0.0, 1.0, max(4000, 40 * x.size))
+        dx, dy = splev(uu, tck, der=1)
+        speed = np.hypot(dx, dy)
+        s_of_u = np.concatenate([[0.0], np.cumsum(0.5 * (speed[1:] + speed[:-1]) * np.diff(uu))])
+        self.length_m = float(s_of_u[-1])
+        n = max(3, math.ceil(self.length_m / ds) + 1)
+        self.s = np.linspace(0.0, self.length_m, n)
+        u = np.interp(self.s, s_of_u, uu)
+        px, py = splev(u, tck)
+        d1x, d1y = splev(u, tck, der=1)
+        d2x, d2y = splev(u, tck, der=2)
+        self.x = np.asarray(px)
+        self.y = np.asarray(py)
+        self.heading = np.unwrap(np.arctan2(d1y, d1x))
+        self.curvature = (np.asarray(d1x) * d2y - np.asarray(d1y) * d2x) / np.hypot(d1x, d1y) ** 3
+        self.ds = self.s[1] - self.s[0]
+        self.points = (x, y)
+
+    # ---- queries -----------------------------------------------------------------------------
+
+    def position(self, s: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
+        """Ground position at arc length ``s`` [m], extrapolated straight beyond the ends."""
+        s = np.asarray(s, dtype=float)
+        sc = np.clip(s, 0.0, self.length_m)
+        x = np.interp(sc, self.s, self.x)
+        y = np.interp(sc, self.s, self.y)
+        over = s - sc
+        h = np.interp(sc, self.s, self.heading)
+        return x + over * np.cos(h), y + over * np.sin(h)
+
+    def heading_at(self, s: np.ndarray | float) -> np.ndarray:
+        """Tangent heading [rad] (continuous) at arc length ``s``."""
+        return np.interp(np.clip(s, 0.0, self.length_m), self.s, self.heading)
+
+    def curvature_at(self, s: np.ndarray | float) -> np.ndarray:
+        """Signed curvature [1/m] at arc length ``s``; zero beyond the ends."""
+        s = np.asarray(s, dtype=float)
+        k = np.interp(np.clip(s, 0.0, self.length_m), self.s, self.curvature)
+        return np.where((s < 0.0) | (s > self.length_m), 0.0, k)
+
+    def project(
+        self,
+        x: float,
+        y: float,
+        psi: float | None = None,
+        s_guess: float | None = None,
+        back_m: float = 10.0,
+        ahead_m: float = 30.0,
+    ) -> Projection:
+        """Closest point of the path to ``(x, y)``.
+
+        With ``s_guess`` the search is limited to ``[s_guess - back_m, s_guess + ahead_m]``, which
+        keeps it on the right branch of paths that come back near themselves; without it the whole
+        path is searched.
+        """
+        if s_guess is None:
+            lo, hi = 0, self.s.size
+        else:
+            lo = max(0, int((s_guess - back_m) / self.ds))
+            hi = min(self.s.size, int((s_guess + ahead_m) / self.ds) + 2)
+            if hi - lo < 2:
+                lo, hi = max(0, self.s.size - 2), self.s.size
+        d2 = (self.x[lo:hi] - x) ** 2 + (self.y[lo:hi] - y) ** 2
+        i = lo + int(np.argmin(d2))
+        # Refine along the local tangent (the table is fine enough for one step).
+        h = self.heading[i]
+        tx, ty = math.cos(h), math.sin(h)
+        s = self.s[i] + (x - self.x[i]) * tx + (y - self.y[i]) * ty
+        if 0 < i < self.s.size - 1:
+            s = float(np.clip(s, self.s[i - 1], self.s[i + 1]))
+        px, py = self.position(s)
+        h = float(self.heading_at(s))
+        lateral = -(x - float(px)) * math.sin(h) + (y - float(py)) * math.cos(h)
+        heading_error = 0.0 if psi is None else float(wrap_angle(psi - h))
+        return Projection(float(s), float(lateral), heading_error)

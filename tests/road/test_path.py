@@ -1,0 +1,87 @@
+"""Path geometry and projection."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from avctl.errors import ScenarioError
+from avctl.road.library import load_scenario
+from avctl.road.path import Path
+
+
+def circle_points(r: float, turns: float = 1.0, n: int = 200):
+    a = np.linspace(0.0, turns * 2 * math.pi, n)
+    return r * np.sin(a), r - r * np.cos(a)  # starts at the origin heading +X, centre (0, r)
+
+
+@pytest.mark.parametrize("r", [10.0, 50.0, 400.0])
+def test_curvature_of_sampled_circle(r):
+    path = Path(*circle_points(r, 0.75))
+    inner = (path.s > 0.1 * path.length_m) & (path.s < 0.9 * path.length_m)
+    np.testing.assert_allclose(path.curvature[inner], 1.0 / r, rtol=0.005)
+    assert path.length_m == pytest.approx(0.75 * 2 * math.pi * r, rel=1e-4)
+
+
+def test_projection_on_a_straight_line():
+    path = Path(np.array([0.0, 10.0, 20.0, 30.0]), np.zeros(4))
+    p = path.project(12.5, 0.7, psi=0.1)
+    assert p.s_m == pytest.approx(12.5, abs=1e-6)
+    assert p.lateral_error_m == pytest.approx(0.7, abs=1e-9)
+    assert p.heading_error_rad == pytest.approx(0.1)
+    assert path.project(5.0, -1.2).lateral_error_m == pytest.approx(-1.2)
+
+
+def test_projection_on_a_circle_beyond_a_full_turn():
+    r = 30.0
+    path = Path(*circle_points(r, 1.5, 400))
+    assert path.heading[-1] - path.heading[0] == pytest.approx(3 * math.pi, rel=1e-4)
+    # A point 0.5 m outside the circle at 1.25 turns: the same place as 0.25 turns, told apart by s_guess.
+    s_true = 1.25 * 2 * math.pi * r
+    a = 1.25 * 2 * math.pi
+    x, y = (r + 0.5) * math.sin(a), r - (r + 0.5) * math.cos(a)
+    p = path.project(x, y, psi=a + 0.02, s_guess=s_true - 2.0)
+    assert p.s_m == pytest.approx(s_true, abs=0.01)
+    assert p.lateral_error_m == pytest.approx(-0.5, abs=1e-3)  # outside a left turn is to the right
+    assert p.heading_error_rad == pytest.approx(0.02, abs=1e-3)
+    early = path.project(x, y, s_guess=0.25 * 2 * math.pi * r)
+    assert early.s_m == pytest.approx(0.25 * 2 * math.pi * r, abs=0.01)
+
+
+def test_projection_on_the_general_trajectory_recovers_arc_length():
+    path = load_scenario("paper-general").path
+    rng = np.random.default_rng(3)
+    s_guess = 0.0
+    for s in np.linspace(0.0, path.length_m - 1.0, 300):
+        offset = rng.uniform(-1.0, 1.0)
+        x, y = path.position(s)
+        h = float(path.heading_at(s))
+        px, py = float(x) - offset * math.sin(h), float(y) + offset * math.cos(h)
+        p = path.project(px, py, psi=h, s_guess=s_guess)
+        assert p.s_m == pytest.approx(s, abs=0.02)
+        assert p.lateral_error_m == pytest.approx(offset, abs=0.01)
+        s_guess = p.s_m
+
+
+def test_extrapolates_straight_beyond_the_ends():
+    path = Path(np.array([0.0, 10.0, 20.0]), np.array([0.0, 0.0, 0.0]))
+    x, y = path.position(25.0)
+    assert (float(x), float(y)) == pytest.approx((25.0, 0.0))
+    assert float(path.curvature_at(25.0)) == 0.0
+
+
+@pytest.mark.parametrize(
+    ("x", "y", "message"),
+    [
+        ([0.0, 1.0], [0.0, 0.0], "at least 3 points"),
+        ([0.0, 1.0, float("nan")], [0.0, 0.0, 0.0], "point 2 is not finite"),
+        ([0.0, 1.0, 1.0, 2.0], [0.0, 0.0, 0.0, 0.0], "points 1 and 2 are the same"),
+        ([0.0, 1.0, 2.0], [0.0, 0.0], "3 x values but 2 y values"),
+        ([0.0, 1.0, 0.0, 1.0], [0.0, 0.0, 0.0, 0.0], "at least 3 distinct points"),
+    ],
+)
+def test_bad_points_are_scenario_errors(x, y, message):
+    with pytest.raises(ScenarioError, match=message):
+        Path(np.array(x), np.array(y))
