@@ -1,0 +1,135 @@
+"""The LPV bicycle model of the lateral dynamics (eq. 7-8), discretised and augmented (eq. 21).
+
+State ``x = [v_y, psi, r, y]`` (:class:`LX`), input the front road-wheel angle delta, output
+``[y, psi]``. With PAPER.md's corrections to the printed matrices: ``a13`` carries its factor 2,
+row 2 is ``psi_dot = r``, row 4 is ``y_dot = v_y + v_x psi``; ``c_f, c_r`` are per tyre (the model
+carries ``2 c_f`` and ``2 c_r``); ``l_f`` (the paper's b) is the front distance.
+
+In the controller the model runs in the path's Frenet frame: ``y`` is the cross-track error and
+``psi`` the heading error, and the path's own turning enters as a known disturbance
+``psi_dot = r - r_ref`` with ``r_ref = v_x kappa(s)`` (column ``E``). For a straight path this is
+exactly the paper's model; on a path that turns through a full circle it stays a small-angle model.
+
+Discretisation: exact zero-order hold by the matrix exponential of the augmented matrix
+``[[A, B, E], [0, 0, 0]] Ts`` (the default), or the paper's forward Euler ``I + Ts A``, ``Ts B``,
+which is unstable for the fast lateral modes at low speed (kept selectable to show it).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from enum import IntEnum
+from typing import Literal
+
+import numpy as np
+from numba import njit
+
+
+class LX(IntEnum):
+    """Lateral model state indices."""
+
+    VY = 0
+    PSI = 1
+    R = 2
+    Y = 3
+
+
+N_X = 4
+"""Number of model states; the output matrix C of eq. 8 picks ``[y, psi]``."""
+
+
+@dataclass(frozen=True)
+class BicycleParams:
+    """What the LPV model needs of the car."""
+
+    mass_kg: float
+    yaw_inertia_kgm2: float
+    lf_m: float
+    """CG to front axle (the paper's b) [m]."""
+    lr_m: float
+    """CG to rear axle (the paper's a) [m]."""
+
+
+@njit(cache=True)
+def continuous_matrices(vx, cf, cr, m, iz, lf, lr):  # type: ignore[no-untyped-def]
+    """``A(rho), B(rho)`` of eq. 8 (corrected) and the reference-yaw-rate column ``E``.
+
+    ``vx`` [m/s] > 0; ``cf, cr`` per-tyre cornering stiffnesses [N/rad]; mass [kg], yaw inertia
+    [kg m^2], ``lf, lr`` the CG to front and rear axle distances [m].
+    """
+    a = np.zeros((N_X, N_X))
+    a[LX.VY, LX.VY] = -2.0 * (cf + cr) / (m * vx)
+    a[LX.VY, LX.R] = -vx - 2.0 * (lf * cf - lr * cr) / (m * vx)
+    a[LX.PSI, LX.R] = 1.0
+    a[LX.R, LX.VY] = -2.0 * (lf * cf - lr * cr) / (iz * vx)
+    a[LX.R, LX.R] = -2.0 * (cf * lf**2 + cr * lr**2) / (iz * vx)
+    a[LX.Y, LX.VY] = 1.0
+    a[LX.Y, LX.PSI] = vx
+    b = np.zeros((N_X, 1))
+    b[LX.VY, 0] = 2.0 * cf / m
+    b[LX.R, 0] = 2.0 * cf * lf / iz
+    e = np.zeros((N_X, 1))
+    e[LX.PSI, 0] = -1.0
+    return a, b, e
+
+
+@njit(cache=True)
+def expm_small(m):  # type: ignore[no-untyped-def]
+    """Matrix exponential of a small dense matrix: scaling and squaring with a 12-term Taylor
+    series (scaled norm <= 0.5, truncation error < 1e-13 relative); tested against scipy's."""
+    n = m.shape[0]
+    norm = 0.0
+    for i in range(n):
+        norm = max(norm, np.sum(np.abs(m[i])))
+    squarings = max(0, int(math.ceil(math.log2(norm / 0.5)))) if norm > 0.5 else 0
+    ms = m / 2.0**squarings
+    result = np.eye(n)
+    term = np.eye(n)
+    for k in range(1, 13):
+        term = term @ ms / k
+        result += term
+    for _ in range(squarings):
+        result = result @ result
+    return result
+
+
+@njit(cache=True)
+def discretise(a, b, e, ts, zoh):  # type: ignore[no-untyped-def]
+    """Discrete ``(Ad, Bd, Ed)`` over ``ts`` [s]: inputs held (``zoh``) or by forward Euler."""
+    n = a.shape[0]
+    if not zoh:
+        return np.eye(n) + ts * a, ts * b, ts * e
+    m = np.zeros((n + 2, n + 2))
+    m[:n, :n] = a
+    m[:n, n : n + 1] = b
+    m[:n, n + 1 : n + 2] = e
+    phi = expm_small(m * ts)
+    return phi[:n, :n].copy(), phi[:n, n : n + 1].copy(), phi[:n, n + 1 : n + 2].copy()
+
+
+@njit(cache=True)
+def augment(ad, bd, ed):  # type: ignore[no-untyped-def]
+    """Incremental form of eq. 21: ``xi = [x; u_prev]``, ``xi+ = A xi + B du + E r_ref``, ``Y = C xi``."""
+    n = ad.shape[0]
+    a = np.zeros((n + 1, n + 1))
+    a[:n, :n] = ad
+    a[:n, n:] = bd
+    a[n, n] = 1.0
+    b = np.zeros((n + 1, 1))
+    b[:n] = bd
+    b[n, 0] = 1.0
+    e = np.zeros((n + 1, 1))
+    e[:n] = ed
+    c = np.zeros((2, n + 1))
+    c[0, LX.Y] = 1.0
+    c[1, LX.PSI] = 1.0
+    return a, b, e, c
+
+
+def model_matrices(
+    vx: float, cf: float, cr: float, car: BicycleParams, ts: float, method: Literal["zoh", "euler"] = "zoh"
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The augmented discrete model (A, B, E, C) for a car at one scheduling point."""
+    a, b, e = continuous_matrices(vx, cf, cr, car.mass_kg, car.yaw_inertia_kgm2, car.lf_m, car.lr_m)
+    return augment(*discretise(a, b, e, ts, method == "zoh"))

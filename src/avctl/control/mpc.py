@@ -1,0 +1,380 @@
+"""The LPV-MPC steering controller: standard cost (eq. 20) or enhanced cost (eq. 25).
+
+Every step the bicycle model (eq. 8) is rebuilt at the current speed and stiffness estimates,
+discretised (ZOH), put in incremental form (eq. 21), condensed over the horizon and handed to DAQP
+as one dense QP in the input increments ``dU = [du_0 .. du_{Nc-1}]`` (and the slack ``eps`` for the
+enhanced cost). Increments beyond ``Nc`` are zero (the input is held).
+
+Cost (``j`` = 1..Np stages, ``i`` = 1..Nc increments)::
+
+    standard (eq. 20): sum_j ||Y_j - Yr_j||_Q^2 + sum_i ||du_i||_R^2
+    enhanced (eq. 25): sum_j beta^-j ||Y_j - Yr_j||_Q^2 + sum_i beta^-i ||du_i||_R^2
+                       + rho eps^2 + rho_linear eps
+
+Constraints: ``|du| <= du_max`` (eq. 22) and ``|u| <= min(u_max, eq. 15 bound)`` (eq. 23) are hard;
+the state constraints (eq. 24: side slip ``|v_y| <= v_x tan(beta_max)`` from eq. 13 and a lateral
+error bound) are hard for the standard cost and softened by ``eps`` in ``[0, eps_max]`` for the
+enhanced one. ``rho_linear`` is ours: with the quadratic penalty alone the slack turns positive as
+soon as a soft constraint becomes active, even when it could hold exactly; the linear term (an
+exact penalty) keeps ``eps = 0`` whenever the hard problem is feasible.
+
+A failed solve never raises: the controller falls back to the next move of the last good sequence
+(clipped to the current limits), or holds the steering when it has none, and says so in the step.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+from numba import njit
+
+from avctl.config import check_nonnegative, check_positive
+from avctl.control.lpv_model import BicycleParams, model_matrices
+from avctl.control.qp import QPStatus, solve_qp
+from avctl.control.stability import sideslip_bound_rad, steering_bound_rad
+
+INF = 1e30
+
+
+@dataclass(frozen=True)
+class MPCSettings:
+    """LPV-MPC settings; defaults are Table II (see ``data/controllers`` for the [code] preset)."""
+
+    cost: Literal["standard", "enhanced"] = "enhanced"
+    """Eq. 20 (``standard``, the paper's "MPC") or eq. 25 (``enhanced``, the paper's "E-MPC")."""
+    horizon: int = 9
+    """Prediction horizon N_p [steps]. Table II."""
+    control_horizon: int = 9
+    """Control horizon N_c [steps]; the paper does not give it, we take N_p."""
+    sample_time_s: float = 0.1
+    """Controller sample time T_s [s]. Table II."""
+    q_lateral: float = 35.0
+    """Weight on the lateral error [1/m^2]. Table II, Q = diag(35, 3.25)."""
+    q_heading: float = 3.25
+    """Weight on the heading error [1/rad^2]. Table II."""
+    r_steer_rate: float = 1.25
+    """Weight on the steering increment [1/rad^2]. Table II."""
+    beta: float = 3.5
+    """Enhanced cost's decay base: stage j weighs beta^-j. Table II."""
+    rho: float = 15.0
+    """Enhanced cost's quadratic slack weight. Table II."""
+    rho_linear: float = 1000.0
+    """Enhanced cost's linear slack weight (exact penalty; ours, see the module doc)."""
+    slack_max: float = 0.5
+    """Upper bound of the slack eps. Table II's epsilon."""
+    steer_max_rad: float = math.pi / 6
+    """|u| bound of eq. 23 [rad]. Table II."""
+    steer_step_max_rad: float = math.pi / 12
+    """|du| bound of eq. 22, per step [rad]. Table II."""
+    sideslip_steer_bound: bool = True
+    """Tighten the steering bound by eq. 15 at the current speed."""
+    lateral_error_max_m: float = 1.0
+    """State constraint on the lateral error [m] (eq. 24; the paper gives no limits)."""
+    sideslip_state_bound: bool = True
+    """State constraint |v_y| <= v_x tan(beta_max) (eq. 13 on the model's state)."""
+    discretisation: Literal["zoh", "euler"] = "zoh"
+    """Exact zero-order hold, or the paper's forward Euler."""
+    min_speed_mps: float = 1.0
+    """The model is scheduled at no less than this speed (it is singular at v_x = 0) [m/s]."""
+
+    def __post_init__(self) -> None:
+        check_positive(
+            self,
+            "horizon",
+            "control_horizon",
+            "sample_time_s",
+            "steer_max_rad",
+            "steer_step_max_rad",
+            "beta",
+            "min_speed_mps",
+            "lateral_error_max_m",
+        )
+        check_nonnegative(self, "q_lateral", "q_heading", "rho", "rho_linear", "slack_max")
+        if not self.r_steer_rate > 0:
+            raise ValueError(f"r_steer_rate must be > 0 (the QP needs it), got {self.r_steer_rate}")
+        if self.control_horizon > self.horizon:
+            raise ValueError(f"control_horizon ({self.control_horizon}) must not exceed horizon ({self.horizon})")
+        if self.horizon > 100:
+            raise ValueError(f"horizon must be <= 100 steps, got {self.horizon}")
+
+
+@dataclass(frozen=True)
+class MPCStep:
+    """One controller step's outcome."""
+
+    steer_rad: float
+    """Road-wheel angle to apply, u_prev + du_0 [rad]."""
+    du_sequence: np.ndarray
+    """The optimal increments [rad] (the fallback's, when it fell back)."""
+    status: QPStatus
+    fallback: bool
+    """True when the QP failed and the fallback move was applied."""
+    slack: float
+    solve_time_s: float
+    """Time inside the QP solver [s]."""
+    step_time_s: float
+    """Time of the whole step: model, discretisation, condensing, QP [s]."""
+    iterations: int
+    predicted: np.ndarray
+    """Predicted outputs [y, psi] over the horizon (N_p x 2)."""
+    steer_bound_rad: float
+    """The steering bound that applied (eq. 23 tightened by eq. 15) [rad]."""
+
+
+@njit(cache=True)
+def condense(a, b, e, n_p, n_c):  # type: ignore[no-untyped-def]
+    """Stacked prediction ``xi_j = Omega_j xi_0 + Theta_j dU + Lambda_j w`` for j = 1..N_p."""
+    n = a.shape[0]
+    powers = np.empty((n_p + 1, n, n))
+    powers[0] = np.eye(n)
+    for k in range(1, n_p + 1):
+        powers[k] = a @ powers[k - 1]
+    omega = np.empty((n_p, n, n))
+    theta = np.zeros((n_p, n, n_c))
+    lam = np.zeros((n_p, n, n_p))
+    bcol = b[:, 0].copy()
+    ecol = e[:, 0].copy()
+    for j in range(1, n_p + 1):
+        omega[j - 1] = powers[j]
+        for i in range(j):
+            pk = powers[j - 1 - i]
+            if i < n_c:
+                theta[j - 1, :, i] = pk @ bcol
+            lam[j - 1, :, i] = pk @ ecol
+    return omega, theta, lam
+
+
+@njit(cache=True)
+def build_qp_arrays(
+    xi0, r_ref, y_ref, a, b, e, c, n_c, q_stack, r_w, enhanced, rho, rho_lin, slack_max, du_max, u_lim, vy_max, ey_max
+):  # type: ignore[no-untyped-def]
+    """Condense the augmented model over the horizon and fill the QP (H, f, G, bu, bl).
+
+    Variables ``z = [dU; eps]`` (eps only when ``enhanced``). Rows of the bounds: first the simple
+    bounds of z, then the general rows: N_c input rows, then the state rows (v_y and y per stage;
+    twice, one per side, when softened by eps). Returns also the free output response and the
+    output sensitivity, for the prediction a step reports.
+    """
+    n_p = q_stack.shape[0]
+    omega, theta, lam = condense(a, b, e, n_p, n_c)
+    n = a.shape[0]
+    x_free = np.empty((n_p, n))
+    for j in range(n_p):
+        x_free[j] = omega[j] @ xi0 + lam[j] @ r_ref
+    y_free = x_free @ c.T
+    gamma = np.empty((n_p, 2, n_c))
+    for j in range(n_p):
+        gamma[j] = c @ theta[j]
+    n_z = n_c + (1 if enhanced else 0)
+    h = np.zeros((n_z, n_z))
+    f = np.zeros(n_z)
+    for j in range(n_p):
+        for o in range(2):
+            w = q_stack[j, o]
+            err = y_free[j, o] - y_ref[j, o]
+            for k in range(n_c):
+                f[k] += 2.0 * w * gamma[j, o, k] * err
+                for m in range(n_c):
+                    h[k, m] += 2.0 * w * gamma[j, o, k] * gamma[j, o, m]
+    for k in range(n_c):
+        h[k, k] += 2.0 * r_w[k]
+    n_state = 2 * n_p
+    n_general = n_c + (2 * n_state if enhanced else n_state)
+    g = np.zeros((n_general, n_z))
+    bu = np.empty(n_z + n_general)
+    bl = np.empty(n_z + n_general)
+    bu[:n_c] = du_max
+    bl[:n_c] = -du_max
+    if enhanced:
+        h[n_c, n_c] = 2.0 * rho
+        f[n_c] = rho_lin
+        bu[n_c] = slack_max
+        bl[n_c] = 0.0
+    # Input rows: u_prev + sum_{i<=k} du_i within +-u_lim[k] (eq. 23).
+    u_prev = xi0[n - 1]
+    for k in range(n_c):
+        for i in range(k + 1):
+            g[k, i] = 1.0
+        bu[n_z + k] = u_lim[k] - u_prev
+        bl[n_z + k] = -u_lim[k] - u_prev
+    # State rows (eq. 24): v_y and y at each stage.
+    for j in range(n_p):
+        for q in range(2):
+            state = 0 if q == 0 else 3  # LX.VY, LX.Y
+            limit = vy_max if q == 0 else ey_max
+            r = n_c + 2 * j + q
+            free = x_free[j, state]
+            for k in range(n_c):
+                g[r, k] = theta[j, state, k]
+            if enhanced:
+                g[r, n_c] = -1.0
+                bu[n_z + r] = limit - free
+                bl[n_z + r] = -INF
+                r2 = r + n_state
+                for k in range(n_c):
+                    g[r2, k] = -theta[j, state, k]
+                g[r2, n_c] = -1.0
+                bu[n_z + r2] = limit + free
+                bl[n_z + r2] = -INF
+            else:
+                bu[n_z + r] = limit - free
+                bl[n_z + r] = -limit - free
+    return h, f, g, bu, bl, y_free, gamma
+
+
+class LateralMPC:
+    """The LPV-MPC of the paper, rebuilt at every step.
+
+    Parameters
+    ----------
+    car
+        Mass, yaw inertia and axle distances for the bicycle model.
+    settings
+        Horizons, weights, limits and cost.
+    """
+
+    def __init__(self, car: BicycleParams, settings: MPCSettings | None = None) -> None:
+        self.car = car
+        self.settings = s = settings or MPCSettings()
+        n_p, n_c = s.horizon, s.control_horizon
+        enhanced = s.cost == "enhanced"
+        self.n_z = n_c + (1 if enhanced else 0)
+        # Stage weights: beta^-j on outputs (j = 1..Np) and increments (i = 1..Nc).
+        w_out = s.beta ** -np.arange(1.0, n_p + 1) if enhanced else np.ones(n_p)
+        w_in = s.beta ** -np.arange(1.0, n_c + 1) if enhanced else np.ones(n_c)
+        self.w_out, self.w_in = w_out, w_in
+        self.q_stack = np.outer(w_out, [s.q_lateral, s.q_heading])  # (Np, 2) diagonal weights
+        self.r_w = s.r_steer_rate * w_in
+        self._steps = np.arange(1.0, n_c + 1)
+        self._zero_ref = np.zeros((n_p, 2))
+        # Constraint layout: N_c rows on u, then the state rows (v_y and y at each stage).
+        n_state_rows = 2 * n_p
+        self.n_general = n_c + (2 * n_state_rows if enhanced else n_state_rows)
+        self.sense = np.zeros(self.n_z + self.n_general, dtype=np.int32)
+        self.reset()
+
+    def reset(self) -> None:
+        self._last_seq: np.ndarray | None = None
+        self._last_age = 0
+
+    # ---- the pieces, exposed for tests ---------------------------------------------------------
+
+    def steer_bound(self, vx: float) -> float:
+        """Eq. 23's bound, tightened by eq. 15 at speed ``vx`` [rad]."""
+        s = self.settings
+        if not s.sideslip_steer_bound:
+            return s.steer_max_rad
+        return min(s.steer_max_rad, steering_bound_rad(vx, self.car.lf_m, self.car.lr_m))
+
+    def model(self, vx: float, cf: float, cr: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The augmented discrete model (A, B, E, C) at this speed and these stiffnesses."""
+        s = self.settings
+        return model_matrices(max(vx, s.min_speed_mps), cf, cr, self.car, s.sample_time_s, s.discretisation)
+
+    def build_qp(
+        self,
+        x: np.ndarray,
+        u_prev: float,
+        vx: float,
+        cf: float,
+        cr: float,
+        r_ref: np.ndarray,
+        y_ref: np.ndarray | None = None,
+    ) -> dict[str, np.ndarray]:
+        """The QP data for one step (see :func:`avctl.control.qp.solve_qp`) and the free response."""
+        s = self.settings
+        n_p, n_c = s.horizon, s.control_horizon
+        a, b, e, c = self.model(vx, cf, cr)
+        # Input bound (eq. 23 with eq. 15), relaxed along the horizon when u_prev is already outside
+        # it (the bound shrank with speed): du_max per step brings it back, so the QP stays feasible.
+        ub = self.steer_bound(vx)
+        u_lim = np.maximum(ub, abs(u_prev) - s.steer_step_max_rad * self._steps)
+        v_sched = max(vx, s.min_speed_mps)
+        vy_max = v_sched * math.tan(sideslip_bound_rad(v_sched)) if s.sideslip_state_bound else INF
+        h, f, g, bu, bl, y_free, gamma = build_qp_arrays(
+            np.append(np.asarray(x, dtype=float), u_prev),
+            np.asarray(r_ref, dtype=float),
+            self._zero_ref if y_ref is None else np.asarray(y_ref, dtype=float),
+            a,
+            b,
+            e,
+            c,
+            n_c,
+            self.q_stack,
+            self.r_w,
+            s.cost == "enhanced",
+            s.rho,
+            s.rho_linear,
+            s.slack_max,
+            s.steer_step_max_rad,
+            u_lim,
+            vy_max,
+            s.lateral_error_max_m,
+        )
+        return {"H": h, "f": f, "A": g, "bu": bu, "bl": bl, "y_free": y_free, "gamma": gamma, "steer_bound": ub}
+
+    # ---- the step ------------------------------------------------------------------------------
+
+    def step(
+        self,
+        x: np.ndarray,
+        u_prev: float,
+        vx: float,
+        cf: float,
+        cr: float,
+        r_ref: np.ndarray,
+        y_ref: np.ndarray | None = None,
+    ) -> MPCStep:
+        """One MPC step from the Frenet-frame state ``x = [v_y, e_psi, r, e_y]`` and last input.
+
+        ``r_ref`` holds the path's yaw rate ``v_x kappa`` at the N_p stations ahead [rad/s];
+        ``y_ref`` an optional output reference (N_p x 2), zero (stay on the path) by default.
+        """
+        t0 = time.perf_counter()
+        s = self.settings
+        n_c = s.control_horizon
+        qp = self.build_qp(x, u_prev, vx, cf, cr, r_ref, y_ref)
+        res = solve_qp(qp["H"], qp["f"], qp["A"], qp["bu"], qp["bl"], self.sense)
+        ub = float(qp["steer_bound"])
+        if res.status.ok:
+            du = res.x[:n_c].copy()
+            slack = float(res.x[n_c]) if s.cost == "enhanced" else 0.0
+            self._last_seq, self._last_age = du, 0
+            fallback = False
+        else:
+            du = self._fallback_sequence(u_prev, ub)
+            slack, fallback = float("nan"), True
+        steer = float(u_prev + du[0])
+        predicted = qp["y_free"] + qp["gamma"] @ du
+        return MPCStep(
+            steer,
+            du,
+            res.status,
+            fallback,
+            slack,
+            res.solve_time_s,
+            time.perf_counter() - t0,
+            res.iterations,
+            predicted,
+            ub,
+        )
+
+    def _fallback_sequence(self, u_prev: float, bound: float) -> np.ndarray:
+        """The last good sequence shifted by one step (zero increments once it runs out), limited."""
+        s = self.settings
+        n_c = s.control_horizon
+        du = np.zeros(n_c)
+        if self._last_seq is not None:
+            self._last_age += 1
+            rest = self._last_seq[self._last_age :]
+            du[: rest.size] = rest
+        du = np.clip(du, -s.steer_step_max_rad, s.steer_step_max_rad)
+        # Keep the applied input within its bound (moving toward it by at most one step).
+        u0 = u_prev + du[0]
+        if abs(u0) > bound:
+            du[0] = float(np.clip(np.sign(u0) * bound - u_prev, -s.steer_step_max_rad, s.steer_step_max_rad))
+        return du

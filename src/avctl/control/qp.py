@@ -1,0 +1,56 @@
+"""The dense QP interface the MPC calls: ``min 1/2 z'Hz + f'z  s.t.  bl <= [z; A z] <= bu``.
+
+DAQP (a dual active-set solver for small dense QPs: exact, no tolerance tuning) does the work.
+The first ``len(bu) - A.shape[0]`` entries of the bounds are simple bounds on the first variables.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from enum import IntEnum
+
+import daqp
+import numpy as np
+
+
+class QPStatus(IntEnum):
+    """Solver outcome (DAQP's exit flags, grouped)."""
+
+    OPTIMAL = 1
+    SOFT_OPTIMAL = 2
+    INFEASIBLE = -1
+    CYCLING = -2
+    UNBOUNDED = -3
+    ITERATION_LIMIT = -4
+    NONCONVEX = -5
+    OTHER = -99
+
+    @property
+    def ok(self) -> bool:
+        return self.value > 0
+
+
+@dataclass(frozen=True)
+class QPResult:
+    x: np.ndarray
+    status: QPStatus
+    iterations: int
+    solve_time_s: float
+
+
+def solve_qp(
+    h: np.ndarray, f: np.ndarray, a: np.ndarray, bu: np.ndarray, bl: np.ndarray, sense: np.ndarray
+) -> QPResult:
+    """Solve one QP with DAQP; never raises on a solver failure (the status says it)."""
+    t0 = time.perf_counter()
+    try:
+        x, _, flag, info = daqp.solve(h, f, a, bu, bl, sense)
+        status = QPStatus(flag) if flag in QPStatus._value2member_map_ else QPStatus.OTHER
+        iters = int(info.get("iterations", 0))
+    except Exception:  # a malformed problem from upstream is still not a crash of the run
+        x, status, iters = np.zeros(h.shape[0]), QPStatus.OTHER, 0
+    x = np.asarray(x, dtype=float)
+    if status.ok and not np.all(np.isfinite(x)):
+        status = QPStatus.OTHER
+    return QPResult(x, status, iters, time.perf_counter() - t0)

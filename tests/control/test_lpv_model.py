@@ -1,0 +1,81 @@
+"""The LPV bicycle model against its nonlinear origin and the matrix exponential."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.linalg import expm
+
+from avctl.control.lpv_model import LX, BicycleParams, continuous_matrices, discretise, expm_small, model_matrices
+
+CAR = BicycleParams(mass_kg=1575.0, yaw_inertia_kgm2=2875.0, lf_m=1.2, lr_m=1.6)
+
+
+def nonlinear_bicycle(x, delta, vx, cf, cr, car=CAR):
+    """Eq. 7 (corrected) with linear tyres, without small-angle shortcuts in the kinematics."""
+    vy, psi, r, y = x
+    m, iz, lf, lr = car.mass_kg, car.yaw_inertia_kgm2, car.lf_m, car.lr_m
+    alpha_f = delta - (vy + lf * r) / vx
+    alpha_r = (lr * r - vy) / vx
+    fyf, fyr = 2 * cf * alpha_f, 2 * cr * alpha_r
+    return np.array([(fyf + fyr) / m - vx * r, r, (lf * fyf - lr * fyr) / iz, vx * np.sin(psi) + vy * np.cos(psi)])
+
+
+@pytest.mark.parametrize("vx", [5.0, 15.0, 30.0])
+def test_matrices_are_the_jacobian_of_the_bicycle_model(vx):
+    cf, cr = 80000.0, 70000.0
+    a, b, _ = continuous_matrices(vx, cf, cr, CAR.mass_kg, CAR.yaw_inertia_kgm2, CAR.lf_m, CAR.lr_m)
+    x0, h = np.zeros(4), 1e-6
+    jac = np.column_stack(
+        [
+            (nonlinear_bicycle(x0 + h * ei, 0.0, vx, cf, cr) - nonlinear_bicycle(x0 - h * ei, 0.0, vx, cf, cr))
+            / (2 * h)
+            for ei in np.eye(4)
+        ]
+    )
+    np.testing.assert_allclose(a, jac, rtol=1e-6, atol=1e-8)
+    jb = (nonlinear_bicycle(x0, h, vx, cf, cr) - nonlinear_bicycle(x0, -h, vx, cf, cr)) / (2 * h)
+    np.testing.assert_allclose(b[:, 0], jb, rtol=1e-6)
+    # PAPER.md's corrections: a13 carries its factor 2; row 2 is psi_dot = r.
+    assert a[LX.VY, LX.R] == pytest.approx(-vx - 2 * (CAR.lf_m * cf - CAR.lr_m * cr) / (CAR.mass_kg * vx))
+    assert list(a[LX.PSI]) == [0.0, 0.0, 1.0, 0.0]
+
+
+def test_zoh_is_the_exponential_of_the_augmented_matrix():
+    a, b, e = continuous_matrices(12.0, 80000.0, 70000.0, CAR.mass_kg, CAR.yaw_inertia_kgm2, CAR.lf_m, CAR.lr_m)
+    ad, bd, ed = discretise(a, b, e, 0.1, True)
+    m = np.zeros((6, 6))
+    m[:4, :4], m[:4, 4:5], m[:4, 5:6] = a, b, e
+    ref = expm(0.1 * m)
+    np.testing.assert_allclose(ad, ref[:4, :4], rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(bd, ref[:4, 4:5], rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(ed, ref[:4, 5:6], rtol=1e-12, atol=1e-14)
+
+
+def test_expm_small_matches_scipy_on_stiff_matrices():
+    rng = np.random.default_rng(1)
+    for scale in (0.01, 1.0, 30.0):
+        m = rng.normal(size=(6, 6)) * scale
+        np.testing.assert_allclose(expm_small(m), expm(m), rtol=1e-10, atol=1e-12 * np.abs(expm(m)).max())
+
+
+def test_euler_is_unstable_at_low_speed_while_zoh_is_not():
+    ts = 0.1
+    a, b, e = continuous_matrices(3.0, 80000.0, 70000.0, CAR.mass_kg, CAR.yaw_inertia_kgm2, CAR.lf_m, CAR.lr_m)
+    # The continuous model's lateral modes are stable (the psi and y integrators sit at 0).
+    assert np.max(np.linalg.eigvals(a).real) < 1e-9
+    rho_euler = np.max(np.abs(np.linalg.eigvals(discretise(a, b, e, ts, False)[0])))
+    rho_zoh = np.max(np.abs(np.linalg.eigvals(discretise(a, b, e, ts, True)[0])))
+    assert rho_euler > 1.5
+    assert rho_zoh <= 1.0 + 1e-9
+
+
+def test_augmented_form_applies_u_prev_plus_increment():
+    a5, b5, e5, c5 = model_matrices(15.0, 80000.0, 70000.0, CAR, 0.1)
+    a, b, e = continuous_matrices(15.0, 80000.0, 70000.0, CAR.mass_kg, CAR.yaw_inertia_kgm2, CAR.lf_m, CAR.lr_m)
+    ad, bd, ed = discretise(a, b, e, 0.1, True)
+    x, u_prev, du, w = np.array([0.1, 0.02, -0.03, 0.5]), 0.01, 0.004, 0.2
+    xi_next = a5 @ np.append(x, u_prev) + b5[:, 0] * du + e5[:, 0] * w
+    np.testing.assert_allclose(xi_next[:4], ad @ x + bd[:, 0] * (u_prev + du) + ed[:, 0] * w)
+    assert xi_next[4] == pytest.approx(u_prev + du)
+    np.testing.assert_allclose(c5 @ np.append(x, u_prev), [x[LX.Y], x[LX.PSI]])

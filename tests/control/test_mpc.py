@@ -1,0 +1,135 @@
+"""The LPV-MPC's QP against known answers, limits and the slack's meaning."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from avctl.control.lpv_model import BicycleParams, model_matrices
+from avctl.control.mpc import LateralMPC, MPCSettings
+from avctl.control.stability import sideslip_bound_rad, steering_bound_rad
+
+CAR = BicycleParams(mass_kg=1575.0, yaw_inertia_kgm2=2875.0, lf_m=1.2, lr_m=1.6)
+CF, CR = 80000.0, 70000.0
+
+
+def loose(**kw):
+    """Settings whose constraints never bind, for the unconstrained answers."""
+    return MPCSettings(
+        steer_max_rad=10.0,
+        steer_step_max_rad=10.0,
+        sideslip_steer_bound=False,
+        lateral_error_max_m=1e6,
+        sideslip_state_bound=False,
+        **kw,
+    )
+
+
+def brute_force_prediction(settings, x, u_prev, vx, r_ref, du):
+    a, b, e, c = model_matrices(vx, CF, CR, CAR, settings.sample_time_s)
+    xi, ys = np.append(x, u_prev), []
+    for j in range(settings.horizon):
+        d = du[j] if j < settings.control_horizon else 0.0
+        xi = a @ xi + b[:, 0] * d + e[:, 0] * r_ref[j]
+        ys.append(c @ xi)
+    return np.array(ys)
+
+
+@pytest.mark.parametrize("cost", ["standard", "enhanced"])
+def test_unconstrained_solution_is_the_least_squares_one(cost):
+    s = loose(cost=cost)
+    mpc = LateralMPC(CAR, s)
+    x, u_prev, vx = np.array([0.05, 0.02, 0.01, 0.3]), 0.01, 15.0
+    r_ref = np.full(s.horizon, 0.05)
+    step = mpc.step(x, u_prev, vx, CF, CR, r_ref)
+    assert step.status.ok and not step.fallback
+    # Closed form: minimise sum_j w_j ||Y_j||_Q^2 + sum_i w_i R du_i^2 with Y = Y_free + Gamma dU,
+    # Gamma built column by column from the brute-force simulation.
+    n_c = s.control_horizon
+    y_free = brute_force_prediction(s, x, u_prev, vx, r_ref, np.zeros(n_c))
+    gamma = np.stack(
+        [brute_force_prediction(s, x, u_prev, vx, r_ref, np.eye(n_c)[i]) - y_free for i in range(n_c)], axis=-1
+    )
+    j = np.arange(1, s.horizon + 1)
+    w = s.beta**-j if cost == "enhanced" else np.ones(s.horizon)
+    wu = s.beta ** -np.arange(1, n_c + 1) if cost == "enhanced" else np.ones(n_c)
+    sq = np.sqrt(np.concatenate([w * s.q_lateral, w * s.q_heading]))
+    lhs = np.vstack(
+        [sq[:, None] * np.concatenate([gamma[:, 0, :], gamma[:, 1, :]]), np.diag(np.sqrt(s.r_steer_rate * wu))]
+    )
+    rhs = -np.concatenate([sq * np.concatenate([y_free[:, 0], y_free[:, 1]]), np.zeros(n_c)])
+    du_ls = np.linalg.lstsq(lhs, rhs, rcond=None)[0]
+    np.testing.assert_allclose(step.du_sequence, du_ls, atol=1e-7)
+    assert step.slack == 0.0 or cost == "standard"
+    np.testing.assert_allclose(step.predicted, y_free + gamma @ du_ls, atol=1e-7)
+
+
+def test_enhanced_weights_are_beta_to_the_minus_j():
+    mpc = LateralMPC(CAR, MPCSettings(cost="enhanced", beta=3.5))
+    np.testing.assert_allclose(mpc.w_out, 3.5 ** -np.arange(1, 10))
+    np.testing.assert_allclose(mpc.q_stack[:, 0], 35.0 * 3.5 ** -np.arange(1, 10))
+    np.testing.assert_allclose(mpc.r_w, 1.25 * 3.5 ** -np.arange(1, 10))
+    assert np.all(LateralMPC(CAR, MPCSettings(cost="standard")).w_out == 1.0)
+
+
+@pytest.mark.parametrize("cost", ["standard", "enhanced"])
+def test_every_sequence_respects_du_u_and_sideslip_limits(cost):
+    s = MPCSettings(cost=cost, lateral_error_max_m=50.0)
+    mpc = LateralMPC(CAR, s)
+    rng = np.random.default_rng(5)
+    for _ in range(300):
+        vx = rng.uniform(5, 35)
+        x = rng.normal(0, [0.3, 0.05, 0.1, 1.0])
+        u_prev = rng.uniform(-0.1, 0.1)
+        step = mpc.step(x, u_prev, vx, rng.uniform(3e4, 1.2e5), rng.uniform(3e4, 1.2e5), rng.normal(0, 0.1, s.horizon))
+        bound = min(s.steer_max_rad, steering_bound_rad(vx, CAR.lf_m, CAR.lr_m))
+        assert step.steer_bound_rad == pytest.approx(bound)
+        u = u_prev + np.cumsum(step.du_sequence)
+        assert np.all(np.abs(step.du_sequence) <= s.steer_step_max_rad + 1e-9)
+        assert np.all(np.abs(u) <= max(bound, abs(u_prev)) + 1e-9)
+
+
+def test_slack_is_zero_when_feasible_and_positive_only_when_not():
+    s = MPCSettings(cost="enhanced", lateral_error_max_m=0.5)
+    mpc = LateralMPC(CAR, s)
+    # 0.3 m off the path: the 0.5 m bound can hold (it is even active-free) -> no slack.
+    ok = mpc.step(np.array([0.0, 0.0, 0.0, 0.3]), 0.0, 15.0, CF, CR, np.zeros(9))
+    assert ok.status.ok and ok.slack == 0.0
+    # Heading away from the path at 0.45 m: the bound becomes active in the prediction but can still
+    # hold with hard limits (check with the standard cost) -> the exact penalty keeps eps at 0.
+    x_active = np.array([0.0, 0.03, 0.0, 0.45])
+    hard = LateralMPC(CAR, dataclasses.replace(s, cost="standard")).step(x_active, 0.0, 15.0, CF, CR, np.zeros(9))
+    assert hard.status.ok
+    soft = mpc.step(x_active, 0.0, 15.0, CF, CR, np.zeros(9))
+    assert soft.slack == pytest.approx(0.0, abs=1e-9)
+    # 0.7 m off: no input can satisfy |y| <= 0.5 at the first stage -> hard QP infeasible,
+    # soft one solves with eps > 0.
+    x_bad = np.array([0.0, 0.0, 0.0, 0.7])
+    hard_bad = LateralMPC(CAR, dataclasses.replace(s, cost="standard")).step(x_bad, 0.0, 15.0, CF, CR, np.zeros(9))
+    assert not hard_bad.status.ok and hard_bad.fallback
+    soft_bad = mpc.step(x_bad, 0.0, 15.0, CF, CR, np.zeros(9))
+    assert soft_bad.status.ok and soft_bad.slack > 0.0
+    assert np.max(np.abs(soft_bad.predicted[:, 0])) <= 0.5 + soft_bad.slack + 1e-7
+
+
+def test_failed_solve_falls_back_to_the_shifted_sequence():
+    s = MPCSettings(cost="standard", lateral_error_max_m=0.5)
+    mpc = LateralMPC(CAR, s)
+    good = mpc.step(np.array([0.0, 0.0, 0.0, 0.3]), 0.0, 15.0, CF, CR, np.zeros(9))
+    bad = mpc.step(np.array([0.0, 0.0, 0.0, 3.0]), good.steer_rad, 15.0, CF, CR, np.zeros(9))
+    assert bad.fallback and not bad.status.ok
+    assert bad.steer_rad == pytest.approx(good.steer_rad + good.du_sequence[1])
+
+
+def test_stability_bounds_follow_eq_13_and_15():
+    assert math.degrees(sideslip_bound_rad(0.0)) == pytest.approx(10.0)
+    assert math.degrees(sideslip_bound_rad(40.0)) == pytest.approx(3.0)
+    assert sideslip_bound_rad(200.0) > 0
+    v = 20.0
+    beta = sideslip_bound_rad(v)
+    delta = steering_bound_rad(v, 1.2, 1.6)
+    # Eq. 14 with delta_r = 0 at the bound gives back beta_max.
+    assert math.atan(1.6 * math.tan(delta) / 2.8) == pytest.approx(beta)
