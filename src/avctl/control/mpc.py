@@ -287,7 +287,7 @@ class LateralMPC:
     ) -> dict[str, np.ndarray]:
         """The QP data for one step (see :func:`avctl.control.qp.solve_qp`) and the free response."""
         s = self.settings
-        n_p, n_c = s.horizon, s.control_horizon
+        n_c = s.control_horizon
         a, b, e, c = self.model(vx, cf, cr)
         # Input bound (eq. 23 with eq. 15), relaxed along the horizon when u_prev is already outside
         # it (the bound shrank with speed): du_max per step brings it back, so the QP stays feasible.
