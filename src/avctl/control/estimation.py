@@ -33,7 +33,7 @@ class RLSSettings:
     """Initial (and largest) covariance P0 of each scalar filter [1/rad^2]. [code]."""
     slip_dead_zone_rad: float = 0.005
     """No update while |alpha| is below this [rad]."""
-    slip_max_rad: float = 0.08
+    slip_max_rad: float = 0.05
     """No update while |alpha| is above this (saturated tyre) [rad]."""
     stiffness_min_n_rad: float = 10000.0
     """Lower bound of the estimate, per tyre [N/rad]."""

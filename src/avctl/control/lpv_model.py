@@ -33,6 +33,7 @@ class LX(IntEnum):
     PSI = 1
     R = 2
     Y = 3
+    DELTA = 4  # only with the steering-lag extension
 
 
 N_X = 4
@@ -72,6 +73,26 @@ def continuous_matrices(vx, cf, cr, m, iz, lf, lr):  # type: ignore[no-untyped-d
     e = np.zeros((N_X, 1))
     e[LX.PSI, 0] = -1.0
     return a, b, e
+
+
+@njit(cache=True)
+def with_steering_lag(a, b, e, tau):  # type: ignore[no-untyped-def]
+    """Append the steering actuator's first-order lag as a fifth state, ``delta_dot = (u - delta) / tau``.
+
+    The bicycle's input column becomes the column of the new state; ``u`` (the command) drives only
+    the lag. Ours, not the paper's: it lets the MPC predict with the road-wheel angle the car will
+    really have (the paper's model takes the command as applied at once).
+    """
+    n = a.shape[0]
+    a5 = np.zeros((n + 1, n + 1))
+    a5[:n, :n] = a
+    a5[:n, n] = b[:, 0]
+    a5[n, n] = -1.0 / tau
+    b5 = np.zeros((n + 1, 1))
+    b5[n, 0] = 1.0 / tau
+    e5 = np.zeros((n + 1, 1))
+    e5[:n] = e
+    return a5, b5, e5
 
 
 @njit(cache=True)
@@ -128,8 +149,19 @@ def augment(ad, bd, ed):  # type: ignore[no-untyped-def]
 
 
 def model_matrices(
-    vx: float, cf: float, cr: float, car: BicycleParams, ts: float, method: Literal["zoh", "euler"] = "zoh"
+    vx: float,
+    cf: float,
+    cr: float,
+    car: BicycleParams,
+    ts: float,
+    method: Literal["zoh", "euler"] = "zoh",
+    steering_lag_s: float = 0.0,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """The augmented discrete model (A, B, E, C) for a car at one scheduling point."""
+    """The augmented discrete model (A, B, E, C) for a car at one scheduling point.
+
+    With ``steering_lag_s > 0`` the state carries the road-wheel angle (:func:`with_steering_lag`).
+    """
     a, b, e = continuous_matrices(vx, cf, cr, car.mass_kg, car.yaw_inertia_kgm2, car.lf_m, car.lr_m)
+    if steering_lag_s > 0.0:
+        a, b, e = with_steering_lag(a, b, e, steering_lag_s)
     return augment(*discretise(a, b, e, ts, method == "zoh"))

@@ -78,6 +78,11 @@ class MPCSettings:
     """State constraint |v_y| <= v_x tan(beta_max) (eq. 13 on the model's state)."""
     discretisation: Literal["zoh", "euler"] = "zoh"
     """Exact zero-order hold, or the paper's forward Euler."""
+    steering_lag_s: float = 0.0
+    """Steering actuator lag in the prediction model [s]; 0 is the paper's model (the command is
+    applied at once). The coordinator sets it to the car's actuator lag when ``model_steering_lag``."""
+    model_steering_lag: bool = True
+    """Predict with the car's steering actuator lag (ours; see ``with_steering_lag``)."""
     min_speed_mps: float = 1.0
     """The model is scheduled at no less than this speed (it is singular at v_x = 0) [m/s]."""
 
@@ -93,7 +98,7 @@ class MPCSettings:
             "min_speed_mps",
             "lateral_error_max_m",
         )
-        check_nonnegative(self, "q_lateral", "q_heading", "rho", "rho_linear", "slack_max")
+        check_nonnegative(self, "q_lateral", "q_heading", "rho", "rho_linear", "slack_max", "steering_lag_s")
         if not self.r_steer_rate > 0:
             raise ValueError(f"r_steer_rate must be > 0 (the QP needs it), got {self.r_steer_rate}")
         if self.control_horizon > self.horizon:
@@ -273,7 +278,8 @@ class LateralMPC:
     def model(self, vx: float, cf: float, cr: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """The augmented discrete model (A, B, E, C) at this speed and these stiffnesses."""
         s = self.settings
-        return model_matrices(max(vx, s.min_speed_mps), cf, cr, self.car, s.sample_time_s, s.discretisation)
+        return model_matrices(max(vx, s.min_speed_mps), cf, cr, self.car, s.sample_time_s, s.discretisation,
+                              s.steering_lag_s)
 
     def build_qp(
         self,
@@ -329,7 +335,8 @@ class LateralMPC:
         r_ref: np.ndarray,
         y_ref: np.ndarray | None = None,
     ) -> MPCStep:
-        """One MPC step from the Frenet-frame state ``x = [v_y, e_psi, r, e_y]`` and last input.
+        """One MPC step from the Frenet-frame state ``x = [v_y, e_psi, r, e_y]`` (and the measured
+        road-wheel angle as a fifth entry when the model carries the steering lag) and last input.
 
         ``r_ref`` holds the path's yaw rate ``v_x kappa`` at the N_p stations ahead [rad/s];
         ``y_ref`` an optional output reference (N_p x 2), zero (stay on the path) by default.

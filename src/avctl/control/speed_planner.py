@@ -29,16 +29,22 @@ class PlannerSettings:
 
     enabled: bool = True
     """Apply the curvature limit; off leaves the scenario's reference as it is."""
-    friction_utilisation: float = 1.0
-    """Share of mu that eq. 12 may use [-]: 1 is the paper's eq. 12 at the friction limit."""
+    friction_utilisation: float = 0.8
+    """Share of mu that eq. 12 may use [-]. 1 is eq. 12 at the friction limit, which leaves the
+    tyres no reserve for steering corrections or braking in the bend (measured: the general run
+    leaves the road at 1.0 and at 0.9); we plan at 0.8."""
     accel_max_mps2: float = 2.0
     """Longitudinal acceleration allowed by the forward pass [m/s^2]."""
     decel_max_mps2: float = 3.0
     """Deceleration allowed by the backward pass [m/s^2]."""
+    preview_s: float = 1.0
+    """The cap is read this far ahead of the car (at its speed), so that the pedal lags (0.75 s and
+    0.45 s) have the speed down when the bend arrives [s]."""
 
     def __post_init__(self) -> None:
         check_range(self, "friction_utilisation", 0.0, 1.0, lo_open=True)
         check_positive(self, "accel_max_mps2", "decel_max_mps2")
+        check_range(self, "preview_s", 0.0, 10.0)
 
 
 def curvature_speed_limit(kappa: np.ndarray, mu: np.ndarray, bank_rad: np.ndarray) -> np.ndarray:
@@ -90,6 +96,12 @@ class SpeedPlanner:
         return float(np.interp(s, self.s, self.v_limit))
 
     def speed(self, t: float, s: float) -> float:
-        """The planned speed: the scenario's reference, capped by the planner when enabled [m/s]."""
+        """The planned speed at time ``t`` for a car at ``s``: the scenario's reference, capped by
+        the planner's limit over the preview distance ahead when enabled [m/s]."""
         v = self.scenario.reference_speed(t, s)
-        return min(v, self.limit(s)) if self.settings.enabled else v
+        if not self.settings.enabled:
+            return v
+        ahead = s + self.settings.preview_s * v
+        i0, i1 = np.searchsorted(self.s, [s, ahead])
+        cap = min(self.limit(s), self.limit(ahead), float(np.min(self.v_limit[i0 : i1 + 1], initial=np.inf)))
+        return min(v, cap)

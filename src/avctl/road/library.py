@@ -67,21 +67,49 @@ def paper_lane_change(opts: ScenarioOptions, car_width_m: float) -> Scenario:
     )
 
 
-def paper_general(opts: ScenarioOptions, car_width_m: float) -> Scenario:
+def general_trace_scale(df: pd.DataFrame) -> float:
+    """The factor that makes the general trace's geometry agree with its own speed.
+
+    The trace's X-Y reference advances at a steady 0.435 of its logged speed (the lane change's at
+    1.00), and the logged E-MPC position keeps pace with it at equal time, so the positions are not in
+    metres of the speed's scale. Read as metres, the path has a 6.7 m hairpin taken at 16.8 m/s
+    (a_y = 42 m/s^2) that eq. 15 would not even let the car steer through. We rescale the positions
+    by (distance the speed covers) / (arc length of the X-Y polyline), about 2.3, measured here.
+    """
+    travelled = float(np.trapezoid(df["vx_ref_mps"], df["t_s"]))
+    arc = float(np.sum(np.hypot(np.diff(df["X_m"]), np.diff(df["Y_ref_m"]))))
+    return travelled / arc
+
+
+def _paper_general(scale_geometry: bool) -> Scenario:
     df = pd.read_csv(trace_path("kebbati_ecc2022_general_traj_20hz.csv"))
     t = df["t_s"].to_numpy()
+    k = general_trace_scale(df) if scale_geometry else 1.0
+    df = df.assign(**{c: df[c] * k for c in ("X_m", "Y_ref_m", "Y_EMPC_m")})
+    paper = {"e-mpc": {**PAPER_GENERAL["e-mpc"], "global_y_mse_m2": PAPER_GENERAL["e-mpc"]["global_y_mse_m2"] * k**2,
+                       "global_y_max_abs_m": PAPER_GENERAL["e-mpc"]["global_y_max_abs_m"] * k}}
+    name = "paper-general" if scale_geometry else "paper-general-raw"
+    note = f"positions x {k:.3f} to agree with the speed" if scale_geometry else "positions as printed (see docs)"
     # The trace has no wind direction: we take the lane change's 90 sin(t) deg law (assumed).
     return Scenario(
-        name="paper-general",
-        description="the paper's general trajectory (Fig. 6-8): bends over 1.2 turns, 5 -> 20 m/s, wind 7.5-15 m/s",
-        path=Path(df["X_m"].to_numpy(), df["Y_ref_m"].to_numpy(), smoothing_m=0.01),
+        name=name,
+        description=f"the paper's general trajectory (Fig. 6-8), 5-20 m/s, wind 7.5-15 m/s; {note}",
+        path=Path(df["X_m"].to_numpy(), df["Y_ref_m"].to_numpy(), smoothing_m=0.01 * k),
         speed_mps=Profile(t, df["vx_ref_mps"].to_numpy(), "speed"),
         speed_along="t",
         duration_s=float(t[-1]),
         wind=_wind_from_trace(t, df["wind_speed_raw"].to_numpy(), 90.0 * np.sin(t)),
         reference=df,
-        paper_metrics=PAPER_GENERAL,
+        paper_metrics=paper,
     )
+
+
+def paper_general(opts: ScenarioOptions, car_width_m: float) -> Scenario:
+    return _paper_general(scale_geometry=True)
+
+
+def paper_general_raw(opts: ScenarioOptions, car_width_m: float) -> Scenario:
+    return _paper_general(scale_geometry=False)
 
 
 # ---- ISO 3888 gated tracks ---------------------------------------------------------------------
@@ -247,6 +275,7 @@ def straight(opts: ScenarioOptions, car_width_m: float) -> Scenario:
 BUILTINS: dict[str, Callable[[ScenarioOptions, float], Scenario]] = {
     "paper-lane-change": paper_lane_change,
     "paper-general": paper_general,
+    "paper-general-raw": paper_general_raw,
     "iso3888-1": iso3888_1,
     "iso3888-2": iso3888_2,
     "falcone-dlc": falcone_dlc,
@@ -256,7 +285,8 @@ BUILTINS: dict[str, Callable[[ScenarioOptions, float], Scenario]] = {
 
 DESCRIPTIONS = {
     "paper-lane-change": "the paper's lane change (Fig. 4-5): 14-18 m/s, 8.6 s, varying wind",
-    "paper-general": "the paper's general trajectory (Fig. 6-8): bends, 5-20 m/s, 84.6 s, wind",
+    "paper-general": "the paper's general trajectory (Fig. 6-8): bends, 5-20 m/s, 84.6 s, wind; geometry x2.3",
+    "paper-general-raw": "the general trajectory with its positions as printed (too tight for its speed)",
     "iso3888-1": "ISO 3888-1 double lane change with cone gates, 80 km/h (speed_kph)",
     "iso3888-2": "ISO 3888-2 obstacle avoidance with cone gates, 70 km/h (speed_kph)",
     "falcone-dlc": "Falcone et al. 2007 tanh double lane change, 54 km/h (speed_kph)",

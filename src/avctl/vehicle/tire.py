@@ -72,3 +72,14 @@ def combined_forces(kappa, alpha, fz, mu, kp):  # type: ignore[no-untyped-def]
     fx_s = fz * dx * magic_formula(s * kp.tire_long_peak_x, kp.tire_long_c, kp.tire_long_e)
     fy_s = fz * dy * magic_formula(s * kp.tire_lat_peak_x, kp.tire_lat_c, kp.tire_lat_e)
     return fx_s * sx / s, fy_s * sy / s
+
+
+def nominal_cornering_stiffness(p) -> tuple[float, float]:  # type: ignore[no-untyped-def]
+    """Per-tyre cornering stiffness (front, rear) [N/rad] at the static loads on a flat road.
+
+    What a controller may know of the car from its tyre data sheet; ``p`` is a VehicleParams.
+    """
+    fz0, pky2 = p.tire_nominal_load_n, p.tire_lat_stiffness_load_curvature
+    k1 = p.tire_lat_b * p.tire_lat_c * p.tire_lat_d * fz0 / math.sin(2.0 * math.atan(1.0 / pky2))
+    fz_f, fz_r = p.static_axle_loads_n
+    return float(lateral_stiffness(fz_f / 2, k1, pky2, fz0)), float(lateral_stiffness(fz_r / 2, k1, pky2, fz0))

@@ -1,0 +1,169 @@
+"""The coordinated controller (Fig. 3): speed planner -> PID -> pedals; RLS -> LPV-MPC -> steering.
+
+One object behind the Controller protocol (``reset()``, ``step(measurement, t) -> Command``). It
+projects the measured pose on the path (Frenet frame: cross-track and heading errors), asks the
+planner for the speed there (eq. 12 with acceleration limits), runs the PID on the speed error,
+updates the cornering-stiffness RLS (eq. 9-11), and hands the LPV-MPC the Frenet state, the path's
+yaw rate over the horizon and the side-slip-tightened steering bound (eq. 15). The classical peers
+take the MPC's place with the same limits. ``last`` holds the step's diagnostics for the log.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from avctl.control.baselines import LQRSteering, PurePursuit, Stanley
+from avctl.control.estimation import StiffnessRLS
+from avctl.control.lpv_model import BicycleParams
+from avctl.control.mpc import LateralMPC
+from avctl.control.pid import SpeedPID
+from avctl.control.speed_planner import SpeedPlanner
+from avctl.control.stability import steering_bound_rad
+from avctl.errors import ConfigError
+from avctl.road.path import Path
+from avctl.road.scenario import Scenario
+from avctl.vehicle.plant import Command, Measurement
+from avctl.vehicle.tire import nominal_cornering_stiffness
+
+
+class Controller(Protocol):
+    """What the loop drives the car with."""
+
+    def reset(self) -> None: ...
+
+    def step(self, measurement: Measurement, t: float) -> Command: ...
+
+
+@dataclass(frozen=True)
+class LateralContext:
+    """What a steering law sees at one step."""
+
+    meas: Measurement
+    path: Path
+    s_m: float
+    lateral_error_m: float
+    heading_error_rad: float
+    cf: float
+    cr: float
+
+
+@dataclass
+class StepInfo:
+    """Diagnostics of one controller step (logged by the loop)."""
+
+    s_m: float = 0.0
+    lateral_error_m: float = 0.0
+    heading_error_rad: float = 0.0
+    v_ref_mps: float = 0.0
+    v_ref_scenario_mps: float = 0.0
+    pid_output: float = 0.0
+    cf_hat: float = 0.0
+    cr_hat: float = 0.0
+    steer_bound_rad: float = 0.0
+    qp_status: int = 0
+    qp_fallback: bool = False
+    slack: float = float("nan")
+    step_time_us: float = float("nan")
+    qp_iterations: int = 0
+
+
+class CoordinatedController:
+    """Speed planner + PID + RLS + lateral law (LPV-MPC or a classical peer)."""
+
+    def __init__(self, scenario: Scenario, cfg) -> None:  # type: ignore[no-untyped-def]  # RunConfig
+        self.scenario, self.cfg = scenario, cfg
+        car = cfg.vehicle
+        self.ts = cfg.sim.sample_time_s
+        self.planner = SpeedPlanner(scenario, cfg.planner)
+        self.pid = SpeedPID(cfg.pid, self.ts)
+        cf0, cr0 = nominal_cornering_stiffness(car)
+        self.rls = StiffnessRLS(cf0, cr0, cfg.rls)
+        self.kind = cfg.run.controller
+        self.lf, self.lr = car.cg_to_front_axle_m, car.cg_to_rear_axle_m
+        # The MPC's limits apply to every lateral law.
+        self.steer_max = cfg.mpc.steer_max_rad
+        self.steer_step_max = cfg.mpc.steer_step_max_rad
+        if self.kind in ("e-mpc", "mpc"):
+            if abs(cfg.mpc.sample_time_s - self.ts) > 1e-12:
+                raise ConfigError("mpc.sample_time_s must equal sim.sample_time_s")
+            bicycle = BicycleParams(car.mass_kg, car.yaw_inertia_kgm2, self.lf, self.lr)
+            mpc_settings = cfg.mpc
+            if mpc_settings.model_steering_lag:
+                mpc_settings = dataclasses.replace(mpc_settings, steering_lag_s=car.steer_time_constant_s)
+            self.mpc: LateralMPC | None = LateralMPC(bicycle, mpc_settings)
+            self.law = None
+        else:
+            self.mpc = None
+            self.law = {
+                "pure-pursuit": lambda: PurePursuit(cfg.baseline, car.wheelbase_m, self.lr),
+                "stanley": lambda: Stanley(cfg.baseline, car.wheelbase_m, self.lf),
+                "lqr": lambda: LQRSteering(cfg.baseline, car.mass_kg, car.yaw_inertia_kgm2, self.lf, self.lr, self.ts),
+            }[self.kind]()
+        self.reset()
+
+    def reset(self) -> None:
+        self.pid.reset()
+        self.rls.reset()
+        if self.mpc is not None:
+            self.mpc.reset()
+        self.s_guess: float | None = None
+        self.u_prev = 0.0
+        self.last = StepInfo()
+
+    def steer_bound(self, vx: float) -> float:
+        """Eq. 23's bound tightened by eq. 15 (when the MPC settings ask for it) [rad]."""
+        if not self.cfg.mpc.sideslip_steer_bound:
+            return self.steer_max
+        return min(self.steer_max, steering_bound_rad(max(vx, 0.1), self.lf, self.lr))
+
+    def step(self, measurement: Measurement, t: float) -> Command:
+        m = measurement
+        path = self.scenario.path
+        proj = path.project(m.x_m, m.y_m, m.psi_rad, s_guess=self.s_guess)
+        self.s_guess = proj.s_m
+        info = StepInfo(s_m=proj.s_m, lateral_error_m=proj.lateral_error_m, heading_error_rad=proj.heading_error_rad)
+
+        # Longitudinal: planned speed (eq. 12 + limits) -> PID (eq. 16) -> pedals.
+        v_ref = self.planner.speed(t, proj.s_m)
+        v_next = self.planner.speed(t + self.ts, proj.s_m + max(m.vx_mps, 0.0) * self.ts)
+        u_pid, throttle, brake = self.pid.step(v_ref, m.vx_mps, (v_next - v_ref) / self.ts)
+        info.v_ref_mps, info.pid_output = v_ref, u_pid
+        info.v_ref_scenario_mps = self.scenario.reference_speed(t, proj.s_m)
+
+        # Lateral: RLS (eq. 9-11) -> the steering law under the same limits.
+        cf, cr = self.rls.update(m.fy_front_n, m.fy_rear_n, m.alpha_front_rad, m.alpha_rear_rad)
+        info.cf_hat, info.cr_hat = cf, cr
+        bound = self.steer_bound(m.vx_mps)
+        info.steer_bound_rad = bound
+        if self.mpc is not None:
+            steer = self._mpc_steer(m, proj.s_m, proj.lateral_error_m, proj.heading_error_rad, cf, cr, info)
+        else:
+            ctx = LateralContext(m, path, proj.s_m, proj.lateral_error_m, proj.heading_error_rad, cf, cr)
+            raw = self.law.steer(ctx)  # type: ignore[union-attr]
+            step = float(np.clip(raw - self.u_prev, -self.steer_step_max, self.steer_step_max))
+            steer = float(np.clip(self.u_prev + step, -bound, bound))
+        self.u_prev = steer
+        self.last = info
+        return Command(throttle=throttle, brake_mpa=brake, steer_rad=steer)
+
+    def _mpc_steer(self, m: Measurement, s0: float, e_y: float, e_psi: float, cf: float, cr: float,
+                   info: StepInfo) -> float:
+        """The MPC step in the Frenet frame: state [v_y, e_psi, r, e_y], path yaw rate ahead."""
+        assert self.mpc is not None
+        n_p = self.cfg.mpc.horizon
+        vx = max(m.vx_mps, self.cfg.mpc.min_speed_mps)
+        # Stations the car reaches at the middle of each sample interval (ZOH holds r_ref over it).
+        s_ahead = s0 + vx * self.ts * (np.arange(n_p) + 0.5)
+        r_ref = vx * self.scenario.path.curvature_at(s_ahead)
+        x = np.array([m.vy_mps, e_psi, m.r_rad_s, e_y])
+        if self.mpc.settings.steering_lag_s > 0:
+            x = np.append(x, m.delta_rad)
+        out = self.mpc.step(x, self.u_prev, vx, cf, cr, r_ref)
+        info.qp_status, info.qp_fallback = int(out.status), out.fallback
+        info.slack, info.step_time_us, info.qp_iterations = out.slack, out.step_time_s * 1e6, out.iterations
+        return out.steer_rad if math.isfinite(out.steer_rad) else self.u_prev

@@ -1,0 +1,115 @@
+"""The closed loop: the only place that knows plant, estimator, controller and logger.
+
+Multi-rate: the controller runs every ``sim.sample_time_s``; between two of its steps the plant
+integrates at its own fine step with the command and the environment held. A divergence of the
+plant, or the car leaving the path or losing control beyond the configured bounds, ends the run
+early with that status; the trace up to that point is kept.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import pandas as pd
+
+from avctl.control.coordinator import CoordinatedController
+from avctl.errors import DivergenceError
+from avctl.road.library import load_scenario
+from avctl.road.scenario import Scenario
+from avctl.sim.metrics import compute_metrics
+from avctl.sim.result import RunResult
+from avctl.sim.run_config import RunConfig, load_run_config
+from avctl.vehicle.dynamics import O, S
+from avctl.vehicle.plant import Plant
+from avctl.vehicle.tire import lateral_stiffness
+
+TRACE_COLUMNS = (
+    "t_s", "x_m", "y_m", "psi_rad", "vx_mps", "vy_mps", "r_rad_s", "ax_mps2", "ay_mps2", "sideslip_rad",
+    "delta_rad", "steer_cmd_rad", "throttle_cmd", "brake_cmd_mpa", "throttle", "brake_mpa", "pid_output",
+    "v_ref_mps", "v_ref_scenario_mps", "s_m", "lateral_error_m", "heading_error_rad", "ctrl_lateral_error_m",
+    "cf_hat_n_rad", "cr_hat_n_rad", "cf_true_n_rad", "cr_true_n_rad", "steer_bound_rad", "sideslip_bound_rad",
+    "qp_status", "qp_fallback", "slack", "qp_iterations", "mpc_step_us", "controller_step_us", "wind_speed_mps", "wind_from_rad",
+    "mu", "motor_torque_nm", "battery_current_a", "fy_front_n", "fy_rear_n", "alpha_front_rad", "alpha_rear_rad",
+)
+
+
+def _true_stiffness(plant: Plant, out: np.ndarray) -> tuple[float, float]:
+    """The plant's per-tyre cornering stiffness at the current loads, axle means [N/rad]."""
+    kp = plant.kp
+    k = [lateral_stiffness(out[O.FZ_FL + i], kp.tire_lat_k1_fz0, kp.tire_lat_stiffness_load_curvature,
+                           kp.tire_nominal_load_n) for i in range(4)]
+    return 0.5 * (k[0] + k[1]), 0.5 * (k[2] + k[3])
+
+
+def simulate(scenario: Scenario, cfg: RunConfig) -> RunResult:
+    """Run the coordinated controller on the plant through the scenario."""
+    from avctl.control.stability import sideslip_bound_rad
+
+    rng = np.random.default_rng(cfg.run.seed)
+    plant = Plant(cfg.vehicle, cfg.plant, rng)
+    x0, y0, psi0 = scenario.initial_pose()
+    plant.reset(x0, y0, psi0, scenario.v0)
+    controller = CoordinatedController(scenario, cfg)
+    ts = cfg.sim.sample_time_s
+    n_steps = max(1, math.ceil(scenario.duration_s / ts - 1e-9))
+    rows: list[tuple] = []
+    status, message = "ok", ""
+    s_true: float | None = None
+    wall0 = time.perf_counter()
+    for k in range(n_steps):
+        t = k * ts
+        meas = plant.measure()
+        truth = plant.true_measurement() if cfg.plant.noise else meas
+        t0 = time.perf_counter()
+        cmd = controller.step(meas, t)
+        step_us = (time.perf_counter() - t0) * 1e6
+        info = controller.last
+        proj = scenario.path.project(truth.x_m, truth.y_m, truth.psi_rad, s_guess=s_true)
+        s_true = proj.s_m
+        env = scenario.environment(t, proj.s_m)
+        out = plant.outputs()
+        cf_true, cr_true = _true_stiffness(plant, out)
+        beta = truth.sideslip_rad
+        wind_speed = scenario.wind.scale * float(scenario.wind.speed_mps(t))
+        rows.append((
+            t, truth.x_m, truth.y_m, truth.psi_rad, truth.vx_mps, truth.vy_mps, truth.r_rad_s, truth.ax_mps2,
+            truth.ay_mps2, beta, truth.delta_rad, cmd.steer_rad, cmd.throttle, cmd.brake_mpa,
+            plant.state[S.THROTTLE], plant.state[S.BRAKE_MPA], info.pid_output, info.v_ref_mps,
+            info.v_ref_scenario_mps, proj.s_m, proj.lateral_error_m, proj.heading_error_rad, info.lateral_error_m,
+            info.cf_hat, info.cr_hat, cf_true, cr_true, info.steer_bound_rad, sideslip_bound_rad(max(truth.vx_mps, 0.0)),
+            info.qp_status, info.qp_fallback, info.slack, info.qp_iterations, info.step_time_us, step_us, wind_speed,
+            float(scenario.wind.from_rad(t)), env.mu, truth.motor_torque_nm, truth.battery_current_a,
+            truth.fy_front_n, truth.fy_rear_n, truth.alpha_front_rad, truth.alpha_rear_rad,
+        ))
+        if abs(proj.lateral_error_m) > cfg.sim.off_path_m:
+            status, message = "off-path", f"cross-track error {proj.lateral_error_m:.2f} m at t = {t:.2f} s"
+            break
+        if abs(math.degrees(beta)) > cfg.sim.lost_control_sideslip_deg or truth.vx_mps < cfg.sim.min_speed_mps:
+            status = "lost-control"
+            message = f"side slip {math.degrees(beta):.1f} deg, speed {truth.vx_mps:.2f} m/s at t = {t:.2f} s"
+            break
+        if proj.s_m >= scenario.path.length_m - 0.05:
+            message = f"reached the end of the path at t = {t:.2f} s"
+            break
+        try:
+            plant.advance(cmd, env, ts)
+        except DivergenceError as exc:
+            status, message = "diverged", str(exc)
+            break
+    wall = time.perf_counter() - wall0
+    trace = pd.DataFrame(rows, columns=list(TRACE_COLUMNS))
+    metrics = compute_metrics(trace, scenario, cfg.vehicle, ts)
+    metrics["wall_time_s"] = wall
+    metrics["real_time_factor"] = metrics["sim_time_s"] / wall if wall > 0 else float("nan")
+    return RunResult(scenario.name, cfg.run.controller, status, trace, {"status": status, **metrics}, cfg.to_dict(),
+                     message, extras={"scenario": scenario})
+
+
+def run(scenario_name: str, controller: str | None = None, config_file: str | None = None,
+        overrides: list[str] | None = None, seed: int | None = None) -> RunResult:
+    """Resolve the configuration, load the scenario and simulate (what ``avctl run`` does)."""
+    cfg = load_run_config(config_file, overrides, scenario_name, controller, seed)
+    scenario = load_scenario(scenario_name, cfg.scenario, cfg.vehicle.width_m)
+    return simulate(scenario, cfg)

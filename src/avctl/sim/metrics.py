@@ -1,0 +1,94 @@
+"""Run metrics, under the stable names of DESIGN.md (plus a few more).
+
+Lateral error is the signed cross-track distance of the true CG to the path, heading error is
+relative to the path tangent (for the paper's lane change, whose path runs along x, these are the
+paper's y and psi errors). Means are over the controller's sample instants.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pandas as pd
+
+from avctl.road.scenario import Scenario
+from avctl.vehicle.params import VehicleParams
+
+CONE_RADIUS_M = 0.15
+"""Base radius of a traffic cone [m]."""
+
+
+def _mse(x: np.ndarray) -> float:
+    x = np.asarray(x, dtype=float)
+    x = x[np.isfinite(x)]
+    return float(np.mean(x**2)) if x.size else float("nan")
+
+
+def _max_abs(x: np.ndarray) -> float:
+    x = np.asarray(x, dtype=float)
+    x = x[np.isfinite(x)]
+    return float(np.max(np.abs(x))) if x.size else float("nan")
+
+
+def cones_hit(trace: pd.DataFrame, cones: np.ndarray, car: VehicleParams, rate_hz: float = 200.0) -> int:
+    """Number of cones the car's rectangular footprint touched at any time (trajectory resampled)."""
+    t = trace["t_s"].to_numpy()
+    if t.size < 2:
+        return 0
+    tf = np.arange(t[0], t[-1], 1.0 / rate_hz)
+    x = np.interp(tf, t, trace["x_m"].to_numpy())
+    y = np.interp(tf, t, trace["y_m"].to_numpy())
+    psi = np.interp(tf, t, trace["psi_rad"].to_numpy())
+    front = car.cg_to_front_axle_m + car.front_overhang_m
+    rear = front - car.length_m
+    half_w = car.width_m / 2
+    hit = np.zeros(len(cones), dtype=bool)
+    c, s = np.cos(psi), np.sin(psi)
+    for i, (cx, cy) in enumerate(cones):
+        dx, dy = cx - x, cy - y
+        lon = dx * c + dy * s
+        lat = -dx * s + dy * c
+        inside = (lon > rear - CONE_RADIUS_M) & (lon < front + CONE_RADIUS_M) & (np.abs(lat) < half_w + CONE_RADIUS_M)
+        hit[i] = bool(np.any(inside))
+    return int(hit.sum())
+
+
+def compute_metrics(trace: pd.DataFrame, scenario: Scenario, car: VehicleParams, ts: float) -> dict[str, float]:
+    """The metrics of one run from its trace."""
+    m: dict[str, float] = {}
+    e = trace["lateral_error_m"].to_numpy()
+    m["lateral_mse_m2"] = _mse(e)
+    m["lateral_rms_m"] = math.sqrt(m["lateral_mse_m2"]) if np.isfinite(m["lateral_mse_m2"]) else float("nan")
+    m["lateral_max_abs_m"] = _max_abs(e)
+    m["heading_mse_rad2"] = _mse(trace["heading_error_rad"].to_numpy())
+    m["speed_mse_mps2"] = _mse(trace["v_ref_mps"].to_numpy() - trace["vx_mps"].to_numpy())
+    m["speed_mse_vs_scenario_mps2"] = _mse(trace["v_ref_scenario_mps"].to_numpy() - trace["vx_mps"].to_numpy())
+    m["max_sideslip_deg"] = math.degrees(_max_abs(trace["sideslip_rad"].to_numpy()))
+    ay = trace["ay_mps2"].to_numpy()
+    m["max_lateral_accel_mps2"] = _max_abs(ay)
+    m["max_lateral_jerk_mps3"] = _max_abs(np.diff(ay) / ts) if ay.size > 1 else 0.0
+    delta = trace["delta_rad"].to_numpy()
+    m["steer_rate_max_rad_s"] = _max_abs(np.diff(delta) / ts) if delta.size > 1 else 0.0
+    steer_cmd = trace["steer_cmd_rad"].to_numpy()
+    m["steer_cmd_rate_max_rad_s"] = _max_abs(np.diff(steer_cmd) / ts) if steer_cmd.size > 1 else 0.0
+    solves = trace["qp_status"].to_numpy() != 0
+    m["qp_solves"] = int(np.sum(solves))
+    m["qp_failures"] = int(np.sum(trace["qp_fallback"].to_numpy()))
+    step_us = trace["controller_step_us"].to_numpy()
+    mpc_us = trace.loc[solves, "mpc_step_us"].to_numpy() if solves.any() else np.array([])
+    m["mpc_step_median_us"] = float(np.median(mpc_us)) if mpc_us.size else float("nan")
+    m["mpc_step_p99_us"] = float(np.percentile(mpc_us, 99)) if mpc_us.size else float("nan")
+    m["controller_step_mean_us"] = float(np.mean(step_us)) if step_us.size else float("nan")
+    m["max_slack"] = float(np.nanmax(trace["slack"].to_numpy())) if np.isfinite(trace["slack"]).any() else 0.0
+    m["sim_time_s"] = float(trace["t_s"].iloc[-1] + ts) if len(trace) else 0.0
+    m["distance_m"] = float(trace["s_m"].iloc[-1]) if len(trace) else 0.0
+    if scenario.cones is not None:
+        m["cones_hit"] = cones_hit(trace, scenario.cones, car)
+    ref = scenario.reference
+    if ref is not None and "Y_ref_m" in ref:
+        # The paper's own measure for the general trajectory: global Y at equal time.
+        y_ref = np.interp(trace["t_s"], ref["t_s"], ref["Y_ref_m"])
+        m["global_y_mse_m2"] = _mse(trace["y_m"].to_numpy() - y_ref)
+        m["global_y_max_abs_m"] = _max_abs(trace["y_m"].to_numpy() - y_ref)
+    return m

@@ -1,0 +1,61 @@
+"""The result of one run: its trace, metrics and resolved configuration; saved to and loaded from
+a directory (``metrics.json``, ``trace.parquet``, ``config.toml``)."""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from avctl.config import dumps_toml, read_toml
+
+STATUSES = ("ok", "diverged", "off-path", "lost-control")
+"""``ok``: ran to the end (of its time or its path); the others end the run early."""
+
+
+def _json_safe(v: Any) -> Any:
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    return v
+
+
+@dataclass
+class RunResult:
+    """One closed-loop run."""
+
+    scenario: str
+    controller: str
+    status: str
+    trace: pd.DataFrame
+    metrics: dict[str, Any]
+    config: dict[str, Any]
+    message: str = ""
+    extras: dict[str, Any] = field(default_factory=dict)
+    """In-memory only (not saved): e.g. the scenario object for plots."""
+
+    def to_dataframe(self) -> pd.DataFrame:
+        return self.trace
+
+    def save(self, directory: str | Path) -> Path:
+        """Write metrics.json, trace.parquet and config.toml into ``directory`` (created)."""
+        d = Path(directory)
+        d.mkdir(parents=True, exist_ok=True)
+        payload = {"scenario": self.scenario, "controller": self.controller, "status": self.status,
+                   "message": self.message, **{k: _json_safe(v) for k, v in self.metrics.items()}}
+        (d / "metrics.json").write_text(json.dumps(payload, indent=2) + "\n")
+        self.trace.to_parquet(d / "trace.parquet", index=False)
+        (d / "config.toml").write_text(dumps_toml(self.config))
+        return d
+
+    @staticmethod
+    def load(directory: str | Path) -> RunResult:
+        d = Path(directory)
+        payload = json.loads((d / "metrics.json").read_text())
+        head = {k: payload.pop(k) for k in ("scenario", "controller", "status", "message")}
+        metrics = {k: (float("nan") if v is None else v) for k, v in payload.items()}
+        return RunResult(head["scenario"], head["controller"], head["status"], pd.read_parquet(d / "trace.parquet"),
+                         metrics, read_toml(d / "config.toml"), head["message"])
