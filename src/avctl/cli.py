@@ -1,0 +1,175 @@
+"""The ``avctl`` command line.
+
+User errors (bad files, keys, values, scenarios) print one line on stderr and exit with code 2;
+an unexpected exception is a bug: it says so, where to report it, and exits with code 1
+(``AVCTL_DEBUG=1`` shows the traceback).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import traceback
+from pathlib import Path
+
+from avctl.errors import AvctlError
+
+BUG_REPORT = "this is a bug in avctl; please report it with the command line on the project's issue tracker"
+
+
+def _common(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--config", help="a run configuration TOML file (sections as in `config.toml` of a run)")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                   help="override one setting, e.g. vehicle.mass_kg=1700 (repeatable)")
+    p.add_argument("--seed", type=int, help="the seed all randomness derives from")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from avctl.sim.run_config import CONTROLLERS
+
+    parser = argparse.ArgumentParser(prog="avctl", description="Coordinated PSO-PID / LPV-MPC control of an "
+                                     "automated car, on a nonlinear two-track vehicle simulator.")
+    sub = parser.add_subparsers(dest="command", required=True)
+    sub.add_parser("scenarios", help="list the built-in scenarios")
+
+    run = sub.add_parser("run", help="run one scenario with one controller")
+    run.add_argument("scenario", help="a built-in name (see `avctl scenarios`) or a scenario .toml file")
+    run.add_argument("--controller", choices=CONTROLLERS, default=None)
+    run.add_argument("--plant", default=None, help="the simulated car: avctl (ours, the default)")
+    run.add_argument("--out", help="output directory (default runs/SCENARIO-CONTROLLER)")
+    run.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    _common(run)
+
+    cmp_ = sub.add_parser("compare", help="run several controllers on one scenario, side by side")
+    cmp_.add_argument("scenario")
+    cmp_.add_argument("--controllers", default="e-mpc,mpc", help="comma-separated, e.g. e-mpc,mpc,lqr")
+    cmp_.add_argument("--out", help="output directory (default runs/SCENARIO-compare)")
+    _common(cmp_)
+
+    tune = sub.add_parser("tune-pid", help="tune the speed PID's gains with a particle swarm")
+    tune.add_argument("scenario")
+    tune.add_argument("--optimizer", choices=("improved-pso", "pso"), default="improved-pso")
+    tune.add_argument("--out", help="output directory (default runs/SCENARIO-tune-pid)")
+    _common(tune)
+
+    camp = sub.add_parser("campaign", help="run a Monte Carlo / sweep campaign from a spec file")
+    camp.add_argument("spec", help="campaign spec TOML")
+    group = camp.add_mutually_exclusive_group()
+    group.add_argument("--workers", type=int, help="local worker processes (default: all cores)")
+    group.add_argument("--scheduler", help="a Dask scheduler address, e.g. tcp://host:8786")
+    camp.add_argument("--out", help="output directory (default runs/SPEC-NAME)")
+
+    rep = sub.add_parser("report", help="write a self-contained HTML report for a run, comparison or campaign")
+    rep.add_argument("directory")
+    return parser
+
+
+def cmd_scenarios(args: argparse.Namespace) -> int:
+    from avctl.road.library import DESCRIPTIONS
+
+    width = max(map(len, DESCRIPTIONS))
+    for name, text in DESCRIPTIONS.items():
+        print(f"{name:<{width}}  {text}")
+    return 0
+
+
+def _overrides(args: argparse.Namespace) -> list[str]:
+    extra = list(args.overrides)
+    if getattr(args, "plant", None):
+        extra.append(f"run.plant={args.plant}")
+    return extra
+
+
+def _run_one(scenario: str, controller: str | None, args: argparse.Namespace, out: Path, figures: bool):
+    from avctl.report.figures import save_figures
+    from avctl.sim.loop import run
+
+    result = run(scenario, controller, args.config, _overrides(args), args.seed)
+    result.save(out)  # the trace first: a failed figure must not lose it
+    if figures:
+        save_figures([result], out)
+    return result
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from avctl.report.tables import print_table
+
+    name = Path(args.scenario).stem if args.scenario.endswith(".toml") else args.scenario
+    out = Path(args.out or f"runs/{name}-{args.controller or 'e-mpc'}")
+    result = _run_one(args.scenario, args.controller, args, out, not args.no_figures)
+    print_table([result])
+    print(f"status: {result.status}{' (' + result.message + ')' if result.message else ''}")
+    print(f"wrote {out}/ (metrics.json, trace.parquet, config.toml{', figures' if not args.no_figures else ''})")
+    return 0
+
+
+def cmd_compare(args: argparse.Namespace) -> int:
+    from avctl.report.figures import save_figures
+    from avctl.report.tables import markdown_table, print_table
+    from avctl.sim.run_config import CONTROLLERS
+
+    controllers = [c.strip() for c in args.controllers.split(",") if c.strip()]
+    bad = [c for c in controllers if c not in CONTROLLERS]
+    if bad or not controllers:
+        raise AvctlError(f"--controllers: unknown {bad[0]!r} (known: {', '.join(CONTROLLERS)})" if bad
+                         else "--controllers: give at least one")
+    name = Path(args.scenario).stem if args.scenario.endswith(".toml") else args.scenario
+    out = Path(args.out or f"runs/{name}-compare")
+    results = [_run_one(args.scenario, c, args, out / c, figures=False) for c in controllers]
+    save_figures(results, out)
+    (out / "compare.md").write_text(markdown_table(results) + "\n")
+    print_table(results)
+    print(f"wrote {out}/ (one directory a controller, overlaid figures, compare.md)")
+    return 0
+
+
+def cmd_tune_pid(args: argparse.Namespace) -> int:
+    from avctl.tuning.command import tune_and_write
+
+    name = Path(args.scenario).stem if args.scenario.endswith(".toml") else args.scenario
+    out = Path(args.out or f"runs/{name}-tune-pid")
+    summary = tune_and_write(args.scenario, args.optimizer, args.config, args.overrides, args.seed, out)
+    print(json.dumps(summary, indent=2))
+    print(f"wrote {out}/ (gains.toml, history.parquet, convergence.png, speed.png)")
+    return 0
+
+
+def cmd_campaign(args: argparse.Namespace) -> int:
+    from avctl.campaign.runner import run_campaign_command
+
+    return run_campaign_command(args.spec, args.workers, args.scheduler, args.out)
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    from avctl.report.html import write_report
+
+    print(f"wrote {write_report(args.directory)}")
+    return 0
+
+
+COMMANDS = {"scenarios": cmd_scenarios, "run": cmd_run, "compare": cmd_compare, "tune-pid": cmd_tune_pid,
+            "campaign": cmd_campaign, "report": cmd_report}
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return COMMANDS[args.command](args)
+    except AvctlError as exc:
+        print(f"avctl: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("avctl: interrupted", file=sys.stderr)
+        return 130
+    except Exception as exc:  # noqa: BLE001 - the last line of defence is the point
+        if os.environ.get("AVCTL_DEBUG"):
+            traceback.print_exc()
+        print(f"avctl: internal error: {type(exc).__name__}: {exc} ({BUG_REPORT})", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,54 @@
+"""A self-contained HTML page (figures embedded as base64) for a run, a comparison or a campaign."""
+
+from __future__ import annotations
+
+import base64
+import html
+import json
+from pathlib import Path
+
+from avctl.errors import AvctlError
+
+
+def _img(path: Path) -> str:
+    data = base64.b64encode(path.read_bytes()).decode("ascii")
+    return f'<figure><img src="data:image/png;base64,{data}" alt="{html.escape(path.stem)}"><figcaption>' \
+           f"{html.escape(path.stem)}</figcaption></figure>"
+
+
+def _metrics_table(metrics: list[dict]) -> str:
+    keys: list[str] = []
+    for m in metrics:
+        keys += [k for k in m if k not in keys]
+    head = "".join(f"<th>{html.escape(str(m.get('controller', '')))}</th>" for m in metrics)
+    body = "".join(
+        f"<tr><td>{html.escape(k)}</td>" + "".join(f"<td>{html.escape(str(m.get(k, '')))}</td>" for m in metrics)
+        + "</tr>" for k in keys if k not in ("controller",))
+    return f"<table><tr><th>metric</th>{head}</tr>{body}</table>"
+
+
+def write_report(directory: str | Path) -> Path:
+    """Write ``report.html`` into a run, comparison or campaign directory and return its path."""
+    d = Path(directory)
+    if not d.is_dir():
+        raise AvctlError(f"{d}: no such directory")
+    runs = sorted(p.parent for p in d.glob("*/metrics.json")) if not (d / "metrics.json").exists() else [d]
+    campaign = d / "campaign.parquet"
+    if not runs and not campaign.exists():
+        raise AvctlError(f"{d}: neither a run (metrics.json), a comparison nor a campaign (campaign.parquet)")
+    parts = [f"<h1>avctl report: {html.escape(d.name)}</h1>"]
+    if campaign.exists():
+        from avctl.campaign.report import campaign_section
+
+        parts.append(campaign_section(d))
+    if runs:
+        metrics = [json.loads((r / "metrics.json").read_text()) for r in runs]
+        parts.append("<h2>Metrics</h2>" + _metrics_table(metrics))
+        figs = sorted({p for r in [d, *runs] for p in r.glob("*.png")})
+        parts += [_img(p) for p in figs]
+    style = ("body{font-family:sans-serif;max-width:1100px;margin:auto}table{border-collapse:collapse}"
+             "td,th{border:1px solid #ccc;padding:2px 8px;text-align:right}img{max-width:100%}")
+    out = d / "report.html"
+    out.write_text(f"<!doctype html><html><head><meta charset='utf-8'><title>avctl report</title>"
+                   f"<style>{style}</style></head><body>{''.join(parts)}</body></html>")
+    return out

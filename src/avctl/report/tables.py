@@ -1,0 +1,74 @@
+"""Metrics tables: ours beside the paper's, for the terminal (rich) and for Markdown/HTML."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+from rich.console import Console
+from rich.table import Table
+
+from avctl.sim.result import RunResult
+
+TABLE_METRICS = (
+    ("lateral_mse_m2", "lateral MSE [m^2]"),
+    ("lateral_max_abs_m", "max |lateral error| [m]"),
+    ("heading_mse_rad2", "heading MSE [rad^2]"),
+    ("speed_mse_mps2", "speed MSE [(m/s)^2]"),
+    ("global_y_mse_m2", "global Y MSE, equal time [m^2]"),
+    ("max_sideslip_deg", "max side slip [deg]"),
+    ("max_lateral_accel_mps2", "max lateral accel [m/s^2]"),
+    ("steer_rate_max_rad_s", "max steering rate [rad/s]"),
+    ("cones_hit", "cones hit"),
+    ("qp_failures", "QP failures"),
+    ("mpc_step_median_us", "MPC step median [us]"),
+    ("real_time_factor", "real-time factor"),
+)
+
+
+def fmt(v: object) -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, bool):
+        return str(v)
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        if not math.isfinite(v):
+            return "-"
+        if v == 0:
+            return "0"
+        return f"{v:.3g}" if 1e-3 <= abs(v) < 1e4 else f"{v:.2e}"
+    return str(v)
+
+
+def rows(results: Sequence[RunResult]) -> tuple[list[str], list[list[str]]]:
+    """Header and rows: one row a metric, one column a run, then the paper's numbers."""
+    sc = results[0].extras.get("scenario")
+    paper = (sc.paper_metrics if sc is not None else None) or {}
+    header = ["metric"] + [f"{r.controller} (ours)" for r in results] + [f"{c} (paper)" for c in paper]
+    body = []
+    for key, label in TABLE_METRICS:
+        values = [r.metrics.get(key) for r in results]
+        if all(v is None for v in values):
+            continue
+        body.append([label] + [fmt(v) for v in values] + [fmt(paper[c].get(key)) for c in paper])
+    body.append(["status"] + [r.status for r in results] + ["" for _ in paper])
+    return header, body
+
+
+def print_table(results: Sequence[RunResult], console: Console | None = None) -> None:
+    header, body = rows(results)
+    table = Table(title=f"{results[0].scenario}", show_lines=False)
+    for i, h in enumerate(header):
+        table.add_column(h, justify="left" if i == 0 else "right")
+    for row in body:
+        table.add_row(*row)
+    (console or Console()).print(table)
+
+
+def markdown_table(results: Sequence[RunResult]) -> str:
+    header, body = rows(results)
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(r) + " |" for r in body]
+    return "\n".join(lines)
