@@ -21,16 +21,25 @@ BUG_REPORT = "this is a bug in avctl; please report it with the command line on 
 
 def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--config", help="a run configuration TOML file (sections as in `config.toml` of a run)")
-    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.KEY=VALUE",
-                   help="override one setting, e.g. vehicle.mass_kg=1700 (repeatable)")
+    p.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="SECTION.KEY=VALUE",
+        help="override one setting, e.g. vehicle.mass_kg=1700 (repeatable)",
+    )
     p.add_argument("--seed", type=int, help="the seed all randomness derives from")
 
 
 def build_parser() -> argparse.ArgumentParser:
     from avctl.sim.run_config import CONTROLLERS
 
-    parser = argparse.ArgumentParser(prog="avctl", description="Coordinated PSO-PID / LPV-MPC control of an "
-                                     "automated car, on a nonlinear two-track vehicle simulator.")
+    parser = argparse.ArgumentParser(
+        prog="avctl",
+        description="Coordinated PSO-PID / LPV-MPC control of an "
+        "automated car, on a nonlinear two-track vehicle simulator.",
+    )
     sub = parser.add_subparsers(dest="command", required=True)
     sub.add_parser("scenarios", help="list the built-in scenarios")
 
@@ -113,8 +122,11 @@ def cmd_compare(args: argparse.Namespace) -> int:
     controllers = [c.strip() for c in args.controllers.split(",") if c.strip()]
     bad = [c for c in controllers if c not in CONTROLLERS]
     if bad or not controllers:
-        raise AvctlError(f"--controllers: unknown {bad[0]!r} (known: {', '.join(CONTROLLERS)})" if bad
-                         else "--controllers: give at least one")
+        raise AvctlError(
+            f"--controllers: unknown {bad[0]!r} (known: {', '.join(CONTROLLERS)})"
+            if bad
+            else "--controllers: give at least one"
+        )
     name = Path(args.scenario).stem if args.scenario.endswith(".toml") else args.scenario
     out = Path(args.out or f"runs/{name}-compare")
     results = [_run_one(args.scenario, c, args, out / c, figures=False) for c in controllers]
@@ -149,8 +161,14 @@ def cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
-COMMANDS = {"scenarios": cmd_scenarios, "run": cmd_run, "compare": cmd_compare, "tune-pid": cmd_tune_pid,
-            "campaign": cmd_campaign, "report": cmd_report}
+COMMANDS = {
+    "scenarios": cmd_scenarios,
+    "run": cmd_run,
+    "compare": cmd_compare,
+    "tune-pid": cmd_tune_pid,
+    "campaign": cmd_campaign,
+    "report": cmd_report,
+}
 
 
 def main(argv: list[str] | None = None) -> int:

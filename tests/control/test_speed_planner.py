@@ -16,10 +16,12 @@ from avctl.vehicle.params import GRAVITY_MPS2 as G
 @pytest.mark.parametrize("mu", [0.3, 0.95])
 def test_flat_circle_limit_is_sqrt_mu_g_r(mu):
     sc = load_scenario("circle", ScenarioOptions(radius_m=40.0, speed_kph=200.0, mu=mu))
-    planner = SpeedPlanner(sc)
+    planner = SpeedPlanner(sc, PlannerSettings(friction_utilisation=1.0))  # eq. 12 itself
     mid = sc.path.length_m / 2
     assert planner.limit(mid) == pytest.approx(math.sqrt(mu * G * 40.0), rel=0.01)
     assert planner.speed(0.0, mid) == pytest.approx(math.sqrt(mu * G * 40.0), rel=0.01)
+    # The default plans at 80 % of the friction.
+    assert SpeedPlanner(sc).limit(mid) == pytest.approx(math.sqrt(0.8 * mu * G * 40.0), rel=0.01)
 
 
 def test_banked_curve_follows_eq_12():

@@ -14,6 +14,7 @@ from avctl.road.library import (
     BUILTINS,
     DESCRIPTIONS,
     falcone_reference,
+    general_trace_scale,
     iso3888_1_gates,
     iso3888_2_gates,
     load_scenario,
@@ -42,7 +43,13 @@ def test_paper_lane_change_matches_its_trace():
 
 def test_paper_general_matches_its_trace_and_turns_more_than_a_circle():
     sc = load_scenario("paper-general")
-    df = pd.read_csv(trace_path("kebbati_ecc2022_general_traj_20hz.csv"))
+    raw = pd.read_csv(trace_path("kebbati_ecc2022_general_traj_20hz.csv"))
+    df = sc.reference  # positions rescaled by general_trace_scale (see its docstring)
+    k = general_trace_scale(raw)
+    assert 2.2 < k < 2.4
+    np.testing.assert_allclose(df.X_m, raw.X_m * k)
+    # After scaling, the path is as long as the distance the reference speed covers.
+    assert sc.path.length_m == pytest.approx(np.trapezoid(raw.vx_ref_mps, raw.t_s), rel=0.01)
     summary = sc.summary()
     assert summary["speed_min_mps"] == 5.0 and summary["speed_max_mps"] == pytest.approx(20.4488)
     assert summary["wind_min_mps"] == pytest.approx(27.1 / 3.6) and summary["wind_max_mps"] == pytest.approx(
@@ -55,7 +62,7 @@ def test_paper_general_matches_its_trace_and_turns_more_than_a_circle():
         p = sc.path.project(df.X_m[i], df.Y_ref_m[i], s_guess=s)
         s = p.s_m
         worst = max(worst, abs(p.lateral_error_m))
-    assert worst < 0.05
+    assert worst < 0.1  # the spline may stray 0.023 m RMS from the points (smoothing_m), ~3 sigma at worst
 
 
 def test_iso_gates_follow_the_standards_tables():

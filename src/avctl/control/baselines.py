@@ -53,8 +53,15 @@ class BaselineSettings:
 
     def __post_init__(self) -> None:
         check_positive(self, "pure_pursuit_lookahead_min_m", "stanley_softening_mps", "lqr_r")
-        check_nonnegative(self, "pure_pursuit_lookahead_time_s", "stanley_gain", "lqr_q_lateral",
-                          "lqr_q_lateral_rate", "lqr_q_heading", "lqr_q_heading_rate")
+        check_nonnegative(
+            self,
+            "pure_pursuit_lookahead_time_s",
+            "stanley_gain",
+            "lqr_q_lateral",
+            "lqr_q_lateral_rate",
+            "lqr_q_heading",
+            "lqr_q_heading_rate",
+        )
 
 
 class PurePursuit:
@@ -87,31 +94,48 @@ class Stanley:
         fy = m.y_m + self.lf * math.sin(m.psi_rad)
         p = ctx.path.project(fx, fy, m.psi_rad, s_guess=ctx.s_m)
         kappa = float(ctx.path.curvature_at(p.s_m))
-        return (math.atan(self.wheelbase * kappa) - p.heading_error_rad
-                - math.atan2(self.s.stanley_gain * p.lateral_error_m, self.s.stanley_softening_mps + abs(m.vx_mps)))
+        return (
+            math.atan(self.wheelbase * kappa)
+            - p.heading_error_rad
+            - math.atan2(self.s.stanley_gain * p.lateral_error_m, self.s.stanley_softening_mps + abs(m.vx_mps))
+        )
 
 
 class LQRSteering:
     """Gain-scheduled discrete LQR on the lateral error model with curvature feed-forward."""
 
-    def __init__(self, settings: BaselineSettings, mass_kg: float, yaw_inertia_kgm2: float, lf_m: float, lr_m: float,
-                 sample_time_s: float) -> None:
+    def __init__(
+        self,
+        settings: BaselineSettings,
+        mass_kg: float,
+        yaw_inertia_kgm2: float,
+        lf_m: float,
+        lr_m: float,
+        sample_time_s: float,
+    ) -> None:
         self.s = settings
         self.m, self.iz, self.lf, self.lr, self.ts = mass_kg, yaw_inertia_kgm2, lf_m, lr_m, sample_time_s
-        self.q = np.diag([settings.lqr_q_lateral, settings.lqr_q_lateral_rate, settings.lqr_q_heading,
-                          settings.lqr_q_heading_rate])
+        self.q = np.diag(
+            [settings.lqr_q_lateral, settings.lqr_q_lateral_rate, settings.lqr_q_heading, settings.lqr_q_heading_rate]
+        )
 
     def error_model(self, vx: float, cf: float, cr: float) -> tuple[np.ndarray, np.ndarray]:
         """Rajamani's error-state model (eq. 2.45) with axle stiffnesses 2 c_f, 2 c_r."""
         m, iz, lf, lr = self.m, self.iz, self.lf, self.lr
         caf, car = 2 * cf, 2 * cr
-        a = np.array([
-            [0.0, 1.0, 0.0, 0.0],
-            [0.0, -(caf + car) / (m * vx), (caf + car) / m, (-caf * lf + car * lr) / (m * vx)],
-            [0.0, 0.0, 0.0, 1.0],
-            [0.0, -(caf * lf - car * lr) / (iz * vx), (caf * lf - car * lr) / iz,
-             -(caf * lf**2 + car * lr**2) / (iz * vx)],
-        ])
+        a = np.array(
+            [
+                [0.0, 1.0, 0.0, 0.0],
+                [0.0, -(caf + car) / (m * vx), (caf + car) / m, (-caf * lf + car * lr) / (m * vx)],
+                [0.0, 0.0, 0.0, 1.0],
+                [
+                    0.0,
+                    -(caf * lf - car * lr) / (iz * vx),
+                    (caf * lf - car * lr) / iz,
+                    -(caf * lf**2 + car * lr**2) / (iz * vx),
+                ],
+            ]
+        )
         b = np.array([[0.0], [caf / m], [0.0], [caf * lf / iz]])
         return a, b
 
@@ -135,6 +159,9 @@ class LQRSteering:
         wheelbase = self.lf + self.lr
         caf, car = 2 * ctx.cf, 2 * ctx.cr
         understeer = self.lr * self.m / (caf * wheelbase) - self.lf * self.m / (car * wheelbase)
-        ff = wheelbase * kappa + understeer * vx**2 * kappa - k[2] * (
-            self.lr * kappa - self.lf * self.m * vx**2 * kappa / (car * wheelbase))
+        ff = (
+            wheelbase * kappa
+            + understeer * vx**2 * kappa
+            - k[2] * (self.lr * kappa - self.lf * self.m * vx**2 * kappa / (car * wheelbase))
+        )
         return float(-k @ x + ff)

@@ -151,8 +151,9 @@ class CoordinatedController:
         self.last = info
         return Command(throttle=throttle, brake_mpa=brake, steer_rad=steer)
 
-    def _mpc_steer(self, m: Measurement, s0: float, e_y: float, e_psi: float, cf: float, cr: float,
-                   info: StepInfo) -> float:
+    def _mpc_steer(
+        self, m: Measurement, s0: float, e_y: float, e_psi: float, cf: float, cr: float, info: StepInfo
+    ) -> float:
         """The MPC step in the Frenet frame: state [v_y, e_psi, r, e_y], path yaw rate ahead."""
         assert self.mpc is not None
         n_p = self.cfg.mpc.horizon

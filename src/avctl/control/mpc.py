@@ -278,8 +278,9 @@ class LateralMPC:
     def model(self, vx: float, cf: float, cr: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """The augmented discrete model (A, B, E, C) at this speed and these stiffnesses."""
         s = self.settings
-        return model_matrices(max(vx, s.min_speed_mps), cf, cr, self.car, s.sample_time_s, s.discretisation,
-                              s.steering_lag_s)
+        return model_matrices(
+            max(vx, s.min_speed_mps), cf, cr, self.car, s.sample_time_s, s.discretisation, s.steering_lag_s
+        )
 
     def build_qp(
         self,

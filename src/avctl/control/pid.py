@@ -92,7 +92,18 @@ class SpeedPID:
     def step(self, v_ref: float, v: float, a_ref: float = 0.0) -> tuple[float, float, float]:
         """Return (PID output, throttle, brake MPa) for reference ``v_ref`` and speed ``v`` [m/s]."""
         s = self.settings
-        u = pid_update(self.state, v_ref - v, a_ref, s.kp, s.ki, s.kd, s.derivative_filter_s, s.feedforward_gain,
-                       self.ts, -s.brake_max_mpa, 1.0)
+        u = pid_update(
+            self.state,
+            v_ref - v,
+            a_ref,
+            s.kp,
+            s.ki,
+            s.kd,
+            s.derivative_filter_s,
+            s.feedforward_gain,
+            self.ts,
+            -s.brake_max_mpa,
+            1.0,
+        )
         throttle, brake = pedal_split(u, s.brake_max_mpa)
         return u, throttle, brake

@@ -120,8 +120,9 @@ def fig_stiffness(results: Sequence[RunResult]) -> Figure:
     """RLS estimates (eq. 9-11) against the plant's cornering stiffness at its current loads."""
     fig, ax = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
     tr = results[0].trace
-    for i, (hat, true, name) in enumerate((("cf_hat_n_rad", "cf_true_n_rad", "front"),
-                                            ("cr_hat_n_rad", "cr_true_n_rad", "rear"))):
+    for i, (hat, true, name) in enumerate(
+        (("cf_hat_n_rad", "cf_true_n_rad", "front"), ("cr_hat_n_rad", "cr_true_n_rad", "rear"))
+    ):
         ax[i].plot(tr.t_s, tr[true] / 1e3, **REF_STYLE, label="plant (linear, at current load)")
         for r in results:
             ax[i].plot(r.trace.t_s, r.trace[hat] / 1e3, label=f"RLS, {r.controller}")
@@ -169,8 +170,14 @@ def fig_timing(results: Sequence[RunResult]) -> Figure:
     return fig
 
 
-FIGURES = {"speed": fig_speed, "lateral": fig_lateral, "xy": fig_xy, "stiffness": fig_stiffness,
-           "sideslip": fig_sideslip, "timing": fig_timing}
+FIGURES = {
+    "speed": fig_speed,
+    "lateral": fig_lateral,
+    "xy": fig_xy,
+    "stiffness": fig_stiffness,
+    "sideslip": fig_sideslip,
+    "timing": fig_timing,
+}
 
 
 def save_figures(results: Sequence[RunResult], directory: str | Path, dpi: int = 110) -> list[Path]:

@@ -12,8 +12,10 @@ from avctl.errors import AvctlError
 
 def _img(path: Path) -> str:
     data = base64.b64encode(path.read_bytes()).decode("ascii")
-    return f'<figure><img src="data:image/png;base64,{data}" alt="{html.escape(path.stem)}"><figcaption>' \
-           f"{html.escape(path.stem)}</figcaption></figure>"
+    return (
+        f'<figure><img src="data:image/png;base64,{data}" alt="{html.escape(path.stem)}"><figcaption>'
+        f"{html.escape(path.stem)}</figcaption></figure>"
+    )
 
 
 def _metrics_table(metrics: list[dict]) -> str:
@@ -22,8 +24,12 @@ def _metrics_table(metrics: list[dict]) -> str:
         keys += [k for k in m if k not in keys]
     head = "".join(f"<th>{html.escape(str(m.get('controller', '')))}</th>" for m in metrics)
     body = "".join(
-        f"<tr><td>{html.escape(k)}</td>" + "".join(f"<td>{html.escape(str(m.get(k, '')))}</td>" for m in metrics)
-        + "</tr>" for k in keys if k not in ("controller",))
+        f"<tr><td>{html.escape(k)}</td>"
+        + "".join(f"<td>{html.escape(str(m.get(k, '')))}</td>" for m in metrics)
+        + "</tr>"
+        for k in keys
+        if k not in ("controller",)
+    )
     return f"<table><tr><th>metric</th>{head}</tr>{body}</table>"
 
 
@@ -46,9 +52,13 @@ def write_report(directory: str | Path) -> Path:
         parts.append("<h2>Metrics</h2>" + _metrics_table(metrics))
         figs = sorted({p for r in [d, *runs] for p in r.glob("*.png")})
         parts += [_img(p) for p in figs]
-    style = ("body{font-family:sans-serif;max-width:1100px;margin:auto}table{border-collapse:collapse}"
-             "td,th{border:1px solid #ccc;padding:2px 8px;text-align:right}img{max-width:100%}")
+    style = (
+        "body{font-family:sans-serif;max-width:1100px;margin:auto}table{border-collapse:collapse}"
+        "td,th{border:1px solid #ccc;padding:2px 8px;text-align:right}img{max-width:100%}"
+    )
     out = d / "report.html"
-    out.write_text(f"<!doctype html><html><head><meta charset='utf-8'><title>avctl report</title>"
-                   f"<style>{style}</style></head><body>{''.join(parts)}</body></html>")
+    out.write_text(
+        f"<!doctype html><html><head><meta charset='utf-8'><title>avctl report</title>"
+        f"<style>{style}</style></head><body>{''.join(parts)}</body></html>"
+    )
     return out

@@ -86,8 +86,13 @@ def _paper_general(scale_geometry: bool) -> Scenario:
     t = df["t_s"].to_numpy()
     k = general_trace_scale(df) if scale_geometry else 1.0
     df = df.assign(**{c: df[c] * k for c in ("X_m", "Y_ref_m", "Y_EMPC_m")})
-    paper = {"e-mpc": {**PAPER_GENERAL["e-mpc"], "global_y_mse_m2": PAPER_GENERAL["e-mpc"]["global_y_mse_m2"] * k**2,
-                       "global_y_max_abs_m": PAPER_GENERAL["e-mpc"]["global_y_max_abs_m"] * k}}
+    paper = {
+        "e-mpc": {
+            **PAPER_GENERAL["e-mpc"],
+            "global_y_mse_m2": PAPER_GENERAL["e-mpc"]["global_y_mse_m2"] * k**2,
+            "global_y_max_abs_m": PAPER_GENERAL["e-mpc"]["global_y_max_abs_m"] * k,
+        }
+    }
     name = "paper-general" if scale_geometry else "paper-general-raw"
     note = f"positions x {k:.3f} to agree with the speed" if scale_geometry else "positions as printed (see docs)"
     # The trace has no wind direction: we take the lane change's 90 sin(t) deg law (assumed).

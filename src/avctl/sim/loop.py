@@ -26,20 +26,62 @@ from avctl.vehicle.plant import Plant
 from avctl.vehicle.tire import lateral_stiffness
 
 TRACE_COLUMNS = (
-    "t_s", "x_m", "y_m", "psi_rad", "vx_mps", "vy_mps", "r_rad_s", "ax_mps2", "ay_mps2", "sideslip_rad",
-    "delta_rad", "steer_cmd_rad", "throttle_cmd", "brake_cmd_mpa", "throttle", "brake_mpa", "pid_output",
-    "v_ref_mps", "v_ref_scenario_mps", "s_m", "lateral_error_m", "heading_error_rad", "ctrl_lateral_error_m",
-    "cf_hat_n_rad", "cr_hat_n_rad", "cf_true_n_rad", "cr_true_n_rad", "steer_bound_rad", "sideslip_bound_rad",
-    "qp_status", "qp_fallback", "slack", "qp_iterations", "mpc_step_us", "controller_step_us", "wind_speed_mps", "wind_from_rad",
-    "mu", "motor_torque_nm", "battery_current_a", "fy_front_n", "fy_rear_n", "alpha_front_rad", "alpha_rear_rad",
+    "t_s",
+    "x_m",
+    "y_m",
+    "psi_rad",
+    "vx_mps",
+    "vy_mps",
+    "r_rad_s",
+    "ax_mps2",
+    "ay_mps2",
+    "sideslip_rad",
+    "delta_rad",
+    "steer_cmd_rad",
+    "throttle_cmd",
+    "brake_cmd_mpa",
+    "throttle",
+    "brake_mpa",
+    "pid_output",
+    "v_ref_mps",
+    "v_ref_scenario_mps",
+    "s_m",
+    "lateral_error_m",
+    "heading_error_rad",
+    "ctrl_lateral_error_m",
+    "cf_hat_n_rad",
+    "cr_hat_n_rad",
+    "cf_true_n_rad",
+    "cr_true_n_rad",
+    "steer_bound_rad",
+    "sideslip_bound_rad",
+    "qp_status",
+    "qp_fallback",
+    "slack",
+    "qp_iterations",
+    "mpc_step_us",
+    "controller_step_us",
+    "wind_speed_mps",
+    "wind_from_rad",
+    "mu",
+    "motor_torque_nm",
+    "battery_current_a",
+    "fy_front_n",
+    "fy_rear_n",
+    "alpha_front_rad",
+    "alpha_rear_rad",
 )
 
 
 def _true_stiffness(plant: Plant, out: np.ndarray) -> tuple[float, float]:
     """The plant's per-tyre cornering stiffness at the current loads, axle means [N/rad]."""
     kp = plant.kp
-    k = [lateral_stiffness(out[O.FZ_FL + i], kp.tire_lat_k1_fz0, kp.tire_lat_stiffness_load_curvature,
-                           kp.tire_nominal_load_n) for i in range(4)]
+    k = [
+        lateral_stiffness(
+            out[O.FZ_FL + i], kp.tire_lat_k1_fz0, kp.tire_lat_stiffness_load_curvature, kp.tire_nominal_load_n
+        )
+        for i in range(4)
+    ]
     return 0.5 * (k[0] + k[1]), 0.5 * (k[2] + k[3])
 
 
@@ -73,16 +115,54 @@ def simulate(scenario: Scenario, cfg: RunConfig) -> RunResult:
         cf_true, cr_true = _true_stiffness(plant, out)
         beta = truth.sideslip_rad
         wind_speed = scenario.wind.scale * float(scenario.wind.speed_mps(t))
-        rows.append((
-            t, truth.x_m, truth.y_m, truth.psi_rad, truth.vx_mps, truth.vy_mps, truth.r_rad_s, truth.ax_mps2,
-            truth.ay_mps2, beta, truth.delta_rad, cmd.steer_rad, cmd.throttle, cmd.brake_mpa,
-            plant.state[S.THROTTLE], plant.state[S.BRAKE_MPA], info.pid_output, info.v_ref_mps,
-            info.v_ref_scenario_mps, proj.s_m, proj.lateral_error_m, proj.heading_error_rad, info.lateral_error_m,
-            info.cf_hat, info.cr_hat, cf_true, cr_true, info.steer_bound_rad, sideslip_bound_rad(max(truth.vx_mps, 0.0)),
-            info.qp_status, info.qp_fallback, info.slack, info.qp_iterations, info.step_time_us, step_us, wind_speed,
-            float(scenario.wind.from_rad(t)), env.mu, truth.motor_torque_nm, truth.battery_current_a,
-            truth.fy_front_n, truth.fy_rear_n, truth.alpha_front_rad, truth.alpha_rear_rad,
-        ))
+        rows.append(
+            (
+                t,
+                truth.x_m,
+                truth.y_m,
+                truth.psi_rad,
+                truth.vx_mps,
+                truth.vy_mps,
+                truth.r_rad_s,
+                truth.ax_mps2,
+                truth.ay_mps2,
+                beta,
+                truth.delta_rad,
+                cmd.steer_rad,
+                cmd.throttle,
+                cmd.brake_mpa,
+                plant.state[S.THROTTLE],
+                plant.state[S.BRAKE_MPA],
+                info.pid_output,
+                info.v_ref_mps,
+                info.v_ref_scenario_mps,
+                proj.s_m,
+                proj.lateral_error_m,
+                proj.heading_error_rad,
+                info.lateral_error_m,
+                info.cf_hat,
+                info.cr_hat,
+                cf_true,
+                cr_true,
+                info.steer_bound_rad,
+                sideslip_bound_rad(max(truth.vx_mps, 0.0)),
+                info.qp_status,
+                info.qp_fallback,
+                info.slack,
+                info.qp_iterations,
+                info.step_time_us,
+                step_us,
+                wind_speed,
+                float(scenario.wind.from_rad(t)),
+                env.mu,
+                truth.motor_torque_nm,
+                truth.battery_current_a,
+                truth.fy_front_n,
+                truth.fy_rear_n,
+                truth.alpha_front_rad,
+                truth.alpha_rear_rad,
+            )
+        )
         if abs(proj.lateral_error_m) > cfg.sim.off_path_m:
             status, message = "off-path", f"cross-track error {proj.lateral_error_m:.2f} m at t = {t:.2f} s"
             break
@@ -103,12 +183,25 @@ def simulate(scenario: Scenario, cfg: RunConfig) -> RunResult:
     metrics = compute_metrics(trace, scenario, cfg.vehicle, ts)
     metrics["wall_time_s"] = wall
     metrics["real_time_factor"] = metrics["sim_time_s"] / wall if wall > 0 else float("nan")
-    return RunResult(scenario.name, cfg.run.controller, status, trace, {"status": status, **metrics}, cfg.to_dict(),
-                     message, extras={"scenario": scenario})
+    return RunResult(
+        scenario.name,
+        cfg.run.controller,
+        status,
+        trace,
+        {"status": status, **metrics},
+        cfg.to_dict(),
+        message,
+        extras={"scenario": scenario},
+    )
 
 
-def run(scenario_name: str, controller: str | None = None, config_file: str | None = None,
-        overrides: list[str] | None = None, seed: int | None = None) -> RunResult:
+def run(
+    scenario_name: str,
+    controller: str | None = None,
+    config_file: str | None = None,
+    overrides: list[str] | None = None,
+    seed: int | None = None,
+) -> RunResult:
     """Resolve the configuration, load the scenario and simulate (what ``avctl run`` does)."""
     cfg = load_run_config(config_file, overrides, scenario_name, controller, seed)
     scenario = load_scenario(scenario_name, cfg.scenario, cfg.vehicle.width_m)

@@ -44,8 +44,13 @@ class RunResult:
         """Write metrics.json, trace.parquet and config.toml into ``directory`` (created)."""
         d = Path(directory)
         d.mkdir(parents=True, exist_ok=True)
-        payload = {"scenario": self.scenario, "controller": self.controller, "status": self.status,
-                   "message": self.message, **{k: _json_safe(v) for k, v in self.metrics.items()}}
+        payload = {
+            "scenario": self.scenario,
+            "controller": self.controller,
+            "status": self.status,
+            "message": self.message,
+            **{k: _json_safe(v) for k, v in self.metrics.items()},
+        }
         (d / "metrics.json").write_text(json.dumps(payload, indent=2) + "\n")
         self.trace.to_parquet(d / "trace.parquet", index=False)
         (d / "config.toml").write_text(dumps_toml(self.config))
@@ -57,5 +62,12 @@ class RunResult:
         payload = json.loads((d / "metrics.json").read_text())
         head = {k: payload.pop(k) for k in ("scenario", "controller", "status", "message")}
         metrics = {k: (float("nan") if v is None else v) for k, v in payload.items()}
-        return RunResult(head["scenario"], head["controller"], head["status"], pd.read_parquet(d / "trace.parquet"),
-                         metrics, read_toml(d / "config.toml"), head["message"])
+        return RunResult(
+            head["scenario"],
+            head["controller"],
+            head["status"],
+            pd.read_parquet(d / "trace.parquet"),
+            metrics,
+            read_toml(d / "config.toml"),
+            head["message"],
+        )

@@ -100,8 +100,14 @@ class RunConfig:
 
 
 SECTIONS: dict[str, type] = {
-    "run": RunSettings, "plant": PlantSettings, "scenario": ScenarioOptions, "pid": PIDSettings,
-    "mpc": MPCSettings, "rls": RLSSettings, "planner": PlannerSettings, "sim": SimSettings,
+    "run": RunSettings,
+    "plant": PlantSettings,
+    "scenario": ScenarioOptions,
+    "pid": PIDSettings,
+    "mpc": MPCSettings,
+    "rls": RLSSettings,
+    "planner": PlannerSettings,
+    "sim": SimSettings,
     "baseline": BaselineSettings,
 }
 
@@ -131,9 +137,13 @@ def build_config(data: dict[str, Any], where: str) -> RunConfig:
     return RunConfig(**kwargs)
 
 
-def load_run_config(config_file: str | Path | None = None, overrides: list[str] | None = None,
-                    scenario_name: str | None = None, controller: str | None = None,
-                    seed: int | None = None) -> RunConfig:
+def load_run_config(
+    config_file: str | Path | None = None,
+    overrides: list[str] | None = None,
+    scenario_name: str | None = None,
+    controller: str | None = None,
+    seed: int | None = None,
+) -> RunConfig:
     """Resolve defaults, the scenario's PID preset, the user's file and the overrides."""
     data: dict[str, Any] = {}
     sources = []
@@ -156,6 +166,8 @@ def load_run_config(config_file: str | Path | None = None, overrides: list[str] 
         cost = "enhanced" if cfg.run.controller == "e-mpc" else "standard"
         asked = data.get("mpc", {}).get("cost")
         if asked is not None and asked != cost:
-            raise ConfigError(f"mpc.cost = {asked!r} contradicts --controller {cfg.run.controller} (which means {cost!r})")
+            raise ConfigError(
+                f"mpc.cost = {asked!r} contradicts --controller {cfg.run.controller} (which means {cost!r})"
+            )
         cfg = dataclasses.replace(cfg, mpc=dataclasses.replace(cfg.mpc, cost=cost))
     return cfg

@@ -22,11 +22,14 @@ from avctl.tuning.pso import PSOResult
 
 def gains_toml(best: np.ndarray, scenario: str, optimizer: str, seed: int, cost: float) -> str:
     """A run-config fragment with the tuned gains, loadable by ``avctl run --config``."""
-    header = (f"# PSO-tuned speed PID gains for {scenario}: {optimizer}, seed {seed}.\n"
-              f"# Speed MSE on the tuning model: {cost:.6g} (m/s)^2. Reproduce: avctl tune-pid {scenario} "
-              f"--optimizer {optimizer} --seed {seed}\n")
-    return header + dumps_toml({"pid": {"kp": round(float(best[0]), 6), "ki": round(float(best[1]), 6),
-                                        "kd": round(float(best[2]), 6)}})
+    header = (
+        f"# PSO-tuned speed PID gains for {scenario}: {optimizer}, seed {seed}.\n"
+        f"# Speed MSE on the tuning model: {cost:.6g} (m/s)^2. Reproduce: avctl tune-pid {scenario} "
+        f"--optimizer {optimizer} --seed {seed}\n"
+    )
+    return header + dumps_toml(
+        {"pid": {"kp": round(float(best[0]), 6), "ki": round(float(best[1]), 6), "kd": round(float(best[2]), 6)}}
+    )
 
 
 def convergence_figure(result: PSOResult, path: Path, title: str) -> None:
@@ -45,8 +48,9 @@ def convergence_figure(result: PSOResult, path: Path, title: str) -> None:
     plt.close(fig)
 
 
-def tune_and_write(scenario_name: str, optimizer: str, config_file: str | None, overrides: list[str],
-                   seed: int | None, out: Path) -> dict[str, Any]:
+def tune_and_write(
+    scenario_name: str, optimizer: str, config_file: str | None, overrides: list[str], seed: int | None, out: Path
+) -> dict[str, Any]:
     """Tune, write gains.toml, history.parquet, convergence.png and speed.png; return a summary."""
     cfg = load_run_config(config_file, overrides, scenario_name, None, seed)
     scenario = load_scenario(scenario_name, cfg.scenario, cfg.vehicle.width_m)
@@ -56,28 +60,52 @@ def tune_and_write(scenario_name: str, optimizer: str, config_file: str | None, 
     settings = TuningSettings(optimizer=optimizer)
     rng = np.random.default_rng(cfg.run.seed)
     t0 = time.perf_counter()
-    with Progress(TextColumn("[bold]tune-pid"), BarColumn(), TextColumn("gen {task.completed}/{task.total}"),
-                  TextColumn("best MSE {task.fields[best]:.5g}"), TimeRemainingColumn(), transient=True) as bar:
+    with Progress(
+        TextColumn("[bold]tune-pid"),
+        BarColumn(),
+        TextColumn("gen {task.completed}/{task.total}"),
+        TextColumn("best MSE {task.fields[best]:.5g}"),
+        TimeRemainingColumn(),
+        transient=True,
+    ) as bar:
         task = bar.add_task("pso", total=settings.pso.generations, best=float("nan"))
-        result = tune_pid(objective, settings, rng,
-                          callback=lambda g, r: bar.update(task, completed=g, best=r.best_cost))
+        result = tune_pid(
+            objective, settings, rng, callback=lambda g, r: bar.update(task, completed=g, best=r.best_cost)
+        )
     wall = time.perf_counter() - t0
     out.mkdir(parents=True, exist_ok=True)
-    (out / "gains.toml").write_text(gains_toml(result.best_x, scenario.name, optimizer, cfg.run.seed,
-                                               result.best_cost))
-    pd.DataFrame({"generation": np.arange(len(result.best_history)), "best_mse": result.best_history,
-                  "mean_mse": result.mean_history}).to_parquet(out / "history.parquet", index=False)
+    (out / "gains.toml").write_text(gains_toml(result.best_x, scenario.name, optimizer, cfg.run.seed, result.best_cost))
+    pd.DataFrame(
+        {
+            "generation": np.arange(len(result.best_history)),
+            "best_mse": result.best_history,
+            "mean_mse": result.mean_history,
+        }
+    ).to_parquet(out / "history.parquet", index=False)
     convergence_figure(result, out / "convergence.png", f"{scenario.name}: {optimizer} convergence")
     # The tuned gains on the full plant, closed loop with the lateral E-MPC.
-    tuned = dataclasses.replace(cfg, pid=dataclasses.replace(cfg.pid, kp=float(result.best_x[0]),
-                                                             ki=float(result.best_x[1]), kd=float(result.best_x[2])))
+    tuned = dataclasses.replace(
+        cfg,
+        pid=dataclasses.replace(
+            cfg.pid, kp=float(result.best_x[0]), ki=float(result.best_x[1]), kd=float(result.best_x[2])
+        ),
+    )
     run = simulate(scenario, tuned)
     from avctl.report.figures import fig_speed, plt
 
     fig = fig_speed([run])
     fig.savefig(out / "speed.png", dpi=110)
     plt.close(fig)
-    return {"scenario": scenario.name, "optimizer": optimizer, "seed": cfg.run.seed,
-            "kp": float(result.best_x[0]), "ki": float(result.best_x[1]), "kd": float(result.best_x[2]),
-            "tuning_model_mse": result.best_cost, "evaluations": result.evaluations, "tuning_wall_s": wall,
-            "full_plant_speed_mse": run.metrics["speed_mse_mps2"], "full_plant_status": run.status}
+    return {
+        "scenario": scenario.name,
+        "optimizer": optimizer,
+        "seed": cfg.run.seed,
+        "kp": float(result.best_x[0]),
+        "ki": float(result.best_x[1]),
+        "kd": float(result.best_x[2]),
+        "tuning_model_mse": result.best_cost,
+        "evaluations": result.evaluations,
+        "tuning_wall_s": wall,
+        "full_plant_speed_mse": run.metrics["speed_mse_mps2"],
+        "full_plant_status": run.status,
+    }

@@ -1,11 +1,12 @@
 """The PID tuning objective: speed-tracking MSE on the nonlinear longitudinal model (eq. 1-6).
 
 The tuning model is the paper's, not the plant: one body, eq. 1 (drag with the wind along the
-heading, rolling resistance, grade), the motor map and single gear (eq. 2-3), rigid wheels with their
-inertia and damping (eq. 4 under its "negligible slip" assumption), traction and braking capped by
-the Magic Formula's peak ``mu D F_z`` (eq. 5), the brakes of eq. 6 (through the plant's per-MPa wheel torques), and the same pedal lags as the
-plant. The controller under test is the very :func:`~avctl.control.pid.pid_update` the closed loop
-runs. The whole swarm is simulated in one compiled call.
+heading, rolling resistance, grade), the motor map and single gear (eq. 2-3), rigid wheels with
+their inertia and damping (eq. 4 under its "negligible slip" assumption), traction and braking
+capped by the Magic Formula's peak ``mu D F_z`` (eq. 5), the brakes of eq. 6 (through the plant's
+per-MPa wheel torques), and the same pedal lags as the plant. The controller under test is the very
+:func:`~avctl.control.pid.pid_update` the closed loop runs. The whole swarm is simulated in one
+compiled call.
 """
 
 from __future__ import annotations
@@ -102,8 +103,9 @@ def _longitudinal_rate(v, thr, brk, headwind, grade, mu, kp):  # type: ignore[no
     g = GRAVITY_MPS2
     r = kp.wheel_radius
     omega_w = v / r  # eq. 4: negligible slip
-    t_motor = thr * motor_torque_limit(kp.gear_ratio * omega_w, kp.motor_max_torque, kp.motor_max_power,
-                                       kp.motor_max_speed)
+    t_motor = thr * motor_torque_limit(
+        kp.gear_ratio * omega_w, kp.motor_max_torque, kp.motor_max_power, kp.motor_max_speed
+    )
     wheelbase = kp.lf + kp.lr
     weight = kp.mass_kg * g * math.cos(grade)
     fz_driven = weight * (2.0 * kp.drive_front * kp.lr + 2.0 * kp.drive_rear * kp.lf) / wheelbase
@@ -120,8 +122,7 @@ def _longitudinal_rate(v, thr, brk, headwind, grade, mu, kp):  # type: ignore[no
 
 
 @njit(cache=True)
-def swarm_speed_mse(gains, v_ref, a_ref, headwind, grade, mu, v0, kp, ts, h, tau_d, k_ff,
-                    brake_max):  # type: ignore[no-untyped-def]
+def swarm_speed_mse(gains, v_ref, a_ref, headwind, grade, mu, v0, kp, ts, h, tau_d, k_ff, brake_max):  # type: ignore[no-untyped-def]
     """Speed-tracking MSE [(m/s)^2] of each gain row ``[Kp, Ki, Kd]`` over the profile."""
     n_particles = gains.shape[0]
     n_steps = v_ref.shape[0]
@@ -155,8 +156,9 @@ def swarm_speed_mse(gains, v_ref, a_ref, headwind, grade, mu, v0, kp, ts, h, tau
 class SpeedObjective:
     """``cost(X)`` for a swarm of gain rows, on one scenario's speed profile."""
 
-    def __init__(self, car: VehicleParams, profile: SpeedProfile, pid: PIDSettings, ts: float,
-                 step_s: float = 0.01) -> None:
+    def __init__(
+        self, car: VehicleParams, profile: SpeedProfile, pid: PIDSettings, ts: float, step_s: float = 0.01
+    ) -> None:
         self.kp: KernelParams = kernel_params(car)
         self.profile, self.pid, self.ts, self.step_s = profile, pid, ts, step_s
         self.evaluations = 0
@@ -166,12 +168,24 @@ class SpeedObjective:
         gains = np.atleast_2d(np.asarray(gains, dtype=float))
         self.evaluations += gains.shape[0]
         p = self.profile
-        return swarm_speed_mse(gains, p.v_ref, p.a_ref, p.headwind, p.grade, p.mu, p.v0, self.kp, self.ts,
-                               self.step_s, self.pid.derivative_filter_s, self.pid.feedforward_gain, self.brake_max)
+        return swarm_speed_mse(
+            gains,
+            p.v_ref,
+            p.a_ref,
+            p.headwind,
+            p.grade,
+            p.mu,
+            p.v0,
+            self.kp,
+            self.ts,
+            self.step_s,
+            self.pid.derivative_filter_s,
+            self.pid.feedforward_gain,
+            self.brake_max,
+        )
 
 
-def tune_pid(objective: SpeedObjective, settings: TuningSettings, rng: np.random.Generator,
-             callback=None) -> PSOResult:  # type: ignore[no-untyped-def]
+def tune_pid(objective: SpeedObjective, settings: TuningSettings, rng: np.random.Generator, callback=None) -> PSOResult:  # type: ignore[no-untyped-def]
     """Run the chosen swarm on the objective; the result's ``best_x`` is ``[Kp, Ki, Kd]``."""
     variant = "improved" if settings.optimizer == "improved-pso" else "standard"
     return minimize(objective, settings.bounds, rng, settings.pso, variant, callback)

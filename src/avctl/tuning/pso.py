@@ -23,6 +23,8 @@ from avctl.config import check_nonnegative, check_positive
 Objective = Callable[[np.ndarray], np.ndarray]
 
 # Eq. 19's stages: (upper bound of g / G, alpha, beta).
+EQ19_DESIGN_GENERATIONS = 25
+"""Table II's G, for which eq. 19's per-generation steps were written."""
 EQ19_STAGES = ((0.30, 0.085, -0.0425), (0.60, 0.045, -0.09), (0.85, -0.025, 0.05), (1.0, -0.0025, 0.0025))
 
 
@@ -92,8 +94,14 @@ def _check_bounds(bounds: np.ndarray) -> np.ndarray:
     return bounds
 
 
-def minimize(objective: Objective, bounds: np.ndarray, rng: np.random.Generator, settings: PSOSettings | None = None,
-             variant: str = "improved", callback: Callable[[int, PSOResult], None] | None = None) -> PSOResult:
+def minimize(
+    objective: Objective,
+    bounds: np.ndarray,
+    rng: np.random.Generator,
+    settings: PSOSettings | None = None,
+    variant: str = "improved",
+    callback: Callable[[int, PSOResult], None] | None = None,
+) -> PSOResult:
     """Minimise ``objective`` over the box ``bounds`` with the improved or the standard PSO."""
     s = settings or PSOSettings()
     bounds = _check_bounds(bounds)
@@ -134,8 +142,11 @@ def minimize(objective: Objective, bounds: np.ndarray, rng: np.random.Generator,
         finite = cost[np.isfinite(cost)]
         result.mean_history.append(float(np.mean(finite)) if finite.size else float("inf"))
         if variant == "improved":
-            alpha, beta = acceleration_steps(g, s.generations)  # eq. 19
-            c1, c2 = max(c1 + alpha, 0.0), max(c2 + beta, 0.0)
+            # Eq. 19's steps are per generation for Table II's G = 25; for another G we scale them by
+            # 25 / G so that c1 and c2 follow the same course over g / G (exactly eq. 19 at G = 25).
+            alpha, beta = acceleration_steps(g, s.generations)
+            scale = EQ19_DESIGN_GENERATIONS / s.generations
+            c1, c2 = max(c1 + alpha * scale, 0.0), max(c2 + beta * scale, 0.0)
         if callback is not None:
             callback(g, result)
     return result

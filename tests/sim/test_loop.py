@@ -1,0 +1,89 @@
+"""The closed loop end to end: the paper's lane change, statuses, save/load and determinism."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from avctl.errors import DivergenceError
+from avctl.road.library import load_scenario
+from avctl.sim.loop import run, simulate
+from avctl.sim.result import RunResult
+from avctl.sim.run_config import load_run_config
+from avctl.vehicle.plant import Plant
+
+
+@pytest.fixture(scope="module")
+def lane_change():
+    return run("paper-lane-change", "e-mpc")
+
+
+def test_lane_change_beats_the_papers_carsim_figures(lane_change):
+    m = lane_change.metrics
+    assert lane_change.status == "ok"
+    # The paper's E-MPC in CarSim: 2.12e-4 m^2, 0.053 m, 1.23e-4 rad^2, 0.0213 (m/s)^2. We aim for
+    # ten times better on lateral MSE with the wind, the actuator lags and the RLS all on.
+    assert m["lateral_mse_m2"] <= 2.12e-5
+    assert m["lateral_max_abs_m"] <= 0.05
+    assert m["heading_mse_rad2"] <= 1.23e-4
+    assert m["speed_mse_mps2"] <= 0.0213
+    assert m["qp_failures"] == 0
+    assert m["sim_time_s"] == pytest.approx(8.6, abs=0.11)
+
+
+def test_lane_change_trace_is_complete(lane_change):
+    tr = lane_change.trace
+    assert len(tr) >= 85
+    assert tr.isna().sum().drop(["slack"]).max() == 0
+    # The RLS moved off its initial guess during the manoeuvre and stayed within 25 % of the truth.
+    assert tr.cf_hat_n_rad.iloc[-1] != tr.cf_hat_n_rad.iloc[0]
+    assert np.all(np.abs(tr.cf_hat_n_rad / tr.cf_true_n_rad - 1) < 0.25)
+    # Steering stayed within its bound (eq. 15) and the side slip within eq. 13.
+    assert np.all(np.abs(tr.steer_cmd_rad) <= tr.steer_bound_rad + 1e-9)
+    assert np.all(np.abs(tr.sideslip_rad) <= tr.sideslip_bound_rad)
+
+
+def test_save_and_load_round_trip(lane_change, tmp_path):
+    lane_change.save(tmp_path / "run")
+    back = RunResult.load(tmp_path / "run")
+    assert back.status == "ok" and back.scenario == "paper-lane-change"
+    pd.testing.assert_frame_equal(back.trace, lane_change.trace)
+    assert back.metrics["lateral_mse_m2"] == lane_change.metrics["lateral_mse_m2"]
+    assert back.config["vehicle"]["mass_kg"] == 1575.0
+    # The saved config replays the run exactly.
+    again = run("paper-lane-change", "e-mpc", config_file=str(tmp_path / "run" / "config.toml"))
+    np.testing.assert_array_equal(again.trace.y_m.to_numpy(), lane_change.trace.y_m.to_numpy())
+
+
+def test_same_config_and_seed_give_identical_traces():
+    a = run("paper-lane-change", "mpc", overrides=["plant.noise=true", "scenario.duration_s=3.0"], seed=4)
+    b = run("paper-lane-change", "mpc", overrides=["plant.noise=true", "scenario.duration_s=3.0"], seed=4)
+    cols = [c for c in a.trace.columns if not c.endswith("_us")]
+    pd.testing.assert_frame_equal(a.trace[cols], b.trace[cols])
+    c = run("paper-lane-change", "mpc", overrides=["plant.noise=true", "scenario.duration_s=3.0"], seed=5)
+    assert not np.array_equal(a.trace.y_m.to_numpy(), c.trace.y_m.to_numpy())
+
+
+def test_divergence_is_recorded_with_the_partial_trace(monkeypatch):
+    original = Plant.advance
+
+    def failing(self, command, env, dt):
+        if self.t >= 0.95:
+            raise DivergenceError("plant diverged at t = 1.000 s (injected)", self.t, self.state.copy())
+        original(self, command, env, dt)
+
+    monkeypatch.setattr(Plant, "advance", failing)
+    result = run("paper-lane-change", "e-mpc")
+    assert result.status == "diverged" and "injected" in result.message
+    assert result.trace.t_s.iloc[-1] == pytest.approx(1.0)
+    assert result.metrics["status"] == "diverged"
+
+
+def test_off_path_ends_the_run():
+    cfg = load_run_config(scenario_name="straight", overrides=["sim.off_path_m=2.0"])
+    sc = dataclasses.replace(load_scenario("straight"), initial_lateral_offset_m=2.5)
+    result = simulate(sc, cfg)
+    assert result.status == "off-path" and len(result.trace) == 1

@@ -1,0 +1,74 @@
+"""The command line: outputs, exit codes and one-line errors."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from avctl.cli import main
+
+
+def test_run_writes_results(tmp_path, capsys):
+    out = tmp_path / "r"
+    code = main(["run", "straight", "--set", "scenario.duration_s=3.0", "--out", str(out), "--no-figures"])
+    assert code == 0
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["status"] == "ok" and metrics["sim_time_s"] == pytest.approx(3.0)
+    assert (out / "trace.parquet").exists() and (out / "config.toml").exists()
+    assert "speed MSE" in capsys.readouterr().out
+
+
+def test_scenarios_lists_the_builtins(capsys):
+    assert main(["scenarios"]) == 0
+    assert "paper-lane-change" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["run", "nowhere"], "unknown scenario 'nowhere'"),
+        (["run", "straight", "--set", "vehicle.mass_kg=-1"], "mass_kg must be > 0"),
+        (["run", "straight", "--set", "mpc.horizn=3"], "unknown key 'horizn'"),
+        (["run", "straight", "--set", "scenario.mu=0"], "mu must be in"),
+        (["run", "straight", "--plant", "carsim"], "[run].plant: must be one of"),
+        (["run", "paper-lane-change", "--set", "scenario.speed_kph=80"], "does not take this option"),
+        (["compare", "straight", "--controllers", "e-mpc,bogus"], "unknown 'bogus'"),
+        (["report", "/nonexistent/dir"], "no such directory"),
+    ],
+)
+def test_user_errors_are_one_line_and_exit_2(argv, message, capsys):
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.count("\n") == 1 and "Traceback" not in err
+
+
+def test_malformed_config_file(tmp_path, capsys):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[pid\nkp = 1")
+    assert main(["run", "straight", "--config", str(bad)]) == 2
+    assert "malformed TOML" in capsys.readouterr().err
+
+
+def test_internal_errors_say_they_are_bugs(monkeypatch, capsys):
+    import avctl.cli as cli
+
+    monkeypatch.setitem(cli.COMMANDS, "scenarios", lambda args: 1 / 0)
+    assert main(["scenarios"]) == 1
+    err = capsys.readouterr().err
+    assert "internal error" in err and "bug" in err
+
+
+def test_compare_and_report(tmp_path):
+    out = tmp_path / "c"
+    assert (
+        main(
+            ["compare", "straight", "--controllers", "e-mpc,lqr", "--set", "scenario.duration_s=2.0", "--out", str(out)]
+        )
+        == 0
+    )
+    assert (out / "e-mpc" / "metrics.json").exists() and (out / "lqr" / "metrics.json").exists()
+    assert (out / "speed.png").exists() and (out / "compare.md").exists()
+    assert main(["report", str(out)]) == 0
+    page = (out / "report.html").read_text()
+    assert "data:image/png;base64" in page and "lqr" in page
