@@ -33,10 +33,11 @@ class PlannerSettings:
     """Share of mu that eq. 12 may use [-]. 1 is eq. 12 at the friction limit, which leaves the
     tyres no reserve for steering corrections or braking in the bend (measured: the general run
     leaves the road at 1.0 and at 0.9); we plan at 0.8."""
-    accel_max_mps2: float = 2.0
-    """Longitudinal acceleration allowed by the forward pass [m/s^2]."""
-    decel_max_mps2: float = 3.0
-    """Deceleration allowed by the backward pass [m/s^2]."""
+    accel_max_mps2: float = 1.5
+    """Longitudinal acceleration allowed by the forward pass [m/s^2]; a comfort value (ours)."""
+    decel_max_mps2: float = 2.0
+    """Deceleration allowed by the backward pass [m/s^2]; a comfort value (ours). Measured on the
+    general run: 3.0 needs brake steps the 0.45 s brake lag turns into a 2x larger speed MSE."""
     preview_s: float = 1.0
     """The cap is read this far ahead of the car (at its speed), so that the pedal lags (0.75 s and
     0.45 s) have the speed down when the bend arrives [s]."""
