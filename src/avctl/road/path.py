@@ -18,6 +18,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 from scipy.interpolate import splev, splprep
 
 from avctl.errors import ScenarioError
@@ -87,7 +88,7 @@ class Path:
         except Exception as exc:  # scipy's fitpack errors are ValueError / TypeError mixes
             raise ScenarioError(f"path: cannot fit a spline through the points ({exc})") from None
         # Arc length s(u) on a dense grid of the spline parameter.
-        uu = np.linspace(0.0, 1.0, max(4000, 40 * x.size))
+        uu = np.linspace(0.0, 1.0, max(4000, 10 * x.size))
         dx, dy = splev(uu, tck, der=1)
         speed = np.hypot(dx, dy)
         s_of_u = np.concatenate([[0.0], np.cumsum(0.5 * (speed[1:] + speed[:-1]) * np.diff(uu))])
@@ -149,16 +150,41 @@ class Path:
             hi = min(self.s.size, int((s_guess + ahead_m) / self.ds) + 2)
             if hi - lo < 2:
                 lo, hi = max(0, self.s.size - 2), self.s.size
-        d2 = (self.x[lo:hi] - x) ** 2 + (self.y[lo:hi] - y) ** 2
-        i = lo + int(np.argmin(d2))
-        # Refine along the local tangent (the table is fine enough for one step).
-        h = self.heading[i]
-        tx, ty = math.cos(h), math.sin(h)
-        s = self.s[i] + (x - self.x[i]) * tx + (y - self.y[i]) * ty
-        if 0 < i < self.s.size - 1:
-            s = float(np.clip(s, self.s[i - 1], self.s[i + 1]))
-        px, py = self.position(s)
-        h = float(self.heading_at(s))
-        lateral = -(x - float(px)) * math.sin(h) + (y - float(py)) * math.cos(h)
+        s, lateral, h = _project(self.s, self.x, self.y, self.heading, lo, hi, float(x), float(y))
         heading_error = 0.0 if psi is None else float(wrap_angle(psi - h))
-        return Projection(float(s), float(lateral), heading_error)
+        return Projection(s, lateral, heading_error)
+
+
+@njit(cache=True)
+def _interp_uniform(s, table_s, values):  # type: ignore[no-untyped-def]
+    """Linear interpolation on the uniform table, clamped at the ends."""
+    n = table_s.shape[0]
+    ds = table_s[1] - table_s[0]
+    q = min(max(s, 0.0), table_s[n - 1])
+    i = min(int(q / ds), n - 2)
+    w = (q - table_s[i]) / ds
+    return values[i] * (1.0 - w) + values[i + 1] * w
+
+
+@njit(cache=True)
+def _project(table_s, xs, ys, hs, lo, hi, x, y):  # type: ignore[no-untyped-def]
+    """Nearest table point in [lo, hi), refined along its tangent; (s, signed lateral, heading).
+
+    Beyond either end the path continues straight along its end tangent (as :meth:`Path.position`).
+    """
+    best, i = np.inf, lo
+    for j in range(lo, hi):
+        d2 = (xs[j] - x) ** 2 + (ys[j] - y) ** 2
+        if d2 < best:
+            best, i = d2, j
+    tx, ty = math.cos(hs[i]), math.sin(hs[i])
+    s = table_s[i] + (x - xs[i]) * tx + (y - ys[i]) * ty
+    n = table_s.shape[0]
+    if 0 < i < n - 1:
+        s = min(max(s, table_s[i - 1]), table_s[i + 1])
+    sc = min(max(s, 0.0), table_s[n - 1])
+    h = _interp_uniform(sc, table_s, hs)
+    px = _interp_uniform(sc, table_s, xs) + (s - sc) * math.cos(h)
+    py = _interp_uniform(sc, table_s, ys) + (s - sc) * math.sin(h)
+    lateral = -(x - px) * math.sin(h) + (y - py) * math.cos(h)
+    return s, lateral, h

@@ -189,6 +189,7 @@ class Plant:
         self.t = 0.0
         self._u = np.zeros(3)
         self._env = Environment().to_array()
+        self._outputs: np.ndarray | None = None  # forces at the current state, computed on demand
 
     def reset(
         self, x_m: float = 0.0, y_m: float = 0.0, psi_rad: float = 0.0, speed_mps: float = 0.0, t: float = 0.0
@@ -200,6 +201,7 @@ class Plant:
         self.state[S.OMEGA_FL : S.OMEGA_RR + 1] = speed_mps / self.params.wheel_radius_m
         self.t = t
         self._u[:] = 0.0
+        self._outputs = None
 
     def advance(self, command: Command, env: Environment, dt: float) -> None:
         """Integrate for ``dt`` seconds with ``command`` and ``env`` held.
@@ -214,6 +216,7 @@ class Plant:
         self._env = env.to_array()
         h = self.settings.step_s
         n = max(1, round(dt / h))
+        self._outputs = None
         done = integrate(self.state, self._u, self._env, self.kp, dt / n, n)
         self.t += done * dt / n
         if done < n:
@@ -225,8 +228,18 @@ class Plant:
             )
 
     def outputs(self) -> np.ndarray:
-        """The intermediate forces (indices :class:`~avctl.vehicle.dynamics.O`) at the current state."""
-        return evaluate(self.state, self._u, self._env, self.kp)[1]
+        """The intermediate forces (indices :class:`~avctl.vehicle.dynamics.O`) at the current state.
+
+        Cached until the state changes through :meth:`advance` or :meth:`reset` (code that writes
+        ``state`` directly must call :meth:`invalidate`).
+        """
+        if self._outputs is None:
+            self._outputs = evaluate(self.state, self._u, self._env, self.kp)[1]
+        return self._outputs
+
+    def invalidate(self) -> None:
+        """Forget cached outputs after writing to ``state`` directly."""
+        self._outputs = None
 
     def derivative(self) -> np.ndarray:
         """The state derivative at the current state, command and environment."""
