@@ -94,9 +94,8 @@ def main() -> None:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # OSQP's "solution may be inaccurate" is part of what we measure
         default_us, default_diffs, default_first, default_status, default_solver = run_cvxpy()
-        tight_us, tight_diffs, tight_first, tight_status, tight_solver = run_cvxpy(
-            solver="CLARABEL", tol_gap_abs=1e-10, tol_gap_rel=1e-10, tol_feas=1e-10
-        )
+        tight = {"solver": "CLARABEL", "tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10, "tol_feas": 1e-10}
+        tight_us, tight_diffs, tight_first, tight_status, tight_solver = run_cvxpy(**tight)
     result = {
         "mpc_step_median_us": float(np.median(us)),
         "mpc_step_p99_us": float(np.percentile(us, 99)),

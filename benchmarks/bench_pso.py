@@ -54,7 +54,7 @@ def main() -> None:
     from scipy.optimize import differential_evolution
 
     for seed in SEEDS:
-        np.random.seed(seed)  # pyswarms draws from numpy's global generator
+        np.random.seed(seed)  # noqa: NPY002 - pyswarms draws from numpy's global generator
         opt = ps.single.GlobalBestPSO(
             n_particles=s.n_particles,
             dimensions=3,
