@@ -56,3 +56,20 @@ def test_planner_slows_before_a_bend_and_can_be_disabled():
     s_bend = float(sc.path.s[np.argmax(np.abs(sc.path.curvature))])
     assert planner.limit(s_bend - 20.0) < 120 / 3.6
     assert SpeedPlanner(sc, PlannerSettings(enabled=False)).speed(0.0, s_bend) == pytest.approx(120 / 3.6)
+
+
+def test_friction_circle_limits_acceleration_in_bends():
+    # On a constant-radius bend near the cap, the forward pass may not also ask for full acceleration.
+    s = np.linspace(0.0, 200.0, 401)
+    kappa = np.full(s.size, 1 / 50.0)
+    grip = np.full(s.size, 0.8 * G)
+    v0 = np.full(s.size, 40.0)
+    v0[0] = 5.0
+    free = limit_accelerations(s, v0, accel=3.0, decel=3.0)
+    circle = limit_accelerations(s, v0, accel=3.0, decel=3.0, kappa=kappa, grip=grip)
+    assert np.all(circle <= free + 1e-12)
+    ax = np.diff(circle**2) / (2 * np.diff(s))
+    ay = circle[:-1] ** 2 * kappa[:-1]
+    room = np.sqrt(np.maximum(grip[0] ** 2 - ay**2, 0.0))
+    assert np.all(ax <= np.maximum(room, 0.2) + 1e-9)  # inside the circle (or at the 0.2 m/s^2 floor)
+    assert np.max(ax) > 2.9 and ax[-1] < 1.0  # full acceleration while slow, little near the cap

@@ -196,3 +196,16 @@ def test_bad_scenario_files(tmp_path, body, error, message):
     with pytest.raises(error, match=message):
         load_scenario(str(f))
     assert issubclass(error, Exception)
+
+
+def test_shipped_example_files_load():
+    from pathlib import Path as FsPath
+
+    import avctl
+
+    folder = FsPath(avctl.__file__).parent / "data" / "scenarios"
+    files = sorted(folder.glob("*.toml"))
+    assert len(files) >= 2
+    for f in files:
+        sc = load_scenario(str(f))
+        assert sc.path.length_m > 100 and sc.description

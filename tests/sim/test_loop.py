@@ -87,3 +87,38 @@ def test_off_path_ends_the_run():
     sc = dataclasses.replace(load_scenario("straight"), initial_lateral_offset_m=2.5)
     result = simulate(sc, cfg)
     assert result.status == "off-path" and len(result.trace) == 1
+
+
+def test_cones_hit_counts_the_footprint():
+    from avctl.sim.metrics import cones_hit
+    from avctl.vehicle.params import load_vehicle
+
+    sc = load_scenario("iso3888-1")
+    car = load_vehicle()
+    x = np.linspace(0.0, sc.path.length_m, 800)
+    # Driving straight along lane 3's right edge (y = 3.5 m, the body spanning 2.575 .. 4.425 m)
+    # knocks down that row (25 m of gate at ~3 m spacing: 9 cones) and lane 5's left row at
+    # y = 1.3 w + 0.25 = 2.655 m (30 m: 11 cones); lane 1's left row at 2.285 m is just clear.
+    straight = pd.DataFrame({"t_s": x / 20.0, "x_m": x, "y_m": np.full_like(x, 3.5), "psi_rad": 0.0 * x})
+    assert cones_hit(straight, sc.cones, car) == 9 + 11
+    px, py = sc.path.position(x)
+    on_path = pd.DataFrame({"t_s": x / 20.0, "x_m": px, "y_m": py, "psi_rad": sc.path.heading_at(x)})
+    assert cones_hit(on_path, sc.cones, car) == 0
+
+
+def test_tuned_gains_file_is_a_run_config(tmp_path):
+    from avctl.tuning.command import gains_toml
+
+    f = tmp_path / "gains.toml"
+    f.write_text(gains_toml(np.array([2.0, 0.03, 0.4]), "straight", "improved-pso", 0, 0.01))
+    cfg = load_run_config(f, scenario_name="straight")
+    assert (cfg.pid.kp, cfg.pid.ki, cfg.pid.kd) == (2.0, 0.03, 0.4)
+
+
+def test_authors_code_mpc_preset_loads():
+    from avctl.sim.run_config import pid_preset_path
+
+    preset = pid_preset_path("paper-lane-change").parent / "mpc_authors_code.toml"
+    cfg = load_run_config(preset, scenario_name="paper-lane-change")
+    assert (cfg.mpc.horizon, cfg.mpc.beta, cfg.mpc.q_lateral, cfg.mpc.r_steer_rate) == (6, 2.5, 125.0, 15.0)
+    assert cfg.pid.kp == load_run_config(scenario_name="paper-lane-change").pid.kp  # the PID preset stays

@@ -74,3 +74,13 @@ def test_eq19_stages():
     assert acceleration_steps(10, 25) == (0.045, -0.09)
     assert acceleration_steps(20, 25) == (-0.025, 0.05)
     assert acceleration_steps(25, 25) == (-0.0025, 0.0025)
+
+
+def test_classes_wrap_the_two_variants():
+    from avctl.tuning.pso import ImprovedPSO, StandardPSO
+
+    a = ImprovedPSO().minimize(sphere, BOX, np.random.default_rng(3))
+    b = minimize(sphere, BOX, np.random.default_rng(3), PSOSettings(), "improved")
+    np.testing.assert_array_equal(a.best_x, b.best_x)
+    c = StandardPSO().minimize(sphere, BOX, np.random.default_rng(3))
+    assert not np.array_equal(a.best_x, c.best_x)

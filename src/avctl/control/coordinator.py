@@ -85,16 +85,22 @@ class CoordinatedController:
         self.rls = StiffnessRLS(cf0, cr0, cfg.rls)
         self.kind = cfg.run.controller
         self.lf, self.lr = car.cg_to_front_axle_m, car.cg_to_rear_axle_m
-        # The MPC's limits apply to every lateral law.
+        # The MPC's limits apply to every lateral law (the step capped by the actuator's rate).
         self.steer_max = cfg.mpc.steer_max_rad
         self.steer_step_max = cfg.mpc.steer_step_max_rad
+        if cfg.mpc.match_actuator:
+            self.steer_step_max = min(self.steer_step_max, car.steer_rate_max_rad_s * self.ts)
         if self.kind in ("e-mpc", "mpc"):
             if abs(cfg.mpc.sample_time_s - self.ts) > 1e-12:
                 raise ConfigError("mpc.sample_time_s must equal sim.sample_time_s")
             bicycle = BicycleParams(car.mass_kg, car.yaw_inertia_kgm2, self.lf, self.lr)
             mpc_settings = cfg.mpc
-            if mpc_settings.model_steering_lag:
-                mpc_settings = dataclasses.replace(mpc_settings, steering_lag_s=car.steer_time_constant_s)
+            if mpc_settings.match_actuator:
+                mpc_settings = dataclasses.replace(
+                    mpc_settings,
+                    steering_lag_s=car.steer_time_constant_s,
+                    steer_step_max_rad=min(mpc_settings.steer_step_max_rad, car.steer_rate_max_rad_s * self.ts),
+                )
             self.mpc: LateralMPC | None = LateralMPC(bicycle, mpc_settings)
             self.law = None
         else:
@@ -164,7 +170,7 @@ class CoordinatedController:
         x = np.array([m.vy_mps, e_psi, m.r_rad_s, e_y])
         if self.mpc.settings.steering_lag_s > 0:
             x = np.append(x, m.delta_rad)
-        out = self.mpc.step(x, self.u_prev, vx, cf, cr, r_ref)
+        out = self.mpc.step(x, self.u_prev, vx, cf, cr, r_ref, mu=float(self.scenario.mu(s0)))
         info.qp_status, info.qp_fallback = int(out.status), out.fallback
         info.slack, info.step_time_us, info.qp_iterations = out.slack, out.step_time_s * 1e6, out.iterations
         return out.steer_rad if math.isfinite(out.steer_rad) else self.u_prev

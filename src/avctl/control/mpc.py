@@ -33,9 +33,10 @@ import numpy as np
 from numba import njit
 
 from avctl.config import check_nonnegative, check_positive
-from avctl.control.lpv_model import BicycleParams, model_matrices
+from avctl.control.lpv_model import LX, BicycleParams, model_matrices
 from avctl.control.qp import QPStatus, solve_qp
 from avctl.control.stability import sideslip_bound_rad, steering_bound_rad
+from avctl.vehicle.params import GRAVITY_MPS2
 
 INF = 1e30
 
@@ -76,13 +77,21 @@ class MPCSettings:
     """State constraint on the lateral error [m] (eq. 24; the paper gives no limits)."""
     sideslip_state_bound: bool = True
     """State constraint |v_y| <= v_x tan(beta_max) (eq. 13 on the model's state)."""
+    yaw_rate_friction_share: float = 0.0
+    """State constraint |r| <= share mu g / v_x (0 disables). The paper gives no limits for eq. 24;
+    this one keeps the plan within the tyres' grip (as in envelope control, Beal and Gerdes 2013):
+    measured, without it the E-MPC answers a 0.3 m initial offset with steering that saturates the
+    tyres and settles into a growing limit cycle."""
     discretisation: Literal["zoh", "euler"] = "zoh"
     """Exact zero-order hold, or the paper's forward Euler."""
     steering_lag_s: float = 0.0
     """Steering actuator lag in the prediction model [s]; 0 is the paper's model (the command is
-    applied at once). The coordinator sets it to the car's actuator lag when ``model_steering_lag``."""
-    model_steering_lag: bool = True
-    """Predict with the car's steering actuator lag (ours; see ``with_steering_lag``)."""
+    applied at once). The coordinator sets it to the car's actuator lag when ``match_actuator``."""
+    match_actuator: bool = True
+    """Make the MPC know the car's steering actuator (ours): its lag enters the model
+    (``with_steering_lag``) and its rate limit caps ``steer_step_max_rad``. Measured: with the
+    paper's instant-steering model both costs go unstable on a 0.05 s, 1 rad/s actuator, and a du
+    bound above the actuator's rate turns a 0.3 m initial offset into a limit cycle."""
     min_speed_mps: float = 1.0
     """The model is scheduled at no less than this speed (it is singular at v_x = 0) [m/s]."""
 
@@ -98,7 +107,16 @@ class MPCSettings:
             "min_speed_mps",
             "lateral_error_max_m",
         )
-        check_nonnegative(self, "q_lateral", "q_heading", "rho", "rho_linear", "slack_max", "steering_lag_s")
+        check_nonnegative(
+            self,
+            "q_lateral",
+            "q_heading",
+            "rho",
+            "rho_linear",
+            "slack_max",
+            "steering_lag_s",
+            "yaw_rate_friction_share",
+        )
         if not self.r_steer_rate > 0:
             raise ValueError(f"r_steer_rate must be > 0 (the QP needs it), got {self.r_steer_rate}")
         if self.control_horizon > self.horizon:
@@ -155,7 +173,24 @@ def condense(a, b, e, n_p, n_c):  # type: ignore[no-untyped-def]
 
 @njit(cache=True)
 def build_qp_arrays(
-    xi0, r_ref, y_ref, a, b, e, c, n_c, q_stack, r_w, enhanced, rho, rho_lin, slack_max, du_max, u_lim, vy_max, ey_max
+    xi0,
+    r_ref,
+    y_ref,
+    a,
+    b,
+    e,
+    c,
+    n_c,
+    q_stack,
+    r_w,
+    enhanced,
+    rho,
+    rho_lin,
+    slack_max,
+    du_max,
+    u_lim,
+    state_idx,
+    state_lim,
 ):  # type: ignore[no-untyped-def]
     """Condense the augmented model over the horizon and fill the QP (H, f, G, bu, bl).
 
@@ -187,7 +222,8 @@ def build_qp_arrays(
                     h[k, m] += 2.0 * w * gamma[j, o, k] * gamma[j, o, m]
     for k in range(n_c):
         h[k, k] += 2.0 * r_w[k]
-    n_state = 2 * n_p
+    n_con = state_idx.shape[0]
+    n_state = n_con * n_p
     n_general = n_c + (2 * n_state if enhanced else n_state)
     g = np.zeros((n_general, n_z))
     bu = np.empty(n_z + n_general)
@@ -208,10 +244,10 @@ def build_qp_arrays(
         bl[n_z + k] = -u_lim[k] - u_prev
     # State rows (eq. 24): v_y and y at each stage.
     for j in range(n_p):
-        for q in range(2):
-            state = 0 if q == 0 else 3  # LX.VY, LX.Y
-            limit = vy_max if q == 0 else ey_max
-            r = n_c + 2 * j + q
+        for q in range(n_con):
+            state = state_idx[q]
+            limit = state_lim[q]
+            r = n_c + n_con * j + q
             free = x_free[j, state]
             for k in range(n_c):
                 g[r, k] = theta[j, state, k]
@@ -257,7 +293,8 @@ class LateralMPC:
         self._steps = np.arange(1.0, n_c + 1)
         self._zero_ref = np.zeros((n_p, 2))
         # Constraint layout: N_c rows on u, then the state rows (v_y and y at each stage).
-        n_state_rows = 2 * n_p
+        self.state_idx = np.array([LX.VY, LX.Y, LX.R], dtype=np.int64)  # eq. 24's constrained states
+        n_state_rows = len(self.state_idx) * n_p
         self.n_general = n_c + (2 * n_state_rows if enhanced else n_state_rows)
         self.sense = np.zeros(self.n_z + self.n_general, dtype=np.int32)
         self.reset()
@@ -291,6 +328,7 @@ class LateralMPC:
         cr: float,
         r_ref: np.ndarray,
         y_ref: np.ndarray | None = None,
+        mu: float = 1.0,
     ) -> dict[str, np.ndarray]:
         """The QP data for one step (see :func:`avctl.control.qp.solve_qp`) and the free response."""
         s = self.settings
@@ -302,6 +340,10 @@ class LateralMPC:
         u_lim = np.maximum(ub, abs(u_prev) - s.steer_step_max_rad * self._steps)
         v_sched = max(vx, s.min_speed_mps)
         vy_max = v_sched * math.tan(sideslip_bound_rad(v_sched)) if s.sideslip_state_bound else INF
+        # Friction bound on the yaw rate, r <= share mu g / v_x (steady cornering at the friction
+        # limit): keeps the linear model's plan within what the tyres can deliver.
+        r_max = s.yaw_rate_friction_share * mu * GRAVITY_MPS2 / v_sched if s.yaw_rate_friction_share > 0 else INF
+        state_lim = np.array([vy_max, s.lateral_error_max_m, r_max])
         h, f, g, bu, bl, y_free, gamma = build_qp_arrays(
             np.append(np.asarray(x, dtype=float), u_prev),
             np.asarray(r_ref, dtype=float),
@@ -319,8 +361,8 @@ class LateralMPC:
             s.slack_max,
             s.steer_step_max_rad,
             u_lim,
-            vy_max,
-            s.lateral_error_max_m,
+            self.state_idx,
+            state_lim,
         )
         return {"H": h, "f": f, "A": g, "bu": bu, "bl": bl, "y_free": y_free, "gamma": gamma, "steer_bound": ub}
 
@@ -335,6 +377,7 @@ class LateralMPC:
         cr: float,
         r_ref: np.ndarray,
         y_ref: np.ndarray | None = None,
+        mu: float = 1.0,
     ) -> MPCStep:
         """One MPC step from the Frenet-frame state ``x = [v_y, e_psi, r, e_y]`` (and the measured
         road-wheel angle as a fifth entry when the model carries the steering lag) and last input.
@@ -345,7 +388,7 @@ class LateralMPC:
         t0 = time.perf_counter()
         s = self.settings
         n_c = s.control_horizon
-        qp = self.build_qp(x, u_prev, vx, cf, cr, r_ref, y_ref)
+        qp = self.build_qp(x, u_prev, vx, cf, cr, r_ref, y_ref, mu)
         res = solve_qp(qp["H"], qp["f"], qp["A"], qp["bu"], qp["bl"], self.sense)
         ub = float(qp["steer_bound"])
         if res.status.ok:

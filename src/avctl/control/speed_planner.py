@@ -64,14 +64,37 @@ def curvature_speed_limit(kappa: np.ndarray, mu: np.ndarray, bank_rad: np.ndarra
     return np.minimum(np.nan_to_num(v, nan=V_CAP_MPS, posinf=V_CAP_MPS), V_CAP_MPS)
 
 
-def limit_accelerations(s: np.ndarray, v: np.ndarray, accel: float, decel: float) -> np.ndarray:
-    """Forward pass with ``v[i+1]^2 <= v[i]^2 + 2 a ds``, backward with the deceleration."""
+ACCEL_FLOOR_MPS2 = 0.2
+"""Least acceleration/deceleration the friction circle leaves the passes, so they never stall [m/s^2]."""
+
+
+def limit_accelerations(
+    s: np.ndarray,
+    v: np.ndarray,
+    accel: float,
+    decel: float,
+    kappa: np.ndarray | None = None,
+    grip: np.ndarray | None = None,
+) -> np.ndarray:
+    """Forward pass with ``v[i+1]^2 <= v[i]^2 + 2 a ds``, backward with the deceleration.
+
+    With ``kappa`` and ``grip`` (the usable ``mu g`` [m/s^2] at each station) the longitudinal
+    acceleration is also held inside the friction circle, ``a_x <= sqrt(grip^2 - (v^2 kappa)^2)``:
+    no full throttle or full braking in a bend (a front-driven car would push wide).
+    """
     v = np.array(v, dtype=float)
     ds = np.diff(s)
+
+    def room(i: int, a_max: float, speed: float) -> float:
+        if kappa is None or grip is None:
+            return a_max
+        lateral = speed**2 * abs(kappa[i])
+        return float(np.clip(np.sqrt(max(grip[i] ** 2 - lateral**2, 0.0)), ACCEL_FLOOR_MPS2, a_max))
+
     for i in range(len(v) - 1):
-        v[i + 1] = min(v[i + 1], np.sqrt(v[i] ** 2 + 2 * accel * ds[i]))
+        v[i + 1] = min(v[i + 1], np.sqrt(v[i] ** 2 + 2 * room(i, accel, v[i]) * ds[i]))
     for i in range(len(v) - 2, -1, -1):
-        v[i] = min(v[i], np.sqrt(v[i + 1] ** 2 + 2 * decel * ds[i]))
+        v[i] = min(v[i], np.sqrt(v[i + 1] ** 2 + 2 * room(i + 1, decel, v[i + 1]) * ds[i]))
     return v
 
 
@@ -90,7 +113,10 @@ class SpeedPlanner:
         kappa = kappa_abs * np.where(path.curvature_at(self.s) < 0, -1.0, 1.0)
         mu = scenario.mu(self.s) * self.settings.friction_utilisation
         limit = curvature_speed_limit(kappa, mu, scenario.bank_rad(self.s))
-        self.v_limit = limit_accelerations(self.s, limit, self.settings.accel_max_mps2, self.settings.decel_max_mps2)
+        grip = mu * GRAVITY_MPS2
+        self.v_limit = limit_accelerations(
+            self.s, limit, self.settings.accel_max_mps2, self.settings.decel_max_mps2, kappa, grip
+        )
 
     def limit(self, s: float) -> float:
         """The planner's cap at arc length ``s`` [m/s]."""

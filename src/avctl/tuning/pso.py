@@ -150,3 +150,27 @@ def minimize(
         if callback is not None:
             callback(g, result)
     return result
+
+
+class ImprovedPSO:
+    """The paper's improved PSO (eq. 17-19, Table II settings by default)."""
+
+    variant = "improved"
+
+    def __init__(self, settings: PSOSettings | None = None) -> None:
+        self.settings = settings or PSOSettings()
+
+    def minimize(
+        self,
+        objective: Objective,
+        bounds: np.ndarray,
+        rng: np.random.Generator,
+        callback: Callable[[int, PSOResult], None] | None = None,
+    ) -> PSOResult:
+        return minimize(objective, bounds, rng, self.settings, self.variant, callback)
+
+
+class StandardPSO(ImprovedPSO):
+    """A standard PSO with constant w, c1, c2 (Clerc-Kennedy constriction values)."""
+
+    variant = "standard"
