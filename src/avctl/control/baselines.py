@@ -30,25 +30,31 @@ if TYPE_CHECKING:
 
 @dataclass(frozen=True)
 class BaselineSettings:
-    """Settings of the classical steering laws (tuned once on the paper's lane change; README)."""
+    """Settings of the classical steering laws.
 
-    pure_pursuit_lookahead_min_m: float = 5.0
+    Tuned once by ``benchmarks/tune_baselines.py`` (a coarse grid per law, scored on the paper's
+    lane change and Falcone's double lane change), then fixed. The pure-pursuit minimum look-ahead
+    tied on those runs (their speeds make the time term dominate); 3 m is our pick. The LQR's
+    heading weight was still improving slowly at the grid's edge (100) where we stopped.
+    """
+
+    pure_pursuit_lookahead_min_m: float = 3.0
     """Shortest look-ahead distance [m]."""
-    pure_pursuit_lookahead_time_s: float = 0.6
+    pure_pursuit_lookahead_time_s: float = 0.45
     """Look-ahead distance per unit speed [s]."""
-    stanley_gain: float = 1.5
+    stanley_gain: float = 4.0
     """Cross-track gain k [1/s]."""
-    stanley_softening_mps: float = 2.0
+    stanley_softening_mps: float = 5.0
     """Softening speed in the denominator [m/s]."""
-    lqr_q_lateral: float = 1.0
+    lqr_q_lateral: float = 5.0
     """Weight on the lateral error [1/m^2]."""
     lqr_q_lateral_rate: float = 0.1
     """Weight on its rate [s^2/m^2]."""
-    lqr_q_heading: float = 1.0
+    lqr_q_heading: float = 100.0
     """Weight on the heading error [1/rad^2]."""
     lqr_q_heading_rate: float = 0.1
     """Weight on its rate [s^2/rad^2]."""
-    lqr_r: float = 5.0
+    lqr_r: float = 1.0
     """Weight on the steering angle [1/rad^2]."""
 
     def __post_init__(self) -> None:
