@@ -1,0 +1,1 @@
+"""Campaigns: Monte Carlo and sweeps over any setting, on a local pool or a Dask cluster."""

@@ -1,0 +1,294 @@
+"""Running a campaign: a local process pool or a Dask cluster, with nothing lost.
+
+Every finished run is one JSON row file under ``DIR/rows/`` (written atomically, keyed by run_id),
+and ``DIR/campaign.parquet`` is rebuilt from them as runs finish and at the end. Running the same
+spec into the same DIR again resumes: finished runs are skipped, none is run or counted twice. A run
+that raises is a row with status ``error`` (``invalid`` for a user error such as an out-of-range
+sampled value); a diverged run is a row with its status. A worker that dies mid-run costs a retry
+of the runs it had in flight (local pool: up to ``MAX_ATTEMPTS``; Dask: its own retries); a run
+that keeps killing its worker becomes a row with status ``worker-died``.
+"""
+
+from __future__ import annotations
+
+import json
+import multiprocessing
+import os
+import time
+from collections.abc import Callable, Iterable
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from avctl.campaign.spec import CampaignSpec, RunSpec, load_campaign
+from avctl.errors import AvctlError, ConfigError
+
+MAX_ATTEMPTS = 3
+TIMING_COLUMNS = (
+    "wall_time_s",
+    "real_time_factor",
+    "mpc_step_median_us",
+    "mpc_step_p99_us",
+    "controller_step_mean_us",
+    "worker_wall_s",
+    "worker_pid",
+)
+"""Row columns that depend on the machine, not on the run (left out when comparing rows)."""
+
+
+def execute(spec: RunSpec, trace_dir: str | None = None) -> dict[str, Any]:
+    """Run one campaign run and return its row; never raises for the run's own failures."""
+    from avctl.sim.loop import run
+
+    t0 = time.perf_counter()
+    row: dict[str, Any] = {
+        "run_id": spec.run_id,
+        "seed": spec.seed,
+        **{f"param.{k}": v for k, v in spec.params.items()},
+        "status": "",
+        "message": "",
+        "error": "",
+        "command": spec.command(),
+    }
+    try:
+        result = run(spec.scenario, spec.controller, spec.config, list(spec.overrides), spec.seed)
+        row["status"], row["message"] = result.status, result.message
+        for k, v in result.metrics.items():
+            if k != "status" and isinstance(v, (int, float)) and not isinstance(v, bool):
+                row[k] = float(v)
+        if trace_dir is not None:
+            result.save(Path(trace_dir) / f"run_{spec.run_id:06d}")
+    except AvctlError as exc:
+        row["status"], row["error"] = "invalid", str(exc)
+    except Exception as exc:  # noqa: BLE001 - a run's crash is a row, never a lost campaign
+        row["status"], row["error"] = "error", f"{type(exc).__name__}: {exc}"
+    row["worker_wall_s"] = time.perf_counter() - t0
+    row["worker_pid"] = os.getpid()
+    return row
+
+
+class RowStore:
+    """The finished runs of a campaign directory, one JSON file each."""
+
+    def __init__(self, directory: Path) -> None:
+        self.directory = directory
+        self.rows_dir = directory / "rows"
+        self.rows_dir.mkdir(parents=True, exist_ok=True)
+
+    def path(self, run_id: int) -> Path:
+        return self.rows_dir / f"run_{run_id:06d}.json"
+
+    def done_ids(self) -> set[int]:
+        return {int(p.stem.split("_")[1]) for p in self.rows_dir.glob("run_*.json")}
+
+    def write(self, row: dict[str, Any]) -> None:
+        path = self.path(int(row["run_id"]))
+        tmp = path.with_suffix(".tmp")
+        tmp.write_text(json.dumps(row, default=float, allow_nan=True))
+        os.replace(tmp, path)  # atomic: a row is there whole or not at all
+
+    def frame(self) -> pd.DataFrame:
+        rows = [json.loads(p.read_text()) for p in sorted(self.rows_dir.glob("run_*.json"))]
+        df = pd.DataFrame(rows)
+        return df.sort_values("run_id").reset_index(drop=True) if len(df) else df
+
+    def consolidate(self) -> pd.DataFrame:
+        df = self.frame()
+        if len(df):
+            tmp = self.directory / "campaign.parquet.tmp"
+            df.to_parquet(tmp, index=False)
+            os.replace(tmp, self.directory / "campaign.parquet")
+        return df
+
+
+def _mp_context() -> multiprocessing.context.BaseContext:
+    # forkserver: workers fork from a clean server process that has avctl imported (fast, and no
+    # fork of a process with threads running, such as the progress bar's).
+    if "forkserver" in multiprocessing.get_all_start_methods():
+        ctx = multiprocessing.get_context("forkserver")
+        ctx.set_forkserver_preload(["avctl.sim.loop", "avctl.campaign.runner"])
+        return ctx
+    return multiprocessing.get_context("spawn")
+
+
+def run_local(
+    runs: Iterable[RunSpec],
+    workers: int,
+    on_row: Callable[[dict[str, Any]], None],
+    trace_dir: str | None = None,
+    stop_after: int | None = None,
+) -> None:
+    """Run on a local process pool, at most ``workers`` runs in flight; survive dying workers."""
+    remaining = list(runs)
+    attempts: dict[int, int] = {}
+    finished = 0
+    while remaining:
+        with ProcessPoolExecutor(max_workers=workers, mp_context=_mp_context()) as pool:
+            in_flight: dict[Any, RunSpec] = {}
+            queue = list(remaining)
+            try:
+                while queue or in_flight:
+                    while queue and len(in_flight) < workers:
+                        spec = queue.pop(0)
+                        in_flight[pool.submit(execute, spec, trace_dir)] = spec
+                    done, _ = wait(in_flight, return_when=FIRST_COMPLETED)
+                    for fut in done:
+                        spec = in_flight.pop(fut)
+                        on_row(fut.result())
+                        remaining.remove(spec)
+                        finished += 1
+                        if stop_after is not None and finished >= stop_after:
+                            raise KeyboardInterrupt  # a test's stand-in for Ctrl-C
+            except BrokenProcessPool:
+                for spec in in_flight.values():
+                    attempts[spec.run_id] = attempts.get(spec.run_id, 0) + 1
+                    if attempts[spec.run_id] >= MAX_ATTEMPTS:
+                        on_row(
+                            {
+                                "run_id": spec.run_id,
+                                "seed": spec.seed,
+                                **{f"param.{k}": v for k, v in spec.params.items()},
+                                "status": "worker-died",
+                                "message": "",
+                                "command": spec.command(),
+                                "error": f"the worker process died {MAX_ATTEMPTS} times running this run",
+                            }
+                        )
+                        remaining.remove(spec)
+
+
+def run_dask(
+    runs: Iterable[RunSpec], scheduler: Any, on_row: Callable[[dict[str, Any]], None], trace_dir: str | None = None
+) -> None:
+    """Run on a Dask cluster: ``scheduler`` is an address (tcp://host:port) or a Client/cluster."""
+    try:
+        from distributed import Client, as_completed
+    except ImportError:  # pragma: no cover - depends on the environment
+        raise ConfigError("--scheduler needs Dask: pip install 'avctl[dask]'") from None
+    own = isinstance(scheduler, str)
+    try:
+        client = (
+            Client(scheduler, timeout="20s")
+            if own
+            else (scheduler if isinstance(scheduler, Client) else Client(scheduler))
+        )
+    except (OSError, TimeoutError) as exc:
+        raise ConfigError(f"--scheduler {scheduler}: cannot connect ({exc})") from None
+    try:
+        by_key = {}
+        for spec in runs:
+            fut = client.submit(
+                execute,
+                spec,
+                trace_dir,
+                key=f"avctl-run-{spec.run_id}-{spec.seed}",
+                pure=False,
+                retries=MAX_ATTEMPTS - 1,
+            )
+            by_key[fut.key] = (fut, spec)
+        for fut in as_completed([f for f, _ in by_key.values()]):
+            try:
+                on_row(fut.result())
+            except Exception as exc:  # noqa: BLE001 - a task Dask gave up on is still a row
+                spec = by_key[fut.key][1]
+                on_row(
+                    {
+                        "run_id": spec.run_id,
+                        "seed": spec.seed,
+                        **{f"param.{k}": v for k, v in spec.params.items()},
+                        "status": "worker-died",
+                        "message": "",
+                        "command": spec.command(),
+                        "error": f"{type(exc).__name__}: {exc}",
+                    }
+                )
+    finally:
+        if own:
+            client.close()
+
+
+def run_campaign(
+    spec: CampaignSpec,
+    out: str | Path,
+    workers: int | None = None,
+    scheduler: Any = None,
+    progress: bool = True,
+    stop_after: int | None = None,
+) -> pd.DataFrame:
+    """Run (or resume) a campaign into ``out``; returns the table of all its finished runs."""
+    out = Path(out)
+    store = RowStore(out)
+    runs = spec.runs()
+    done = store.done_ids()
+    pending = [r for r in runs if r.run_id not in done]
+    if pending:
+        _check_first_run(pending[0])
+    (out / "spec.json").write_text(json.dumps({"source": spec.source, "name": spec.name, "runs": len(runs)}))
+    trace_dir = str(out / "runs") if spec.traces else None
+    counts = {"done": len(done), "failed": 0}
+    last_write = [time.monotonic()]
+
+    def on_row(row: dict[str, Any]) -> None:
+        store.write(row)
+        counts["done"] += 1
+        counts["failed"] += row.get("status") != "ok"
+        if time.monotonic() - last_write[0] > 5.0:
+            store.consolidate()
+            last_write[0] = time.monotonic()
+        if bar is not None:
+            bar.update(task, completed=counts["done"], failed=counts["failed"])
+
+    bar = None
+    try:
+        if progress and pending:
+            from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+
+            bar = Progress(
+                TextColumn(f"[bold]{spec.name}"),
+                BarColumn(),
+                TextColumn("{task.completed}/{task.total}"),
+                TextColumn("failed {task.fields[failed]}"),
+                TimeRemainingColumn(),
+            )
+            task = bar.add_task("runs", total=len(runs), completed=len(done), failed=0)
+            bar.start()
+        if scheduler is not None:
+            run_dask(pending, scheduler, on_row, trace_dir)
+        else:
+            run_local(pending, workers or os.cpu_count() or 1, on_row, trace_dir, stop_after)
+    finally:
+        if bar is not None:
+            bar.stop()
+        store.consolidate()
+    return store.frame()
+
+
+def _check_first_run(spec: RunSpec) -> None:
+    """Resolve the first run's configuration and scenario, so a bad spec fails before any worker."""
+    from avctl.road.library import load_scenario
+    from avctl.sim.run_config import load_run_config
+
+    name = spec.scenario
+    cfg = load_run_config(spec.config, list(spec.overrides), name, spec.controller, spec.seed)
+    load_scenario(name, cfg.scenario, cfg.vehicle.width_m)
+
+
+def comparable(df: pd.DataFrame) -> pd.DataFrame:
+    """The rows without their machine-dependent columns, for comparing two executions."""
+    return df.drop(columns=[c for c in TIMING_COLUMNS if c in df.columns]).sort_values("run_id").reset_index(drop=True)
+
+
+def run_campaign_command(spec_path: str, workers: int | None, scheduler: str | None, out: str | None) -> int:
+    """``avctl campaign``."""
+    spec = load_campaign(spec_path)
+    if workers is not None and workers < 1:
+        raise ConfigError(f"--workers must be >= 1, got {workers}")
+    directory = Path(out or f"runs/campaign-{spec.name}")
+    df = run_campaign(spec, directory, workers, scheduler)
+    ok = int((df["status"] == "ok").sum()) if len(df) else 0
+    print(f"{spec.name}: {len(df)} of {spec.n_runs} runs finished, {ok} ok, {len(df) - ok} failed")
+    print(f"wrote {directory}/campaign.parquet (one row a run); `avctl report {directory}` for the report")
+    return 0 if len(df) == spec.n_runs else 1

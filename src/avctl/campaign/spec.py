@@ -1,0 +1,211 @@
+"""Campaign specs: a base run plus grid axes and random distributions over any ``--set`` key.
+
+Format (TOML)::
+
+    [campaign]
+    name = "lane-change-robustness"
+    scenario = "paper-lane-change"      # built-in name or scenario file (relative to the spec)
+    controller = "e-mpc"
+    samples = 200                       # random draws per grid point (1 without [random])
+    seed = 2026                         # every run's seed derives from it
+    config = "base.toml"                # optional run config, relative to the spec
+    traces = false                      # keep each run's trace and config under runs/
+
+    [base]                              # --set overrides for every run
+    "plant.noise" = true
+
+    [grid]                              # the cartesian product of these lists
+    "scenario.speed_kph" = [60.0, 80.0]
+
+    [random]                            # one distribution per key
+    "scenario.mu" = { uniform = [0.5, 1.0] }
+    "vehicle.mass_kg" = { uniform = [1260.0, 1890.0] }
+    "rls.initial_scale" = { normal = [1.0, 0.2] }      # mean, std
+    "scenario.wind_scale" = { choice = [0.0, 1.0, 2.0] }
+
+Run ``i`` gets the seed drawn from ``SeedSequence(seed).spawn(n)[i]`` (a 63-bit integer) and its random
+draws from the generator of that seed, so any run can be replayed alone from its row.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from avctl.config import read_toml
+from avctl.errors import ConfigError
+
+DISTRIBUTIONS = ("uniform", "normal", "choice")
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One run of a campaign: everything needed to run or replay it."""
+
+    run_id: int
+    seed: int
+    scenario: str
+    controller: str
+    config: str | None
+    overrides: tuple[str, ...]
+    params: dict[str, Any] = field(default_factory=dict)
+    """The swept values (grid and random), by --set key."""
+
+    def command(self) -> str:
+        """The ``avctl run`` command line that replays this run."""
+        parts = ["avctl", "run", self.scenario, "--controller", self.controller, "--seed", str(self.seed)]
+        if self.config:
+            parts += ["--config", self.config]
+        for o in self.overrides:
+            parts += ["--set", o]
+        return " ".join(parts)
+
+
+@dataclass(frozen=True)
+class CampaignSpec:
+    name: str
+    scenario: str
+    controller: str
+    samples: int
+    seed: int
+    config: str | None
+    traces: bool
+    base: dict[str, Any]
+    grid: dict[str, list[Any]]
+    random: dict[str, tuple[str, list[Any]]]
+    source: str
+
+    @property
+    def n_runs(self) -> int:
+        return math.prod(len(v) for v in self.grid.values()) * self.samples
+
+    def runs(self) -> list[RunSpec]:
+        """Every run of the campaign, in run_id order."""
+        points = list(itertools.product(*self.grid.values())) if self.grid else [()]
+        seeds = np.random.SeedSequence(self.seed).spawn(len(points) * self.samples)
+        out = []
+        for i, (point, ss) in enumerate(
+            zip(itertools.chain.from_iterable([p] * self.samples for p in points), seeds, strict=True)
+        ):
+            run_seed = int(ss.generate_state(1, dtype=np.uint64)[0] >> np.uint64(1))  # 63 bits
+            rng = np.random.default_rng(run_seed)
+            params: dict[str, Any] = dict(zip(self.grid, point, strict=True))
+            for key, (dist, args) in self.random.items():
+                params[key] = _draw(rng, dist, args)
+            overrides = tuple(f"{k}={_toml(v)}" for k, v in {**self.base, **params}.items())
+            out.append(RunSpec(i, run_seed, self.scenario, self.controller, self.config, overrides, params))
+        return out
+
+
+def _draw(rng: np.random.Generator, dist: str, args: list[Any]) -> Any:
+    if dist == "uniform":
+        return float(rng.uniform(args[0], args[1]))
+    if dist == "normal":
+        return float(rng.normal(args[0], args[1]))
+    return args[int(rng.integers(len(args)))]
+
+
+def _toml(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return v
+    return repr(v)
+
+
+_CAMPAIGN_KEYS = {"name", "scenario", "controller", "samples", "seed", "config", "traces"}
+
+
+def load_campaign(path: str | Path) -> CampaignSpec:
+    """Read and check a campaign spec; every problem is a ConfigError naming the file and key."""
+    path = Path(path)
+    data = read_toml(path)
+    where = path.name
+    unknown = sorted(set(data) - {"campaign", "base", "grid", "random"})
+    if unknown:
+        raise ConfigError(f"{where}: unknown table [{unknown[0]}] (known: campaign, base, grid, random)")
+    c = data.get("campaign")
+    if not isinstance(c, dict):
+        raise ConfigError(f"{where}: missing table [campaign]")
+    bad = sorted(set(c) - _CAMPAIGN_KEYS)
+    if bad:
+        raise ConfigError(f"{where}: [campaign] unknown key {bad[0]!r} (known: {', '.join(sorted(_CAMPAIGN_KEYS))})")
+    for key in ("name", "scenario"):
+        if not isinstance(c.get(key), str) or not c[key]:
+            raise ConfigError(f"{where}: [campaign].{key}: missing or not a string")
+    samples = c.get("samples", 1)
+    seed = c.get("seed", 0)
+    if isinstance(samples, bool) or not isinstance(samples, int) or not 1 <= samples <= 1_000_000:
+        raise ConfigError(f"{where}: [campaign].samples: expected an integer in 1 .. 1000000, got {samples!r}")
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ConfigError(f"{where}: [campaign].seed: expected a non-negative integer, got {seed!r}")
+    if not isinstance(c.get("traces", False), bool):
+        raise ConfigError(f"{where}: [campaign].traces: expected true or false")
+    controller = c.get("controller", "e-mpc")
+    if not isinstance(controller, str):
+        raise ConfigError(f"{where}: [campaign].controller: expected a string")
+
+    def relative(p: str | None) -> str | None:
+        if p is None:
+            return None
+        if not isinstance(p, str):
+            raise ConfigError(f"{where}: expected a file name, got {p!r}")
+        q = Path(p)
+        return str(q if q.is_absolute() else (path.parent / q))
+
+    scenario = c["scenario"]
+    if scenario.endswith(".toml"):
+        scenario = relative(scenario)  # type: ignore[assignment]
+    base = data.get("base", {})
+    grid = data.get("grid", {})
+    rand = data.get("random", {})
+    for table, name in ((base, "base"), (grid, "grid"), (rand, "random")):
+        if not isinstance(table, dict):
+            raise ConfigError(f"{where}: [{name}] must be a table")
+        for key in table:
+            if key.count(".") < 1 or not all(key.split(".")):
+                raise ConfigError(f"{where}: [{name}] key {key!r} must be section.key (as for --set)")
+    for key, values in grid.items():
+        if not isinstance(values, list) or not values:
+            raise ConfigError(f"{where}: [grid].{key!r}: expected a non-empty list of values")
+    random: dict[str, tuple[str, list[Any]]] = {}
+    for key, d in rand.items():
+        if not isinstance(d, dict) or len(d) != 1 or next(iter(d)) not in DISTRIBUTIONS:
+            raise ConfigError(
+                f"{where}: [random].{key!r}: expected one of {{uniform = [low, high]}}, "
+                "{normal = [mean, std]}, {choice = [values...]}"
+            )
+        dist, args = next(iter(d.items()))
+        if not isinstance(args, list) or not args:
+            raise ConfigError(f"{where}: [random].{key!r}: {dist} needs a list")
+        if dist in ("uniform", "normal"):
+            if len(args) != 2 or not all(
+                isinstance(a, (int, float)) and not isinstance(a, bool) and math.isfinite(a) for a in args
+            ):
+                raise ConfigError(f"{where}: [random].{key!r}: {dist} needs two finite numbers")
+            if dist == "uniform" and not args[0] < args[1]:
+                raise ConfigError(f"{where}: [random].{key!r}: uniform needs low < high")
+            if dist == "normal" and not args[1] >= 0:
+                raise ConfigError(f"{where}: [random].{key!r}: normal needs std >= 0")
+        random[key] = (dist, args)
+    overlap = set(grid) & set(random)
+    if overlap:
+        raise ConfigError(f"{where}: {sorted(overlap)[0]!r} is both a grid axis and a random one")
+    return CampaignSpec(
+        name=c["name"],
+        scenario=scenario,
+        controller=controller,
+        samples=samples,
+        seed=seed,
+        config=relative(c.get("config")),
+        traces=c.get("traces", False),
+        base=dict(base),
+        grid={k: list(v) for k, v in grid.items()},
+        random=random,
+        source=str(path),
+    )
