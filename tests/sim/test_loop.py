@@ -122,3 +122,30 @@ def test_authors_code_mpc_preset_loads():
     cfg = load_run_config(preset, scenario_name="paper-lane-change")
     assert (cfg.mpc.horizon, cfg.mpc.beta, cfg.mpc.q_lateral, cfg.mpc.r_steer_rate) == (6, 2.5, 125.0, 15.0)
     assert cfg.pid.kp == load_run_config(scenario_name="paper-lane-change").pid.kp  # the PID preset stays
+
+
+def test_general_trajectory_meets_the_targets():
+    r = run("paper-general", "e-mpc")
+    m = r.metrics
+    assert r.status == "ok"
+    assert m["lateral_mse_m2"] <= 0.032  # ten times better than the paper's 0.32 (its own measure)
+    assert m["speed_mse_mps2"] <= 0.0187  # the paper's figure
+    assert m["heading_mse_rad2"] <= 6.56e-4
+    assert m["qp_failures"] == 0
+
+
+@pytest.mark.slow
+def test_shipped_robustness_campaign_end_to_end(tmp_path):
+    from avctl.campaign.runner import run_campaign
+    from avctl.campaign.spec import load_campaign
+    from avctl.sim.run_config import pid_preset_path
+
+    spec = load_campaign(
+        pid_preset_path("paper-lane-change").parent.parent / "campaigns" / "lane_change_robustness.toml"
+    )
+    df = run_campaign(spec, tmp_path / "c", workers=2, progress=False)
+    assert len(df) == 200 and df.run_id.is_unique
+    ok = df.status == "ok"
+    # Measured: every run with mu >= 0.7 ends ok; the failures sit at low friction.
+    assert ok[df["param.scenario.mu"] >= 0.7].all()
+    assert ok.mean() > 0.8

@@ -70,6 +70,12 @@ class StepInfo:
     slack: float = float("nan")
     step_time_us: float = float("nan")
     qp_iterations: int = 0
+    sensor_fault: bool = False
+    """The measurement had non-finite values (the pose dead-reckoned, or the command held)."""
+
+
+POSE_FIELDS = ("x_m", "y_m", "psi_rad", "vx_mps", "vy_mps", "r_rad_s", "delta_rad")
+"""What the controller needs each step; see ``CoordinatedController._usable`` for a NaN in them."""
 
 
 class CoordinatedController:
@@ -120,6 +126,26 @@ class CoordinatedController:
         self.s_guess: float | None = None
         self.u_prev = 0.0
         self.last = StepInfo()
+        self.last_command = Command()
+        self.last_good: Measurement | None = None
+
+    def _usable(self, m: Measurement) -> tuple[Measurement | None, bool]:
+        """The measurement to control with, and whether it had a fault.
+
+        A non-finite pose (position, yaw) with good motion sensors is dead-reckoned from the last
+        good pose at the measured speeds and yaw rate, as odometry would; with bad motion sensors
+        there is nothing to control with (None).
+        """
+        if all(math.isfinite(getattr(m, f)) for f in POSE_FIELDS):
+            return m, False
+        motion = ("vx_mps", "vy_mps", "r_rad_s", "delta_rad")
+        if self.last_good is None or not all(math.isfinite(getattr(m, f)) for f in motion):
+            return None, True
+        g, ts = self.last_good, self.ts
+        psi = g.psi_rad + m.r_rad_s * ts
+        x = g.x_m + (m.vx_mps * math.cos(psi) - m.vy_mps * math.sin(psi)) * ts
+        y = g.y_m + (m.vx_mps * math.sin(psi) + m.vy_mps * math.cos(psi)) * ts
+        return dataclasses.replace(m, x_m=x, y_m=y, psi_rad=psi), True
 
     def steer_bound(self, vx: float) -> float:
         """Eq. 23's bound tightened by eq. 15 (when the MPC settings ask for it) [rad]."""
@@ -128,11 +154,23 @@ class CoordinatedController:
         return min(self.steer_max, steering_bound_rad(max(vx, 0.1), self.lf, self.lr))
 
     def step(self, measurement: Measurement, t: float) -> Command:
-        m = measurement
+        m, fault = self._usable(measurement)
+        if m is None:
+            # Not even the motion sensors: hold the last command (the loop ends the run if it lasts).
+            self.last = dataclasses.replace(
+                self.last, sensor_fault=True, step_time_us=float("nan"), qp_status=0, qp_fallback=False
+            )
+            return self.last_command
+        self.last_good = m
         path = self.scenario.path
         proj = path.project(m.x_m, m.y_m, m.psi_rad, s_guess=self.s_guess)
         self.s_guess = proj.s_m
-        info = StepInfo(s_m=proj.s_m, lateral_error_m=proj.lateral_error_m, heading_error_rad=proj.heading_error_rad)
+        info = StepInfo(
+            s_m=proj.s_m,
+            lateral_error_m=proj.lateral_error_m,
+            heading_error_rad=proj.heading_error_rad,
+            sensor_fault=fault,
+        )
 
         # Longitudinal: planned speed (eq. 12 + limits) -> PID (eq. 16) -> pedals.
         v_ref = self.planner.speed(t, proj.s_m)
@@ -155,7 +193,8 @@ class CoordinatedController:
             steer = float(np.clip(self.u_prev + step, -bound, bound))
         self.u_prev = steer
         self.last = info
-        return Command(throttle=throttle, brake_mpa=brake, steer_rad=steer)
+        self.last_command = Command(throttle=throttle, brake_mpa=brake, steer_rad=steer)
+        return self.last_command
 
     def _mpc_steer(
         self, m: Measurement, s0: float, e_y: float, e_psi: float, cf: float, cr: float, info: StepInfo

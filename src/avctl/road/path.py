@@ -29,6 +29,12 @@ def wrap_angle(a):  # type: ignore[no-untyped-def]
     return (a + np.pi) % (2.0 * np.pi) - np.pi
 
 
+MAX_COORDINATE_M = 1e6
+"""Largest coordinate a path point may have [m]."""
+MAX_LENGTH_M = 200e3
+"""Longest path (along its points) [m]; the 5 cm table of a longer one would not fit in memory."""
+
+
 @dataclass(frozen=True)
 class Projection:
     """A pose projected onto a path."""
@@ -55,12 +61,17 @@ def validate_points(x: np.ndarray, y: np.ndarray, what: str = "path") -> tuple[n
         raise ScenarioError(f"{what}: point {int(np.argmax(bad))} is not finite (NaN or infinite)")
     if x.size < 3:
         raise ScenarioError(f"{what}: needs at least 3 points, got {x.size}")
+    if np.max(np.abs(np.concatenate([x, y]))) > MAX_COORDINATE_M:
+        raise ScenarioError(f"{what}: coordinates beyond {MAX_COORDINATE_M:g} m (a unit mix-up?)")
     step = np.hypot(np.diff(x), np.diff(y))
     if np.any(step < 1e-9):
         i = int(np.argmax(step < 1e-9))
         raise ScenarioError(f"{what}: points {i} and {i + 1} are the same ({x[i]:g}, {y[i]:g})")
     if np.unique(np.round(np.column_stack([x, y]), 9), axis=0).shape[0] < 3:
         raise ScenarioError(f"{what}: needs at least 3 distinct points")
+    length = float(np.sum(step))
+    if length > MAX_LENGTH_M:
+        raise ScenarioError(f"{what}: {length / 1000:.0f} km long; at most {MAX_LENGTH_M / 1000:g} km")
     return x, y
 
 

@@ -14,63 +14,18 @@ import time
 import numpy as np
 import pandas as pd
 
-from avctl.control.coordinator import CoordinatedController
+from avctl.control.coordinator import CoordinatedController, StepInfo
+from avctl.control.stability import sideslip_bound_rad
 from avctl.errors import DivergenceError
 from avctl.road.library import load_scenario
+from avctl.road.path import Projection
 from avctl.road.scenario import Scenario
 from avctl.sim.metrics import compute_metrics
 from avctl.sim.result import RunResult
 from avctl.sim.run_config import RunConfig, load_run_config
 from avctl.vehicle.dynamics import O, S
-from avctl.vehicle.plant import Plant
+from avctl.vehicle.plant import Command, Measurement, Plant
 from avctl.vehicle.tire import lateral_stiffness
-
-TRACE_COLUMNS = (
-    "t_s",
-    "x_m",
-    "y_m",
-    "psi_rad",
-    "vx_mps",
-    "vy_mps",
-    "r_rad_s",
-    "ax_mps2",
-    "ay_mps2",
-    "sideslip_rad",
-    "delta_rad",
-    "steer_cmd_rad",
-    "throttle_cmd",
-    "brake_cmd_mpa",
-    "throttle",
-    "brake_mpa",
-    "pid_output",
-    "v_ref_mps",
-    "v_ref_scenario_mps",
-    "s_m",
-    "lateral_error_m",
-    "heading_error_rad",
-    "ctrl_lateral_error_m",
-    "cf_hat_n_rad",
-    "cr_hat_n_rad",
-    "cf_true_n_rad",
-    "cr_true_n_rad",
-    "steer_bound_rad",
-    "sideslip_bound_rad",
-    "qp_status",
-    "qp_fallback",
-    "slack",
-    "qp_iterations",
-    "mpc_step_us",
-    "controller_step_us",
-    "wind_speed_mps",
-    "wind_from_rad",
-    "mu",
-    "motor_torque_nm",
-    "battery_current_a",
-    "fy_front_n",
-    "fy_rear_n",
-    "alpha_front_rad",
-    "alpha_rear_rad",
-)
 
 
 def _true_stiffness(plant: Plant, out: np.ndarray) -> tuple[float, float]:
@@ -85,10 +40,83 @@ def _true_stiffness(plant: Plant, out: np.ndarray) -> tuple[float, float]:
     return 0.5 * (k[0] + k[1]), 0.5 * (k[2] + k[3])
 
 
+def _log_row(
+    t: float,
+    truth: Measurement,
+    cmd: Command,
+    info: StepInfo,
+    proj: Projection,
+    plant: Plant,
+    scenario: Scenario,
+    env_mu: float,
+    step_us: float,
+) -> dict[str, float]:
+    """One row of the trace: the true state, the command, the references, errors and diagnostics."""
+    cf_true, cr_true = _true_stiffness(plant, plant.outputs())
+    return {
+        "t_s": t,
+        "x_m": truth.x_m,
+        "y_m": truth.y_m,
+        "psi_rad": truth.psi_rad,
+        "vx_mps": truth.vx_mps,
+        "vy_mps": truth.vy_mps,
+        "r_rad_s": truth.r_rad_s,
+        "ax_mps2": truth.ax_mps2,
+        "ay_mps2": truth.ay_mps2,
+        "sideslip_rad": truth.sideslip_rad,
+        "delta_rad": truth.delta_rad,
+        "steer_cmd_rad": cmd.steer_rad,
+        "throttle_cmd": cmd.throttle,
+        "brake_cmd_mpa": cmd.brake_mpa,
+        "throttle": float(plant.state[S.THROTTLE]),
+        "brake_mpa": float(plant.state[S.BRAKE_MPA]),
+        "pid_output": info.pid_output,
+        "v_ref_mps": info.v_ref_mps,
+        "v_ref_scenario_mps": info.v_ref_scenario_mps,
+        "s_m": proj.s_m,
+        "lateral_error_m": proj.lateral_error_m,
+        "heading_error_rad": proj.heading_error_rad,
+        "ctrl_lateral_error_m": info.lateral_error_m,
+        "cf_hat_n_rad": info.cf_hat,
+        "cr_hat_n_rad": info.cr_hat,
+        "cf_true_n_rad": cf_true,
+        "cr_true_n_rad": cr_true,
+        "steer_bound_rad": info.steer_bound_rad,
+        "sideslip_bound_rad": sideslip_bound_rad(max(truth.vx_mps, 0.0)),
+        "qp_status": info.qp_status,
+        "qp_fallback": info.qp_fallback,
+        "slack": info.slack,
+        "qp_iterations": info.qp_iterations,
+        "mpc_step_us": info.step_time_us,
+        "controller_step_us": step_us,
+        "sensor_fault": info.sensor_fault,
+        "wind_speed_mps": scenario.wind.scale * float(scenario.wind.speed_mps(t)),
+        "wind_from_rad": float(scenario.wind.from_rad(t)),
+        "mu": env_mu,
+        "motor_torque_nm": truth.motor_torque_nm,
+        "battery_current_a": truth.battery_current_a,
+        "fy_front_n": truth.fy_front_n,
+        "fy_rear_n": truth.fy_rear_n,
+        "alpha_front_rad": truth.alpha_front_rad,
+        "alpha_rear_rad": truth.alpha_rear_rad,
+    }
+
+
+def _failure(cfg: RunConfig, t: float, proj: Projection, truth: Measurement, fault_steps: int) -> tuple[str, str]:
+    """The status that ends the run at this step, with its message, or ("", "") to go on."""
+    ts = cfg.sim.sample_time_s
+    beta_deg = math.degrees(truth.sideslip_rad)
+    if fault_steps * ts > cfg.sim.sensor_fault_max_s:
+        return "sensor-fault", f"non-finite measurements for {fault_steps * ts:.1f} s at t = {t:.2f} s"
+    if abs(proj.lateral_error_m) > cfg.sim.off_path_m:
+        return "off-path", f"cross-track error {proj.lateral_error_m:.2f} m at t = {t:.2f} s"
+    if abs(beta_deg) > cfg.sim.lost_control_sideslip_deg or truth.vx_mps < cfg.sim.min_speed_mps:
+        return "lost-control", f"side slip {beta_deg:.1f} deg, speed {truth.vx_mps:.2f} m/s at t = {t:.2f} s"
+    return "", ""
+
+
 def simulate(scenario: Scenario, cfg: RunConfig) -> RunResult:
     """Run the coordinated controller on the plant through the scenario."""
-    from avctl.control.stability import sideslip_bound_rad
-
     rng = np.random.default_rng(cfg.run.seed)
     plant = Plant(cfg.vehicle, cfg.plant, rng)
     x0, y0, psi0 = scenario.initial_pose()
@@ -96,79 +124,28 @@ def simulate(scenario: Scenario, cfg: RunConfig) -> RunResult:
     controller = CoordinatedController(scenario, cfg)
     ts = cfg.sim.sample_time_s
     n_steps = max(1, math.ceil(scenario.duration_s / ts - 1e-9))
-    rows: list[tuple] = []
+    rows: list[dict[str, float]] = []
     status, message = "ok", ""
     s_true: float | None = None
+    fault_steps = 0
     wall0 = time.perf_counter()
     for k in range(n_steps):
         t = k * ts
         meas = plant.measure()
-        truth = plant.true_measurement() if cfg.plant.noise else meas
+        truth = plant.true_measurement()  # what the logs and metrics see, whatever the sensors say
         t0 = time.perf_counter()
         cmd = controller.step(meas, t)
         step_us = (time.perf_counter() - t0) * 1e6
         info = controller.last
+        # The truth's own projection (the controller's sees the noisy measurement).
         proj = scenario.path.project(truth.x_m, truth.y_m, truth.psi_rad, s_guess=s_true)
         s_true = proj.s_m
         env = scenario.environment(t, proj.s_m)
-        out = plant.outputs()
-        cf_true, cr_true = _true_stiffness(plant, out)
-        beta = truth.sideslip_rad
-        wind_speed = scenario.wind.scale * float(scenario.wind.speed_mps(t))
-        rows.append(
-            (
-                t,
-                truth.x_m,
-                truth.y_m,
-                truth.psi_rad,
-                truth.vx_mps,
-                truth.vy_mps,
-                truth.r_rad_s,
-                truth.ax_mps2,
-                truth.ay_mps2,
-                beta,
-                truth.delta_rad,
-                cmd.steer_rad,
-                cmd.throttle,
-                cmd.brake_mpa,
-                plant.state[S.THROTTLE],
-                plant.state[S.BRAKE_MPA],
-                info.pid_output,
-                info.v_ref_mps,
-                info.v_ref_scenario_mps,
-                proj.s_m,
-                proj.lateral_error_m,
-                proj.heading_error_rad,
-                info.lateral_error_m,
-                info.cf_hat,
-                info.cr_hat,
-                cf_true,
-                cr_true,
-                info.steer_bound_rad,
-                sideslip_bound_rad(max(truth.vx_mps, 0.0)),
-                info.qp_status,
-                info.qp_fallback,
-                info.slack,
-                info.qp_iterations,
-                info.step_time_us,
-                step_us,
-                wind_speed,
-                float(scenario.wind.from_rad(t)),
-                env.mu,
-                truth.motor_torque_nm,
-                truth.battery_current_a,
-                truth.fy_front_n,
-                truth.fy_rear_n,
-                truth.alpha_front_rad,
-                truth.alpha_rear_rad,
-            )
-        )
-        if abs(proj.lateral_error_m) > cfg.sim.off_path_m:
-            status, message = "off-path", f"cross-track error {proj.lateral_error_m:.2f} m at t = {t:.2f} s"
-            break
-        if abs(math.degrees(beta)) > cfg.sim.lost_control_sideslip_deg or truth.vx_mps < cfg.sim.min_speed_mps:
-            status = "lost-control"
-            message = f"side slip {math.degrees(beta):.1f} deg, speed {truth.vx_mps:.2f} m/s at t = {t:.2f} s"
+        rows.append(_log_row(t, truth, cmd, info, proj, plant, scenario, env.mu, step_us))
+        fault_steps = fault_steps + 1 if info.sensor_fault else 0
+        failed, why = _failure(cfg, t, proj, truth, fault_steps)
+        if failed:
+            status, message = failed, why
             break
         if proj.s_m >= scenario.path.length_m - 0.05:
             message = f"reached the end of the path at t = {t:.2f} s"
@@ -179,7 +156,7 @@ def simulate(scenario: Scenario, cfg: RunConfig) -> RunResult:
             status, message = "diverged", str(exc)
             break
     wall = time.perf_counter() - wall0
-    trace = pd.DataFrame(rows, columns=list(TRACE_COLUMNS))
+    trace = pd.DataFrame(rows)
     metrics = compute_metrics(trace, scenario, cfg.vehicle, ts)
     metrics["wall_time_s"] = wall
     metrics["real_time_factor"] = metrics["sim_time_s"] / wall if wall > 0 else float("nan")

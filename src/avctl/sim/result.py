@@ -13,8 +13,9 @@ import pandas as pd
 
 from avctl.config import dumps_toml, read_toml
 
-STATUSES = ("ok", "diverged", "off-path", "lost-control")
-"""``ok``: ran to the end (of its time or its path); the others end the run early."""
+STATUSES = ("ok", "diverged", "off-path", "lost-control", "sensor-fault")
+"""``ok``: ran to the end (of its time or its path), possibly through recovered QP failures or short
+sensor faults (counted in the metrics); the others end the run early, at the time in the message."""
 
 
 def _json_safe(v: Any) -> Any:

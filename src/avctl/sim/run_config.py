@@ -70,6 +70,9 @@ class SimSettings:
     """A body side slip beyond this ends the run with status ``lost-control`` [deg]."""
     min_speed_mps: float = -0.5
     """A speed below this (rolling backwards) ends the run with status ``lost-control`` [m/s]."""
+    sensor_fault_max_s: float = 1.0
+    """Non-finite measurements for longer than this end the run with status ``sensor-fault``; until
+    then the controller holds its last command [s]."""
 
     def __post_init__(self) -> None:
         check_positive(self, "sample_time_s", "off_path_m", "lost_control_sideslip_deg")
@@ -126,6 +129,8 @@ def build_config(data: dict[str, Any], where: str) -> RunConfig:
     kwargs: dict[str, Any] = {}
     for name, cls in SECTIONS.items():
         kwargs[name] = from_dict(cls, data.get(name, {}), f"{where}: [{name}]")
+    if not isinstance(data.get("vehicle", {}), dict):
+        raise ConfigError(f"{where}: [vehicle] must be a table")
     vehicle = dict(data.get("vehicle", {}))
     preset = vehicle.pop("preset", "paper_sedan")
     if not isinstance(preset, str):
