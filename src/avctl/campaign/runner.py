@@ -39,20 +39,25 @@ TIMING_COLUMNS = (
 """Row columns that depend on the machine, not on the run (left out when comparing rows)."""
 
 
+def _row(spec: RunSpec, status: str = "", error: str = "") -> dict[str, Any]:
+    """A row's identity: run, seed, parameters and the command that replays it."""
+    return {
+        "run_id": spec.run_id,
+        "seed": spec.seed,
+        **{f"param.{k}": v for k, v in spec.params.items()},
+        "status": status,
+        "message": "",
+        "error": error,
+        "command": spec.command(),
+    }
+
+
 def execute(spec: RunSpec, trace_dir: str | None = None) -> dict[str, Any]:
     """Run one campaign run and return its row; never raises for the run's own failures."""
     from avctl.sim.loop import run
 
     t0 = time.perf_counter()
-    row: dict[str, Any] = {
-        "run_id": spec.run_id,
-        "seed": spec.seed,
-        **{f"param.{k}": v for k, v in spec.params.items()},
-        "status": "",
-        "message": "",
-        "error": "",
-        "command": spec.command(),
-    }
+    row = _row(spec)
     try:
         result = run(spec.scenario, spec.controller, spec.config, list(spec.overrides), spec.seed)
         row["status"], row["message"] = result.status, result.message
@@ -147,15 +152,11 @@ def run_local(
                     attempts[spec.run_id] = attempts.get(spec.run_id, 0) + 1
                     if attempts[spec.run_id] >= MAX_ATTEMPTS:
                         on_row(
-                            {
-                                "run_id": spec.run_id,
-                                "seed": spec.seed,
-                                **{f"param.{k}": v for k, v in spec.params.items()},
-                                "status": "worker-died",
-                                "message": "",
-                                "command": spec.command(),
-                                "error": f"the worker process died {MAX_ATTEMPTS} times running this run",
-                            }
+                            _row(
+                                spec,
+                                status="worker-died",
+                                error=f"the worker process died {MAX_ATTEMPTS} times running this run",
+                            )
                         )
                         remaining.remove(spec)
 
@@ -194,17 +195,7 @@ def run_dask(
                 on_row(fut.result())
             except Exception as exc:  # noqa: BLE001 - a task Dask gave up on is still a row
                 spec = by_key[fut.key][1]
-                on_row(
-                    {
-                        "run_id": spec.run_id,
-                        "seed": spec.seed,
-                        **{f"param.{k}": v for k, v in spec.params.items()},
-                        "status": "worker-died",
-                        "message": "",
-                        "command": spec.command(),
-                        "error": f"{type(exc).__name__}: {exc}",
-                    }
-                )
+                on_row(_row(spec, status="worker-died", error=f"{type(exc).__name__}: {exc}"))
     finally:
         if own:
             client.close()
