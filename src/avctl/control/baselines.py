@@ -107,6 +107,12 @@ class Stanley:
         )
 
 
+RESCHEDULE_SPEED_MPS = 0.2
+"""Speed change that triggers a new Riccati solve of the LQR [m/s]."""
+RESCHEDULE_STIFFNESS = 0.02
+"""Relative stiffness change that triggers a new Riccati solve of the LQR [-]."""
+
+
 class LQRSteering:
     """Gain-scheduled discrete LQR on the lateral error model with curvature feed-forward."""
 
@@ -124,6 +130,7 @@ class LQRSteering:
         self.q = np.diag(
             [settings.lqr_q_lateral, settings.lqr_q_lateral_rate, settings.lqr_q_heading, settings.lqr_q_heading_rate]
         )
+        self._scheduled: tuple[np.ndarray, np.ndarray] | None = None
 
     def error_model(self, vx: float, cf: float, cr: float) -> tuple[np.ndarray, np.ndarray]:
         """Rajamani's error-state model (eq. 2.45) with axle stiffnesses 2 c_f, 2 c_r."""
@@ -145,6 +152,20 @@ class LQRSteering:
         b = np.array([[0.0], [caf / m], [0.0], [caf * lf / iz]])
         return a, b
 
+    def scheduled_gain(self, vx: float, cf: float, cr: float) -> np.ndarray:
+        """The gain at this operating point, re-solved only when the speed has moved by more than
+        ``RESCHEDULE_SPEED_MPS`` or a stiffness by more than ``RESCHEDULE_STIFFNESS`` since the last
+        solve (the Riccati solve costs ~0.8 ms; the gain changes little between)."""
+        point = np.array([vx, cf, cr])
+        last = self._scheduled
+        if (
+            last is None
+            or abs(vx - last[0][0]) > RESCHEDULE_SPEED_MPS
+            or np.any(np.abs(point[1:] / last[0][1:] - 1.0) > RESCHEDULE_STIFFNESS)
+        ):
+            self._scheduled = (point, self.gain(vx, cf, cr))
+        return self._scheduled[1]
+
     def gain(self, vx: float, cf: float, cr: float) -> np.ndarray:
         a, b = self.error_model(vx, cf, cr)
         mm = np.zeros((5, 5))
@@ -161,7 +182,7 @@ class LQRSteering:
         kappa = float(ctx.path.curvature_at(ctx.s_m))
         e, e_psi = ctx.lateral_error_m, ctx.heading_error_rad
         x = np.array([e, m.vy_mps + vx * e_psi, e_psi, m.r_rad_s - vx * kappa])
-        k = self.gain(vx, ctx.cf, ctx.cr)
+        k = self.scheduled_gain(vx, ctx.cf, ctx.cr)
         wheelbase = self.lf + self.lr
         caf, car = 2 * ctx.cf, 2 * ctx.cr
         understeer = self.lr * self.m / (caf * wheelbase) - self.lf * self.m / (car * wheelbase)
