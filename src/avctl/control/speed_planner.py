@@ -10,9 +10,11 @@ that limit.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 from scipy.ndimage import maximum_filter1d
 
 from avctl.config import check_positive, check_range
@@ -83,19 +85,32 @@ def limit_accelerations(
     no full throttle or full braking in a bend (a front-driven car would push wide).
     """
     v = np.array(v, dtype=float)
-    ds = np.diff(s)
-
-    def room(i: int, a_max: float, speed: float) -> float:
-        if kappa is None or grip is None:
-            return a_max
-        lateral = speed**2 * abs(kappa[i])
-        return float(np.clip(np.sqrt(max(grip[i] ** 2 - lateral**2, 0.0)), ACCEL_FLOOR_MPS2, a_max))
-
-    for i in range(len(v) - 1):
-        v[i + 1] = min(v[i + 1], np.sqrt(v[i] ** 2 + 2 * room(i, accel, v[i]) * ds[i]))
-    for i in range(len(v) - 2, -1, -1):
-        v[i] = min(v[i], np.sqrt(v[i + 1] ** 2 + 2 * room(i + 1, decel, v[i + 1]) * ds[i]))
+    s = np.asarray(s, dtype=float)
+    if kappa is None or grip is None:
+        kappa, grip = np.zeros_like(v), np.full_like(v, np.inf)
+    _passes(
+        s,
+        v,
+        float(accel),
+        float(decel),
+        np.abs(np.asarray(kappa, dtype=float)),
+        np.asarray(grip, dtype=float) * np.ones_like(v),
+    )
     return v
+
+
+@njit(cache=True)
+def _passes(s, v, accel, decel, kappa, grip):  # type: ignore[no-untyped-def]
+    """The two passes of :func:`limit_accelerations`, in place."""
+    n = v.shape[0]
+    for i in range(n - 1):
+        a = min(max(math.sqrt(max(grip[i] ** 2 - (v[i] ** 2 * kappa[i]) ** 2, 0.0)), ACCEL_FLOOR_MPS2), accel)
+        v[i + 1] = min(v[i + 1], math.sqrt(v[i] ** 2 + 2.0 * a * (s[i + 1] - s[i])))
+    for i in range(n - 2, -1, -1):
+        d = min(
+            max(math.sqrt(max(grip[i + 1] ** 2 - (v[i + 1] ** 2 * kappa[i + 1]) ** 2, 0.0)), ACCEL_FLOOR_MPS2), decel
+        )
+        v[i] = min(v[i], math.sqrt(v[i + 1] ** 2 + 2.0 * d * (s[i + 1] - s[i])))
 
 
 class SpeedPlanner:
