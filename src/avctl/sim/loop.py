@@ -23,21 +23,7 @@ from avctl.road.scenario import Scenario
 from avctl.sim.metrics import compute_metrics
 from avctl.sim.result import RunResult
 from avctl.sim.run_config import RunConfig, load_run_config
-from avctl.vehicle.dynamics import O, S
 from avctl.vehicle.plant import Command, Measurement, Plant
-from avctl.vehicle.tire import lateral_stiffness
-
-
-def _true_stiffness(plant: Plant, out: np.ndarray) -> tuple[float, float]:
-    """The plant's per-tyre cornering stiffness at the current loads, axle means [N/rad]."""
-    kp = plant.kp
-    k = [
-        lateral_stiffness(
-            out[O.FZ_FL + i], kp.tire_lat_k1_fz0, kp.tire_lat_stiffness_load_curvature, kp.tire_nominal_load_n
-        )
-        for i in range(4)
-    ]
-    return 0.5 * (k[0] + k[1]), 0.5 * (k[2] + k[3])
 
 
 def _log_row(
@@ -52,7 +38,7 @@ def _log_row(
     step_us: float,
 ) -> dict[str, float]:
     """One row of the trace: the true state, the command, the references, errors and diagnostics."""
-    cf_true, cr_true = _true_stiffness(plant, plant.outputs())
+    diag = plant.diagnostics()
     return {
         "t_s": t,
         "x_m": truth.x_m,
@@ -68,8 +54,8 @@ def _log_row(
         "steer_cmd_rad": cmd.steer_rad,
         "throttle_cmd": cmd.throttle,
         "brake_cmd_mpa": cmd.brake_mpa,
-        "throttle": float(plant.state[S.THROTTLE]),
-        "brake_mpa": float(plant.state[S.BRAKE_MPA]),
+        "throttle": diag["throttle"],
+        "brake_mpa": diag["brake_mpa"],
         "pid_output": info.pid_output,
         "v_ref_mps": info.v_ref_mps,
         "v_ref_scenario_mps": info.v_ref_scenario_mps,
@@ -79,8 +65,8 @@ def _log_row(
         "ctrl_lateral_error_m": info.lateral_error_m,
         "cf_hat_n_rad": info.cf_hat,
         "cr_hat_n_rad": info.cr_hat,
-        "cf_true_n_rad": cf_true,
-        "cr_true_n_rad": cr_true,
+        "cf_true_n_rad": diag["cf_true_n_rad"],
+        "cr_true_n_rad": diag["cr_true_n_rad"],
         "steer_bound_rad": info.steer_bound_rad,
         "sideslip_bound_rad": sideslip_bound_rad(max(truth.vx_mps, 0.0)),
         "qp_status": info.qp_status,

@@ -18,6 +18,7 @@ from avctl.errors import DivergenceError
 from avctl.vehicle.dynamics import N_STATES, O, S, evaluate, integrate, kernel_params
 from avctl.vehicle.params import VehicleParams
 from avctl.vehicle.powertrain import battery_current
+from avctl.vehicle.tire import lateral_stiffness
 
 
 @dataclass(frozen=True)
@@ -244,6 +245,23 @@ class Plant:
     def derivative(self) -> np.ndarray:
         """The state derivative at the current state, command and environment."""
         return evaluate(self.state, self._u, self._env, self.kp)[0]
+
+    def diagnostics(self) -> dict[str, float]:
+        """What the logs show beyond the measurement: actuator states and the tyres' true per-tyre
+        cornering stiffness at the current loads (axle means) [N/rad], to judge the RLS by."""
+        out, kp = self.outputs(), self.kp
+        k = [
+            lateral_stiffness(
+                out[O.FZ_FL + i], kp.tire_lat_k1_fz0, kp.tire_lat_stiffness_load_curvature, kp.tire_nominal_load_n
+            )
+            for i in range(4)
+        ]
+        return {
+            "throttle": float(self.state[S.THROTTLE]),
+            "brake_mpa": float(self.state[S.BRAKE_MPA]),
+            "cf_true_n_rad": 0.5 * (k[0] + k[1]),
+            "cr_true_n_rad": 0.5 * (k[2] + k[3]),
+        }
 
     def true_measurement(self) -> Measurement:
         """The measurement without noise."""
