@@ -46,7 +46,12 @@ def build_parser() -> argparse.ArgumentParser:
     run = sub.add_parser("run", help="run one scenario with one controller")
     run.add_argument("scenario", help="a built-in name (see `avctl scenarios`) or a scenario .toml file")
     run.add_argument("--controller", choices=CONTROLLERS, default=None)
-    run.add_argument("--plant", default=None, help="the simulated car: avctl (ours, the default)")
+    run.add_argument(
+        "--plant",
+        default=None,
+        help="the simulated car: avctl (ours, the default), commonroad-mb or "
+        "commonroad-std (pip install 'avctl[commonroad]')",
+    )
     run.add_argument("--out", help="output directory (default runs/SCENARIO-CONTROLLER)")
     run.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     _common(run)

@@ -8,6 +8,7 @@ early with that status; the trace up to that point is kept.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 
@@ -23,6 +24,7 @@ from avctl.road.scenario import Scenario
 from avctl.sim.metrics import compute_metrics
 from avctl.sim.result import RunResult
 from avctl.sim.run_config import RunConfig, load_run_config
+from avctl.vehicle.commonroad import CommonRoadPlant, controller_view
 from avctl.vehicle.plant import Command, Measurement, Plant
 
 
@@ -101,10 +103,18 @@ def _failure(cfg: RunConfig, t: float, proj: Projection, truth: Measurement, fau
     return "", ""
 
 
+def make_plant(cfg: RunConfig, rng: np.random.Generator) -> Plant | CommonRoadPlant:
+    """The plant the run asks for (``run.plant``)."""
+    if cfg.run.plant == "avctl":
+        return Plant(cfg.vehicle, cfg.plant, rng)
+    model = "mb" if cfg.run.plant == "commonroad-mb" else "std"
+    return CommonRoadPlant(cfg.vehicle, cfg.plant, rng, model, cfg.plant.commonroad_vehicle)
+
+
 def simulate(scenario: Scenario, cfg: RunConfig) -> RunResult:
     """Run the coordinated controller on the plant through the scenario."""
     rng = np.random.default_rng(cfg.run.seed)
-    plant = Plant(cfg.vehicle, cfg.plant, rng)
+    plant = make_plant(cfg, rng)
     x0, y0, psi0 = scenario.initial_pose()
     plant.reset(x0, y0, psi0, scenario.v0)
     controller = CoordinatedController(scenario, cfg)
@@ -167,5 +177,7 @@ def run(
 ) -> RunResult:
     """Resolve the configuration, load the scenario and simulate (what ``avctl run`` does)."""
     cfg = load_run_config(config_file, overrides, scenario_name, controller, seed)
+    if cfg.run.plant != "avctl":  # the controllers know the car they drive (its data sheet)
+        cfg = dataclasses.replace(cfg, vehicle=controller_view(cfg.vehicle, cfg.plant.commonroad_vehicle))
     scenario = load_scenario(scenario_name, cfg.scenario, cfg.vehicle.width_m)
     return simulate(scenario, cfg)

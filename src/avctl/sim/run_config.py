@@ -54,8 +54,9 @@ class RunSettings:
 
     controller: ControllerName = "e-mpc"
     seed: int = 0
-    plant: Literal["avctl"] = "avctl"
-    """The plant that stands in for the car (ours; CommonRoad's come as an extra)."""
+    plant: Literal["avctl", "commonroad-mb", "commonroad-std"] = "avctl"
+    """The plant that stands in for the car: ours, or CommonRoad's multibody or single-track drift
+    model (``pip install avctl[commonroad]``)."""
 
 
 @dataclass(frozen=True)

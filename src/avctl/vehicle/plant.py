@@ -136,10 +136,14 @@ class PlantSettings:
     """Std of each axle lateral force [N]."""
     noise_slip_rad: float = 0.0005
     """Std of each axle slip angle [rad]."""
+    commonroad_vehicle: int = 2
+    """Which CommonRoad parameter set the CommonRoad plants use (2: BMW 320i)."""
 
     def __post_init__(self) -> None:
         check_positive(self, "step_s")
         check_nonnegative(self, *[f.name for f in fields(self) if f.name.startswith("noise_")])
+        if self.commonroad_vehicle not in (1, 2, 3, 4):
+            raise ValueError(f"commonroad_vehicle must be 1, 2, 3 or 4, got {self.commonroad_vehicle}")
         if self.step_s > 0.01:
             raise ValueError(f"step_s must be <= 0.01 s for the tyre dynamics, got {self.step_s}")
 
@@ -290,10 +294,13 @@ class Plant:
     def measure(self) -> Measurement:
         """The measurement the controllers get: true values plus noise when enabled."""
         m = self.true_measurement()
-        if not self.settings.noise:
-            return m
-        values = {f.name: getattr(m, f.name) for f in fields(m)}
-        for name, std in self.settings.noise_std().items():
-            if std > 0:
-                values[name] += float(self.rng.normal(0.0, std))
-        return Measurement(**values)
+        return noisy(m, self.settings, self.rng) if self.settings.noise else m
+
+
+def noisy(m: Measurement, settings: PlantSettings, rng: np.random.Generator) -> Measurement:
+    """``m`` with zero-mean Gaussian noise of the settings' standard deviations added."""
+    values = {f.name: getattr(m, f.name) for f in fields(m)}
+    for name, std in settings.noise_std().items():
+        if std > 0:
+            values[name] += float(rng.normal(0.0, std))
+    return Measurement(**values)

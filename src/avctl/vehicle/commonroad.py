@@ -1,0 +1,240 @@
+"""CommonRoad's vehicle models as independent plants (``pip install avctl[commonroad]``).
+
+``--plant commonroad-mb`` runs the 29-state multibody model with Pacejka tyres, ``--plant
+commonroad-std`` the single-track drift model, both from TU Munich's ``commonroad-vehicle-models``
+(import name ``vehiclemodels``; BMW 320i, vehicle 2, by default). Neither was written by us, so a
+controller cannot overfit it unnoticed.
+
+Their inputs are the steering-angle rate and the longitudinal acceleration, which they clip
+themselves (0.4 rad/s steering rate for the BMW). Our commands reach them honestly:
+
+* the steering-angle command goes through our steering actuator (first-order lag, rate limit) and
+  becomes the steering rate ``(delta_cmd - delta) / tau``;
+* the pedals go through our pedal lags, motor map and gear (eq. 2-3) and brakes (eq. 6), each
+  capped by the tyres' grip, to a tractive force; our drag with the relative wind (eq. 1) and
+  rolling resistance are subtracted, and the net force over their mass is their acceleration input;
+* our crosswind side force and yaw moment are added to their equations (lateral velocity and yaw
+  rate derivatives), since their inputs have no room for them.
+
+Measurements are what our plant gives. The axle lateral forces for the RLS are estimated as a real
+car would (from the measured lateral and yaw accelerations, ``F_yf = (m a_y l_r + I_z r_dot) / L``),
+the slip angles from the kinematics of the bicycle. Integration is classic RK4 at the plant step
+(1 ms); a non-finite state is a :class:`~avctl.errors.DivergenceError`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any, Literal
+
+import numpy as np
+
+from avctl.errors import ConfigError, DivergenceError
+from avctl.vehicle.aero import aero_forces
+from avctl.vehicle.dynamics import RR_SMOOTH_SPEED_MPS, kernel_params
+from avctl.vehicle.params import GRAVITY_MPS2, VehicleParams
+from avctl.vehicle.plant import Command, Environment, Measurement, PlantSettings, noisy
+from avctl.vehicle.powertrain import battery_current, motor_torque_limit
+
+Model = Literal["mb", "std"]
+
+# State indices of the two models (their documentation's x1.. numbering minus one).
+X, Y, DELTA, VX, PSI, R = 0, 1, 2, 3, 4, 5
+MB_VY = 10  # multibody: lateral velocity of the sprung mass
+STD_BETA = 6  # single track drift: side slip at the CG (v is the speed, not v_x)
+
+
+def _load(model: Model, vehicle_id: int):  # type: ignore[no-untyped-def]
+    try:
+        from vehiclemodels import parameters_vehicle1, parameters_vehicle2, parameters_vehicle3, parameters_vehicle4
+        from vehiclemodels.init_mb import init_mb
+        from vehiclemodels.init_std import init_std
+        from vehiclemodels.vehicle_dynamics_mb import vehicle_dynamics_mb
+        from vehiclemodels.vehicle_dynamics_std import vehicle_dynamics_std
+    except ImportError:
+        raise ConfigError(
+            "the CommonRoad plants need commonroad-vehicle-models: pip install 'avctl[commonroad]'"
+        ) from None
+    params = {
+        1: parameters_vehicle1.parameters_vehicle1,
+        2: parameters_vehicle2.parameters_vehicle2,
+        3: parameters_vehicle3.parameters_vehicle3,
+        4: parameters_vehicle4.parameters_vehicle4,
+    }
+    if vehicle_id not in params:
+        raise ConfigError(f"plant.commonroad_vehicle: CommonRoad has vehicles 1-4, got {vehicle_id}")
+    p = params[vehicle_id]()
+    if model == "mb":
+        return p, init_mb, vehicle_dynamics_mb
+    return p, init_std, vehicle_dynamics_std
+
+
+def controller_view(car: VehicleParams, vehicle_id: int = 2) -> VehicleParams:
+    """Our vehicle parameters with the CommonRoad car's mass, inertia, geometry and steering limits:
+    what the controllers know of the car they drive (its data sheet)."""
+    p, _, _ = _load("std", vehicle_id)
+    return dataclasses.replace(
+        car,
+        mass_kg=float(p.m),
+        yaw_inertia_kgm2=float(p.I_z),
+        cg_to_front_axle_m=float(p.a),
+        cg_to_rear_axle_m=float(p.b),
+        wheel_radius_m=float(p.R_w),
+        steer_max_rad=min(car.steer_max_rad, float(p.steering.max)),
+        steer_rate_max_rad_s=min(car.steer_rate_max_rad_s, float(p.steering.v_max)),
+    )
+
+
+class CommonRoadPlant:
+    """A CommonRoad vehicle model behind our plant interface."""
+
+    def __init__(
+        self,
+        car: VehicleParams,
+        settings: PlantSettings | None = None,
+        rng: np.random.Generator | None = None,
+        model: Model = "mb",
+        vehicle_id: int = 2,
+    ) -> None:
+        self.model = model
+        self.p, self._init, self._f = _load(model, vehicle_id)
+        self.params = controller_view(car, vehicle_id)
+        self.settings = settings or PlantSettings()
+        self.rng = rng if rng is not None else np.random.default_rng(0)
+        self.kp = kernel_params(self.params)  # our powertrain, brake and aero numbers
+        self.m = float(self.p.m)
+        self.t = 0.0
+        self.x = np.zeros(29 if model == "mb" else 9)
+        self.pedals = np.zeros(2)  # throttle [0..1], brake pressure [MPa]: our actuator states
+        self._u = Command()
+        self._env = Environment()
+
+    # ---- the pieces of our command path ---------------------------------------------------------
+
+    def _speeds(self, x: np.ndarray) -> tuple[float, float]:
+        """(v_x, v_y) at the CG in body axes."""
+        if self.model == "mb":
+            return float(x[VX]), float(x[MB_VY])
+        v, beta = float(x[VX]), float(x[STD_BETA])
+        return v * math.cos(beta), v * math.sin(beta)
+
+    def _inputs(self, x: np.ndarray, pedals: np.ndarray, cmd: Command, env: Environment) -> tuple[list[float], tuple]:
+        """Their inputs (steering rate, acceleration) and our aero forces, at state ``x``."""
+        kp, car = self.kp, self.params
+        vx, vy = self._speeds(x)
+        steer_cmd = min(max(cmd.steer_rad, -car.steer_max_rad), car.steer_max_rad)
+        rate = min(
+            max((steer_cmd - x[DELTA]) / car.steer_time_constant_s, -car.steer_rate_max_rad_s), car.steer_rate_max_rad_s
+        )
+        omega_m = kp.gear_ratio * vx / kp.wheel_radius
+        t_motor = pedals[0] * motor_torque_limit(omega_m, kp.motor_max_torque, kp.motor_max_power, kp.motor_max_speed)
+        weight = self.m * GRAVITY_MPS2 * math.cos(env.grade_rad)
+        grip = env.mu * kp.tire_long_d * weight
+        f_drive = min(kp.gear_ratio * t_motor / kp.wheel_radius, grip)
+        t_brake = 2.0 * pedals[1] * (kp.brake_nm_per_mpa_front + kp.brake_nm_per_mpa_rear)  # all four wheels
+        f_brake = min(t_brake / kp.wheel_radius, grip) * min(1.0, max(vx, 0.0) / 0.5)
+        fxa, fya, mza = aero_forces(vx, vy, float(x[PSI]), env.wind_x_mps, env.wind_y_mps, kp)
+        f_roll = kp.rolling_resistance * weight * math.tanh(vx / RR_SMOOTH_SPEED_MPS)
+        accel = (f_drive - f_brake + fxa - f_roll) / self.m - GRAVITY_MPS2 * math.sin(env.grade_rad)
+        return [rate, accel], (fya, mza, t_motor)
+
+    def _rhs(self, x: np.ndarray, pedals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        car, cmd, env = self.params, self._u, self._env
+        u, (fya, mza, _) = self._inputs(x, pedals, cmd, env)
+        f = np.asarray(self._f(list(x), u, self.p), dtype=float)
+        # Our crosswind enters their equations as a side force and a yaw moment.
+        if self.model == "mb":
+            f[MB_VY] += fya / float(self.p.m_s)
+        elif x[VX] > 0.1:
+            f[STD_BETA] += fya * math.cos(x[STD_BETA]) / (self.m * x[VX])
+        f[R] += mza / float(self.p.I_z)
+        thr = min(max(cmd.throttle, 0.0), 1.0)
+        brk = min(max(cmd.brake_mpa, 0.0), car.brake_max_pressure_mpa)
+        dp = np.array([(thr - pedals[0]) / car.throttle_time_constant_s, (brk - pedals[1]) / car.brake_time_constant_s])
+        return f, dp
+
+    # ---- the plant interface ---------------------------------------------------------------------
+
+    def reset(
+        self, x_m: float = 0.0, y_m: float = 0.0, psi_rad: float = 0.0, speed_mps: float = 0.0, t: float = 0.0
+    ) -> None:
+        self.x = np.asarray(self._init([x_m, y_m, 0.0, speed_mps, psi_rad, 0.0, 0.0], self.p), dtype=float)
+        self.pedals[:] = 0.0
+        self.t = t
+
+    def advance(self, command: Command, env: Environment, dt: float) -> None:
+        self._u, self._env = command, env
+        n = max(1, round(dt / self.settings.step_s))
+        h = dt / n
+        x, pd = self.x, self.pedals
+        for _ in range(n):
+            k1, q1 = self._rhs(x, pd)
+            k2, q2 = self._rhs(x + 0.5 * h * k1, pd + 0.5 * h * q1)
+            k3, q3 = self._rhs(x + 0.5 * h * k2, pd + 0.5 * h * q2)
+            k4, q4 = self._rhs(x + h * k3, pd + h * q3)
+            x_new = x + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+            p_new = pd + h / 6.0 * (q1 + 2 * q2 + 2 * q3 + q4)
+            if not (np.all(np.isfinite(x_new)) and np.all(np.isfinite(p_new))):
+                self.x, self.pedals = x, pd
+                raise DivergenceError(f"CommonRoad {self.model} plant diverged at t = {self.t:.3f} s", self.t, x.copy())
+            x, pd = x_new, p_new
+            self.t += h
+        self.x, self.pedals = x, pd
+
+    def true_measurement(self) -> Measurement:
+        x, car = self.x, self.params
+        vx, vy = self._speeds(x)
+        f, _ = self._rhs(x, self.pedals)
+        r, r_dot = float(x[R]), float(f[R])
+        if self.model == "mb":
+            vy_dot = float(f[MB_VY])
+        else:
+            v, beta = float(x[VX]), float(x[STD_BETA])
+            vy_dot = f[VX] * math.sin(beta) + v * math.cos(beta) * f[STD_BETA]
+        vx_dot = float(f[VX]) if self.model == "mb" else f[VX] * math.cos(x[STD_BETA]) - vy * f[STD_BETA]
+        ay = vy_dot + r * vx
+        ax = vx_dot - r * vy
+        lf, lr = car.cg_to_front_axle_m, car.cg_to_rear_axle_m
+        wheelbase = lf + lr
+        iz = float(self.p.I_z)
+        # Axle lateral forces from the accelerations (lateral and yaw balance), slip angles from the
+        # bicycle's kinematics: what an estimator on a real car would hand the RLS.
+        fy_front = (self.m * ay * lr + iz * r_dot) / wheelbase
+        fy_rear = (self.m * ay * lf - iz * r_dot) / wheelbase
+        v_den = max(abs(vx), 0.5)
+        alpha_f = float(x[DELTA]) - math.atan((vy + lf * r) / v_den)
+        alpha_r = -math.atan((vy - lr * r) / v_den)
+        _, (_, _, t_motor) = self._inputs(x, self.pedals, self._u, self._env)
+        omega_m = self.kp.gear_ratio * vx / self.kp.wheel_radius
+        return Measurement(
+            t=self.t,
+            x_m=float(x[X]),
+            y_m=float(x[Y]),
+            psi_rad=float(x[PSI]),
+            vx_mps=vx,
+            vy_mps=vy,
+            r_rad_s=r,
+            ax_mps2=float(ax),
+            ay_mps2=float(ay),
+            delta_rad=float(x[DELTA]),
+            fy_front_n=float(fy_front),
+            fy_rear_n=float(fy_rear),
+            alpha_front_rad=alpha_f,
+            alpha_rear_rad=alpha_r,
+            motor_torque_nm=float(t_motor),
+            battery_current_a=float(battery_current(t_motor, omega_m, car.battery_voltage_v, car.motor_efficiency)),
+        )
+
+    def measure(self) -> Measurement:
+        m = self.true_measurement()
+        return noisy(m, self.settings, self.rng) if self.settings.noise else m
+
+    def diagnostics(self) -> dict[str, Any]:
+        """Actuator states; the true stiffness is not exposed by these models (NaN in the log)."""
+        return {
+            "throttle": float(self.pedals[0]),
+            "brake_mpa": float(self.pedals[1]),
+            "cf_true_n_rad": float("nan"),
+            "cr_true_n_rad": float("nan"),
+        }

@@ -1,0 +1,90 @@
+"""CommonRoad's vehicle models behind our plant interface (skipped without the extra)."""
+
+from __future__ import annotations
+
+import pytest
+
+pytest.importorskip("vehiclemodels")
+
+from avctl.sim.loop import run  # noqa: E402
+from avctl.vehicle import Command, Environment, load_vehicle  # noqa: E402
+from avctl.vehicle.commonroad import CommonRoadPlant, controller_view  # noqa: E402
+
+CAR = load_vehicle()
+
+
+@pytest.mark.parametrize("model", ["mb", "std"])
+def test_zero_steer_goes_nearly_straight(model):
+    # Their Pacejka set has lateral shifts (conicity, ply steer): the car drifts a centimetre in 30 m.
+    plant = CommonRoadPlant(CAR, model=model)
+    plant.reset(speed_mps=15.0)
+    for _ in range(20):
+        plant.advance(Command(throttle=0.2), Environment(), 0.1)
+    m = plant.true_measurement()
+    assert abs(m.y_m) < 0.05 and abs(m.psi_rad) < 0.005 and m.vx_mps > 15.0
+
+
+@pytest.mark.parametrize("model", ["mb", "std"])
+def test_steering_command_reaches_the_wheels_through_our_actuator(model):
+    plant = CommonRoadPlant(CAR, model=model)
+    plant.reset(speed_mps=15.0)
+    plant.advance(Command(steer_rad=0.02), Environment(), 0.02)
+    assert 0.0 < plant.true_measurement().delta_rad < 0.02 * 0.5  # lagged and rate limited
+    for _ in range(10):
+        plant.advance(Command(steer_rad=0.02), Environment(), 0.1)
+    m = plant.true_measurement()
+    assert m.delta_rad == pytest.approx(0.02, abs=1e-4)
+    assert m.r_rad_s > 0.1 and m.ay_mps2 > 1.5  # a left turn
+
+
+@pytest.mark.parametrize("model", ["mb", "std"])
+def test_pedals_go_through_our_powertrain(model):
+    """Full throttle at 15 m/s: their acceleration is our motor's force minus drag and rolling, over m."""
+    plant = CommonRoadPlant(CAR, model=model)
+    plant.reset(speed_mps=15.0)
+    for _ in range(30):  # the throttle lag settles
+        plant.advance(Command(throttle=1.0), Environment(), 0.1)
+    v0 = plant.true_measurement().vx_mps
+    plant.advance(Command(throttle=1.0), Environment(), 0.1)
+    v1 = plant.true_measurement().vx_mps
+    kp, m = plant.kp, plant.m
+    v = 0.5 * (v0 + v1)
+    omega_m = kp.gear_ratio * v / kp.wheel_radius
+    force = min(kp.motor_max_torque, kp.motor_max_power / omega_m) * kp.gear_ratio / kp.wheel_radius
+    drag = 0.5 * kp.air_density_kgm3 * kp.drag_coefficient * kp.frontal_area_m2 * v**2
+    # Their wheels take the torque m R a and spin up with it: 4 I_w / R^2 more mass to accelerate.
+    m_eff = m + 4 * float(plant.p.I_y_w) / float(plant.p.R_w) ** 2
+    expected = (force - drag - kp.rolling_resistance * m * 9.81) / m_eff
+    assert (v1 - v0) / 0.1 == pytest.approx(expected, rel=0.05)
+
+
+@pytest.mark.parametrize("model", ["mb", "std"])
+def test_crosswind_pushes_downwind(model):
+    plant = CommonRoadPlant(CAR, model=model)
+    plant.reset(speed_mps=20.0)
+    for _ in range(20):
+        plant.advance(Command(throttle=0.15), Environment(wind_y_mps=-15.0), 0.1)
+    m = plant.true_measurement()
+    assert m.y_m < -0.2 and m.psi_rad < 0  # downwind, nose turned downwind (CP ahead of the CG)
+
+
+def test_standing_start_on_the_single_track_drift_model():
+    plant = CommonRoadPlant(CAR, model="std")
+    plant.reset(speed_mps=0.0)
+    for _ in range(50):
+        plant.advance(Command(throttle=0.3), Environment(), 0.1)
+    assert plant.true_measurement().vx_mps > 4.0
+
+
+def test_controllers_see_the_commonroad_car():
+    view = controller_view(CAR)
+    assert view.mass_kg == pytest.approx(1093.3, abs=0.1)  # BMW 320i, vehicle 2
+    assert view.steer_rate_max_rad_s == pytest.approx(0.4)
+
+
+def test_paper_lane_change_on_the_multibody_model():
+    # The standard-cost MPC tracks it within 2 cm; the E-MPC does not (see the README).
+    r = run("paper-lane-change", "mpc", overrides=["run.plant=commonroad-mb"])
+    assert r.status == "ok" and r.metrics["lateral_max_abs_m"] <= 0.10
+    s = run("paper-lane-change", "e-mpc", overrides=["run.plant=commonroad-std"])
+    assert s.status == "ok" and s.metrics["lateral_max_abs_m"] <= 0.10
