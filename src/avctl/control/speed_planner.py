@@ -128,6 +128,10 @@ class SpeedPlanner:
         kappa = kappa_abs * np.where(path.curvature_at(self.s) < 0, -1.0, 1.0)
         mu = scenario.mu(self.s) * self.settings.friction_utilisation
         limit = curvature_speed_limit(kappa, mu, scenario.bank_rad(self.s))
+        if scenario.speed_along == "s":
+            # A reference given along the road (speed limits) goes through the same passes, so the
+            # car slows down before a lower limit rather than at it.
+            limit = np.minimum(limit, scenario.speed_mps(self.s))
         grip = mu * GRAVITY_MPS2
         self.v_limit = limit_accelerations(
             self.s, limit, self.settings.accel_max_mps2, self.settings.decel_max_mps2, kappa, grip
@@ -139,7 +143,8 @@ class SpeedPlanner:
 
     def speed(self, t: float, s: float) -> float:
         """The planned speed at time ``t`` for a car at ``s``: the scenario's reference, capped by
-        the planner's limit over the preview distance ahead when enabled [m/s]."""
+        the planner's limit over the preview distance ahead when enabled [m/s]. A reference along s
+        is already inside the limit (through the passes), so it too is approached smoothly."""
         v = self.scenario.reference_speed(t, s)
         if not self.settings.enabled:
             return v

@@ -307,8 +307,13 @@ def load_scenario(name_or_file: str, opts: ScenarioOptions | None = None, car_wi
         scenario = BUILTINS[name_or_file](opts, car_width_m)
     elif name_or_file.endswith(".toml"):
         scenario = load_scenario_file(name_or_file)
+    elif name_or_file.endswith((".xml", ".pb")):
+        from avctl.road.commonroad_scenario import load_commonroad
+
+        scenario = load_commonroad(name_or_file)
     else:
         raise ScenarioError(
-            f"unknown scenario {name_or_file!r}: give a built-in name ({', '.join(BUILTINS)}) or a .toml file"
+            f"unknown scenario {name_or_file!r}: give a built-in name ({', '.join(BUILTINS)}), a .toml file or a "
+            "CommonRoad .xml/.pb file"
         )
     return scenario.with_options(opts)
