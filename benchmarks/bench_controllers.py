@@ -3,7 +3,7 @@
 The paper's two runs, iso3888-1 at 80 km/h, iso3888-2 at 70 km/h and falcone-dlc at 15 m/s, each
 with the speed planner on (it slows the ISO runs where their gate-centre paths are too tight for the
 nominal speed). Prints a Markdown table (--markdown) and, as its last line, JSON with one object per
-scenario and controller.
+scenario and controller. ``--plant commonroad-mb`` or ``commonroad-std`` runs it on CommonRoad's models.
 """
 
 from __future__ import annotations
@@ -37,13 +37,21 @@ COLUMNS = (
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--markdown", action="store_true")
+    parser.add_argument("--plant", default="avctl", help="avctl, commonroad-mb or commonroad-std")
     args = parser.parse_args()
     run("paper-lane-change", "e-mpc")  # warm-up
     rows = []
     for scenario, extra in SCENARIOS.items():
         for controller in CONTROLLERS:
-            m = run(scenario, controller, overrides=extra).metrics
-            rows.append({"scenario": scenario, "controller": controller, **{k: m.get(k) for k, _ in COLUMNS}})
+            m = run(scenario, controller, overrides=[*extra, f"run.plant={args.plant}"]).metrics
+            rows.append(
+                {
+                    "scenario": scenario,
+                    "controller": controller,
+                    "plant": args.plant,
+                    **{k: m.get(k) for k, _ in COLUMNS},
+                }
+            )
     if args.markdown:
         from avctl.report.tables import fmt
 

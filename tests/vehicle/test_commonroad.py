@@ -68,12 +68,16 @@ def test_crosswind_pushes_downwind(model):
     assert m.y_m < -0.2 and m.psi_rad < 0  # downwind, nose turned downwind (CP ahead of the CG)
 
 
-def test_standing_start_on_the_single_track_drift_model():
-    plant = CommonRoadPlant(CAR, model="std")
+@pytest.mark.parametrize("model", ["mb", "std"])
+def test_standing_start_and_braking_to_rest(model):
+    plant = CommonRoadPlant(CAR, model=model)
     plant.reset(speed_mps=0.0)
     for _ in range(50):
         plant.advance(Command(throttle=0.3), Environment(), 0.1)
     assert plant.true_measurement().vx_mps > 4.0
+    for _ in range(60):
+        plant.advance(Command(brake_mpa=1.0), Environment(), 0.1)
+    assert abs(plant.true_measurement().vx_mps) < 0.15
 
 
 def test_controllers_see_the_commonroad_car():

@@ -42,6 +42,8 @@ Model = Literal["mb", "std"]
 # State indices of the two models (their documentation's x1.. numbering minus one).
 X, Y, DELTA, VX, PSI, R = 0, 1, 2, 3, 4, 5
 MB_VY = 10  # multibody: lateral velocity of the sprung mass
+MB_WHEELS = slice(23, 27)  # multibody: the four wheel spin speeds
+MB_KINEMATIC_SPEED = 0.1  # multibody: below this speed it integrates a kinematic model [m/s]
 STD_BETA = 6  # single track drift: side slip at the CG (v is the speed, not v_x)
 
 
@@ -179,6 +181,11 @@ class CommonRoadPlant:
                 self.x, self.pedals = x, pd
                 raise DivergenceError(f"CommonRoad {self.model} plant diverged at t = {self.t:.3f} s", self.t, x.copy())
             x, pd = x_new, p_new
+            if self.model == "mb" and x[VX] < MB_KINEMATIC_SPEED:
+                # Below 0.1 m/s the multibody model runs its kinematic branch, which leaves the wheel
+                # speeds alone; keep them rolling with the car, or the full model takes over with
+                # locked wheels (slip 1) and throws the car back below the threshold, for ever.
+                x[MB_WHEELS] = max(x[VX], 0.0) / float(self.p.R_w)
             self.t += h
         self.x, self.pedals = x, pd
 
