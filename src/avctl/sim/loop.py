@@ -25,7 +25,7 @@ from avctl.sim.metrics import compute_metrics
 from avctl.sim.result import RunResult
 from avctl.sim.run_config import RunConfig, load_run_config
 from avctl.vehicle.commonroad import CommonRoadPlant, controller_view
-from avctl.vehicle.plant import Command, Measurement, Plant
+from avctl.vehicle.plant import Command, Measurement, Plant, PlantInterface
 
 
 def _log_row(
@@ -34,7 +34,7 @@ def _log_row(
     cmd: Command,
     info: StepInfo,
     proj: Projection,
-    plant: Plant,
+    plant: PlantInterface,
     scenario: Scenario,
     env_mu: float,
     step_us: float,
@@ -103,7 +103,7 @@ def _failure(cfg: RunConfig, t: float, proj: Projection, truth: Measurement, fau
     return "", ""
 
 
-def make_plant(cfg: RunConfig, rng: np.random.Generator) -> Plant | CommonRoadPlant:
+def make_plant(cfg: RunConfig, rng: np.random.Generator) -> PlantInterface:
     """The plant the run asks for (``run.plant``)."""
     if cfg.run.plant == "avctl":
         return Plant(cfg.vehicle, cfg.plant, rng)

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields
+from typing import Protocol
 
 import numpy as np
 
@@ -168,6 +169,25 @@ class PlantSettings:
 
 def _as_floats(**values: float) -> Measurement:
     return Measurement(**{k: float(v) for k, v in values.items()})
+
+
+class PlantInterface(Protocol):
+    """What the loop needs of a plant (ours, or CommonRoad's through ``avctl.vehicle.commonroad``)."""
+
+    t: float
+    params: VehicleParams
+
+    def reset(
+        self, x_m: float = 0.0, y_m: float = 0.0, psi_rad: float = 0.0, speed_mps: float = 0.0, t: float = 0.0
+    ) -> None: ...
+
+    def advance(self, command: Command, env: Environment, dt: float) -> None: ...
+
+    def measure(self) -> Measurement: ...
+
+    def true_measurement(self) -> Measurement: ...
+
+    def diagnostics(self) -> dict[str, float]: ...
 
 
 class Plant:
