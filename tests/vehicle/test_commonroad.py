@@ -92,3 +92,19 @@ def test_paper_lane_change_on_the_multibody_model():
     assert r.status == "ok" and r.metrics["lateral_max_abs_m"] <= 0.10
     s = run("paper-lane-change", "e-mpc", overrides=["run.plant=commonroad-std"])
     assert s.status == "ok" and s.metrics["lateral_max_abs_m"] <= 0.10
+
+
+@pytest.mark.parametrize("model", ["mb", "std"])
+def test_full_braking_does_not_lock_their_wheels(model):
+    plant = CommonRoadPlant(CAR, model=model)
+    plant.reset(speed_mps=25.0)
+    for _ in range(10):
+        plant.advance(Command(brake_mpa=5.0), Environment(), 0.1)
+    wheels = plant.x[23:27] if model == "mb" else plant.x[7:9]
+    v = plant.true_measurement().vx_mps
+    assert v > 5.0 and wheels.min() * float(plant.p.R_w) > 0.7 * v  # rolling, slip below ABS's release
+    speeds = []
+    for _ in range(60):  # the brake pressure decays with its 0.45 s lag, then the car drives away
+        plant.advance(Command(throttle=0.5), Environment(), 0.1)
+        speeds.append(plant.true_measurement().vx_mps)
+    assert speeds[-1] > min(speeds) + 1.0

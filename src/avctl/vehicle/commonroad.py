@@ -10,9 +10,10 @@ themselves (0.4 rad/s steering rate for the BMW). Our commands reach them honest
 
 * the steering-angle command goes through our steering actuator (first-order lag, rate limit) and
   becomes the steering rate ``(delta_cmd - delta) / tau``;
-* the pedals go through our pedal lags, motor map and gear (eq. 2-3) and brakes (eq. 6), each
-  capped by the tyres' grip, to a tractive force; our drag with the relative wind (eq. 1) and
-  rolling resistance are subtracted, and the net force over their mass is their acceleration input;
+* the pedals go through our pedal lags, motor map and gear (eq. 2-3) and brakes (eq. 6, with our
+  ABS acting on their wheel slips), each capped by the tyres' grip, to a tractive force; our drag
+  with the relative wind (eq. 1) and rolling resistance are subtracted, and the net force over their
+  mass is their acceleration input;
 * our crosswind side force and yaw moment are added to their equations (lateral velocity and yaw
   rate derivatives), since their inputs have no room for them.
 
@@ -32,6 +33,7 @@ import numpy as np
 
 from avctl.errors import ConfigError, DivergenceError
 from avctl.vehicle.aero import aero_forces
+from avctl.vehicle.brakes import abs_factor
 from avctl.vehicle.dynamics import RR_SMOOTH_SPEED_MPS, kernel_params
 from avctl.vehicle.params import GRAVITY_MPS2, VehicleParams
 from avctl.vehicle.plant import Command, Environment, Measurement, PlantSettings, noisy
@@ -43,6 +45,7 @@ Model = Literal["mb", "std"]
 X, Y, DELTA, VX, PSI, R = 0, 1, 2, 3, 4, 5
 MB_VY = 10  # multibody: lateral velocity of the sprung mass
 MB_WHEELS = slice(23, 27)  # multibody: the four wheel spin speeds
+STD_WHEELS = slice(7, 9)  # single track drift: front and rear wheel spin speeds
 MB_KINEMATIC_SPEED = 0.1  # multibody: below this speed it integrates a kinematic model [m/s]
 STD_BETA = 6  # single track drift: side slip at the CG (v is the speed, not v_x)
 
@@ -135,11 +138,20 @@ class CommonRoadPlant:
         grip = env.mu * kp.tire_long_d * weight
         f_drive = min(kp.gear_ratio * t_motor / kp.wheel_radius, grip)
         t_brake = 2.0 * pedals[1] * (kp.brake_nm_per_mpa_front + kp.brake_nm_per_mpa_rear)  # all four wheels
-        f_brake = min(t_brake / kp.wheel_radius, grip) * min(1.0, max(vx, 0.0) / 0.5)
+        f_brake = min(t_brake / kp.wheel_radius, grip) * min(1.0, max(vx, 0.0) / 0.5) * self._abs(x, vx)
         fxa, fya, mza = aero_forces(vx, vy, float(x[PSI]), env.wind_x_mps, env.wind_y_mps, kp)
         f_roll = kp.rolling_resistance * weight * math.tanh(vx / RR_SMOOTH_SPEED_MPS)
         accel = (f_drive - f_brake + fxa - f_roll) / self.m - GRAVITY_MPS2 * math.sin(env.grade_rad)
         return [rate, accel], (fya, mza, t_motor)
+
+    def _abs(self, x: np.ndarray, vx: float) -> float:
+        """Our ABS on their wheels: the brake force share let through at the most-slipping wheel's
+        braking slip (their models have none, and a locked wheel stays locked in their clamp)."""
+        if not self.params.brake_abs or vx < 1.0:
+            return 1.0
+        wheels = x[MB_WHEELS] if self.model == "mb" else x[STD_WHEELS]
+        slip = 1.0 - float(np.min(wheels)) * float(self.p.R_w) / vx  # > 0 when braking
+        return abs_factor(-slip, self.params.brake_abs_slip_start, self.params.brake_abs_slip_full)
 
     def _rhs(self, x: np.ndarray, pedals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         car, cmd, env = self.params, self._u, self._env
