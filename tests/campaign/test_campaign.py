@@ -170,8 +170,10 @@ def test_a_killed_worker_costs_only_a_retry(full_local, tmp_path):
 
 def test_traces_are_kept_when_asked(tmp_path):
     f = tmp_path / "spec.toml"
-    f.write_text('[campaign]\nname="x"\nscenario="straight"\ntraces=true\n[base]\n"scenario.duration_s"=1.0\n'
-                 '[grid]\n"scenario.speed_kph" = [40.0, 60.0]\n')
+    f.write_text(
+        '[campaign]\nname="x"\nscenario="straight"\ntraces=true\n[base]\n"scenario.duration_s"=1.0\n'
+        '[grid]\n"scenario.speed_kph" = [40.0, 60.0]\n'
+    )
     df = run_campaign(load_campaign(f), tmp_path / "out", workers=1, progress=False)
     assert list(df.status) == ["ok", "ok"]
     for run_id in (0, 1):

@@ -111,6 +111,17 @@ def make_plant(cfg: RunConfig, rng: np.random.Generator) -> PlantInterface:
     return CommonRoadPlant(cfg.vehicle, cfg.plant, rng, model, cfg.plant.commonroad_vehicle)
 
 
+def _warm_up(scenario: Scenario, cfg: RunConfig) -> None:
+    """One step of a throwaway plant and controller, so that the compiled kernels are loaded (or, on
+    a new machine, compiled) before the wall clock starts: the real-time factor measures the run."""
+    plant = make_plant(cfg, np.random.default_rng(0))
+    x0, y0, psi0 = scenario.initial_pose()
+    plant.reset(x0, y0, psi0, scenario.v0)
+    cmd = CoordinatedController(scenario, cfg).step(plant.measure(), 0.0)
+    plant.advance(cmd, scenario.environment(0.0, 0.0), cfg.plant.step_s)
+    plant.diagnostics()
+
+
 def simulate(scenario: Scenario, cfg: RunConfig) -> RunResult:
     """Run the coordinated controller on the plant through the scenario."""
     rng = np.random.default_rng(cfg.run.seed)
@@ -124,6 +135,7 @@ def simulate(scenario: Scenario, cfg: RunConfig) -> RunResult:
     status, message = "ok", ""
     s_true: float | None = None
     fault_steps = 0
+    _warm_up(scenario, cfg)
     wall0 = time.perf_counter()
     for k in range(n_steps):
         t = k * ts
