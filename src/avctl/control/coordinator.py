@@ -5,7 +5,8 @@ projects the measured pose on the path (Frenet frame: cross-track and heading er
 planner for the speed there (eq. 12 with acceleration limits), runs the PID on the speed error,
 updates the cornering-stiffness RLS (eq. 9-11), and hands the LPV-MPC the Frenet state, the path's
 yaw rate over the horizon and the side-slip-tightened steering bound (eq. 15). The classical peers
-take the MPC's place with the same limits. ``last`` holds the step's diagnostics for the log.
+take the MPC's place with the same limits. ``last`` holds the step's diagnostics for the log. A
+non-finite pose is dead-reckoned from the motion sensors; without those the last command is held.
 """
 
 from __future__ import annotations
