@@ -1,9 +1,10 @@
 """The LPV-MPC steering controller: standard cost (eq. 20) or enhanced cost (eq. 25).
 
 Every step the bicycle model (eq. 8; with ``steering_lag_s`` also the steering actuator's lag) is
-rebuilt at the current speed and stiffness estimates, discretised (ZOH), put in incremental form (eq. 21), condensed over the horizon and handed to DAQP
-as one dense QP in the input increments ``dU = [du_0 .. du_{Nc-1}]`` (and the slack ``eps`` for the
-enhanced cost). Increments beyond ``Nc`` are zero (the input is held).
+rebuilt at the current speed and stiffness estimates, discretised (ZOH), put in incremental form
+(eq. 21), condensed over the horizon and handed to DAQP as one dense QP in the input increments
+``dU = [du_0 .. du_{Nc-1}]`` (and the slack ``eps`` for the enhanced cost). Increments beyond ``Nc``
+are zero (the input is held).
 
 Cost (``j`` = 1..Np stages, ``i`` = 1..Nc increments)::
 
@@ -14,9 +15,10 @@ Cost (``j`` = 1..Np stages, ``i`` = 1..Nc increments)::
 Constraints: ``|du| <= du_max`` (eq. 22) and ``|u| <= min(u_max, eq. 15 bound)`` (eq. 23) are hard;
 the state constraints (eq. 24: side slip ``|v_y| <= v_x tan(beta_max)`` from eq. 13, a lateral
 error bound, and optionally a friction bound on the yaw rate) are hard for the standard cost and
-softened by ``eps`` in ``[0, eps_max]`` for the enhanced one. ``rho_linear`` is ours: with the quadratic penalty alone the slack turns positive as
-soon as a soft constraint becomes active, even when it could hold exactly; the linear term (an
-exact penalty) keeps ``eps = 0`` whenever the hard problem is feasible.
+softened by ``eps`` in ``[0, eps_max]`` for the enhanced one. ``rho_linear`` is ours: with the
+quadratic penalty alone the slack turns positive as soon as a soft constraint becomes active, even
+when it could hold exactly; the linear term (an exact penalty) keeps ``eps = 0`` whenever the hard
+problem is feasible.
 
 A failed solve never raises: the controller falls back to the next move of the last good sequence
 (clipped to the current limits), or holds the steering when it has none, and says so in the step.
