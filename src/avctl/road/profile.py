@@ -40,10 +40,3 @@ class Profile:
         if self.knots.size == 1:
             return np.full(np.shape(q), self.values[0]) if np.ndim(q) else self.values[0]
         return np.interp(q, self.knots, self.values)
-
-    def scaled(self, factor: float) -> Profile:
-        return Profile(self.knots, self.values * factor, self.name)
-
-    @property
-    def is_constant(self) -> bool:
-        return bool(np.ptp(self.values) == 0.0)

@@ -30,12 +30,3 @@ class Wind:
     def speed_range_mps(self) -> tuple[float, float]:
         v = self.scale * np.asarray(self.speed_mps.values)
         return float(v.min()), float(v.max())
-
-
-def sine_direction(amplitude_deg: float, omega_rad_s: float, t_end: float, dt: float = 0.01) -> Profile:
-    """A from-direction ``amplitude sin(omega t)`` sampled as a profile (the paper's 90 sin t)."""
-    t = np.arange(0.0, t_end + dt, dt)
-    return Profile(t, np.deg2rad(amplitude_deg) * np.sin(omega_rad_s * t), "wind direction")
-
-
-__all__ = ["Wind", "sine_direction"]
