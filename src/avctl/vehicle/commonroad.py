@@ -114,6 +114,7 @@ class CommonRoadPlant:
         self.pedals = np.zeros(2)  # throttle [0..1], brake pressure [MPa]: our actuator states
         self._u = Command()
         self._env = Environment()
+        self._truth: Measurement | None = None
 
     # ---- the pieces of our command path ---------------------------------------------------------
 
@@ -175,10 +176,11 @@ class CommonRoadPlant:
     ) -> None:
         self.x = np.asarray(self._init([x_m, y_m, 0.0, speed_mps, psi_rad, 0.0, 0.0], self.p), dtype=float)
         self.pedals[:] = 0.0
+        self._truth = None
         self.t = t
 
     def advance(self, command: Command, env: Environment, dt: float) -> None:
-        self._u, self._env = command, env
+        self._u, self._env, self._truth = command, env, None
         n = max(1, round(dt / self.settings.step_s))
         h = dt / n
         x, pd = self.x, self.pedals
@@ -202,6 +204,12 @@ class CommonRoadPlant:
         self.x, self.pedals = x, pd
 
     def true_measurement(self) -> Measurement:
+        """The measurement without noise (cached until the state changes)."""
+        if self._truth is None:
+            self._truth = self._measure_truth()
+        return self._truth
+
+    def _measure_truth(self) -> Measurement:
         x, car = self.x, self.params
         vx, vy = self._speeds(x)
         f, _ = self._rhs(x, self.pedals)

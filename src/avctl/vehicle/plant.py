@@ -215,6 +215,7 @@ class Plant:
         self._u = np.zeros(3)
         self._env = Environment().to_array()
         self._outputs: np.ndarray | None = None  # forces at the current state, computed on demand
+        self._truth: Measurement | None = None  # the true measurement at the current state, likewise
 
     def reset(
         self, x_m: float = 0.0, y_m: float = 0.0, psi_rad: float = 0.0, speed_mps: float = 0.0, t: float = 0.0
@@ -226,7 +227,7 @@ class Plant:
         self.state[S.OMEGA_FL : S.OMEGA_RR + 1] = speed_mps / self.params.wheel_radius_m
         self.t = t
         self._u[:] = 0.0
-        self._outputs = None
+        self._outputs = self._truth = None
 
     def advance(self, command: Command, env: Environment, dt: float) -> None:
         """Integrate for ``dt`` seconds with ``command`` and ``env`` held.
@@ -241,7 +242,7 @@ class Plant:
         self._env = env.to_array()
         h = self.settings.step_s
         n = max(1, round(dt / h))
-        self._outputs = None
+        self._outputs = self._truth = None
         done = integrate(self.state, self._u, self._env, self.kp, dt / n, n)
         self.t += done * dt / n
         if done < n:
@@ -264,7 +265,7 @@ class Plant:
 
     def invalidate(self) -> None:
         """Forget cached outputs after writing to ``state`` directly."""
-        self._outputs = None
+        self._outputs = self._truth = None
 
     def derivative(self) -> np.ndarray:
         """The state derivative at the current state, command and environment."""
@@ -288,7 +289,12 @@ class Plant:
         }
 
     def true_measurement(self) -> Measurement:
-        """The measurement without noise."""
+        """The measurement without noise (cached until the state changes, like :meth:`outputs`)."""
+        if self._truth is None:
+            self._truth = self._measure_truth()
+        return self._truth
+
+    def _measure_truth(self) -> Measurement:
         x = self.state
         out = self.outputs()
         t_m, w_m = out[O.MOTOR_TORQUE], out[O.MOTOR_SPEED]
