@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import pytest
 
 pytest.importorskip("vehiclemodels")
@@ -108,3 +110,37 @@ def test_full_braking_does_not_lock_their_wheels(model):
         plant.advance(Command(throttle=0.5), Environment(), 0.1)
         speeds.append(plant.true_measurement().vx_mps)
     assert speeds[-1] > min(speeds) + 1.0
+
+
+@pytest.mark.parametrize("model", ["mb", "std"])
+def test_axle_forces_come_from_their_tyres_and_balance_the_turn(model):
+    """In a steady turn the two axles' lateral forces (their tyre model at the state) carry the car's
+    m a_y, and front and rear slip angles have the turn's sign."""
+    plant = CommonRoadPlant(CAR, model=model)
+    plant.reset(speed_mps=15.0)
+    for _ in range(60):
+        plant.advance(Command(throttle=0.07, steer_rad=0.03), Environment(), 0.1)
+    m = plant.true_measurement()
+    lateral_force = m.fy_front_n * math.cos(m.delta_rad) + m.fy_rear_n
+    assert m.ay_mps2 > 2.0
+    assert lateral_force == pytest.approx(plant.m * m.ay_mps2, rel=0.03)
+    assert m.alpha_front_rad > 0.005 and m.alpha_rear_rad > 0.005
+    # Their tyres' linear range: force over slip near the per-tyre stiffness F_z p_Ky1 of their data.
+    static_rear = plant.m * 9.81 * plant.p.a / (plant.p.a + plant.p.b) / 2
+    assert m.fy_rear_n / (2 * m.alpha_rear_rad) == pytest.approx(-static_rear * plant.p.tire.p_ky1, rel=0.3)
+
+
+@pytest.mark.parametrize("model", ["mb", "std"])
+def test_road_friction_scales_their_tyres(model):
+    """Full steering lock at 20 m/s: the lateral acceleration saturates near mu g."""
+    peaks = {}
+    for mu in (1.0, 0.5):
+        plant = CommonRoadPlant(CAR, model=model)
+        plant.reset(speed_mps=20.0)
+        ay = []
+        for _ in range(25):
+            plant.advance(Command(steer_rad=0.08), Environment(mu=mu), 0.1)
+            ay.append(plant.true_measurement().ay_mps2)
+        peaks[mu] = max(ay)
+    assert peaks[1.0] > 8.0
+    assert 0.4 * 9.81 < peaks[0.5] < 0.62 * 9.81

@@ -17,10 +17,13 @@ themselves (0.4 rad/s steering rate for the BMW). Our commands reach them honest
 * our crosswind side force and yaw moment are added to their equations (lateral velocity and yaw
   rate derivatives), since their inputs have no room for them.
 
-Measurements are what our plant gives. The axle lateral forces for the RLS are estimated as a real
-car would (from the measured lateral and yaw accelerations, ``F_yf = (m a_y l_r + I_z r_dot) / L``),
-the slip angles from the kinematics of the bicycle. Integration is classic RK4 at the plant step
-(1 ms); a non-finite state is a :class:`~avctl.errors.DivergenceError`.
+Road friction scales their tyres' peak friction (Pacejka's lambda_mu on p_dx1 and p_dy1, their data
+taken as measured at mu = 1); the cornering stiffness stays, as in our tyre.
+
+Measurements are what our plant gives; the axle lateral forces and mean slip angles the RLS takes
+come from their tyre model at the current state (:func:`_mb_tyres`, :func:`_std_tyres` restate the
+lines of their dynamics that compute them). Integration is classic RK4 at the plant step (1 ms); a
+non-finite state is a :class:`~avctl.errors.DivergenceError`.
 """
 
 from __future__ import annotations
@@ -75,6 +78,72 @@ def _load(model: Model, vehicle_id: int):  # type: ignore[no-untyped-def]
     return p, init_std, vehicle_dynamics_std
 
 
+def _lateral(kappa: float, alpha: float, gamma: float, f_z: float, tire: Any) -> float:
+    """Their combined-slip lateral tyre force (``tire_model``), in their sign convention."""
+    from vehiclemodels.utils import tire_model
+
+    f0_y, mu_y = tire_model.formula_lateral(alpha, gamma, f_z, tire)
+    return float(tire_model.formula_lateral_comb(kappa, alpha, gamma, mu_y, f_z, f0_y, tire))
+
+
+def _mb_tyres(x: np.ndarray, p: Any) -> tuple[float, float, float, float]:
+    """Front and rear axle lateral forces (wheel axes) and mean slip angles of the multibody model
+    at state ``x``, computed as ``vehicle_dynamics_mb`` does (vertical loads from the tyre
+    deflections, slips, camber from the suspension travel). Slip angles in our sign (theirs is
+    the opposite); the forces' sign is the same."""
+    if abs(x[VX]) < MB_KINEMATIC_SPEED:
+        return 0.0, 0.0, 0.0, 0.0
+    r, delta = x[R], x[DELTA]
+    half_f, half_r = 0.5 * p.T_f, 0.5 * p.T_r
+    axles = (
+        # roll angle and z of the unsprung mass, half track, lateral speed of the contact, pitch arm
+        (x[13], x[16], half_f, x[10] + p.a * r - x[14] * (p.R_w - x[16]), p.a, x[23:25], p.D_f, p.E_f, True),
+        (x[18], x[21], half_r, x[10] - p.b * r - x[19] * (p.R_w - x[21]), -p.b, x[25:27], p.D_r, p.E_r, False),
+    )
+    out = []
+    for roll_u, z_u, half, v_lat, arm, omegas, d_cam, e_cam, steered in axles:
+        force, alphas = 0.0, []
+        for side in (1.0, -1.0):  # left, right
+            f_z = (z_u + p.R_w * (math.cos(roll_u) - 1.0) - side * half * math.sin(roll_u)) * p.K_zt
+            v_long = x[VX] + side * half * r
+            u_w = v_long * math.cos(delta) + (x[10] + p.a * r) * math.sin(delta) if steered else v_long
+            u_w = max(u_w, 0.0)
+            kappa = 1.0 - p.R_w * omegas[0 if side > 0 else 1] / u_w if u_w > 0 else 0.0
+            alpha = math.atan(v_lat / v_long) - (delta if steered else 0.0)
+            z_s = (
+                (p.h_s - p.R_w + z_u - x[11]) / math.cos(x[6])
+                - p.h_s
+                + p.R_w
+                + arm * x[8]
+                + side * 0.5 * (x[6] - roll_u) * 2 * half
+            )
+            gamma = x[6] + side * (d_cam * z_s + e_cam * z_s**2)
+            force += _lateral(kappa, alpha, gamma, f_z, p.tire)
+            alphas.append(-alpha)
+        out.append((force, 0.5 * (alphas[0] + alphas[1])))
+    (fy_f, a_f), (fy_r, a_r) = out
+    return fy_f, fy_r, a_f, a_r
+
+
+def _std_tyres(x: np.ndarray, accel: float, p: Any) -> tuple[float, float, float, float]:
+    """The same for the single-track drift model (``vehicle_dynamics_std``): one tyre per axle,
+    loads shifted by the acceleration input, no camber."""
+    v_min = 0.1
+    if x[VX] <= v_min:
+        return 0.0, 0.0, 0.0, 0.0
+    v, beta, r, delta = x[VX], x[STD_BETA], x[R], x[DELTA]
+    lf, lr, g = p.a, p.b, 9.81
+    alpha_f = math.atan((v * math.sin(beta) + r * lf) / (v * math.cos(beta))) - delta
+    alpha_r = math.atan((v * math.sin(beta) - r * lr) / (v * math.cos(beta)))
+    f_zf = p.m * (-accel * p.h_s + g * lr) / (lr + lf)
+    f_zr = p.m * (accel * p.h_s + g * lf) / (lr + lf)
+    u_wf = max(0.0, v * math.cos(beta) * math.cos(delta) + (v * math.sin(beta) + lf * r) * math.sin(delta))
+    u_wr = max(0.0, v * math.cos(beta))
+    s_f = 1.0 - p.R_w * x[7] / max(u_wf, v_min)
+    s_r = 1.0 - p.R_w * x[8] / max(u_wr, v_min)
+    return _lateral(s_f, alpha_f, 0.0, f_zf, p.tire), _lateral(s_r, alpha_r, 0.0, f_zr, p.tire), -alpha_f, -alpha_r
+
+
 def controller_view(car: VehicleParams, vehicle_id: int = 2) -> VehicleParams:
     """Our vehicle parameters with the CommonRoad car's mass, inertia, geometry and steering limits:
     what the controllers know of the car they drive (its data sheet)."""
@@ -115,6 +184,7 @@ class CommonRoadPlant:
         self._u = Command()
         self._env = Environment()
         self._truth: Measurement | None = None
+        self._p_mu: dict[float, Any] = {}
 
     # ---- the pieces of our command path ---------------------------------------------------------
 
@@ -157,7 +227,7 @@ class CommonRoadPlant:
     def _rhs(self, x: np.ndarray, pedals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         car, cmd, env = self.params, self._u, self._env
         u, (fya, mza, _) = self._inputs(x, pedals, cmd, env)
-        f = np.asarray(self._f(list(x), u, self.p), dtype=float)
+        f = np.asarray(self._f(list(x), u, self._road_params()), dtype=float)
         # Our crosswind enters their equations as a side force and a yaw moment.
         if self.model == "mb":
             f[MB_VY] += fya / float(self.p.m_s)
@@ -168,6 +238,14 @@ class CommonRoadPlant:
         brk = min(max(cmd.brake_mpa, 0.0), car.brake_max_pressure_mpa)
         dp = np.array([(thr - pedals[0]) / car.throttle_time_constant_s, (brk - pedals[1]) / car.brake_time_constant_s])
         return f, dp
+
+    def _road_params(self) -> Any:
+        """Their parameters with the tyres' peak friction scaled to the road's mu (cached per mu)."""
+        mu = float(self._env.mu)
+        if mu not in self._p_mu:
+            tire = dataclasses.replace(self.p.tire, p_dx1=self.p.tire.p_dx1 * mu, p_dy1=self.p.tire.p_dy1 * mu)
+            self._p_mu[mu] = dataclasses.replace(self.p, tire=tire)
+        return self._p_mu[mu]
 
     # ---- the plant interface ---------------------------------------------------------------------
 
@@ -213,7 +291,7 @@ class CommonRoadPlant:
         x, car = self.x, self.params
         vx, vy = self._speeds(x)
         f, _ = self._rhs(x, self.pedals)
-        r, r_dot = float(x[R]), float(f[R])
+        r = float(x[R])
         if self.model == "mb":
             vy_dot = float(f[MB_VY])
         else:
@@ -222,17 +300,16 @@ class CommonRoadPlant:
         vx_dot = float(f[VX]) if self.model == "mb" else f[VX] * math.cos(x[STD_BETA]) - vy * f[STD_BETA]
         ay = vy_dot + r * vx
         ax = vx_dot - r * vy
-        lf, lr = car.cg_to_front_axle_m, car.cg_to_rear_axle_m
-        wheelbase = lf + lr
-        iz = float(self.p.I_z)
-        # Axle lateral forces from the accelerations (lateral and yaw balance), slip angles from the
-        # bicycle's kinematics: what an estimator on a real car would hand the RLS.
-        fy_front = (self.m * ay * lr + iz * r_dot) / wheelbase
-        fy_rear = (self.m * ay * lf - iz * r_dot) / wheelbase
-        v_den = max(abs(vx), 0.5)
-        alpha_f = float(x[DELTA]) - math.atan((vy + lf * r) / v_den)
-        alpha_r = -math.atan((vy - lr * r) / v_den)
-        _, (_, _, t_motor) = self._inputs(x, self.pedals, self._u, self._env)
+        u, (_, _, t_motor) = self._inputs(x, self.pedals, self._u, self._env)
+        p = self._road_params()
+        if self.model == "mb":
+            fy_front, fy_rear, alpha_f, alpha_r = _mb_tyres(x, p)
+        else:
+            from vehiclemodels.utils.acceleration_constraints import acceleration_constraints
+
+            fy_front, fy_rear, alpha_f, alpha_r = _std_tyres(
+                x, acceleration_constraints(x[VX], u[1], p.longitudinal), p
+            )
         omega_m = self.kp.gear_ratio * vx / self.kp.wheel_radius
         return Measurement(
             t=self.t,
