@@ -6,7 +6,15 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
-from avctl.control.lpv_model import LX, BicycleParams, continuous_matrices, discretise, expm_small, model_matrices
+from avctl.control.lpv_model import (
+    LX,
+    BicycleParams,
+    continuous_matrices,
+    discretise,
+    expm_small,
+    model_matrices,
+    rate_limited_lag,
+)
 
 CAR = BicycleParams(mass_kg=1575.0, yaw_inertia_kgm2=2875.0, lf_m=1.2, lr_m=1.6)
 
@@ -79,3 +87,22 @@ def test_augmented_form_applies_u_prev_plus_increment():
     np.testing.assert_allclose(xi_next[:4], ad @ x + bd[:, 0] * (u_prev + du) + ed[:, 0] * w)
     assert xi_next[4] == pytest.approx(u_prev + du)
     np.testing.assert_allclose(c5 @ np.append(x, u_prev), [x[LX.Y], x[LX.PSI]])
+
+
+@pytest.mark.parametrize(("tau", "rate", "ts"), [(0.05, 0.4, 0.1), (0.05, 1.0, 0.1), (0.02, 0.5, 0.05)])
+def test_rate_limited_lag_is_the_lag_behind_a_full_step_staircase(tau, rate, ts):
+    """Integrate the actuator, delta_dot = clip((u - delta) / tau, +-rate), under a staircase of
+    full-size steps (rate x ts each). A first-order model with lag L follows the staircase, whose
+    mean is the ramp rate (t + ts / 2), at rate (t + ts / 2 - L): the wheel angle at the end of each
+    step must settle there."""
+    step, dt = rate * ts, 1e-5
+    delta, t, lags = 0.0, 0.0, []
+    for k in range(60):
+        u = (k + 1) * step
+        for _ in range(round(ts / dt)):
+            delta += dt * min(max((u - delta) / tau, -rate), rate)
+            t += dt
+        if k > 40:  # settled; t = (k + 1) ts here
+            lags.append(((k + 1.5) * step - delta) / rate)
+    assert np.mean(lags) == pytest.approx(rate_limited_lag(tau, rate, step, ts), rel=0.03)
+    assert np.mean(lags) > tau + 0.4 * ts  # well above the unsaturated lag alone

@@ -88,12 +88,11 @@ def test_controllers_see_the_commonroad_car():
     assert view.steer_rate_max_rad_s == pytest.approx(0.4)
 
 
-def test_paper_lane_change_on_the_multibody_model():
-    # The standard-cost MPC tracks it within 2 cm; the E-MPC does not (see the README).
-    r = run("paper-lane-change", "mpc", overrides=["run.plant=commonroad-mb"])
+@pytest.mark.parametrize("controller", ["e-mpc", "mpc"])
+@pytest.mark.parametrize("plant", ["commonroad-mb", "commonroad-std"])
+def test_paper_lane_change_on_their_models(controller, plant):
+    r = run("paper-lane-change", controller, overrides=[f"run.plant={plant}"])
     assert r.status == "ok" and r.metrics["lateral_max_abs_m"] <= 0.10
-    s = run("paper-lane-change", "e-mpc", overrides=["run.plant=commonroad-std"])
-    assert s.status == "ok" and s.metrics["lateral_max_abs_m"] <= 0.10
 
 
 @pytest.mark.parametrize("model", ["mb", "std"])

@@ -20,7 +20,7 @@ import numpy as np
 
 from avctl.control.baselines import LQRSteering, PurePursuit, Stanley
 from avctl.control.estimation import StiffnessRLS
-from avctl.control.lpv_model import BicycleParams
+from avctl.control.lpv_model import BicycleParams, rate_limited_lag
 from avctl.control.mpc import LateralMPC
 from avctl.control.pid import SpeedPID
 from avctl.control.speed_planner import SpeedPlanner
@@ -105,8 +105,10 @@ class CoordinatedController:
             if mpc_settings.match_actuator:
                 mpc_settings = dataclasses.replace(
                     mpc_settings,
-                    steering_lag_s=car.steer_time_constant_s,
-                    steer_step_max_rad=min(mpc_settings.steer_step_max_rad, car.steer_rate_max_rad_s * self.ts),
+                    steering_lag_s=rate_limited_lag(
+                        car.steer_time_constant_s, car.steer_rate_max_rad_s, self.steer_step_max, self.ts
+                    ),
+                    steer_step_max_rad=self.steer_step_max,
                 )
             self.mpc: LateralMPC | None = LateralMPC(bicycle, mpc_settings)
             self.law = None

@@ -95,6 +95,23 @@ def with_steering_lag(a, b, e, tau):  # type: ignore[no-untyped-def]
     return a5, b5, e5
 
 
+def rate_limited_lag(tau_s: float, rate_max_rad_s: float, step_max_rad: float, ts: float) -> float:
+    """The lag [s] of a rate-limited first-order steering actuator, as the MPC's model sees it.
+
+    The actuator follows ``delta_dot = clip((u - delta) / tau, +-rate_max)``. Small steps see the lag
+    ``tau``; a full step of the MPC's ``step_max`` is a ramp at the rate limit lasting
+    ``T = min(step_max / rate_max, ts)``. While the MPC keeps stepping at that size the road-wheel
+    angle ramps behind the staircase command, by ``tau + T / 2`` on average (the staircase's mean
+    leads the ramp's foot by half a ramp), which is the lag a first-order model needs to follow
+    that ramp. The model takes this larger, saturated lag: predicting the steering a little slow
+    costs a little tracking in small manoeuvres; predicting it fast makes the short-sighted E-MPC
+    answer its own rate saturation with more of it (measured: a growing lateral oscillation on the
+    CommonRoad multibody car, the paper's lane change lost at 3.5 s; a 0.76 m error on ISO 3888-1 on
+    ours).
+    """
+    return tau_s + 0.5 * min(step_max_rad / rate_max_rad_s, ts)
+
+
 @njit(cache=True)
 def expm_small(m):  # type: ignore[no-untyped-def]
     """Matrix exponential of a small dense matrix: scaling and squaring with a 12-term Taylor

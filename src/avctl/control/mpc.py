@@ -88,10 +88,12 @@ class MPCSettings:
     """Exact zero-order hold, or the paper's forward Euler."""
     steering_lag_s: float = 0.0
     """Steering actuator lag in the prediction model [s]; 0 is the paper's model (the command is
-    applied at once). The coordinator sets it to the car's actuator lag when ``match_actuator``."""
+    applied at once). With ``match_actuator`` the coordinator sets it from the car's actuator
+    (:func:`~avctl.control.lpv_model.rate_limited_lag`)."""
     match_actuator: bool = True
-    """Make the MPC know the car's steering actuator (ours): its lag enters the model
-    (``with_steering_lag``) and its rate limit caps ``steer_step_max_rad``. Measured: with the
+    """Make the MPC know the car's steering actuator (ours): its rate limit caps
+    ``steer_step_max_rad``, and its lag, with the rate limit's ramp (``rate_limited_lag``: 0.1 s for
+    ours and for the CommonRoad BMW), enters the model (``with_steering_lag``). Measured: with the
     paper's instant-steering model both costs go unstable on a 0.05 s, 1 rad/s actuator, and a du
     bound above the actuator's rate turns a 0.3 m initial offset into a limit cycle."""
     min_speed_mps: float = 1.0
