@@ -3,7 +3,7 @@
 Without active constraints the MPC is a linear state feedback, du_0 = -k xi. Closing it around its
 own prediction model (the model equal to the plant) gives the closed-loop poles; the dominant complex
 pair's damping ratio says how oscillatory the loop is before any model mismatch. At 15 m/s with
-Table II's settings, for both costs, with and without the steering-lag extension. Last line: JSON.
+Table II's settings, for both costs, for the steering models in CASES. Last line: JSON.
 """
 
 from __future__ import annotations
@@ -39,24 +39,39 @@ def dominant_damping(a_cl: np.ndarray, ts: float) -> tuple[float, float, float]:
     return float(-s.real / abs(s)), float(abs(s.imag) / (2 * np.pi)), float(np.max(np.abs(ev)))
 
 
+def settings(cost: str, lag: float) -> MPCSettings:
+    return MPCSettings(
+        cost=cost,
+        steering_lag_s=lag,
+        steer_max_rad=10.0,
+        steer_step_max_rad=10.0,
+        sideslip_steer_bound=False,
+        sideslip_state_bound=False,
+        lateral_error_max_m=1e6,
+    )
+
+
+# (name, the MPC model's steering lag, the plant's) [s]: the paper's instant steering; the car's
+# 0.05 s lag known exactly; the rate-limited lag the MPC now assumes (rate_limited_lag, 0.1 s)
+# around the unsaturated actuator (0.05 s) and around the saturated one (0.1 s).
+CASES = (
+    ("paper_model", 0.0, 0.0),
+    ("lag_model", 0.05, 0.05),
+    ("rate_lag_model", 0.1, 0.05),
+    ("rate_lag_saturated", 0.1, 0.1),
+)
+
+
 def main() -> None:
     out = {}
     for cost in ("enhanced", "standard"):
-        for lag in (0.05, 0.0):
-            s = MPCSettings(
-                cost=cost,
-                steering_lag_s=lag,
-                steer_max_rad=10.0,
-                steer_step_max_rad=10.0,
-                sideslip_steer_bound=False,
-                sideslip_state_bound=False,
-                lateral_error_max_m=1e6,
-            )
-            mpc = LateralMPC(CAR, s)
-            n = 5 if lag > 0 else 4
-            a, b, _, _ = mpc.model(VX, CF, CR)
-            zeta, freq, radius = dominant_damping(a - b @ feedback_gain(mpc, n)[None, :], s.sample_time_s)
-            key = f"{cost}_{'lag_model' if lag else 'paper_model'}"
+        for name, model_lag, plant_lag in CASES:
+            mpc = LateralMPC(CAR, settings(cost, model_lag))
+            n = 5 if model_lag > 0 else 4
+            a, b, _, _ = LateralMPC(CAR, settings(cost, plant_lag)).model(VX, CF, CR)
+            k = feedback_gain(mpc, n)
+            zeta, freq, radius = dominant_damping(a - b @ k[None, :], mpc.settings.sample_time_s)
+            key = f"{cost}_{name}"
             out[f"{key}_damping"], out[f"{key}_freq_hz"], out[f"{key}_spectral_radius"] = zeta, freq, radius
     print(json.dumps(out))
 

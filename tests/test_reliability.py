@@ -28,10 +28,8 @@ def nan_sensor(monkeypatch, t_from: float, t_to: float) -> None:
     monkeypatch.setattr(Plant, "measure", measure)
 
 
-@pytest.mark.parametrize("controller", ["mpc", "lqr"])
+@pytest.mark.parametrize("controller", ["e-mpc", "mpc", "lqr"])
 def test_a_short_pose_dropout_is_dead_reckoned_through(monkeypatch, controller):
-    # The E-MPC is left out on purpose: the 6 cm the odometry drifts in 0.5 s is enough to start its
-    # weakly damped oscillation (README: E-MPC against MPC).
     nan_sensor(monkeypatch, 2.0, 2.5)
     r = run("paper-lane-change", controller)
     assert r.status == "ok"

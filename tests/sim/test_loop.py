@@ -149,3 +149,21 @@ def test_shipped_robustness_campaign_end_to_end(tmp_path):
     # Measured: every run with mu >= 0.7 ends ok; the failures sit at low friction.
     assert ok[df["param.scenario.mu"] >= 0.7].all()
     assert ok.mean() > 0.8
+
+
+@pytest.mark.parametrize("controller", ["e-mpc", "mpc"])
+def test_steering_does_not_chatter(controller):
+    """Each cost with its steering model (MPCSettings.steering_lag_model, auto): the command does not
+    alternate step by step, and the road wheel moves smoothly. The standard cost with the slower
+    rate-limited model does alternate (checked below, so this test can tell the two apart)."""
+
+    def chatter(overrides):
+        tr = run("paper-lane-change", controller, overrides=overrides).trace
+        du = np.diff(tr.steer_cmd_rad.to_numpy())
+        return float(np.mean(du[1:] * du[:-1] < 0)), float(np.sqrt(np.mean(np.diff(tr.delta_rad.to_numpy()) ** 2)))
+
+    flips, wheel_rms = chatter([])
+    assert flips < 0.3 and wheel_rms < 0.012
+    if controller == "mpc":
+        flips, wheel_rms = chatter(["mpc.steering_lag_model=rate-limited"])
+        assert flips > 0.5 and wheel_rms > 0.02

@@ -105,9 +105,7 @@ class CoordinatedController:
             if mpc_settings.match_actuator:
                 mpc_settings = dataclasses.replace(
                     mpc_settings,
-                    steering_lag_s=rate_limited_lag(
-                        car.steer_time_constant_s, car.steer_rate_max_rad_s, self.steer_step_max, self.ts
-                    ),
+                    steering_lag_s=self._model_steering_lag(mpc_settings),
                     steer_step_max_rad=self.steer_step_max,
                 )
             self.mpc: LateralMPC | None = LateralMPC(bicycle, mpc_settings)
@@ -120,6 +118,15 @@ class CoordinatedController:
                 "lqr": lambda: LQRSteering(cfg.baseline, car.mass_kg, car.yaw_inertia_kgm2, self.lf, self.lr, self.ts),
             }[self.kind]()
         self.reset()
+
+    def _model_steering_lag(self, mpc_settings) -> float:  # type: ignore[no-untyped-def]  # MPCSettings
+        """The steering lag the MPC's model carries (``MPCSettings.steering_lag_model``) [s]."""
+        car, kind = self.cfg.vehicle, mpc_settings.steering_lag_model
+        if kind == "auto":
+            kind = "rate-limited" if mpc_settings.cost == "enhanced" else "exact"
+        if kind == "exact":
+            return car.steer_time_constant_s
+        return rate_limited_lag(car.steer_time_constant_s, car.steer_rate_max_rad_s, self.steer_step_max, self.ts)
 
     def reset(self) -> None:
         self.pid.reset()

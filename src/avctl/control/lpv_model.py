@@ -103,11 +103,10 @@ def rate_limited_lag(tau_s: float, rate_max_rad_s: float, step_max_rad: float, t
     ``T = min(step_max / rate_max, ts)``. While the MPC keeps stepping at that size the road-wheel
     angle ramps behind the staircase command, by ``tau + T / 2`` on average (the staircase's mean
     leads the ramp's foot by half a ramp), which is the lag a first-order model needs to follow
-    that ramp. The model takes this larger, saturated lag: predicting the steering a little slow
-    costs a little tracking in small manoeuvres; predicting it fast makes the short-sighted E-MPC
-    answer its own rate saturation with more of it (measured: a growing lateral oscillation on the
-    CommonRoad multibody car, the paper's lane change lost at 3.5 s; a 0.76 m error on ISO 3888-1 on
-    ours).
+    that ramp. In small moves this model predicts the steering slower than it is, which detunes
+    the controller: the short-sighted E-MPC closed around the unsaturated 0.05 s actuator at
+    15 m/s has a dominant damping ratio of 0.54 with it, against 0.17 with the exact lag
+    (``benchmarks/mpc_damping.py``; ``MPCSettings.steering_lag_model`` for when it is used).
     """
     return tau_s + 0.5 * min(step_max_rad / rate_max_rad_s, ts)
 

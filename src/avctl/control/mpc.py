@@ -88,14 +88,22 @@ class MPCSettings:
     """Exact zero-order hold, or the paper's forward Euler."""
     steering_lag_s: float = 0.0
     """Steering actuator lag in the prediction model [s]; 0 is the paper's model (the command is
-    applied at once). With ``match_actuator`` the coordinator sets it from the car's actuator
-    (:func:`~avctl.control.lpv_model.rate_limited_lag`)."""
+    applied at once). With ``match_actuator`` the coordinator sets it (``steering_lag_model``)."""
     match_actuator: bool = True
     """Make the MPC know the car's steering actuator (ours): its rate limit caps
-    ``steer_step_max_rad``, and its lag, with the rate limit's ramp (``rate_limited_lag``: 0.1 s for
-    ours and for the CommonRoad BMW), enters the model (``with_steering_lag``). Measured: with the
+    ``steer_step_max_rad`` and its lag enters the model (``with_steering_lag``). Measured: with the
     paper's instant-steering model both costs go unstable on a 0.05 s, 1 rad/s actuator, and a du
     bound above the actuator's rate turns a 0.3 m initial offset into a limit cycle."""
+    steering_lag_model: Literal["auto", "exact", "rate-limited"] = "auto"
+    """Which lag ``match_actuator`` puts in the model: the actuator's own time constant
+    (``exact``), or that plus half the ramp of a full, rate-limited step (``rate-limited``,
+    :func:`~avctl.control.lpv_model.rate_limited_lag`: 0.1 s for ours and the CommonRoad BMW).
+    ``auto`` takes ``rate-limited`` for the enhanced cost and ``exact`` for the standard one.
+    Measured: with the exact lag the E-MPC (damping ratio 0.17 around its own model) loses the
+    CommonRoad multibody car on the paper's lane change and runs 0.76 m off ISO 3888-1; the slower
+    model detunes it (0.54) and it holds both within 5 cm. The standard cost needs no detuning, and
+    with the slower model it inverts an actuator slower than the car's: its command alternates
+    step by step (the road wheel by 1.5 deg at 5 Hz on the lane change)."""
     min_speed_mps: float = 1.0
     """The model is scheduled at no less than this speed (it is singular at v_x = 0) [m/s]."""
 
