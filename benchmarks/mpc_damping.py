@@ -73,6 +73,9 @@ def main() -> None:
             zeta, freq, radius = dominant_damping(a - b @ k[None, :], mpc.settings.sample_time_s)
             key = f"{cost}_{name}"
             out[f"{key}_damping"], out[f"{key}_freq_hz"], out[f"{key}_spectral_radius"] = zeta, freq, radius
+            # A real pole near -1 alternates sign every step: the command chatters at Nyquist.
+            ev = np.linalg.eigvals(a - b @ k[None, :])
+            out[f"{key}_most_negative_real_pole"] = float(min(ev[np.abs(ev.imag) < 1e-9].real, default=0.0))
     print(json.dumps(out))
 
 

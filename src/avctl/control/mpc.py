@@ -82,8 +82,9 @@ class MPCSettings:
     yaw_rate_friction_share: float = 0.0
     """State constraint |r| <= share mu g / v_x (0 disables). The paper gives no limits for eq. 24;
     this one keeps the plan within the tyres' grip (as in envelope control, Beal and Gerdes 2013):
-    measured, without it the E-MPC answers a 0.3 m initial offset with steering that saturates the
-    tyres and settles into a growing limit cycle."""
+    measured on ``s_bend_wet.toml`` (0.3 m initial offset, mu 0.6): the E-MPC with the exact
+    steering lag loses control without it and holds with 0.9; with its default (rate-limited)
+    steering model it holds without it."""
     discretisation: Literal["zoh", "euler"] = "zoh"
     """Exact zero-order hold, or the paper's forward Euler."""
     steering_lag_s: float = 0.0
@@ -102,8 +103,9 @@ class MPCSettings:
     Measured: with the exact lag the E-MPC (damping ratio 0.17 around its own model) loses the
     CommonRoad multibody car on the paper's lane change and runs 0.76 m off ISO 3888-1; the slower
     model detunes it (0.54) and it holds both within 5 cm. The standard cost needs no detuning, and
-    with the slower model it inverts an actuator slower than the car's: its command alternates
-    step by step (the road wheel by 1.5 deg at 5 Hz on the lane change)."""
+    with the slower model it inverts an actuator slower than the car's: its loop gets a real pole
+    at -0.94 (``benchmarks/mpc_damping.py``) and its command alternates step by step (the road
+    wheel by 1.5 deg at 5 Hz on the lane change)."""
     min_speed_mps: float = 1.0
     """The model is scheduled at no less than this speed (it is singular at v_x = 0) [m/s]."""
 
