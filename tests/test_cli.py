@@ -72,3 +72,23 @@ def test_compare_and_report(tmp_path):
     assert main(["report", str(out)]) == 0
     page = (out / "report.html").read_text()
     assert "data:image/png;base64" in page and "lqr" in page
+
+
+def test_compare_on_another_plant_writes_beside_ours(tmp_path, monkeypatch, capsys):
+    pytest.importorskip("vehiclemodels")
+    monkeypatch.chdir(tmp_path)
+    argv = ["compare", "straight", "--controllers", "mpc", "--set", "scenario.duration_s=2.0"]
+    assert main([*argv, "--plant", "commonroad-std"]) == 0
+    assert main(argv) == 0
+    theirs = tmp_path / "runs/straight-compare-commonroad-std/mpc/metrics.json"
+    assert json.loads(theirs.read_text())["status"] == "ok"
+    assert (tmp_path / "runs/straight-compare/mpc/metrics.json").exists()
+    # A scenario file's results are named by its stem, not its path.
+    scenario = tmp_path / "roads" / "bend.toml"
+    scenario.parent.mkdir()
+    scenario.write_text(
+        '[scenario]\nname = "bend"\nduration_s = 2.0\n[path]\nx_m = [0.0, 50.0, 100.0]\ny_m = [0.0, 2.0, 8.0]\n'
+        "[speed]\nspeed_kph = 50.0\n"
+    )
+    assert main(["run", str(scenario), "--no-figures"]) == 0
+    assert (tmp_path / "runs/bend-e-mpc/metrics.json").exists()

@@ -46,20 +46,16 @@ def build_parser() -> argparse.ArgumentParser:
     run = sub.add_parser("run", help="run one scenario with one controller")
     run.add_argument("scenario", help="a built-in name (see `avctl scenarios`) or a scenario .toml file")
     run.add_argument("--controller", choices=CONTROLLERS, default=None)
-    run.add_argument(
-        "--plant",
-        default=None,
-        help="the simulated car: avctl (ours, the default), commonroad-mb or "
-        "commonroad-std (pip install 'avctl[commonroad]')",
-    )
-    run.add_argument("--out", help="output directory (default runs/SCENARIO-CONTROLLER)")
+    _plant_option(run)
+    run.add_argument("--out", help="output directory (default runs/SCENARIO-CONTROLLER[-PLANT])")
     run.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     _common(run)
 
     cmp_ = sub.add_parser("compare", help="run several controllers on one scenario, side by side")
     cmp_.add_argument("scenario")
     cmp_.add_argument("--controllers", default="e-mpc,mpc", help="comma-separated, e.g. e-mpc,mpc,lqr")
-    cmp_.add_argument("--out", help="output directory (default runs/SCENARIO-compare)")
+    _plant_option(cmp_)
+    cmp_.add_argument("--out", help="output directory (default runs/SCENARIO-compare[-PLANT])")
     _common(cmp_)
 
     tune = sub.add_parser("tune-pid", help="tune the speed PID's gains with a particle swarm")
@@ -78,6 +74,24 @@ def build_parser() -> argparse.ArgumentParser:
     rep = sub.add_parser("report", help="write a self-contained HTML report for a run, comparison or campaign")
     rep.add_argument("directory")
     return parser
+
+
+def _plant_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--plant",
+        default=None,
+        help="the simulated car: avctl (ours, the default), commonroad-mb or "
+        "commonroad-std (pip install 'avctl[commonroad]')",
+    )
+
+
+def _out_dir(args: argparse.Namespace, what: str) -> Path:
+    """``--out``, or runs/NAME-WHAT[-PLANT]: NAME is a scenario file's stem or the built-in's name."""
+    if args.out:
+        return Path(args.out)
+    name = Path(args.scenario).stem if Path(args.scenario).suffix else args.scenario
+    plant = getattr(args, "plant", None)
+    return Path(f"runs/{name}-{what}" + (f"-{plant}" if plant and plant != "avctl" else ""))
 
 
 def cmd_scenarios(args: argparse.Namespace) -> int:
@@ -110,8 +124,7 @@ def _run_one(scenario: str, controller: str | None, args: argparse.Namespace, ou
 def cmd_run(args: argparse.Namespace) -> int:
     from avctl.report.tables import print_table
 
-    name = Path(args.scenario).stem if args.scenario.endswith(".toml") else args.scenario
-    out = Path(args.out or f"runs/{name}-{args.controller or 'e-mpc'}")
+    out = _out_dir(args, args.controller or "e-mpc")
     result = _run_one(args.scenario, args.controller, args, out, not args.no_figures)
     print_table([result])
     print(f"status: {result.status}{' (' + result.message + ')' if result.message else ''}")
@@ -132,8 +145,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
             if bad
             else "--controllers: give at least one"
         )
-    name = Path(args.scenario).stem if args.scenario.endswith(".toml") else args.scenario
-    out = Path(args.out or f"runs/{name}-compare")
+    out = _out_dir(args, "compare")
     results = [_run_one(args.scenario, c, args, out / c, figures=False) for c in controllers]
     save_figures(results, out)
     (out / "compare.md").write_text(markdown_table(results) + "\n")
@@ -145,8 +157,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
 def cmd_tune_pid(args: argparse.Namespace) -> int:
     from avctl.tuning.command import tune_and_write
 
-    name = Path(args.scenario).stem if args.scenario.endswith(".toml") else args.scenario
-    out = Path(args.out or f"runs/{name}-tune-pid")
+    out = _out_dir(args, "tune-pid")
     summary = tune_and_write(args.scenario, args.optimizer, args.config, args.overrides, args.seed, out)
     print(json.dumps(summary, indent=2))
     print(f"wrote {out}/ (gains.toml, history.parquet, convergence.png, speed.png)")

@@ -55,7 +55,7 @@ def fig_speed(results: Sequence[RunResult]) -> Figure:
     ax[2].set_ylabel("pedals [-], [MPa]")
     ax[2].set_xlabel("time [s]")
     ax[2].legend(fontsize=8)
-    fig.suptitle(f"{r0.scenario}: wind, speed tracking and pedals")
+    fig.suptitle(f"{r0.title}: wind, speed tracking and pedals")
     fig.tight_layout()
     return fig
 
@@ -92,7 +92,7 @@ def fig_lateral(results: Sequence[RunResult]) -> Figure:
     for a in ax:
         a.legend(fontsize=7)
         a.grid(alpha=0.3)
-    fig.suptitle(f"{r0.scenario}: lateral tracking")
+    fig.suptitle(f"{r0.title}: lateral tracking")
     fig.tight_layout()
     return fig
 
@@ -111,7 +111,7 @@ def fig_xy(results: Sequence[RunResult]) -> Figure:
     ax.set_xlabel("X [m]")
     ax.set_ylabel("Y [m]")
     ax.legend(fontsize=8)
-    ax.set_title(f"{results[0].scenario}: trajectory")
+    ax.set_title(f"{results[0].title}: trajectory")
     fig.tight_layout()
     return fig
 
@@ -129,7 +129,7 @@ def fig_stiffness(results: Sequence[RunResult]) -> Figure:
         ax[i].set_ylabel(f"{name} c [kN/rad per tyre]")
         ax[i].legend(fontsize=8)
     ax[1].set_xlabel("time [s]")
-    fig.suptitle(f"{results[0].scenario}: cornering stiffness estimates")
+    fig.suptitle(f"{results[0].title}: cornering stiffness estimates")
     fig.tight_layout()
     return fig
 
@@ -148,7 +148,7 @@ def fig_sideslip(results: Sequence[RunResult]) -> Figure:
     ax[1].set_ylabel("steering command [deg]")
     ax[1].set_xlabel("time [s]")
     ax[0].legend(fontsize=8)
-    fig.suptitle(f"{results[0].scenario}: side slip and steering within their bounds (dashed)")
+    fig.suptitle(f"{results[0].title}: side slip and steering within their bounds (dashed)")
     fig.tight_layout()
     return fig
 

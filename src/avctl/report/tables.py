@@ -59,7 +59,7 @@ def rows(results: Sequence[RunResult]) -> tuple[list[str], list[list[str]]]:
 
 def print_table(results: Sequence[RunResult], console: Console | None = None) -> None:
     header, body = rows(results)
-    table = Table(title=f"{results[0].scenario}", show_lines=False)
+    table = Table(title=results[0].title, show_lines=False)
     for i, h in enumerate(header):
         table.add_column(h, justify="left" if i == 0 else "right")
     for row in body:

@@ -41,6 +41,12 @@ class RunResult:
     def to_dataframe(self) -> pd.DataFrame:
         return self.trace
 
+    @property
+    def title(self) -> str:
+        """The scenario's name, with the plant when it is not ours (for tables and figures)."""
+        plant = self.config.get("run", {}).get("plant", "avctl")
+        return self.scenario if plant == "avctl" else f"{self.scenario} on {plant}"
+
     def save(self, directory: str | Path) -> Path:
         """Write metrics.json, trace.parquet and config.toml into ``directory`` (created)."""
         d = Path(directory)
