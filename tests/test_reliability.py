@@ -71,7 +71,9 @@ def test_a_qp_that_fails_for_a_second_falls_back_and_recovers(monkeypatch):
 
     def failing(*args):
         calls["n"] += 1
-        if 30 <= calls["n"] < 40:  # t = 2.9 .. 3.8 s, in the middle of the manoeuvre
+        # Steps 30-39 (t = 2.9 .. 3.8 s, mid-manoeuvre): each failing step tries twice (the QP,
+        # then the recovery QP without state constraints), so calls 30-49 fail.
+        if 30 <= calls["n"] < 50:
             return QPResult(np.zeros(args[0].shape[0]), QPStatus.ITERATION_LIMIT, 0, 0.0)
         return original(*args)
 

@@ -115,11 +115,29 @@ def test_slack_is_zero_when_feasible_and_positive_only_when_not():
     assert np.max(np.abs(soft_bad.predicted[:, 0])) <= 0.5 + soft_bad.slack + 1e-7
 
 
-def test_failed_solve_falls_back_to_the_shifted_sequence():
+def test_infeasible_state_constraints_are_replanned_without_them():
+    s = MPCSettings(cost="standard", lateral_error_max_m=0.5)
+    x_out = np.array([0.0, 0.0, 0.0, 3.0])  # 3 m left of the path: |y| <= 0.5 cannot hold at once
+    bad = LateralMPC(CAR, s).step(x_out, 0.0, 15.0, CF, CR, np.zeros(9))
+    assert bad.fallback and not bad.status.ok
+    # The move is the plan under the input constraints alone, not an old plan replayed.
+    free = dataclasses.replace(s, lateral_error_max_m=1e6, sideslip_state_bound=False)
+    replanned = LateralMPC(CAR, free).step(x_out, 0.0, 15.0, CF, CR, np.zeros(9))
+    assert replanned.status.ok
+    assert bad.steer_rad == pytest.approx(replanned.steer_rad, abs=1e-9)
+    assert bad.steer_rad < 0  # steering back, to the right
+
+
+def test_failed_solve_falls_back_to_the_shifted_sequence(monkeypatch):
+    import avctl.control.mpc as mpc_module
+    from avctl.control.qp import QPResult, QPStatus
+
     s = MPCSettings(cost="standard", lateral_error_max_m=0.5)
     mpc = LateralMPC(CAR, s)
     good = mpc.step(np.array([0.0, 0.0, 0.0, 0.3]), 0.0, 15.0, CF, CR, np.zeros(9))
-    bad = mpc.step(np.array([0.0, 0.0, 0.0, 3.0]), good.steer_rad, 15.0, CF, CR, np.zeros(9))
+    failed = QPResult(np.full(s.control_horizon, np.nan), QPStatus.INFEASIBLE, 0, 0.0)
+    monkeypatch.setattr(mpc_module, "solve_qp", lambda *args: failed)
+    bad = mpc.step(np.array([0.0, 0.0, 0.0, 0.3]), good.steer_rad, 15.0, CF, CR, np.zeros(9))
     assert bad.fallback and not bad.status.ok
     assert bad.steer_rad == pytest.approx(good.steer_rad + good.du_sequence[1])
 

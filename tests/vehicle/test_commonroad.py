@@ -143,3 +143,17 @@ def test_road_friction_scales_their_tyres(model):
         peaks[mu] = max(ay)
     assert peaks[1.0] > 8.0
     assert 0.4 * 9.81 < peaks[0.5] < 0.62 * 9.81
+
+
+@pytest.mark.parametrize("model", ["mb", "std"])
+def test_our_abs_releases_only_the_locked_wheels_share(model):
+    """A wheel lifted in a hard turn locks: our ABS on their single brake input lets through the
+    brake force of the wheels that still roll (their T_sb split), not nothing."""
+    plant = CommonRoadPlant(CAR, model=model)
+    plant.reset(speed_mps=20.0)
+    x = plant.x.copy()
+    assert plant._abs(x, 20.0) == pytest.approx(1.0)
+    x[23 if model == "mb" else 7] = 0.0  # the (left) front wheel locked
+    t_sb = float(plant.p.T_sb)
+    expected = 1.0 - (0.5 * t_sb if model == "mb" else t_sb)
+    assert plant._abs(x, 20.0) == pytest.approx(expected)

@@ -20,8 +20,10 @@ quadratic penalty alone the slack turns positive as soon as a soft constraint be
 when it could hold exactly; the linear term (an exact penalty) keeps ``eps = 0`` whenever the hard
 problem is feasible.
 
-A failed solve never raises: the controller falls back to the next move of the last good sequence
-(clipped to the current limits), or holds the steering when it has none, and says so in the step.
+A failed solve never raises: the controller re-plans without the state constraints (eq. 24; the
+input constraints alone are always feasible), and if that fails too falls back to the next move of
+the last good sequence (clipped to the current limits), or holds the steering when it has none; the
+step says so (``fallback``).
 """
 
 from __future__ import annotations
@@ -149,7 +151,8 @@ class MPCStep:
     """The optimal increments [rad] (the fallback's, when it fell back)."""
     status: QPStatus
     fallback: bool
-    """True when the QP failed and the fallback move was applied."""
+    """True when the QP failed: the move is the recovery QP's (no state constraints) or, if that
+    failed too, the last good sequence's."""
     slack: float
     solve_time_s: float
     """Time inside the QP solver [s]."""
@@ -343,8 +346,10 @@ class LateralMPC:
         r_ref: np.ndarray,
         y_ref: np.ndarray | None = None,
         mu: float = 1.0,
+        state_bounds: bool = True,
     ) -> dict[str, np.ndarray]:
-        """The QP data for one step (see :func:`avctl.control.qp.solve_qp`) and the free response."""
+        """The QP data for one step (see :func:`avctl.control.qp.solve_qp`) and the free response;
+        ``state_bounds=False`` leaves out eq. 24's state constraints (the recovery QP)."""
         s = self.settings
         n_c = s.control_horizon
         a, b, e, c = self.model(vx, cf, cr)
@@ -357,7 +362,7 @@ class LateralMPC:
         # Friction bound on the yaw rate, r <= share mu g / v_x (steady cornering at the friction
         # limit): keeps the linear model's plan within what the tyres can deliver.
         r_max = s.yaw_rate_friction_share * mu * GRAVITY_MPS2 / v_sched if s.yaw_rate_friction_share > 0 else INF
-        state_lim = np.array([vy_max, s.lateral_error_max_m, r_max])
+        state_lim = np.array([vy_max, s.lateral_error_max_m, r_max]) if state_bounds else np.full(3, INF)
         h, f, g, bu, bl, y_free, gamma = build_qp_arrays(
             np.append(np.asarray(x, dtype=float), u_prev),
             np.asarray(r_ref, dtype=float),
@@ -404,21 +409,27 @@ class LateralMPC:
         n_c = s.control_horizon
         qp = self.build_qp(x, u_prev, vx, cf, cr, r_ref, y_ref, mu)
         res = solve_qp(qp["H"], qp["f"], qp["A"], qp["bu"], qp["bl"], self.sense)
+        status, fallback = res.status, not res.status.ok
+        if fallback:
+            # Infeasible, most often because the car already is outside a state constraint (eq. 24)
+            # that the steering's rate limit cannot bring it back inside at once: plan under the
+            # input constraints alone (always feasible) rather than replay an old plan open loop.
+            qp = self.build_qp(x, u_prev, vx, cf, cr, r_ref, y_ref, mu, state_bounds=False)
+            res = solve_qp(qp["H"], qp["f"], qp["A"], qp["bu"], qp["bl"], self.sense)
         ub = float(qp["steer_bound"])
         if res.status.ok:
             du = res.x[:n_c].copy()
             slack = float(res.x[n_c]) if s.cost == "enhanced" else 0.0
             self._last_seq, self._last_age = du, 0
-            fallback = False
         else:
             du = self._fallback_sequence(u_prev, ub)
-            slack, fallback = float("nan"), True
+            slack = float("nan")
         steer = float(u_prev + du[0])
         predicted = qp["y_free"] + qp["gamma"] @ du
         return MPCStep(
             steer,
             du,
-            res.status,
+            status,
             fallback,
             slack,
             res.solve_time_s,

@@ -216,13 +216,37 @@ class CommonRoadPlant:
         return [rate, accel], (fya, mza, t_motor)
 
     def _abs(self, x: np.ndarray, vx: float) -> float:
-        """Our ABS on their wheels: the brake force share let through at the most-slipping wheel's
-        braking slip (their models have none, and a locked wheel stays locked in their clamp)."""
+        """Our ABS on their wheels: the share of the brake force let through. Each wheel's ABS acts
+        on its own braking slip (their models have none, and a locked wheel stays locked in their
+        clamp); their single acceleration input spreads the brake torque over the wheels by
+        ``T_sb``, so the force let through is each wheel's share times its ABS factor. A wheel
+        lifted in a hard turn locks and loses its share; the others keep braking."""
         if not self.params.brake_abs or vx < 1.0:
             return 1.0
+        p, (start, full) = self.p, (self.params.brake_abs_slip_start, self.params.brake_abs_slip_full)
+        ground, shares = self._wheel_ground_speeds(x)
         wheels = x[MB_WHEELS] if self.model == "mb" else x[STD_WHEELS]
-        slip = 1.0 - float(np.min(wheels)) * float(self.p.R_w) / vx  # > 0 when braking
-        return abs_factor(-slip, self.params.brake_abs_slip_start, self.params.brake_abs_slip_full)
+        return sum(
+            share * abs_factor(-(1.0 - omega * float(p.R_w) / max(u, 0.5)), start, full)
+            for omega, u, share in zip(wheels, ground, shares, strict=True)
+        )
+
+    def _wheel_ground_speeds(self, x: np.ndarray) -> tuple[list[float], list[float]]:
+        """Each wheel's forward ground speed, as their dynamics compute it, and its share of the
+        brake torque (their ``T_sb`` front, split equally left and right)."""
+        p, r, delta = self.p, float(x[R]), float(x[DELTA])
+        if self.model == "mb":
+            lateral = (x[MB_VY] + p.a * r) * math.sin(delta)
+            ground = [
+                (x[VX] + 0.5 * p.T_f * r) * math.cos(delta) + lateral,
+                (x[VX] - 0.5 * p.T_f * r) * math.cos(delta) + lateral,
+                x[VX] + 0.5 * p.T_r * r,
+                x[VX] - 0.5 * p.T_r * r,
+            ]
+            return ground, [0.5 * p.T_sb, 0.5 * p.T_sb, 0.5 * (1 - p.T_sb), 0.5 * (1 - p.T_sb)]
+        v, beta = float(x[VX]), float(x[STD_BETA])
+        front = v * math.cos(beta) * math.cos(delta) + (v * math.sin(beta) + p.a * r) * math.sin(delta)
+        return [front, v * math.cos(beta)], [p.T_sb, 1 - p.T_sb]
 
     def _rhs(self, x: np.ndarray, pedals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         car, cmd, env = self.params, self._u, self._env
