@@ -20,6 +20,10 @@ themselves (0.4 rad/s steering rate for the BMW). Our commands reach them honest
 Road friction scales their tyres' peak friction (Pacejka's lambda_mu on p_dx1 and p_dy1, their data
 taken as measured at mu = 1); the cornering stiffness stays, as in our tyre.
 
+Their limits, as measured here: the multibody car rolls about 10 deg near 1 g and lifts its inner
+wheels, and their tyre model is not clamped at negative vertical load, so a lifted wheel's side
+force turns around; their tyres ignore road friction unless scaled (above).
+
 Measurements are what our plant gives; the axle lateral forces and mean slip angles the RLS takes
 come from their tyre model at the current state (:func:`_mb_tyres`, :func:`_std_tyres` restate the
 lines of their dynamics that compute them). Integration is classic RK4 at the plant step (1 ms); a
