@@ -32,6 +32,7 @@ def test_scenarios_lists_the_builtins(capsys):
         (["run", "straight", "--set", "mpc.horizn=3"], "unknown key 'horizn'"),
         (["run", "straight", "--set", "scenario.mu=0"], "mu must be in"),
         (["run", "straight", "--plant", "carsim"], "[run].plant: must be one of"),
+        (["run", "straight", "--set", "plant.commonroad_vehicle=4"], "4, their truck, has no multibody"),
         (["run", "paper-lane-change", "--set", "scenario.speed_kph=80"], "does not take this option"),
         (["compare", "straight", "--controllers", "e-mpc,bogus"], "unknown 'bogus'"),
         (["report", "/nonexistent/dir"], "no such directory"),

@@ -157,3 +157,11 @@ def test_our_abs_releases_only_the_locked_wheels_share(model):
     t_sb = float(plant.p.T_sb)
     expected = 1.0 - (0.5 * t_sb if model == "mb" else t_sb)
     assert plant._abs(x, 20.0) == pytest.approx(expected)
+
+
+@pytest.mark.parametrize("vehicle", [1, 3])
+def test_their_other_cars_drive_the_lane_change(vehicle):
+    """Ford Escort and VW Vanagon: the controllers get each car's data sheet and the E-MPC holds it."""
+    r = run("paper-lane-change", "e-mpc", overrides=["run.plant=commonroad-mb", f"plant.commonroad_vehicle={vehicle}"])
+    assert r.status == "ok" and r.metrics["lateral_max_abs_m"] <= 0.10
+    assert r.config["vehicle"]["mass_kg"] != pytest.approx(controller_view(CAR).mass_kg)

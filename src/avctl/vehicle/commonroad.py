@@ -59,7 +59,7 @@ STD_BETA = 6  # single track drift: side slip at the CG (v is the speed, not v_x
 
 def _load(model: Model, vehicle_id: int):  # type: ignore[no-untyped-def]
     try:
-        from vehiclemodels import parameters_vehicle1, parameters_vehicle2, parameters_vehicle3, parameters_vehicle4
+        from vehiclemodels import parameters_vehicle1, parameters_vehicle2, parameters_vehicle3
         from vehiclemodels.init_mb import init_mb
         from vehiclemodels.init_std import init_std
         from vehiclemodels.vehicle_dynamics_mb import vehicle_dynamics_mb
@@ -72,10 +72,9 @@ def _load(model: Model, vehicle_id: int):  # type: ignore[no-untyped-def]
         1: parameters_vehicle1.parameters_vehicle1,
         2: parameters_vehicle2.parameters_vehicle2,
         3: parameters_vehicle3.parameters_vehicle3,
-        4: parameters_vehicle4.parameters_vehicle4,
     }
     if vehicle_id not in params:
-        raise ConfigError(f"plant.commonroad_vehicle: CommonRoad has vehicles 1-4, got {vehicle_id}")
+        raise ConfigError(f"plant.commonroad_vehicle: CommonRoad's cars are vehicles 1-3, got {vehicle_id}")
     p = params[vehicle_id]()
     if model == "mb":
         return p, init_mb, vehicle_dynamics_mb

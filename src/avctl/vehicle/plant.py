@@ -138,13 +138,17 @@ class PlantSettings:
     noise_slip_rad: float = 0.0005
     """Std of each axle slip angle [rad]."""
     commonroad_vehicle: int = 2
-    """Which CommonRoad parameter set the CommonRoad plants use (2: BMW 320i)."""
+    """Which CommonRoad parameter set the CommonRoad plants use: 1 Ford Escort, 2 BMW 320i, 3 VW
+    Vanagon (their vehicle 4, a semi-trailer truck, has no parameters for these models)."""
 
     def __post_init__(self) -> None:
         check_positive(self, "step_s")
         check_nonnegative(self, *[f.name for f in fields(self) if f.name.startswith("noise_")])
-        if self.commonroad_vehicle not in (1, 2, 3, 4):
-            raise ValueError(f"commonroad_vehicle must be 1, 2, 3 or 4, got {self.commonroad_vehicle}")
+        if self.commonroad_vehicle not in (1, 2, 3):
+            raise ValueError(
+                f"commonroad_vehicle must be 1, 2 or 3 (4, their truck, has no multibody or single-track "
+                f"parameters), got {self.commonroad_vehicle}"
+            )
         if self.step_s > 0.01:
             raise ValueError(f"step_s must be <= 0.01 s for the tyre dynamics, got {self.step_s}")
 
