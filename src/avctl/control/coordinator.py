@@ -23,6 +23,7 @@ from avctl.control.estimation import StiffnessRLS
 from avctl.control.lpv_model import BicycleParams, rate_limited_lag
 from avctl.control.mpc import LateralMPC
 from avctl.control.pid import SpeedPID
+from avctl.control.pose_filter import PoseFilter
 from avctl.control.speed_planner import SpeedPlanner
 from avctl.control.stability import steering_bound_rad
 from avctl.errors import ConfigError
@@ -75,10 +76,6 @@ class StepInfo:
     """The measurement had non-finite values (the pose dead-reckoned, or the command held)."""
 
 
-POSE_FIELDS = ("x_m", "y_m", "psi_rad", "vx_mps", "vy_mps", "r_rad_s", "delta_rad")
-"""What the controller needs each step; see ``CoordinatedController._usable`` for a NaN in them."""
-
-
 class CoordinatedController:
     """Speed planner + PID + RLS + lateral law (LPV-MPC or a classical peer)."""
 
@@ -90,6 +87,7 @@ class CoordinatedController:
         self.pid = SpeedPID(cfg.pid, self.ts)
         cf0, cr0 = nominal_cornering_stiffness(car)
         self.rls = StiffnessRLS(cf0, cr0, cfg.rls)
+        self.pose_filter = PoseFilter.from_sensors(self.ts, cfg.plant)
         self.kind = cfg.run.controller
         self.lf, self.lr = car.cg_to_front_axle_m, car.cg_to_rear_axle_m
         # The MPC's limits apply to every lateral law (the step capped by the actuator's rate).
@@ -137,25 +135,18 @@ class CoordinatedController:
         self.u_prev = 0.0
         self.last = StepInfo()
         self.last_command = Command()
-        self.last_good: Measurement | None = None
+        self.pose_filter.reset()
 
     def _usable(self, m: Measurement) -> tuple[Measurement | None, bool]:
-        """The measurement to control with, and whether it had a fault.
-
-        A non-finite pose (position, yaw) with good motion sensors is dead-reckoned from the last
-        good pose at the measured speeds and yaw rate, as odometry would; with bad motion sensors
-        there is nothing to control with (None).
-        """
-        if all(math.isfinite(getattr(m, f)) for f in POSE_FIELDS):
-            return m, False
-        motion = ("vx_mps", "vy_mps", "r_rad_s", "delta_rad")
-        if self.last_good is None or not all(math.isfinite(getattr(m, f)) for f in motion):
+        """The measurement to control with, its pose filtered (:mod:`avctl.control.pose_filter`), and
+        whether it had a fault. A non-finite pose with good motion sensors is bridged by odometry;
+        with bad motion sensors there is nothing to control with (None)."""
+        pose, fault = self.pose_filter.update(m)
+        if pose is None:
             return None, True
-        g, ts = self.last_good, self.ts
-        psi = g.psi_rad + m.r_rad_s * ts
-        x = g.x_m + (m.vx_mps * math.cos(psi) - m.vy_mps * math.sin(psi)) * ts
-        y = g.y_m + (m.vx_mps * math.sin(psi) + m.vy_mps * math.cos(psi)) * ts
-        return dataclasses.replace(m, x_m=x, y_m=y, psi_rad=psi), True
+        if pose == (m.x_m, m.y_m, m.psi_rad):
+            return m, fault
+        return dataclasses.replace(m, x_m=pose[0], y_m=pose[1], psi_rad=pose[2]), fault
 
     def steer_bound(self, vx: float) -> float:
         """Eq. 23's bound tightened by eq. 15 (when the MPC settings ask for it) [rad]."""
@@ -171,7 +162,6 @@ class CoordinatedController:
                 self.last, sensor_fault=True, step_time_us=float("nan"), qp_status=0, qp_fallback=False
             )
             return self.last_command
-        self.last_good = m
         path = self.scenario.path
         proj = path.project(m.x_m, m.y_m, m.psi_rad, s_guess=self.s_guess)
         self.s_guess = proj.s_m
