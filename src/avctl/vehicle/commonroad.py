@@ -89,6 +89,26 @@ def _lateral(kappa: float, alpha: float, gamma: float, f_z: float, tire: Any) ->
     return float(tire_model.formula_lateral_comb(kappa, alpha, gamma, mu_y, f_z, f0_y, tire))
 
 
+def _mb_ground_speeds(x: np.ndarray, p: Any) -> list[float]:
+    """The multibody model's four wheels' forward ground speeds (LF, RF, LR, RR), as its dynamics
+    compute them (the steered front wheels see the CG's lateral speed too)."""
+    r, delta = x[R], x[DELTA]
+    lateral = (x[MB_VY] + p.a * r) * math.sin(delta)
+    return [
+        (x[VX] + 0.5 * p.T_f * r) * math.cos(delta) + lateral,
+        (x[VX] - 0.5 * p.T_f * r) * math.cos(delta) + lateral,
+        x[VX] + 0.5 * p.T_r * r,
+        x[VX] - 0.5 * p.T_r * r,
+    ]
+
+
+def _std_ground_speeds(x: np.ndarray, p: Any) -> list[float]:
+    """The single-track drift model's front and rear wheels' forward ground speeds."""
+    v, beta, r, delta = x[VX], x[STD_BETA], x[R], x[DELTA]
+    front = v * math.cos(beta) * math.cos(delta) + (v * math.sin(beta) + p.a * r) * math.sin(delta)
+    return [front, v * math.cos(beta)]
+
+
 def _mb_tyres(x: np.ndarray, p: Any) -> tuple[float, float, float, float]:
     """Front and rear axle lateral forces (wheel axes) and mean slip angles of the multibody model
     at state ``x``, computed as ``vehicle_dynamics_mb`` does (vertical loads from the tyre
@@ -103,15 +123,15 @@ def _mb_tyres(x: np.ndarray, p: Any) -> tuple[float, float, float, float]:
         (x[13], x[16], half_f, x[10] + p.a * r - x[14] * (p.R_w - x[16]), p.a, x[23:25], p.D_f, p.E_f, True),
         (x[18], x[21], half_r, x[10] - p.b * r - x[19] * (p.R_w - x[21]), -p.b, x[25:27], p.D_r, p.E_r, False),
     )
+    ground = _mb_ground_speeds(x, p)
     out = []
-    for roll_u, z_u, half, v_lat, arm, omegas, d_cam, e_cam, steered in axles:
+    for i, (roll_u, z_u, half, v_lat, arm, omegas, d_cam, e_cam, steered) in enumerate(axles):
         force, alphas = 0.0, []
-        for side in (1.0, -1.0):  # left, right
+        for j, side in enumerate((1.0, -1.0)):  # left, right
             f_z = (z_u + p.R_w * (math.cos(roll_u) - 1.0) - side * half * math.sin(roll_u)) * p.K_zt
             v_long = x[VX] + side * half * r
-            u_w = v_long * math.cos(delta) + (x[10] + p.a * r) * math.sin(delta) if steered else v_long
-            u_w = max(u_w, 0.0)
-            kappa = 1.0 - p.R_w * omegas[0 if side > 0 else 1] / u_w if u_w > 0 else 0.0
+            u_w = max(ground[2 * i + j], 0.0)
+            kappa = 1.0 - p.R_w * omegas[j] / u_w if u_w > 0 else 0.0
             alpha = math.atan(v_lat / v_long) - (delta if steered else 0.0)
             z_s = (
                 (p.h_s - p.R_w + z_u - x[11]) / math.cos(x[6])
@@ -140,8 +160,7 @@ def _std_tyres(x: np.ndarray, accel: float, p: Any) -> tuple[float, float, float
     alpha_r = math.atan((v * math.sin(beta) - r * lr) / (v * math.cos(beta)))
     f_zf = p.m * (-accel * p.h_s + g * lr) / (lr + lf)
     f_zr = p.m * (accel * p.h_s + g * lf) / (lr + lf)
-    u_wf = max(0.0, v * math.cos(beta) * math.cos(delta) + (v * math.sin(beta) + lf * r) * math.sin(delta))
-    u_wr = max(0.0, v * math.cos(beta))
+    u_wf, u_wr = _std_ground_speeds(x, p)
     s_f = 1.0 - p.R_w * x[7] / max(u_wf, v_min)
     s_r = 1.0 - p.R_w * x[8] / max(u_wr, v_min)
     return _lateral(s_f, alpha_f, 0.0, f_zf, p.tire), _lateral(s_r, alpha_r, 0.0, f_zr, p.tire), -alpha_f, -alpha_r
@@ -212,7 +231,9 @@ class CommonRoadPlant:
         grip = env.mu * kp.tire_long_d * weight
         f_drive = min(kp.gear_ratio * t_motor / kp.wheel_radius, grip)
         t_brake = 2.0 * pedals[1] * (kp.brake_nm_per_mpa_front + kp.brake_nm_per_mpa_rear)  # all four wheels
-        f_brake = min(t_brake / kp.wheel_radius, grip) * min(1.0, max(vx, 0.0) / 0.5) * self._abs(x, vx)
+        f_brake = min(t_brake / kp.wheel_radius, grip) * min(1.0, max(vx, 0.0) / 0.5)
+        if f_brake > 0.0:
+            f_brake *= self._abs(x, vx)
         fxa, fya, mza = aero_forces(vx, vy, float(x[PSI]), env.wind_x_mps, env.wind_y_mps, kp)
         f_roll = kp.rolling_resistance * weight * math.tanh(vx / RR_SMOOTH_SPEED_MPS)
         accel = (f_drive - f_brake + fxa - f_roll) / self.m - GRAVITY_MPS2 * math.sin(env.grade_rad)
@@ -227,29 +248,15 @@ class CommonRoadPlant:
         if not self.params.brake_abs or vx < 1.0:
             return 1.0
         p, (start, full) = self.p, (self.params.brake_abs_slip_start, self.params.brake_abs_slip_full)
-        ground, shares = self._wheel_ground_speeds(x)
-        wheels = x[MB_WHEELS] if self.model == "mb" else x[STD_WHEELS]
+        if self.model == "mb":
+            ground, wheels = _mb_ground_speeds(x, p), x[MB_WHEELS]
+            shares = [0.5 * p.T_sb, 0.5 * p.T_sb, 0.5 * (1 - p.T_sb), 0.5 * (1 - p.T_sb)]
+        else:
+            ground, wheels, shares = _std_ground_speeds(x, p), x[STD_WHEELS], [p.T_sb, 1 - p.T_sb]
         return sum(
             share * abs_factor(-(1.0 - omega * float(p.R_w) / max(u, 0.5)), start, full)
             for omega, u, share in zip(wheels, ground, shares, strict=True)
         )
-
-    def _wheel_ground_speeds(self, x: np.ndarray) -> tuple[list[float], list[float]]:
-        """Each wheel's forward ground speed, as their dynamics compute it, and its share of the
-        brake torque (their ``T_sb`` front, split equally left and right)."""
-        p, r, delta = self.p, float(x[R]), float(x[DELTA])
-        if self.model == "mb":
-            lateral = (x[MB_VY] + p.a * r) * math.sin(delta)
-            ground = [
-                (x[VX] + 0.5 * p.T_f * r) * math.cos(delta) + lateral,
-                (x[VX] - 0.5 * p.T_f * r) * math.cos(delta) + lateral,
-                x[VX] + 0.5 * p.T_r * r,
-                x[VX] - 0.5 * p.T_r * r,
-            ]
-            return ground, [0.5 * p.T_sb, 0.5 * p.T_sb, 0.5 * (1 - p.T_sb), 0.5 * (1 - p.T_sb)]
-        v, beta = float(x[VX]), float(x[STD_BETA])
-        front = v * math.cos(beta) * math.cos(delta) + (v * math.sin(beta) + p.a * r) * math.sin(delta)
-        return [front, v * math.cos(beta)], [p.T_sb, 1 - p.T_sb]
 
     def _rhs(self, x: np.ndarray, pedals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         car, cmd, env = self.params, self._u, self._env
