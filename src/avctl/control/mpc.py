@@ -346,10 +346,8 @@ class LateralMPC:
         r_ref: np.ndarray,
         y_ref: np.ndarray | None = None,
         mu: float = 1.0,
-        state_bounds: bool = True,
     ) -> dict[str, np.ndarray]:
-        """The QP data for one step (see :func:`avctl.control.qp.solve_qp`) and the free response;
-        ``state_bounds=False`` leaves out eq. 24's state constraints (the recovery QP)."""
+        """The QP data for one step (see :func:`avctl.control.qp.solve_qp`) and the free response."""
         s = self.settings
         n_c = s.control_horizon
         a, b, e, c = self.model(vx, cf, cr)
@@ -362,7 +360,7 @@ class LateralMPC:
         # Friction bound on the yaw rate, r <= share mu g / v_x (steady cornering at the friction
         # limit): keeps the linear model's plan within what the tyres can deliver.
         r_max = s.yaw_rate_friction_share * mu * GRAVITY_MPS2 / v_sched if s.yaw_rate_friction_share > 0 else INF
-        state_lim = np.array([vy_max, s.lateral_error_max_m, r_max]) if state_bounds else np.full(3, INF)
+        state_lim = np.array([vy_max, s.lateral_error_max_m, r_max])
         h, f, g, bu, bl, y_free, gamma = build_qp_arrays(
             np.append(np.asarray(x, dtype=float), u_prev),
             np.asarray(r_ref, dtype=float),
@@ -414,7 +412,8 @@ class LateralMPC:
             # Infeasible, most often because the car already is outside a state constraint (eq. 24)
             # that the steering's rate limit cannot bring it back inside at once: plan under the
             # input constraints alone (always feasible) rather than replay an old plan open loop.
-            qp = self.build_qp(x, u_prev, vx, cf, cr, r_ref, y_ref, mu, state_bounds=False)
+            # The state rows follow the n_c input rows among the general constraints.
+            qp["bu"][self.n_z + n_c :], qp["bl"][self.n_z + n_c :] = INF, -INF
             res = solve_qp(qp["H"], qp["f"], qp["A"], qp["bu"], qp["bl"], self.sense)
         ub = float(qp["steer_bound"])
         if res.status.ok:
