@@ -1,13 +1,21 @@
-"""Why the E-MPC is the fragile one: the damping of its nominal closed loop.
+"""The damping of the MPC's nominal closed loop over its operating range.
 
-Without active constraints the MPC is a linear state feedback, du_0 = -k xi. Closing it around its
-own prediction model (the model equal to the plant) gives the closed-loop poles; the dominant complex
-pair's damping ratio says how oscillatory the loop is before any model mismatch. At 15 m/s with
-Table II's settings, for both costs, for the steering models in CASES. Last line: JSON.
+Without active constraints the MPC is a linear state feedback, du_0 = -k xi. Closing it around the
+car's lateral model gives the closed-loop poles; the least damped of its lasting complex pairs
+(|z| >= 0.5: the modes that do not halve within a step) says how oscillatory the loop is.
+The grid: speed 1-40 m/s x cornering stiffness 0.5-1.5 x nominal (the RLS tracks it, so the
+MPC's model has the same) x both costs x both steering models the MPC may carry
+(the actuator's 0.05 s lag, and the rate-limited 0.1 s one of a saturating actuator), each closed
+around the car it describes. The default settings otherwise. ``--paper`` shows the paper's cost
+(no terminal cost, constant weights, eq. 25's decay on the increments).
+Last line: JSON with ``min_damping_ratio`` (the minimum over the grid; 1 where no pole is complex,
+0 where the loop is unstable), ``max_spectral_radius`` (< 1: stable), the worst point of each cost
+and model, and ``mismatch_*``: the rate-limited model around the unsaturated actuator.
 """
 
 from __future__ import annotations
 
+import argparse
 import json
 
 import numpy as np
@@ -16,30 +24,19 @@ from avctl.control.lpv_model import BicycleParams
 from avctl.control.mpc import LateralMPC, MPCSettings
 
 CAR = BicycleParams(1575.0, 2875.0, 1.2, 1.6)
-CF, CR, VX = 78600.0, 69700.0, 15.0
+CF, CR = 78600.0, 69700.0
+PLANT_LAG_S = 0.05
+STEERING_MODELS = {"exact_lag": 0.05, "rate_limited_lag": 0.1}
+SLOW_POLE = 0.5
+"""Complex poles at least this large (in the z-plane) count; faster ones halve within a step."""
+SPEEDS = (1.0, 2.0, 3.0, 5.0, 7.5, 10.0, 15.0, 20.0, 25.0, 30.0, 35.0, 40.0)
+STIFFNESS_SCALES = (0.5, 0.75, 1.0, 1.25, 1.5)
 
 
-def feedback_gain(mpc: LateralMPC, n: int) -> np.ndarray:
-    """The unconstrained first move's gain, du_0 = -k [x; u_prev], by linearity."""
-    nc = mpc.settings.control_horizon
-    k = np.zeros(n + 1)
-    for i in range(n + 1):
-        xi = np.zeros(n + 1)
-        xi[i] = 1e-3
-        qp = mpc.build_qp(xi[:n], xi[n], VX, CF, CR, np.zeros(mpc.settings.horizon))
-        k[i] = np.linalg.solve(qp["H"][:nc, :nc], qp["f"][:nc])[0] / 1e-3
-    return k
+PAPER_COST = {"terminal_cost": False, "heading_weight_speed_mps": 0.0, "q_yaw_rate": 0.0, "input_decay": True}
 
 
-def dominant_damping(a_cl: np.ndarray, ts: float) -> tuple[float, float, float]:
-    ev = np.linalg.eigvals(a_cl)
-    complex_ev = ev[np.abs(ev.imag) > 1e-9]
-    z = complex_ev[np.argmax(np.abs(complex_ev))]
-    s = np.log(z) / ts
-    return float(-s.real / abs(s)), float(abs(s.imag) / (2 * np.pi)), float(np.max(np.abs(ev)))
-
-
-def settings(cost: str, lag: float) -> MPCSettings:
+def settings(cost: str, lag: float, paper: bool) -> MPCSettings:
     return MPCSettings(
         cost=cost,
         steering_lag_s=lag,
@@ -48,34 +45,72 @@ def settings(cost: str, lag: float) -> MPCSettings:
         sideslip_steer_bound=False,
         sideslip_state_bound=False,
         lateral_error_max_m=1e6,
+        **(PAPER_COST if paper else {}),
     )
 
 
-# (name, the MPC model's steering lag, the plant's) [s]: the paper's instant steering; the car's
-# 0.05 s lag known exactly; the rate-limited lag the MPC now assumes (rate_limited_lag, 0.1 s)
-# around the unsaturated actuator (0.05 s) and around the saturated one (0.1 s).
-CASES = (
-    ("paper_model", 0.0, 0.0),
-    ("lag_model", 0.05, 0.05),
-    ("rate_lag_model", 0.1, 0.05),
-    ("rate_lag_saturated", 0.1, 0.1),
-)
+def feedback_gain(mpc: LateralMPC, n: int, vx: float, cf: float, cr: float) -> np.ndarray:
+    """The unconstrained first move's gain, du_0 = -k [x; u_prev], by linearity."""
+    nc = mpc.settings.control_horizon
+    k = np.zeros(n + 1)
+    for i in range(n + 1):
+        xi = np.zeros(n + 1)
+        xi[i] = 1e-3
+        qp = mpc.build_qp(xi[:n], xi[n], vx, cf, cr, np.zeros(mpc.settings.horizon))
+        k[i] = np.linalg.solve(qp["H"][:nc, :nc], qp["f"][:nc])[0] / 1e-3
+    return k
+
+
+def closed_loop(
+    cost: str, model_lag: float, plant_lag: float, vx: float, scale: float, paper: bool
+) -> tuple[float, float, float]:
+    """(damping ratio of the dominant complex pair, its frequency [Hz], spectral radius); the damping
+    is 0 when the loop is unstable."""
+    mpc = LateralMPC(CAR, settings(cost, model_lag, paper))
+    cf, cr = CF * scale, CR * scale
+    a, b, _, _ = LateralMPC(CAR, settings(cost, plant_lag, paper)).model(vx, cf, cr)
+    k = feedback_gain(mpc, 5, vx, cf, cr)
+    ev = np.linalg.eigvals(a - b @ k[None, :])
+    radius = float(np.max(np.abs(ev)))
+    # Every oscillatory mode that lasts: complex poles that lose less than half their size a step.
+    pairs = ev[(ev.imag > 1e-9) & (np.abs(ev) >= SLOW_POLE)]
+    if radius >= 1.0:
+        return 0.0, 0.0, radius
+    if pairs.size == 0:
+        return 1.0, 0.0, radius
+    s = np.log(pairs) / mpc.settings.sample_time_s
+    zeta = -s.real / np.abs(s)
+    i = int(np.argmin(zeta))
+    return float(zeta[i]), float(abs(s[i].imag) / (2 * np.pi)), radius
 
 
 def main() -> None:
-    out = {}
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--paper", action="store_true", help="the paper's cost: no terminal cost, constant weights")
+    args = ap.parse_args()
+    out: dict[str, object] = {"cost_settings": "paper" if args.paper else "default"}
+    overall, radius_max = 1.0, 0.0
+    cases = [(name, lag, lag) for name, lag in STEERING_MODELS.items()]
+    cases.append(("mismatch", STEERING_MODELS["rate_limited_lag"], PLANT_LAG_S))
     for cost in ("enhanced", "standard"):
-        for name, model_lag, plant_lag in CASES:
-            mpc = LateralMPC(CAR, settings(cost, model_lag))
-            n = 5 if model_lag > 0 else 4
-            a, b, _, _ = LateralMPC(CAR, settings(cost, plant_lag)).model(VX, CF, CR)
-            k = feedback_gain(mpc, n)
-            zeta, freq, radius = dominant_damping(a - b @ k[None, :], mpc.settings.sample_time_s)
-            key = f"{cost}_{name}"
-            out[f"{key}_damping"], out[f"{key}_freq_hz"], out[f"{key}_spectral_radius"] = zeta, freq, radius
-            # A real pole near -1 alternates sign every step: the command chatters at Nyquist.
-            ev = np.linalg.eigvals(a - b @ k[None, :])
-            out[f"{key}_most_negative_real_pole"] = float(min(ev[np.abs(ev.imag) < 1e-9].real, default=0.0))
+        for name, model_lag, plant_lag in cases:
+            worst: tuple[float, dict | None] = (2.0, None)
+            radius_case = 0.0
+            for vx in SPEEDS:
+                for scale in STIFFNESS_SCALES:
+                    zeta, freq, radius = closed_loop(cost, model_lag, plant_lag, vx, scale, args.paper)
+                    radius_case = max(radius_case, radius)
+                    if zeta < worst[0]:
+                        worst = (zeta, {"speed_mps": vx, "stiffness_scale": scale, "freq_hz": round(freq, 3)})
+            key = f"{name}_{cost}" if name == "mismatch" else f"{cost}_{name}"
+            out[f"{key}_min_damping"] = round(worst[0], 4)
+            out[f"{key}_worst_at"] = worst[1]
+            out[f"{key}_spectral_radius"] = round(radius_case, 4)
+            if name != "mismatch":
+                overall, radius_max = min(overall, worst[0]), max(radius_max, radius_case)
+    out["min_damping_ratio"] = round(overall, 4)
+    out["max_spectral_radius"] = round(radius_max, 5)
+    out["grid_points"] = len(SPEEDS) * len(STIFFNESS_SCALES) * 4
     print(json.dumps(out))
 
 

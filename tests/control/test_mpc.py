@@ -7,10 +7,11 @@ import math
 
 import numpy as np
 import pytest
+import scipy.linalg
 
 from avctl.control.lpv_model import BicycleParams, model_matrices
-from avctl.control.mpc import LateralMPC, MPCSettings
-from avctl.control.stability import sideslip_bound_rad, steering_bound_rad
+from avctl.control.mpc import LateralMPC, MPCSettings, riccati_cost_to_go, steady_cornering
+from avctl.control.stability import kinematic_sideslip_rad, sideslip_bound_rad, sideslip_steering_bound_rad
 
 CAR = BicycleParams(mass_kg=1575.0, yaw_inertia_kgm2=2875.0, lf_m=1.2, lr_m=1.6)
 CF, CR = 80000.0, 70000.0
@@ -29,49 +30,72 @@ def loose(**kw):
 
 
 def brute_force_prediction(settings, x, u_prev, vx, r_ref, du):
+    """Outputs [e_y, e_psi, r] at stages 1..Np, and the last augmented state, by simulation."""
     a, b, e, c = model_matrices(vx, CF, CR, CAR, settings.sample_time_s)
     xi, ys = np.append(x, u_prev), []
     for j in range(settings.horizon):
         d = du[j] if j < settings.control_horizon else 0.0
         xi = a @ xi + b[:, 0] * d + e[:, 0] * r_ref[j]
-        ys.append(c @ xi)
-    return np.array(ys)
+        ys.append([*(c @ xi), xi[2]])
+    return np.array(ys), xi
 
 
+@pytest.mark.parametrize("terminal", [False, True])
 @pytest.mark.parametrize("cost", ["standard", "enhanced"])
-def test_unconstrained_solution_is_the_least_squares_one(cost):
-    s = loose(cost=cost)
+def test_unconstrained_solution_is_the_least_squares_one(cost, terminal):
+    s = loose(cost=cost, terminal_cost=terminal, q_yaw_rate=2.0, heading_weight_speed_mps=5.0)
     mpc = LateralMPC(CAR, s)
     x, u_prev, vx = np.array([0.05, 0.02, 0.01, 0.3]), 0.01, 15.0
     r_ref = np.full(s.horizon, 0.05)
     step = mpc.step(x, u_prev, vx, CF, CR, r_ref)
     assert step.status.ok and not step.fallback
-    # Closed form: minimise sum_j w_j ||Y_j||_Q^2 + sum_i w_i R du_i^2 with Y = Y_free + Gamma dU,
-    # Gamma built column by column from the brute-force simulation.
+    # Closed form: minimise sum_j w_j ||Y_j - Yr_j||_Q^2 + sum_i w_i R du_i^2 (+ the terminal cost,
+    # from scipy's Riccati solution) with Y = Y_free + Gamma dU, Gamma built column by column from the
+    # brute-force simulation; Q = (35, 3.25 (1 + (15/5)^2), 2) on (e_y, e_psi, r - r_ref).
     n_c = s.control_horizon
-    y_free = brute_force_prediction(s, x, u_prev, vx, r_ref, np.zeros(n_c))
-    gamma = np.stack(
-        [brute_force_prediction(s, x, u_prev, vx, r_ref, np.eye(n_c)[i]) - y_free for i in range(n_c)], axis=-1
-    )
+    y_free, xi_free = brute_force_prediction(s, x, u_prev, vx, r_ref, np.zeros(n_c))
+    runs = [brute_force_prediction(s, x, u_prev, vx, r_ref, np.eye(n_c)[i]) for i in range(n_c)]
+    gamma = np.stack([y - y_free for y, _ in runs], axis=-1)
+    theta_n = np.stack([xi - xi_free for _, xi in runs], axis=-1)
     j = np.arange(1, s.horizon + 1)
     w = s.beta**-j if cost == "enhanced" else np.ones(s.horizon)
-    wu = s.beta ** -np.arange(1, n_c + 1) if cost == "enhanced" else np.ones(n_c)
-    sq = np.sqrt(np.concatenate([w * s.q_lateral, w * s.q_heading]))
-    lhs = np.vstack(
-        [sq[:, None] * np.concatenate([gamma[:, 0, :], gamma[:, 1, :]]), np.diag(np.sqrt(s.r_steer_rate * wu))]
-    )
-    rhs = -np.concatenate([sq * np.concatenate([y_free[:, 0], y_free[:, 1]]), np.zeros(n_c)])
-    du_ls = np.linalg.lstsq(lhs, rhs, rcond=None)[0]
+    wu = np.full(n_c, 1 / s.beta) if cost == "enhanced" else np.ones(n_c)  # input_decay off
+    q = np.array([35.0, 3.25 * 10.0, 2.0])
+    sq = np.sqrt(np.concatenate([w * qi for qi in q]))
+    y_err = y_free - np.column_stack([np.zeros(s.horizon), np.zeros(s.horizon), r_ref])
+    blocks = [sq[:, None] * np.concatenate([gamma[:, k, :] for k in range(3)]), np.diag(np.sqrt(s.r_steer_rate * wu))]
+    rhs = [-sq * np.concatenate([y_err[:, k] for k in range(3)]), np.zeros(n_c)]
+    if terminal:
+        a, b, e, _ = model_matrices(vx, CF, CR, CAR, s.sample_time_s)
+        c_cost = np.zeros((3, 5))
+        c_cost[0, 3] = c_cost[1, 1] = c_cost[2, 2] = 1.0
+        p = scipy.linalg.solve_discrete_are(a, b, c_cost.T @ np.diag(q) @ c_cost + 1e-9 * np.eye(5), s.r_steer_rate)
+        p *= w[0]  # terminal_weight "first-stage"
+        chol = np.linalg.cholesky(p).T
+        blocks.append(chol @ theta_n)
+        rhs.append(-chol @ (xi_free - steady_cornering(a, e, 0.05)))
+    du_ls = np.linalg.lstsq(np.vstack(blocks), np.concatenate(rhs), rcond=None)[0]
     np.testing.assert_allclose(step.du_sequence, du_ls, atol=1e-7)
     assert step.slack == 0.0 or cost == "standard"
-    np.testing.assert_allclose(step.predicted, y_free + gamma @ du_ls, atol=1e-7)
+    np.testing.assert_allclose(step.predicted, y_free[:, :2] + gamma[:, :2] @ du_ls, atol=1e-7)
+
+
+def test_riccati_cost_to_go_is_scipys_and_steady_cornering_is_a_fixed_point():
+    a, b, e, _ = model_matrices(8.0, CF, CR, CAR, 0.1, steering_lag_s=0.05)
+    q = np.diag([1.0, 2.0, 0.5, 30.0, 0.0, 0.0]) + 1e-9 * np.eye(6)
+    expected = scipy.linalg.solve_discrete_are(a, b, q, 1.25)
+    np.testing.assert_allclose(riccati_cost_to_go(a, b, q, 1.25), expected, rtol=1e-8)
+    xi = steady_cornering(a, e, 0.4)
+    np.testing.assert_allclose(a @ xi + e[:, 0] * 0.4, xi, atol=1e-12)
+    assert xi[3] == 0.0 and xi[2] == pytest.approx(0.4)  # on the path, turning with it
 
 
 def test_enhanced_weights_are_beta_to_the_minus_j():
     mpc = LateralMPC(CAR, MPCSettings(cost="enhanced", beta=3.5))
     np.testing.assert_allclose(mpc.w_out, 3.5 ** -np.arange(1, 10))
-    np.testing.assert_allclose(mpc.q_stack[:, 0], 35.0 * 3.5 ** -np.arange(1, 10))
-    np.testing.assert_allclose(mpc.r_w, 1.25 * 3.5 ** -np.arange(1, 10))
+    np.testing.assert_allclose(mpc.r_w, np.full(9, 1.25 / 3.5))  # input_decay off by default
+    paper = LateralMPC(CAR, MPCSettings(cost="enhanced", beta=3.5, input_decay=True))
+    np.testing.assert_allclose(paper.r_w, 1.25 * 3.5 ** -np.arange(1, 10))
     assert np.all(LateralMPC(CAR, MPCSettings(cost="standard")).w_out == 1.0)
 
 
@@ -85,7 +109,9 @@ def test_every_sequence_respects_du_u_and_sideslip_limits(cost):
         x = rng.normal(0, [0.3, 0.05, 0.1, 1.0])
         u_prev = rng.uniform(-0.1, 0.1)
         step = mpc.step(x, u_prev, vx, rng.uniform(3e4, 1.2e5), rng.uniform(3e4, 1.2e5), rng.normal(0, 0.1, s.horizon))
-        bound = min(s.steer_max_rad, steering_bound_rad(vx, CAR.lf_m, CAR.lr_m))
+        # Above 10 m/s eq. 15 sets the bound (4 m/s^2 of kinematic turning needs less steering).
+        bound = min(s.steer_max_rad, sideslip_steering_bound_rad(vx, CAR.lf_m, CAR.lr_m))
+        bound = bound if vx > 10 else max(bound, math.atan(2.8 * 4 / vx**2))
         assert step.steer_bound_rad == pytest.approx(bound)
         u = u_prev + np.cumsum(step.du_sequence)
         assert np.all(np.abs(step.du_sequence) <= s.steer_step_max_rad + 1e-9)
@@ -148,6 +174,21 @@ def test_stability_bounds_follow_eq_13_and_15():
     assert sideslip_bound_rad(200.0) > 0
     v = 20.0
     beta = sideslip_bound_rad(v)
-    delta = steering_bound_rad(v, 1.2, 1.6)
+    delta = sideslip_steering_bound_rad(v, 1.2, 1.6)
     # Eq. 14 with delta_r = 0 at the bound gives back beta_max.
+    assert kinematic_sideslip_rad(delta, 1.2, 1.6) == pytest.approx(beta)
     assert math.atan(1.6 * math.tan(delta) / 2.8) == pytest.approx(beta)
+
+
+def test_the_steering_bound_is_eq_15_at_speed_and_the_lock_at_walking_pace():
+    lock = 0.6
+    mpc = LateralMPC(BicycleParams(1575.0, 2875.0, 1.2, 1.6, lock), MPCSettings())
+    # 20 m/s: eq. 15 (0.27 rad) under Table II's pi/6.
+    assert mpc.steer_bound(20.0) == pytest.approx(sideslip_steering_bound_rad(20.0, 1.2, 1.6))
+    # 5 m/s: the steering that turns the car at 4 m/s^2, atan(2.8 * 4 / 25) = 0.42 rad > eq. 15's 0.29.
+    assert mpc.steer_bound(5.0) == pytest.approx(math.atan(2.8 * 4.0 / 25.0))
+    assert mpc.steer_bound(5.0) > sideslip_steering_bound_rad(5.0, 1.2, 1.6) + 0.1
+    # 2 m/s: the car's lock (above Table II's pi/6: the geometric limit); the paper's rule keeps eq. 15.
+    assert mpc.steer_bound(2.0) == pytest.approx(lock)
+    paper = LateralMPC(CAR, MPCSettings(sideslip_free_lateral_accel_mps2=0.0))
+    assert paper.steer_bound(2.0) == pytest.approx(sideslip_steering_bound_rad(2.0, 1.2, 1.6))

@@ -12,16 +12,67 @@ from avctl.road.library import load_scenario
 from avctl.road.scenario import ScenarioOptions
 from avctl.vehicle.params import GRAVITY_MPS2 as G
 
+NO_LATERAL_CAP = PlannerSettings(friction_utilisation=1.0, lateral_accel_max_mps2=100.0)
+
 
 @pytest.mark.parametrize("mu", [0.3, 0.95])
-def test_flat_circle_limit_is_sqrt_mu_g_r(mu):
-    sc = load_scenario("circle", ScenarioOptions(radius_m=40.0, speed_kph=200.0, mu=mu))
-    planner = SpeedPlanner(sc, PlannerSettings(friction_utilisation=1.0))  # eq. 12 itself
+def test_flat_circle_limit_is_sqrt_mu_g_r_with_the_assumed_mu(mu):
+    # The road's own mu (0.5 here) is the plant's truth: the planner plans with the mu it assumes.
+    sc = load_scenario("circle", ScenarioOptions(radius_m=40.0, speed_kph=200.0, mu=0.5))
+    planner = SpeedPlanner(sc, NO_LATERAL_CAP, mu=mu)  # eq. 12 itself
     mid = sc.path.length_m / 2
     assert planner.limit(mid) == pytest.approx(math.sqrt(mu * G * 40.0), rel=0.01)
     assert planner.speed(0.0, mid) == pytest.approx(math.sqrt(mu * G * 40.0), rel=0.01)
-    # The default plans at 80 % of the friction.
-    assert SpeedPlanner(sc).limit(mid) == pytest.approx(math.sqrt(0.8 * mu * G * 40.0), rel=0.01)
+    # The default plans at 75 % of the assumed friction, 1 by default.
+    assert SpeedPlanner(sc).limit(mid) == pytest.approx(math.sqrt(0.75 * G * 40.0), rel=0.01)
+
+
+def test_lateral_acceleration_cap():
+    sc = load_scenario("circle", ScenarioOptions(radius_m=40.0, speed_kph=200.0))
+    planner = SpeedPlanner(sc, PlannerSettings(lateral_accel_max_mps2=4.0))
+    assert planner.limit(sc.path.length_m / 2) == pytest.approx(math.sqrt(4.0 * 40.0), rel=0.01)
+
+
+def _steering(bound=0.5, ku=0.0, rate=1.0):
+    from avctl.control.speed_planner import SteeringDemand
+
+    return SteeringDemand(2.8, ku, lambda v: bound, rate)
+
+
+def test_steering_cap_keeps_the_steady_state_steering_within_its_share_of_the_bound():
+    # Radius 10 m: kinematic steering atan(0.28) = 0.273 rad; with understeer K = 0.005 rad/(m/s^2)
+    # the steering 0.273 + K v^2 / 10 reaches 0.85 * 0.35 = 0.2975 rad at v^2 = 0.0245 * 10 / 0.005,
+    # v = 7.0 m/s.
+    sc = load_scenario("circle", ScenarioOptions(radius_m=10.0, speed_kph=100.0))
+    planner = SpeedPlanner(sc, NO_LATERAL_CAP, steering=_steering(bound=0.35, ku=0.005, rate=100.0))
+    expected = math.sqrt((0.85 * 0.35 - math.atan(0.28)) * 10.0 / 0.005)
+    assert planner.limit(sc.path.length_m / 2) == pytest.approx(expected, abs=0.21)  # the 0.2 m/s grid
+    # A radius the car cannot steer at any speed: the planner's floor, and the path says where.
+    tight = load_scenario("circle", ScenarioOptions(radius_m=5.0, speed_kph=100.0))
+    floor = SpeedPlanner(tight, NO_LATERAL_CAP, steering=_steering(bound=0.3))
+    assert floor.limit(tight.path.length_m / 2) == pytest.approx(PlannerSettings().min_speed_mps)
+    # The path knows where it is tighter than a turning radius: all of this circle for a 6 m one,
+    # none of it for the sedan's 4.1 m (2.8 m / tan(0.6 rad)).
+    assert tight.path.tighter_than(2.8 / math.tan(0.6)) == []
+    ((s0, s1, r_min),) = tight.path.tighter_than(6.0)
+    assert s0 < 1.0 and s1 > tight.path.length_m - 1.0 and r_min == pytest.approx(5.0, rel=0.02)
+
+
+def test_steering_rate_cap_on_a_curvature_ramp():
+    # A clothoid whose curvature grows by 0.02 1/m per metre: following it at v takes
+    # d delta/dt ~ L v dkappa/ds = 0.056 v rad/s; the cap 0.7 * 0.2 rad/s allows v = 2.5 m/s.
+    from avctl.road.path import from_curvature
+    from avctl.road.profile import Profile
+    from avctl.road.scenario import Scenario
+
+    path = from_curvature([(20.0, 0.0, 0.0), (5.0, 0.0, 0.1), (20.0, 0.1, 0.1)])
+    sc = Scenario("ramp", "", path, Profile.constant(20.0, "speed"), "s", 30.0)
+    planner = SpeedPlanner(sc, NO_LATERAL_CAP, steering=_steering(bound=1.0, rate=0.2))
+    s_mid = 22.5
+    v = planner.limit(s_mid)
+    assert 2.0 < v < 2.8
+    rate = 2.8 / (1 + (2.8 * 0.05) ** 2) * 0.02 * v
+    assert rate <= 0.7 * 0.2 + 0.02
 
 
 def test_banked_curve_follows_eq_12():

@@ -24,8 +24,8 @@ from avctl.control.lpv_model import BicycleParams, rate_limited_lag
 from avctl.control.mpc import LateralMPC
 from avctl.control.pid import SpeedPID
 from avctl.control.pose_filter import PoseFilter
-from avctl.control.speed_planner import SpeedPlanner
-from avctl.control.stability import steering_bound_rad
+from avctl.control.speed_planner import SpeedPlanner, SteeringDemand
+from avctl.control.stability import kinematic_sideslip_rad, understeer_gradient
 from avctl.errors import ConfigError
 from avctl.road.path import Path
 from avctl.road.scenario import Scenario
@@ -67,6 +67,8 @@ class StepInfo:
     cf_hat: float = 0.0
     cr_hat: float = 0.0
     steer_bound_rad: float = 0.0
+    sideslip_bound_rad: float = 0.0
+    """The side slip the steering bound allows (eq. 14 at the bound; eq. 13 where eq. 15 sets it)."""
     qp_status: int = 0
     qp_fallback: bool = False
     slack: float = float("nan")
@@ -76,14 +78,28 @@ class StepInfo:
     """The measurement had non-finite values (the pose dead-reckoned, or the command held)."""
 
 
+def nominal_planner(scenario: Scenario, cfg, mpc: LateralMPC) -> SpeedPlanner:  # type: ignore[no-untyped-def]
+    """The speed planner on the controller's knowledge: the nominal car's steering (``mpc`` holds
+    its steering bound), the assumed friction. The PID tuning plans with the same one."""
+    car = cfg.nominal.vehicle
+    lf, lr = car.cg_to_front_axle_m, car.cg_to_rear_axle_m
+    steering = SteeringDemand(
+        car.wheelbase_m,
+        understeer_gradient(car.mass_kg, lf, lr, *nominal_cornering_stiffness(car)),
+        mpc.steer_bound,
+        car.steer_rate_max_rad_s,
+    )
+    return SpeedPlanner(scenario, cfg.planner, cfg.nominal.mu, steering)
+
+
 class CoordinatedController:
     """Speed planner + PID + RLS + lateral law (LPV-MPC or a classical peer)."""
 
     def __init__(self, scenario: Scenario, cfg) -> None:  # type: ignore[no-untyped-def]  # RunConfig
         self.scenario, self.cfg = scenario, cfg
-        car = cfg.vehicle
+        # Designed on the nominal car and the assumed friction, never on the plant's truth.
+        car, self.mu = cfg.nominal.vehicle, cfg.nominal.mu
         self.ts = cfg.sim.sample_time_s
-        self.planner = SpeedPlanner(scenario, cfg.planner)
         self.pid = SpeedPID(cfg.pid, self.ts)
         cf0, cr0 = nominal_cornering_stiffness(car)
         self.rls = StiffnessRLS(cf0, cr0, cfg.rls)
@@ -91,37 +107,36 @@ class CoordinatedController:
         self.kind = cfg.run.controller
         self.lf, self.lr = car.cg_to_front_axle_m, car.cg_to_rear_axle_m
         # The MPC's limits apply to every lateral law (the step capped by the actuator's rate).
-        self.steer_max = cfg.mpc.steer_max_rad
         self.steer_step_max = cfg.mpc.steer_step_max_rad
         if cfg.mpc.match_actuator:
             self.steer_step_max = min(self.steer_step_max, car.steer_rate_max_rad_s * self.ts)
-        if self.kind in ("e-mpc", "mpc"):
-            if abs(cfg.mpc.sample_time_s - self.ts) > 1e-12:
-                raise ConfigError("mpc.sample_time_s must equal sim.sample_time_s")
-            bicycle = BicycleParams(car.mass_kg, car.yaw_inertia_kgm2, self.lf, self.lr)
-            mpc_settings = cfg.mpc
-            if mpc_settings.match_actuator:
-                mpc_settings = dataclasses.replace(
-                    mpc_settings,
-                    steering_lag_s=self._model_steering_lag(mpc_settings),
-                    steer_step_max_rad=self.steer_step_max,
-                )
-            self.mpc: LateralMPC | None = LateralMPC(bicycle, mpc_settings)
-            self.law = None
-        else:
-            self.mpc = None
+        bicycle = BicycleParams(car.mass_kg, car.yaw_inertia_kgm2, self.lf, self.lr, car.steer_max_rad)
+        mpc_settings = cfg.mpc
+        if mpc_settings.match_actuator:
+            mpc_settings = dataclasses.replace(
+                mpc_settings,
+                steering_lag_s=self._model_steering_lag(mpc_settings),
+                steer_step_max_rad=self.steer_step_max,
+            )
+        # The MPC object also holds the one steering bound the peers obey.
+        self.mpc = LateralMPC(bicycle, mpc_settings)
+        self.law = None
+        if self.kind not in ("e-mpc", "mpc"):
             self.law = {
                 "pure-pursuit": lambda: PurePursuit(cfg.baseline, car.wheelbase_m, self.lr),
                 "stanley": lambda: Stanley(cfg.baseline, car.wheelbase_m, self.lf),
                 "lqr": lambda: LQRSteering(cfg.baseline, car.mass_kg, car.yaw_inertia_kgm2, self.lf, self.lr, self.ts),
             }[self.kind]()
+        elif abs(cfg.mpc.sample_time_s - self.ts) > 1e-12:
+            raise ConfigError("mpc.sample_time_s must equal sim.sample_time_s")
+        self.planner = nominal_planner(scenario, cfg, self.mpc)
         self.reset()
 
     def _model_steering_lag(self, mpc_settings) -> float:  # type: ignore[no-untyped-def]  # MPCSettings
         """The steering lag the MPC's model carries (``MPCSettings.steering_lag_model``) [s]."""
-        car, kind = self.cfg.vehicle, mpc_settings.steering_lag_model
+        car, kind = self.cfg.nominal.vehicle, mpc_settings.steering_lag_model
         if kind == "auto":
-            kind = "rate-limited" if mpc_settings.cost == "enhanced" else "exact"
+            kind = "exact"
         if kind == "exact":
             return car.steer_time_constant_s
         return rate_limited_lag(car.steer_time_constant_s, car.steer_rate_max_rad_s, self.steer_step_max, self.ts)
@@ -129,8 +144,7 @@ class CoordinatedController:
     def reset(self) -> None:
         self.pid.reset()
         self.rls.reset()
-        if self.mpc is not None:
-            self.mpc.reset()
+        self.mpc.reset()
         self.s_guess: float | None = None
         self.u_prev = 0.0
         self.last = StepInfo()
@@ -147,12 +161,6 @@ class CoordinatedController:
         if pose == (m.x_m, m.y_m, m.psi_rad):
             return m, fault
         return dataclasses.replace(m, x_m=pose[0], y_m=pose[1], psi_rad=pose[2]), fault
-
-    def steer_bound(self, vx: float) -> float:
-        """Eq. 23's bound tightened by eq. 15 (when the MPC settings ask for it) [rad]."""
-        if not self.cfg.mpc.sideslip_steer_bound:
-            return self.steer_max
-        return min(self.steer_max, steering_bound_rad(max(vx, 0.1), self.lf, self.lr))
 
     def step(self, measurement: Measurement, t: float) -> Command:
         m, fault = self._usable(measurement)
@@ -182,9 +190,10 @@ class CoordinatedController:
         # Lateral: RLS (eq. 9-11) -> the steering law under the same limits.
         cf, cr = self.rls.update(m.fy_front_n, m.fy_rear_n, m.alpha_front_rad, m.alpha_rear_rad)
         info.cf_hat, info.cr_hat = cf, cr
-        bound = self.steer_bound(m.vx_mps)
+        bound = self.mpc.steer_bound(m.vx_mps)
         info.steer_bound_rad = bound
-        if self.mpc is not None:
+        info.sideslip_bound_rad = kinematic_sideslip_rad(bound, self.lf, self.lr)
+        if self.law is None:
             steer = self._mpc_steer(m, proj.s_m, proj.lateral_error_m, proj.heading_error_rad, cf, cr, info)
         else:
             ctx = LateralContext(m, path, proj.s_m, proj.lateral_error_m, proj.heading_error_rad, cf, cr)
@@ -200,7 +209,6 @@ class CoordinatedController:
         self, m: Measurement, s0: float, e_y: float, e_psi: float, cf: float, cr: float, info: StepInfo
     ) -> float:
         """The MPC step in the Frenet frame: state [v_y, e_psi, r, e_y], path yaw rate ahead."""
-        assert self.mpc is not None
         n_p = self.cfg.mpc.horizon
         vx = max(m.vx_mps, self.cfg.mpc.min_speed_mps)
         # Stations the car reaches at the middle of each sample interval (ZOH holds r_ref over it).
@@ -209,7 +217,7 @@ class CoordinatedController:
         x = np.array([m.vy_mps, e_psi, m.r_rad_s, e_y])
         if self.mpc.settings.steering_lag_s > 0:
             x = np.append(x, m.delta_rad)
-        out = self.mpc.step(x, self.u_prev, vx, cf, cr, r_ref, mu=float(self.scenario.mu(s0)))
+        out = self.mpc.step(x, self.u_prev, vx, cf, cr, r_ref, mu=self.mu)
         info.qp_status, info.qp_fallback = int(out.status), out.fallback
         info.slack, info.step_time_us, info.qp_iterations = out.slack, out.step_time_s * 1e6, out.iterations
         return out.steer_rad if math.isfinite(out.steer_rad) else self.u_prev

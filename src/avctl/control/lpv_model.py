@@ -50,6 +50,8 @@ class BicycleParams:
     """CG to front axle (the paper's b) [m]."""
     lr_m: float
     """CG to rear axle (the paper's a) [m]."""
+    steer_lock_rad: float = math.inf
+    """The car's geometric road-wheel lock [rad]; no steering bound goes beyond it."""
 
 
 @njit(cache=True)

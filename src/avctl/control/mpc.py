@@ -12,6 +12,9 @@ Cost (``j`` = 1..Np stages, ``i`` = 1..Nc increments)::
     enhanced (eq. 25): sum_j beta^-j ||Y_j - Yr_j||_Q^2 + sum_i beta^-i ||du_i||_R^2
                        + rho eps^2 + rho_linear eps
 
+With ``terminal_cost`` (ours) both add ``w_Np xi_Np' P xi_Np``, where ``P`` solves the discrete
+algebraic Riccati equation of the model at the current schedule (:func:`riccati_cost_to_go`).
+
 Constraints: ``|du| <= du_max`` (eq. 22) and ``|u| <= min(u_max, eq. 15 bound)`` (eq. 23) are hard;
 the state constraints (eq. 24: side slip ``|v_y| <= v_x tan(beta_max)`` from eq. 13, a lateral
 error bound, and optionally a friction bound on the yaw rate) are hard for the standard cost and
@@ -39,7 +42,7 @@ from numba import njit
 from avctl.config import check_nonnegative, check_positive
 from avctl.control.lpv_model import LX, BicycleParams, model_matrices
 from avctl.control.qp import QPStatus, solve_qp
-from avctl.control.stability import sideslip_bound_rad, steering_bound_rad
+from avctl.control.stability import kinematic_sideslip_rad, steering_bound_rad
 from avctl.vehicle.params import GRAVITY_MPS2
 
 INF = 1e30
@@ -61,6 +64,21 @@ class MPCSettings:
     """Weight on the lateral error [1/m^2]. Table II, Q = diag(35, 3.25)."""
     q_heading: float = 3.25
     """Weight on the heading error [1/rad^2]. Table II."""
+    heading_weight_speed_mps: float = 4.0
+    """Schedule the heading weight with speed, ``q_heading (1 + (v_x / this)^2)`` [m/s] (ours; 0 keeps
+    Table II's constant weight). The heading error is the cross-track rate over v_x
+    (``de_y/dt ~ v_x e_psi``), so a constant heading weight damps the cross-track motion less and
+    less as the speed grows; the scheduled one keeps a cross-track-rate weight at every speed."""
+    yaw_rate_weight_time_s: float = 0.0
+    """Adds ``q_heading T^2`` to the yaw-rate weight [s] (ours): the heading error's derivative
+    weighed as the heading error over this time, a damping term that scales with the heading's."""
+    lateral_weight_speed_mps: float = 0.0
+    """Above this speed the lateral weight falls as ``q_lateral (this / v_x)^2`` [m/s] (ours; 0 keeps it)."""
+    q_lateral_rate: float = 0.0
+    """Weight on the cross-track rate ``de_y/dt = v_y + v_x e_psi`` [s^2/m^2] (ours; 0 is the paper's)."""
+    q_yaw_rate: float = 0.25
+    """Weight on the yaw rate's deviation from the path's, ``r - v_x kappa`` [s^2/rad^2] (ours; 0 is
+    the paper's cost): damps the yaw motion the output weights leave free."""
     r_steer_rate: float = 1.25
     """Weight on the steering increment [1/rad^2]. Table II."""
     beta: float = 3.5
@@ -76,7 +94,14 @@ class MPCSettings:
     steer_step_max_rad: float = math.pi / 12
     """|du| bound of eq. 22, per step [rad]. Table II."""
     sideslip_steer_bound: bool = True
-    """Tighten the steering bound by eq. 15 at the current speed."""
+    """Tighten the steering bound by eq. 15 at the current speed (where it applies: see
+    ``sideslip_free_lateral_accel_mps2``)."""
+    sideslip_free_lateral_accel_mps2: float = 4.0
+    """Eq. 15 applies only where the steering it allows would turn the car harder than this
+    [m/s^2]; below that speed (about 7 m/s) the bound rises to the steering that turns the car at
+    this lateral acceleration, up to the car's lock (:mod:`avctl.control.stability`). 0 applies
+    eq. 15 at every speed (the paper). Ours: 4 m/s^2 is brisk urban cornering, well inside a dry
+    road's grip; at the paper's speeds it changes nothing."""
     lateral_error_max_m: float = 1.0
     """State constraint on the lateral error [m] (eq. 24; the paper gives no limits)."""
     sideslip_state_bound: bool = True
@@ -110,6 +135,21 @@ class MPCSettings:
     wheel by 1.5 deg at 5 Hz on the lane change)."""
     min_speed_mps: float = 1.0
     """The model is scheduled at no less than this speed (it is singular at v_x = 0) [m/s]."""
+    terminal_weight: Literal["last-stage", "first-stage"] = "first-stage"
+    """What the terminal cost is scaled by: the first stage's weight (beta^-1 for the enhanced
+    cost), or the last one's (beta^-Np, the tail of eq. 25's decay, which is too light to matter:
+    measured, it leaves the E-MPC's closed-loop poles where they were)."""
+    input_decay: bool = False
+    """Enhanced cost: decay the increments' weights as the outputs' (eq. 25, on); off weighs every
+    increment as the first (ours). With eq. 25's decay the later increments cost next to nothing,
+    so they alone meet the terminal cost and the first move stays the greedy one-step answer:
+    measured, the closed loop then keeps its 0.1 damping with or without a terminal cost."""
+    terminal_cost: bool = True
+    """Weigh the last predicted state by the infinite-horizon cost-to-go ``P`` of the model at the
+    current schedule (the stabilising Riccati solution with the same Q and R), scaled by the last
+    stage's weight (beta^-Np for the enhanced cost). Ours, not the paper's: with it the horizon's
+    end no longer cuts the future off, so the loop is stable by construction at every speed,
+    stiffness and steering model (``benchmarks/mpc_damping.py``)."""
 
     def __post_init__(self) -> None:
         check_positive(
@@ -132,6 +172,7 @@ class MPCSettings:
             "slack_max",
             "steering_lag_s",
             "yaw_rate_friction_share",
+            "sideslip_free_lateral_accel_mps2",
         )
         if not self.r_steer_rate > 0:
             raise ValueError(f"r_steer_rate must be > 0 (the QP needs it), got {self.r_steer_rate}")
@@ -208,6 +249,8 @@ def build_qp_arrays(
     u_lim,
     state_idx,
     state_lim,
+    p_terminal,
+    xi_terminal,
 ):  # type: ignore[no-untyped-def]
     """Condense the augmented model over the horizon and fill the QP (H, f, G, bu, bl).
 
@@ -223,14 +266,15 @@ def build_qp_arrays(
     for j in range(n_p):
         x_free[j] = omega[j] @ xi0 + lam[j] @ r_ref
     y_free = x_free @ c.T
-    gamma = np.empty((n_p, 2, n_c))
+    n_out = c.shape[0]
+    gamma = np.empty((n_p, n_out, n_c))
     for j in range(n_p):
         gamma[j] = c @ theta[j]
     n_z = n_c + (1 if enhanced else 0)
     h = np.zeros((n_z, n_z))
     f = np.zeros(n_z)
     for j in range(n_p):
-        for o in range(2):
+        for o in range(n_out):
             w = q_stack[j, o]
             err = y_free[j, o] - y_ref[j, o]
             for k in range(n_c):
@@ -239,6 +283,11 @@ def build_qp_arrays(
                     h[k, m] += 2.0 * w * gamma[j, o, k] * gamma[j, o, m]
     for k in range(n_c):
         h[k, k] += 2.0 * r_w[k]
+    # Terminal cost (xi_N - xi_ss)' P (xi_N - xi_ss), P already weighted.
+    theta_n = theta[n_p - 1]
+    pt = p_terminal @ theta_n
+    h[:n_c, :n_c] += 2.0 * theta_n.T @ pt
+    f[:n_c] += 2.0 * pt.T @ (x_free[n_p - 1] - xi_terminal)
     n_con = state_idx.shape[0]
     n_state = n_con * n_p
     n_general = n_c + (2 * n_state if enhanced else n_state)
@@ -284,6 +333,49 @@ def build_qp_arrays(
     return h, f, g, bu, bl, y_free, gamma
 
 
+@njit(cache=True)
+def riccati_cost_to_go(a, b, q, r):  # type: ignore[no-untyped-def]
+    """The stabilising solution P of ``P = Q + A'PA - A'PB (R + B'PB)^-1 B'PA`` (scalar input).
+
+    By the structure-preserving doubling algorithm (Chu et al. 2004): ``A_k``, ``G_k = B R^-1 B'``
+    and ``H_k -> P`` double the horizon they sum over at each iteration, so 30 iterations cover
+    2^30 steps; it stops once ``H`` has converged to 1e-12 relative.
+    """
+    n = a.shape[0]
+    ak = a.copy()
+    gk = (b @ b.T) / r
+    hk = q.copy()
+    eye = np.eye(n)
+    for _ in range(60):
+        w = np.linalg.inv(eye + gk @ hk)
+        a_next = ak @ w @ ak
+        g_next = gk + ak @ w @ gk @ ak.T
+        h_next = hk + ak.T @ hk @ w @ ak
+        done = np.max(np.abs(h_next - hk)) <= 1e-12 * max(np.max(np.abs(h_next)), 1e-300)
+        ak, gk, hk = a_next, 0.5 * (g_next + g_next.T), 0.5 * (h_next + h_next.T)
+        if done:
+            break
+    return hk
+
+
+def steady_cornering(a: np.ndarray, e: np.ndarray, r_ref: float) -> np.ndarray:
+    """The augmented model's steady state on the path (``e_y = 0``) at a constant path yaw rate:
+    the terminal cost's target, so that it does not pull a car in a bend toward straight driving.
+
+    Solves ``x = A_d x + B_d u + E_d r_ref`` for the states but ``e_y`` and the held input ``u``
+    (``A_d``, ``B_d``, ``E_d`` are the blocks of the augmented ``a``, ``e``).
+    """
+    n = a.shape[0] - 1
+    if r_ref == 0.0:
+        return np.zeros(n + 1)
+    lhs = np.eye(n) - a[:n, :n]
+    lhs[:, LX.Y] = -a[:n, n]  # e_y's column carries the unknown input instead
+    z = np.linalg.lstsq(lhs, e[:n, 0] * r_ref, rcond=None)[0]
+    xi = np.append(z, z[LX.Y])
+    xi[LX.Y] = 0.0
+    return xi
+
+
 class LateralMPC:
     """The LPV-MPC of the paper, rebuilt at every step.
 
@@ -304,11 +396,13 @@ class LateralMPC:
         # Stage weights: beta^-j on outputs (j = 1..Np) and increments (i = 1..Nc).
         w_out = s.beta ** -np.arange(1.0, n_p + 1) if enhanced else np.ones(n_p)
         w_in = s.beta ** -np.arange(1.0, n_c + 1) if enhanced else np.ones(n_c)
+        if enhanced and not s.input_decay:
+            w_in = np.full(n_c, w_in[0])
         self.w_out, self.w_in = w_out, w_in
-        self.q_stack = np.outer(w_out, [s.q_lateral, s.q_heading])  # (Np, 2) diagonal weights
+        # (Np, 3) diagonal weights on the cost's outputs [e_y, e_psi, de_y/dt].
         self.r_w = s.r_steer_rate * w_in
+        self._w_terminal = float(w_out[-1] if s.terminal_weight == "last-stage" else w_out[0])
         self._steps = np.arange(1.0, n_c + 1)
-        self._zero_ref = np.zeros((n_p, 2))
         # Constraint layout: N_c rows on u, then the state rows (v_y and y at each stage).
         self.state_idx = np.array([LX.VY, LX.Y, LX.R], dtype=np.int64)  # eq. 24's constrained states
         n_state_rows = len(self.state_idx) * n_p
@@ -323,11 +417,17 @@ class LateralMPC:
     # ---- the pieces, exposed for tests ---------------------------------------------------------
 
     def steer_bound(self, vx: float) -> float:
-        """Eq. 23's bound, tightened by eq. 15 at speed ``vx`` [rad]."""
-        s = self.settings
-        if not s.sideslip_steer_bound:
-            return s.steer_max_rad
-        return min(s.steer_max_rad, steering_bound_rad(vx, self.car.lf_m, self.car.lr_m))
+        """Eq. 23's bound, tightened by eq. 15 where it applies, at speed ``vx`` [rad]."""
+        s, car = self.settings, self.car
+        return steering_bound_rad(
+            vx,
+            car.lf_m,
+            car.lr_m,
+            s.steer_max_rad,
+            car.steer_lock_rad,
+            s.sideslip_steer_bound,
+            s.sideslip_free_lateral_accel_mps2,
+        )
 
     def model(self, vx: float, cf: float, cr: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """The augmented discrete model (A, B, E, C) at this speed and these stiffnesses."""
@@ -356,21 +456,33 @@ class LateralMPC:
         ub = self.steer_bound(vx)
         u_lim = np.maximum(ub, abs(u_prev) - s.steer_step_max_rad * self._steps)
         v_sched = max(vx, s.min_speed_mps)
-        vy_max = v_sched * math.tan(sideslip_bound_rad(v_sched)) if s.sideslip_state_bound else INF
+        # Eq. 13 on the model's v_y: the kinematic side slip of the steering bound (eq. 14), which
+        # is beta_max where eq. 15 sets the bound, and the slip of a tight turn at low speed.
+        car = self.car
+        beta_max = kinematic_sideslip_rad(ub, car.lf_m, car.lr_m)
+        vy_max = v_sched * math.tan(beta_max) if s.sideslip_state_bound else INF
         # Friction bound on the yaw rate, r <= share mu g / v_x (steady cornering at the friction
         # limit): keeps the linear model's plan within what the tyres can deliver.
         r_max = s.yaw_rate_friction_share * mu * GRAVITY_MPS2 / v_sched if s.yaw_rate_friction_share > 0 else INF
         state_lim = np.array([vy_max, s.lateral_error_max_m, r_max])
+        c_cost = self.cost_outputs(c, vx)
+        p_terminal = self.terminal_weight(a, b, c_cost, vx)
+        # References of the cost's outputs: the given [e_y, e_psi] (zero: on the path) and the
+        # path's yaw rate (r_ref holds it at the middle of each interval; stage j ends interval j).
+        y_ref3 = np.zeros((s.horizon, 4))
+        if y_ref is not None:
+            y_ref3[:, :2] = y_ref
+        y_ref3[:, 2] = r_ref
         h, f, g, bu, bl, y_free, gamma = build_qp_arrays(
             np.append(np.asarray(x, dtype=float), u_prev),
             np.asarray(r_ref, dtype=float),
-            self._zero_ref if y_ref is None else np.asarray(y_ref, dtype=float),
+            y_ref3,
             a,
             b,
             e,
-            c,
+            c_cost,
             n_c,
-            self.q_stack,
+            np.outer(self.w_out, self.stage_weights(vx)),
             self.r_w,
             s.cost == "enhanced",
             s.rho,
@@ -380,8 +492,48 @@ class LateralMPC:
             u_lim,
             self.state_idx,
             state_lim,
+            p_terminal,
+            steady_cornering(a, e, float(r_ref[-1])) if s.terminal_cost else np.zeros(a.shape[0]),
         )
-        return {"H": h, "f": f, "A": g, "bu": bu, "bl": bl, "y_free": y_free, "gamma": gamma, "steer_bound": ub}
+        return {
+            "H": h,
+            "f": f,
+            "A": g,
+            "bu": bu,
+            "bl": bl,
+            "y_free": y_free[:, :2],
+            "gamma": gamma[:, :2],
+            "steer_bound": ub,
+        }
+
+    def cost_outputs(self, c: np.ndarray, vx: float) -> np.ndarray:
+        """The outputs the cost weighs: eq. 8's ``[e_y, e_psi]`` and the cross-track rate."""
+        rate = np.zeros((2, c.shape[1]))
+        rate[0, LX.R] = 1.0
+        rate[1, LX.VY], rate[1, LX.PSI] = 1.0, max(vx, self.settings.min_speed_mps)
+        return np.vstack([c, rate])
+
+    def stage_weights(self, vx: float) -> np.ndarray:
+        """The diagonal weights on the cost's outputs ``[e_y, e_psi, r - r_ref]`` at speed ``vx``."""
+        s = self.settings
+        q_heading = s.q_heading
+        if s.heading_weight_speed_mps > 0:
+            q_heading *= 1.0 + (max(vx, s.min_speed_mps) / s.heading_weight_speed_mps) ** 2
+        q_lateral = s.q_lateral
+        if s.lateral_weight_speed_mps > 0:
+            q_lateral *= min(1.0, (s.lateral_weight_speed_mps / max(vx, s.min_speed_mps)) ** 2)
+        q_yaw = s.q_yaw_rate + q_heading * s.yaw_rate_weight_time_s**2
+        return np.array([q_lateral, q_heading, q_yaw, s.q_lateral_rate])
+
+    def terminal_weight(self, a: np.ndarray, b: np.ndarray, c_cost: np.ndarray, vx: float) -> np.ndarray:
+        """The terminal cost's matrix on the augmented state: a stage's weight times the Riccati
+        cost-to-go of the model with the stage weights Q (on the cost's outputs) and R."""
+        s = self.settings
+        n = a.shape[0]
+        if not s.terminal_cost:
+            return np.zeros((n, n))
+        q = c_cost.T @ np.diag(self.stage_weights(vx)) @ c_cost + 1e-9 * np.eye(n)
+        return self._w_terminal * riccati_cost_to_go(a, b, q, s.r_steer_rate)
 
     # ---- the step ------------------------------------------------------------------------------
 

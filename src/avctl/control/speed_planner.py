@@ -1,16 +1,29 @@
-"""Curvature and friction speed planner (eq. 12) with acceleration limits.
+"""Curvature and friction speed planner (eq. 12) with steering, lateral and acceleration limits.
 
 Eq. 12 caps the speed on a curve of curvature kappa, friction mu and bank phi:
 ``v_max = sqrt(g / |kappa| (tan(phi) + mu) / (1 - mu tan(phi)))``, where phi counts positive when
 the road slopes down toward the inside of the curve. (The paper writes phi for tan(phi) and calls
-the bank "camber".) A forward pass then limits acceleration and a backward pass deceleration, so the
-car slows down *before* a bend; the planned speed is the smaller of the scenario's reference and
-that limit.
+the bank "camber".) The mu is the one the controller assumes (``nominal.mu``), not the road's.
+
+Ours, beyond eq. 12, each read off the controller's nominal car (:class:`SteeringDemand`):
+
+* a lateral-acceleration cap ``v^2 |kappa| <= a_lat_max`` (comfort, and a reserve when the road is
+  slipperier than assumed);
+* a steering cap: the steady-state steering ``delta = atan(L kappa) + K v^2 kappa`` (K the
+  understeer gradient) must stay within a share of the steering bound at that speed (eq. 15 where
+  it applies, :mod:`avctl.control.stability`); the bound shrinks and the understeer grows with
+  speed, so the car slows down where the path asks for more;
+* a steering-rate cap: following a curvature that changes along s takes
+  ``d delta/dt = (dkappa/ds) v (L / (1 + (L kappa)^2) + K v^2)``, within a share of the actuator's rate.
+
+A forward pass then limits acceleration and a backward pass deceleration, so the car slows down
+*before* a bend; the planned speed is the smaller of the scenario's reference and that limit.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -31,10 +44,11 @@ class PlannerSettings:
 
     enabled: bool = True
     """Apply the curvature limit; off leaves the scenario's reference as it is."""
-    friction_utilisation: float = 0.8
-    """Share of mu that eq. 12 may use [-]. 1 is eq. 12 at the friction limit, which leaves the
-    tyres no reserve for steering corrections or braking in the bend (measured: the general run
-    leaves the road at 1.0 and at 0.9); we plan at 0.8."""
+    friction_utilisation: float = 0.75
+    """Share of the assumed mu (``nominal.mu``) that eq. 12 may use [-]. 1 is eq. 12 at the friction
+    limit, which leaves the tyres no reserve for steering corrections or braking in the bend
+    (measured: the general run leaves the road at 1.0 and at 0.9 of mu 0.95); 0.75 of the assumed
+    dry road is the 0.76 g the planner has used since it planned at 0.8 of the scenario's 0.95."""
     accel_max_mps2: float = 1.5
     """Longitudinal acceleration allowed by the forward pass [m/s^2]; a comfort value (ours)."""
     decel_max_mps2: float = 2.0
@@ -43,11 +57,64 @@ class PlannerSettings:
     preview_s: float = 1.0
     """The cap is read this far ahead of the car (at its speed), so that the pedal lags (0.75 s and
     0.45 s) have the speed down when the bend arrives [s]."""
+    lateral_accel_max_mps2: float = 7.5
+    """Cap on the planned lateral acceleration ``v^2 |kappa|`` [m/s^2] (ours), whatever the assumed
+    friction: 7.5 m/s^2 is the edge of a sporty driver's envelope, just above what eq. 12 plans on
+    the assumed dry road (0.75 g), so the paper's runs keep their speeds. Lower it for comfort
+    (4 m/s^2 is brisk urban driving): on the general run 6 m/s^2 tracks 14x tighter (0.016 m)
+    and follows the paper's speed reference 50 % worse (speed MSE 0.023)."""
+    steer_utilisation: float = 0.85
+    """Share of the steering bound the steady-state steering of a bend may use [-]; the rest is
+    for corrections (ours)."""
+    steer_rate_utilisation: float = 0.7
+    """Share of the actuator's steering rate that following the path's changing curvature may
+    use [-] (ours)."""
+    min_speed_mps: float = 1.0
+    """The caps never plan below this speed [m/s]; where even this needs more than the car can
+    steer, the path is beyond the car (see :func:`avctl.road.path.Path.tighter_than`)."""
 
     def __post_init__(self) -> None:
         check_range(self, "friction_utilisation", 0.0, 1.0, lo_open=True)
-        check_positive(self, "accel_max_mps2", "decel_max_mps2")
+        check_positive(self, "accel_max_mps2", "decel_max_mps2", "lateral_accel_max_mps2", "min_speed_mps")
         check_range(self, "preview_s", 0.0, 10.0)
+        check_range(self, "steer_utilisation", 0.0, 1.0, lo_open=True)
+        check_range(self, "steer_rate_utilisation", 0.0, 1.0, lo_open=True)
+
+
+@dataclass(frozen=True)
+class SteeringDemand:
+    """What the planner knows of the car's steering: the nominal car's geometry and limits."""
+
+    wheelbase_m: float
+    understeer_gradient_rad_s2_m: float
+    """K of ``delta = L kappa + K a_y`` [rad / (m/s^2)] (:func:`avctl.control.stability.understeer_gradient`)."""
+    bound_rad: Callable[[float], float]
+    """The steering bound at a speed [rad] (the MPC's, which every lateral law obeys)."""
+    rate_max_rad_s: float
+    """The steering actuator's rate limit [rad/s]."""
+
+
+SPEED_GRID_MPS = np.linspace(0.2, V_CAP_MPS, 350)
+"""Speeds at which the steering caps are evaluated [m/s] (0.2 m/s apart)."""
+
+
+def steering_speed_limit(
+    kappa_abs: np.ndarray, dkappa_ds_abs: np.ndarray, steering: SteeringDemand, settings: PlannerSettings
+) -> np.ndarray:
+    """The largest speed at each station whose steady-state steering and steering rate stay within
+    their shares of the bound and of the actuator's rate (see the module doc) [m/s]."""
+    v = SPEED_GRID_MPS[None, :]
+    bound = np.array([steering.bound_rad(float(x)) for x in SPEED_GRID_MPS])[None, :]
+    k, dk = kappa_abs[:, None], dkappa_ds_abs[:, None]
+    wheelbase, ku = steering.wheelbase_m, max(steering.understeer_gradient_rad_s2_m, 0.0)
+    steer = np.arctan(wheelbase * k) + ku * v**2 * k
+    rate = dk * v * (wheelbase / (1.0 + (wheelbase * k) ** 2) + ku * v**2)
+    rate_max = settings.steer_rate_utilisation * steering.rate_max_rad_s
+    ok = (steer <= settings.steer_utilisation * bound) & (rate <= rate_max)
+    # The first infeasible speed ends the feasible range (the demands grow with speed).
+    first_bad = np.where(ok.all(axis=1), ok.shape[1], np.argmin(ok, axis=1))
+    v_ok = np.where(first_bad > 0, SPEED_GRID_MPS[np.maximum(first_bad - 1, 0)], 0.0)
+    return np.where(first_bad >= ok.shape[1], V_CAP_MPS, np.maximum(v_ok, settings.min_speed_mps))
 
 
 def curvature_speed_limit(kappa: np.ndarray, mu: np.ndarray, bank_rad: np.ndarray) -> np.ndarray:
@@ -116,7 +183,16 @@ def _passes(s, v, accel, decel, kappa, grip):  # type: ignore[no-untyped-def]
 class SpeedPlanner:
     """The planned speed along a scenario's path."""
 
-    def __init__(self, scenario: Scenario, settings: PlannerSettings | None = None, ds: float = 0.5) -> None:
+    def __init__(
+        self,
+        scenario: Scenario,
+        settings: PlannerSettings | None = None,
+        mu: float = 1.0,
+        steering: SteeringDemand | None = None,
+        ds: float = 0.5,
+    ) -> None:
+        """``mu``: the friction the controller assumes; ``steering``: the nominal car's steering
+        (None: no steering caps)."""
         self.settings = settings or PlannerSettings()
         self.scenario = scenario
         path = scenario.path
@@ -126,13 +202,19 @@ class SpeedPlanner:
         window = 2 * max(1, round(ds / path.ds)) + 1
         kappa_abs = np.interp(self.s, path.s, maximum_filter1d(np.abs(path.curvature), size=window))
         kappa = kappa_abs * np.where(path.curvature_at(self.s) < 0, -1.0, 1.0)
-        mu = scenario.mu(self.s) * self.settings.friction_utilisation
-        limit = curvature_speed_limit(kappa, mu, scenario.bank_rad(self.s))
+        mu_used = np.full_like(self.s, mu * self.settings.friction_utilisation)
+        limit = curvature_speed_limit(kappa, mu_used, scenario.bank_rad(self.s))
+        with np.errstate(divide="ignore"):
+            limit = np.minimum(limit, np.sqrt(self.settings.lateral_accel_max_mps2 / kappa_abs))
+        if steering is not None:
+            dkappa = np.abs(np.gradient(path.curvature, path.s))
+            dkappa_abs = np.interp(self.s, path.s, maximum_filter1d(dkappa, size=window))
+            limit = np.minimum(limit, steering_speed_limit(kappa_abs, dkappa_abs, steering, self.settings))
         if scenario.speed_along == "s":
             # A reference given along the road (speed limits) goes through the same passes, so the
             # car slows down before a lower limit rather than at it.
             limit = np.minimum(limit, scenario.speed_mps(self.s))
-        grip = mu * GRAVITY_MPS2
+        grip = mu_used * GRAVITY_MPS2
         self.v_limit = limit_accelerations(
             self.s, limit, self.settings.accel_max_mps2, self.settings.decel_max_mps2, kappa, grip
         )

@@ -1,4 +1,15 @@
-"""The side-slip criterion (eq. 13) and the steering bound it implies (eq. 14-15)."""
+"""The side-slip criterion (eq. 13), the steering bound it implies (eq. 14-15), and where it applies.
+
+Eq. 15 is a high-speed stability limit: it keeps the kinematic side slip below beta_max. The paper
+applies it at every speed, where at 5 m/s it leaves the car a turning radius of about 9 m, and a
+junction turn of 6 m cannot be taken at any speed. A side slip is a hazard only where the tyres can
+be brought near their limit; at 5 m/s full lock turns the car at 2-3 m/s^2. So we apply eq. 15 only
+above the speed at which the steering it allows would still give a harmless lateral acceleration
+(``free_lateral_accel_mps2``): the bound is the larger of eq. 15's and the kinematic steering
+``atan(L a_free / v^2)`` that turns the car at ``a_free``, capped by the car's geometric lock. At
+the paper's speeds (14-20 m/s) that steering is below eq. 15's bound and nothing changes; below
+about 7 m/s the car may use its full lock.
+"""
 
 from __future__ import annotations
 
@@ -13,10 +24,50 @@ def sideslip_bound_rad(vx_mps: float) -> float:
     return math.radians(max(10.0 - 7.0 * vx_mps**2 / 40.0**2, BETA_FLOOR_DEG))
 
 
-def steering_bound_rad(vx_mps: float, lf_m: float, lr_m: float) -> float:
+def sideslip_steering_bound_rad(vx_mps: float, lf_m: float, lr_m: float) -> float:
     """Eq. 15: ``|delta_f| <= atan((l_f + l_r) tan(beta_max) / l_r)`` [rad].
 
     From the kinematic side slip at the CG, ``beta = atan(l_r tan(delta_f) / (l_f + l_r))``
     (eq. 14 with delta_r = 0; the paper's a is our l_r).
     """
     return math.atan((lf_m + lr_m) * math.tan(sideslip_bound_rad(vx_mps)) / lr_m)
+
+
+def steering_bound_rad(
+    vx_mps: float,
+    lf_m: float,
+    lr_m: float,
+    steer_max_rad: float,
+    lock_rad: float,
+    sideslip: bool = True,
+    free_lateral_accel_mps2: float = 0.0,
+) -> float:
+    """The one steering bound every lateral law obeys [rad] (see the module doc).
+
+    ``steer_max_rad`` is eq. 23's u_max (Table II), ``lock_rad`` the car's geometric limit. With
+    ``sideslip`` the bound is ``min(u_max, eq. 15)``, raised at low speed to the steering that
+    turns the car at ``free_lateral_accel_mps2`` (0: eq. 15 at every speed, the paper's rule), and
+    never above the lock.
+    """
+    if not sideslip:
+        return min(steer_max_rad, lock_rad)
+    bound = min(steer_max_rad, sideslip_steering_bound_rad(max(vx_mps, 0.1), lf_m, lr_m))
+    if free_lateral_accel_mps2 > 0.0:
+        v2 = max(vx_mps, 0.1) ** 2
+        bound = max(bound, math.atan((lf_m + lr_m) * free_lateral_accel_mps2 / v2))
+    return min(bound, lock_rad)
+
+
+def kinematic_sideslip_rad(delta_rad: float, lf_m: float, lr_m: float) -> float:
+    """Eq. 14: the CG side slip of a car rolling without tyre slip, ``atan(l_r tan(delta) / L)`` [rad]."""
+    return math.atan(lr_m * math.tan(delta_rad) / (lf_m + lr_m))
+
+
+def understeer_gradient(mass_kg: float, lf_m: float, lr_m: float, cf_n_rad: float, cr_n_rad: float) -> float:
+    """``K = m / L (l_r / C_f - l_f / C_r)`` with axle stiffnesses ``C = 2 c`` [rad / (m/s^2)].
+
+    The steady-state steering for a curvature kappa at speed v is ``delta = L kappa + K v^2 kappa``
+    (linear bicycle model, eq. 8, with the per-tyre ``cf, cr`` of the LPV model).
+    """
+    wheelbase = lf_m + lr_m
+    return mass_kg / wheelbase * (lr_m / (2.0 * cf_n_rad) - lf_m / (2.0 * cr_n_rad))

@@ -16,7 +16,7 @@ import numpy as np
 import pandas as pd
 
 from avctl.errors import ScenarioError
-from avctl.road.path import Path
+from avctl.road.path import Path, from_curvature
 from avctl.road.profile import Profile
 from avctl.road.scenario import KPH, Scenario, ScenarioOptions, load_scenario_file
 from avctl.road.wind import Wind
@@ -158,20 +158,61 @@ def iso3888_2_gates(car_width_m: float) -> list[Gate]:
     return [Gate(0.0, 12.0, 0.0, w1), Gate(25.5, 36.5, w1 + 1.0, w1 + 1.0 + w3), Gate(49.0, 61.0, 0.0, w5)]
 
 
-def _smoothstep(u: np.ndarray) -> np.ndarray:
-    """Quintic 0 -> 1 with zero slope and curvature at both ends."""
-    u = np.clip(u, 0.0, 1.0)
-    return u**3 * (10 - 15 * u + 6 * u**2)
+GATE_MARGIN_M = 0.05
+"""Clearance the car's body keeps from a cone's base on the ISO reference line [m]."""
+CONE_RADIUS_M = 0.15
+"""Base radius of a traffic cone [m] (the cones-hit metric's)."""
 
 
-def _gated_path(gates: list[Gate], approach_m: float = 60.0, exit_m: float = 80.0) -> Path:
-    """A curvature-continuous centre line through the gates' centres, straight before and after."""
-    x = np.arange(gates[0].x_start_m - approach_m, gates[-1].x_end_m + exit_m, 0.25)
-    y = np.full_like(x, gates[0].y_centre_m)
-    for a, b in zip(gates[:-1], gates[1:], strict=True):
-        blend = _smoothstep((x - a.x_end_m) / (b.x_start_m - a.x_end_m))
-        y = np.where(x >= a.x_end_m, a.y_centre_m + (b.y_centre_m - a.y_centre_m) * blend, y)
-    return Path(x - x[0], y)
+def _gated_path(
+    gates: list[Gate], car: tuple[float, float, float], approach_m: float = 60.0, exit_m: float = 50.0
+) -> Path:
+    """The minimum-curvature line through the gates (ISO 3888), straight before and after.
+
+    ``car`` is (width, front, rear): the car's width and the distances from its reference point to
+    its front and rear ends [m]. On a 0.5 m grid along the track, the line's offset y(x) minimises
+    the summed squared second difference (its curvature, for the small slopes of a lane change)
+    while the car's body, a rectangle along the line's tangent, keeps ``GATE_MARGIN_M`` from every
+    cone's base inside each gate: the body's centre line at ``l`` ahead of the reference point lies
+    at ``y + l y'``, for l at its front and rear end, each within the gate's edges less half the
+    width, the cone's radius and the margin. The approach and the exit keep the first and last
+    gate's band. A QP solved with DAQP. This is the line a driver aims for at the standard's
+    speeds; the gates' centre line is not one a car can take.
+    """
+    import daqp
+
+    width, front, rear = car
+    dx = 0.5
+    x = np.arange(gates[0].x_start_m - approach_m, gates[-1].x_end_m + exit_m + dx, dx)
+    n = x.size
+    inset = 0.5 * width + CONE_RADIUS_M + GATE_MARGIN_M
+    bands = [(g.x_start_m, g.x_end_m, g.y_right_m + inset, g.y_left_m - inset) for g in gates]
+    bands = [(-np.inf, gates[0].x_start_m, *bands[0][2:]), *bands, (gates[-1].x_end_m, np.inf, *bands[-1][2:])]
+    if any(lo > hi for *_, lo, hi in bands):
+        raise ScenarioError(f"ISO gates narrower than a car {width:g} m wide with its margins")
+    rows, lower, upper = [], [], []
+    for i in range(1, n - 1):
+        for ell in (0.0, front, -rear):
+            for x0, x1, lo, hi in bands:
+                if x0 <= x[i] + ell <= x1:
+                    row = np.zeros(n)
+                    row[i] = 1.0
+                    row[i + 1] += ell / (2 * dx)
+                    row[i - 1] -= ell / (2 * dx)
+                    rows.append(row)
+                    lower.append(lo)
+                    upper.append(hi)
+    # Second differences (curvature), and a light first-difference term that keeps the line straight
+    # where the curvature leaves it free (the approach and the exit).
+    d2 = (np.eye(n)[:-2] - 2 * np.eye(n, k=1)[:-2] + np.eye(n, k=2)[:-2]) / dx**2
+    d1 = (np.eye(n, k=1)[:-1] - np.eye(n)[:-1]) / dx
+    h = 2.0 * (d2.T @ d2 + 1e-6 * d1.T @ d1)
+    a = np.array(rows)
+    bu, bl = np.array(upper), np.array(lower)
+    y, _, flag, _ = daqp.solve(h, np.zeros(n), a, bu, bl, np.zeros(bu.size, dtype=np.int32))
+    if flag < 1:
+        raise ScenarioError(f"ISO gates: no line through them for a car of {width:g} m (solver status {flag})")
+    return Path(x - x[0], np.asarray(y))
 
 
 def _cones(gates: list[Gate], x_shift: float, spacing_m: float = 3.0) -> np.ndarray:
@@ -183,9 +224,12 @@ def _cones(gates: list[Gate], x_shift: float, spacing_m: float = 3.0) -> np.ndar
     return np.array(pts)
 
 
-def _iso(name: str, gates: list[Gate], default_kph: float, opts: ScenarioOptions, description: str) -> Scenario:
+def _iso(
+    name: str, gates: list[Gate], car_width_m: float, default_kph: float, opts: ScenarioOptions, description: str
+) -> Scenario:
     approach = 60.0
-    path = _gated_path(gates, approach)
+    # The body's ends from the reference point (the CG): a mid-size sedan's 2.4 m either way.
+    path = _gated_path(gates, (car_width_m, 2.4, 2.4), approach)
     v = (opts.speed_kph or default_kph) * KPH
     return Scenario(
         name=name,
@@ -193,7 +237,9 @@ def _iso(name: str, gates: list[Gate], default_kph: float, opts: ScenarioOptions
         path=path,
         speed_mps=Profile.constant(v, "speed"),
         speed_along="s",
-        duration_s=path.length_m / v + 2.0,
+        # Ends by distance, at the path's end 50 m past the exit gate (the planner may slow the car):
+        # the time limit only stops a car that no longer makes progress.
+        duration_s=path.length_m / 2.0 + 10.0,
         cones=_cones(gates, approach),
         options_used=("speed_kph",),
     )
@@ -203,6 +249,7 @@ def iso3888_1(opts: ScenarioOptions, car_width_m: float) -> Scenario:
     return _iso(
         "iso3888-1",
         iso3888_1_gates(car_width_m),
+        car_width_m,
         80.0,
         opts,
         "ISO 3888-1 double lane change, cone gates from the car's width, 80 km/h",
@@ -213,6 +260,7 @@ def iso3888_2(opts: ScenarioOptions, car_width_m: float) -> Scenario:
     return _iso(
         "iso3888-2",
         iso3888_2_gates(car_width_m),
+        car_width_m,
         70.0,
         opts,
         "ISO 3888-2 obstacle avoidance, cone gates from the car's width, 70 km/h",
@@ -277,6 +325,50 @@ def straight(opts: ScenarioOptions, car_width_m: float) -> Scenario:
     )
 
 
+def _urban(name: str, description: str, path: Path, opts: ScenarioOptions, default_kph: float) -> Scenario:
+    v = (opts.speed_kph or default_kph) * KPH
+    return Scenario(
+        name=name,
+        description=description,
+        path=path,
+        speed_mps=Profile.constant(v, "speed"),
+        speed_along="s",
+        duration_s=path.length_m / 1.0 + 10.0,  # ends at the path's end; the planner sets the pace
+        options_used=("speed_kph", "radius_m"),
+    )
+
+
+def junction_turn(opts: ScenarioOptions, car_width_m: float) -> Scenario:
+    """A right-angle junction turn: 30 m straight, a 90 deg arc between two short clothoids
+    (2 m each), 30 m straight; 50 km/h asked, the planner sets what the turn allows."""
+    r = opts.radius_m or 6.0
+    ramp = 2.0
+    arc = r * math.pi / 2 - ramp  # the clothoids turn through ramp / r together
+    path = from_curvature([(30.0, 0, 0), (ramp, 0, 1 / r), (arc, 1 / r, 1 / r), (ramp, 1 / r, 0), (30.0, 0, 0)])
+    return _urban("junction-turn", f"90 deg junction turn of {r:g} m radius, 50 km/h asked", path, opts, 50.0)
+
+
+def s_bend(opts: ScenarioOptions, car_width_m: float) -> Scenario:
+    """An S-bend: two opposite 90 deg arcs of the same radius, joined by clothoids (4 m each)."""
+    r = opts.radius_m or 10.0
+    ramp = 4.0
+    arc = r * math.pi / 2 - ramp
+    k = 1.0 / r
+    path = from_curvature(
+        [
+            (30.0, 0, 0),
+            (ramp, 0, k),
+            (arc, k, k),
+            (ramp, k, 0),
+            (ramp, 0, -k),
+            (arc, -k, -k),
+            (ramp, -k, 0),
+            (40.0, 0, 0),
+        ]
+    )
+    return _urban("s-bend", f"S-bend of two {r:g} m radius arcs, 50 km/h asked", path, opts, 50.0)
+
+
 BUILTINS: dict[str, Callable[[ScenarioOptions, float], Scenario]] = {
     "paper-lane-change": paper_lane_change,
     "paper-general": paper_general,
@@ -286,6 +378,8 @@ BUILTINS: dict[str, Callable[[ScenarioOptions, float], Scenario]] = {
     "falcone-dlc": falcone_dlc,
     "circle": circle,
     "straight": straight,
+    "junction-turn": junction_turn,
+    "s-bend": s_bend,
 }
 
 DESCRIPTIONS = {
@@ -297,6 +391,8 @@ DESCRIPTIONS = {
     "falcone-dlc": "Falcone et al. 2007 tanh double lane change, 54 km/h (speed_kph)",
     "circle": "1.5 laps of a circle, 50 m at 50 km/h (radius_m, speed_kph)",
     "straight": "straight road, speed steps 50-80-40 km/h (speed_kph for constant)",
+    "junction-turn": "90 deg junction turn of 6 m radius, at the speed the planner allows (radius_m, speed_kph)",
+    "s-bend": "S-bend of two 10 m radius arcs, at the speed the planner allows (radius_m, speed_kph)",
 }
 
 

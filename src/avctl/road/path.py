@@ -139,6 +139,18 @@ class Path:
         k = np.interp(np.clip(s, 0.0, self.length_m), self.s, self.curvature)
         return np.where((s < 0.0) | (s > self.length_m), 0.0, k)
 
+    def tighter_than(self, radius_m: float, min_length_m: float = 0.5) -> list[tuple[float, float, float]]:
+        """Stretches where the path turns tighter than ``radius_m`` (no car with that turning radius
+        can follow them): ``(s_start, s_end, smallest radius)`` [m], each at least ``min_length_m``."""
+        tight = np.abs(self.curvature) > 1.0 / radius_m
+        edges = np.flatnonzero(np.diff(np.concatenate([[0], tight.astype(np.int8), [0]])))
+        out = []
+        for a, b in zip(edges[::2], edges[1::2], strict=True):
+            if self.s[b - 1] - self.s[a] >= min_length_m:
+                k = float(np.max(np.abs(self.curvature[a:b])))
+                out.append((float(self.s[a]), float(self.s[b - 1]), 1.0 / k))
+        return out
+
     def project(
         self,
         x: float,
@@ -164,6 +176,22 @@ class Path:
         s, lateral, h = _project(self.s, self.x, self.y, self.heading, lo, hi, float(x), float(y))
         heading_error = 0.0 if psi is None else float(wrap_angle(psi - h))
         return Projection(s, lateral, heading_error)
+
+
+def from_curvature(segments: list[tuple[float, float, float]], step_m: float = 0.25) -> Path:
+    """A path from the origin heading +X through segments ``(length [m], curvature at start, at
+    end [1/m])``, curvature linear along each (clothoids, arcs, straights)."""
+    kappa, length = [], 0.0
+    for seg_len, k0, k1 in segments:
+        n = max(2, round(seg_len / step_m))
+        kappa.append(np.linspace(k0, k1, n, endpoint=False))
+        length += seg_len
+    k = np.concatenate(kappa)
+    ds = length / k.size
+    heading = np.concatenate([[0.0], np.cumsum(k) * ds])
+    x = np.concatenate([[0.0], np.cumsum(np.cos(heading[:-1] + 0.5 * k * ds)) * ds])
+    y = np.concatenate([[0.0], np.cumsum(np.sin(heading[:-1] + 0.5 * k * ds)) * ds])
+    return Path(x, y)
 
 
 @njit(cache=True)

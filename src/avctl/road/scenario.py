@@ -71,7 +71,9 @@ class ScenarioOptions:
     duration_s: float | None = None
     """Override of the scenario's duration [s]."""
     radius_m: float | None = None
-    """Radius of the `circle` scenario [m]."""
+    """Radius of the `circle`, `junction-turn` and `s-bend` scenarios [m]."""
+    lateral_offset_m: float | None = None
+    """Start this far left of the path (negative: right), overriding the scenario's own [m]."""
 
     def __post_init__(self) -> None:
         if self.speed_kph is not None:
@@ -82,7 +84,9 @@ class ScenarioOptions:
         if self.duration_s is not None:
             check_positive(self, "duration_s")
         if self.radius_m is not None:
-            check_range(self, "radius_m", 5.0, 1e5)
+            check_range(self, "radius_m", 2.0, 1e5)
+        if self.lateral_offset_m is not None:
+            check_range(self, "lateral_offset_m", -10.0, 10.0)
 
 
 @dataclass(frozen=True, eq=False)
@@ -166,7 +170,7 @@ class Scenario:
             value = getattr(opts, f.name)
             if value is None or (f.name == "wind_scale" and value == 1.0):
                 continue
-            if f.name in ("mu", "wind_scale", "duration_s"):
+            if f.name in ("mu", "wind_scale", "duration_s", "lateral_offset_m"):
                 continue  # every scenario takes these
             if f.name not in self.options_used:
                 raise ConfigError(
@@ -179,6 +183,8 @@ class Scenario:
             changes["wind"] = dataclasses.replace(self.wind, scale=opts.wind_scale)
         if opts.duration_s is not None:
             changes["duration_s"] = opts.duration_s
+        if opts.lateral_offset_m is not None:
+            changes["initial_lateral_offset_m"] = opts.lateral_offset_m
         return dataclasses.replace(self, **changes) if changes else self
 
     def summary(self) -> dict[str, float]:

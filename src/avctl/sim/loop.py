@@ -8,7 +8,6 @@ early with that status; the trace up to that point is kept.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import time
 
@@ -16,7 +15,7 @@ import numpy as np
 import pandas as pd
 
 from avctl.control.coordinator import CoordinatedController, StepInfo
-from avctl.control.stability import sideslip_bound_rad
+from avctl.control.stability import kinematic_sideslip_rad
 from avctl.errors import DivergenceError
 from avctl.road.library import load_scenario
 from avctl.road.path import Projection
@@ -24,7 +23,7 @@ from avctl.road.scenario import Scenario
 from avctl.sim.metrics import compute_metrics
 from avctl.sim.result import RunResult
 from avctl.sim.run_config import RunConfig, load_run_config
-from avctl.vehicle.commonroad import CommonRoadPlant, controller_view
+from avctl.vehicle.commonroad import CommonRoadPlant
 from avctl.vehicle.plant import Command, Measurement, Plant, PlantInterface
 
 
@@ -70,7 +69,7 @@ def _log_row(
         "cf_true_n_rad": diag["cf_true_n_rad"],
         "cr_true_n_rad": diag["cr_true_n_rad"],
         "steer_bound_rad": info.steer_bound_rad,
-        "sideslip_bound_rad": sideslip_bound_rad(max(truth.vx_mps, 0.0)),
+        "sideslip_bound_rad": info.sideslip_bound_rad,
         "qp_status": info.qp_status,
         "qp_fallback": info.qp_fallback,
         "slack": info.slack,
@@ -90,16 +89,27 @@ def _log_row(
     }
 
 
+SIDESLIP_MIN_SPEED_MPS = 1.0
+"""Below this speed the side slip does not judge loss of control [m/s]."""
+
+
 def _failure(cfg: RunConfig, t: float, proj: Projection, truth: Measurement, fault_steps: int) -> tuple[str, str]:
     """The status that ends the run at this step, with its message, or ("", "") to go on."""
     ts = cfg.sim.sample_time_s
-    beta_deg = math.degrees(truth.sideslip_rad)
+    car = cfg.vehicle
+    # The side slip beyond what the road-wheel angle gives a car rolling without tyre slip (eq. 14):
+    # a tight turn at walking pace has 20 deg of kinematic slip and is under control.
+    kinematic = kinematic_sideslip_rad(truth.delta_rad, car.cg_to_front_axle_m, car.cg_to_rear_axle_m)
+    # Below walking pace the side slip is ill-defined (v_y / v_x of two small numbers).
+    moving = abs(truth.vx_mps) > SIDESLIP_MIN_SPEED_MPS
+    beta_deg = math.degrees(truth.sideslip_rad - kinematic) if moving else 0.0
     if fault_steps * ts > cfg.sim.sensor_fault_max_s:
         return "sensor-fault", f"non-finite measurements for {fault_steps * ts:.1f} s at t = {t:.2f} s"
     if abs(proj.lateral_error_m) > cfg.sim.off_path_m:
         return "off-path", f"cross-track error {proj.lateral_error_m:.2f} m at t = {t:.2f} s"
     if abs(beta_deg) > cfg.sim.lost_control_sideslip_deg or truth.vx_mps < cfg.sim.min_speed_mps:
-        return "lost-control", f"side slip {beta_deg:.1f} deg, speed {truth.vx_mps:.2f} m/s at t = {t:.2f} s"
+        why = f"side slip {beta_deg:.1f} deg beyond the kinematic, speed {truth.vx_mps:.2f} m/s at t = {t:.2f} s"
+        return "lost-control", why
     return "", ""
 
 
@@ -189,7 +199,5 @@ def run(
 ) -> RunResult:
     """Resolve the configuration, load the scenario and simulate (what ``avctl run`` does)."""
     cfg = load_run_config(config_file, overrides, scenario_name, controller, seed)
-    if cfg.run.plant != "avctl":  # the controllers know the car they drive (its data sheet)
-        cfg = dataclasses.replace(cfg, vehicle=controller_view(cfg.vehicle, cfg.plant.commonroad_vehicle))
     scenario = load_scenario(scenario_name, cfg.scenario, cfg.vehicle.width_m)
     return simulate(scenario, cfg)

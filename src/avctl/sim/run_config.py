@@ -3,7 +3,10 @@
 Sections (each a table in a ``--config`` file, each key settable by ``--set section.key=value``)::
 
     [run]      controller, seed
-    [vehicle]  preset = "paper_sedan", then any VehicleParams field to override it
+    [vehicle]  the plant's car: preset = "paper_sedan", then any VehicleParams field to override it
+    [nominal]  the controllers' car: preset (default: the [vehicle] preset, or the CommonRoad car's
+               data sheet on a CommonRoad plant), any VehicleParams field, and mu, the friction the
+               controllers assume (default 1.0)
     [plant]    PlantSettings: integration step, sensor noise
     [scenario] ScenarioOptions: speed_kph, mu, wind_scale, duration_s, radius_m
     [pid]      PIDSettings
@@ -68,7 +71,8 @@ class SimSettings:
     off_path_m: float = 5.0
     """A cross-track error beyond this ends the run with status ``off-path`` [m]."""
     lost_control_sideslip_deg: float = 15.0
-    """A body side slip beyond this ends the run with status ``lost-control`` [deg]."""
+    """A body side slip beyond the kinematic side slip of the road-wheel angle (eq. 14) by more than
+    this ends the run with status ``lost-control`` [deg]."""
     min_speed_mps: float = -0.5
     """A speed below this (rolling backwards) ends the run with status ``lost-control`` [m/s]."""
     sensor_fault_max_s: float = 1.0
@@ -78,6 +82,24 @@ class SimSettings:
     def __post_init__(self) -> None:
         check_positive(self, "sample_time_s", "off_path_m", "lost_control_sideslip_deg")
         check_range(self, "sample_time_s", 0.001, 1.0)
+
+
+@dataclass(frozen=True)
+class NominalModel:
+    """What the controllers are designed on: a nominal car and the road friction they assume.
+
+    The plant's truth (``[vehicle]``, ``scenario.mu``) is never handed to the controllers: the MPC,
+    the LQR, the RLS's prior, the PID tuning model and the speed planner all read this instead.
+    """
+
+    vehicle: VehicleParams = field(default_factory=lambda: load_vehicle("paper_sedan"))
+    preset: str = "paper_sedan"
+    """The preset the nominal car starts from (``[nominal].preset``), before its field overrides."""
+    mu: float = 1.0
+    """Road friction the speed planner and the MPC's friction bound assume [-] (a dry road)."""
+
+    def __post_init__(self) -> None:
+        check_range(self, "mu", 0.0, 1.5, lo_open=True)
 
 
 @dataclass(frozen=True)
@@ -95,11 +117,14 @@ class RunConfig:
     planner: PlannerSettings = field(default_factory=PlannerSettings)
     sim: SimSettings = field(default_factory=SimSettings)
     baseline: BaselineSettings = field(default_factory=BaselineSettings)
+    nominal: NominalModel = field(default_factory=NominalModel)
 
     def to_dict(self) -> dict[str, Any]:
-        """The resolved configuration as TOML-writable tables (the vehicle with its preset name)."""
+        """The resolved configuration as TOML-writable tables (each car with its preset name)."""
         d = to_dict(self)
         d["vehicle"] = {"preset": d.pop("vehicle_preset"), **d["vehicle"]}
+        nominal = d.pop("nominal")
+        d["nominal"] = {"preset": nominal["preset"], "mu": nominal["mu"], **nominal["vehicle"]}
         return d
 
 
@@ -124,23 +149,48 @@ def pid_preset_path(scenario_name: str) -> Path | None:
 
 def build_config(data: dict[str, Any], where: str) -> RunConfig:
     """A :class:`RunConfig` from nested tables; ``where`` names the source in errors."""
-    unknown = sorted(set(data) - set(SECTIONS) - {"vehicle"})
+    unknown = sorted(set(data) - set(SECTIONS) - {"vehicle", "nominal"})
     if unknown:
-        raise ConfigError(f"{where}: unknown section [{unknown[0]}] (known: vehicle, {', '.join(SECTIONS)})")
+        raise ConfigError(f"{where}: unknown section [{unknown[0]}] (known: vehicle, nominal, {', '.join(SECTIONS)})")
     kwargs: dict[str, Any] = {}
     for name, cls in SECTIONS.items():
         kwargs[name] = from_dict(cls, data.get(name, {}), f"{where}: [{name}]")
-    if not isinstance(data.get("vehicle", {}), dict):
-        raise ConfigError(f"{where}: [vehicle] must be a table")
-    vehicle = dict(data.get("vehicle", {}))
-    preset = vehicle.pop("preset", "paper_sedan")
-    if not isinstance(preset, str):
-        raise ConfigError(f"{where}: [vehicle].preset must be a preset name or a .toml path")
-    base = read_toml(preset_path(preset) if not preset.endswith(".toml") else Path(preset))
-    table = {**base.get("vehicle", base), **vehicle}
-    kwargs["vehicle"] = from_dict(VehicleParams, table, f"{where}: [vehicle]")
+    base, own, preset = _vehicle_table(data, "vehicle", "paper_sedan", where)
+    kwargs["vehicle"] = from_dict(VehicleParams, {**base, **own}, f"{where}: [vehicle]")
     kwargs["vehicle_preset"] = preset
+    kwargs["nominal"] = _nominal(data, preset, kwargs["run"], kwargs["plant"], where)
     return RunConfig(**kwargs)
+
+
+def _vehicle_table(
+    data: dict[str, Any], section: str, default_preset: str, where: str, extra: tuple[str, ...] = ()
+) -> tuple[dict[str, Any], dict[str, Any], str]:
+    """A car section's preset fields, its own field overrides (the keys but ``preset`` and
+    ``extra``) and the preset's name."""
+    if not isinstance(data.get(section, {}), dict):
+        raise ConfigError(f"{where}: [{section}] must be a table")
+    own = {k: v for k, v in data.get(section, {}).items() if k not in ("preset", *extra)}
+    preset = data.get(section, {}).get("preset", default_preset)
+    if not isinstance(preset, str):
+        raise ConfigError(f"{where}: [{section}].preset must be a preset name or a .toml path")
+    base = read_toml(preset_path(preset) if not preset.endswith(".toml") else Path(preset))
+    return dict(base.get("vehicle", base)), own, preset
+
+
+def _nominal(
+    data: dict[str, Any], plant_preset: str, run: RunSettings, plant: PlantSettings, where: str
+) -> NominalModel:
+    """The controllers' car: ``[nominal]``'s fields over its preset. The preset defaults to the
+    plant's; on a CommonRoad plant, to that preset with the CommonRoad car's data sheet (mass,
+    inertia, geometry, steering limits). Never the plant's own ``[vehicle]`` overrides."""
+    base, own, preset = _vehicle_table(data, "nominal", plant_preset, where, extra=("mu",))
+    if run.plant != "avctl" and "preset" not in data.get("nominal", {}):
+        from avctl.vehicle.commonroad import controller_view
+
+        base = to_dict(controller_view(from_dict(VehicleParams, base, where), plant.commonroad_vehicle))
+    car = from_dict(VehicleParams, {**base, **own}, f"{where}: [nominal]")
+    mu = data.get("nominal", {}).get("mu", NominalModel.mu)
+    return from_dict(NominalModel, {"preset": preset, "mu": mu}, f"{where}: [nominal]", NominalModel(vehicle=car))
 
 
 def load_run_config(

@@ -12,7 +12,7 @@ import pandas as pd
 from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
 from avctl.config import dumps_toml
-from avctl.control.speed_planner import SpeedPlanner
+from avctl.control.coordinator import CoordinatedController
 from avctl.road.library import load_scenario
 from avctl.sim.loop import simulate
 from avctl.sim.run_config import load_run_config
@@ -55,8 +55,9 @@ def tune_and_write(
     cfg = load_run_config(config_file, overrides, scenario_name, None, seed)
     scenario = load_scenario(scenario_name, cfg.scenario, cfg.vehicle.width_m)
     ts = cfg.sim.sample_time_s
-    profile = speed_profile(scenario, SpeedPlanner(scenario, cfg.planner), ts)
-    objective = SpeedObjective(cfg.vehicle, profile, cfg.pid, ts)
+    # Tuned offline on the controller's nominal car and assumed friction, as it plans.
+    profile = speed_profile(scenario, CoordinatedController(scenario, cfg).planner, ts, cfg.nominal.mu)
+    objective = SpeedObjective(cfg.nominal.vehicle, profile, cfg.pid, ts)
     settings = TuningSettings(optimizer=optimizer)
     rng = np.random.default_rng(cfg.run.seed)
     t0 = time.perf_counter()

@@ -74,8 +74,9 @@ class SpeedProfile:
     v0: float
 
 
-def speed_profile(scenario: Scenario, planner: SpeedPlanner, ts: float) -> SpeedProfile:
-    """Sample the scenario's planned speed, wind and road along the reference's own progress.
+def speed_profile(scenario: Scenario, planner: SpeedPlanner, ts: float, mu: float = 1.0) -> SpeedProfile:
+    """Sample the scenario's planned speed, wind and road along the reference's own progress, on a
+    road of friction ``mu`` (the one the controller assumes).
 
     The car is assumed to be where the reference speed would have taken it (s from integrating
     v_ref); the wind's component along the path heading there is eq. 1's v_w.
@@ -83,7 +84,7 @@ def speed_profile(scenario: Scenario, planner: SpeedPlanner, ts: float) -> Speed
     t = np.arange(0.0, scenario.duration_s + 1e-9, ts)
     v_ref = np.empty_like(t)
     headwind = np.empty_like(t)
-    grade, mu = np.empty_like(t), np.empty_like(t)
+    grade = np.empty_like(t)
     s = 0.0
     for k, tk in enumerate(t):
         v_ref[k] = planner.speed(tk, s)
@@ -91,10 +92,9 @@ def speed_profile(scenario: Scenario, planner: SpeedPlanner, ts: float) -> Speed
         wx, wy = scenario.wind.velocity(tk)
         headwind[k] = -(wx * math.cos(h) + wy * math.sin(h))
         grade[k] = float(scenario.grade_rad(s))
-        mu[k] = float(scenario.mu(s))
         s += v_ref[k] * ts
     a_ref = np.gradient(v_ref, ts) if t.size > 1 else np.zeros_like(t)
-    return SpeedProfile(t, v_ref, a_ref, headwind, grade, mu, scenario.v0)
+    return SpeedProfile(t, v_ref, a_ref, headwind, grade, np.full_like(t, mu), scenario.v0)
 
 
 @njit(cache=True)
