@@ -19,7 +19,7 @@ from typing import Protocol
 import numpy as np
 
 from avctl.control.baselines import LQRSteering, PurePursuit, Stanley
-from avctl.control.estimation import StiffnessRLS
+from avctl.control.estimation import FrictionEstimator, StiffnessRLS
 from avctl.control.lpv_model import BicycleParams, rate_limited_lag
 from avctl.control.mpc import LateralMPC
 from avctl.control.pid import SpeedPID
@@ -66,6 +66,9 @@ class StepInfo:
     pid_output: float = 0.0
     cf_hat: float = 0.0
     cr_hat: float = 0.0
+    mu_hat: float = 0.0
+    """The road friction the controller plans with (the estimate once clearly below the assumed
+    one, else that) [-]."""
     steer_bound_rad: float = 0.0
     sideslip_bound_rad: float = 0.0
     """The side slip the steering bound allows (eq. 14 at the bound; eq. 13 where eq. 15 sets it)."""
@@ -76,6 +79,10 @@ class StepInfo:
     qp_iterations: int = 0
     sensor_fault: bool = False
     """The measurement had non-finite values (the pose dead-reckoned, or the command held)."""
+
+
+REPLAN_MU_CHANGE = 0.03
+"""The planner re-plans when the friction estimate has moved by this share since its last plan."""
 
 
 def nominal_planner(scenario: Scenario, cfg, mpc: LateralMPC) -> SpeedPlanner:  # type: ignore[no-untyped-def]
@@ -103,6 +110,9 @@ class CoordinatedController:
         self.pid = SpeedPID(cfg.pid, self.ts)
         cf0, cr0 = nominal_cornering_stiffness(car)
         self.rls = StiffnessRLS(cf0, cr0, cfg.rls)
+        self.friction = FrictionEstimator(self.mu, car, cfg.friction)
+        self.static_axle_loads = car.static_axle_loads_n
+        self.load_transfer_n_per_mps2 = car.mass_kg * car.cg_height_m / car.wheelbase_m
         self.pose_filter = PoseFilter.from_sensors(self.ts, cfg.plant)
         self.kind = cfg.run.controller
         self.lf, self.lr = car.cg_to_front_axle_m, car.cg_to_rear_axle_m
@@ -144,6 +154,9 @@ class CoordinatedController:
     def reset(self) -> None:
         self.pid.reset()
         self.rls.reset()
+        self.friction.reset()
+        if self.planner.mu != self.mu:
+            self.planner.replan(self.mu)
         self.mpc.reset()
         self.s_guess: float | None = None
         self.u_prev = 0.0
@@ -180,6 +193,9 @@ class CoordinatedController:
             sensor_fault=fault,
         )
 
+        mu = self._estimate_friction(m)
+        info.mu_hat = mu
+
         # Longitudinal: planned speed (eq. 12 + limits) -> PID (eq. 16) -> pedals.
         v_ref = self.planner.speed(t, proj.s_m)
         v_next = self.planner.speed(t + self.ts, proj.s_m + max(m.vx_mps, 0.0) * self.ts)
@@ -188,7 +204,8 @@ class CoordinatedController:
         info.v_ref_scenario_mps = self.scenario.reference_speed(t, proj.s_m)
 
         # Lateral: RLS (eq. 9-11) -> the steering law under the same limits.
-        cf, cr = self.rls.update(m.fy_front_n, m.fy_rear_n, m.alpha_front_rad, m.alpha_rear_rad)
+        grip = tuple(mu * fz for fz in self._axle_loads(m))
+        cf, cr = self.rls.update(m.fy_front_n, m.fy_rear_n, m.alpha_front_rad, m.alpha_rear_rad, grip)
         info.cf_hat, info.cr_hat = cf, cr
         bound = self.mpc.steer_bound(m.vx_mps)
         info.steer_bound_rad = bound
@@ -205,6 +222,20 @@ class CoordinatedController:
         self.last_command = Command(throttle=throttle, brake_mpa=brake, steer_rad=steer)
         return self.last_command
 
+    def _axle_loads(self, m: Measurement) -> tuple[float, float]:
+        """Front and rear axle loads of the nominal car: static, plus the longitudinal transfer [N]."""
+        shift = self.load_transfer_n_per_mps2 * (m.ax_mps2 if math.isfinite(m.ax_mps2) else 0.0)
+        front, rear = self.static_axle_loads
+        return front - shift, rear + shift
+
+    def _estimate_friction(self, m: Measurement) -> float:
+        """The friction estimate after this measurement; the planner re-plans when it moves by 3 %."""
+        self.friction.update(m, (self.rls.cf, self.rls.cr), self.ts)
+        mu = self.friction.mu_for_planning
+        if abs(mu - self.planner.mu) > REPLAN_MU_CHANGE * self.planner.mu:
+            self.planner.replan(mu)
+        return mu
+
     def _mpc_steer(
         self, m: Measurement, s0: float, e_y: float, e_psi: float, cf: float, cr: float, info: StepInfo
     ) -> float:
@@ -217,7 +248,7 @@ class CoordinatedController:
         x = np.array([m.vy_mps, e_psi, m.r_rad_s, e_y])
         if self.mpc.settings.steering_lag_s > 0:
             x = np.append(x, m.delta_rad)
-        out = self.mpc.step(x, self.u_prev, vx, cf, cr, r_ref, mu=self.mu)
+        out = self.mpc.step(x, self.u_prev, vx, cf, cr, r_ref, mu=self.friction.mu_for_planning)
         info.qp_status, info.qp_fallback = int(out.status), out.fallback
         info.slack, info.step_time_us, info.qp_iterations = out.slack, out.step_time_s * 1e6, out.iterations
         return out.steer_rad if math.isfinite(out.steer_rad) else self.u_prev

@@ -12,11 +12,17 @@ and bounds on the estimate.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from avctl.config import check_positive, check_range
+from avctl.vehicle.dynamics import kernel_params
+from avctl.vehicle.params import VehicleParams
+from avctl.vehicle.plant import Measurement
+from avctl.vehicle.tire import combined_forces, nominal_cornering_stiffness
 
 
 @dataclass(frozen=True)
@@ -41,10 +47,16 @@ class RLSSettings:
     """Upper bound of the estimate, per tyre [N/rad]."""
     initial_scale: float = 1.0
     """Initial guess as a multiple of the car's nominal stiffness (campaigns sweep it)."""
+    grip_share_max: float = 0.5
+    """No update while an axle uses more than this share of its grip, ``|F_y| > share mu F_z``
+    (with the estimated or assumed mu; ours): there the secant falls with the slip and is no
+    cornering stiffness. Measured: without it, an oscillation under sensor noise drives the slips
+    up, the estimate follows the falling secant down (c_r 63k -> 46k N/rad) and the loop feeds on it."""
 
     def __post_init__(self) -> None:
         check_range(self, "forgetting_factor", 0.5, 1.0)
         check_positive(self, "initial_covariance", "slip_max_rad", "stiffness_min_n_rad", "initial_scale")
+        check_range(self, "grip_share_max", 0.0, 1.0, lo_open=True)
         check_range(self, "slip_dead_zone_rad", 0.0, self.slip_max_rad)
         if not self.stiffness_max_n_rad > self.stiffness_min_n_rad:
             raise ValueError("stiffness_max_n_rad must exceed stiffness_min_n_rad")
@@ -73,9 +85,15 @@ class StiffnessRLS:
         return float(self.theta[1])
 
     def update(
-        self, fy_front_axle_n: float, fy_rear_axle_n: float, alpha_front_rad: float, alpha_rear_rad: float
+        self,
+        fy_front_axle_n: float,
+        fy_rear_axle_n: float,
+        alpha_front_rad: float,
+        alpha_rear_rad: float,
+        grip_n: tuple[float, float] = (math.inf, math.inf),
     ) -> tuple[float, float]:
-        """One RLS step per axle (eq. 10); returns the (c_f, c_r) estimates."""
+        """One RLS step per axle (eq. 10); returns the (c_f, c_r) estimates. ``grip_n``: each axle's
+        ``mu F_z`` [N] (see ``grip_share_max``)."""
         s = self.settings
         if not s.enabled:
             return self.cf, self.cr
@@ -84,6 +102,8 @@ class StiffnessRLS:
         for i in range(2):
             if not (np.isfinite(z[i]) and np.isfinite(phi[i])) or not s.slip_dead_zone_rad <= phi[i] <= s.slip_max_rad:
                 continue
+            if 2.0 * z[i] > s.grip_share_max * grip_n[i]:
+                continue
             lam = s.forgetting_factor
             k = self.p[i] * phi[i] / (lam + phi[i] * self.p[i] * phi[i])
             self.theta[i] += k * (z[i] - phi[i] * self.theta[i])
@@ -91,3 +111,157 @@ class StiffnessRLS:
             self.theta[i] = min(max(self.theta[i], s.stiffness_min_n_rad), s.stiffness_max_n_rad)
             self.updates[i] += 1
         return self.cf, self.cr
+
+
+@dataclass(frozen=True)
+class FrictionSettings:
+    """Settings of the road-friction estimator (ours; the paper assumes a known road)."""
+
+    enabled: bool = True
+    """Estimate the road's mu online; off keeps the assumed ``nominal.mu``."""
+    sensitivity_min: float = 0.05
+    """An observation counts only where the nominal tyre's axle force at the measured slip would
+    fall by at least this share if the road had 30 % less friction than assumed: in the linear
+    range the force says nothing about the peak [-]."""
+    slip_min_rad: float = 0.01
+    """Slip angles below this carry no usable evidence (noise) [rad]."""
+    gain: float = 0.3
+    """Share of the gap to each observation the estimate moves by [-]."""
+    recovery_time_s: float = 20.0
+    """Without evidence the estimate returns to the assumed mu with this time constant [s]: a road
+    that stops showing its limit may have become drier, and only the limit itself can say."""
+    mu_min: float = 0.1
+    """Lower bound of the estimate [-]."""
+    plan_margin: float = 0.15
+    """The planner and the MPC take the estimate only once it is this share below the assumed mu
+    [-]: the tyre model's own error (measured: the estimate dips 9 % below the truth on the dry
+    general run) must not slow a car on a road that is as assumed."""
+    longitudinal_accel_max_mps2: float = 4.0
+    """Only while |a_x| is below this [m/s^2]: in harder braking the ABS and the brake split make
+    the longitudinal share of each axle's grip too uncertain to separate from the road's."""
+
+    def __post_init__(self) -> None:
+        check_range(self, "sensitivity_min", 0.0, 1.0)
+        check_range(self, "plan_margin", 0.0, 0.9)
+        check_positive(self, "slip_min_rad", "gain", "recovery_time_s", "mu_min", "longitudinal_accel_max_mps2")
+
+
+@njit(cache=True)
+def axle_lateral_force(alpha, fz_left, fz_right, mu, kp):  # type: ignore[no-untyped-def]
+    """Lateral force of an axle's two tyres [N] at slip angle ``alpha`` (pure lateral slip)."""
+    return combined_forces(0.0, alpha, fz_left, mu, kp)[1] + combined_forces(0.0, alpha, fz_right, mu, kp)[1]
+
+
+@njit(cache=True)
+def mu_explaining(force, alpha, fz_left, fz_right, mu_hi, kp):  # type: ignore[no-untyped-def]
+    """The mu in [0.02, mu_hi] at which the tyre model gives ``|force|`` at ``|alpha|`` (bisection;
+    the force grows with mu at a fixed slip); ``mu_hi`` when even that gives no more."""
+    f, a = abs(force), abs(alpha)
+    if axle_lateral_force(a, fz_left, fz_right, mu_hi, kp) <= f:
+        return mu_hi
+    lo, hi = 0.02, mu_hi
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        if axle_lateral_force(a, fz_left, fz_right, mid, kp) < f:
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)
+
+
+class FrictionEstimator:
+    """The road's mu from the axle forces and slips the RLS sees (ours).
+
+    The controller's tyre model is the nominal car's (its data sheet: the Magic Formula with its
+    load dependence, :mod:`avctl.vehicle.tire`), with each axle's slip scaled by the RLS's
+    stiffness over the nominal one, so that a stiffer or softer tyre is not read as a different
+    road. Where that model's force at the measured slip depends on mu (past the linear range), the
+    mu that explains the measured force is an observation; the estimate moves toward it, never
+    stays below what the road has already delivered, and drifts back to the assumed mu without
+    evidence. Traction and braking take their share of the grip: each axle's longitudinal force
+    (``m a_x`` on the driven axle, or split as the brakes split it) leaves the lateral tyre the
+    friction ellipse's ``mu_y = sqrt(mu^2 - (F_x / F_z)^2)``, so the lateral observation is of
+    ``mu_y`` and the road's mu is ``sqrt(mu_y^2 + (F_x / F_z)^2)``. Loads: static, with the
+    longitudinal transfer, and the lateral transfer by the roll-stiffness share. Near the limit it
+    is exactly as good as the tyre model: it needs the tyres to slide a little to see the limit, so
+    the first bend on a slippery road is taken at the assumed friction.
+    """
+
+    def __init__(self, assumed_mu: float, car: VehicleParams, settings: FrictionSettings | None = None) -> None:
+        self.settings = settings or FrictionSettings()
+        self.assumed = assumed_mu
+        self.kp = kernel_params(car)
+        self.nominal_stiffness = nominal_cornering_stiffness(car)
+        self.car = car
+        self.reset()
+
+    def reset(self) -> None:
+        self.mu = self.assumed
+        self.observations = 0
+
+    @property
+    def mu_for_planning(self) -> float:
+        """The friction to plan with: the estimate once clearly below the assumed mu, else that."""
+        return self.mu if self.mu < (1.0 - self.settings.plan_margin) * self.assumed else self.assumed
+
+    def wheel_loads(self, ax_mps2: float, ay_mps2: float) -> tuple[tuple[float, float], tuple[float, float]]:
+        """(left, right) loads of the front and rear axle [N] (quasi-static transfer)."""
+        car = self.car
+        front, rear = car.static_axle_loads_n
+        shift = car.mass_kg * car.cg_height_m / car.wheelbase_m * ax_mps2
+        front, rear = front - shift, rear + shift
+        roll = car.mass_kg * ay_mps2 * car.cg_height_m
+        d_front = roll * car.roll_stiffness_front_share / car.track_front_m
+        d_rear = roll * (1.0 - car.roll_stiffness_front_share) / car.track_rear_m
+        # A left turn (a_y > 0) loads the right wheels.
+        return (0.5 * front - d_front, 0.5 * front + d_front), (0.5 * rear - d_rear, 0.5 * rear + d_rear)
+
+    def longitudinal_forces(self, ax_mps2: float) -> tuple[float, float]:
+        """Front and rear axle longitudinal forces [N]: ``m a_x`` on the driven axles when
+        accelerating, split as the brakes split it when slowing (drag and rolling resistance are
+        left out: a few hundred newtons that only make the estimate a little conservative)."""
+        car = self.car
+        total = car.mass_kg * ax_mps2
+        if total >= 0:
+            front = {"front": 1.0, "rear": 0.0, "all": 0.5}[car.driven_axle]
+        else:
+            front = car.brake_front_share
+        return total * front, total * (1.0 - front)
+
+    def update(self, m: Measurement, stiffness_n_rad: tuple[float, float], dt_s: float) -> float:
+        """One step with a measurement and the RLS's per-tyre stiffnesses (c_f, c_r)."""
+        s = self.settings
+        if not s.enabled:
+            return self.mu
+        seen = False
+        floor = s.mu_min
+        ax, ay = m.ax_mps2, m.ay_mps2
+        if math.isfinite(ax) and math.isfinite(ay) and abs(ax) < s.longitudinal_accel_max_mps2:
+            axles = (
+                (m.fy_front_n, m.fy_rear_n),
+                (m.alpha_front_rad, m.alpha_rear_rad),
+                stiffness_n_rad,
+                self.nominal_stiffness,
+                self.wheel_loads(ax, ay),
+            )
+            for f, a, c, c_nominal, (fz_l, fz_r), fx in zip(*axles, self.longitudinal_forces(ax), strict=True):
+                if not (math.isfinite(f) and math.isfinite(a)) or min(fz_l, fz_r) <= 0 or abs(a) < s.slip_min_rad:
+                    continue
+                fz = fz_l + fz_r
+                ux = min(abs(fx) / fz, 0.99 * self.assumed)  # the longitudinal share of mu
+                floor = max(floor, math.hypot(f, fx) / fz)
+                mu_y_hi = math.sqrt(self.assumed**2 - ux**2)  # lateral peak on the assumed road
+                a_eq = abs(a) * c / c_nominal  # the nominal tyre's slip that gives the same linear force
+                full = axle_lateral_force(a_eq, fz_l, fz_r, mu_y_hi, self.kp)
+                less = axle_lateral_force(a_eq, fz_l, fz_r, 0.7 * mu_y_hi, self.kp)
+                if full - less < s.sensitivity_min * full:
+                    continue
+                mu_y = mu_explaining(f, a_eq, fz_l, fz_r, mu_y_hi, self.kp)
+                mu_obs = math.hypot(mu_y, ux)
+                self.mu += s.gain * (mu_obs - self.mu)
+                self.observations += 1
+                seen = True
+        if not seen:
+            self.mu += (self.assumed - self.mu) * min(dt_s / s.recovery_time_s, 1.0)
+        self.mu = min(max(self.mu, floor), self.assumed)
+        return self.mu

@@ -201,22 +201,34 @@ class SpeedPlanner:
         # bend between two stations is not missed.
         window = 2 * max(1, round(ds / path.ds)) + 1
         kappa_abs = np.interp(self.s, path.s, maximum_filter1d(np.abs(path.curvature), size=window))
-        kappa = kappa_abs * np.where(path.curvature_at(self.s) < 0, -1.0, 1.0)
-        mu_used = np.full_like(self.s, mu * self.settings.friction_utilisation)
-        limit = curvature_speed_limit(kappa, mu_used, scenario.bank_rad(self.s))
+        self._kappa = kappa_abs * np.where(path.curvature_at(self.s) < 0, -1.0, 1.0)
+        # The caps that do not depend on the friction: lateral acceleration, steering, signs.
         with np.errstate(divide="ignore"):
-            limit = np.minimum(limit, np.sqrt(self.settings.lateral_accel_max_mps2 / kappa_abs))
+            other = np.minimum(V_CAP_MPS, np.sqrt(self.settings.lateral_accel_max_mps2 / kappa_abs))
         if steering is not None:
             dkappa = np.abs(np.gradient(path.curvature, path.s))
             dkappa_abs = np.interp(self.s, path.s, maximum_filter1d(dkappa, size=window))
-            limit = np.minimum(limit, steering_speed_limit(kappa_abs, dkappa_abs, steering, self.settings))
+            other = np.minimum(other, steering_speed_limit(kappa_abs, dkappa_abs, steering, self.settings))
         if scenario.speed_along == "s":
             # A reference given along the road (speed limits) goes through the same passes, so the
             # car slows down before a lower limit rather than at it.
-            limit = np.minimum(limit, scenario.speed_mps(self.s))
-        grip = mu_used * GRAVITY_MPS2
+            other = np.minimum(other, scenario.speed_mps(self.s))
+        self._other_limit = other
+        self._bank = scenario.bank_rad(self.s)
+        self.replan(mu)
+
+    def replan(self, mu: float) -> None:
+        """Plan for a road of friction ``mu`` (eq. 12 and the friction circle of the passes)."""
+        self.mu = mu
+        mu_used = np.full_like(self.s, mu * self.settings.friction_utilisation)
+        limit = np.minimum(curvature_speed_limit(self._kappa, mu_used, self._bank), self._other_limit)
         self.v_limit = limit_accelerations(
-            self.s, limit, self.settings.accel_max_mps2, self.settings.decel_max_mps2, kappa, grip
+            self.s,
+            limit,
+            self.settings.accel_max_mps2,
+            self.settings.decel_max_mps2,
+            self._kappa,
+            mu_used * GRAVITY_MPS2,
         )
 
     def limit(self, s: float) -> float:

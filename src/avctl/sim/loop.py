@@ -66,6 +66,7 @@ def _log_row(
         "ctrl_lateral_error_m": info.lateral_error_m,
         "cf_hat_n_rad": info.cf_hat,
         "cr_hat_n_rad": info.cr_hat,
+        "mu_hat": info.mu_hat,
         "cf_true_n_rad": diag["cf_true_n_rad"],
         "cr_true_n_rad": diag["cr_true_n_rad"],
         "steer_bound_rad": info.steer_bound_rad,

@@ -12,6 +12,7 @@ Sections (each a table in a ``--config`` file, each key settable by ``--set sect
     [pid]      PIDSettings
     [mpc]      MPCSettings
     [rls]      RLSSettings
+    [friction] FrictionSettings: the online road-friction estimate
     [planner]  PlannerSettings
     [sim]      SimSettings: controller sample time and the run's failure bounds
     [baseline] settings of the classical peers (pure pursuit, Stanley, LQR)
@@ -38,7 +39,7 @@ from avctl.config import (
     to_dict,
 )
 from avctl.control.baselines import BaselineSettings
-from avctl.control.estimation import RLSSettings
+from avctl.control.estimation import FrictionSettings, RLSSettings
 from avctl.control.mpc import MPCSettings
 from avctl.control.pid import PIDSettings
 from avctl.control.speed_planner import PlannerSettings
@@ -114,6 +115,7 @@ class RunConfig:
     pid: PIDSettings = field(default_factory=PIDSettings)
     mpc: MPCSettings = field(default_factory=MPCSettings)
     rls: RLSSettings = field(default_factory=RLSSettings)
+    friction: FrictionSettings = field(default_factory=FrictionSettings)
     planner: PlannerSettings = field(default_factory=PlannerSettings)
     sim: SimSettings = field(default_factory=SimSettings)
     baseline: BaselineSettings = field(default_factory=BaselineSettings)
@@ -135,6 +137,7 @@ SECTIONS: dict[str, type] = {
     "pid": PIDSettings,
     "mpc": MPCSettings,
     "rls": RLSSettings,
+    "friction": FrictionSettings,
     "planner": PlannerSettings,
     "sim": SimSettings,
     "baseline": BaselineSettings,
