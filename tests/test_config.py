@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from avctl.config import apply_overrides, parse_override, read_toml
+from avctl.config import apply_overrides, dumps_toml, parse_override, read_toml
 from avctl.errors import ConfigError
 from avctl.vehicle.params import load_vehicle, preset_path
 
@@ -79,3 +79,26 @@ def test_overrides_are_typed():
 def test_unknown_preset():
     with pytest.raises(ConfigError, match="unknown vehicle preset 'tank'"):
         load_vehicle("tank")
+
+
+def test_the_plant_truth_is_not_told_to_the_controllers(tmp_path):
+    from avctl.control.coordinator import CoordinatedController
+    from avctl.road.library import load_scenario
+    from avctl.sim.run_config import load_run_config
+
+    cfg = load_run_config(None, ["vehicle.mass_kg=2048", "scenario.mu=0.5"], "paper-lane-change")
+    assert cfg.vehicle.mass_kg == 2048.0  # the plant's car
+    assert cfg.nominal.vehicle.mass_kg == 1575.0 and cfg.nominal.mu == 1.0  # what the controllers know
+    ctl = CoordinatedController(load_scenario("paper-lane-change", cfg.scenario), cfg)
+    assert ctl.mpc.car.mass_kg == 1575.0 and ctl.planner.mu == 1.0
+    # Telling them is a setting of its own, and the saved configuration shows both cars.
+    told = load_run_config(None, ["nominal.mass_kg=2048", "nominal.mu=0.5"], "paper-lane-change")
+    assert told.nominal.vehicle.mass_kg == 2048.0 and told.nominal.mu == 0.5 and told.vehicle.mass_kg == 1575.0
+    d = told.to_dict()
+    assert d["nominal"]["mass_kg"] == 2048.0 and d["nominal"]["mu"] == 0.5 and d["vehicle"]["mass_kg"] == 1575.0
+    path = tmp_path / "config.toml"
+    path.write_text(dumps_toml(d))
+    again = load_run_config(path)
+    assert again.nominal == told.nominal and again.vehicle == told.vehicle
+    with pytest.raises(ConfigError, match=r"\[nominal\].*nonsense"):
+        load_run_config(None, ["nominal.nonsense=1"])

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -67,3 +69,96 @@ def test_bounds_and_disable():
     assert (off.cf, off.cr) == (80000.0, 65000.0)
     with pytest.raises(ValueError, match="forgetting_factor"):
         RLSSettings(forgetting_factor=1.5)
+
+
+def test_no_update_past_half_the_grip():
+    # A saturating tyre: force = 2 c alpha up to half its 8 kN grip, then a fifth of that slope.
+    # Fed with the grip, the RLS keeps the linear stiffness; without it, it follows the secant down.
+    def saturating(alpha, c=70000.0, grip=8000.0):
+        linear = 2 * c * abs(alpha)
+        return float(np.sign(alpha) * min(linear, 0.5 * grip + 0.2 * (linear - 0.5 * grip)))
+
+    gated, blind = StiffnessRLS(70000.0, 70000.0), StiffnessRLS(70000.0, 70000.0)
+    for alpha in np.linspace(0.006, 0.049, 300):
+        f = saturating(alpha)
+        gated.update(f, f, alpha, alpha, grip_n=(8000.0, 8000.0))
+        blind.update(f, f, alpha, alpha)
+    assert gated.cf == pytest.approx(70000.0, rel=0.02)
+    assert blind.cf < 0.8 * 70000.0
+
+
+def _turn(mu_road, share=0.9, ax=0.0):
+    """The measurement of the nominal car in a steady left turn at ``share`` of the grip of a road of
+    friction mu_road, read off its own tyre model (the estimator's model is the truth here); with
+    ``ax`` the front (driven) tyres also carry the traction, by combined slip."""
+    from avctl.control.estimation import FrictionEstimator
+    from avctl.vehicle.params import load_vehicle
+    from avctl.vehicle.plant import Measurement
+    from avctl.vehicle.tire import combined_forces, nominal_cornering_stiffness
+
+    car = load_vehicle()
+    est = FrictionEstimator(1.0, car)
+    ay = share * mu_road * 9.81
+    (fl, fr), (rl, rr) = est.wheel_loads(ax, ay)
+    front_share = car.cg_to_rear_axle_m / car.wheelbase_m
+    fx_wheel = 0.5 * car.mass_kg * ax  # front drive
+
+    def bisect(fun, target, hi):
+        lo = 0.0
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if fun(mid) < target else (lo, mid)
+        return lo
+
+    def axle_fy(alpha, fz_l, fz_r, fx):
+        # Each wheel at the slip ratio that gives it its traction share at this slip angle.
+        total = 0.0
+        for fz in (fz_l, fz_r):
+            kappa = bisect(lambda k, fz=fz: combined_forces(k, alpha, fz, mu_road, est.kp)[0], fx, 0.5) if fx else 0.0
+            total += combined_forces(kappa, alpha, fz, mu_road, est.kp)[1]
+        return total
+
+    ff, fr_ = car.mass_kg * ay * front_share, car.mass_kg * ay * (1 - front_share)
+
+    def slip_for(force, fz_l, fz_r, fx=0.0):
+        return bisect(lambda a: axle_fy(a, fz_l, fz_r, fx), force, 0.5)
+
+    m = Measurement(
+        t=0.0, x_m=0.0, y_m=0.0, psi_rad=0.0, vx_mps=15.0, vy_mps=0.0, r_rad_s=ay / 15.0, ax_mps2=ax, ay_mps2=ay,
+        delta_rad=0.0, fy_front_n=ff, fy_rear_n=fr_, alpha_front_rad=slip_for(ff, fl, fr, fx_wheel),
+        alpha_rear_rad=slip_for(fr_, rl, rr), motor_torque_nm=0.0, battery_current_a=0.0,
+    )  # fmt: skip
+    return est, m, nominal_cornering_stiffness(car)
+
+
+@pytest.mark.parametrize("mu_road", [0.4, 0.6, 0.8])
+def test_friction_estimate_finds_the_road_from_a_turn_near_its_limit(mu_road):
+    est, m, stiffness = _turn(mu_road)
+    for _ in range(30):
+        est.update(m, stiffness, 0.1)
+    assert est.mu == pytest.approx(mu_road, abs=0.03)
+    assert est.observations > 0
+
+
+def test_friction_estimate_keeps_the_assumed_mu_in_the_linear_range_and_recovers():
+    est, gentle, stiffness = _turn(1.0, share=0.3)
+    for _ in range(30):
+        est.update(gentle, stiffness, 0.1)
+    assert est.mu == 1.0 and est.observations == 0  # no evidence in the linear range
+    low, m_low, _ = _turn(0.5)
+    for _ in range(30):
+        low.update(m_low, stiffness, 0.1)
+    assert low.mu_for_planning == pytest.approx(0.5, abs=0.03)
+    for _ in range(200):  # 20 s on the straight: back toward the assumed mu by 1 - 1/e
+        low.update(dataclasses.replace(gentle, alpha_front_rad=0.0, alpha_rear_rad=0.0), stiffness, 0.1)
+    assert 0.75 < low.mu < 0.9
+
+
+def test_friction_estimate_is_not_fooled_by_traction():
+    # Accelerating at 1.5 m/s^2 (front drive) in a turn at 80 % of the grip: the front tyres need
+    # more slip for their side force, but the road is the same; the friction ellipse gives back
+    # about its mu, where the pure lateral reading would take the road for slipperier.
+    est, m_drive, stiffness = _turn(0.6, share=0.8, ax=1.5)
+    for _ in range(30):
+        est.update(m_drive, stiffness, 0.1)
+    assert est.mu == pytest.approx(0.6, abs=0.06)

@@ -138,7 +138,9 @@ def test_slack_is_zero_when_feasible_and_positive_only_when_not():
     assert not hard_bad.status.ok and hard_bad.fallback
     soft_bad = mpc.step(x_bad, 0.0, 15.0, CF, CR, np.zeros(9))
     assert soft_bad.status.ok and soft_bad.slack > 0.0
-    assert np.max(np.abs(soft_bad.predicted[:, 0])) <= 0.5 + soft_bad.slack + 1e-7
+    # The slack is a share of the bound: |y| <= 0.5 (1 + eps).
+    assert np.max(np.abs(soft_bad.predicted[:, 0])) <= 0.5 * (1 + soft_bad.slack) + 1e-7
+    assert np.max(np.abs(soft_bad.predicted[:, 0])) > 0.5 + 1e-3
 
 
 def test_infeasible_state_constraints_are_replanned_without_them():

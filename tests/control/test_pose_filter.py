@@ -51,6 +51,18 @@ def test_noise_free_sensors_pass_through_and_dropouts_are_bridged_by_odometry():
     assert f.update(reading(2.0, 1.0, 2.0, math.nan, vx=math.nan))[0] is None  # nothing to go by
 
 
+def test_a_gap_in_every_sensor_is_predicted_over_its_whole_length():
+    # Noisy sensors (gain < 1) keep the prediction in the estimate; after 0.5 s with no usable
+    # reading at all, the first good one is predicted over the 0.6 s since the last.
+    f = PoseFilter.from_sensors(0.1, PlantSettings(noise=True))
+    for k in range(10):
+        f.update(reading(0.1 * k, 15.0 * 0.1 * k, 0.0, 0.0))
+    for k in range(10, 15):
+        assert f.update(reading(0.1 * k, math.nan, math.nan, math.nan, vx=math.nan))[0] is None
+    pose, fault = f.update(reading(1.5, math.nan, math.nan, math.nan))  # pose still out: odometry
+    assert fault and pose[0] == pytest.approx(15.0 * 1.5, abs=1e-9) and pose[1] == 0.0
+
+
 def test_noisy_pose_is_smoothed_by_the_sensors_gain():
     settings = PlantSettings(noise=True)
     f = PoseFilter.from_sensors(0.1, settings)

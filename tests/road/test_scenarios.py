@@ -81,14 +81,36 @@ def test_iso_gates_follow_the_standards_tables():
     assert iso3888_2_gates(2.2)[2].width_m == pytest.approx(1.3 * 2.2 + 0.25)
 
 
-def test_iso_path_stays_inside_its_gates():
+def test_iso_line_takes_a_car_through_its_gates_without_a_cone():
+    import pandas as pd
+
+    from avctl.sim.metrics import cones_hit
+    from avctl.vehicle.params import load_vehicle
+
+    car = load_vehicle()
     for name, gates in (("iso3888-1", iso3888_1_gates(1.85)), ("iso3888-2", iso3888_2_gates(1.85))):
         sc = load_scenario(name)
         assert sc.cones is not None and len(sc.cones) > 10
-        for g in gates:
-            xs = np.linspace(g.x_start_m, g.x_end_m, 20) + 60.0
-            ys = np.interp(xs, sc.path.x, sc.path.y)
-            assert np.all(ys > g.y_right_m + 0.5) and np.all(ys < g.y_left_m - 0.5)
+        # A car that follows the reference exactly, its body along the tangent, touches no cone ...
+        s = np.arange(0.0, sc.path.length_m, 0.1)
+        x, y = sc.path.position(s)
+        exact = pd.DataFrame({"t_s": s, "x_m": x, "y_m": y, "psi_rad": sc.path.heading_at(s)})
+        assert cones_hit(exact, sc.cones, car) == 0
+        # ... and the line is smoother than the gates' centre line: it ends 50 m past the exit gate.
+        assert sc.path.length_m == pytest.approx(60.0 + gates[-1].x_end_m + 50.0, abs=1.0)
+        shifted = exact.assign(y_m=exact.y_m + 0.12)
+        assert cones_hit(shifted, sc.cones, car) > 0  # the margins are tight, as the standard's are
+
+
+def test_urban_builtins_have_their_radius():
+    for name, r in (("junction-turn", 6.0), ("s-bend", 10.0)):
+        sc = load_scenario(name)
+        k = np.abs(sc.path.curvature)
+        assert 1 / k.max() == pytest.approx(r, rel=0.02)
+        assert load_scenario(name, ScenarioOptions(radius_m=2 * r)).path.curvature.max() == pytest.approx(
+            1 / (2 * r), rel=0.02
+        )
+    assert load_scenario("straight", ScenarioOptions(lateral_offset_m=1.0)).initial_pose()[1] == pytest.approx(1.0)
 
 
 def test_falcone_reference_is_its_closed_form():

@@ -167,3 +167,14 @@ def test_steering_does_not_chatter(controller):
     if controller == "mpc":
         flips, wheel_rms = chatter(["mpc.steering_lag_model=rate-limited"])
         assert flips > 0.5 and wheel_rms > 0.02
+
+
+def test_a_tight_turn_at_walking_pace_is_not_lost_control():
+    # 6 m junction turn: the planner brings the car down to the speed its steering allows; the
+    # kinematic side slip of that much steering (up to 20 deg) is not a loss of control.
+    r = run("junction-turn", "mpc")
+    assert r.status == "ok", r.message
+    assert r.metrics["lateral_max_abs_m"] < 0.05
+    tr = r.trace
+    in_turn = tr[tr.s_m.between(35.0, 38.0)]
+    assert in_turn.vx_mps.max() < 6.0 and in_turn.steer_cmd_rad.abs().max() > 0.35  # beyond eq. 15's 0.29

@@ -71,6 +71,22 @@ def test_crosswind_pushes_downwind(model):
 
 
 @pytest.mark.parametrize("model", ["mb", "std"])
+def test_a_banked_road_pulls_the_car_downhill(model):
+    # 5 deg of bank sloping down to the right, wheels straight: gravity's 0.85 m/s^2 along the body
+    # side-slips the car to the right until the tyres' slip holds it (our plant: -0.065 m/s after 1 s).
+    def lateral_after_1s(bank_deg):
+        plant = CommonRoadPlant(CAR, model=model)
+        plant.reset(speed_mps=15.0)
+        for _ in range(10):
+            plant.advance(Command(throttle=0.2), Environment(bank_rad=math.radians(bank_deg)), 0.1)
+        return plant.true_measurement().vy_mps
+
+    drift = lateral_after_1s(-5.0) - lateral_after_1s(0.0)
+    assert -0.1 < drift < -0.025
+    assert lateral_after_1s(5.0) - lateral_after_1s(0.0) == pytest.approx(-drift, rel=0.2)
+
+
+@pytest.mark.parametrize("model", ["mb", "std"])
 def test_standing_start_and_braking_to_rest(model):
     plant = CommonRoadPlant(CAR, model=model)
     plant.reset(speed_mps=0.0)
@@ -93,6 +109,9 @@ def test_controllers_see_the_commonroad_car():
 def test_paper_lane_change_on_their_models(controller, plant):
     r = run("paper-lane-change", controller, overrides=[f"run.plant={plant}"])
     assert r.status == "ok" and r.metrics["lateral_max_abs_m"] <= 0.10
+    # The controllers are designed on the CommonRoad car's data sheet, not on our sedan.
+    assert r.config["nominal"]["mass_kg"] == pytest.approx(1093.3, abs=0.1)
+    assert r.config["vehicle"]["mass_kg"] == 1575.0
 
 
 @pytest.mark.parametrize("model", ["mb", "std"])

@@ -88,7 +88,9 @@ class MPCSettings:
     rho_linear: float = 1000.0
     """Enhanced cost's linear slack weight (exact penalty; ours, see the module doc)."""
     slack_max: float = 0.5
-    """Upper bound of the slack eps. Table II's epsilon."""
+    """Upper bound of the slack eps, as a share of each softened bound (Table II's epsilon; ours:
+    the rows are scaled by their bounds, so that one slack means the same for the side-slip
+    velocity, the lateral error and the yaw rate)."""
     steer_max_rad: float = math.pi / 6
     """|u| bound of eq. 23 [rad]. Table II."""
     steer_step_max_rad: float = math.pi / 12
@@ -318,14 +320,17 @@ def build_qp_arrays(
             for k in range(n_c):
                 g[r, k] = theta[j, state, k]
             if enhanced:
-                g[r, n_c] = -1.0
-                bu[n_z + r] = limit - free
-                bl[n_z + r] = -INF
+                # Softened rows in units of their own bound, |x| / limit <= 1 + eps: one slack
+                # serves speeds, metres and radians alike.
                 r2 = r + n_state
                 for k in range(n_c):
-                    g[r2, k] = -theta[j, state, k]
+                    g[r, k] /= limit
+                    g[r2, k] = -g[r, k]
+                g[r, n_c] = -1.0
+                bu[n_z + r] = 1.0 - free / limit
+                bl[n_z + r] = -INF
                 g[r2, n_c] = -1.0
-                bu[n_z + r2] = limit + free
+                bu[n_z + r2] = 1.0 + free / limit
                 bl[n_z + r2] = -INF
             else:
                 bu[n_z + r] = limit - free

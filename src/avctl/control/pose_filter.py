@@ -54,6 +54,7 @@ class PoseFilter:
     def reset(self) -> None:
         self.pose: tuple[float, float, float] | None = None
         self.motion: tuple[float, float, float] | None = None
+        self.t_last = math.nan
 
     def update(self, m: Measurement) -> tuple[tuple[float, float, float] | None, bool]:
         """The pose estimate after measurement ``m``, and whether the pose sensor had a fault.
@@ -67,20 +68,23 @@ class PoseFilter:
         motion = (m.vx_mps, m.vy_mps, m.r_rad_s)
         if self.pose is None or self.motion is None:
             self.pose = (m.x_m, m.y_m, m.psi_rad) if pose_ok else None
-            self.motion = motion
+            self.motion, self.t_last = motion, m.t
             return self.pose, not pose_ok
-        x, y, psi = self._predict(self.pose, self.motion, motion)
+        # Over the time since the last usable reading: one sample, or a whole sensor gap.
+        dt = m.t - self.t_last if math.isfinite(m.t) and m.t > self.t_last else self.ts
+        x, y, psi = self._predict(self.pose, self.motion, motion, dt)
         if pose_ok:
             x, y = (m.x_m, m.y_m) if self.k_pos == 1.0 else (x + self.k_pos * (m.x_m - x), y + self.k_pos * (m.y_m - y))
             psi = m.psi_rad if self.k_yaw == 1.0 else psi + self.k_yaw * math.remainder(m.psi_rad - psi, 2 * math.pi)
-        self.pose, self.motion = (x, y, psi), motion
+        self.pose, self.motion, self.t_last = (x, y, psi), motion, m.t
         return self.pose, not pose_ok
 
-    def _predict(self, pose, before, now):  # type: ignore[no-untyped-def]
-        """Carry the pose over one step with the motion averaged between its two ends."""
+    @staticmethod
+    def _predict(pose, before, now, dt):  # type: ignore[no-untyped-def]
+        """Carry the pose over ``dt`` [s] with the motion averaged between its two ends."""
         x, y, psi = pose
         vx, vy, r = (0.5 * (a + b) for a, b in zip(before, now, strict=True))
-        psi_mid = psi + 0.5 * r * self.ts
-        x += (vx * math.cos(psi_mid) - vy * math.sin(psi_mid)) * self.ts
-        y += (vx * math.sin(psi_mid) + vy * math.cos(psi_mid)) * self.ts
-        return x, y, psi + r * self.ts
+        psi_mid = psi + 0.5 * r * dt
+        x += (vx * math.cos(psi_mid) - vy * math.sin(psi_mid)) * dt
+        y += (vx * math.sin(psi_mid) + vy * math.cos(psi_mid)) * dt
+        return x, y, psi + r * dt

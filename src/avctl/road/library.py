@@ -174,8 +174,8 @@ def _gated_path(
     the summed squared second difference (its curvature, for the small slopes of a lane change)
     while the car's body, a rectangle along the line's tangent, keeps ``GATE_MARGIN_M`` from every
     cone's base inside each gate: the body's centre line at ``l`` ahead of the reference point lies
-    at ``y + l y'``, for l at its front and rear end, each within the gate's edges less half the
-    width, the cone's radius and the margin. The approach and the exit keep the first and last
+    at ``y + l y'``, for l at its ends, its middle and between, each within the gate's edges less
+    half the width, the cone's radius and the margin. The approach and the exit keep the first and last
     gate's band. A QP solved with DAQP. This is the line a driver aims for at the standard's
     speeds; the gates' centre line is not one a car can take.
     """
@@ -191,10 +191,13 @@ def _gated_path(
     if any(lo > hi for *_, lo, hi in bands):
         raise ScenarioError(f"ISO gates narrower than a car {width:g} m wide with its margins")
     rows, lower, upper = [], [], []
+    # A turned body's corners sit half its width times the heading's sine ahead or behind its
+    # ends' stations: each gate's band reaches that far (0.5 m) beyond its cones.
+    reach = 0.5
     for i in range(1, n - 1):
-        for ell in (0.0, front, -rear):
+        for ell in (front, 0.5 * front, 0.0, -0.5 * rear, -rear):
             for x0, x1, lo, hi in bands:
-                if x0 <= x[i] + ell <= x1:
+                if x0 - reach <= x[i] + ell <= x1 + reach:
                     row = np.zeros(n)
                     row[i] = 1.0
                     row[i + 1] += ell / (2 * dx)

@@ -14,8 +14,9 @@ themselves (0.4 rad/s steering rate for the BMW). Our commands reach them honest
   ABS acting on their wheel slips), each capped by the tyres' grip, to a tractive force; our drag
   with the relative wind (eq. 1) and rolling resistance are subtracted, and the net force over their
   mass is their acceleration input;
-* our crosswind side force and yaw moment are added to their equations (lateral velocity and yaw
-  rate derivatives), since their inputs have no room for them.
+* our crosswind side force and yaw moment, and the road bank's gravity component ``m g sin(bank)``,
+  are added to their equations (lateral velocity and yaw rate derivatives), since their inputs
+  have no room for them.
 
 Road friction scales their tyres' peak friction (Pacejka's lambda_mu on p_dx1 and p_dy1, their data
 taken as measured at mu = 1); the cornering stiffness stays, as in our tyre.
@@ -262,7 +263,9 @@ class CommonRoadPlant:
         car, cmd, env = self.params, self._u, self._env
         u, (fya, mza, _) = self._inputs(x, pedals, cmd, env)
         f = np.asarray(self._f(list(x), u, self._road_params()), dtype=float)
-        # Our crosswind enters their equations as a side force and a yaw moment.
+        # Our crosswind enters their equations as a side force and a yaw moment, and the road's bank
+        # as gravity's component along the body's lateral axis (positive bank: downhill to the left).
+        fya += self.m * GRAVITY_MPS2 * math.sin(env.bank_rad)
         if self.model == "mb":
             f[MB_VY] += fya / float(self.p.m_s)
         elif x[VX] > 0.1:
