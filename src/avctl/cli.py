@@ -8,7 +8,10 @@ an unexpected exception is a bug: it says so, where to report it, and exits with
 from __future__ import annotations
 
 import argparse
+import contextlib
+import gc
 import json
+import logging
 import os
 import sys
 import traceback
@@ -110,11 +113,33 @@ def _overrides(args: argparse.Namespace) -> list[str]:
     return extra
 
 
+@contextlib.contextmanager
+def run_log(out: Path):  # type: ignore[no-untyped-def]
+    """Third-party messages (commonroad-io's, Python warnings) of a run go to ``out/run.log``."""
+    out.mkdir(parents=True, exist_ok=True)
+    handler = logging.FileHandler(out / "run.log", mode="w", encoding="utf-8")
+    handler.setFormatter(logging.Formatter("%(name)s: %(message)s"))
+    loggers = [logging.getLogger("avctl"), logging.getLogger("py.warnings")]
+    for lg in loggers:
+        lg.addHandler(handler)
+        lg.setLevel(logging.INFO)
+        lg.propagate = False
+    logging.captureWarnings(True)
+    try:
+        yield
+    finally:
+        logging.captureWarnings(False)
+        for lg in loggers:
+            lg.removeHandler(handler)
+        handler.close()
+
+
 def _run_one(scenario: str, controller: str | None, args: argparse.Namespace, out: Path, figures: bool):
     from avctl.report.figures import save_figures
     from avctl.sim.loop import run
 
-    result = run(scenario, controller, args.config, _overrides(args), args.seed)
+    with run_log(out):
+        result = run(scenario, controller, args.config, _overrides(args), args.seed)
     result.save(out)  # the trace first: a failed figure must not lose it
     if figures:
         save_figures([result], out)
@@ -203,6 +228,10 @@ def main(argv: list[str] | None = None) -> int:
             traceback.print_exc()
         print(f"avctl: internal error: {type(exc).__name__}: {exc} ({BUG_REPORT})", file=sys.stderr)
         return 1
+    finally:
+        # Free the collision checker's compiled objects before the interpreter's teardown, which
+        # otherwise reports each one still alive on stderr (commonroad-drivability-checker).
+        gc.collect()
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 pytest.importorskip("commonroad")
+pytest.importorskip("commonroad_route_planner")
 
 from avctl.errors import ScenarioError  # noqa: E402
 from avctl.road.library import load_scenario  # noqa: E402
@@ -23,52 +24,153 @@ def lanelet(centre, width, lid, **kw):
     return Lanelet(centre + n * width / 2, centre, centre - n * width / 2, lid, **kw)
 
 
-def write_scenario(path, start=(2.0, 0.3), speed=16.0, limit="13.9"):
+def car_obstacle(oid, x0, speed, dt=0.1, steps=300, static=False):
+    """A car 4.5 x 1.8 m on the lane centre (y = 0) at x0, driving at ``speed`` (or parked)."""
+    from commonroad.geometry.shape import Rectangle
+    from commonroad.prediction.prediction import TrajectoryPrediction
+    from commonroad.scenario.obstacle import DynamicObstacle, ObstacleType, StaticObstacle
+    from commonroad.scenario.state import InitialState, KSState
+    from commonroad.scenario.trajectory import Trajectory
+
+    shape = Rectangle(4.5, 1.8)
+    init = InitialState(time_step=0, position=np.array([x0, 0.0]), orientation=0.0, velocity=speed, yaw_rate=0.0,
+                        slip_angle=0.0)  # fmt: skip
+    if static:
+        return StaticObstacle(oid, ObstacleType.PARKED_VEHICLE, shape, init)
+    states = [
+        KSState(
+            time_step=k,
+            position=np.array([x0 + speed * k * dt, 0.0]),
+            orientation=0.0,
+            velocity=speed,
+            steering_angle=0.0,
+        )  # fmt: skip
+        for k in range(1, steps)
+    ]
+    return DynamicObstacle(oid, ObstacleType.CAR, shape, init, TrajectoryPrediction(Trajectory(1, states), shape))
+
+
+def write_scenario(
+    path, start=(2.0, 0.3), speed=16.0, limit="13.9", obstacles=(), goal_box=None, goal_steps=(0, 200), heading=0.02
+):
     from commonroad.common.file_writer import CommonRoadFileWriter, OverwriteExistingFile
     from commonroad.common.util import FileFormat, Interval
+    from commonroad.geometry.shape import Rectangle
     from commonroad.planning.goal import GoalRegion
     from commonroad.planning.planning_problem import PlanningProblem, PlanningProblemSet
     from commonroad.scenario.scenario import Scenario, ScenarioID
     from commonroad.scenario.state import CustomState, InitialState
     from commonroad.scenario.traffic_sign import TrafficSign, TrafficSignElement, TrafficSignIDGermany
 
-    x = np.linspace(0, 60, 31)
+    x = np.linspace(0, 200, 101)
     straight = np.stack([x, 0 * x], 1)
     a = np.linspace(0, np.pi / 3, 31)
-    bend = np.stack([60 + 80 * np.sin(a), 80 - 80 * np.cos(a)], 1)  # R = 80 m to the left
+    bend = np.stack([200 + 80 * np.sin(a), 80 - 80 * np.cos(a)], 1)  # R = 80 m to the left
     sc = Scenario(dt=0.1, scenario_id=ScenarioID(map_name="Avctl", map_id=1))
     sc.lanelet_network.add_lanelet(lanelet(straight, 3.5, 1, successor=[2]))
     sc.lanelet_network.add_lanelet(lanelet(bend, 3.5, 2, predecessor=[1]))
-    sign = TrafficSign(10, [TrafficSignElement(TrafficSignIDGermany.MAX_SPEED, [limit])], {2}, np.array([60.0, -2.0]))
-    sc.lanelet_network.add_traffic_sign(sign, {2})
+    if limit is not None:
+        sign = TrafficSign(
+            10, [TrafficSignElement(TrafficSignIDGermany.MAX_SPEED, [limit])], {2}, np.array([200.0, -2])
+        )
+        sc.lanelet_network.add_traffic_sign(sign, {2})
+    for o in obstacles:
+        sc.add_objects(o)
     init = InitialState(
-        time_step=0, position=np.array(start), orientation=0.02, velocity=speed, yaw_rate=0.0, slip_angle=0.0
+        time_step=0, position=np.array(start), orientation=heading, velocity=speed, yaw_rate=0.0, slip_angle=0.0
     )
-    goal = GoalRegion([CustomState(time_step=Interval(0, 200))])
-    problems = PlanningProblemSet([PlanningProblem(1, init, goal)])
+    goal_state = CustomState(time_step=Interval(*goal_steps))
+    if goal_box is not None:
+        goal_state = CustomState(time_step=Interval(*goal_steps), position=Rectangle(6.0, 3.5, np.array(goal_box)))
+    problems = PlanningProblemSet([PlanningProblem(1, init, GoalRegion([goal_state]))])
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # "no lanelet type": the default is fine here
         CommonRoadFileWriter(
             sc, problems, "avctl", "tests", "synthetic", set(), file_format=FileFormat.XML
         ).write_to_file(str(path), OverwriteExistingFile.ALWAYS)
-    return path
+    return str(path)
 
 
 def test_route_speed_and_start_come_from_the_file(tmp_path):
-    sc = load_scenario(str(write_scenario(tmp_path / "road.xml")))
+    sc = load_scenario(write_scenario(tmp_path / "road.xml"))
     assert sc.name.startswith("ZAM_Avctl")
-    assert sc.path.length_m == pytest.approx(58.0 + 80 * np.pi / 3, abs=1.0)  # from x = 2 m to the bend's end
-    assert sc.reference_speed(0.0, 10.0) == 16.0 and sc.reference_speed(0.0, 100.0) == pytest.approx(13.9)
-    assert sc.initial_lateral_offset_m == pytest.approx(0.3, abs=0.02)  # the path may stray 1 cm RMS (SMOOTHING_M)
-    assert sc.initial_heading_offset_rad == pytest.approx(0.02, abs=0.005)
+    # The car starts exactly at the planning problem's pose; the path from 3 m behind it.
+    assert sc.initial_pose() == pytest.approx((2.0, 0.3, 0.02))
+    assert sc.path.length_m == pytest.approx(201.0 + 80 * np.pi / 3, abs=1.0)
+    assert sc.path.project(2.0, 0.3).lateral_error_m == pytest.approx(0.3, abs=0.02)
+    assert sc.reference_speed(0.0, 10.0) == 16.0 and sc.reference_speed(0.0, 230.0) == pytest.approx(13.9)
     assert float(np.max(sc.path.curvature)) == pytest.approx(1 / 80.0, rel=0.1)
 
 
-def test_a_commonroad_file_runs(tmp_path):
-    r = run(str(write_scenario(tmp_path / "road.xml")), "mpc")
-    assert r.status == "ok" and "end of the path" in r.message
+def test_a_commonroad_file_runs_to_its_goal(tmp_path):
+    r = run(write_scenario(tmp_path / "road.xml", goal_box=(230.0, 8.0)), "mpc")
+    assert r.status == "ok" and "reached the goal" in r.message
+    assert r.metrics["goal_reached"] is True and 10.0 < r.metrics["time_to_goal_s"] < 20.0
     assert r.trace.lateral_error_m.abs().iloc[-20:].max() < 0.02  # settled from the 0.3 m start
-    assert r.trace.vx_mps.iloc[-1] == pytest.approx(13.9, abs=0.3)  # slowed for the sign
+
+
+def test_a_goal_missed_in_its_time_says_so(tmp_path):
+    # The goal region must be reached within 3 s, 230 m away: no car does that.
+    r = run(write_scenario(tmp_path / "late.xml", goal_box=(230.0, 8.0), goal_steps=(0, 30)), "mpc")
+    assert r.metrics["goal_reached"] is False and np.isnan(r.metrics["time_to_goal_s"])
+    assert "goal not reached" in r.message
+
+
+def test_the_speed_reaches_the_goal_in_its_time(tmp_path):
+    # 100 m to the goal, to be reached between 8 and 12 s: 10 m/s, whatever the initial speed.
+    sc = load_scenario(write_scenario(tmp_path / "timed.xml", speed=16.0, goal_box=(102.0, 0.0), goal_steps=(80, 120)))
+    assert sc.reference_speed(0.0, 20.0) == pytest.approx(10.0, rel=0.05)
+
+
+def test_a_standing_start_drives_off(tmp_path):
+    r = run(write_scenario(tmp_path / "stand.xml", speed=0.0, goal_box=(150.0, 0.0)), "e-mpc")
+    assert r.status == "ok" and r.metrics["goal_reached"] is True
+    assert r.trace.vx_mps.iloc[0] == 0.0 and r.trace.vx_mps.max() > 7.0  # the 30 km/h default
+
+
+def test_a_start_off_every_lanelet_joins_the_road(tmp_path):
+    # 6 m to the right of the lane, heading along it: a joining curve takes the car onto it.
+    r = run(write_scenario(tmp_path / "off.xml", start=(10.0, -6.0), goal_box=(150.0, 0.0)), "mpc")
+    assert r.status == "ok", r.message
+    assert r.metrics["goal_reached"] is True
+    assert r.trace.y_m.iloc[0] == pytest.approx(-6.0)
+    late = r.trace[r.trace.x_m > 60.0]
+    assert late.y_m.abs().max() < 0.1  # on the lane centre
+
+
+def test_a_parked_car_ahead_is_stopped_behind_at_the_standstill_distance(tmp_path):
+    parked = car_obstacle(50, 80.0, 0.0, static=True)
+    r = run(write_scenario(tmp_path / "parked.xml", speed=12.0, obstacles=[parked], limit=None), "mpc")
+    assert r.status == "ok" and "stood still behind road user 50" in r.message
+    gap = 80.0 - 2.25 - (r.trace.x_m.iloc[-1] + 1.2 + 0.9)  # the parked car's rear to our front end
+    assert gap == pytest.approx(2.0, abs=0.3)
+    assert r.metrics["min_gap_m"] == pytest.approx(gap, abs=0.3)
+
+
+def test_a_slower_car_ahead_is_followed_at_the_time_gap(tmp_path):
+    lead = car_obstacle(60, 40.0, 8.0)
+    r = run(write_scenario(tmp_path / "follow.xml", speed=14.0, obstacles=[lead], limit=None), "mpc")
+    assert r.status == "ok", r.message
+    late = r.trace[(r.trace.t_s > 12.0) & (r.trace.lead_id == 60)]
+    assert len(late) > 50
+    assert late.vx_mps.mean() == pytest.approx(8.0, rel=0.03)
+    headway = (late.lead_gap_m - 2.0) / late.vx_mps  # the time gap beyond the standstill distance
+    assert headway.mean() == pytest.approx(1.8, rel=0.1)
+    assert r.metrics["min_time_headway_s"] > 1.2
+
+
+def test_a_collision_is_detected_and_reported(tmp_path):
+    # Following switched off: the car drives into the slower one ahead.
+    lead = car_obstacle(70, 30.0, 3.0)
+    r = run(
+        write_scenario(tmp_path / "crash.xml", speed=14.0, obstacles=[lead], limit=None),
+        "mpc",
+        overrides=["follow.enabled=false"],
+    )
+    assert r.status == "collision"
+    assert r.metrics["collision_obstacle_id"] == 70 and r.metrics["collision_obstacle_type"] == "car"
+    assert r.metrics["ego_at_fault"] is True
+    assert "collision with car 70" in r.message
 
 
 def test_bad_commonroad_files(tmp_path):
@@ -76,6 +178,6 @@ def test_bad_commonroad_files(tmp_path):
     bad.write_text("<commonRoad><nonsense/></commonRoad>")
     with pytest.raises(ScenarioError, match="bad.xml"):
         load_scenario(str(bad))
-    off = write_scenario(tmp_path / "off.xml", start=(30.0, 20.0))
-    with pytest.raises(ScenarioError, match="on no lanelet"):
-        load_scenario(str(off))
+    backwards = write_scenario(tmp_path / "backwards.xml", start=(30.0, 20.0), heading=np.pi)
+    with pytest.raises(ScenarioError, match="backwards.xml.*no lanelet runs the car's way"):
+        load_scenario(backwards)

@@ -37,7 +37,7 @@ def test_lane_change_beats_the_papers_carsim_figures(lane_change):
 def test_lane_change_trace_is_complete(lane_change):
     tr = lane_change.trace
     assert len(tr) >= 85
-    assert tr.isna().sum().drop(["slack"]).max() == 0
+    assert tr.isna().sum().drop(["slack", "lead_gap_m", "lead_speed_mps"]).max() == 0  # no lead here
     # The RLS moved off its initial guess during the manoeuvre and stayed within 25 % of the truth.
     assert tr.cf_hat_n_rad.iloc[-1] != tr.cf_hat_n_rad.iloc[0]
     assert np.all(np.abs(tr.cf_hat_n_rad / tr.cf_true_n_rad - 1) < 0.25)

@@ -259,12 +259,11 @@ def run_campaign(
 
 def _check_first_run(spec: RunSpec) -> None:
     """Resolve the first run's configuration and scenario, so a bad spec fails before any worker."""
-    from avctl.road.library import load_scenario
+    from avctl.sim.loop import scenario_for
     from avctl.sim.run_config import load_run_config
 
     name = spec.scenario
-    cfg = load_run_config(spec.config, list(spec.overrides), name, spec.controller, spec.seed)
-    load_scenario(name, cfg.scenario, cfg.vehicle.width_m)
+    scenario_for(name, load_run_config(spec.config, list(spec.overrides), name, spec.controller, spec.seed))
 
 
 def comparable(df: pd.DataFrame) -> pd.DataFrame:

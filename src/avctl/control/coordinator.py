@@ -20,6 +20,7 @@ import numpy as np
 
 from avctl.control.baselines import LQRSteering, PurePursuit, Stanley
 from avctl.control.estimation import FrictionEstimator, StiffnessRLS
+from avctl.control.following import Follower
 from avctl.control.lpv_model import BicycleParams, rate_limited_lag
 from avctl.control.mpc import LateralMPC
 from avctl.control.pid import SpeedPID
@@ -77,6 +78,10 @@ class StepInfo:
     slack: float = float("nan")
     step_time_us: float = float("nan")
     qp_iterations: int = 0
+    lead_id: int = -1
+    """The road user followed (-1: none)."""
+    lead_gap_m: float = float("nan")
+    lead_speed_mps: float = float("nan")
     sensor_fault: bool = False
     """The measurement had non-finite values (the pose dead-reckoned, or the command held)."""
 
@@ -140,6 +145,8 @@ class CoordinatedController:
         elif abs(cfg.mpc.sample_time_s - self.ts) > 1e-12:
             raise ConfigError("mpc.sample_time_s must equal sim.sample_time_s")
         self.planner = nominal_planner(scenario, cfg, self.mpc)
+        front = car.cg_to_front_axle_m + car.front_overhang_m
+        self.follower = Follower(cfg.follow, scenario.traffic, scenario.path, front, car.width_m)
         self.reset()
 
     def _model_steering_lag(self, mpc_settings) -> float:  # type: ignore[no-untyped-def]  # MPCSettings
@@ -199,6 +206,12 @@ class CoordinatedController:
         # Longitudinal: planned speed (eq. 12 + limits) -> PID (eq. 16) -> pedals.
         v_ref = self.planner.speed(t, proj.s_m)
         v_next = self.planner.speed(t + self.ts, proj.s_m + max(m.vx_mps, 0.0) * self.ts)
+        # The road user ahead shapes the speed the PID tracks (:mod:`avctl.control.following`).
+        lead = self.follower.lead(t, proj.s_m)
+        if lead is not None:
+            v_follow = self.follower.speed(lead, m.vx_mps)
+            v_ref, v_next = min(v_ref, v_follow), min(v_next, v_follow)
+            info.lead_id, info.lead_gap_m, info.lead_speed_mps = lead.user.id, lead.gap_m, lead.speed_mps
         u_pid, throttle, brake = self.pid.step(v_ref, m.vx_mps, (v_next - v_ref) / self.ts)
         info.v_ref_mps, info.pid_output = v_ref, u_pid
         info.v_ref_scenario_mps = self.scenario.reference_speed(t, proj.s_m)

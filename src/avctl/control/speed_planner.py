@@ -209,11 +209,17 @@ class SpeedPlanner:
             dkappa = np.abs(np.gradient(path.curvature, path.s))
             dkappa_abs = np.interp(self.s, path.s, maximum_filter1d(dkappa, size=window))
             other = np.minimum(other, steering_speed_limit(kappa_abs, dkappa_abs, steering, self.settings))
-        if scenario.speed_along == "s":
-            # A reference given along the road (speed limits) goes through the same passes, so the
-            # car slows down before a lower limit rather than at it.
-            other = np.minimum(other, scenario.speed_mps(self.s))
         self._other_limit = other
+        # A reference given along the road (speed limits, a stop at the goal) goes through the same
+        # passes, so the car slows down before a lower limit rather than at it; it is not read
+        # ahead (the preview is for the pedal lags in bends: it would stop the car short of a stop).
+        self._reference = None
+        if scenario.speed_along == "s":
+            # A car that starts faster than its reference brings it down at the planned deceleration.
+            x0, y0, _ = scenario.initial_pose()
+            s0 = path.project(x0, y0).s_m
+            slowing = np.sqrt(np.maximum(scenario.v0**2 - 2 * self.settings.decel_max_mps2 * (self.s - s0), 0.0))
+            self._reference = np.maximum(scenario.speed_mps(self.s), np.where(self.s >= s0, slowing, 0.0))
         self._bank = scenario.bank_rad(self.s)
         self.replan(mu)
 
@@ -222,14 +228,11 @@ class SpeedPlanner:
         self.mu = mu
         mu_used = np.full_like(self.s, mu * self.settings.friction_utilisation)
         limit = np.minimum(curvature_speed_limit(self._kappa, mu_used, self._bank), self._other_limit)
-        self.v_limit = limit_accelerations(
-            self.s,
-            limit,
-            self.settings.accel_max_mps2,
-            self.settings.decel_max_mps2,
-            self._kappa,
-            mu_used * GRAVITY_MPS2,
-        )
+        passes = (self.settings.accel_max_mps2, self.settings.decel_max_mps2, self._kappa, mu_used * GRAVITY_MPS2)
+        self.v_road = limit_accelerations(self.s, limit, *passes)
+        self.v_limit = self.v_road
+        if self._reference is not None:
+            self.v_limit = limit_accelerations(self.s, np.minimum(self.v_road, self._reference), *passes)
 
     def limit(self, s: float) -> float:
         """The planner's cap at arc length ``s`` [m/s]."""
@@ -244,5 +247,5 @@ class SpeedPlanner:
             return v
         ahead = s + self.settings.preview_s * v
         i0, i1 = np.searchsorted(self.s, [s, ahead])
-        cap = min(self.limit(s), self.limit(ahead), float(np.min(self.v_limit[i0 : i1 + 1], initial=np.inf)))
-        return min(v, cap)
+        road = min(np.interp(ahead, self.s, self.v_road), float(np.min(self.v_road[i0 : i1 + 1], initial=np.inf)))
+        return min(v, self.limit(s), road)

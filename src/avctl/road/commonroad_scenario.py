@@ -1,17 +1,39 @@
 """CommonRoad scenario files (``avctl run path/to/scenario.xml``; ``pip install avctl[commonroad]``).
 
-Read with ``commonroad-io``: the first planning problem's initial state gives where the car starts
-(position, heading, speed). The route runs from the lanelet under the initial position along
-successor lanelets to a goal lanelet (when the goal names lanelets, breadth-first to the nearest
-one), or else to the end of the successor chain (first successor at forks); its centre lines,
-joined and smoothed, are the reference path. The speed reference is the initial speed, capped by
-any MAX_SPEED sign on the route's lanelets from that lanelet on. Other traffic is ignored for now.
+Read with ``commonroad-io``; the first planning problem poses the question:
+
+* **Start.** The car starts exactly at the planning problem's initial state: position, orientation,
+  speed (a standing start included), yaw rate and side slip.
+* **Route.** ``commonroad-route-planner`` (the CommonRoad team's) plans the lanelet routes from
+  the lanelets under the start to the goal and picks the shortest one with the fewest lane changes
+  whose start matches the car's heading. A start on no lanelet routes from the nearest lanelet
+  that runs the car's way; the car drives onto it.
+* **Reference path.** The route's centre line, from just behind the car (a car more than
+  ``JOIN_DISTANCE_M`` off it first joins it along a tangent curve), smoothed until its radius
+  is nowhere below the car's turning radius (least smoothing first, up to ``SMOOTHING_MAX_M`` RMS);
+  what is still tighter is reported by the run (:meth:`avctl.road.path.Path.tighter_than`).
+* **Speed.** The goal's speed interval (its middle), else the speed that reaches the goal region
+  at the middle of its time interval along the route, else the initial speed, or
+  ``DEFAULT_SPEED_KPH`` when that is near zero. Capped per lanelet by MAX_SPEED signs, else by
+  ``DEFAULT_LIMIT_KPH`` for its lanelet type (none for untyped lanelets); the planner then caps it
+  by curvature, steering and friction. ``--set scenario.speed_kph=`` overrides it.
+* **Other road users** (:class:`~avctl.road.traffic.Traffic`): every dynamic and static obstacle
+  with its trajectory; collisions are judged by ``commonroad-drivability-checker``.
+* **Goal** (:class:`~avctl.road.traffic.Goal`): the planning problem's goal region's own test
+  (position, time, speed, orientation, as given), at the file's time step.
+
+commonroad-io's console messages (format deprecations and the like) go to the ``avctl.commonroad``
+logger, which ``avctl run`` writes to ``run.log`` in the run's directory.
 """
 
 from __future__ import annotations
 
+import contextlib
+import copy
+import io
+import logging
 import math
-from collections import deque
+import warnings
 from pathlib import Path as FsPath
 from typing import Any
 
@@ -20,10 +42,43 @@ import numpy as np
 from avctl.errors import ConfigError, ScenarioError
 from avctl.road.path import Path
 from avctl.road.profile import Profile
-from avctl.road.scenario import Scenario
+from avctl.road.scenario import KPH, Scenario, StartState
+from avctl.road.traffic import Goal, RoadUser, Traffic
 
-SMOOTHING_M = 0.01
-"""RMS distance allowed between the reference path and the lanelets' centre vertices [m]."""
+LOG = logging.getLogger("avctl.commonroad")
+
+SMOOTHING_STEPS_M = (0.01, 0.03, 0.1, 0.2, 0.35, 0.5)
+"""RMS distances tried, in order, between the reference path and the route's centre line [m]."""
+SMOOTHING_MAX_M = SMOOTHING_STEPS_M[-1]
+BEHIND_START_M = 3.0
+"""The reference path starts this far behind the car's projection on the route [m]."""
+JOIN_TIME_S = 3.0
+"""A joining curve reaches the route no sooner than this at the initial speed [s]."""
+JOIN_DISTANCE_M = 2.0
+"""A car farther than this from its route's centre line first drives onto it along a joining
+curve; nearer, the controller closes the offset [m]."""
+DEFAULT_SPEED_KPH = 30.0
+"""Reference speed when the file gives none and the car starts (near) standing [km/h]."""
+STANDING_MPS = 1.0
+"""An initial speed below this is a standing start for the reference speed's choice [m/s]."""
+GOAL_ON_PATH_M = 3.5
+"""A goal region whose centre lies within this of the path is on the route (a lane's width) [m]."""
+DEFAULT_LIMIT_KPH = {"urban": 50.0, "country": 100.0, "highway": 130.0, "interstate": 130.0}
+"""Speed limit of a lanelet without a MAX_SPEED sign, by its type [km/h]."""
+
+
+@contextlib.contextmanager
+def _quiet():
+    """commonroad-io prints and warns about old formats; keep that off the console, in the log."""
+    out = io.StringIO()
+    with warnings.catch_warnings(record=True) as caught, contextlib.redirect_stdout(out):
+        warnings.simplefilter("always")
+        yield
+    for line in out.getvalue().splitlines():
+        if line.strip():
+            LOG.info(line)
+    for w in caught:
+        LOG.info("%s: %s", w.category.__name__, w.message)
 
 
 def _open(path: FsPath):  # type: ignore[no-untyped-def]
@@ -34,106 +89,361 @@ def _open(path: FsPath):  # type: ignore[no-untyped-def]
     if not path.is_file():
         raise ScenarioError(f"{path}: no such file")
     try:
-        return CommonRoadFileReader(str(path)).open()
+        with _quiet():
+            return CommonRoadFileReader(str(path)).open()
     except Exception as exc:  # noqa: BLE001 - the reader raises many kinds for a bad file
         raise ScenarioError(f"{path}: not a readable CommonRoad file ({type(exc).__name__}: {exc})") from None
 
 
-def _route(network: Any, start: int, goals: set[int]) -> list[int]:
-    """Lanelet ids from ``start`` to the nearest goal, or along first successors to the end."""
-    if goals:
-        parent: dict[int, int | None] = {start: None}
-        queue = deque([start])
-        while queue:
-            lid = queue.popleft()
-            if lid in goals:
-                route = [lid]
-                while parent[route[-1]] is not None:
-                    route.append(parent[route[-1]])  # type: ignore[arg-type]
-                return route[::-1]
-            for nxt in network.find_lanelet_by_id(lid).successor or []:
-                if nxt not in parent:
-                    parent[nxt] = lid
-                    queue.append(nxt)
-    route, seen = [start], {start}
-    while True:
-        successors = network.find_lanelet_by_id(route[-1]).successor or []
-        nxt = next((s for s in successors if s not in seen), None)
-        if nxt is None:
-            return route
-        route.append(nxt)
-        seen.add(nxt)
+def _start_state(file: FsPath, init: Any) -> StartState:
+    try:
+        position = np.asarray(init.position, dtype=float).reshape(2)
+        heading, speed = float(init.orientation), float(init.velocity)
+    except (AttributeError, TypeError, ValueError):
+        raise ScenarioError(f"{file}: the initial state needs an exact position, orientation and velocity") from None
+    if not (np.all(np.isfinite(position)) and math.isfinite(heading) and math.isfinite(speed)):
+        raise ScenarioError(f"{file}: the initial state has non-finite values")
+    return StartState(
+        float(position[0]),
+        float(position[1]),
+        heading,
+        max(speed, 0.0),
+        float(getattr(init, "yaw_rate", 0.0) or 0.0),
+        float(getattr(init, "slip_angle", 0.0) or 0.0),
+    )
 
 
-def _speed_limit(network: Any, lanelet_id: int) -> float:
-    """The smallest MAX_SPEED sign on a lanelet [m/s], or inf."""
+def _lanelet_heading(lanelet: Any, xy: np.ndarray) -> tuple[float, float]:
+    """(distance from ``xy`` to the lanelet's centre line, the centre line's heading there)."""
+    c = np.asarray(lanelet.center_vertices, dtype=float)
+    if len(c) < 2:
+        return math.inf, 0.0
+    seg = np.diff(c, axis=0)
+    rel = xy - c[:-1]
+    u = np.clip(np.einsum("ij,ij->i", rel, seg) / np.maximum(np.einsum("ij,ij->i", seg, seg), 1e-12), 0, 1)
+    d = np.hypot(*(c[:-1] + u[:, None] * seg - xy).T)
+    i = int(np.argmin(d))
+    return float(d[i]), math.atan2(seg[i, 1], seg[i, 0])
+
+
+def _routing_problem(network: Any, problem: Any, start: StartState, file: FsPath) -> Any:
+    """The planning problem to route with: as given when the start is on a lanelet; else a copy
+    whose start is moved onto the nearest lanelet that runs within 90 deg of the car's heading."""
+    xy = np.array([start.x_m, start.y_m])
+    if network.find_lanelet_by_position([xy])[0]:
+        return problem
+    best: tuple[float, Any] | None = None
+    for lanelet in network.lanelets:
+        d, h = _lanelet_heading(lanelet, xy)
+        if abs(math.remainder(h - start.psi_rad, 2 * math.pi)) < math.pi / 2 and (best is None or d < best[0]):
+            best = (d, lanelet)
+    if best is None:
+        raise ScenarioError(f"{file}: no lanelet runs the car's way near its start {xy.round(2).tolist()}")
+    c = np.asarray(best[1].center_vertices, dtype=float)
+    nearest = c[int(np.argmin(np.hypot(*(c - xy).T)))]
+    moved = copy.deepcopy(problem)
+    moved.initial_state.position = nearest
+    LOG.info("start %s is on no lanelet: routing from lanelet %s, %.1f m away", xy, best[1].lanelet_id, best[0])
+    return moved
+
+
+def _route(network: Any, problem: Any, file: FsPath) -> Any:
+    """The reference path object of commonroad-route-planner for the planning problem."""
+    try:
+        from commonroad_route_planner.reference_path_planner import ReferencePathPlanner
+        from commonroad_route_planner.route_planner import RoutePlanner
+    except ImportError:
+        raise ConfigError("CommonRoad routes need commonroad-route-planner: pip install 'avctl[commonroad]'") from None
+    try:
+        with _quiet():
+            routes = RoutePlanner(network, problem, logging_level=logging.CRITICAL).plan_routes()
+            planner = ReferencePathPlanner(network, problem, routes, logging_level=logging.CRITICAL)
+            return planner.plan_shortest_reference_path(retrieve_shortest=True, consider_least_lance_changes=True)
+    except (ValueError, KeyError, IndexError) as exc:
+        raise ScenarioError(f"{file}: no route from the start to the goal ({exc})") from None
+
+
+def _smoothed_path(xy: np.ndarray, turning_radius_m: float, file: FsPath) -> Path:
+    """The least smoothed path through ``xy`` whose radius stays above the turning radius."""
+    keep = np.concatenate([[True], np.hypot(*np.diff(xy, axis=0).T) > 1e-3])
+    xy = xy[keep]
+    if len(xy) < 3:
+        raise ScenarioError(f"{file}: the route's centre line has {len(xy)} distinct points (needs 3)")
+    path = None
+    for sigma in SMOOTHING_STEPS_M:
+        try:
+            path = Path(xy[:, 0], xy[:, 1], smoothing_m=sigma)
+        except ScenarioError as exc:
+            raise ScenarioError(f"{file}: {exc}") from None
+        if not path.tighter_than(turning_radius_m):
+            break
+    assert path is not None
+    return path
+
+
+def _arc_lengths(xy: np.ndarray) -> np.ndarray:
+    return np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(xy, axis=0).T))])
+
+
+def _foot(ref_xy: np.ndarray, xy: np.ndarray) -> tuple[float, float]:
+    """(arc length of the point of the polyline nearest ``xy``, its distance) [m]."""
+    seg = np.diff(ref_xy, axis=0)
+    rel = xy - ref_xy[:-1]
+    u = np.clip(np.einsum("ij,ij->i", rel, seg) / np.maximum(np.einsum("ij,ij->i", seg, seg), 1e-12), 0, 1)
+    foot = ref_xy[:-1] + u[:, None] * seg
+    d = np.hypot(*(foot - xy).T)
+    i = int(np.argmin(d))
+    return float(_arc_lengths(ref_xy)[i] + u[i] * math.hypot(*seg[i])), float(d[i])
+
+
+def _at(ref_xy: np.ndarray, length: np.ndarray, s: float) -> np.ndarray:
+    return np.array([np.interp(s, length, ref_xy[:, 0]), np.interp(s, length, ref_xy[:, 1])])
+
+
+def _path_points(ref_xy: np.ndarray, start: StartState) -> np.ndarray:
+    """The reference path's points: the route's centre line from ``BEHIND_START_M`` behind the
+    car's nearest point on it. A car more than ``JOIN_DISTANCE_M`` off the route first joins it:
+    a cubic Hermite curve from the car's pose to the route, meeting it tangentially twice as far
+    ahead as the car is off it, or ``JOIN_TIME_S`` of its initial speed ahead, at least 10 m."""
+    xy = np.array([start.x_m, start.y_m])
+    length = _arc_lengths(ref_xy)
+    s_car, off = _foot(ref_xy, xy)
+    if off > JOIN_DISTANCE_M:
+        s_join = min(s_car + max(2.0 * off, 10.0, JOIN_TIME_S * start.speed_mps), length[-1])
+        p1 = _at(ref_xy, length, s_join)
+        t1 = _at(ref_xy, length, min(s_join + 0.5, length[-1])) - _at(ref_xy, length, s_join - 0.5)
+        t1 /= max(np.hypot(*t1), 1e-12)
+        chord = float(np.hypot(*(p1 - xy)))
+        t0 = np.array([math.cos(start.psi_rad), math.sin(start.psi_rad)])
+        u = np.linspace(0.0, 1.0, max(10, round(chord / 0.5)))[:, None]
+        h00, h10, h01, h11 = 2 * u**3 - 3 * u**2 + 1, u**3 - 2 * u**2 + u, -2 * u**3 + 3 * u**2, u**3 - u**2
+        joint = h00 * xy + h10 * chord * t0 + h01 * p1 + h11 * chord * t1
+        behind = xy - t0 * BEHIND_START_M
+        LOG.info("the car starts %.1f m off its route: a %.0f m curve joins it", off, chord)
+        return np.vstack([behind, joint, ref_xy[length > s_join + 0.25]])
+    s0 = s_car - BEHIND_START_M
+    if s0 < 0.0:  # the route begins ahead of the car: extend it back along its first direction
+        d = (ref_xy[1] - ref_xy[0]) / max(math.hypot(*(ref_xy[1] - ref_xy[0])), 1e-12)
+        return np.vstack([ref_xy[0] + d * s0, ref_xy])
+    return np.vstack([_at(ref_xy, length, s0), ref_xy[length > s0]])
+
+
+def _speed_limit(network: Any, lanelet: Any) -> float:
+    """A lanelet's limit [m/s]: its smallest MAX_SPEED sign, else its type's default, else inf."""
     limit = math.inf
-    for sign_id in network.find_lanelet_by_id(lanelet_id).traffic_signs or []:
+    for sign_id in lanelet.traffic_signs or []:
         for element in network.find_traffic_sign_by_id(sign_id).traffic_sign_elements:
             if element.traffic_sign_element_id.name == "MAX_SPEED" and element.additional_values:
                 try:
                     limit = min(limit, float(element.additional_values[0]))
                 except ValueError:
                     continue
-    return limit
+    if math.isfinite(limit):
+        return limit
+    types = {getattr(t, "value", str(t)) for t in (lanelet.lanelet_type or set())}
+    defaults = [DEFAULT_LIMIT_KPH[t] * KPH for t in types if t in DEFAULT_LIMIT_KPH]
+    return min(defaults) if defaults else math.inf
 
 
-def load_commonroad(file: str | FsPath) -> Scenario:
-    """A :class:`~avctl.road.scenario.Scenario` from a CommonRoad file (see the module doc)."""
+def _goal(goal_region: Any, dt: float) -> Goal:
+    """The planning problem's goal as a :class:`~avctl.road.traffic.Goal` (its own test)."""
+    from commonroad.scenario.state import CustomState
+
+    def reached(t: float, x: float, y: float, psi: float, v: float) -> bool:
+        state = CustomState(
+            position=np.array([x, y]), orientation=math.remainder(psi, 2 * math.pi), velocity=v, time_step=round(t / dt)
+        )
+        try:
+            return bool(goal_region.is_reached(state))
+        except (AttributeError, ValueError):
+            return False
+
+    lo, hi, speeds, centre, parts = math.inf, -math.inf, None, None, []
+    for s in goal_region.state_list:
+        ts = getattr(s, "time_step", None)
+        if ts is not None:
+            lo, hi = min(lo, ts.start * dt), max(hi, ts.end * dt)
+        vel = getattr(s, "velocity", None)
+        if vel is not None and hasattr(vel, "start"):
+            speeds = (float(vel.start), float(vel.end))
+        pos = getattr(s, "position", None)
+        if pos is not None and centre is None:
+            shapes = getattr(pos, "shapes", [pos])
+            c = getattr(shapes[0], "center", None)
+            if c is not None:
+                centre = (float(c[0]), float(c[1]))
+    if lo == math.inf:
+        lo, hi = 0.0, math.inf
+    parts.append(f"t in [{lo:g}, {hi:g}] s")
+    if speeds:
+        parts.append(f"v in [{speeds[0]:g}, {speeds[1]:g}] m/s")
+    if centre:
+        parts.append(f"region near ({centre[0]:.1f}, {centre[1]:.1f})")
+    has_position = any(getattr(s, "position", None) is not None for s in goal_region.state_list)
+    return Goal(reached, (lo, hi), centre, ", ".join(parts), speeds, has_position=has_position)
+
+
+def _exact(value: Any, default: float = 0.0) -> float:
+    """A state attribute as a number: an interval's middle, or ``default`` when absent."""
+    if value is None:
+        return default
+    if hasattr(value, "start") and hasattr(value, "end"):
+        return 0.5 * (float(value.start) + float(value.end))
+    return float(value)
+
+
+def _xy(position: Any) -> tuple[float, float]:
+    """A state's position: the point, or the centre of an uncertain position's (first) shape."""
+    shape = getattr(position, "shapes", [position])[0]
+    centre = getattr(shape, "center", shape)
+    return float(centre[0]), float(centre[1])
+
+
+def _traffic(cr: Any) -> Traffic:
+    """Every dynamic and static obstacle, with the drivability checker's collision test."""
+    users, shapes = [], []
+    for obstacle in [*cr.dynamic_obstacles, *cr.static_obstacles]:
+        states = [obstacle.initial_state]
+        prediction = getattr(obstacle, "prediction", None)
+        trajectory = getattr(prediction, "trajectory", None)
+        if trajectory is not None:
+            states += list(trajectory.state_list)
+        shape = obstacle.obstacle_shape
+        length = float(getattr(shape, "length", 2 * getattr(shape, "radius", 0.5)))
+        width = float(getattr(shape, "width", 2 * getattr(shape, "radius", 0.5)))
+        static = obstacle in cr.static_obstacles
+        kept = states[:1] if static else states
+        users.append(
+            RoadUser(
+                int(obstacle.obstacle_id),
+                obstacle.obstacle_type.value,
+                length,
+                width,
+                np.array([0.0 if static else _exact(s.time_step) * cr.dt for s in kept]),
+                np.array([_xy(s.position)[0] for s in kept]),
+                np.array([_xy(s.position)[1] for s in kept]),
+                np.array([_exact(getattr(s, "orientation", None)) for s in kept]),
+                np.array([_exact(getattr(s, "velocity", None)) for s in kept]),
+            )
+        )
+        shapes.append(obstacle)
+    return Traffic(tuple(users), _collision_test(shapes, users, cr.dt) if users else None)
+
+
+def _collision_test(obstacles: list[Any], users: list[RoadUser], dt: float):  # type: ignore[no-untyped-def]
+    """``collision(t, x, y, psi, length, width)`` with commonroad-drivability-checker, or None
+    without it (the run then judges no collisions and says so)."""
+    try:
+        import commonroad_dc.pycrcc as pycrcc
+        from commonroad_dc.collision.collision_detection.pycrcc_collision_dispatch import create_collision_object
+    except ImportError:
+        LOG.warning("commonroad-drivability-checker is not installed: collisions are not judged")
+        return None
+    objects = [create_collision_object(o) for o in obstacles]
+
+    def collision(t: float, x: float, y: float, psi: float, length: float, width: float) -> RoadUser | None:
+        ego = pycrcc.RectOBB(0.5 * length, 0.5 * width, psi, x, y)
+        k = round(t / dt)
+        for user, obj in zip(users, objects, strict=True):
+            if isinstance(obj, pycrcc.TimeVariantCollisionObject):
+                if not obj.time_start_idx() <= k <= obj.time_end_idx():
+                    continue
+                obj = obj.obstacle_at_time(k)
+            if obj.collide(ego):
+                return user
+        return None
+
+    return collision
+
+
+def _reference_speed(
+    network: Any, route: Any, path: Path, start: StartState, goal: Goal, speed_kph: float | None
+) -> tuple[Profile, str]:
+    """The speed reference along the path (see the module doc) and where it came from."""
+    s_goal = None  # where along the path the goal is, when it is on it (within a lane's width)
+    if goal.centre_xy is not None:
+        on_path = path.project(*goal.centre_xy)
+        if abs(on_path.lateral_error_m) < GOAL_ON_PATH_M:
+            s_goal = on_path.s_m
+    if speed_kph is not None:
+        target, why = speed_kph * KPH, "scenario.speed_kph"
+    elif s_goal is not None and math.isfinite(goal.time_s[1]) and goal.time_s[1] > 0:
+        t_goal = 0.5 * (goal.time_s[0] + goal.time_s[1])
+        ahead = s_goal - path.project(start.x_m, start.y_m).s_m
+        target, why = max(ahead, 0.0) / max(t_goal, 0.1), "the goal region at the middle of its time interval"
+        if target < STANDING_MPS:
+            target, why = (
+                max(start.speed_mps, DEFAULT_SPEED_KPH * KPH),
+                "the initial speed or the default (the goal is at hand)",
+            )
+    elif start.speed_mps >= STANDING_MPS:
+        target, why = start.speed_mps, "the initial speed"
+    else:
+        target, why = DEFAULT_SPEED_KPH * KPH, f"the default {DEFAULT_SPEED_KPH:g} km/h (a standing start)"
+    at_goal = target
+    if goal.speed_mps is not None and speed_kph is None:
+        # The goal's speed interval holds at the goal; with no goal position, everywhere.
+        at_goal = min(max(target, goal.speed_mps[0]), goal.speed_mps[1])
+        why += f", {at_goal:.1f} m/s at the goal (its speed interval)"
+        if not goal.has_position:
+            target = at_goal
+    # Each route lanelet's limit, from where it begins along the path.
+    knots, values = [0.0], [target]
+    for lid in route.lanelet_ids:
+        lanelet = network.find_lanelet_by_id(lid)
+        limit = _speed_limit(network, lanelet)
+        first = np.asarray(lanelet.center_vertices, dtype=float)[0]
+        s_at = max(path.project(float(first[0]), float(first[1])).s_m, knots[-1] + 0.02)
+        if s_at >= path.length_m:
+            break
+        knots += [s_at - 0.01, s_at]
+        values += [values[-1], min(target, limit)]
+    if s_goal is not None and at_goal != target and 0.0 < s_goal < path.length_m:
+        i = int(np.searchsorted(knots, s_goal))
+        knots = [*knots[:i], s_goal - 0.01, s_goal]
+        values = [*values[:i], values[i - 1], min(at_goal, values[i - 1])]
+    if len(knots) == 1:
+        return Profile.constant(target, "speed"), why
+    return Profile(np.array(knots), np.array(values), "speed"), why
+
+
+def load_commonroad(file: str | FsPath, turning_radius_m: float = 4.2, speed_kph: float | None = None) -> Scenario:
+    """A :class:`~avctl.road.scenario.Scenario` from a CommonRoad file (see the module doc);
+    ``turning_radius_m`` is the controller's car's (the smoothing's target) [m], ``speed_kph``
+    overrides the reference speed."""
     file = FsPath(file)
     cr, problems = _open(file)
     if not problems.planning_problem_dict:
         raise ScenarioError(f"{file}: no planning problem (where does the car start?)")
     problem = problems.planning_problem_dict[min(problems.planning_problem_dict)]
-    init = problem.initial_state
-    try:
-        position = np.asarray(init.position, dtype=float).reshape(2)
-        heading, speed = float(init.orientation), float(init.velocity)
-    except (AttributeError, TypeError, ValueError):
-        raise ScenarioError(f"{file}: the initial state needs an exact position, orientation and velocity") from None
+    start = _start_state(file, problem.initial_state)
     network = cr.lanelet_network
-    under = network.find_lanelet_by_position([position])[0]
-    if not under:
-        raise ScenarioError(f"{file}: the initial position {position.tolist()} is on no lanelet")
-    goal_lanelets = {lid for ids in (problem.goal.lanelets_of_goal_position or {}).values() for lid in ids}
-    route = _route(network, under[0], goal_lanelets)
-    points, starts = [], []
-    for lid in route:
-        vertices = np.asarray(network.find_lanelet_by_id(lid).center_vertices, dtype=float)
-        if points and np.allclose(points[-1][-1], vertices[0]):
-            vertices = vertices[1:]
-        starts.append(sum(len(p) for p in points))
-        points.append(vertices)
-    xy = np.concatenate(points)
-    # Start the path at the vertex nearest the car, so that s = 0 is where it stands.
-    first = int(np.argmin(np.hypot(*(xy[: len(points[0])] - position).T)))
-    xy = xy[first:]
-    keep = np.concatenate([[True], np.hypot(*np.diff(xy, axis=0).T) > 1e-6])
-    path = Path(xy[keep, 0], xy[keep, 1], smoothing_m=SMOOTHING_M)
-    proj = path.project(float(position[0]), float(position[1]), heading)
-    # Speed: the initial speed, capped by the signs of each lanelet from where it begins on the path.
-    knots, values = [0.0], [speed]
-    for lid, start in zip(route, starts, strict=True):
-        limit = _speed_limit(network, lid)
-        if math.isfinite(limit):
-            vx, vy = xy[max(start - first, 0)] if start - first < len(xy) else xy[-1]
-            s_at = path.project(float(vx), float(vy)).s_m
-            s_at = max(s_at, knots[-1] + 0.02)
-            knots += [s_at - 0.01, s_at]  # a step at the lanelet's start
-            values += [values[-1], min(speed, limit)]
-    speed_profile = (
-        Profile(np.array(knots), np.array(values), "speed") if len(knots) > 1 else Profile.constant(speed, "speed")
-    )
-    if speed <= 0:
-        raise ScenarioError(f"{file}: the initial speed must be > 0, got {speed}")
+    route = _route(network, _routing_problem(network, problem, start, file), file)
+    ref_xy = np.asarray(route.reference_path, dtype=float)
+    path = _smoothed_path(_path_points(ref_xy, start), turning_radius_m, file)
+    goal = _goal(problem.goal, float(cr.dt))
+    speed, why = _reference_speed(network, route, path, start, goal, speed_kph)
+    v_min = max(float(np.min(speed.values)), 1.0)
+    duration = 1.3 * path.length_m / v_min + 10.0
+    if math.isfinite(goal.time_s[1]):
+        duration = max(duration, goal.time_s[1] + 5.0)
+    traffic = _traffic(cr)
     return Scenario(
         name=str(cr.scenario_id),
-        description=f"CommonRoad {file.name}: lanelets {route}, other traffic ignored",
+        description=(
+            f"CommonRoad {file.name}: lanelets {list(route.lanelet_ids)}, {len(traffic)} other road users, "
+            f"speed from {why}; goal {goal.description}"
+        ),
         path=path,
-        speed_mps=speed_profile,
+        speed_mps=speed,
         speed_along="s",
-        duration_s=1.2 * path.length_m / speed + 5.0,
-        initial_speed_mps=speed,
-        initial_lateral_offset_m=proj.lateral_error_m,
-        initial_heading_offset_rad=proj.heading_error_rad,
+        duration_s=min(duration, 600.0),
+        initial_speed_mps=start.speed_mps,
+        start=start,
+        traffic=traffic,
+        goal=goal,
+        options_used=("speed_kph",),
     )
+
+
+__all__ = ["load_commonroad", "LOG"]

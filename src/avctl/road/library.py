@@ -399,8 +399,11 @@ DESCRIPTIONS = {
 }
 
 
-def load_scenario(name_or_file: str, opts: ScenarioOptions | None = None, car_width_m: float = 1.85) -> Scenario:
-    """A built-in scenario by name or a scenario TOML file by path, with ``opts`` applied."""
+def load_scenario(
+    name_or_file: str, opts: ScenarioOptions | None = None, car_width_m: float = 1.85, turning_radius_m: float = 4.2
+) -> Scenario:
+    """A built-in scenario by name or a scenario TOML or CommonRoad file by path, with ``opts``
+    applied; ``turning_radius_m``: the controller's car's, which a CommonRoad route is smoothed to."""
     opts = opts or ScenarioOptions()
     if name_or_file in BUILTINS:
         scenario = BUILTINS[name_or_file](opts, car_width_m)
@@ -409,7 +412,7 @@ def load_scenario(name_or_file: str, opts: ScenarioOptions | None = None, car_wi
     elif name_or_file.endswith((".xml", ".pb")):
         from avctl.road.commonroad_scenario import load_commonroad
 
-        scenario = load_commonroad(name_or_file)
+        scenario = load_commonroad(name_or_file, turning_radius_m, opts.speed_kph)
     else:
         raise ScenarioError(
             f"unknown scenario {name_or_file!r}: give a built-in name ({', '.join(BUILTINS)}), a .toml file or a "

@@ -49,6 +49,7 @@ from avctl.config import check_positive, check_range, from_dict, read_toml
 from avctl.errors import ConfigError, ScenarioError
 from avctl.road.path import Path
 from avctl.road.profile import Profile
+from avctl.road.traffic import Goal, Traffic
 from avctl.road.wind import Wind
 from avctl.vehicle.plant import Environment
 
@@ -89,6 +90,18 @@ class ScenarioOptions:
             check_range(self, "lateral_offset_m", -10.0, 10.0)
 
 
+@dataclass(frozen=True)
+class StartState:
+    """Where and how the car starts when a scenario says so exactly (a CommonRoad planning problem)."""
+
+    x_m: float
+    y_m: float
+    psi_rad: float
+    speed_mps: float
+    yaw_rate_rad_s: float = 0.0
+    sideslip_rad: float = 0.0
+
+
 @dataclass(frozen=True, eq=False)
 class Scenario:
     """A path with a speed reference, a road and a wind, and where and how the car starts."""
@@ -120,6 +133,13 @@ class Scenario:
     """The paper's reported figures by controller ("e-mpc", "mpc") and metric name."""
     options_used: tuple[str, ...] = ()
     """Which :class:`ScenarioOptions` fields this scenario accepts."""
+    start: StartState | None = None
+    """The exact start (pose, speed, yaw rate, side slip), when the scenario gives one; else the
+    car starts at the path's start, offset as configured."""
+    traffic: Traffic = field(default_factory=Traffic)
+    """The other road users."""
+    goal: Goal | None = None
+    """What the run must reach, and by when."""
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.duration_s) and self.duration_s > 0):
@@ -133,7 +153,7 @@ class Scenario:
             )
         if np.any(self.mu.values <= 0) or np.any(self.mu.values > 1.5):
             raise ScenarioError(f"{self.name}: road mu must be in (0, 1.5]")
-        if self.v0 <= 0 and float(np.max(self.speed_mps.values)) <= 0:
+        if float(np.max(self.speed_mps.values)) <= 0:
             raise ScenarioError(f"{self.name}: the speed reference is zero everywhere")
 
     @property
@@ -157,7 +177,9 @@ class Scenario:
         )
 
     def initial_pose(self) -> tuple[float, float, float]:
-        """Ground (X, Y, psi) at t = 0: the start of the path, offset as configured."""
+        """Ground (X, Y, psi) at t = 0: the exact start, or the start of the path, offset as configured."""
+        if self.start is not None:
+            return self.start.x_m, self.start.y_m, self.start.psi_rad
         x0, y0 = self.path.position(0.0)
         h0 = float(self.path.heading_at(0.0))
         d = self.initial_lateral_offset_m

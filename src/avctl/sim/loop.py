@@ -78,6 +78,9 @@ def _log_row(
         "mpc_step_us": info.step_time_us,
         "controller_step_us": step_us,
         "sensor_fault": info.sensor_fault,
+        "lead_id": info.lead_id,
+        "lead_gap_m": info.lead_gap_m,
+        "lead_speed_mps": info.lead_speed_mps,
         "wind_speed_mps": scenario.wind.scale * float(scenario.wind.speed_mps(t)),
         "wind_from_rad": float(scenario.wind.from_rad(t)),
         "mu": env_mu,
@@ -122,12 +125,48 @@ def make_plant(cfg: RunConfig, rng: np.random.Generator) -> PlantInterface:
     return CommonRoadPlant(cfg.vehicle, cfg.plant, rng, model, cfg.plant.commonroad_vehicle)
 
 
+def _place(plant: PlantInterface, scenario: Scenario) -> None:
+    """Put the car where and as the scenario starts it."""
+    x0, y0, psi0 = scenario.initial_pose()
+    start = scenario.start
+    if start is None:
+        plant.reset(x0, y0, psi0, scenario.v0)
+    else:
+        plant.reset(x0, y0, psi0, scenario.v0, 0.0, start.yaw_rate_rad_s, start.sideslip_rad)
+
+
+def _collision(scenario: Scenario, cfg: RunConfig, t: float, truth: Measurement) -> tuple[str, str, dict]:
+    """The ``collision`` status, its message and its facts, or ("", "", {})."""
+    test = scenario.traffic.collision
+    if test is None:
+        return "", "", {}
+    car = cfg.vehicle
+    # The footprint's centre: the CG moved to the middle between the front and rear ends.
+    ahead = car.cg_to_front_axle_m + car.front_overhang_m - 0.5 * car.length_m
+    c, s = math.cos(truth.psi_rad), math.sin(truth.psi_rad)
+    hit = test(t, truth.x_m + ahead * c, truth.y_m + ahead * s, truth.psi_rad, car.length_m, car.width_m)
+    if hit is None:
+        return "", "", {}
+    other = hit.state(t)
+    lon = lat = 0.0
+    if other is not None:
+        dx, dy = other[0] - truth.x_m, other[1] - truth.y_m
+        lon, lat = dx * c + dy * s, -dx * s + dy * c
+    # The ego is at fault when it ran into something ahead of it (within 45 deg of its heading).
+    at_fault = bool(lon > 0 and abs(lat) < lon)
+    facts = {"collision_time_s": t, "collision_obstacle_id": hit.id, "collision_obstacle_type": hit.kind,
+             "ego_at_fault": at_fault}  # fmt: skip
+    why = f"collision with {hit.kind} {hit.id} at t = {t:.2f} s" + (
+        " (ran into it from behind)" if at_fault else " (it was not ahead of the car)"
+    )
+    return "collision", why, facts
+
+
 def _warm_up(scenario: Scenario, cfg: RunConfig) -> None:
     """One step of a throwaway plant and controller, so that the compiled kernels are loaded (or, on
     a new machine, compiled) before the wall clock starts: the real-time factor measures the run."""
     plant = make_plant(cfg, np.random.default_rng(0))
-    x0, y0, psi0 = scenario.initial_pose()
-    plant.reset(x0, y0, psi0, scenario.v0)
+    _place(plant, scenario)
     cmd = CoordinatedController(scenario, cfg).step(plant.measure(), 0.0)
     plant.advance(cmd, scenario.environment(0.0, 0.0), cfg.plant.step_s)
     plant.diagnostics()
@@ -137,8 +176,7 @@ def simulate(scenario: Scenario, cfg: RunConfig) -> RunResult:
     """Run the coordinated controller on the plant through the scenario."""
     rng = np.random.default_rng(cfg.run.seed)
     plant = make_plant(cfg, rng)
-    x0, y0, psi0 = scenario.initial_pose()
-    plant.reset(x0, y0, psi0, scenario.v0)
+    _place(plant, scenario)
     controller = CoordinatedController(scenario, cfg)
     ts = cfg.sim.sample_time_s
     n_steps = max(1, math.ceil(scenario.duration_s / ts - 1e-9))
@@ -146,6 +184,9 @@ def simulate(scenario: Scenario, cfg: RunConfig) -> RunResult:
     status, message = "ok", ""
     s_true: float | None = None
     fault_steps = 0
+    facts: dict = {}
+    goal_time = math.nan
+    standing_s = 0.0
     _warm_up(scenario, cfg)
     wall0 = time.perf_counter()
     for k in range(n_steps):
@@ -163,11 +204,28 @@ def simulate(scenario: Scenario, cfg: RunConfig) -> RunResult:
         rows.append(_log_row(t, truth, cmd, info, proj, plant, scenario, env.mu, step_us))
         fault_steps = fault_steps + 1 if info.sensor_fault else 0
         failed, why = _failure(cfg, t, proj, truth, fault_steps)
+        if not failed:
+            failed, why, facts = _collision(scenario, cfg, t, truth)
         if failed:
             status, message = failed, why
             break
+        goal = scenario.goal
+        if (
+            goal is not None
+            and math.isnan(goal_time)
+            and goal.reached(t, truth.x_m, truth.y_m, truth.psi_rad, truth.vx_mps)
+        ):
+            goal_time = t
+            if goal.has_position:  # a goal of time alone is judged, and the run goes on
+                message = f"reached the goal at t = {t:.2f} s"
+                break
         if proj.s_m >= scenario.path.length_m - 0.05:
             message = f"reached the end of the path at t = {t:.2f} s"
+            break
+        standing_s = standing_s + ts if abs(truth.vx_mps) < 0.05 and info.v_ref_mps < 0.05 else 0.0
+        if standing_s >= cfg.sim.standstill_end_s:
+            held = f"behind road user {info.lead_id}" if info.lead_id >= 0 else "where its reference stops"
+            message = f"stood still {held} for {standing_s:.0f} s at t = {t:.2f} s"
             break
         try:
             plant.advance(cmd, env, ts)
@@ -177,6 +235,14 @@ def simulate(scenario: Scenario, cfg: RunConfig) -> RunResult:
     wall = time.perf_counter() - wall0
     trace = pd.DataFrame(rows)
     metrics = compute_metrics(trace, scenario, cfg.vehicle, ts)
+    metrics.update(facts)
+    if scenario.goal is not None:
+        metrics["goal_reached"] = bool(math.isfinite(goal_time))
+        metrics["time_to_goal_s"] = goal_time
+        if not math.isfinite(goal_time) and status == "ok":
+            message = (message or f"the time limit at t = {trace.t_s.iloc[-1]:.2f} s") + ", goal not reached"
+    elif not message:
+        message = f"the time limit at t = {trace.t_s.iloc[-1]:.2f} s"
     metrics["wall_time_s"] = wall
     metrics["real_time_factor"] = metrics["sim_time_s"] / wall if wall > 0 else float("nan")
     return RunResult(
@@ -200,5 +266,12 @@ def run(
 ) -> RunResult:
     """Resolve the configuration, load the scenario and simulate (what ``avctl run`` does)."""
     cfg = load_run_config(config_file, overrides, scenario_name, controller, seed)
-    scenario = load_scenario(scenario_name, cfg.scenario, cfg.vehicle.width_m)
-    return simulate(scenario, cfg)
+    return simulate(scenario_for(scenario_name, cfg), cfg)
+
+
+def scenario_for(name_or_file: str, cfg: RunConfig) -> Scenario:
+    """The scenario a configuration runs: the cone gates from the plant car's width, a CommonRoad
+    route smoothed to the controller's car's turning radius."""
+    car = cfg.nominal.vehicle
+    turning_radius = car.wheelbase_m / math.tan(car.steer_max_rad)
+    return load_scenario(name_or_file, cfg.scenario, cfg.vehicle.width_m, turning_radius)

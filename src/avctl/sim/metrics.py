@@ -54,6 +54,24 @@ def cones_hit(trace: pd.DataFrame, cones: np.ndarray, car: VehicleParams, rate_h
     return int(hit.sum())
 
 
+def following_metrics(trace: pd.DataFrame) -> dict[str, float]:
+    """Car-following figures over the steps with a lead: the smallest bumper-to-bumper gap, time
+    headway (gap over the car's speed, while moving) and time to collision (gap over the closing
+    speed, while closing) [m, s]; NaN where there was no lead. Standard definitions, computed
+    here from the logged lead (commonroad-crime's need its whole scenario object per step)."""
+    gap = trace["lead_gap_m"].to_numpy()
+    v = trace["vx_mps"].to_numpy()
+    closing = v - trace["lead_speed_mps"].to_numpy()
+    has = np.isfinite(gap)
+    moving = has & (v > 0.5)
+    approaching = has & (closing > 0.1)
+    return {
+        "min_gap_m": float(gap[has].min()) if has.any() else float("nan"),
+        "min_time_headway_s": float((gap[moving] / v[moving]).min()) if moving.any() else float("nan"),
+        "min_ttc_s": float((gap[approaching] / closing[approaching]).min()) if approaching.any() else float("nan"),
+    }
+
+
 def compute_metrics(trace: pd.DataFrame, scenario: Scenario, car: VehicleParams, ts: float) -> dict[str, float]:
     """The metrics of one run from its trace."""
     m: dict[str, float] = {}
@@ -86,6 +104,10 @@ def compute_metrics(trace: pd.DataFrame, scenario: Scenario, car: VehicleParams,
     m["distance_m"] = float(trace["s_m"].iloc[-1]) if len(trace) else 0.0
     if scenario.cones is not None:
         m["cones_hit"] = cones_hit(trace, scenario.cones, car)
+    if len(scenario.traffic):
+        m.update(following_metrics(trace))
+    tight = scenario.path.tighter_than(car.wheelbase_m / math.tan(car.steer_max_rad))
+    m["path_tighter_than_car_m"] = float(sum(b - a for a, b, _ in tight))
     ref = scenario.reference
     if ref is not None and "Y_ref_m" in ref:
         # The paper's own measure for the general trajectory: global Y at equal time.

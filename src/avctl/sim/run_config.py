@@ -13,6 +13,7 @@ Sections (each a table in a ``--config`` file, each key settable by ``--set sect
     [mpc]      MPCSettings
     [rls]      RLSSettings
     [friction] FrictionSettings: the online road-friction estimate
+    [follow]   FollowSettings: the time gap to the road user ahead
     [planner]  PlannerSettings
     [sim]      SimSettings: controller sample time and the run's failure bounds
     [baseline] settings of the classical peers (pure pursuit, Stanley, LQR)
@@ -40,6 +41,7 @@ from avctl.config import (
 )
 from avctl.control.baselines import BaselineSettings
 from avctl.control.estimation import FrictionSettings, RLSSettings
+from avctl.control.following import FollowSettings
 from avctl.control.mpc import MPCSettings
 from avctl.control.pid import PIDSettings
 from avctl.control.speed_planner import PlannerSettings
@@ -76,6 +78,9 @@ class SimSettings:
     this ends the run with status ``lost-control`` [deg]."""
     min_speed_mps: float = -0.5
     """A speed below this (rolling backwards) ends the run with status ``lost-control`` [m/s]."""
+    standstill_end_s: float = 10.0
+    """A run whose car has stood still this long, with nothing asking it to move, ends (held behind
+    a standing road user, or stopped where its reference stops) [s]."""
     sensor_fault_max_s: float = 1.0
     """Non-finite measurements for longer than this end the run with status ``sensor-fault``; until
     then the controller holds its last command [s]."""
@@ -116,6 +121,7 @@ class RunConfig:
     mpc: MPCSettings = field(default_factory=MPCSettings)
     rls: RLSSettings = field(default_factory=RLSSettings)
     friction: FrictionSettings = field(default_factory=FrictionSettings)
+    follow: FollowSettings = field(default_factory=FollowSettings)
     planner: PlannerSettings = field(default_factory=PlannerSettings)
     sim: SimSettings = field(default_factory=SimSettings)
     baseline: BaselineSettings = field(default_factory=BaselineSettings)
@@ -138,6 +144,7 @@ SECTIONS: dict[str, type] = {
     "mpc": MPCSettings,
     "rls": RLSSettings,
     "friction": FrictionSettings,
+    "follow": FollowSettings,
     "planner": PlannerSettings,
     "sim": SimSettings,
     "baseline": BaselineSettings,

@@ -13,8 +13,7 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
 from avctl.config import dumps_toml
 from avctl.control.coordinator import CoordinatedController
-from avctl.road.library import load_scenario
-from avctl.sim.loop import simulate
+from avctl.sim.loop import scenario_for, simulate
 from avctl.sim.run_config import load_run_config
 from avctl.tuning.pid_tuning import SpeedObjective, TuningSettings, speed_profile, tune_pid
 from avctl.tuning.pso import PSOResult
@@ -53,7 +52,7 @@ def tune_and_write(
 ) -> dict[str, Any]:
     """Tune, write gains.toml, history.parquet, convergence.png and speed.png; return a summary."""
     cfg = load_run_config(config_file, overrides, scenario_name, None, seed)
-    scenario = load_scenario(scenario_name, cfg.scenario, cfg.vehicle.width_m)
+    scenario = scenario_for(scenario_name, cfg)
     ts = cfg.sim.sample_time_s
     # Tuned offline on the controller's nominal car and assumed friction, as it plans.
     profile = speed_profile(scenario, CoordinatedController(scenario, cfg).planner, ts, cfg.nominal.mu)

@@ -287,9 +287,17 @@ class CommonRoadPlant:
     # ---- the plant interface ---------------------------------------------------------------------
 
     def reset(
-        self, x_m: float = 0.0, y_m: float = 0.0, psi_rad: float = 0.0, speed_mps: float = 0.0, t: float = 0.0
+        self,
+        x_m: float = 0.0,
+        y_m: float = 0.0,
+        psi_rad: float = 0.0,
+        speed_mps: float = 0.0,
+        t: float = 0.0,
+        yaw_rate_rad_s: float = 0.0,
+        sideslip_rad: float = 0.0,
     ) -> None:
-        self.x = np.asarray(self._init([x_m, y_m, 0.0, speed_mps, psi_rad, 0.0, 0.0], self.p), dtype=float)
+        state = [x_m, y_m, 0.0, speed_mps, psi_rad, yaw_rate_rad_s, sideslip_rad]
+        self.x = np.asarray(self._init(state, self.p), dtype=float)
         self.pedals[:] = 0.0
         self._truth = None
         self.t = t

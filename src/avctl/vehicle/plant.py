@@ -182,7 +182,14 @@ class PlantInterface(Protocol):
     params: VehicleParams
 
     def reset(
-        self, x_m: float = 0.0, y_m: float = 0.0, psi_rad: float = 0.0, speed_mps: float = 0.0, t: float = 0.0
+        self,
+        x_m: float = 0.0,
+        y_m: float = 0.0,
+        psi_rad: float = 0.0,
+        speed_mps: float = 0.0,
+        t: float = 0.0,
+        yaw_rate_rad_s: float = 0.0,
+        sideslip_rad: float = 0.0,
     ) -> None: ...
 
     def advance(self, command: Command, env: Environment, dt: float) -> None: ...
@@ -222,13 +229,22 @@ class Plant:
         self._truth: Measurement | None = None  # the true measurement at the current state, likewise
 
     def reset(
-        self, x_m: float = 0.0, y_m: float = 0.0, psi_rad: float = 0.0, speed_mps: float = 0.0, t: float = 0.0
+        self,
+        x_m: float = 0.0,
+        y_m: float = 0.0,
+        psi_rad: float = 0.0,
+        speed_mps: float = 0.0,
+        t: float = 0.0,
+        yaw_rate_rad_s: float = 0.0,
+        sideslip_rad: float = 0.0,
     ) -> None:
-        """Place the car, rolling straight at ``speed_mps`` with free-rolling wheels."""
+        """Place the car at ``speed_mps`` (the speed's direction ``sideslip_rad`` off the body's),
+        turning at ``yaw_rate_rad_s``, with free-rolling wheels and the steering straight."""
         self.state[:] = 0.0
         self.state[S.X], self.state[S.Y], self.state[S.PSI] = x_m, y_m, psi_rad
-        self.state[S.VX] = speed_mps
-        self.state[S.OMEGA_FL : S.OMEGA_RR + 1] = speed_mps / self.params.wheel_radius_m
+        vx = speed_mps * math.cos(sideslip_rad)
+        self.state[S.VX], self.state[S.VY], self.state[S.R] = vx, speed_mps * math.sin(sideslip_rad), yaw_rate_rad_s
+        self.state[S.OMEGA_FL : S.OMEGA_RR + 1] = vx / self.params.wheel_radius_m
         self.t = t
         self._u[:] = 0.0
         self._outputs = self._truth = None

@@ -1,0 +1,113 @@
+"""Every CommonRoad file in a folder, run as a user runs it: ``avctl run FILE.xml``.
+
+Usage: ``python benchmarks/bench_commonroad.py [FOLDER] [--controller e-mpc] [--workers N]
+[--markdown]`` (default folder ``../shared/data/commonroad/``). Each file runs through the CLI's
+``main`` (exit code, run directory, run.log), in a process pool. ``after_settle`` is the largest
+|cross-track error| after the first 3 s, or after the initial offset has halved, whichever is
+later; the start offset is the distance between the planning problem's position and the trace's
+first one. Last line: JSON.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import tempfile
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from bench_robustness import after_settle  # noqa: E402
+
+DEFAULT_FOLDER = Path(__file__).resolve().parents[2] / "shared" / "data" / "commonroad"
+
+
+def run_file(job: tuple[str, str, str]) -> dict:
+    import contextlib
+    import io
+
+    import pandas as pd
+
+    from avctl.cli import main
+
+    file, controller, out_root = job
+    out = Path(out_root) / Path(file).stem
+    err = io.StringIO()
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(err):
+        code = main(["run", file, "--controller", controller, "--out", str(out), "--no-figures"])
+    row: dict = {"file": Path(file).stem, "exit": code, "stderr": err.getvalue().strip()[-300:]}
+    if code != 0 or not (out / "metrics.json").is_file():
+        return row
+    metrics = json.loads((out / "metrics.json").read_text())
+    trace = pd.read_parquet(out / "trace.parquet")
+    from avctl.road.commonroad_scenario import _open, _start_state
+
+    _, problems = _open(Path(file))
+    start = _start_state(Path(file), problems.planning_problem_dict[min(problems.planning_problem_dict)].initial_state)
+    row.update(
+        status=metrics["status"],
+        message=metrics.get("message", ""),
+        goal_reached=metrics.get("goal_reached"),
+        ego_at_fault=metrics.get("ego_at_fault"),
+        collision_with=metrics.get("collision_obstacle_type"),
+        after_settle_m=after_settle(trace.t_s.to_numpy(), trace.lateral_error_m.to_numpy()),
+        start_offset_m=math.hypot(trace.x_m.iloc[0] - start.x_m, trace.y_m.iloc[0] - start.y_m),
+        tighter_m=metrics.get("path_tighter_than_car_m", 0.0),
+        max_speed_mps=float(trace.vx_mps.max()),
+    )
+    return row
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("folder", nargs="?", type=Path, default=DEFAULT_FOLDER)
+    ap.add_argument("--controller", default="e-mpc")
+    ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    ap.add_argument("--markdown", action="store_true", help="print the README's table")
+    args = ap.parse_args()
+    files = sorted(str(p) for p in args.folder.glob("*.xml"))
+    with tempfile.TemporaryDirectory() as tmp, ProcessPoolExecutor(max_workers=args.workers) as pool:
+        rows = list(pool.map(run_file, [(f, args.controller, tmp) for f in files], chunksize=1))
+    for r in rows:
+        if r["exit"] != 0:
+            print(f"{r['file']}: exit {r['exit']}: {r['stderr']}", file=sys.stderr)
+    if args.markdown:
+        print("| scenario | status | goal | after settle [m] | note |")
+        print("|---|---|---|---|---|")
+        for r in rows:
+            if r["exit"] != 0:
+                print(f"| {r['file']} | exit {r['exit']} | | | {r['stderr'][:60]} |")
+                continue
+            goal = {True: "reached", False: "missed", None: "-"}[r["goal_reached"]]
+            note = r["message"] if r["status"] != "ok" else ""
+            print(f"| {r['file']} | {r['status']} | {goal} | {r['after_settle_m']:.3f} | {note} |")
+    done = [r for r in rows if r["exit"] == 0]
+    settle = np.array([r["after_settle_m"] for r in done if np.isfinite(r["after_settle_m"])])
+    collisions = [r for r in done if r["status"] == "collision"]
+    print(
+        json.dumps(
+            {
+                "scenarios": len(rows),
+                "controller": args.controller,
+                "exit_nonzero": sum(r["exit"] != 0 for r in rows),
+                "runs_ok": sum(r.get("status") == "ok" for r in done),
+                "collisions": len(collisions),
+                "collisions_ego_at_fault": sum(bool(r["ego_at_fault"]) for r in collisions),
+                "goals_reached": sum(r["goal_reached"] is True for r in done),
+                "goals_total": sum(r["goal_reached"] is not None for r in done),
+                "median_after_settle_m": float(np.median(settle)) if settle.size else math.nan,
+                "p90_after_settle_m": float(np.percentile(settle, 90)) if settle.size else math.nan,
+                "start_offset_max_m": max((r["start_offset_m"] for r in done), default=math.nan),
+                "statuses": {r["file"]: r.get("status", f"exit {r['exit']}") for r in rows},
+            }
+        )
+    )
+
+
+if __name__ == "__main__":
+    main()

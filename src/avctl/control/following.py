@@ -1,0 +1,127 @@
+"""The following policy: the road user ahead on the route shapes the speed the PID tracks.
+
+Adaptive cruise control with a constant time gap (ours; the paper has no traffic). Each step the
+road users present (:class:`~avctl.road.traffic.Traffic`, read at the current time) are projected
+on the reference path; the nearest one ahead whose footprint reaches into the car's corridor is
+the lead. A pedestrian or cyclist whose own trajectory enters the corridor within ``preview_s``
+is a standing target where it enters. With the bumper-to-bumper gap ``g`` and the lead's speed
+along the path ``v_l``, the desired gap is ``g* = d_0 + T v`` and the speed to track
+
+    v_follow = min(v_l + (g - g*) / tau,  sqrt(v_l^2 + 2 b (g - d_0)))
+
+(the first closes the gap error in about ``tau``; the second is the speed from which a
+comfortable deceleration ``b`` still stops ``d_0`` behind a lead that stops), never below zero.
+The planner's speed (curvature, steering, friction) is the ceiling: the PID tracks
+``min(v_planned, v_follow)``, so following never asks for more than the road allows and the
+road never pushes the car into the lead.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from avctl.config import check_positive
+from avctl.road.path import Path
+from avctl.road.traffic import RoadUser, Traffic
+
+
+@dataclass(frozen=True)
+class FollowSettings:
+    """Settings of the following policy."""
+
+    enabled: bool = True
+    """Follow the road user ahead (when the scenario has other road users)."""
+    time_gap_s: float = 1.8
+    """Time gap T kept to the lead [s] (the two-second rule, less a little, as ACC systems offer)."""
+    standstill_m: float = 2.0
+    """Gap d_0 kept behind a standing lead [m]."""
+    gap_time_constant_s: float = 2.0
+    """Time tau in which a gap error is closed [s]."""
+    comfort_decel_mps2: float = 2.5
+    """Deceleration b the stopping bound plans with [m/s^2]."""
+    corridor_margin_m: float = 0.3
+    """A road user counts as in the car's way when its footprint comes within half the car's
+    width plus this of the path [m]."""
+    lookahead_m: float = 150.0
+    """Road users farther along the path than this are ignored [m]."""
+    preview_s: float = 3.0
+    """A pedestrian's or cyclist's trajectory is read this far ahead for a crossing [s]."""
+
+    def __post_init__(self) -> None:
+        check_positive(
+            self,
+            "time_gap_s",
+            "standstill_m",
+            "gap_time_constant_s",
+            "comfort_decel_mps2",
+            "lookahead_m",
+            "preview_s",
+        )
+
+
+@dataclass(frozen=True)
+class Lead:
+    """The road user the car follows at one step."""
+
+    user: RoadUser
+    gap_m: float
+    """Bumper-to-bumper gap along the path [m]."""
+    speed_mps: float
+    """Its speed along the path [m/s] (0 for a crossing pedestrian's target)."""
+
+
+class Follower:
+    """The lead and the speed to follow it at (see the module doc)."""
+
+    def __init__(self, settings: FollowSettings, traffic: Traffic, path: Path, front_m: float, width_m: float):
+        """``front_m``: the car's front end ahead of its reference point; ``width_m``: its width."""
+        self.settings, self.traffic, self.path = settings, traffic, path
+        self.front_m, self.half_width_m = front_m, 0.5 * width_m
+
+    def lead(self, t: float, s_ego: float) -> Lead | None:
+        """The nearest road user in the car's way ahead at time ``t``, or None."""
+        s = self.settings
+        if not s.enabled or not len(self.traffic):
+            return None
+        best: Lead | None = None
+        for user, (x, y, psi, v) in self.traffic.at(t):
+            found = self._in_the_way(user, x, y, psi, v, s_ego)
+            if found is None and user.vulnerable:
+                found = self._crossing(user, t, s_ego)
+            if found is not None and (best is None or found.gap_m < best.gap_m):
+                best = found
+        return best
+
+    def _in_the_way(self, user: RoadUser, x: float, y: float, psi: float, v: float, s_ego: float) -> Lead | None:
+        p = self.path.project(x, y, s_guess=s_ego, back_m=2.0, ahead_m=self.settings.lookahead_m)
+        if p.s_m <= s_ego or p.s_m >= self.path.length_m + 1.0:
+            return None
+        heading = float(self.path.heading_at(p.s_m))
+        rel = psi - heading
+        # Its footprint's half extent across the path.
+        across = 0.5 * (abs(user.width_m * math.cos(rel)) + abs(user.length_m * math.sin(rel)))
+        along = 0.5 * (abs(user.length_m * math.cos(rel)) + abs(user.width_m * math.sin(rel)))
+        if abs(p.lateral_error_m) - across > self.half_width_m + self.settings.corridor_margin_m:
+            return None
+        gap = p.s_m - s_ego - self.front_m - along
+        return Lead(user, gap, max(v * math.cos(rel), 0.0))
+
+    def _crossing(self, user: RoadUser, t: float, s_ego: float) -> Lead | None:
+        """A pedestrian or cyclist whose trajectory enters the corridor within the preview."""
+        for k in range(1, 1 + round(self.settings.preview_s / 0.5)):
+            state = user.state(t + 0.5 * k)
+            if state is None:
+                return None
+            found = self._in_the_way(user, state[0], state[1], state[2], 0.0, s_ego)
+            if found is not None:
+                return found
+        return None
+
+    def speed(self, lead: Lead, v_ego: float) -> float:
+        """The speed to track behind ``lead`` [m/s]."""
+        s = self.settings
+        desired = s.standstill_m + s.time_gap_s * max(v_ego, 0.0)
+        closing = lead.speed_mps + (lead.gap_m - desired) / s.gap_time_constant_s
+        stopping = math.sqrt(max(lead.speed_mps**2 + 2.0 * s.comfort_decel_mps2 * (lead.gap_m - s.standstill_m), 0.0))
+        return max(min(closing, stopping), 0.0)

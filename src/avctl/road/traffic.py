@@ -1,0 +1,89 @@
+"""Other road users and the goal of a run: what a scenario knows of them, in plain data.
+
+A :class:`Traffic` holds each road user's footprint and trajectory (one state per time step of
+its source; a static obstacle has one state for all times). The controller's following policy
+reads it at the current time (perfect perception: the scenario's own trajectories); the loop's
+collision judge asks its ``collision`` test. A :class:`Goal` says when a run has reached what it was asked.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class RoadUser:
+    """One other road user: its kind, footprint and trajectory."""
+
+    id: int
+    kind: str
+    """Its type, as the source names it ("car", "parkedVehicle", "pedestrian", ...)."""
+    length_m: float
+    width_m: float
+    t_s: np.ndarray
+    """Times of its states [s] (one entry for a static obstacle)."""
+    x_m: np.ndarray
+    y_m: np.ndarray
+    psi_rad: np.ndarray
+    v_mps: np.ndarray
+
+    def state(self, t: float) -> tuple[float, float, float, float] | None:
+        """(x, y, psi, v) at time ``t`` (held between states), or None once its trajectory has
+        ended or before it begins; a static obstacle is there at all times."""
+        if self.t_s.size == 1:
+            return float(self.x_m[0]), float(self.y_m[0]), float(self.psi_rad[0]), 0.0
+        if t < self.t_s[0] - 1e-9 or t > self.t_s[-1] + 1e-9:
+            return None
+        i = min(int(np.searchsorted(self.t_s, t + 1e-9)) - 1, self.t_s.size - 1)
+        i = max(i, 0)
+        return float(self.x_m[i]), float(self.y_m[i]), float(self.psi_rad[i]), float(self.v_mps[i])
+
+    @property
+    def vulnerable(self) -> bool:
+        """A pedestrian or a cyclist: a target to stop for when it crosses the path."""
+        return self.kind.lower() in ("pedestrian", "bicycle")
+
+
+@dataclass(frozen=True)
+class Traffic:
+    """The other road users of a scenario, and the test of a collision with them."""
+
+    users: tuple[RoadUser, ...] = ()
+    collision: Callable[[float, float, float, float, float, float], RoadUser | None] | None = None
+    """``collision(t, x, y, psi, length, width)``: the road user a car's rectangle (centred at
+    (x, y), heading psi) touches at time t, or None (commonroad-drivability-checker for
+    CommonRoad scenarios)."""
+
+    def __len__(self) -> int:
+        return len(self.users)
+
+    def at(self, t: float) -> list[tuple[RoadUser, tuple[float, float, float, float]]]:
+        """The road users present at time ``t`` with their (x, y, psi, v)."""
+        out = []
+        for u in self.users:
+            s = u.state(t)
+            if s is not None:
+                out.append((u, s))
+        return out
+
+
+@dataclass(frozen=True)
+class Goal:
+    """What the run is asked to reach, and by when."""
+
+    reached: Callable[[float, float, float, float, float], bool]
+    """``reached(t, x, y, psi, v)``: the goal's own test (position, time, speed, orientation)."""
+    time_s: tuple[float, float] = (0.0, math.inf)
+    """The time interval in which it must be reached [s]."""
+    centre_xy: tuple[float, float] | None = None
+    """A point of the goal region, for the speed that reaches it in time [m]."""
+    description: str = ""
+    speed_mps: tuple[float, float] | None = None
+    """The goal's speed interval [m/s], if it has one."""
+    has_position: bool = True
+    """False for a goal of time alone (to be on the road then): the run goes on past it."""
+    extra: dict = field(default_factory=dict)
