@@ -162,6 +162,7 @@ class CoordinatedController:
         self.pid.reset()
         self.rls.reset()
         self.friction.reset()
+        self.follower.reset()
         if self.planner.mu != self.mu:
             self.planner.replan(self.mu)
         self.mpc.reset()
@@ -209,7 +210,7 @@ class CoordinatedController:
         # The road user ahead shapes the speed the PID tracks (:mod:`avctl.control.following`).
         lead = self.follower.lead(t, proj.s_m)
         if lead is not None:
-            v_follow = self.follower.speed(lead, m.vx_mps)
+            v_follow = self.follower.speed(lead, m.vx_mps, self.ts)
             v_ref, v_next = min(v_ref, v_follow), min(v_next, v_follow)
             info.lead_id, info.lead_gap_m, info.lead_speed_mps = lead.user.id, lead.gap_m, lead.speed_mps
         u_pid, throttle, brake = self.pid.step(v_ref, m.vx_mps, (v_next - v_ref) / self.ts)

@@ -7,10 +7,14 @@ the lead. A pedestrian or cyclist whose own trajectory enters the corridor withi
 is a standing target where it enters. With the bumper-to-bumper gap ``g`` and the lead's speed
 along the path ``v_l``, the desired gap is ``g* = d_0 + T v`` and the speed to track
 
-    v_follow = min(v_l + (g - g*) / tau,  sqrt(v_l^2 + 2 b (g - d_0)))
+    v_follow = min(v_l + (g - g*) / tau,  sqrt(v_l^2 + 2 b (g - d_0)))      for g >= g*
+    v_follow = min(v_l (g - d_0) / (g* - d_0), sqrt(v_l^2 + 2 b (g - d_0)))  for g < g*
 
-(the first closes the gap error in about ``tau``; the second is the speed from which a
-comfortable deceleration ``b`` still stops ``d_0`` behind a lead that stops), never below zero.
+(the first terms close the gap error in about ``tau``, or, inside the desired gap, drop behind
+a lead in proportion rather than brake to a stop for a gap that is merely short; the second is the
+speed from which a comfortable deceleration ``b`` still stops ``d_0`` behind a lead that stops),
+never below zero. The gap's correction lowers the followed speed by no more than the comfortable
+deceleration (a gap that is merely short is not a reason to brake hard); the stopping bound may.
 The planner's speed (curvature, steering, friction) is the ceiling: the PID tracks
 ``min(v_planned, v_follow)``, so following never asks for more than the road allows and the
 road never pushes the car into the lead.
@@ -78,12 +82,22 @@ class Follower:
         """``front_m``: the car's front end ahead of its reference point; ``width_m``: its width."""
         self.settings, self.traffic, self.path = settings, traffic, path
         self.front_m, self.half_width_m = front_m, 0.5 * width_m
+        self.reset()
+
+    def reset(self) -> None:
+        self.v_last: float | None = None
 
     def lead(self, t: float, s_ego: float) -> Lead | None:
         """The nearest road user in the car's way ahead at time ``t``, or None."""
         s = self.settings
         if not s.enabled or not len(self.traffic):
             return None
+        found = self._nearest(t, s_ego)
+        if found is None:
+            self.v_last = None
+        return found
+
+    def _nearest(self, t: float, s_ego: float) -> Lead | None:
         best: Lead | None = None
         for user, (x, y, psi, v) in self.traffic.at(t):
             found = self._in_the_way(user, x, y, psi, v, s_ego)
@@ -118,10 +132,18 @@ class Follower:
                 return found
         return None
 
-    def speed(self, lead: Lead, v_ego: float) -> float:
-        """The speed to track behind ``lead`` [m/s]."""
+    def speed(self, lead: Lead, v_ego: float, dt: float) -> float:
+        """The speed to track behind ``lead`` [m/s], ``dt`` after the last call [s]."""
         s = self.settings
         desired = s.standstill_m + s.time_gap_s * max(v_ego, 0.0)
-        closing = lead.speed_mps + (lead.gap_m - desired) / s.gap_time_constant_s
+        if lead.gap_m >= desired:
+            closing = lead.speed_mps + (lead.gap_m - desired) / s.gap_time_constant_s
+        else:  # too close: slower than the lead in proportion, down to standing at d_0
+            closing = lead.speed_mps * (lead.gap_m - s.standstill_m) / max(desired - s.standstill_m, 1e-6)
         stopping = math.sqrt(max(lead.speed_mps**2 + 2.0 * s.comfort_decel_mps2 * (lead.gap_m - s.standstill_m), 0.0))
-        return max(min(closing, stopping), 0.0)
+        # The gap's correction lowers the followed speed by no more than the comfortable
+        # deceleration; only the stopping bound (safety) may ask for more.
+        last = v_ego if self.v_last is None else self.v_last
+        closing = max(closing, last - s.comfort_decel_mps2 * dt)
+        self.v_last = max(min(closing, stopping), 0.0)
+        return self.v_last

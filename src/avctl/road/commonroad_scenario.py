@@ -299,10 +299,25 @@ def _xy(position: Any) -> tuple[float, float]:
     return float(centre[0]), float(centre[1])
 
 
-def _traffic(cr: Any) -> Traffic:
-    """Every dynamic and static obstacle, with the drivability checker's collision test."""
+def _is_the_ego(obstacle: Any, start: StartState) -> bool:
+    """An obstacle that starts where and as the planning problem's car does is the ego's own
+    recording (files converted from other formats often keep it)."""
+    init = obstacle.initial_state
+    if _exact(getattr(init, "time_step", 0)) != 0 or getattr(init, "position", None) is None:
+        return False
+    x, y = _xy(init.position)
+    same_heading = abs(math.remainder(_exact(getattr(init, "orientation", None)) - start.psi_rad, 2 * math.pi)) < 0.1
+    return math.hypot(x - start.x_m, y - start.y_m) < 0.5 and same_heading
+
+
+def _traffic(cr: Any, start: StartState) -> Traffic:
+    """Every dynamic and static obstacle (but the ego's own recording), with the drivability
+    checker's collision test."""
     users, shapes = [], []
     for obstacle in [*cr.dynamic_obstacles, *cr.static_obstacles]:
+        if _is_the_ego(obstacle, start):
+            LOG.info("obstacle %s starts where the car does: taken for the ego's own recording", obstacle.obstacle_id)
+            continue
         states = [obstacle.initial_state]
         prediction = getattr(obstacle, "prediction", None)
         trajectory = getattr(prediction, "trajectory", None)
@@ -427,7 +442,7 @@ def load_commonroad(file: str | FsPath, turning_radius_m: float = 4.2, speed_kph
     duration = 1.3 * path.length_m / v_min + 10.0
     if math.isfinite(goal.time_s[1]):
         duration = max(duration, goal.time_s[1] + 5.0)
-    traffic = _traffic(cr)
+    traffic = _traffic(cr, start)
     return Scenario(
         name=str(cr.scenario_id),
         description=(
