@@ -4,7 +4,8 @@ The controllers are designed on the nominal car (``[nominal]``, the paper's seda
 car's data sheet) and assume a dry road (``nominal.mu = 1``); each case changes the truth only:
 
 * the paper's lane change on a road of mu 0.5, and with the car 30 % heavier;
-* the real CommonRoad scenarios in a folder (default ``../shared/data/commonroad/``);
+* the real CommonRoad scenarios in a folder (default ``../shared/data/commonroad/``): their roads,
+  starts and speeds, without their traffic (``bench_commonroad.py`` runs that);
 * a 6 m radius junction turn and a 10 m radius S-bend, at the speed the planner allows;
 * a 1 m initial offset on a straight road at 1, 5, 15 and 30 m/s;
 * ISO 3888-1 and 3888-2 at their standard speeds, on our plant and on commonroad-mb (3888-2 at mu 0.8);
@@ -83,7 +84,10 @@ def cases(commonroad: Path | None, quick: bool = False) -> list[Case]:
         out.append(Case(f"lane change, noise seed {seed}", "paper-lane-change", ("plant.noise=true",), seed=seed))
     if commonroad is not None and commonroad.is_dir():
         files = sorted(commonroad.glob("*.xml"))
-        out += [Case(f.stem, str(f)) for f in (files[:3] if quick else files)]
+        # Their roads, starts and speeds; their traffic is bench_commonroad.py's concern: recorded
+        # road users do not react to a car that drives differently from the recorded one.
+        no_traffic = ("follow.enabled=false", "sim.judge_collisions=false")
+        out += [Case(f.stem, str(f), no_traffic) for f in (files[:3] if quick else files)]
     return out
 
 

@@ -138,7 +138,7 @@ def _place(plant: PlantInterface, scenario: Scenario) -> None:
 def _collision(scenario: Scenario, cfg: RunConfig, t: float, truth: Measurement) -> tuple[str, str, dict]:
     """The ``collision`` status, its message and its facts, or ("", "", {})."""
     test = scenario.traffic.collision
-    if test is None:
+    if test is None or not cfg.sim.judge_collisions:
         return "", "", {}
     car = cfg.vehicle
     # The footprint's centre: the CG moved to the middle between the front and rear ends.

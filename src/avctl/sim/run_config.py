@@ -78,6 +78,9 @@ class SimSettings:
     this ends the run with status ``lost-control`` [deg]."""
     min_speed_mps: float = -0.5
     """A speed below this (rolling backwards) ends the run with status ``lost-control`` [m/s]."""
+    judge_collisions: bool = True
+    """End a run that touches another road user with status ``collision``; off drives through them
+    (to judge tracking alone on a scenario's roads)."""
     standstill_end_s: float = 10.0
     """A run whose car has stood still this long, with nothing asking it to move, ends (held behind
     a standing road user, or stopped where its reference stops) [s]."""
