@@ -138,11 +138,15 @@ def _run_one(scenario: str, controller: str | None, args: argparse.Namespace, ou
     from avctl.report.figures import save_figures
     from avctl.sim.loop import run
 
+    from avctl.report.commonroad_output import scenario_figure, write_solution
+
     with run_log(out):
         result = run(scenario, controller, args.config, _overrides(args), args.seed)
-    result.save(out)  # the trace first: a failed figure must not lose it
-    if figures:
-        save_figures([result], out)
+        result.save(out)  # the trace first: a failed figure must not lose it
+        write_solution(result, out / "solution.xml")
+        if figures:
+            save_figures([result], out)
+            scenario_figure(result, out / "scenario.png")
     return result
 
 

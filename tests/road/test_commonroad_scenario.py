@@ -181,3 +181,21 @@ def test_bad_commonroad_files(tmp_path):
     backwards = write_scenario(tmp_path / "backwards.xml", start=(30.0, 20.0), heading=np.pi)
     with pytest.raises(ScenarioError, match="backwards.xml.*no lanelet runs the car's way"):
         load_scenario(backwards)
+
+
+def test_the_cli_writes_a_solution_commonroad_reads_back_and_a_picture(tmp_path):
+    from commonroad.common.solution import CommonRoadSolutionReader, VehicleModel
+
+    from avctl.cli import main
+
+    out = tmp_path / "run"
+    code = main(["run", write_scenario(tmp_path / "road.xml", goal_box=(150.0, 0.0)), "--controller", "mpc",
+                 "--out", str(out)])  # fmt: skip
+    assert code == 0
+    solution = CommonRoadSolutionReader.open(str(out / "solution.xml"))
+    (pps,) = solution.planning_problem_solutions
+    assert pps.planning_problem_id == 1 and pps.vehicle_model == VehicleModel.KS
+    states = pps.trajectory.state_list
+    assert states[0].time_step == 0 and states[0].position[0] == pytest.approx(2.0)
+    assert states[-1].position[0] > 145.0  # it drove to the goal
+    assert (out / "scenario.png").stat().st_size > 10_000 and (out / "run.log").is_file()

@@ -458,6 +458,7 @@ def load_commonroad(file: str | FsPath, turning_radius_m: float = 4.2, speed_kph
         traffic=traffic,
         goal=goal,
         options_used=("speed_kph",),
+        source=(cr, problems, problem.planning_problem_id),
     )
 
 

@@ -140,6 +140,9 @@ class Scenario:
     """The other road users."""
     goal: Goal | None = None
     """What the run must reach, and by when."""
+    source: Any = None
+    """What the scenario was read from, for writers that need it (a CommonRoad file's
+    ``(scenario, planning problem set, planning problem id)``)."""
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.duration_s) and self.duration_s > 0):
