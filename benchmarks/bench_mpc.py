@@ -70,6 +70,8 @@ def main() -> None:
             cases.append((case, out))
     us = np.array(times) * 1e6
 
+    import cvxpy
+
     prob, z, (m, c, a, bu, bl) = cvxpy_problem(mpc.n_z, mpc.n_general)
 
     def run_cvxpy(**solve_kw):  # type: ignore[no-untyped-def]
@@ -82,7 +84,11 @@ def main() -> None:
             a.value = qp["A"]
             bu.value = np.minimum(qp["bu"], 1e6)
             bl.value = np.maximum(qp["bl"], -1e6)
-            prob.solve(warm_start=True, **solve_kw)
+            try:
+                prob.solve(warm_start=True, **solve_kw)
+            except cvxpy.SolverError:  # counted, as a user of cvxpy would meet it
+                statuses["solver_error"] = statuses.get("solver_error", 0) + 1
+                continue
             times.append(time.perf_counter() - t0)
             statuses[prob.status] = statuses.get(prob.status, 0) + 1
             if prob.status in ("optimal", "optimal_inaccurate") and out.status.ok:

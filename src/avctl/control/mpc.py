@@ -317,6 +317,11 @@ def build_qp_arrays(
             limit = state_lim[q]
             r = n_c + n_con * j + q
             free = x_free[j, state]
+            if limit >= INF:  # a bound switched off: an empty row, always satisfied
+                bu[n_z + r], bl[n_z + r] = INF, -INF
+                if enhanced:
+                    bu[n_z + r + n_state], bl[n_z + r + n_state] = INF, -INF
+                continue
             for k in range(n_c):
                 g[r, k] = theta[j, state, k]
             if enhanced:
