@@ -368,7 +368,8 @@ def riccati_cost_to_go(a, b, q, r):  # type: ignore[no-untyped-def]
     return hk
 
 
-def steady_cornering(a: np.ndarray, e: np.ndarray, r_ref: float) -> np.ndarray:
+@njit(cache=True)
+def steady_cornering(a, e, r_ref):  # type: ignore[no-untyped-def]
     """The augmented model's steady state on the path (``e_y = 0``) at a constant path yaw rate:
     the terminal cost's target, so that it does not pull a car in a bend toward straight driving.
 
@@ -376,12 +377,14 @@ def steady_cornering(a: np.ndarray, e: np.ndarray, r_ref: float) -> np.ndarray:
     (``A_d``, ``B_d``, ``E_d`` are the blocks of the augmented ``a``, ``e``).
     """
     n = a.shape[0] - 1
+    xi = np.zeros(n + 1)
     if r_ref == 0.0:
-        return np.zeros(n + 1)
+        return xi
     lhs = np.eye(n) - a[:n, :n]
     lhs[:, LX.Y] = -a[:n, n]  # e_y's column carries the unknown input instead
-    z = np.linalg.lstsq(lhs, e[:n, 0] * r_ref, rcond=None)[0]
-    xi = np.append(z, z[LX.Y])
+    z = np.linalg.solve(lhs, e[:n, 0] * r_ref)
+    xi[:n] = z
+    xi[n] = z[LX.Y]
     xi[LX.Y] = 0.0
     return xi
 
