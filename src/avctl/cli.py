@@ -135,10 +135,9 @@ def run_log(out: Path):  # type: ignore[no-untyped-def]
 
 
 def _run_one(scenario: str, controller: str | None, args: argparse.Namespace, out: Path, figures: bool):
+    from avctl.report.commonroad_output import scenario_figure, write_solution
     from avctl.report.figures import save_figures
     from avctl.sim.loop import run
-
-    from avctl.report.commonroad_output import scenario_figure, write_solution
 
     with run_log(out):
         result = run(scenario, controller, args.config, _overrides(args), args.seed)
