@@ -93,3 +93,15 @@ def test_compare_on_another_plant_writes_beside_ours(tmp_path, monkeypatch, caps
     )
     assert main(["run", str(scenario), "--no-figures"]) == 0
     assert (tmp_path / "runs/bend-e-mpc/metrics.json").exists()
+
+
+def test_animate_writes_a_gif_of_the_run(tmp_path):
+    from PIL import Image
+
+    from avctl.cli import main
+
+    out = tmp_path / "run"
+    args = ["run", "straight", "--controller", "mpc", "--set", "scenario.duration_s=2.0", "--no-figures"]
+    assert main([*args, "--animate", "--out", str(out)]) == 0
+    gif = Image.open(out / "run.gif")
+    assert gif.n_frames == 20  # 10 frames a second of the 2 s run

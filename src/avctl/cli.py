@@ -52,6 +52,7 @@ def build_parser() -> argparse.ArgumentParser:
     _plant_option(run)
     run.add_argument("--out", help="output directory (default runs/SCENARIO-CONTROLLER[-PLANT])")
     run.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    run.add_argument("--animate", action="store_true", help="also write run.gif, an animated top view")
     _common(run)
 
     cmp_ = sub.add_parser("compare", help="run several controllers on one scenario, side by side")
@@ -154,6 +155,10 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     out = _out_dir(args, args.controller or "e-mpc")
     result = _run_one(args.scenario, args.controller, args, out, not args.no_figures)
+    if args.animate:
+        from avctl.report.animation import animate
+
+        animate(result, out / "run.gif")
     print_table([result])
     print(f"status: {result.status}{' (' + result.message + ')' if result.message else ''}")
     print(f"wrote {out}/ (metrics.json, trace.parquet, config.toml{', figures' if not args.no_figures else ''})")

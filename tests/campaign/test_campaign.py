@@ -179,3 +179,29 @@ def test_traces_are_kept_when_asked(tmp_path):
     for run_id in (0, 1):
         trace = pd.read_parquet(tmp_path / "out" / "runs" / f"run_{run_id:06d}" / "trace.parquet")
         assert len(trace) == 10
+
+
+def test_a_scenario_glob_is_an_axis_and_the_report_shows_each(tmp_path):
+    from avctl.campaign.report import by_scenario
+
+    roads = tmp_path / "roads"
+    roads.mkdir()
+    for name, y_end in (("flat", 0.0), ("shift", 3.5)):
+        (roads / f"{name}.toml").write_text(
+            f'[scenario]\nname = "{name}"\nduration_s = 3.0\n[path]\nx_m = [0.0, 40.0, 80.0, 120.0]\n'
+            f"y_m = [0.0, 0.0, {y_end}, {y_end}]\n[speed]\nspeed_kph = 36.0\n"
+        )
+    spec = tmp_path / "spec.toml"
+    spec.write_text('[campaign]\nname = "g"\nscenario = "roads/*.toml"\ncontroller = "mpc"\nsamples = 2\nseed = 3\n')
+    loaded = load_campaign(spec)
+    assert [p.rsplit("/", 1)[-1] for p in loaded.scenarios] == ["flat.toml", "shift.toml"] and loaded.n_runs == 4
+    runs = loaded.runs()
+    assert [r.params["scenario"] for r in runs] == ["flat", "flat", "shift", "shift"]
+    assert runs[0].scenario.endswith("flat.toml") and "roads/flat.toml" in runs[0].command()
+    df = run_campaign(loaded, tmp_path / "out", workers=1, progress=False)
+    table = by_scenario(df)
+    assert list(table.index) == ["flat", "shift"] and table["runs"].tolist() == [2, 2]
+    assert table["ok"].tolist() == [2, 2]
+    with pytest.raises(ConfigError, match="no file matches"):
+        spec.write_text('[campaign]\nname = "g"\nscenario = "nowhere/*.xml"\n')
+        load_campaign(spec)

@@ -95,6 +95,23 @@ def campaign_section(directory: Path) -> str:
     parts.append(_img(metrics_figure(df, directory / "campaign_metrics.png")))
     if _params(df):
         parts.append(_img(failures_figure(df, directory / "campaign_failures.png")))
+    if "param.scenario" in df:
+        parts.append("<h3>By scenario</h3>" + by_scenario(df).to_html(escape=True))
     worst = worst_runs(df)
     parts.append("<h3>Worst runs (replay each with its command)</h3>" + worst.to_html(index=False, escape=True))
     return "".join(parts)
+
+
+def by_scenario(df: pd.DataFrame) -> pd.DataFrame:
+    """Per scenario of a scenario axis: runs, ok, goals reached, collisions (and how many with the
+    ego at fault), and the median of the runs' maximum cross-track error."""
+    g = df.groupby("param.scenario")
+    out = pd.DataFrame({"runs": g.size(), "ok": g.apply(lambda d: int((d.status == "ok").sum()))})
+    if "goal_reached" in df:
+        out["goals reached"] = g["goal_reached"].apply(lambda x: int(np.nansum(x)))
+    out["collisions"] = g.apply(lambda d: int((d.status == "collision").sum()))
+    if "ego_at_fault" in df:
+        out["ego at fault"] = g["ego_at_fault"].apply(lambda x: int(np.nansum(x)))
+    if "lateral_max_abs_m" in df:
+        out["median max |cross-track| [m]"] = g["lateral_max_abs_m"].median().round(4)
+    return out

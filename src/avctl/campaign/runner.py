@@ -62,8 +62,8 @@ def execute(spec: RunSpec, trace_dir: str | None = None) -> dict[str, Any]:
         result = run(spec.scenario, spec.controller, spec.config, list(spec.overrides), spec.seed)
         row["status"], row["message"] = result.status, result.message
         for k, v in result.metrics.items():
-            if k != "status" and isinstance(v, (int, float)) and not isinstance(v, bool):
-                row[k] = float(v)
+            if k != "status" and isinstance(v, (int, float)):
+                row[k] = float(v)  # booleans (goal_reached, ego_at_fault) as 1.0 / 0.0
         if trace_dir is not None:
             result.save(Path(trace_dir) / f"run_{spec.run_id:06d}")
     except AvctlError as exc:

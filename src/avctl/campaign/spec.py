@@ -4,7 +4,8 @@ Format (TOML)::
 
     [campaign]
     name = "lane-change-robustness"
-    scenario = "paper-lane-change"      # built-in name or scenario file (relative to the spec)
+    scenario = "paper-lane-change"      # built-in name or scenario file (relative to the spec), or
+                                        # a glob of files, "commonroad/*.xml": a scenario axis
     controller = "e-mpc"
     samples = 200                       # random draws per grid point (1 without [random])
     seed = 2026                         # every run's seed derives from it
@@ -70,6 +71,9 @@ class RunSpec:
 class CampaignSpec:
     name: str
     scenario: str
+    """The spec's scenario entry (a name, a file, or a glob)."""
+    scenarios: tuple[str, ...]
+    """The scenarios it runs: one, or every file the glob matches (an axis outside the grid)."""
     controller: str
     samples: int
     seed: int
@@ -82,23 +86,25 @@ class CampaignSpec:
 
     @property
     def n_runs(self) -> int:
-        return math.prod(len(v) for v in self.grid.values()) * self.samples
+        return len(self.scenarios) * math.prod(len(v) for v in self.grid.values()) * self.samples
 
     def runs(self) -> list[RunSpec]:
-        """Every run of the campaign, in run_id order."""
+        """Every run of the campaign, in run_id order (scenario by scenario)."""
         points = list(itertools.product(*self.grid.values())) if self.grid else [()]
-        seeds = np.random.SeedSequence(self.seed).spawn(len(points) * self.samples)
+        per_scenario = [p for p in points for _ in range(self.samples)]
+        cases = [(sc, p) for sc in self.scenarios for p in per_scenario]
+        seeds = np.random.SeedSequence(self.seed).spawn(len(cases))
         out = []
-        for i, (point, ss) in enumerate(
-            zip(itertools.chain.from_iterable([p] * self.samples for p in points), seeds, strict=True)
-        ):
+        for i, ((scenario, point), ss) in enumerate(zip(cases, seeds, strict=True)):
             run_seed = int(ss.generate_state(1, dtype=np.uint64)[0] >> np.uint64(1))  # 63 bits
             rng = np.random.default_rng(run_seed)
             params: dict[str, Any] = dict(zip(self.grid, point, strict=True))
             for key, (dist, args) in self.random.items():
                 params[key] = _draw(rng, dist, args)
             overrides = tuple(f"{k}={_toml(v)}" for k, v in {**self.base, **params}.items())
-            out.append(RunSpec(i, run_seed, self.scenario, self.controller, self.config, overrides, params))
+            if len(self.scenarios) > 1:
+                params = {"scenario": Path(scenario).stem, **params}
+            out.append(RunSpec(i, run_seed, scenario, self.controller, self.config, overrides, params))
         return out
 
 
@@ -159,8 +165,15 @@ def load_campaign(path: str | Path) -> CampaignSpec:
         return str(q if q.is_absolute() else (path.parent / q))
 
     scenario = c["scenario"]
-    if scenario.endswith(".toml"):
+    scenarios: tuple[str, ...] = (scenario,)
+    if any(ch in scenario for ch in "*?["):
+        root = Path(scenario) if Path(scenario).is_absolute() else path.parent / scenario
+        scenarios = tuple(sorted(str(p) for p in root.parent.glob(root.name)))
+        if not scenarios:
+            raise ConfigError(f"{where}: [campaign].scenario: no file matches {scenario!r}")
+    elif scenario.endswith((".toml", ".xml", ".pb")):
         scenario = relative(scenario)  # type: ignore[assignment]
+        scenarios = (scenario,)
     base = data.get("base", {})
     grid = data.get("grid", {})
     rand = data.get("random", {})
@@ -199,6 +212,7 @@ def load_campaign(path: str | Path) -> CampaignSpec:
     return CampaignSpec(
         name=c["name"],
         scenario=scenario,
+        scenarios=scenarios,
         controller=controller,
         samples=samples,
         seed=seed,
