@@ -13,13 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
+from avctl.road.traffic import footprint
 from avctl.sim.result import RunResult
-
-
-def _corners(x: float, y: float, psi: float, length: float, width: float) -> np.ndarray:
-    c, s = math.cos(psi), math.sin(psi)
-    local = np.array([[1, 1], [1, -1], [-1, -1], [-1, 1], [1, 1]]) * [0.5 * length, 0.5 * width]
-    return np.column_stack([x + local[:, 0] * c - local[:, 1] * s, y + local[:, 0] * s + local[:, 1] * c])
 
 
 def animate(result: RunResult, path: Path, fps: int = 10, max_frames: int = 300, view_m: float = 60.0) -> Path:
@@ -53,14 +48,14 @@ def animate(result: RunResult, path: Path, fps: int = 10, max_frames: int = 300,
         i = idx[k]
         x, y, psi = float(tr.x_m.iloc[i]), float(tr.y_m.iloc[i]), float(tr.psi_rad.iloc[i])
         trail.set_data(tr.x_m.iloc[: i + 1], tr.y_m.iloc[: i + 1])
-        box = _corners(x + ahead * math.cos(psi), y + ahead * math.sin(psi), psi, car["length_m"], car["width_m"])
+        box = footprint(x + ahead * math.cos(psi), y + ahead * math.sin(psi), psi, car["length_m"], car["width_m"])
         body.set_data(box[:, 0], box[:, 1])
         for line, user in zip(others, scenario.traffic.users, strict=True):
             state = user.state(float(t[i]))
             if state is None:
                 line.set_data([], [])
                 continue
-            c = _corners(state[0], state[1], state[2], user.length_m, user.width_m)
+            c = footprint(state[0], state[1], state[2], user.length_m, user.width_m)
             line.set_data(c[:, 0], c[:, 1])
         ax.set_xlim(x - view_m / 2, x + view_m / 2)
         ax.set_ylim(y - view_m / 2, y + view_m / 2)

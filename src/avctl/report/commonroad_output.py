@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from avctl.road.traffic import footprint
 from avctl.sim.result import RunResult
 
 VEHICLE_TYPES = {1: "FORD_ESCORT", 2: "BMW_320i", 3: "VW_VANAGON"}
@@ -72,11 +73,8 @@ def scenario_figure(result: RunResult, path: Path) -> Path | None:
 
 
 def _box(ax: Any, x: float, y: float, psi: float, length: float, width: float, color: str, alpha: float) -> None:
-    c, s = math.cos(psi), math.sin(psi)
-    hl, hw = 0.5 * length, 0.5 * width
-    corners = np.array([[hl, hw], [hl, -hw], [-hl, -hw], [-hl, hw], [hl, hw]])
-    ax.plot(x + corners[:, 0] * c - corners[:, 1] * s, y + corners[:, 0] * s + corners[:, 1] * c,
-            color=color, alpha=alpha, lw=1.0, zorder=25)  # fmt: skip
+    outline = footprint(x, y, psi, length, width)
+    ax.plot(outline[:, 0], outline[:, 1], color=color, alpha=alpha, lw=1.0, zorder=25)
 
 
 def write_solution(result: RunResult, path: Path) -> Path | None:

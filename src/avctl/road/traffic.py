@@ -71,6 +71,14 @@ class Traffic:
         return out
 
 
+def footprint(x: float, y: float, psi: float, length: float, width: float) -> np.ndarray:
+    """The closed outline (5 x 2, first corner repeated) of a rectangle centred at (x, y) with
+    heading ``psi``: a road user's or the car's footprint [m]."""
+    c, s = math.cos(psi), math.sin(psi)
+    local = np.array([[1, 1], [1, -1], [-1, -1], [-1, 1], [1, 1]]) * [0.5 * length, 0.5 * width]
+    return np.column_stack([x + local[:, 0] * c - local[:, 1] * s, y + local[:, 0] * s + local[:, 1] * c])
+
+
 @dataclass(frozen=True)
 class Goal:
     """What the run is asked to reach, and by when."""
