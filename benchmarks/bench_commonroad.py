@@ -4,8 +4,8 @@ Usage: ``python benchmarks/bench_commonroad.py [FOLDER] [--controller e-mpc] [--
 [--markdown]`` (default folder ``../shared/data/commonroad/``). Each file runs through the CLI's
 ``main`` (exit code, run directory, run.log), in a process pool. ``after_settle`` is the largest
 |cross-track error| after the first 3 s, or after the initial offset has halved, whichever is
-later; the start offset is the distance between the planning problem's position and the trace's
-first one. Last line: JSON.
+later (runs that ended before then have none and are left out of its median and p90); the
+start offset is the distance between the planning problem's position and the trace's first one. Last line: JSON.
 """
 
 from __future__ import annotations
@@ -85,7 +85,8 @@ def main() -> None:
                 continue
             goal = {True: "reached", False: "missed", None: "-"}[r["goal_reached"]]
             note = r["message"] if r["status"] != "ok" else ""
-            print(f"| {r['file']} | {r['status']} | {goal} | {r['after_settle_m']:.3f} | {note} |")
+            settle = f"{r['after_settle_m']:.3f}" if math.isfinite(r["after_settle_m"]) else "(ended before)"
+            print(f"| {r['file']} | {r['status']} | {goal} | {settle} | {note} |")
     done = [r for r in rows if r["exit"] == 0]
     settle = np.array([r["after_settle_m"] for r in done if np.isfinite(r["after_settle_m"])])
     collisions = [r for r in done if r["status"] == "collision"]
@@ -100,6 +101,7 @@ def main() -> None:
                 "collisions_ego_at_fault": sum(bool(r["ego_at_fault"]) for r in collisions),
                 "goals_reached": sum(r["goal_reached"] is True for r in done),
                 "goals_total": sum(r["goal_reached"] is not None for r in done),
+                "settled_runs": int(settle.size),
                 "median_after_settle_m": float(np.median(settle)) if settle.size else math.nan,
                 "p90_after_settle_m": float(np.percentile(settle, 90)) if settle.size else math.nan,
                 "start_offset_max_m": max((r["start_offset_m"] for r in done), default=math.nan),

@@ -97,16 +97,20 @@ def _offset_run_s(v: float) -> float:
 
 
 def after_settle(t: np.ndarray, e: np.ndarray, settle_s: float = 3.0) -> float:
-    """Max |e| after ``settle_s`` or after the initial offset has halved, whichever is later [m]."""
+    """Max |e| after ``settle_s`` or after the initial offset has halved, whichever is later [m];
+    NaN for a run that ended before then (it has no settled part to judge), and the whole run's
+    max when the offset never halved."""
     if e.size == 0:
         return math.nan
     e0 = abs(e[0])
     t_half = 0.0
     if e0 > 0.05:
         halved = np.flatnonzero(np.abs(e) <= 0.5 * e0)
-        t_half = float(t[halved[0]]) if halved.size else math.inf
+        if not halved.size:
+            return float(np.max(np.abs(e)))
+        t_half = float(t[halved[0]])
     later = np.abs(e[t >= max(settle_s, t_half)])
-    return float(later.max()) if later.size else float(np.max(np.abs(e)))
+    return float(later.max()) if later.size else math.nan
 
 
 def run_one(job: tuple[Case, str]) -> Outcome:
@@ -139,7 +143,10 @@ def run_one(job: tuple[Case, str]) -> Outcome:
 
 
 def cell(o: Outcome) -> str:
-    text = f"{o.after_settle_m:.2g}" if o.status == "ok" else o.status
+    if o.status != "ok":
+        text = o.status
+    else:
+        text = f"{o.after_settle_m:.2g}" if math.isfinite(o.after_settle_m) else f"({o.max_abs_m:.2g}, ended early)"
     if o.cones_hit:
         text += f" ({o.cones_hit} cones)"
     return text
@@ -162,7 +169,11 @@ def summary(all_cases: list[Case], outcomes: list[Outcome], controllers: tuple[s
         vals = [
             o.after_settle_m
             for o in outcomes
-            if o.controller == c and o.case not in iso and o.case not in excepted and o.status == "ok"
+            if o.controller == c
+            and o.case not in iso
+            and o.case not in excepted
+            and o.status == "ok"
+            and math.isfinite(o.after_settle_m)
         ]
         worst[c] = float(max(vals)) if vals else math.nan
     failed = [f"{o.case}/{o.controller}" for o in outcomes if o.status not in ("ok",)]

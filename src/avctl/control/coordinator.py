@@ -86,6 +86,8 @@ class StepInfo:
     """The measurement had non-finite values (the pose dead-reckoned, or the command held)."""
 
 
+GOAL_CREEP_MPS = 1.0
+"""Slowing to reach a goal on time never goes below this speed [m/s]."""
 REPLAN_MU_CHANGE = 0.03
 """The planner re-plans when the friction estimate has moved by this share since its last plan."""
 
@@ -207,6 +209,14 @@ class CoordinatedController:
         # Longitudinal: planned speed (eq. 12 + limits) -> PID (eq. 16) -> pedals.
         v_ref = self.planner.speed(t, proj.s_m)
         v_next = self.planner.speed(t + self.ts, proj.s_m + max(m.vx_mps, 0.0) * self.ts)
+        # A goal on the path with a time window is not reached early: at most the speed that gets
+        # there at the window's middle (never a reason to go faster than planned).
+        goal = self.scenario.goal
+        if goal is not None and goal.s_m is not None and math.isfinite(goal.time_s[1]):
+            t_mid = 0.5 * (goal.time_s[0] + goal.time_s[1])
+            if t < t_mid and proj.s_m < goal.s_m:
+                on_time = (goal.s_m - proj.s_m) / max(t_mid - t, self.ts)
+                v_ref, v_next = min(v_ref, max(on_time, GOAL_CREEP_MPS)), min(v_next, max(on_time, GOAL_CREEP_MPS))
         # The road user ahead shapes the speed the PID tracks (:mod:`avctl.control.following`).
         lead = self.follower.lead(t, proj.s_m)
         if lead is not None:

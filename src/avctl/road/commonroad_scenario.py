@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import contextlib
 import copy
+import dataclasses
 import io
 import logging
 import math
@@ -438,6 +439,10 @@ def load_commonroad(file: str | FsPath, turning_radius_m: float = 4.2, speed_kph
     path = _smoothed_path(_path_points(ref_xy, start), turning_radius_m, file)
     goal = _goal(problem.goal, float(cr.dt))
     speed, why = _reference_speed(network, route, path, start, goal, speed_kph)
+    if goal.centre_xy is not None:
+        on_path = path.project(*goal.centre_xy)
+        if abs(on_path.lateral_error_m) < GOAL_ON_PATH_M:
+            goal = dataclasses.replace(goal, s_m=on_path.s_m)
     v_min = max(float(np.min(speed.values)), 1.0)
     duration = 1.3 * path.length_m / v_min + 10.0
     if math.isfinite(goal.time_s[1]):

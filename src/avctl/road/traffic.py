@@ -94,4 +94,6 @@ class Goal:
     """The goal's speed interval [m/s], if it has one."""
     has_position: bool = True
     """False for a goal of time alone (to be on the road then): the run goes on past it."""
+    s_m: float | None = None
+    """Where along the reference path the goal region lies, when it lies on it [m]."""
     extra: dict = field(default_factory=dict)
