@@ -242,7 +242,7 @@ def simulate(scenario: Scenario, cfg: RunConfig) -> RunResult:
         if not math.isfinite(goal_time) and status == "ok":
             message = (message or f"the time limit at t = {trace.t_s.iloc[-1]:.2f} s") + ", goal not reached"
     elif not message:
-        message = f"the time limit at t = {trace.t_s.iloc[-1]:.2f} s"
+        message = f"ran to the scenario's end at t = {trace.t_s.iloc[-1]:.2f} s"
     metrics["wall_time_s"] = wall
     metrics["real_time_factor"] = metrics["sim_time_s"] / wall if wall > 0 else float("nan")
     return RunResult(
