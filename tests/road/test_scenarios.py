@@ -91,10 +91,12 @@ def test_iso_line_takes_a_car_through_its_gates_without_a_cone():
     for name, gates in (("iso3888-1", iso3888_1_gates(1.85)), ("iso3888-2", iso3888_2_gates(1.85))):
         sc = load_scenario(name)
         assert sc.cones is not None and len(sc.cones) > 10
-        # A car that follows the reference exactly, its body along the tangent, touches no cone ...
+        # A car that follows the reference exactly, its body turned from the tangent by the kinematic
+        # side slip l_r kappa (a car at low speed), touches no cone ...
         s = np.arange(0.0, sc.path.length_m, 0.1)
         x, y = sc.path.position(s)
-        exact = pd.DataFrame({"t_s": s, "x_m": x, "y_m": y, "psi_rad": sc.path.heading_at(s)})
+        psi = sc.path.heading_at(s) - np.arctan(car.cg_to_rear_axle_m * sc.path.curvature_at(s))
+        exact = pd.DataFrame({"t_s": s, "x_m": x, "y_m": y, "psi_rad": psi})
         assert cones_hit(exact, sc.cones, car) == 0
         # ... and the line is smoother than the gates' centre line: it ends 50 m past the exit gate.
         assert sc.path.length_m == pytest.approx(60.0 + gates[-1].x_end_m + 50.0, abs=1.0)

@@ -160,6 +160,10 @@ def iso3888_2_gates(car_width_m: float) -> list[Gate]:
 
 GATE_MARGIN_M = 0.05
 """Clearance the car's body keeps from a cone's base on the ISO reference line [m]."""
+CURVATURE_RATE_LENGTH_M = 5.0
+"""Weight of the curvature rate against the curvature in the ISO line's objective: a length [m]."""
+LR_M = 1.6
+"""CG to rear axle of the car the ISO line is laid for [m] (the kinematic side slip's lever)."""
 CONE_RADIUS_M = 0.15
 """Base radius of a traffic cone [m] (the cones-hit metric's)."""
 
@@ -174,8 +178,10 @@ def _gated_path(
     the summed squared second difference (its curvature, for the small slopes of a lane change)
     while the car's body, a rectangle along the line's tangent, keeps ``GATE_MARGIN_M`` from every
     cone's base inside each gate: the body's centre line at ``l`` ahead of the reference point lies
-    at ``y + l y'``, for l at its ends, its middle and between, each within the gate's edges less
-    half the width, the cone's radius and the margin. The approach and the exit keep the first and last
+    at ``y + l (y' - l_r y'')`` (the body turned from the tangent by its kinematic side slip), for
+    l every 0.6 m along it, each within the gate's edges less half the width, the cone's radius
+    and the margin. The objective also weighs the curvature's rate over ``CURVATURE_RATE_LENGTH_M``,
+    so that the curvature, and the steering, change smoothly where the line meets a gate. The approach and the exit keep the first and last
     gate's band. A QP solved with DAQP. This is the line a driver aims for at the standard's
     speeds; the gates' centre line is not one a car can take.
     """
@@ -192,16 +198,18 @@ def _gated_path(
         raise ScenarioError(f"ISO gates narrower than a car {width:g} m wide with its margins")
     rows, lower, upper = [], [], []
     # A turned body's corners sit half its width times the heading's sine ahead or behind its
-    # ends' stations: each gate's band reaches that far (0.5 m) beyond its cones.
-    reach = 0.5
+    # stations: each gate's band reaches that far (0.6 m, the body's sampling too) beyond its cones.
+    reach = 0.6
     for i in range(1, n - 1):
-        for ell in (front, 0.5 * front, 0.0, -0.5 * rear, -rear):
+        for ell in np.linspace(-rear, front, 9):  # the body's centre line, every 0.6 m of a sedan
             for x0, x1, lo, hi in bands:
                 if x0 - reach <= x[i] + ell <= x1 + reach:
                     row = np.zeros(n)
                     row[i] = 1.0
-                    row[i + 1] += ell / (2 * dx)
-                    row[i - 1] -= ell / (2 * dx)
+                    # The body turned from the tangent by its kinematic side slip l_r kappa ~ l_r y''.
+                    row[i + 1] += ell / (2 * dx) - ell * LR_M / dx**2
+                    row[i] += 2 * ell * LR_M / dx**2
+                    row[i - 1] -= ell / (2 * dx) + ell * LR_M / dx**2
                     rows.append(row)
                     lower.append(lo)
                     upper.append(hi)
@@ -209,7 +217,10 @@ def _gated_path(
     # where the curvature leaves it free (the approach and the exit).
     d2 = (np.eye(n)[:-2] - 2 * np.eye(n, k=1)[:-2] + np.eye(n, k=2)[:-2]) / dx**2
     d1 = (np.eye(n, k=1)[:-1] - np.eye(n)[:-1]) / dx
-    h = 2.0 * (d2.T @ d2 + 1e-6 * d1.T @ d1)
+    # Third differences (curvature rate: the steering rate at speed), over a length scale of
+    # CURVATURE_RATE_LENGTH_M, so that the curvature is smooth where the line meets a gate.
+    d3 = (d2[1:] - d2[:-1]) / dx
+    h = 2.0 * (d2.T @ d2 + CURVATURE_RATE_LENGTH_M**2 * d3.T @ d3 + 1e-4 * d1.T @ d1 + 1e-9 * np.eye(n))
     a = np.array(rows)
     bu, bl = np.array(upper), np.array(lower)
     y, _, flag, _ = daqp.solve(h, np.zeros(n), a, bu, bl, np.zeros(bu.size, dtype=np.int32))
