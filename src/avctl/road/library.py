@@ -176,13 +176,13 @@ def _gated_path(
     ``car`` is (width, front, rear): the car's width and the distances from its reference point to
     its front and rear ends [m]. On a 0.5 m grid along the track, the line's offset y(x) minimises
     the summed squared second difference (its curvature, for the small slopes of a lane change)
-    while the car's body, a rectangle along the line's tangent, keeps ``GATE_MARGIN_M`` from every
-    cone's base inside each gate: the body's centre line at ``l`` ahead of the reference point lies
-    at ``y + l (y' - l_r y'')`` (the body turned from the tangent by its kinematic side slip), for
-    l every 0.6 m along it, each within the gate's edges less half the width, the cone's radius
-    and the margin. The objective also weighs the curvature's rate over ``CURVATURE_RATE_LENGTH_M``,
-    so that the curvature, and the steering, change smoothly where the line meets a gate. The approach and the exit keep the first and last
-    gate's band. A QP solved with DAQP. This is the line a driver aims for at the standard's
+    while the car's body, a rectangle, keeps ``GATE_MARGIN_M`` from every cone's base inside each
+    gate: the body's centre line at ``l`` ahead of the reference point lies at
+    ``y + l (y' - l_r y'')`` (the body turned from the tangent by its kinematic side slip), for l
+    every 0.6 m along it, each within the gate's edges less half the width, the cone's radius and
+    the margin. The objective also weighs the curvature's rate over ``CURVATURE_RATE_LENGTH_M``,
+    so that the curvature, and the steering, change smoothly where the line meets a gate. The
+    approach and the exit keep the first and last gate's band. A QP solved with DAQP. This is the line a driver aims for at the standard's
     speeds; the gates' centre line is not one a car can take.
     """
     import daqp
