@@ -182,8 +182,9 @@ def _gated_path(
     every 0.6 m along it, each within the gate's edges less half the width, the cone's radius and
     the margin. The objective also weighs the curvature's rate over ``CURVATURE_RATE_LENGTH_M``,
     so that the curvature, and the steering, change smoothly where the line meets a gate. The
-    approach and the exit keep the first and last gate's band. A QP solved with DAQP. This is the line a driver aims for at the standard's
-    speeds; the gates' centre line is not one a car can take.
+    approach and the exit keep the first and last gate's band. A QP solved with DAQP. This is the
+    line a driver aims for at the standard's speeds; the gates' centre line is not one a car can
+    take.
     """
     import daqp
 
