@@ -69,13 +69,6 @@ class MPCSettings:
     Table II's constant weight). The heading error is the cross-track rate over v_x
     (``de_y/dt ~ v_x e_psi``), so a constant heading weight damps the cross-track motion less and
     less as the speed grows; the scheduled one keeps a cross-track-rate weight at every speed."""
-    yaw_rate_weight_time_s: float = 0.0
-    """Adds ``q_heading T^2`` to the yaw-rate weight [s] (ours): the heading error's derivative
-    weighed as the heading error over this time, a damping term that scales with the heading's."""
-    lateral_weight_speed_mps: float = 0.0
-    """Above this speed the lateral weight falls as ``q_lateral (this / v_x)^2`` [m/s] (ours; 0 keeps it)."""
-    q_lateral_rate: float = 0.0
-    """Weight on the cross-track rate ``de_y/dt = v_y + v_x e_psi`` [s^2/m^2] (ours; 0 is the paper's)."""
     q_yaw_rate: float = 0.25
     """Weight on the yaw rate's deviation from the path's, ``r - v_x kappa`` [s^2/rad^2] (ours; 0 is
     the paper's cost): damps the yaw motion the output weights leave free."""
@@ -478,11 +471,11 @@ class LateralMPC:
         # limit): keeps the linear model's plan within what the tyres can deliver.
         r_max = s.yaw_rate_friction_share * mu * GRAVITY_MPS2 / v_sched if s.yaw_rate_friction_share > 0 else INF
         state_lim = np.array([vy_max, s.lateral_error_max_m, r_max])
-        c_cost = self.cost_outputs(c, vx)
+        c_cost = self.cost_outputs(c)
         p_terminal = self.terminal_weight(a, b, c_cost, vx)
         # References of the cost's outputs: the given [e_y, e_psi] (zero: on the path) and the
         # path's yaw rate (r_ref holds it at the middle of each interval; stage j ends interval j).
-        y_ref3 = np.zeros((s.horizon, 4))
+        y_ref3 = np.zeros((s.horizon, 3))
         if y_ref is not None:
             y_ref3[:, :2] = y_ref
         y_ref3[:, 2] = r_ref
@@ -519,11 +512,11 @@ class LateralMPC:
             "steer_bound": ub,
         }
 
-    def cost_outputs(self, c: np.ndarray, vx: float) -> np.ndarray:
-        """The outputs the cost weighs: eq. 8's ``[e_y, e_psi]`` and the cross-track rate."""
-        rate = np.zeros((2, c.shape[1]))
+    @staticmethod
+    def cost_outputs(c: np.ndarray) -> np.ndarray:
+        """The outputs the cost weighs: eq. 8's ``[e_y, e_psi]`` and the yaw rate."""
+        rate = np.zeros((1, c.shape[1]))
         rate[0, LX.R] = 1.0
-        rate[1, LX.VY], rate[1, LX.PSI] = 1.0, max(vx, self.settings.min_speed_mps)
         return np.vstack([c, rate])
 
     def stage_weights(self, vx: float) -> np.ndarray:
@@ -532,11 +525,7 @@ class LateralMPC:
         q_heading = s.q_heading
         if s.heading_weight_speed_mps > 0:
             q_heading *= 1.0 + (max(vx, s.min_speed_mps) / s.heading_weight_speed_mps) ** 2
-        q_lateral = s.q_lateral
-        if s.lateral_weight_speed_mps > 0:
-            q_lateral *= min(1.0, (s.lateral_weight_speed_mps / max(vx, s.min_speed_mps)) ** 2)
-        q_yaw = s.q_yaw_rate + q_heading * s.yaw_rate_weight_time_s**2
-        return np.array([q_lateral, q_heading, q_yaw, s.q_lateral_rate])
+        return np.array([s.q_lateral, q_heading, s.q_yaw_rate])
 
     def terminal_weight(self, a: np.ndarray, b: np.ndarray, c_cost: np.ndarray, vx: float) -> np.ndarray:
         """The terminal cost's matrix on the augmented state: a stage's weight times the Riccati
