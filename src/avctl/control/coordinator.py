@@ -118,8 +118,6 @@ class CoordinatedController:
         cf0, cr0 = nominal_cornering_stiffness(car)
         self.rls = StiffnessRLS(cf0, cr0, cfg.rls)
         self.friction = FrictionEstimator(self.mu, car, cfg.friction)
-        self.static_axle_loads = car.static_axle_loads_n
-        self.load_transfer_n_per_mps2 = car.mass_kg * car.cg_height_m / car.wheelbase_m
         self.pose_filter = PoseFilter.from_sensors(self.ts, cfg.plant)
         self.kind = cfg.run.controller
         self.lf, self.lr = car.cg_to_front_axle_m, car.cg_to_rear_axle_m
@@ -206,23 +204,8 @@ class CoordinatedController:
         mu = self._estimate_friction(m)
         info.mu_hat = mu
 
-        # Longitudinal: planned speed (eq. 12 + limits) -> PID (eq. 16) -> pedals.
-        v_ref = self.planner.speed(t, proj.s_m)
-        v_next = self.planner.speed(t + self.ts, proj.s_m + max(m.vx_mps, 0.0) * self.ts)
-        # A goal on the path with a time window is not reached early: at most the speed that gets
-        # there at the window's middle (never a reason to go faster than planned).
-        goal = self.scenario.goal
-        if goal is not None and goal.s_m is not None and math.isfinite(goal.time_s[1]):
-            t_mid = 0.5 * (goal.time_s[0] + goal.time_s[1])
-            if t < t_mid and proj.s_m < goal.s_m:
-                on_time = (goal.s_m - proj.s_m) / max(t_mid - t, self.ts)
-                v_ref, v_next = min(v_ref, max(on_time, GOAL_CREEP_MPS)), min(v_next, max(on_time, GOAL_CREEP_MPS))
-        # The road user ahead shapes the speed the PID tracks (:mod:`avctl.control.following`).
-        lead = self.follower.lead(t, proj.s_m)
-        if lead is not None:
-            v_follow = self.follower.speed(lead, m.vx_mps, self.ts)
-            v_ref, v_next = min(v_ref, v_follow), min(v_next, v_follow)
-            info.lead_id, info.lead_gap_m, info.lead_speed_mps = lead.user.id, lead.gap_m, lead.speed_mps
+        # Longitudinal: planned speed (eq. 12 + limits), goal timing, following -> PID (eq. 16).
+        v_ref, v_next = self._speed_reference(m, t, proj.s_m, info)
         u_pid, throttle, brake = self.pid.step(v_ref, m.vx_mps, (v_next - v_ref) / self.ts)
         info.v_ref_mps, info.pid_output = v_ref, u_pid
         info.v_ref_scenario_mps = self.scenario.reference_speed(t, proj.s_m)
@@ -246,11 +229,30 @@ class CoordinatedController:
         self.last_command = Command(throttle=throttle, brake_mpa=brake, steer_rad=steer)
         return self.last_command
 
+    def _speed_reference(self, m: Measurement, t: float, s: float, info: StepInfo) -> tuple[float, float]:
+        """The speed the PID tracks now and at the next step [m/s]: the planner's, capped so that a
+        goal on the path with a time window is not reached early (never a reason to go faster
+        than planned), and by the following policy behind the road user ahead."""
+        v_ref = self.planner.speed(t, s)
+        v_next = self.planner.speed(t + self.ts, s + max(m.vx_mps, 0.0) * self.ts)
+        goal = self.scenario.goal
+        if goal is not None and goal.s_m is not None and math.isfinite(goal.time_s[1]):
+            t_mid = 0.5 * (goal.time_s[0] + goal.time_s[1])
+            if t < t_mid and s < goal.s_m:
+                on_time = max((goal.s_m - s) / max(t_mid - t, self.ts), GOAL_CREEP_MPS)
+                v_ref, v_next = min(v_ref, on_time), min(v_next, on_time)
+        lead = self.follower.lead(t, s)
+        if lead is not None:
+            v_follow = self.follower.speed(lead, m.vx_mps, self.ts)
+            v_ref, v_next = min(v_ref, v_follow), min(v_next, v_follow)
+            info.lead_id, info.lead_gap_m, info.lead_speed_mps = lead.user.id, lead.gap_m, lead.speed_mps
+        return v_ref, v_next
+
     def _axle_loads(self, m: Measurement) -> tuple[float, float]:
-        """Front and rear axle loads of the nominal car: static, plus the longitudinal transfer [N]."""
-        shift = self.load_transfer_n_per_mps2 * (m.ax_mps2 if math.isfinite(m.ax_mps2) else 0.0)
-        front, rear = self.static_axle_loads
-        return front - shift, rear + shift
+        """Front and rear axle loads of the nominal car, with the longitudinal transfer [N]."""
+        ax = m.ax_mps2 if math.isfinite(m.ax_mps2) else 0.0
+        front, rear = self.friction.wheel_loads(ax, 0.0)
+        return sum(front), sum(rear)
 
     def _estimate_friction(self, m: Measurement) -> float:
         """The friction estimate after this measurement; the planner re-plans when it moves by 3 %."""
