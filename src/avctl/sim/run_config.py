@@ -186,7 +186,10 @@ def _vehicle_table(
     preset = data.get(section, {}).get("preset", default_preset)
     if not isinstance(preset, str):
         raise ConfigError(f"{where}: [{section}].preset must be a preset name or a .toml path")
-    base = read_toml(preset_path(preset) if not preset.endswith(".toml") else Path(preset))
+    try:
+        base = read_toml(preset_path(preset) if not preset.endswith(".toml") else Path(preset))
+    except ConfigError as exc:
+        raise ConfigError(f"{where}: [{section}].preset: {exc}") from None
     return dict(base.get("vehicle", base)), own, preset
 
 
