@@ -211,7 +211,7 @@ class CoordinatedController:
         info.v_ref_scenario_mps = self.scenario.reference_speed(t, proj.s_m)
 
         # Lateral: RLS (eq. 9-11) -> the steering law under the same limits.
-        grip = tuple(mu * fz for fz in self._axle_loads(m))
+        grip = tuple(self.friction.mu * fz for fz in self._axle_loads(m))
         cf, cr = self.rls.update(m.fy_front_n, m.fy_rear_n, m.alpha_front_rad, m.alpha_rear_rad, grip)
         info.cf_hat, info.cr_hat = cf, cr
         bound = self.mpc.steer_bound(m.vx_mps)
