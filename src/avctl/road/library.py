@@ -245,19 +245,7 @@ def _iso(
     approach = 60.0
     # The body's ends from the reference point (the CG): a mid-size sedan's 2.4 m either way.
     path = _gated_path(gates, (car_width_m, 2.4, 2.4), approach)
-    v = (opts.speed_kph or default_kph) * KPH
-    return Scenario(
-        name=name,
-        description=description,
-        path=path,
-        speed_mps=Profile.constant(v, "speed"),
-        speed_along="s",
-        # Ends by distance, at the path's end 50 m past the exit gate (the planner may slow the car):
-        # the time limit only stops a car that no longer makes progress.
-        duration_s=path.length_m / 2.0 + 10.0,
-        cones=_cones(gates, approach),
-        options_used=("speed_kph",),
-    )
+    return _to_the_end(name, description, path, opts, default_kph, ("speed_kph",), _cones(gates, approach))
 
 
 def iso3888_1(opts: ScenarioOptions, car_width_m: float) -> Scenario:
@@ -340,7 +328,18 @@ def straight(opts: ScenarioOptions, car_width_m: float) -> Scenario:
     )
 
 
-def _urban(name: str, description: str, path: Path, opts: ScenarioOptions, default_kph: float) -> Scenario:
+def _to_the_end(
+    name: str,
+    description: str,
+    path: Path,
+    opts: ScenarioOptions,
+    default_kph: float,
+    options_used: tuple[str, ...],
+    cones: np.ndarray | None = None,
+) -> Scenario:
+    """A track at a constant asked speed that ends by distance, at its path's end: the planner may
+    slow the car as the track needs, and the time limit (2 s a metre: walking pace) only stops a
+    car that no longer makes progress."""
     v = (opts.speed_kph or default_kph) * KPH
     return Scenario(
         name=name,
@@ -348,8 +347,9 @@ def _urban(name: str, description: str, path: Path, opts: ScenarioOptions, defau
         path=path,
         speed_mps=Profile.constant(v, "speed"),
         speed_along="s",
-        duration_s=path.length_m / 1.0 + 10.0,  # ends at the path's end; the planner sets the pace
-        options_used=("speed_kph", "radius_m"),
+        duration_s=path.length_m / 0.5 + 10.0,
+        cones=cones,
+        options_used=options_used,
     )
 
 
@@ -360,7 +360,8 @@ def junction_turn(opts: ScenarioOptions, car_width_m: float) -> Scenario:
     ramp = 2.0
     arc = r * math.pi / 2 - ramp  # the clothoids turn through ramp / r together
     path = from_curvature([(30.0, 0, 0), (ramp, 0, 1 / r), (arc, 1 / r, 1 / r), (ramp, 1 / r, 0), (30.0, 0, 0)])
-    return _urban("junction-turn", f"90 deg junction turn of {r:g} m radius, 50 km/h asked", path, opts, 50.0)
+    description = f"90 deg junction turn of {r:g} m radius, 50 km/h asked"
+    return _to_the_end("junction-turn", description, path, opts, 50.0, ("speed_kph", "radius_m"))
 
 
 def s_bend(opts: ScenarioOptions, car_width_m: float) -> Scenario:
@@ -381,7 +382,8 @@ def s_bend(opts: ScenarioOptions, car_width_m: float) -> Scenario:
             (40.0, 0, 0),
         ]
     )
-    return _urban("s-bend", f"S-bend of two {r:g} m radius arcs, 50 km/h asked", path, opts, 50.0)
+    description = f"S-bend of two {r:g} m radius arcs, 50 km/h asked"
+    return _to_the_end("s-bend", description, path, opts, 50.0, ("speed_kph", "radius_m"))
 
 
 BUILTINS: dict[str, Callable[[ScenarioOptions, float], Scenario]] = {
