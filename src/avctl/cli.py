@@ -65,6 +65,13 @@ def build_parser() -> argparse.ArgumentParser:
     tune = sub.add_parser("tune-pid", help="tune the speed PID's gains with a particle swarm")
     tune.add_argument("scenario")
     tune.add_argument("--optimizer", choices=("improved-pso", "pso"), default="improved-pso")
+    tune.add_argument(
+        "--objective",
+        choices=("comfort", "mse"),
+        default="comfort",
+        help="comfort: speed error, jerk, reversals and energy (default); mse: the paper's speed MSE",
+    )
+    tune.add_argument("--pareto", action="store_true", help="also compute the NSGA-II trade-off front (pymoo)")
     tune.add_argument("--out", help="output directory (default runs/SCENARIO-tune-pid)")
     _common(tune)
 
@@ -191,9 +198,12 @@ def cmd_tune_pid(args: argparse.Namespace) -> int:
     from avctl.tuning.command import tune_and_write
 
     out = _out_dir(args, "tune-pid")
-    summary = tune_and_write(args.scenario, args.optimizer, args.config, args.overrides, args.seed, out)
+    summary = tune_and_write(
+        args.scenario, args.optimizer, args.config, args.overrides, args.seed, out, args.objective, args.pareto
+    )
     print(json.dumps(summary, indent=2))
-    print(f"wrote {out}/ (gains.toml, history.parquet, convergence.png, speed.png)")
+    extra = ", pareto.csv, pareto.png" if args.pareto else ""
+    print(f"wrote {out}/ (gains.toml, history.parquet, convergence.png, speed.png{extra})")
     return 0
 
 

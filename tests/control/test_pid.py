@@ -1,4 +1,4 @@
-"""The speed PID: the control law, anti-windup and the pedal split."""
+"""The speed PID: the paper's law, anti-windup and pedal split; the production pedal logic."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ from avctl.control.pid import PIDSettings, SpeedPID
 
 
 def test_proportional_and_integral_action():
-    pid = SpeedPID(PIDSettings(kp=2.0, ki=0.5, kd=0.0), sample_time_s=0.1)
+    pid = SpeedPID(PIDSettings(mode="paper", kp=2.0, ki=0.5, kd=0.0), sample_time_s=0.1)
     u, throttle, brake = pid.step(10.0, 9.9)
     assert u == pytest.approx(2.0 * 0.1 + 0.5 * 0.1 * 0.1)
     assert (throttle, brake) == (pytest.approx(u), 0.0)
@@ -17,7 +17,7 @@ def test_proportional_and_integral_action():
 
 
 def test_filtered_derivative_and_no_first_step_kick():
-    pid = SpeedPID(PIDSettings(kp=0.0, ki=0.0, kd=0.1, derivative_filter_s=0.1), sample_time_s=0.1)
+    pid = SpeedPID(PIDSettings(mode="paper", kp=0.0, ki=0.0, kd=0.1, derivative_filter_s=0.1), sample_time_s=0.1)
     assert pid.step(5.0, 0.0)[0] == 0.0  # no kick from the undefined previous error
     u = pid.step(5.0, -1.0)[0]  # the error rose by 1 m/s in one step: D = 1 / (tau + Ts)
     assert u == pytest.approx(0.1 * 1.0 / (0.1 + 0.1))
@@ -26,7 +26,7 @@ def test_filtered_derivative_and_no_first_step_kick():
 
 
 def test_negative_output_brakes_in_mpa_and_saturates():
-    pid = SpeedPID(PIDSettings(kp=5.0, ki=0.0, kd=0.0, brake_max_mpa=5.0))
+    pid = SpeedPID(PIDSettings(mode="paper", kp=5.0, ki=0.0, kd=0.0, brake_max_mpa=5.0))
     u, throttle, brake = pid.step(10.0, 10.4)
     assert (throttle, brake) == (0.0, pytest.approx(2.0))
     u, throttle, brake = pid.step(10.0, 15.0)
@@ -35,10 +35,101 @@ def test_negative_output_brakes_in_mpa_and_saturates():
 
 
 def test_clamping_stops_integrator_windup():
-    pid = SpeedPID(PIDSettings(kp=1.0, ki=1.0, kd=0.0), sample_time_s=0.1)
+    pid = SpeedPID(PIDSettings(mode="paper", kp=1.0, ki=1.0, kd=0.0), sample_time_s=0.1)
     for _ in range(100):  # 10 s saturated at full throttle
         pid.step(30.0, 10.0)
     assert pid.state[0] < 1.0  # without clamping it would hold 200 m
     # As soon as the error reverses the output leaves saturation at once.
     u, _, brake = pid.step(10.0, 10.5)
     assert u < 0 and brake > 0
+
+
+# ---- the production law ---------------------------------------------------------------------------
+
+import math  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from avctl.control.pid import wheel_force_demand  # noqa: E402
+from avctl.vehicle.dynamics import kernel_params  # noqa: E402
+from avctl.vehicle.params import GRAVITY_MPS2, load_vehicle  # noqa: E402
+
+CAR = load_vehicle()
+
+
+def production(**kw) -> SpeedPID:
+    return SpeedPID(PIDSettings(**kw), 0.1, CAR)
+
+
+def test_cruise_throttle_balances_drag_and_rolling_resistance():
+    # No error, no reference acceleration: the throttle gives exactly eq. 1's resistance at 20 m/s
+    # (once the jerk limit has let it rise), through the motor map at that speed.
+    pid = production(kp=0.0, ki=0.0, kd=0.0, coast_band_mps2=0.0)
+    for _ in range(30):
+        _, throttle, brake = pid.step(20.0, 20.0)
+    drag = 0.5 * CAR.air_density_kgm3 * CAR.drag_coefficient * CAR.frontal_area_m2 * 20.0**2
+    rolling = CAR.rolling_resistance_coefficient * CAR.mass_kg * GRAVITY_MPS2
+    omega_m = CAR.gear_ratio * 20.0 / CAR.wheel_radius_m
+    drive_max = CAR.gear_ratio * min(CAR.motor_max_torque_nm, CAR.motor_max_power_w / omega_m) / CAR.wheel_radius_m
+    assert brake == 0.0
+    assert throttle == pytest.approx((drag + rolling) / drive_max, rel=1e-3)
+
+
+def test_slope_compensation_and_braking_through_eq6():
+    kp = kernel_params(CAR)
+    # Downhill 5 %: holding speed needs the brakes, by the grade's force less the resistance.
+    grade = -math.atan(0.05)
+    pid = production(kp=0.0, ki=0.0, kd=0.0, coast_band_mps2=0.0)
+    for _ in range(30):
+        _, throttle, brake = pid.step(10.0, 10.0, 0.0, grade)
+    force = wheel_force_demand(0.0, 10.0, grade, kp)
+    assert force < 0 and throttle == 0.0
+    assert brake == pytest.approx(-force * CAR.wheel_radius_m / kp.brake_nm_per_mpa_car, rel=1e-6)
+
+
+def test_coasting_band_and_hysteresis_stop_pedal_chatter():
+    # A demand oscillating inside the band between drive and brake never touches a pedal once
+    # coasting; a paper-mode PID on the same errors reverses at every sign change.
+    band = production(kp=1.0, ki=0.0, kd=0.0, coast_band_mps2=0.3, feedforward_gain=0.0)
+    paper = SpeedPID(PIDSettings(mode="paper", kp=1.0, ki=0.0, kd=0.0), 0.1)
+    # Resistance at 15 m/s is ~0.12 m/s^2 of the car's mass: errors of +-0.15 m/s stay in the band.
+    v_ref = 15.0
+    outs_band, outs_paper = [], []
+    for k in range(40):
+        v = v_ref + (0.15 if k % 4 < 2 else -0.15) - 0.12
+        outs_band.append(band.step(v_ref, v)[1:])
+        outs_paper.append(paper.step(v_ref, v)[1:])
+    used_brake = any(b > 0 for _, b in outs_band[5:])
+    used_throttle = any(t > 0 for t, _ in outs_band[5:])
+    assert not (used_brake and used_throttle)
+    assert any(b > 0 for _, b in outs_paper) and any(t > 0 for t, _ in outs_paper)
+
+
+def test_pedal_commands_respect_the_jerk_limit_unless_emergency():
+    pid = production(kp=5.0, ki=0.0, kd=0.0, jerk_max_mps3=3.0)
+    _, throttle, _ = pid.step(30.0, 10.0)  # a 20 m/s error asks for the full throttle at once
+    omega_m = CAR.gear_ratio * 10.0 / CAR.wheel_radius_m
+    drive_max = CAR.gear_ratio * min(CAR.motor_max_torque_nm, CAR.motor_max_power_w / omega_m) / CAR.wheel_radius_m
+    # From a throttle at rest the lag's first rate is cmd / tau; the force's rate stays 3 m/s^3 x m.
+    assert throttle * drive_max / CAR.throttle_time_constant_s == pytest.approx(3.0 * CAR.mass_kg, rel=1e-9)
+    stop = production(kp=5.0, ki=0.0, kd=0.0)
+    _, _, brake = stop.step(0.0, 10.0)  # 10 m/s too fast: beyond the emergency deceleration
+    # At once the pressure of the largest deceleration demand (eq. 6 over the nominal car).
+    kp = kernel_params(CAR)
+    full = -wheel_force_demand(-stop.settings.decel_max_mps2, 10.0, 0.0, kp) * CAR.wheel_radius_m
+    assert brake == pytest.approx(full / kp.brake_nm_per_mpa_car, rel=1e-9)
+
+
+def test_standstill_is_held_on_the_brake():
+    pid = production()
+    for _ in range(5):
+        _, throttle, brake = pid.step(0.0, 0.0)
+    assert (throttle, brake) == (0.0, pid.settings.standstill_brake_mpa)
+    assert np.all(pid.state[:1] == 0.0)  # no integrator wound up while standing
+
+
+def test_production_mode_needs_the_nominal_car():
+    with pytest.raises(ValueError, match="nominal car"):
+        SpeedPID(PIDSettings(), 0.1)
+    with pytest.raises(ValueError, match="mode"):
+        PIDSettings(mode="bang-bang")  # type: ignore[arg-type]

@@ -110,7 +110,7 @@ def test_tuned_gains_file_is_a_run_config(tmp_path):
     from avctl.tuning.command import gains_toml
 
     f = tmp_path / "gains.toml"
-    f.write_text(gains_toml(np.array([2.0, 0.03, 0.4]), "straight", "improved-pso", 0, 0.01))
+    f.write_text(gains_toml(np.array([2.0, 0.03, 0.4]), "straight", "improved-pso", 0, 0.01, "production", "comfort"))
     cfg = load_run_config(f, scenario_name="straight")
     assert (cfg.pid.kp, cfg.pid.ki, cfg.pid.kd) == (2.0, 0.03, 0.4)
 
@@ -178,3 +178,30 @@ def test_a_tight_turn_at_walking_pace_is_not_lost_control():
     tr = r.trace
     in_turn = tr[tr.s_m.between(35.0, 38.0)]
     assert in_turn.vx_mps.max() < 6.0 and in_turn.steer_cmd_rad.abs().max() > 0.35  # beyond eq. 15's 0.29
+
+
+def test_lane_change_rides_smoothly_and_saves_energy(lane_change):
+    # Issue 13's targets; measured 2 reversals, 1.00 m/s^3, 20 Wh (the paper's raw PID: 21, 3.5, 68
+    # without regeneration). Bands: +1 reversal, +10 % jerk, +25 % energy.
+    m = lane_change.metrics
+    assert m["pedal_reversals"] <= 3
+    assert m["longitudinal_jerk_rms_mps3"] <= 1.1
+    assert m["energy_wh"] <= 25.0
+    assert m["energy_wh_per_km"] == pytest.approx(m["energy_wh"] / (m["distance_m"] / 1000))
+
+
+def test_pedal_reversals_ignore_small_commands():
+    from avctl.sim.metrics import pedal_reversals
+
+    throttle = np.array([0.5, 0.0, 0.01, 0.0, 0.3, 0.0, 0.0])
+    brake = np.array([0.0, 0.3, 0.0, 0.015, 0.0, 0.0, 0.5])
+    # throttle -> brake -> (0.01 throttle and 0.015 brake ignored) -> throttle -> brake
+    assert pedal_reversals(throttle, brake) == 3
+    assert pedal_reversals(np.zeros(5), np.zeros(5)) == 0
+
+
+def test_paper_mode_keeps_the_papers_pid(lane_change):
+    r = run("paper-lane-change", "e-mpc", overrides=["pid.mode=paper"])
+    assert r.config["pid"]["kp"] == 6.0  # its own PSO-tuned gains, loaded in that mode only
+    assert r.metrics["pedal_reversals"] > 5 * max(lane_change.metrics["pedal_reversals"], 1)
+    assert r.metrics["speed_mse_mps2"] <= 0.0213

@@ -228,3 +228,80 @@ def test_measurement_noise_is_seeded(car):
     ma, mb = a.measure(), b.measure()
     assert ma == mb
     assert ma.vx_mps != a.true_measurement().vx_mps
+
+
+# ---- battery energy and regenerative braking ---------------------------------------------------
+
+
+def test_battery_energy_of_a_cruise_is_the_resistance_work_over_the_motor_efficiency(car):
+    """At constant speed the battery delivers (drag + rolling resistance) x distance / eta (eq. 1-2),
+    plus the wheels' viscous and tyre-slip losses (a fraction of a per cent here)."""
+    plant = Plant(car)
+    v = 20.0
+    plant.reset(speed_mps=v)
+    drag = 0.5 * car.air_density_kgm3 * car.drag_coefficient * car.frontal_area_m2 * v**2
+    rolling = car.rolling_resistance_coefficient * car.mass_kg * G
+    omega_m = car.gear_ratio * v / car.wheel_radius_m
+    throttle = (
+        (drag + rolling)
+        * car.wheel_radius_m
+        / (car.gear_ratio * min(car.motor_max_torque_nm, car.motor_max_power_w / omega_m))
+    )
+    plant.state[S.THROTTLE] = throttle
+    drive(plant, 5.0, Command(throttle=throttle))  # settle the tyre slip
+    e0, x0 = plant.state[S.ENERGY_J], plant.state[S.X]
+    drive(plant, 20.0, Command(throttle=throttle))
+    distance = plant.state[S.X] - x0
+    assert plant.state[S.VX] == pytest.approx(v, abs=0.05)  # it was a cruise
+    expected = (drag + rolling) * distance / car.motor_efficiency
+    assert plant.state[S.ENERGY_J] - e0 == pytest.approx(expected, rel=0.01)
+    assert plant.diagnostics()["battery_energy_j"] == plant.state[S.ENERGY_J]
+
+
+def test_coasting_draws_no_energy_and_regeneration_returns_some(car):
+    plant = Plant(car)
+    plant.reset(speed_mps=25.0)
+    drive(plant, 5.0)
+    assert plant.state[S.ENERGY_J] == 0.0
+    # A gentle stop the motor can do alone: it returns eta x (kinetic energy - what drag, rolling
+    # resistance and the friction brakes took); the friction brakes add only below the fade speed.
+    plant.reset(speed_mps=25.0)
+    kinetic = 0.5 * (car.mass_kg + 4 * car.wheel_inertia_kgm2 / car.wheel_radius_m**2) * 25.0**2
+    drive(plant, 35.0, Command(brake_mpa=0.2))
+    assert plant.state[S.VX] < 0.1
+    returned = -plant.state[S.ENERGY_J]
+    assert 0.5 * car.motor_efficiency * kinetic < returned < car.motor_efficiency * kinetic
+    # Without regeneration (the paper's car) all of it goes to heat.
+    paper_car = dataclasses.replace(car, regen_braking=False)
+    plain = Plant(paper_car)
+    plain.reset(speed_mps=25.0)
+    drive(plain, 35.0, Command(brake_mpa=0.2))
+    assert plain.state[S.ENERGY_J] == 0.0
+    # Both stop alike: the blend keeps the deceleration the pedal asks for.
+    assert plain.state[S.X] == pytest.approx(plant.state[S.X], rel=0.05)
+
+
+def test_regeneration_respects_power_charge_current_and_abs(car):
+    from avctl.vehicle.dynamics import kernel_params
+    from avctl.vehicle.powertrain import battery_power, brake_blend, regen_torque_limit
+
+    kp = kernel_params(car)
+    for v in (5.0, 15.0, 30.0):
+        omega_m = car.gear_ratio * v / car.wheel_radius_m
+        t = regen_torque_limit(omega_m, v, kp)
+        assert t <= car.motor_max_torque_nm + 1e-9
+        assert -battery_power(-t, omega_m, car.motor_efficiency) <= min(
+            car.regen_max_power_w, car.battery_max_charge_current_a * car.battery_voltage_v
+        ) * (1 + 1e-9)
+    # A full brake: the motor takes its share, the friction brakes the rest of the demand.
+    omega_m = car.gear_ratio * 20.0 / car.wheel_radius_m
+    t_regen, share = brake_blend(5.0, omega_m, 20.0, 1.0, kp)
+    demand = 5.0 * kp.brake_nm_per_mpa_car
+    assert car.gear_ratio * t_regen + share * demand == pytest.approx(demand)
+    assert 0 < share < 1
+    # ABS releasing a driven wheel cuts regeneration in proportion; at walking pace it fades out.
+    assert brake_blend(5.0, omega_m, 20.0, 0.5, kp)[0] == pytest.approx(0.5 * t_regen)
+    # (below the motor's base speed its torque limit is flat, so only the fade differs).
+    slow, walking = (brake_blend(5.0, v * omega_m / 20.0, v, 1.0, kp)[0] for v in (0.5, 3.0))
+    assert slow == pytest.approx(walking * 0.5 / car.regen_fade_speed_mps)
+    assert brake_blend(5.0, 0.0, 0.0, 1.0, kp) == (0.0, 1.0)

@@ -114,7 +114,8 @@ class CoordinatedController:
         # Designed on the nominal car and the assumed friction, never on the plant's truth.
         car, self.mu = cfg.nominal.vehicle, cfg.nominal.mu
         self.ts = cfg.sim.sample_time_s
-        self.pid = SpeedPID(cfg.pid, self.ts)
+        self.pid = SpeedPID(cfg.pid, self.ts, car)
+        self.ff_preview_s = cfg.pid.preview_s(car)
         cf0, cr0 = nominal_cornering_stiffness(car)
         self.rls = StiffnessRLS(cf0, cr0, cfg.rls)
         self.friction = FrictionEstimator(self.mu, car, cfg.friction)
@@ -167,6 +168,7 @@ class CoordinatedController:
             self.planner.replan(self.mu)
         self.mpc.reset()
         self.s_guess: float | None = None
+        self._v_ref_prev: float | None = None
         self.u_prev = 0.0
         self.last = StepInfo()
         self.last_command = Command()
@@ -205,8 +207,10 @@ class CoordinatedController:
         info.mu_hat = mu
 
         # Longitudinal: planned speed (eq. 12 + limits), goal timing, following -> PID (eq. 16).
-        v_ref, v_next = self._speed_reference(m, t, proj.s_m, info)
-        u_pid, throttle, brake = self.pid.step(v_ref, m.vx_mps, (v_next - v_ref) / self.ts)
+        v_ref, a_ff = self._speed_reference(m, t, proj.s_m, info)
+        # The map's grade, for slope compensation (an HD map carries it).
+        grade = float(self.scenario.grade_rad(proj.s_m))
+        u_pid, throttle, brake = self.pid.step(v_ref, m.vx_mps, a_ff, grade)
         info.v_ref_mps, info.pid_output = v_ref, u_pid
         info.v_ref_scenario_mps = self.scenario.reference_speed(t, proj.s_m)
 
@@ -230,11 +234,14 @@ class CoordinatedController:
         return self.last_command
 
     def _speed_reference(self, m: Measurement, t: float, s: float, info: StepInfo) -> tuple[float, float]:
-        """The speed the PID tracks now and at the next step [m/s]: the planner's, capped so that a
-        goal on the path with a time window is not reached early (never a reason to go faster
-        than planned), and by the following policy behind the road user ahead."""
-        v_ref = self.planner.speed(t, s)
-        v_next = self.planner.speed(t + self.ts, s + max(m.vx_mps, 0.0) * self.ts)
+        """The speed the PID tracks [m/s] and its feed-forward acceleration [m/s^2]: the planner's
+        speed, capped so that a goal on the path with a time window is not reached early (never a
+        reason to go faster than planned), and by the following policy behind the road user ahead.
+        The feed-forward is the planner's acceleration ``pid.feedforward_preview_s`` ahead (the
+        pedal lag), or, when a cap governs, the cap's own rate of change."""
+        v = max(m.vx_mps, 0.0)
+        v_plan = v_ref = self.planner.speed(t, s)
+        v_next = self.planner.speed(t + self.ts, s + v * self.ts)
         goal = self.scenario.goal
         if goal is not None and goal.s_m is not None and math.isfinite(goal.time_s[1]):
             t_mid = 0.5 * (goal.time_s[0] + goal.time_s[1])
@@ -246,7 +253,21 @@ class CoordinatedController:
             v_follow = self.follower.speed(lead, m.vx_mps, self.ts)
             v_ref, v_next = min(v_ref, v_follow), min(v_next, v_follow)
             info.lead_id, info.lead_gap_m, info.lead_speed_mps = lead.user.id, lead.gap_m, lead.speed_mps
-        return v_ref, v_next
+        ahead = self.ff_preview_s
+        v_prev, self._v_ref_prev = self._v_ref_prev, v_ref
+        if v_ref < v_plan:
+            # A cap governs: its own rate of fall, from the last step (a cap that starts now is a
+            # step, not a rate), no more than an emergency stop. A cap that rises (a creeping or
+            # departing lead) gives no push: the feedback follows it.
+            rate = (v_ref - v_prev) / self.ts if v_prev is not None and v_prev < v_plan else 0.0
+            return v_ref, min(max(rate, -self.cfg.pid.emergency_decel_mps2), 0.0)
+        if ahead == 0.0:
+            return v_ref, (v_next - v_ref) / self.ts
+        s_ahead = s + v * ahead
+        a_ahead = self.planner.speed(t + ahead + self.ts, s_ahead + v * self.ts) - self.planner.speed(
+            t + ahead, s_ahead
+        )
+        return v_ref, a_ahead / self.ts
 
     def _axle_loads(self, m: Measurement) -> tuple[float, float]:
         """Front and rear axle loads of the nominal car, with the longitudinal transfer [N]."""

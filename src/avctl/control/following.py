@@ -29,6 +29,11 @@ from avctl.config import check_positive
 from avctl.road.path import Path
 from avctl.road.traffic import RoadUser, Traffic
 
+STANDING_LEAD_MPS = 0.5
+"""A lead slower than this is treated as standing [m/s]."""
+FINAL_APPROACH_DECEL_MPS2 = 0.5
+"""Deceleration of the last metres up to a standing lead [m/s^2] (a gentle stop)."""
+
 
 @dataclass(frozen=True)
 class FollowSettings:
@@ -140,7 +145,12 @@ class Follower:
             closing = lead.speed_mps + (lead.gap_m - desired) / s.gap_time_constant_s
         else:  # too close: slower than the lead in proportion, down to standing at d_0
             closing = lead.speed_mps * (lead.gap_m - s.standstill_m) / max(desired - s.standstill_m, 1e-6)
-        stopping = math.sqrt(max(lead.speed_mps**2 + 2.0 * s.comfort_decel_mps2 * (lead.gap_m - s.standstill_m), 0.0))
+        room = max(lead.gap_m - s.standstill_m, 0.0)
+        if lead.speed_mps < STANDING_LEAD_MPS:
+            # Behind a standing lead the time gap's law would creep up to d_0 for ever (the gap
+            # error shrinks with the speed); a gentle stop at FINAL_APPROACH_DECEL_MPS2 ends it.
+            closing = max(closing, math.sqrt(2.0 * FINAL_APPROACH_DECEL_MPS2 * room))
+        stopping = math.sqrt(max(lead.speed_mps**2 + 2.0 * s.comfort_decel_mps2 * room, 0.0))
         # The gap's correction lowers the followed speed by no more than the comfortable
         # deceleration; only the stopping bound (safety) may ask for more.
         last = v_ego if self.v_last is None else self.v_last

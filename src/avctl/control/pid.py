@@ -11,43 +11,149 @@ output is saturated and the error would drive it further into saturation. The ou
 ``[-brake_max_mpa, 1]``: above zero it is the throttle in [0, 1], below zero minus the brake pressure
 in MPa ([code]'s convention; so a gain of 5 turns a 1 m/s overspeed into 5 MPa of braking).
 
-The update is one compiled pure function, :func:`pid_update`, used by the closed loop through
-:class:`SpeedPID` and by the swarm tuner's batch simulation alike.
+Two modes (``pid.mode``):
+
+* ``"paper"``: the paper's PID, its output straight to the pedals by its sign (:func:`pedal_split`).
+  With gains tuned for speed error alone it chatters between throttle and brake.
+* ``"production"`` (default): what production longitudinal controllers do (Autoware's PID
+  longitudinal controller is the anchor). The PID's output is an acceleration correction [m/s^2]
+  added to the planner's acceleration (feed-forward, read one pedal lag ahead) and limited in
+  acceleration; the nominal car's longitudinal model turns it into a wheel force with drag, rolling
+  resistance and the map's grade (slope compensation), and that force into a pedal:
+  throttle through the motor map, brake pressure through eq. 6 (the car blends in regeneration).
+  Between the two pedals lies a coasting band: from coasting, a pedal comes on only once the force
+  asked for exceeds ``coast_band_mps2 x m`` either way, and it goes off when the force crosses
+  zero (hysteresis), so drag and rolling resistance do the small decelerations. Each pedal command
+  is then jerk limited: held close enough to the actuator's state (estimated with the nominal
+  lags) that the wheel force it leads to changes no faster than ``mass x jerk_max`` (applying) or
+  ``mass x brake_jerk_max`` (releasing the throttle, applying the brake), unless the demand is an
+  emergency stop. At a standstill with a standing reference the brake holds the car.
+
+Both modes are compiled pure functions (:func:`pid_update`, :func:`production_step`), used by the
+closed loop through :class:`SpeedPID` and by the swarm tuner's batch simulation alike.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 from numba import njit
 
 from avctl.config import check_nonnegative, check_positive
+from avctl.vehicle.dynamics import RR_SMOOTH_SPEED_MPS, KernelParams, kernel_params
+from avctl.vehicle.params import GRAVITY_MPS2, VehicleParams
+from avctl.vehicle.powertrain import motor_torque_limit
 
-# PID state vector layout: [integral, filtered derivative, previous error, started flag].
-PID_STATE_SIZE = 4
+# State vector layout: [integral, filtered derivative, previous error, started flag, and for the
+# production law: last acceleration demand, pedal mode (1 drive, 0 coast, -1 brake), estimated
+# throttle and brake actuator states].
+PID_STATE_SIZE = 8
+DRIVE, COAST, BRAKE = 1.0, 0.0, -1.0
+STANDING_MPS = 0.05
+"""A reference below this speed asks the car to stand [m/s]."""
+STOPPED_MPS = 0.3
+"""Below this speed, with a standing reference, the brake holds the car [m/s]."""
 
 
 @dataclass(frozen=True)
 class PIDSettings:
-    """Speed PID gains and options."""
+    """Speed PID gains and the pedal logic.
 
-    kp: float = 5.52
-    """Proportional gain [1/(m/s)]. The paper's PSO result for the lane change."""
-    ki: float = 0.0547
-    """Integral gain [1/m]. The paper's PSO result for the lane change."""
-    kd: float = 0.469
-    """Derivative gain [s/m]. The paper's PSO result for the lane change."""
+    The gains' units follow the mode: in ``production`` the output is an acceleration [m/s^2], so
+    Kp is in 1/s, Ki in 1/s^2, Kd dimensionless; in ``paper`` it is the signed pedal (throttle
+    share above zero, minus the brake pressure in MPa below), Kp in 1/(m/s) and so on. The paper
+    mode's gains for the paper's runs ship in ``data/controllers`` and load only in that mode.
+    """
+
+    mode: Literal["production", "paper"] = "production"
+    """``production``: feed-forward, acceleration and jerk limits, nominal-model pedal map with a
+    coasting band and hysteresis, standstill hold. ``paper``: eq. 16 straight to the pedals."""
+    kp: float = 2.4913
+    """Proportional gain (units: see above). Production default: improved PSO on the comfort
+    objective over both paper runs' profiles at once (``benchmarks/bench_pso.py``), seed 0."""
+    ki: float = 0.05
+    """Integral gain; the production search keeps it >= 0.05 1/s^2 so that a grade or a heavier car
+    than the nominal leaves no steady speed error (the two paper runs alone would drop it)."""
+    kd: float = 1.5741
+    """Derivative gain."""
     derivative_filter_s: float = 0.1
     """Time constant of the derivative's first-order filter [s]. Assumed."""
-    feedforward_gain: float = 0.0
-    """Gain on the reference acceleration [1/(m/s^2)]; 0 (off) is the paper's setup."""
+    feedforward_gain: float | None = None
+    """Gain on the planner's acceleration; unset means 1 in production (the acceleration itself)
+    and 0 in paper mode (the paper's setup, where it would be in pedal per m/s^2)."""
+    feedforward_preview_s: float | None = None
+    """How far ahead the feed-forward reads the planned acceleration [s]: unset means the nominal
+    car's throttle lag in production (the pedal's delay, compensated), 0 in paper mode."""
     brake_max_mpa: float = 5.0
     """Brake pressure at the negative saturation [MPa]. [code]."""
+    accel_max_mps2: float = 3.0
+    """Production: largest acceleration demand [m/s^2]."""
+    decel_max_mps2: float = 10.0
+    """Production: largest deceleration demand [m/s^2]: a full stop on a dry road, ABS holding the
+    tyres at their peak (at 8 m/s^2 the car rear-ends a braking lead the paper's PID stops behind)."""
+    jerk_max_mps3: float = 3.0
+    """Production: largest rate of rise of the wheel force a pedal command leads to, over the mass
+    [m/s^3] (applying the throttle, releasing the brake). At 2 m/s^3 the lane change's speed MSE
+    is twice the paper's."""
+    brake_jerk_max_mps3: float = 3.0
+    """Production: the same for a falling wheel force (releasing the throttle, applying the brake)."""
+    emergency_decel_mps2: float = 5.0
+    """Production: a demand for more deceleration than this applies the brake without jerk limit
+    [m/s^2]."""
+    coast_band_mps2: float = 0.3
+    """Production: half-width of the coasting band, as an acceleration [m/s^2]."""
+    standstill_brake_mpa: float = 1.0
+    """Production: brake pressure holding the car at a standstill [MPa] (holds it on a 30 % grade)."""
 
     def __post_init__(self) -> None:
-        check_nonnegative(self, "kp", "ki", "kd", "derivative_filter_s", "feedforward_gain")
-        check_positive(self, "brake_max_mpa")
+        if self.mode not in ("production", "paper"):
+            raise ValueError(f"mode must be 'production' or 'paper', got {self.mode!r}")
+        check_nonnegative(self, "kp", "ki", "kd", "derivative_filter_s", "coast_band_mps2", "standstill_brake_mpa")
+        for name in ("feedforward_gain", "feedforward_preview_s"):
+            if getattr(self, name) is not None:
+                check_nonnegative(self, name)
+        check_positive(
+            self,
+            "brake_max_mpa",
+            "accel_max_mps2",
+            "decel_max_mps2",
+            "jerk_max_mps3",
+            "brake_jerk_max_mps3",
+            "emergency_decel_mps2",
+        )
+
+    @property
+    def ff_gain(self) -> float:
+        """The feed-forward gain in effect."""
+        if self.feedforward_gain is not None:
+            return self.feedforward_gain
+        return 1.0 if self.mode == "production" else 0.0
+
+    def preview_s(self, car: VehicleParams) -> float:
+        """The feed-forward's preview in effect [s], for the nominal ``car``."""
+        if self.feedforward_preview_s is not None:
+            return self.feedforward_preview_s
+        return car.throttle_time_constant_s if self.mode == "production" else 0.0
+
+    def law(self) -> np.ndarray:
+        """The production law's numbers, in :func:`production_step`'s order."""
+        return np.array(
+            [
+                self.derivative_filter_s,
+                self.ff_gain,
+                self.accel_max_mps2,
+                self.decel_max_mps2,
+                self.jerk_max_mps3,
+                self.brake_jerk_max_mps3,
+                self.emergency_decel_mps2,
+                self.coast_band_mps2,
+                self.standstill_brake_mpa,
+                self.brake_max_mpa,
+            ]
+        )
 
 
 @njit(cache=True)
@@ -78,20 +184,98 @@ def pedal_split(u, brake_max_mpa):  # type: ignore[no-untyped-def]
     return 0.0, min(-u, brake_max_mpa)
 
 
+@njit(cache=True)
+def wheel_force_demand(a_cmd, v, grade, kp):  # type: ignore[no-untyped-def]
+    """The wheel force [N] that gives acceleration ``a_cmd`` [m/s^2] at speed ``v`` on ``grade``
+    [rad] by the nominal car's eq. 1 (still air) and eq. 4 (the wheels' inertia)."""
+    r = kp.wheel_radius
+    m_eff = kp.mass_kg + 4.0 * kp.wheel_inertia / (r * r)
+    weight = kp.mass_kg * GRAVITY_MPS2
+    drag = 0.5 * kp.air_density_kgm3 * kp.drag_coefficient * kp.frontal_area_m2 * v * abs(v)
+    rolling = kp.rolling_resistance * weight * math.cos(grade) * math.tanh(v / RR_SMOOTH_SPEED_MPS)
+    return m_eff * a_cmd + drag + rolling + weight * math.sin(grade)
+
+
+@njit(cache=True)
+def _jerk_limited(cmd, est, tau, force_per_unit, mass, j_up, j_down):  # type: ignore[no-untyped-def]
+    """A pedal command held so close to the estimated actuator state ``est`` that the lagged
+    actuator (first order, ``tau`` [s]) moves the wheel force no faster than ``mass x j``:
+    ``|d force/dt| = force_per_unit |cmd - est| / tau``. Limiting the jerk the car will feel,
+    rather than the command's own rate, leaves the lag's smoothing to count for it."""
+    step_up = mass * j_up * tau / max(force_per_unit, 1.0)
+    step_down = mass * j_down * tau / max(force_per_unit, 1.0)
+    return min(max(cmd, est - step_down), est + step_up)
+
+
+@njit(cache=True)
+def production_step(state, error, v_ref, a_ref, v, grade, kp_, ki_, kd_, law, ts, car):  # type: ignore[no-untyped-def]
+    """One step of the production law; updates ``state`` and returns (throttle, brake MPa,
+    acceleration demand m/s^2). ``law`` is :meth:`PIDSettings.law`, ``car`` the nominal car's
+    :class:`~avctl.vehicle.dynamics.KernelParams`. The state carries the estimated throttle and
+    brake actuator states (the nominal car's lags, driven by the commands sent)."""
+    tau_d, k_ff, a_max, d_max, j_up, j_down, emergency, band, hold, brake_max = law
+    throttle, brake, u = 0.0, 0.0, 0.0
+    if v_ref < STANDING_MPS and v < STOPPED_MPS:
+        # Hold the car; start again from a clean integrator.
+        state[0] = 0.0
+        state[5] = BRAKE
+        state[2] = error
+        brake = min(hold, brake_max)
+    else:
+        u = pid_update(state, error, a_ref, kp_, ki_, kd_, tau_d, k_ff, ts, -d_max, a_max)
+        force = wheel_force_demand(u, v, grade, car)
+        threshold = band * car.mass_kg
+        mode = state[5]
+        if mode == DRIVE and force <= 0.0 or mode == BRAKE and force >= 0.0:
+            mode = COAST
+        if mode == COAST:
+            mode = DRIVE if force > threshold else (BRAKE if force < -threshold else COAST)
+        state[5] = mode
+        r = car.wheel_radius
+        omega_m = car.gear_ratio * max(v, 0.0) / r
+        drive_max = car.gear_ratio * motor_torque_limit(omega_m, car.motor_max_torque, car.motor_max_power,
+                                                        car.motor_max_speed) / r  # fmt: skip
+        brake_per_mpa = car.brake_nm_per_mpa_car / r
+        if mode == DRIVE:
+            throttle = min(force / max(drive_max, 1.0), 1.0)
+        elif mode == BRAKE:
+            brake = min(-force / brake_per_mpa, brake_max)
+        throttle = max(_jerk_limited(throttle, state[6], car.throttle_tau, drive_max, car.mass_kg, j_up, j_down), 0.0)
+        if u > -emergency:  # an emergency brakes at once
+            brake = max(_jerk_limited(brake, state[7], car.brake_tau, brake_per_mpa, car.mass_kg, j_down, j_up), 0.0)
+    state[4] = u
+    state[6] += (throttle - state[6]) * (1.0 - math.exp(-ts / car.throttle_tau))
+    state[7] += (brake - state[7]) * (1.0 - math.exp(-ts / car.brake_tau))
+    return throttle, brake, u
+
+
 class SpeedPID:
     """The longitudinal controller: PID on speed error and the pedal split."""
 
-    def __init__(self, settings: PIDSettings | None = None, sample_time_s: float = 0.1) -> None:
+    def __init__(
+        self, settings: PIDSettings | None = None, sample_time_s: float = 0.1, car: VehicleParams | None = None
+    ) -> None:
         self.settings = settings or PIDSettings()
         self.ts = sample_time_s
         self.state = np.zeros(PID_STATE_SIZE)
+        self._law = self.settings.law()
+        self._car: KernelParams | None = kernel_params(car) if car is not None else None
+        if self.settings.mode == "production" and self._car is None:
+            raise ValueError("the production pedal logic needs the nominal car (car=...)")
 
     def reset(self) -> None:
         self.state[:] = 0.0
 
-    def step(self, v_ref: float, v: float, a_ref: float = 0.0) -> tuple[float, float, float]:
-        """Return (PID output, throttle, brake MPa) for reference ``v_ref`` and speed ``v`` [m/s]."""
+    def step(self, v_ref: float, v: float, a_ref: float = 0.0, grade_rad: float = 0.0) -> tuple[float, float, float]:
+        """Return (PID output, throttle, brake MPa) for reference ``v_ref`` and speed ``v`` [m/s],
+        the reference's acceleration ``a_ref`` [m/s^2] and the map's grade [rad]. The output is the
+        acceleration demand [m/s^2] in production mode, the signed pedal in paper mode."""
         s = self.settings
+        if s.mode == "production":
+            throttle, brake, u = production_step(
+                self.state, v_ref - v, v_ref, a_ref, v, grade_rad, s.kp, s.ki, s.kd, self._law, self.ts, self._car
+            )
+            return u, throttle, brake
         u = pid_update(
             self.state,
             v_ref - v,
@@ -100,7 +284,7 @@ class SpeedPID:
             s.ki,
             s.kd,
             s.derivative_filter_s,
-            s.feedforward_gain,
+            s.ff_gain,
             self.ts,
             -s.brake_max_mpa,
             1.0,

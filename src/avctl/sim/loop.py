@@ -86,6 +86,7 @@ def _log_row(
         "mu": env_mu,
         "motor_torque_nm": truth.motor_torque_nm,
         "battery_current_a": truth.battery_current_a,
+        "battery_energy_wh": diag["battery_energy_j"] / 3600.0,
         "fy_front_n": truth.fy_front_n,
         "fy_rear_n": truth.fy_rear_n,
         "alpha_front_rad": truth.alpha_front_rad,

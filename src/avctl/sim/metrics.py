@@ -54,6 +54,39 @@ def cones_hit(trace: pd.DataFrame, cones: np.ndarray, car: VehicleParams, rate_h
     return int(hit.sum())
 
 
+PEDAL_DEADBAND = 0.02
+"""Pedal commands below this share of their full travel do not count as a pedal in use [-]."""
+
+
+def pedal_reversals(throttle: np.ndarray, brake_share: np.ndarray) -> int:
+    """Changes from throttle to brake or back, ignoring commands below :data:`PEDAL_DEADBAND`
+    (``brake_share``: brake command over its full pressure)."""
+    pedal = np.where(throttle > PEDAL_DEADBAND, 1, np.where(brake_share > PEDAL_DEADBAND, -1, 0))
+    used = pedal[pedal != 0]
+    return int(np.count_nonzero(used[1:] != used[:-1]))
+
+
+def longitudinal_metrics(trace: pd.DataFrame, car: VehicleParams, ts: float) -> dict[str, float]:
+    """Ride and energy: jerk of the longitudinal specific force (what the passengers feel), pedal
+    reversals, and the battery energy drawn net of regeneration (eq. 2, integrated by the plant)."""
+    ax = trace["ax_mps2"].to_numpy()
+    jerk = np.diff(ax) / ts if ax.size > 1 else np.zeros(1)
+    jerk = jerk[np.isfinite(jerk)]
+    energy = trace["battery_energy_wh"].to_numpy()
+    energy_wh = float(energy[-1] - energy[0]) if energy.size else 0.0
+    km = float(trace["s_m"].iloc[-1] - trace["s_m"].iloc[0]) / 1000.0 if len(trace) else 0.0
+    return {
+        "longitudinal_jerk_rms_mps3": float(np.sqrt(np.mean(jerk**2))) if jerk.size else 0.0,
+        "longitudinal_jerk_max_mps3": float(np.max(np.abs(jerk))) if jerk.size else 0.0,
+        "pedal_reversals": pedal_reversals(
+            trace["throttle_cmd"].to_numpy(), trace["brake_cmd_mpa"].to_numpy() / car.brake_max_pressure_mpa
+        ),
+        "energy_wh": energy_wh,
+        # Below 10 m travelled a per-km figure says nothing.
+        "energy_wh_per_km": energy_wh / km if km > 0.01 else float("nan"),
+    }
+
+
 def following_metrics(trace: pd.DataFrame) -> dict[str, float]:
     """Car-following figures over the steps with a lead: the smallest bumper-to-bumper gap, time
     headway (gap over the car's speed, while moving) and time to collision (gap over the closing
@@ -86,6 +119,7 @@ def compute_metrics(trace: pd.DataFrame, scenario: Scenario, car: VehicleParams,
     ay = trace["ay_mps2"].to_numpy()
     m["max_lateral_accel_mps2"] = _max_abs(ay)
     m["max_lateral_jerk_mps3"] = _max_abs(np.diff(ay) / ts) if ay.size > 1 else 0.0
+    m.update(longitudinal_metrics(trace, car, ts))
     delta = trace["delta_rad"].to_numpy()
     m["steer_rate_max_rad_s"] = _max_abs(np.diff(delta) / ts) if delta.size > 1 else 0.0
     steer_cmd = trace["steer_cmd_rad"].to_numpy()

@@ -155,7 +155,8 @@ SECTIONS: dict[str, type] = {
 
 
 def pid_preset_path(scenario_name: str) -> Path | None:
-    """The shipped PSO-tuned gains for a built-in scenario, if any (``data/controllers``)."""
+    """The shipped PSO-tuned gains of the paper-mode PID for a built-in scenario, if any
+    (``data/controllers``); other scenarios run the paper mode on the lane change's."""
     path = Path(str(resources.files("avctl") / "data" / "controllers" / f"pid_{scenario_name}.toml"))
     return path if path.is_file() else None
 
@@ -216,12 +217,9 @@ def load_run_config(
     controller: str | None = None,
     seed: int | None = None,
 ) -> RunConfig:
-    """Resolve defaults, the scenario's PID preset, the user's file and the overrides."""
+    """Resolve defaults, the user's file and the overrides, under the paper mode's PID preset."""
     data: dict[str, Any] = {}
     sources = []
-    if scenario_name is not None and (preset := pid_preset_path(scenario_name)) is not None:
-        data = merge(data, read_toml(preset))
-        sources.append(preset.name)
     if config_file is not None:
         data = merge(data, read_toml(config_file))
         sources.append(str(config_file))
@@ -232,6 +230,12 @@ def load_run_config(
     if overrides:
         data = apply_overrides(data, overrides)
         sources.append("--set")
+    # The paper's PID has gains per scenario (its PSO tuned each run); ours has one set for all.
+    pid = data.get("pid", {})
+    preset = pid_preset_path(scenario_name or "") or pid_preset_path("paper-lane-change")
+    if isinstance(pid, dict) and pid.get("mode") == "paper" and preset is not None:
+        data = merge(read_toml(preset), data)
+        sources.insert(0, preset.name)
     cfg = build_config(data, " + ".join(sources) or "defaults")
     # The MPC's cost follows the controller's name: "mpc" is eq. 20, "e-mpc" eq. 25.
     if cfg.run.controller in ("e-mpc", "mpc"):

@@ -13,25 +13,43 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
 from avctl.config import dumps_toml
 from avctl.control.coordinator import CoordinatedController
+from avctl.errors import ConfigError
+from avctl.road.scenario import Scenario
 from avctl.sim.loop import scenario_for, simulate
-from avctl.sim.run_config import load_run_config
-from avctl.tuning.pid_tuning import SpeedObjective, TuningSettings, speed_profile, tune_pid
+from avctl.sim.run_config import RunConfig, load_run_config
+from avctl.tuning.pid_tuning import (
+    DISTANCE_M,
+    ENERGY_WH,
+    JERK_RMS,
+    REVERSALS,
+    SPEED_MSE,
+    SpeedObjective,
+    TuningSettings,
+    speed_profile,
+    tune_pid,
+)
 from avctl.tuning.pso import PSOResult
 
 
-def gains_toml(best: np.ndarray, scenario: str, optimizer: str, seed: int, cost: float) -> str:
+def gains_toml(
+    best: np.ndarray, scenario: str, optimizer: str, seed: int, cost: float, mode: str, objective: str
+) -> str:
     """A run-config fragment with the tuned gains, loadable by ``avctl run --config``."""
     header = (
-        f"# PSO-tuned speed PID gains for {scenario}: {optimizer}, seed {seed}.\n"
-        f"# Speed MSE on the tuning model: {cost:.6g} (m/s)^2. Reproduce: avctl tune-pid {scenario} "
-        f"--optimizer {optimizer} --seed {seed}\n"
+        f"# PSO-tuned speed PID gains ({mode} mode) for {scenario}: {optimizer}, seed {seed}.\n"
+        f"# {objective} objective on the tuning model: {cost:.6g}. Reproduce: avctl tune-pid {scenario} "
+        f"--optimizer {optimizer} --objective {objective} --seed {seed} --set pid.mode={mode}\n"
     )
-    return header + dumps_toml(
-        {"pid": {"kp": round(float(best[0]), 6), "ki": round(float(best[1]), 6), "kd": round(float(best[2]), 6)}}
-    )
+    gains = {
+        "mode": mode,
+        "kp": round(float(best[0]), 6),
+        "ki": round(float(best[1]), 6),
+        "kd": round(float(best[2]), 6),
+    }
+    return header + dumps_toml({"pid": gains})
 
 
-def convergence_figure(result: PSOResult, path: Path, title: str) -> None:
+def convergence_figure(result: PSOResult, path: Path, title: str, label: str) -> None:
     from avctl.report.figures import plt
 
     fig, ax = plt.subplots(figsize=(7, 4))
@@ -39,7 +57,7 @@ def convergence_figure(result: PSOResult, path: Path, title: str) -> None:
     ax.semilogy(g, result.best_history, "o-", label="best")
     ax.semilogy(g, np.clip(result.mean_history, 1e-9, None), ".--", label="swarm mean")
     ax.set_xlabel("generation")
-    ax.set_ylabel("speed MSE [(m/s)^2]")
+    ax.set_ylabel(label)
     ax.set_title(title)
     ax.legend()
     fig.tight_layout()
@@ -47,42 +65,82 @@ def convergence_figure(result: PSOResult, path: Path, title: str) -> None:
     plt.close(fig)
 
 
+def _objective(scenario: Scenario, cfg: RunConfig, objective: str) -> SpeedObjective:
+    """The tuning objective on the scenario's planned speed, for the configuration's PID mode.
+    Tuned offline on the controller's nominal car and assumed friction, as it plans."""
+    ts = cfg.sim.sample_time_s
+    car = cfg.nominal.vehicle
+    planner = CoordinatedController(scenario, cfg).planner
+    profile = speed_profile(scenario, planner, ts, cfg.nominal.mu, cfg.pid.preview_s(car))
+    return SpeedObjective(car, profile, cfg.pid, ts, kind=objective)
+
+
 def tune_and_write(
-    scenario_name: str, optimizer: str, config_file: str | None, overrides: list[str], seed: int | None, out: Path
+    scenario_name: str,
+    optimizer: str,
+    config_file: str | None,
+    overrides: list[str],
+    seed: int | None,
+    out: Path,
+    objective: str = "comfort",
+    pareto: bool = False,
 ) -> dict[str, Any]:
-    """Tune, write gains.toml, history.parquet, convergence.png and speed.png; return a summary."""
+    """Tune, write gains.toml, history.parquet, convergence.png and speed.png (and, with
+    ``pareto``, pareto.csv and pareto.png); return a summary."""
     cfg = load_run_config(config_file, overrides, scenario_name, None, seed)
     scenario = scenario_for(scenario_name, cfg)
-    ts = cfg.sim.sample_time_s
-    # Tuned offline on the controller's nominal car and assumed friction, as it plans.
-    profile = speed_profile(scenario, CoordinatedController(scenario, cfg).planner, ts, cfg.nominal.mu)
-    objective = SpeedObjective(cfg.nominal.vehicle, profile, cfg.pid, ts)
-    settings = TuningSettings(optimizer=optimizer)
+    settings = TuningSettings.for_mode(cfg.pid.mode, optimizer=optimizer, objective=objective)
+    if pareto:
+        check_pareto_available()
+    speed_objective = _objective(scenario, cfg, objective)
     rng = np.random.default_rng(cfg.run.seed)
     t0 = time.perf_counter()
     with Progress(
         TextColumn("[bold]tune-pid"),
         BarColumn(),
         TextColumn("gen {task.completed}/{task.total}"),
-        TextColumn("best MSE {task.fields[best]:.5g}"),
+        TextColumn("best {task.fields[best]:.5g}"),
         TimeRemainingColumn(),
         transient=True,
     ) as bar:
         task = bar.add_task("pso", total=settings.pso.generations, best=float("nan"))
         result = tune_pid(
-            objective, settings, rng, callback=lambda g, r: bar.update(task, completed=g, best=r.best_cost)
+            speed_objective, settings, rng, callback=lambda g, r: bar.update(task, completed=g, best=r.best_cost)
         )
     wall = time.perf_counter() - t0
     out.mkdir(parents=True, exist_ok=True)
-    (out / "gains.toml").write_text(gains_toml(result.best_x, scenario.name, optimizer, cfg.run.seed, result.best_cost))
+    (out / "gains.toml").write_text(
+        gains_toml(result.best_x, scenario.name, optimizer, cfg.run.seed, result.best_cost, cfg.pid.mode, objective)
+    )
     pd.DataFrame(
         {
             "generation": np.arange(len(result.best_history)),
-            "best_mse": result.best_history,
-            "mean_mse": result.mean_history,
+            "best_cost": result.best_history,
+            "mean_cost": result.mean_history,
         }
     ).to_parquet(out / "history.parquet", index=False)
-    convergence_figure(result, out / "convergence.png", f"{scenario.name}: {optimizer} convergence")
+    label = "speed MSE [(m/s)^2]" if objective == "mse" else "comfort objective [-]"
+    convergence_figure(result, out / "convergence.png", f"{scenario.name}: {optimizer} convergence", label)
+    outcome = speed_objective.outcomes(result.best_x)[0]
+    summary: dict[str, Any] = {
+        "scenario": scenario.name,
+        "optimizer": optimizer,
+        "objective": objective,
+        "pid_mode": cfg.pid.mode,
+        "seed": cfg.run.seed,
+        "kp": float(result.best_x[0]),
+        "ki": float(result.best_x[1]),
+        "kd": float(result.best_x[2]),
+        "tuning_model_cost": result.best_cost,
+        "tuning_model_speed_mse": float(outcome[SPEED_MSE]),
+        "tuning_model_jerk_rms": float(outcome[JERK_RMS]),
+        "tuning_model_reversals": int(outcome[REVERSALS]),
+        "tuning_model_energy_wh": float(outcome[ENERGY_WH]),
+        "evaluations": result.evaluations,
+        "tuning_wall_s": wall,
+    }
+    if pareto:
+        summary["pareto_points"] = write_pareto(scenario, cfg, speed_objective, result.best_x, out)
     # The tuned gains on the full plant, closed loop with the lateral E-MPC.
     tuned = dataclasses.replace(
         cfg,
@@ -96,16 +154,92 @@ def tune_and_write(
     fig = fig_speed([run])
     fig.savefig(out / "speed.png", dpi=110)
     plt.close(fig)
-    return {
-        "scenario": scenario.name,
-        "optimizer": optimizer,
-        "seed": cfg.run.seed,
-        "kp": float(result.best_x[0]),
-        "ki": float(result.best_x[1]),
-        "kd": float(result.best_x[2]),
-        "tuning_model_mse": result.best_cost,
-        "evaluations": result.evaluations,
-        "tuning_wall_s": wall,
-        "full_plant_speed_mse": run.metrics["speed_mse_mps2"],
-        "full_plant_status": run.status,
+    for key in ("speed_mse_mps2", "longitudinal_jerk_rms_mps3", "pedal_reversals", "energy_wh", "energy_wh_per_km"):
+        summary[f"full_plant_{key}"] = run.metrics[key]
+    summary["full_plant_status"] = run.status
+    return summary
+
+
+def check_pareto_available() -> None:
+    """A clear error before the swarm runs when pymoo (the ``tuning`` extra) is missing."""
+    try:
+        import pymoo  # noqa: F401
+    except ImportError:
+        raise ConfigError("--pareto needs pymoo: pip install 'avctl[tuning]'") from None
+
+
+def pareto_front(
+    objective: SpeedObjective, bounds: np.ndarray, seed: int, population: int = 40, generations: int = 30
+) -> tuple[np.ndarray, np.ndarray]:
+    """NSGA-II (pymoo) on (speed MSE, comfort, energy per km); returns the non-dominated gains and
+    their three objectives. Comfort is the objective's jerk and reversal terms
+    (:class:`~avctl.tuning.pid_tuning.ObjectiveWeights`)."""
+    from pymoo.algorithms.moo.nsga2 import NSGA2
+    from pymoo.core.problem import Problem
+    from pymoo.optimize import minimize as moo_minimize
+
+    class Front(Problem):  # type: ignore[misc]
+        def __init__(self) -> None:
+            super().__init__(n_var=3, n_obj=3, xl=bounds[:, 0], xu=bounds[:, 1])
+
+        def _evaluate(self, x, out, *args, **kwargs):  # type: ignore[no-untyped-def]
+            out["F"] = trade_offs(objective, objective.outcomes(x))
+
+    res = moo_minimize(Front(), NSGA2(pop_size=population), ("n_gen", generations), seed=seed, verbose=False)
+    return np.atleast_2d(res.X), np.atleast_2d(res.F)
+
+
+def trade_offs(objective: SpeedObjective, outcomes: np.ndarray) -> np.ndarray:
+    """(speed MSE, comfort, energy Wh/km) of each row of outcomes."""
+    w = objective.weights
+    minutes = objective.duration_s / 60.0
+    comfort = (outcomes[:, JERK_RMS] / w.jerk_scale_mps3) ** 2 + w.reversal_weight_per_min * outcomes[
+        :, REVERSALS
+    ] / minutes
+    km = np.maximum(outcomes[:, DISTANCE_M], 1.0) / 1000.0
+    return np.column_stack([outcomes[:, SPEED_MSE], comfort, outcomes[:, ENERGY_WH] / km])
+
+
+def write_pareto(scenario: Scenario, cfg: RunConfig, objective: SpeedObjective, tuned: np.ndarray, out: Path) -> int:
+    """pareto.csv and pareto.png: the front, with the shipped gains, the just-tuned ones and the
+    paper-mode PID with its shipped (paper-tuned) gains marked; returns the front's size."""
+    bounds = TuningSettings.for_mode(cfg.pid.mode).bounds
+    x, f = pareto_front(objective, bounds, cfg.run.seed)
+    pd.DataFrame(
+        np.column_stack([x, f]), columns=["kp", "ki", "kd", "speed_mse_mps2", "comfort", "energy_wh_per_km"]
+    ).to_csv(out / "pareto.csv", index=False)
+    shipped = dataclasses.replace(cfg.pid.__class__(), mode=cfg.pid.mode)
+    marks = {
+        "tuned now": trade_offs(objective, objective.outcomes(tuned))[0],
+        f"shipped ({cfg.pid.mode})": trade_offs(objective, objective.outcomes([shipped.kp, shipped.ki, shipped.kd]))[0],
     }
+    paper_cfg = load_run_config(None, ["pid.mode=paper"], scenario.name if scenario.name.startswith("paper-") else None)
+    paper = _objective(scenario, paper_cfg, objective.kind)
+    marks["paper PID, paper-mode gains"] = trade_offs(
+        paper, paper.outcomes([paper_cfg.pid.kp, paper_cfg.pid.ki, paper_cfg.pid.kd])
+    )[0]
+    from avctl.report.figures import plt
+
+    fig, ax = plt.subplots(figsize=(7, 5))
+    sc = ax.scatter(f[:, 0], f[:, 1], c=f[:, 2], cmap="viridis", s=22, label="NSGA-II front")
+    fig.colorbar(sc, ax=ax, label="energy [Wh/km]")
+    for (name, point), marker in zip(marks.items(), ("*", "D", "X"), strict=True):
+        ax.scatter(
+            point[0],
+            point[1],
+            marker=marker,
+            s=140,
+            edgecolor="k",
+            facecolor="w",
+            label=f"{name} ({point[2]:.0f} Wh/km)",
+        )
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("speed MSE [(m/s)^2]")
+    ax.set_ylabel("comfort: (jerk RMS / 1 m/s^3)^2 + 0.1 reversals/min [-]")
+    ax.set_title(f"{scenario.name}: speed error, comfort and energy of the PID gains")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out / "pareto.png", dpi=110)
+    plt.close(fig)
+    return int(len(x))

@@ -45,7 +45,7 @@ from avctl.vehicle.brakes import abs_factor
 from avctl.vehicle.dynamics import RR_SMOOTH_SPEED_MPS, kernel_params
 from avctl.vehicle.params import GRAVITY_MPS2, VehicleParams
 from avctl.vehicle.plant import Command, Environment, Measurement, PlantSettings, noisy
-from avctl.vehicle.powertrain import battery_current, motor_torque_limit
+from avctl.vehicle.powertrain import battery_power, rigid_wheel_forces
 
 Model = Literal["mb", "std"]
 
@@ -203,7 +203,8 @@ class CommonRoadPlant:
         self.m = float(self.p.m)
         self.t = 0.0
         self.x = np.zeros(29 if model == "mb" else 9)
-        self.pedals = np.zeros(2)  # throttle [0..1], brake pressure [MPa]: our actuator states
+        # Our actuator states, throttle [0..1] and brake pressure [MPa], and the battery energy [J].
+        self.pedals = np.zeros(3)
         self._u = Command()
         self._env = Environment()
         self._truth: Measurement | None = None
@@ -226,15 +227,10 @@ class CommonRoadPlant:
         rate = min(
             max((steer_cmd - x[DELTA]) / car.steer_time_constant_s, -car.steer_rate_max_rad_s), car.steer_rate_max_rad_s
         )
-        omega_m = kp.gear_ratio * vx / kp.wheel_radius
-        t_motor = pedals[0] * motor_torque_limit(omega_m, kp.motor_max_torque, kp.motor_max_power, kp.motor_max_speed)
         weight = self.m * GRAVITY_MPS2 * math.cos(env.grade_rad)
         grip = env.mu * kp.tire_long_d * weight
-        f_drive = min(kp.gear_ratio * t_motor / kp.wheel_radius, grip)
-        t_brake = 2.0 * pedals[1] * (kp.brake_nm_per_mpa_front + kp.brake_nm_per_mpa_rear)  # all four wheels
-        f_brake = min(t_brake / kp.wheel_radius, grip) * min(1.0, max(vx, 0.0) / 0.5)
-        if f_brake > 0.0:
-            f_brake *= self._abs(x, vx)
+        abs_share = self._abs(x, vx) if pedals[1] > 0.0 else 1.0
+        f_drive, f_brake, t_motor = rigid_wheel_forces(vx, pedals[0], max(pedals[1], 0.0), grip, grip, abs_share, kp)
         fxa, fya, mza = aero_forces(vx, vy, float(x[PSI]), env.wind_x_mps, env.wind_y_mps, kp)
         f_roll = kp.rolling_resistance * weight * math.tanh(vx / RR_SMOOTH_SPEED_MPS)
         accel = (f_drive - f_brake + fxa - f_roll) / self.m - GRAVITY_MPS2 * math.sin(env.grade_rad)
@@ -261,7 +257,7 @@ class CommonRoadPlant:
 
     def _rhs(self, x: np.ndarray, pedals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         car, cmd, env = self.params, self._u, self._env
-        u, (fya, mza, _) = self._inputs(x, pedals, cmd, env)
+        u, (fya, mza, t_motor) = self._inputs(x, pedals, cmd, env)
         f = np.asarray(self._f(list(x), u, self._road_params()), dtype=float)
         # Our crosswind enters their equations as a side force and a yaw moment, and the road's bank
         # as gravity's component along the body's lateral axis (positive bank: downhill to the left).
@@ -273,7 +269,14 @@ class CommonRoadPlant:
         f[R] += mza / float(self.p.I_z)
         thr = min(max(cmd.throttle, 0.0), 1.0)
         brk = min(max(cmd.brake_mpa, 0.0), car.brake_max_pressure_mpa)
-        dp = np.array([(thr - pedals[0]) / car.throttle_time_constant_s, (brk - pedals[1]) / car.brake_time_constant_s])
+        omega_m = self.kp.gear_ratio * self._speeds(x)[0] / self.kp.wheel_radius
+        dp = np.array(
+            [
+                (thr - pedals[0]) / car.throttle_time_constant_s,
+                (brk - pedals[1]) / car.brake_time_constant_s,
+                battery_power(t_motor, omega_m, car.motor_efficiency),
+            ]
+        )
         return f, dp
 
     def _road_params(self) -> Any:
@@ -372,7 +375,7 @@ class CommonRoadPlant:
             alpha_front_rad=alpha_f,
             alpha_rear_rad=alpha_r,
             motor_torque_nm=float(t_motor),
-            battery_current_a=float(battery_current(t_motor, omega_m, car.battery_voltage_v, car.motor_efficiency)),
+            battery_current_a=float(battery_power(t_motor, omega_m, car.motor_efficiency)) / car.battery_voltage_v,
         )
 
     def measure(self) -> Measurement:
@@ -386,4 +389,5 @@ class CommonRoadPlant:
             "brake_mpa": float(self.pedals[1]),
             "cf_true_n_rad": float("nan"),
             "cr_true_n_rad": float("nan"),
+            "battery_energy_j": float(self.pedals[2]),
         }

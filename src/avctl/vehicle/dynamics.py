@@ -3,7 +3,7 @@
 State (:class:`S`): ground position X, Y and yaw psi; body velocities v_x, v_y and yaw rate r; the
 four wheel spin speeds; the four transient longitudinal slips (relaxation-length tyre model); the
 two lagged accelerations that drive the quasi-static load transfer; the road-wheel angle and the
-throttle and brake actuator states.
+throttle and brake actuator states; the battery energy drawn since the start (for the energy metric).
 
 Why transient longitudinal slip: with the steady slip ``(omega R - v) / v`` a wheel's spin mode has
 the time constant ``I_w v / (R^2 C_kappa)``, 0.1 ms at 1 m/s, far too stiff for a 1 ms step. The
@@ -29,7 +29,7 @@ from numba import njit
 from avctl.vehicle.aero import aero_forces
 from avctl.vehicle.brakes import MPA_TO_PA, abs_factor, brake_torque_on_wheel, brake_torque_per_pa
 from avctl.vehicle.params import GRAVITY_MPS2, VehicleParams
-from avctl.vehicle.powertrain import motor_torque_limit
+from avctl.vehicle.powertrain import battery_power, brake_blend, motor_torque_limit
 from avctl.vehicle.tire import combined_forces, peak_argument
 
 
@@ -55,6 +55,7 @@ class S(IntEnum):
     DELTA = 16
     THROTTLE = 17
     BRAKE_MPA = 18
+    ENERGY_J = 19  # battery energy drawn, net of regeneration [J]
 
 
 N_STATES = len(S)
@@ -96,9 +97,10 @@ class O(IntEnum):  # noqa: E742 - O for outputs, used as O.FX_FL
     MOTOR_SPEED = 30  # [rad/s]
     FX_AERO = 31
     FY_AERO = 32
+    BATTERY_POWER = 33  # [W], negative when regenerating
 
 
-N_OUT = 33
+N_OUT = 34
 
 RR_SMOOTH_SPEED_MPS = 0.05
 """Rolling resistance is scaled by tanh(v / this) so it vanishes at rest [m/s]."""
@@ -144,11 +146,18 @@ KernelParams = namedtuple(  # type: ignore[misc]
         "motor_max_power",
         "motor_max_speed",
         "gear_ratio",
+        "motor_efficiency",
+        "battery_voltage",
+        "regen_on",
+        "regen_max_power",
+        "charge_current_max",
+        "regen_fade_speed",
         "drive_front",
         "drive_rear",
         "throttle_tau",
         "brake_nm_per_mpa_front",
         "brake_nm_per_mpa_rear",
+        "brake_nm_per_mpa_car",
         "brake_max_mpa",
         "brake_tau",
         "abs_on",
@@ -217,11 +226,18 @@ def kernel_params(p: VehicleParams) -> KernelParams:
         motor_max_power=p.motor_max_power_w,
         motor_max_speed=p.motor_max_speed_rad_s,
         gear_ratio=p.gear_ratio,
+        motor_efficiency=p.motor_efficiency,
+        battery_voltage=p.battery_voltage_v,
+        regen_on=1.0 if p.regen_braking else 0.0,
+        regen_max_power=p.regen_max_power_w,
+        charge_current_max=p.battery_max_charge_current_a,
+        regen_fade_speed=p.regen_fade_speed_mps,
         drive_front=drive_front,
         drive_rear=drive_rear,
         throttle_tau=p.throttle_time_constant_s,
         brake_nm_per_mpa_front=2.0 * p.brake_front_share * t_per_mpa,
         brake_nm_per_mpa_rear=2.0 * (1.0 - p.brake_front_share) * t_per_mpa,
+        brake_nm_per_mpa_car=4.0 * t_per_mpa,
         brake_max_mpa=p.brake_max_pressure_mpa,
         brake_tau=p.brake_time_constant_s,
         abs_on=1.0 if p.brake_abs else 0.0,
@@ -262,9 +278,19 @@ def forces(x, u, env, kp, out):  # type: ignore[no-untyped-def]
     # drive shares are per wheel and sum to 1, so this is the driven wheels' mean speed.
     omega_driven = kp.drive_front * (x[S.OMEGA_FL] + x[S.OMEGA_FR]) + kp.drive_rear * (x[S.OMEGA_RL] + x[S.OMEGA_RR])
     omega_m = kp.gear_ratio * omega_driven
-    t_motor = x[S.THROTTLE] * motor_torque_limit(omega_m, kp.motor_max_torque, kp.motor_max_power, kp.motor_max_speed)
-    t_axle = kp.gear_ratio * t_motor
     brake_mpa = max(x[S.BRAKE_MPA], 0.0)
+    # Blended brakes: the motor takes what it can of the demand; ABS on a driven wheel cuts it.
+    abs_driven = 1.0
+    if kp.abs_on > 0.0:
+        for i in range(4):
+            if (kp.drive_front if i < 2 else kp.drive_rear) > 0.0:
+                abs_driven = min(abs_driven, abs_factor(x[S.KAPPA_FL + i], kp.abs_slip_start, kp.abs_slip_full))
+    t_regen, friction_share = brake_blend(brake_mpa, omega_m, vx, abs_driven, kp)
+    t_motor = (
+        x[S.THROTTLE] * motor_torque_limit(omega_m, kp.motor_max_torque, kp.motor_max_power, kp.motor_max_speed)
+        - t_regen
+    )
+    t_axle = kp.gear_ratio * t_motor
 
     fx_body = 0.0
     fy_body = 0.0
@@ -291,7 +317,7 @@ def forces(x, u, env, kp, out):  # type: ignore[no-untyped-def]
         fx_t, fy_t = combined_forces(kappa, alpha, fz, mu, kp)
         omega = x[S.OMEGA_FL + i]
         t_drive = t_axle * (kp.drive_front if front else kp.drive_rear)
-        t_cmd = brake_mpa * (kp.brake_nm_per_mpa_front if front else kp.brake_nm_per_mpa_rear)
+        t_cmd = brake_mpa * friction_share * (kp.brake_nm_per_mpa_front if front else kp.brake_nm_per_mpa_rear)
         if kp.abs_on > 0.0:
             t_cmd *= abs_factor(kappa, kp.abs_slip_start, kp.abs_slip_full)
         t_brake = brake_torque_on_wheel(t_cmd, omega, kp.brake_hold_speed)
@@ -321,6 +347,7 @@ def forces(x, u, env, kp, out):  # type: ignore[no-untyped-def]
     out[O.MOTOR_SPEED] = omega_m
     out[O.FX_AERO] = fxa
     out[O.FY_AERO] = fya
+    out[O.BATTERY_POWER] = battery_power(t_motor, omega_m, kp.motor_efficiency)
 
 
 @njit(cache=True)
@@ -356,6 +383,7 @@ def derivatives(x, u, env, kp, out, dx):  # type: ignore[no-untyped-def]
         dx[S.KAPPA_FL + i] = (
             omega * kp.wheel_radius - v_long - soft_abs(v_long, kp.low_speed) * x[S.KAPPA_FL + i]
         ) / kp.relaxation_length
+    dx[S.ENERGY_J] = out[O.BATTERY_POWER]
     dx[S.AX_LT] = (out[O.AX_SPEC] - x[S.AX_LT]) / kp.load_transfer_tau
     dx[S.AY_LT] = (out[O.AY_SPEC] - x[S.AY_LT]) / kp.load_transfer_tau
     # Actuators: first-order lags, the steering one also rate limited.

@@ -106,6 +106,16 @@ class VehicleParams:
     """Motor efficiency eta of eq. 2 [-]. Table I."""
     battery_voltage_v: float
     """Battery voltage u_b of eq. 2 [V]. Assumed."""
+    regen_braking: bool
+    """Blended brakes: the motor brakes first, the friction brakes add the rest. The paper's model
+    has friction brakes only (``false``). Assumed: on, as in every production EV."""
+    regen_max_power_w: float
+    """Generating power limit of the motor and inverter [W]. Assumed."""
+    battery_max_charge_current_a: float
+    """Charge current the battery accepts [A]; with u_b, the regeneration's power cap. Assumed."""
+    regen_fade_speed_mps: float
+    """Below this speed regeneration fades linearly to zero and the friction brakes take over [m/s].
+    Assumed (EVs hand over to the friction brakes at walking pace)."""
     gear_ratio: float
     """Single-gear ratio k_g (eq. 3) [-]. Table I."""
     driven_axle: Literal["front", "rear", "all"]
@@ -172,6 +182,7 @@ class VehicleParams:
             "motor_max_power_w",
             "motor_max_speed_rad_s",
             "battery_voltage_v",
+            "regen_fade_speed_mps",
             "gear_ratio",
             "throttle_time_constant_s",
             "brake_bore_m",
@@ -192,6 +203,8 @@ class VehicleParams:
             "rolling_resistance_coefficient",
             "wheel_damping_nms",
             "brake_friction_coefficient",
+            "regen_max_power_w",
+            "battery_max_charge_current_a",
         )
         check_range(self, "roll_stiffness_front_share", 0.0, 1.0)
         check_range(self, "brake_front_share", 0.0, 1.0)

@@ -18,7 +18,6 @@ from avctl.config import check_nonnegative, check_positive
 from avctl.errors import DivergenceError
 from avctl.vehicle.dynamics import N_STATES, O, S, evaluate, integrate, kernel_params
 from avctl.vehicle.params import VehicleParams
-from avctl.vehicle.powertrain import battery_current
 from avctl.vehicle.tire import lateral_stiffness
 
 
@@ -292,8 +291,9 @@ class Plant:
         return evaluate(self.state, self._u, self._env, self.kp)[0]
 
     def diagnostics(self) -> dict[str, float]:
-        """What the logs show beyond the measurement: actuator states and the tyres' true per-tyre
-        cornering stiffness at the current loads (axle means) [N/rad], to judge the RLS by."""
+        """What the logs show beyond the measurement: actuator states, the tyres' true per-tyre
+        cornering stiffness at the current loads (axle means) [N/rad], to judge the RLS by, and the
+        battery energy drawn since the reset, net of regeneration [J]."""
         out, kp = self.outputs(), self.kp
         k = [
             lateral_stiffness(
@@ -306,6 +306,7 @@ class Plant:
             "brake_mpa": float(self.state[S.BRAKE_MPA]),
             "cf_true_n_rad": 0.5 * (k[0] + k[1]),
             "cr_true_n_rad": 0.5 * (k[2] + k[3]),
+            "battery_energy_j": float(self.state[S.ENERGY_J]),
         }
 
     def true_measurement(self) -> Measurement:
@@ -317,7 +318,7 @@ class Plant:
     def _measure_truth(self) -> Measurement:
         x = self.state
         out = self.outputs()
-        t_m, w_m = out[O.MOTOR_TORQUE], out[O.MOTOR_SPEED]
+        t_m = out[O.MOTOR_TORQUE]
         return _as_floats(
             t=self.t,
             x_m=x[S.X],
@@ -334,7 +335,7 @@ class Plant:
             alpha_front_rad=0.5 * (out[O.ALPHA_FL] + out[O.ALPHA_FL + 1]),
             alpha_rear_rad=0.5 * (out[O.ALPHA_FL + 2] + out[O.ALPHA_FL + 3]),
             motor_torque_nm=t_m,
-            battery_current_a=battery_current(t_m, w_m, self.params.battery_voltage_v, self.params.motor_efficiency),
+            battery_current_a=out[O.BATTERY_POWER] / self.params.battery_voltage_v,
         )
 
     def measure(self) -> Measurement:
