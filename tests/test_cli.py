@@ -105,3 +105,26 @@ def test_animate_writes_a_gif_of_the_run(tmp_path):
     assert main([*args, "--animate", "--out", str(out)]) == 0
     gif = Image.open(out / "run.gif")
     assert gif.n_frames == 20  # 10 frames a second of the 2 s run
+
+
+def test_tune_pid_with_pareto_front_end_to_end(tmp_path, capsys):
+    import numpy as np
+    import pandas as pd
+
+    from avctl.sim.run_config import load_run_config
+
+    out = tmp_path / "tune"
+    assert main(["tune-pid", "straight", "--pareto", "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    summary = json.loads(text[: text.rindex("}") + 1])
+    for name in ("gains.toml", "history.parquet", "convergence.png", "speed.png", "pareto.csv", "pareto.png"):
+        assert (out / name).stat().st_size > 0, name
+    # The gains replay as a run config, in the mode they were tuned for.
+    cfg = load_run_config(out / "gains.toml", scenario_name="straight")
+    assert (cfg.pid.mode, cfg.pid.kp) == ("production", pytest.approx(summary["kp"], abs=1e-6))
+    # The front is non-dominated: no point is at least as good on all three and better on one.
+    f = pd.read_csv(out / "pareto.csv")[["speed_mse_mps2", "comfort", "energy_wh_per_km"]].to_numpy()
+    for i in range(len(f)):
+        others = np.delete(f, i, axis=0)
+        assert not np.any(np.all(others <= f[i], axis=1) & np.any(others < f[i], axis=1))
+    assert summary["full_plant_status"] == "ok" and summary["pareto_points"] == len(f)
