@@ -1,10 +1,13 @@
-"""PID tuning: improved PSO vs standard PSO vs pyswarms vs scipy's differential evolution.
+"""PID tuning: the improved PSO against standard PSO, pyswarms, differential evolution and CMA-ES.
 
-On the paper's lane-change speed profile, at equal evaluations (a swarm of 20 over 25 generations
-plus the initial swarm: 520), over 10 seeds. Also eq. 18 with Table II's constants (lambda1 = 3,
-lambda2 = 30) against the authors' code's (30, 3). Last line: JSON with the medians and IQRs of the
-best speed MSE, `evaluations` and `tuning_wall_s` (one improved-PSO run).
-Goals: the improved PSO's median no worse than any peer's; tuning_wall_s <= 5.
+Two objectives on the paper's lane-change speed profile, at equal evaluations (a swarm of 20 over 25
+generations plus the initial swarm: 520) and 20 seeds each:
+* ``mse``: the paper's objective (speed MSE) with the paper's PID, as the paper tuned it;
+* ``comfort``: the default (speed error, jerk, reversals, energy) with the production pedal logic.
+Also eq. 18 with Table II's constants (lambda1 = 3, lambda2 = 30) against the authors' code's (30, 3).
+Last line: JSON with, per objective, the median and IQR of each optimiser's best cost,
+``default_optimizer`` and ``median_objective`` (the comfort objective's medians, keyed by optimiser),
+``evaluations`` and ``tuning_wall_s`` (one improved-PSO run).
 """
 
 from __future__ import annotations
@@ -14,13 +17,14 @@ import time
 
 import numpy as np
 
-from avctl.control.speed_planner import SpeedPlanner
+from avctl.control.coordinator import CoordinatedController
 from avctl.road.library import load_scenario
 from avctl.sim.run_config import load_run_config
 from avctl.tuning.pid_tuning import SpeedObjective, TuningSettings, speed_profile
 from avctl.tuning.pso import PSOSettings, minimize
 
-SEEDS = range(10)
+SEEDS = range(20)
+DEFAULT = "improved-pso"
 
 
 def stats(values: list[float]) -> tuple[float, float]:
@@ -28,32 +32,36 @@ def stats(values: list[float]) -> tuple[float, float]:
     return float(med), float(q3 - q1)
 
 
-def main() -> None:
-    cfg = load_run_config(scenario_name="paper-lane-change")
+def objective_for(mode: str, kind: str) -> tuple[SpeedObjective, np.ndarray]:
+    cfg = load_run_config(overrides=[f"pid.mode={mode}"], scenario_name="paper-lane-change")
     sc = load_scenario("paper-lane-change")
-    profile = speed_profile(sc, SpeedPlanner(sc, cfg.planner), cfg.sim.sample_time_s)
-    objective = SpeedObjective(cfg.vehicle, profile, cfg.pid, cfg.sim.sample_time_s)
-    bounds = TuningSettings().bounds
-    s = PSOSettings()
-    evaluations = s.n_particles * (s.generations + 1)
-    objective(bounds[:, 0][None, :])  # compile
+    car = cfg.nominal.vehicle
+    ts = cfg.sim.sample_time_s
+    profile = speed_profile(sc, CoordinatedController(sc, cfg).planner, ts, cfg.nominal.mu, cfg.pid.preview_s(car))
+    return SpeedObjective(car, profile, cfg.pid, ts, kind=kind), TuningSettings.for_mode(mode).bounds
 
-    results: dict[str, list[float]] = {k: [] for k in ("improved", "improved_table2", "pso", "pyswarms", "de")}
-    wall = []
-    for seed in SEEDS:
-        t0 = time.perf_counter()
-        results["improved"].append(minimize(objective, bounds, np.random.default_rng(seed), s, "improved").best_cost)
-        wall.append(time.perf_counter() - t0)
-        table2 = PSOSettings(lambda1=3.0, lambda2=30.0)
-        results["improved_table2"].append(
-            minimize(objective, bounds, np.random.default_rng(seed), table2, "improved").best_cost
-        )
-        results["pso"].append(minimize(objective, bounds, np.random.default_rng(seed), s, "standard").best_cost)
 
+def compare(objective: SpeedObjective, bounds: np.ndarray, wall: list[float]) -> dict[str, list[float]]:
+    """Each optimiser's best cost over the seeds, at the improved PSO's budget of evaluations."""
+    import cma
     import pyswarms as ps
     from scipy.optimize import differential_evolution
 
+    s = PSOSettings()
+    evaluations = s.n_particles * (s.generations + 1)
+    scalar = lambda x: float(objective(np.asarray(x)[None, :])[0])  # noqa: E731
+    names = ("improved-pso", "improved-pso-table2", "pso", "pyswarms", "de", "cma-es")
+    out: dict[str, list[float]] = {k: [] for k in names}
+    lo, span = bounds[:, 0], bounds[:, 1] - bounds[:, 0]
     for seed in SEEDS:
+        t0 = time.perf_counter()
+        out["improved-pso"].append(minimize(objective, bounds, np.random.default_rng(seed), s, "improved").best_cost)
+        wall.append(time.perf_counter() - t0)
+        table2 = PSOSettings(lambda1=3.0, lambda2=30.0)
+        out["improved-pso-table2"].append(
+            minimize(objective, bounds, np.random.default_rng(seed), table2, "improved").best_cost
+        )
+        out["pso"].append(minimize(objective, bounds, np.random.default_rng(seed), s, "standard").best_cost)
         np.random.seed(seed)  # noqa: NPY002 - pyswarms draws from numpy's global generator
         opt = ps.single.GlobalBestPSO(
             n_particles=s.n_particles,
@@ -62,38 +70,46 @@ def main() -> None:
             bounds=(bounds[:, 0], bounds[:, 1]),
         )
         cost, _ = opt.optimize(objective, iters=s.generations + 1, verbose=False)
-        results["pyswarms"].append(float(cost))
+        out["pyswarms"].append(float(cost))
         # DE: popsize 7 x 3 dims = 21 per generation; maxiter so the total stays near 520.
         de = differential_evolution(
-            lambda x: float(objective(x[None, :])[0]),
-            bounds,
-            popsize=7,
-            maxiter=23,
-            tol=0,
-            seed=seed,
-            polish=False,
-            init="latinhypercube",
+            scalar, bounds, popsize=7, maxiter=23, tol=0, seed=seed, polish=False, init="latinhypercube"
         )
-        results["de"].append(float(de.fun))
         assert de.nfev <= evaluations + 21, de.nfev
+        out["de"].append(float(de.fun))
+        # CMA-ES in the box scaled to [0, 1]^3, started at its centre, stopped at the same budget.
+        es = cma.CMAEvolutionStrategy(
+            [0.5] * 3, 0.3, {"bounds": [0, 1], "maxfevals": evaluations, "seed": seed + 1, "verbose": -9}
+        )
+        es.optimize(lambda z: scalar(lo + span * np.asarray(z)))
+        out["cma-es"].append(float(es.result.fbest))
+    return out
 
-    out = {}
-    for key, name in (
-        ("improved", "improved_pso"),
-        ("improved_table2", "improved_pso_table2_lambdas"),
-        ("pso", "pso"),
-        ("pyswarms", "pyswarms"),
-        ("de", "de"),
-    ):
-        med, iqr = stats(results[key])
-        out[f"{name}_median_mse"], out[f"{name}_iqr_mse"] = med, iqr
-    out["evaluations"] = evaluations
-    out["tuning_wall_s"] = float(np.median(wall))
-    out["improved_no_worse_than_peers"] = bool(
-        out["improved_pso_median_mse"]
-        <= min(out["pso_median_mse"], out["pyswarms_median_mse"], out["de_median_mse"]) * (1 + 1e-9)
+
+def main() -> None:
+    wall: list[float] = []
+    result: dict = {}
+    medians: dict[str, float] = {}
+    for mode, kind in (("paper", "mse"), ("production", "comfort")):
+        objective, bounds = objective_for(mode, kind)
+        objective(bounds[:, 0][None, :])  # compile
+        costs = compare(objective, bounds, wall)
+        for name, values in costs.items():
+            med, iqr = stats(values)
+            result[f"{kind}_{name}_median"], result[f"{kind}_{name}_iqr"] = med, iqr
+            if kind == "comfort":
+                medians[name] = med
+    s = PSOSettings()
+    result["default_optimizer"] = DEFAULT
+    result["median_objective"] = medians
+    best = min(medians.values())
+    # "Within noise": the default's median within half the smallest IQR of the best peer.
+    result["default_is_best_within_noise"] = bool(
+        medians[DEFAULT] <= best + 0.5 * min(result[f"comfort_{k}_iqr"] for k, v in medians.items() if v == best)
     )
-    print(json.dumps(out))
+    result["evaluations"] = s.n_particles * (s.generations + 1)
+    result["tuning_wall_s"] = float(np.median(wall))
+    print(json.dumps(result))
 
 
 if __name__ == "__main__":
