@@ -241,19 +241,17 @@ class CoordinatedController:
         pedal lag), or, when a cap governs, the cap's own rate of change."""
         v = max(m.vx_mps, 0.0)
         v_plan = v_ref = self.planner.speed(t, s)
-        v_next = self.planner.speed(t + self.ts, s + v * self.ts)
         goal = self.scenario.goal
         if goal is not None and goal.s_m is not None and math.isfinite(goal.time_s[1]):
             t_mid = 0.5 * (goal.time_s[0] + goal.time_s[1])
             if t < t_mid and s < goal.s_m:
                 on_time = max((goal.s_m - s) / max(t_mid - t, self.ts), GOAL_CREEP_MPS)
-                v_ref, v_next = min(v_ref, on_time), min(v_next, on_time)
+                v_ref = min(v_ref, on_time)
         lead = self.follower.lead(t, s)
         if lead is not None:
             v_follow = self.follower.speed(lead, m.vx_mps, self.ts)
-            v_ref, v_next = min(v_ref, v_follow), min(v_next, v_follow)
+            v_ref = min(v_ref, v_follow)
             info.lead_id, info.lead_gap_m, info.lead_speed_mps = lead.user.id, lead.gap_m, lead.speed_mps
-        ahead = self.ff_preview_s
         v_prev, self._v_ref_prev = self._v_ref_prev, v_ref
         if v_ref < v_plan:
             # A cap governs: its own rate of fall, from the last step (a cap that starts now is a
@@ -261,13 +259,10 @@ class CoordinatedController:
             # departing lead) gives no push: the feedback follows it.
             rate = (v_ref - v_prev) / self.ts if v_prev is not None and v_prev < v_plan else 0.0
             return v_ref, min(max(rate, -self.cfg.pid.emergency_decel_mps2), 0.0)
-        if ahead == 0.0:
-            return v_ref, (v_next - v_ref) / self.ts
-        s_ahead = s + v * ahead
-        a_ahead = self.planner.speed(t + ahead + self.ts, s_ahead + v * self.ts) - self.planner.speed(
-            t + ahead, s_ahead
-        )
-        return v_ref, a_ahead / self.ts
+        ahead = self.ff_preview_s
+        v_ahead = v_plan if ahead == 0.0 else self.planner.speed(t + ahead, s + v * ahead)
+        v_after = self.planner.speed(t + ahead + self.ts, s + v * (ahead + self.ts))
+        return v_ref, (v_after - v_ahead) / self.ts
 
     def _axle_loads(self, m: Measurement) -> tuple[float, float]:
         """Front and rear axle loads of the nominal car, with the longitudinal transfer [N]."""

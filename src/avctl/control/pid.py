@@ -48,9 +48,9 @@ from avctl.vehicle.params import GRAVITY_MPS2, VehicleParams
 from avctl.vehicle.powertrain import motor_torque_limit
 
 # State vector layout: [integral, filtered derivative, previous error, started flag, and for the
-# production law: last acceleration demand, pedal mode (1 drive, 0 coast, -1 brake), estimated
-# throttle and brake actuator states].
-PID_STATE_SIZE = 8
+# production law: pedal mode (1 drive, 0 coast, -1 brake), estimated throttle and brake states].
+MODE, THROTTLE_EST, BRAKE_EST = 4, 5, 6
+PID_STATE_SIZE = 7
 DRIVE, COAST, BRAKE = 1.0, 0.0, -1.0
 STANDING_MPS = 0.05
 """A reference below this speed asks the car to stand [m/s]."""
@@ -218,19 +218,19 @@ def production_step(state, error, v_ref, a_ref, v, grade, kp_, ki_, kd_, law, ts
     if v_ref < STANDING_MPS and v < STOPPED_MPS:
         # Hold the car; start again from a clean integrator.
         state[0] = 0.0
-        state[5] = BRAKE
+        state[MODE] = BRAKE
         state[2] = error
         brake = min(hold, brake_max)
     else:
         u = pid_update(state, error, a_ref, kp_, ki_, kd_, tau_d, k_ff, ts, -d_max, a_max)
         force = wheel_force_demand(u, v, grade, car)
         threshold = band * car.mass_kg
-        mode = state[5]
+        mode = state[MODE]
         if mode == DRIVE and force <= 0.0 or mode == BRAKE and force >= 0.0:
             mode = COAST
         if mode == COAST:
             mode = DRIVE if force > threshold else (BRAKE if force < -threshold else COAST)
-        state[5] = mode
+        state[MODE] = mode
         r = car.wheel_radius
         omega_m = car.gear_ratio * max(v, 0.0) / r
         drive_max = car.gear_ratio * motor_torque_limit(omega_m, car.motor_max_torque, car.motor_max_power,
@@ -240,12 +240,16 @@ def production_step(state, error, v_ref, a_ref, v, grade, kp_, ki_, kd_, law, ts
             throttle = min(force / max(drive_max, 1.0), 1.0)
         elif mode == BRAKE:
             brake = min(-force / brake_per_mpa, brake_max)
-        throttle = max(_jerk_limited(throttle, state[6], car.throttle_tau, drive_max, car.mass_kg, j_up, j_down), 0.0)
+        throttle = max(
+            _jerk_limited(throttle, state[THROTTLE_EST], car.throttle_tau, drive_max, car.mass_kg, j_up, j_down), 0.0
+        )
         if u > -emergency:  # an emergency brakes at once
-            brake = max(_jerk_limited(brake, state[7], car.brake_tau, brake_per_mpa, car.mass_kg, j_down, j_up), 0.0)
-    state[4] = u
-    state[6] += (throttle - state[6]) * (1.0 - math.exp(-ts / car.throttle_tau))
-    state[7] += (brake - state[7]) * (1.0 - math.exp(-ts / car.brake_tau))
+            brake = max(
+                _jerk_limited(brake, state[BRAKE_EST], car.brake_tau, brake_per_mpa, car.mass_kg, j_down, j_up), 0.0
+            )
+    # The actuators' lags held over one sample (exact for a first order lag and a held command).
+    state[THROTTLE_EST] += (throttle - state[THROTTLE_EST]) * (1.0 - math.exp(-ts / car.throttle_tau))
+    state[BRAKE_EST] += (brake - state[BRAKE_EST]) * (1.0 - math.exp(-ts / car.brake_tau))
     return throttle, brake, u
 
 

@@ -232,10 +232,11 @@ def load_run_config(
         sources.append("--set")
     # The paper's PID has gains per scenario (its PSO tuned each run); ours has one set for all.
     pid = data.get("pid", {})
-    preset = pid_preset_path(scenario_name or "") or pid_preset_path("paper-lane-change")
-    if isinstance(pid, dict) and pid.get("mode") == "paper" and preset is not None:
-        data = merge(read_toml(preset), data)
-        sources.insert(0, preset.name)
+    if isinstance(pid, dict) and pid.get("mode") == "paper":
+        preset = pid_preset_path(scenario_name or "") or pid_preset_path("paper-lane-change")
+        if preset is not None:
+            data = merge(read_toml(preset), data)
+            sources.insert(0, preset.name)
     cfg = build_config(data, " + ".join(sources) or "defaults")
     # The MPC's cost follows the controller's name: "mpc" is eq. 20, "e-mpc" eq. 25.
     if cfg.run.controller in ("e-mpc", "mpc"):

@@ -200,24 +200,24 @@ def trade_offs(objective: SpeedObjective, outcomes: np.ndarray) -> np.ndarray:
     return np.column_stack([outcomes[:, SPEED_MSE], comfort, outcomes[:, ENERGY_WH] / km])
 
 
+def _shipped_trade_offs(scenario: Scenario, mode: str, kind: str) -> np.ndarray:
+    """(speed MSE, comfort, energy) of the PID mode's shipped gains on the scenario."""
+    shipped = load_run_config(None, [f"pid.mode={mode}"], scenario.name)
+    objective = _objective(scenario, shipped, kind)
+    return trade_offs(objective, objective.outcomes([shipped.pid.kp, shipped.pid.ki, shipped.pid.kd]))[0]
+
+
 def write_pareto(scenario: Scenario, cfg: RunConfig, objective: SpeedObjective, tuned: np.ndarray, out: Path) -> int:
-    """pareto.csv and pareto.png: the front, with the shipped gains, the just-tuned ones and the
-    paper-mode PID with its shipped (paper-tuned) gains marked; returns the front's size."""
+    """pareto.csv and pareto.png: the front, with the just-tuned gains and the shipped gains of
+    both PID modes marked; returns the front's size."""
     bounds = TuningSettings.for_mode(cfg.pid.mode).bounds
     x, f = pareto_front(objective, bounds, cfg.run.seed)
     pd.DataFrame(
         np.column_stack([x, f]), columns=["kp", "ki", "kd", "speed_mse_mps2", "comfort", "energy_wh_per_km"]
     ).to_csv(out / "pareto.csv", index=False)
-    shipped = dataclasses.replace(cfg.pid.__class__(), mode=cfg.pid.mode)
-    marks = {
-        "tuned now": trade_offs(objective, objective.outcomes(tuned))[0],
-        f"shipped ({cfg.pid.mode})": trade_offs(objective, objective.outcomes([shipped.kp, shipped.ki, shipped.kd]))[0],
-    }
-    paper_cfg = load_run_config(None, ["pid.mode=paper"], scenario.name if scenario.name.startswith("paper-") else None)
-    paper = _objective(scenario, paper_cfg, objective.kind)
-    marks["paper PID, paper-mode gains"] = trade_offs(
-        paper, paper.outcomes([paper_cfg.pid.kp, paper_cfg.pid.ki, paper_cfg.pid.kd])
-    )[0]
+    marks = {"tuned now": trade_offs(objective, objective.outcomes(tuned))[0]}
+    for mode in ("production", "paper"):
+        marks[f"shipped, {mode} mode"] = _shipped_trade_offs(scenario, mode, objective.kind)
     from avctl.report.figures import plt
 
     fig, ax = plt.subplots(figsize=(7, 5))
@@ -236,7 +236,8 @@ def write_pareto(scenario: Scenario, cfg: RunConfig, objective: SpeedObjective, 
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel("speed MSE [(m/s)^2]")
-    ax.set_ylabel("comfort: (jerk RMS / 1 m/s^3)^2 + 0.1 reversals/min [-]")
+    w = objective.weights
+    ax.set_ylabel(f"comfort: (jerk RMS / {w.jerk_scale_mps3:g} m/s^3)^2 + {w.reversal_weight_per_min:g} reversals/min")
     ax.set_title(f"{scenario.name}: speed error, comfort and energy of the PID gains")
     ax.legend(fontsize=8)
     fig.tight_layout()

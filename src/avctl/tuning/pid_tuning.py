@@ -181,13 +181,13 @@ def swarm_outcomes(gains, v_ref, a_ref, headwind, grade, mu, v0, kp, ts, h, law,
                 if last_pedal != 0.0 and pedal != last_pedal:
                     reversals += 1
                 last_pedal = pedal
-            a_now = _longitudinal_rate(v, thr, brk, headwind[k], grade[k], mu[k], kp)[0]
-            a_now += GRAVITY_MPS2 * math.sin(grade[k])  # what an accelerometer feels
-            if k > 0:
-                jerk_sq += ((a_now - a_prev) / ts) ** 2
-            a_prev = a_now
-            for _ in range(n_sub):  # Heun's method
+            for i in range(n_sub):  # Heun's method
                 a1, p1 = _longitudinal_rate(v, thr, brk, headwind[k], grade[k], mu[k], kp)
+                if i == 0:  # the sample instant: jerk of what an accelerometer feels
+                    a_now = a1 + GRAVITY_MPS2 * math.sin(grade[k])
+                    if k > 0:
+                        jerk_sq += ((a_now - a_prev) / ts) ** 2
+                    a_prev = a_now
                 dthr1 = (thr_cmd - thr) / kp.throttle_tau
                 dbrk1 = (brk_cmd - brk) / kp.brake_tau
                 v_p, thr_p, brk_p = v + dt * a1, thr + dt * dthr1, brk + dt * dbrk1

@@ -34,16 +34,10 @@ def motor_torque_limit(omega_m: float, t_max: float, p_max: float, omega_max: fl
 
 @njit(cache=True)
 def battery_power(t_e: float, omega_m: float, eta: float) -> float:
-    """Battery power of eq. 2 times u_b [W]: ``T_e omega / eta^k``, k = 1 motoring, -1 generating
-    (negative: the battery is charged)."""
+    """Battery power [W], eq. 2's current ``I_b = T_e omega / (u_b eta^k)`` times u_b; k = 1
+    motoring, -1 generating (negative: the battery is charged)."""
     p = t_e * omega_m
     return p / eta if p >= 0.0 else p * eta
-
-
-@njit(cache=True)
-def battery_current(t_e: float, omega_m: float, u_b: float, eta: float) -> float:
-    """Battery current of eq. 2 [A]: ``I_b = T_e omega / (u_b eta^k)``."""
-    return battery_power(t_e, omega_m, eta) / u_b
 
 
 @njit(cache=True)
