@@ -114,10 +114,14 @@ def test_pedal_commands_respect_the_jerk_limit_unless_emergency():
     assert throttle * drive_max / CAR.throttle_time_constant_s == pytest.approx(3.0 * CAR.mass_kg, rel=1e-9)
     stop = production(kp=5.0, ki=0.0, kd=0.0)
     _, _, brake = stop.step(0.0, 10.0)  # 10 m/s too fast: beyond the emergency deceleration
-    # At once the pressure of the largest deceleration demand (eq. 6 over the nominal car).
+    # At once, and at full pressure: the largest demand is a full stop, ABS holding the tyres.
+    assert brake == stop.settings.brake_max_mpa
+    # Below the largest demand the pressure is eq. 6's for the demand over the nominal car.
     kp = kernel_params(CAR)
-    full = -wheel_force_demand(-stop.settings.decel_max_mps2, 10.0, 0.0, kp) * CAR.wheel_radius_m
-    assert brake == pytest.approx(full / kp.brake_nm_per_mpa_car, rel=1e-9)
+    hard = production(kp=1.0, ki=0.0, kd=0.0)
+    _, _, brake = hard.step(10.0, 16.0)  # 6 m/s too fast: 6 m/s^2, an emergency short of the limit
+    need = -wheel_force_demand(-6.0, 16.0, 0.0, kp) * CAR.wheel_radius_m
+    assert brake == pytest.approx(need / kp.brake_nm_per_mpa_car, rel=1e-9)
 
 
 def test_standstill_is_held_on_the_brake():
@@ -126,6 +130,9 @@ def test_standstill_is_held_on_the_brake():
         _, throttle, brake = pid.step(0.0, 0.0)
     assert (throttle, brake) == (0.0, pid.settings.standstill_brake_mpa)
     assert np.all(pid.state[:1] == 0.0)  # no integrator wound up while standing
+    # Driving off releases the holding brake at once (a standing car feels no jerk from it).
+    _, throttle, brake = pid.step(5.0, 0.0)
+    assert brake == 0.0 and throttle > 0.0
 
 
 def test_production_mode_needs_the_nominal_car():

@@ -215,7 +215,8 @@ def production_step(state, error, v_ref, a_ref, v, grade, kp_, ki_, kd_, law, ts
     brake actuator states (the nominal car's lags, driven by the commands sent)."""
     tau_d, k_ff, a_max, d_max, j_up, j_down, emergency, band, hold, brake_max = law
     throttle, brake, u = 0.0, 0.0, 0.0
-    if v_ref < STANDING_MPS and v < STOPPED_MPS:
+    holding = v_ref < STANDING_MPS and v < STOPPED_MPS
+    if holding:
         # Hold the car; start again from a clean integrator.
         state[0] = 0.0
         state[MODE] = BRAKE
@@ -239,7 +240,9 @@ def production_step(state, error, v_ref, a_ref, v, grade, kp_, ki_, kd_, law, ts
         if mode == DRIVE:
             throttle = min(force / max(drive_max, 1.0), 1.0)
         elif mode == BRAKE:
-            brake = min(-force / brake_per_mpa, brake_max)
+            # The largest demand is a full stop: full pressure, ABS holding the tyres at their peak
+            # (through the brake's lag, the pressure for d_max alone would come a second late).
+            brake = brake_max if u <= -d_max else min(-force / brake_per_mpa, brake_max)
         throttle = max(
             _jerk_limited(throttle, state[THROTTLE_EST], car.throttle_tau, drive_max, car.mass_kg, j_up, j_down), 0.0
         )
@@ -250,6 +253,10 @@ def production_step(state, error, v_ref, a_ref, v, grade, kp_, ki_, kd_, law, ts
     # The actuators' lags held over one sample (exact for a first order lag and a held command).
     state[THROTTLE_EST] += (throttle - state[THROTTLE_EST]) * (1.0 - math.exp(-ts / car.throttle_tau))
     state[BRAKE_EST] += (brake - state[BRAKE_EST]) * (1.0 - math.exp(-ts / car.brake_tau))
+    if holding:
+        # A standing car's brake holds by static friction and moves no force along: releasing it
+        # to drive off is no jerk, so the release is not rate limited.
+        state[BRAKE_EST] = 0.0
     return throttle, brake, u
 
 
