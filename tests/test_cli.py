@@ -16,7 +16,10 @@ def test_run_writes_results(tmp_path, capsys):
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["status"] == "ok" and metrics["sim_time_s"] == pytest.approx(3.0)
     assert (out / "trace.parquet").exists() and (out / "config.toml").exists()
-    assert "speed MSE" in capsys.readouterr().out
+    table = capsys.readouterr().out
+    assert "speed MSE" in table and "pedal reversals" in table and "battery energy [Wh/km]" in table
+    for key in ("longitudinal_jerk_rms_mps3", "longitudinal_jerk_max_mps3", "pedal_reversals", "energy_wh"):
+        assert key in metrics
 
 
 def test_scenarios_lists_the_builtins(capsys):
