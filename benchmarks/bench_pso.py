@@ -17,7 +17,7 @@ import time
 
 import numpy as np
 
-from avctl.control.coordinator import CoordinatedController
+from avctl.control.factory import nominal_planner
 from avctl.road.library import load_scenario
 from avctl.sim.run_config import load_run_config
 from avctl.tuning.pid_tuning import SpeedObjective, TuningSettings, speed_profile
@@ -37,7 +37,7 @@ def objective_for(mode: str, kind: str) -> tuple[SpeedObjective, np.ndarray]:
     sc = load_scenario("paper-lane-change")
     car = cfg.nominal.vehicle
     ts = cfg.sim.sample_time_s
-    profile = speed_profile(sc, CoordinatedController(sc, cfg).planner, ts, cfg.nominal.mu, cfg.pid.preview_s(car))
+    profile = speed_profile(sc, nominal_planner(sc, cfg), ts, cfg.nominal.mu, cfg.pid.preview_s(car))
     return SpeedObjective(car, profile, cfg.pid, ts, kind=kind), TuningSettings.for_mode(mode).bounds
 
 

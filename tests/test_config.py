@@ -82,15 +82,15 @@ def test_unknown_preset():
 
 
 def test_the_plant_truth_is_not_told_to_the_controllers(tmp_path):
-    from avctl.control.coordinator import CoordinatedController
+    from avctl.control.factory import build_controller
     from avctl.road.library import load_scenario
     from avctl.sim.run_config import load_run_config
 
     cfg = load_run_config(None, ["vehicle.mass_kg=2048", "scenario.mu=0.5"], "paper-lane-change")
     assert cfg.vehicle.mass_kg == 2048.0  # the plant's car
     assert cfg.nominal.vehicle.mass_kg == 1575.0 and cfg.nominal.mu == 1.0  # what the controllers know
-    ctl = CoordinatedController(load_scenario("paper-lane-change", cfg.scenario), cfg)
-    assert ctl.mpc.car.mass_kg == 1575.0 and ctl.planner.mu == 1.0
+    ctl = build_controller(load_scenario("paper-lane-change", cfg.scenario), cfg)
+    assert ctl.lateral.mpc.car.mass_kg == 1575.0 and ctl.longitudinal.planner.mu == 1.0
     # Telling them is a setting of its own, and the saved configuration shows both cars.
     told = load_run_config(None, ["nominal.mass_kg=2048", "nominal.mu=0.5"], "paper-lane-change")
     assert told.nominal.vehicle.mass_kg == 2048.0 and told.nominal.mu == 0.5 and told.vehicle.mass_kg == 1575.0

@@ -36,8 +36,6 @@ def _common(p: argparse.ArgumentParser) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from avctl.sim.run_config import CONTROLLERS
-
     parser = argparse.ArgumentParser(
         prog="avctl",
         description="Coordinated PSO-PID / LPV-MPC control of an "
@@ -48,7 +46,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     run = sub.add_parser("run", help="run one scenario with one controller")
     run.add_argument("scenario", help="a built-in name (see `avctl scenarios`) or a scenario .toml file")
-    run.add_argument("--controller", choices=CONTROLLERS, default=None)
+    run.add_argument(
+        "--controller",
+        default=None,
+        help="e-mpc (default), mpc, pure-pursuit, stanley, lqr, or your own: FILE.py:CLASS, "
+        "MODULE:CLASS or an avctl.controllers entry point",
+    )
     _plant_option(run)
     run.add_argument("--out", help="output directory (default runs/SCENARIO-CONTROLLER[-PLANT])")
     run.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
@@ -57,7 +60,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     cmp_ = sub.add_parser("compare", help="run several controllers on one scenario, side by side")
     cmp_.add_argument("scenario")
-    cmp_.add_argument("--controllers", default="e-mpc,mpc", help="comma-separated, e.g. e-mpc,mpc,lqr")
+    cmp_.add_argument("--controllers", default="e-mpc,mpc", help="comma-separated, e.g. e-mpc,mpc,lqr,my_law.py:MyLaw")
     _plant_option(cmp_)
     cmp_.add_argument("--out", help="output directory (default runs/SCENARIO-compare[-PLANT])")
     _common(cmp_)
@@ -96,13 +99,18 @@ def _plant_option(p: argparse.ArgumentParser) -> None:
     )
 
 
-def _out_dir(args: argparse.Namespace, what: str) -> Path:
+def _out_dir(args: argparse.Namespace, what: str, plant: str | None = None) -> Path:
     """``--out``, or runs/NAME-WHAT[-PLANT]: NAME is a scenario file's stem or the built-in's name."""
     if args.out:
         return Path(args.out)
     name = Path(args.scenario).stem if Path(args.scenario).suffix else args.scenario
-    plant = getattr(args, "plant", None)
+    plant = plant or getattr(args, "plant", None)
     return Path(f"runs/{name}-{what}" + (f"-{plant}" if plant and plant != "avctl" else ""))
+
+
+def _label(controller: str) -> str:
+    """A controller's name as a directory: a plugin ``path/law.py:MyLaw`` is ``MyLaw``."""
+    return controller.rpartition(":")[2] or controller
 
 
 def cmd_scenarios(args: argparse.Namespace) -> int:
@@ -159,8 +167,11 @@ def _run_one(scenario: str, controller: str | None, args: argparse.Namespace, ou
 
 def cmd_run(args: argparse.Namespace) -> int:
     from avctl.report.tables import print_table
+    from avctl.sim.run_config import load_run_config
 
-    out = _out_dir(args, args.controller or "e-mpc")
+    # Named after what runs: the resolved configuration's controller and plant, however set.
+    cfg = load_run_config(args.config, _overrides(args), args.scenario, args.controller, args.seed)
+    out = _out_dir(args, _label(cfg.run.controller), cfg.run.plant)
     result = _run_one(args.scenario, args.controller, args, out, not args.no_figures)
     if args.animate:
         from avctl.report.animation import animate
@@ -173,20 +184,21 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
+    from avctl.control.plugins import is_plugin_spec
     from avctl.report.figures import save_figures
     from avctl.report.tables import markdown_table, print_table
     from avctl.sim.run_config import CONTROLLERS
 
     controllers = [c.strip() for c in args.controllers.split(",") if c.strip()]
-    bad = [c for c in controllers if c not in CONTROLLERS]
+    bad = [c for c in controllers if c not in CONTROLLERS and not is_plugin_spec(c)]
     if bad or not controllers:
         raise AvctlError(
-            f"--controllers: unknown {bad[0]!r} (known: {', '.join(CONTROLLERS)})"
+            f"--controllers: unknown {bad[0]!r} (built-in: {', '.join(CONTROLLERS)}; or FILE.py:CLASS, MODULE:CLASS)"
             if bad
             else "--controllers: give at least one"
         )
     out = _out_dir(args, "compare")
-    results = [_run_one(args.scenario, c, args, out / c, figures=False) for c in controllers]
+    results = [_run_one(args.scenario, c, args, out / _label(c), figures=False) for c in controllers]
     save_figures(results, out)
     (out / "compare.md").write_text(markdown_table(results) + "\n")
     print_table(results)

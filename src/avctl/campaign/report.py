@@ -8,7 +8,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from avctl.report.figures import plt
+from avctl.report.canvas import subplots
+from avctl.report.embed import img_tag
 
 METRICS = (
     ("lateral_mse_m2", True),
@@ -29,7 +30,7 @@ def metrics_figure(df: pd.DataFrame, path: Path) -> Path:
     """Box plots of each metric over the runs that ran to the end (status ok)."""
     ok = df[df.status == "ok"]
     cols = [(c, log) for c, log in METRICS if c in ok]
-    fig, axes = plt.subplots(1, max(len(cols), 1), figsize=(3.0 * max(len(cols), 1), 4.0), squeeze=False)
+    fig, axes = subplots(1, max(len(cols), 1), figsize=(3.0 * max(len(cols), 1), 4.0), squeeze=False)
     for ax, (c, log) in zip(axes[0], cols, strict=False):
         values = ok[c].dropna().to_numpy()
         if values.size:
@@ -41,14 +42,13 @@ def metrics_figure(df: pd.DataFrame, path: Path) -> Path:
     fig.suptitle(f"metric distributions over {len(ok)} ok runs of {len(df)}")
     fig.tight_layout()
     fig.savefig(path, dpi=100)
-    plt.close(fig)
     return path
 
 
 def failures_figure(df: pd.DataFrame, path: Path, bins: int = 5) -> Path:
     """Failure rate (status other than ok) over each swept axis, numeric axes in equal-count bins."""
     params = _params(df)
-    fig, axes = plt.subplots(1, max(len(params), 1), figsize=(3.5 * max(len(params), 1), 3.5), squeeze=False)
+    fig, axes = subplots(1, max(len(params), 1), figsize=(3.5 * max(len(params), 1), 3.5), squeeze=False)
     failed = (df.status != "ok").astype(float)
     for ax, p in zip(axes[0], params, strict=False):
         x = df[p]
@@ -69,7 +69,6 @@ def failures_figure(df: pd.DataFrame, path: Path, bins: int = 5) -> Path:
         ax.set_ylabel("failure rate")
     fig.tight_layout()
     fig.savefig(path, dpi=100)
-    plt.close(fig)
     return path
 
 
@@ -83,8 +82,6 @@ def worst_runs(df: pd.DataFrame, n: int = 10) -> pd.DataFrame:
 
 def campaign_section(directory: Path) -> str:
     """HTML for a campaign directory (figures written next to campaign.parquet)."""
-    from avctl.report.html import _img
-
     df = pd.read_parquet(directory / "campaign.parquet")
     counts = df.status.value_counts().to_dict()
     parts = [
@@ -92,9 +89,9 @@ def campaign_section(directory: Path) -> str:
         + ", ".join(f"{html.escape(str(k))}: {v}" for k, v in counts.items())
         + "</p>"
     ]
-    parts.append(_img(metrics_figure(df, directory / "campaign_metrics.png")))
+    parts.append(img_tag(metrics_figure(df, directory / "campaign_metrics.png")))
     if _params(df):
-        parts.append(_img(failures_figure(df, directory / "campaign_failures.png")))
+        parts.append(img_tag(failures_figure(df, directory / "campaign_failures.png")))
     if "param.scenario" in df:
         parts.append("<h3>By scenario</h3>" + by_scenario(df).to_html(escape=True))
     worst = worst_runs(df)

@@ -1,6 +1,6 @@
 """Classical steering laws, the peers of the LPV-MPC: pure pursuit, Stanley, and LQR.
 
-Each maps the same :class:`~avctl.control.coordinator.LateralContext` to a road-wheel angle; the
+Each maps the same :class:`~avctl.control.interfaces.LateralContext` to a road-wheel angle; the
 coordinator applies the same angle and rate limits as the MPC's and runs the same PID speed loop.
 
 * Pure pursuit (Coulter 1992): aim the rear axle at a point ``L_d`` ahead on the path,
@@ -17,15 +17,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.linalg import expm, solve_discrete_are
 
 from avctl.config import check_nonnegative, check_positive
-
-if TYPE_CHECKING:
-    from avctl.control.coordinator import LateralContext
+from avctl.control.interfaces import LateralContext
 
 
 @dataclass(frozen=True)
@@ -76,6 +73,11 @@ class PurePursuit:
     def __init__(self, settings: BaselineSettings, wheelbase_m: float, lr_m: float) -> None:
         self.s, self.wheelbase, self.lr = settings, wheelbase_m, lr_m
 
+    name = "pure-pursuit"
+
+    def reset(self) -> None:
+        """Pure pursuit has no state."""
+
     def steer(self, ctx: LateralContext) -> float:
         m = ctx.meas
         ld = max(self.s.pure_pursuit_lookahead_min_m, self.s.pure_pursuit_lookahead_time_s * abs(m.vx_mps))
@@ -93,6 +95,11 @@ class Stanley:
 
     def __init__(self, settings: BaselineSettings, wheelbase_m: float, lf_m: float) -> None:
         self.s, self.wheelbase, self.lf = settings, wheelbase_m, lf_m
+
+    name = "stanley"
+
+    def reset(self) -> None:
+        """Stanley's law has no state."""
 
     def steer(self, ctx: LateralContext) -> float:
         m = ctx.meas
@@ -175,6 +182,12 @@ class LQRSteering:
         r = np.array([[self.s.lqr_r]])
         p = solve_discrete_are(ad, bd, self.q, r)
         return np.linalg.solve(r + bd.T @ p @ bd, bd.T @ p @ ad)[0]
+
+    name = "lqr"
+
+    def reset(self) -> None:
+        """Forget the scheduled gain."""
+        self._scheduled = None
 
     def steer(self, ctx: LateralContext) -> float:
         m = ctx.meas

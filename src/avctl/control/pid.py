@@ -37,7 +37,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 from numba import njit
@@ -46,6 +46,9 @@ from avctl.config import check_nonnegative, check_positive
 from avctl.vehicle.dynamics import RR_SMOOTH_SPEED_MPS, KernelParams, kernel_params
 from avctl.vehicle.params import GRAVITY_MPS2, VehicleParams
 from avctl.vehicle.powertrain import motor_torque_limit
+
+if TYPE_CHECKING:
+    from avctl.control.interfaces import LongitudinalContext
 
 # State vector layout: [integral, filtered derivative, previous error, started flag, and for the
 # production law: pedal mode (1 drive, 0 coast, -1 brake), estimated throttle and brake states].
@@ -276,6 +279,16 @@ class SpeedPID:
 
     def reset(self) -> None:
         self.state[:] = 0.0
+        self.output = 0.0
+
+    def pedals(self, ctx: LongitudinalContext) -> tuple[float, float]:
+        """Throttle and brake [MPa] for one step (:class:`~avctl.control.interfaces.LongitudinalLaw`)."""
+        self.output, throttle, brake = self.step(ctx.v_ref_mps, ctx.meas.vx_mps, ctx.a_ref_mps2, ctx.grade_rad)
+        return throttle, brake
+
+    def diagnostics(self) -> dict[str, float]:
+        """The PID's output at the last step (acceleration demand, or the paper's signed pedal)."""
+        return {"pid_output": self.output}
 
     def step(self, v_ref: float, v: float, a_ref: float = 0.0, grade_rad: float = 0.0) -> tuple[float, float, float]:
         """Return (PID output, throttle, brake MPa) for reference ``v_ref`` and speed ``v`` [m/s],

@@ -2,20 +2,13 @@
 
 from __future__ import annotations
 
-import base64
 import html
 import json
 from pathlib import Path
 
+from avctl.campaign.report import campaign_section
 from avctl.errors import AvctlError
-
-
-def _img(path: Path) -> str:
-    data = base64.b64encode(path.read_bytes()).decode("ascii")
-    return (
-        f'<figure><img src="data:image/png;base64,{data}" alt="{html.escape(path.stem)}"><figcaption>'
-        f"{html.escape(path.stem)}</figcaption></figure>"
-    )
+from avctl.report.embed import img_tag
 
 
 def _metrics_table(metrics: list[dict]) -> str:
@@ -44,14 +37,12 @@ def write_report(directory: str | Path) -> Path:
         raise AvctlError(f"{d}: neither a run (metrics.json), a comparison nor a campaign (campaign.parquet)")
     parts = [f"<h1>avctl report: {html.escape(d.name)}</h1>"]
     if campaign.exists():
-        from avctl.campaign.report import campaign_section
-
         parts.append(campaign_section(d))
     if runs:
         metrics = [json.loads((r / "metrics.json").read_text()) for r in runs]
         parts.append("<h2>Metrics</h2>" + _metrics_table(metrics))
         figs = sorted({p for r in [d, *runs] for p in r.glob("*.png")})
-        parts += [_img(p) for p in figs]
+        parts += [img_tag(p) for p in figs]
     style = (
         "body{font-family:sans-serif;max-width:1100px;margin:auto}table{border-collapse:collapse}"
         "td,th{border:1px solid #ccc;padding:2px 8px;text-align:right}img{max-width:100%}"

@@ -28,9 +28,11 @@ logger, which ``avctl run`` writes to ``run.log`` in the run's directory.
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import copy
 import dataclasses
+import gc
 import io
 import logging
 import math
@@ -346,6 +348,24 @@ def _traffic(cr: Any, start: StartState) -> Traffic:
     return Traffic(tuple(users), _collision_test(shapes, users, cr.dt) if users else None)
 
 
+_CHECKER_OBJECTS: list[list[Any]] = []
+
+
+def _release_objects() -> None:
+    for objects in _CHECKER_OBJECTS:
+        objects.clear()
+    gc.collect()
+
+
+def _release_at_exit(objects: list[Any]) -> None:
+    """Free the collision checker's compiled objects before the interpreter's teardown, which
+    otherwise reports each one still alive on stderr (nanobind's leak report): a scenario held
+    by a script's global would keep them to the end."""
+    if not _CHECKER_OBJECTS:
+        atexit.register(_release_objects)
+    _CHECKER_OBJECTS.append(objects)
+
+
 def _collision_test(obstacles: list[Any], users: list[RoadUser], dt: float):  # type: ignore[no-untyped-def]
     """``collision(t, x, y, psi, length, width)`` with commonroad-drivability-checker, or None
     without it (the run then judges no collisions and says so)."""
@@ -356,6 +376,7 @@ def _collision_test(obstacles: list[Any], users: list[RoadUser], dt: float):  # 
         LOG.warning("commonroad-drivability-checker is not installed: collisions are not judged")
         return None
     objects = [create_collision_object(o) for o in obstacles]
+    _release_at_exit(objects)
 
     def collision(t: float, x: float, y: float, psi: float, length: float, width: float) -> RoadUser | None:
         ego = pycrcc.RectOBB(0.5 * length, 0.5 * width, psi, x, y)

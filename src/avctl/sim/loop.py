@@ -10,11 +10,13 @@ from __future__ import annotations
 
 import math
 import time
+from typing import Any
 
 import numpy as np
 import pandas as pd
 
-from avctl.control.coordinator import CoordinatedController, StepInfo
+from avctl.control.factory import build_controller
+from avctl.control.interfaces import Controller, StepInfo
 from avctl.control.stability import kinematic_sideslip_rad
 from avctl.errors import DivergenceError
 from avctl.road.library import load_scenario
@@ -94,6 +96,19 @@ def _log_row(
     }
 
 
+NO_INFO = StepInfo(
+    v_ref_mps=math.nan,
+    v_ref_scenario_mps=math.nan,
+    pid_output=math.nan,
+    cf_hat=math.nan,
+    cr_hat=math.nan,
+    mu_hat=math.nan,
+    steer_bound_rad=math.nan,
+    sideslip_bound_rad=math.nan,
+    lateral_error_m=math.nan,
+)
+"""The diagnostics of a controller that keeps none (a whole user controller without ``last``)."""
+
 SIDESLIP_MIN_SPEED_MPS = 1.0
 """Below this speed the side slip does not judge loss of control [m/s]."""
 
@@ -163,22 +178,15 @@ def _collision(scenario: Scenario, cfg: RunConfig, t: float, truth: Measurement)
     return "collision", why, facts
 
 
-def _warm_up(scenario: Scenario, cfg: RunConfig) -> None:
-    """One step of a throwaway plant and controller, so that the compiled kernels are loaded (or, on
-    a new machine, compiled) before the wall clock starts: the real-time factor measures the run."""
-    plant = make_plant(cfg, np.random.default_rng(0))
-    _place(plant, scenario)
-    cmd = CoordinatedController(scenario, cfg).step(plant.measure(), 0.0)
-    plant.advance(cmd, scenario.environment(0.0, 0.0), cfg.plant.step_s)
-    plant.diagnostics()
-
-
-def simulate(scenario: Scenario, cfg: RunConfig) -> RunResult:
-    """Run the coordinated controller on the plant through the scenario."""
+def simulate(scenario: Scenario, cfg: RunConfig, controller: Any = None) -> RunResult:
+    """Run a controller on the plant through the scenario: ``controller`` (a name, a plugin spec,
+    a law or controller class or object; see :func:`avctl.control.factory.build_controller`), or
+    the configuration's ``run.controller``."""
     rng = np.random.default_rng(cfg.run.seed)
     plant = make_plant(cfg, rng)
     _place(plant, scenario)
-    controller = CoordinatedController(scenario, cfg)
+    ctl: Controller = build_controller(scenario, cfg, controller)
+    name = getattr(ctl, "name", None) or type(ctl).__name__
     ts = cfg.sim.sample_time_s
     n_steps = max(1, math.ceil(scenario.duration_s / ts - 1e-9))
     rows: list[dict[str, float]] = []
@@ -188,16 +196,19 @@ def simulate(scenario: Scenario, cfg: RunConfig) -> RunResult:
     facts: dict = {}
     goal_time = math.nan
     standing_s = 0.0
-    _warm_up(scenario, cfg)
-    wall0 = time.perf_counter()
+    # The wall clock starts after the first step, which loads (on a new machine, compiles) the
+    # numba kernels: the real-time factor measures the run, not the compiler.
+    wall0 = math.nan
     for k in range(n_steps):
+        if k == 1:
+            wall0 = time.perf_counter()
         t = k * ts
         meas = plant.measure()
         truth = plant.true_measurement()  # what the logs and metrics see, whatever the sensors say
         t0 = time.perf_counter()
-        cmd = controller.step(meas, t)
+        cmd = ctl.step(meas, t)
         step_us = (time.perf_counter() - t0) * 1e6
-        info = controller.last
+        info = getattr(ctl, "last", None) or NO_INFO
         # The truth's own projection (the controller's sees the noisy measurement).
         proj = scenario.path.project(truth.x_m, truth.y_m, truth.psi_rad, s_guess=s_true)
         s_true = proj.s_m
@@ -233,7 +244,7 @@ def simulate(scenario: Scenario, cfg: RunConfig) -> RunResult:
         except DivergenceError as exc:
             status, message = "diverged", str(exc)
             break
-    wall = time.perf_counter() - wall0
+    wall = time.perf_counter() - wall0 if math.isfinite(wall0) else math.nan
     trace = pd.DataFrame(rows)
     metrics = compute_metrics(trace, scenario, cfg.vehicle, ts)
     metrics.update(facts)
@@ -245,10 +256,11 @@ def simulate(scenario: Scenario, cfg: RunConfig) -> RunResult:
     elif not message:
         message = f"ran to the scenario's end at t = {trace.t_s.iloc[-1]:.2f} s"
     metrics["wall_time_s"] = wall
-    metrics["real_time_factor"] = metrics["sim_time_s"] / wall if wall > 0 else float("nan")
+    timed_s = (len(trace) - 1) * ts  # the steps after the first
+    metrics["real_time_factor"] = timed_s / wall if wall > 0 else float("nan")
     return RunResult(
         scenario.name,
-        cfg.run.controller,
+        name,
         status,
         trace,
         {"status": status, **metrics},

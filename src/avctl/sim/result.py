@@ -41,6 +41,19 @@ class RunResult:
     def to_dataframe(self) -> pd.DataFrame:
         return self.trace
 
+    def plot(self, directory: str | Path | None = None) -> dict[str, Any]:
+        """The run's figures (speed, lateral, path, stiffness, side slip, timing) as matplotlib
+        Figures by name; with ``directory``, also written there as ``NAME.png``."""
+        from avctl.report.figures import FIGURES
+
+        figures = {name: make([self]) for name, make in FIGURES.items()}
+        if directory is not None:
+            d = Path(directory)
+            d.mkdir(parents=True, exist_ok=True)
+            for name, fig in figures.items():
+                fig.savefig(d / f"{name}.png", dpi=110)
+        return figures
+
     @property
     def title(self) -> str:
         """The scenario's name, with the plant when it is not ours (for tables and figures)."""

@@ -24,7 +24,6 @@ shipped), then the user's file, then ``--set``. The resolved configuration is sa
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -44,6 +43,7 @@ from avctl.control.estimation import FrictionSettings, RLSSettings
 from avctl.control.following import FollowSettings
 from avctl.control.mpc import MPCSettings
 from avctl.control.pid import PIDSettings
+from avctl.control.plugins import is_plugin_spec
 from avctl.control.speed_planner import PlannerSettings
 from avctl.errors import ConfigError
 from avctl.road.scenario import ScenarioOptions
@@ -51,18 +51,28 @@ from avctl.vehicle.params import VehicleParams, load_vehicle, preset_path
 from avctl.vehicle.plant import PlantSettings
 
 CONTROLLERS = ("e-mpc", "mpc", "pure-pursuit", "stanley", "lqr")
-ControllerName = Literal["e-mpc", "mpc", "pure-pursuit", "stanley", "lqr"]
+"""The built-in steering laws: the LPV-MPC with eq. 25's cost (``e-mpc``) or eq. 20's (``mpc``),
+and the classical peers."""
 
 
 @dataclass(frozen=True)
 class RunSettings:
     """Which controller drives, and the seed every random draw of the run derives from."""
 
-    controller: ControllerName = "e-mpc"
+    controller: str = "e-mpc"
+    """A built-in (``CONTROLLERS``) or a plugin: ``FILE.py:CLASS``, ``MODULE:CLASS`` or an entry
+    point of the group ``avctl.controllers`` (:mod:`avctl.control.plugins`)."""
     seed: int = 0
     plant: Literal["avctl", "commonroad-mb", "commonroad-std"] = "avctl"
     """The plant that stands in for the car: ours, or CommonRoad's multibody or single-track drift
     model (``pip install avctl[commonroad]``)."""
+
+    def __post_init__(self) -> None:
+        if self.controller not in CONTROLLERS and not is_plugin_spec(self.controller):
+            raise ConfigError(
+                f"run.controller: unknown {self.controller!r} (built-in: {', '.join(CONTROLLERS)}; "
+                "or FILE.py:CLASS, MODULE:CLASS, an avctl.controllers entry point)"
+            )
 
 
 @dataclass(frozen=True)
@@ -133,6 +143,7 @@ class RunConfig:
     def to_dict(self) -> dict[str, Any]:
         """The resolved configuration as TOML-writable tables (each car with its preset name)."""
         d = to_dict(self)
+        d["mpc"].pop("cost")  # follows run.controller
         d["vehicle"] = {"preset": d.pop("vehicle_preset"), **d["vehicle"]}
         nominal = d.pop("nominal")
         d["nominal"] = {"preset": nominal["preset"], "mu": nominal["mu"], **nominal["vehicle"]}
@@ -166,6 +177,11 @@ def build_config(data: dict[str, Any], where: str) -> RunConfig:
     unknown = sorted(set(data) - set(SECTIONS) - {"vehicle", "nominal"})
     if unknown:
         raise ConfigError(f"{where}: unknown section [{unknown[0]}] (known: vehicle, nominal, {', '.join(SECTIONS)})")
+    if isinstance(data.get("mpc"), dict) and "cost" in data["mpc"]:
+        raise ConfigError(
+            f"{where}: [mpc] cost is not a setting: the controller picks it (run.controller = "
+            "'mpc' is eq. 20's cost, 'e-mpc' eq. 25's)"
+        )
     kwargs: dict[str, Any] = {}
     for name, cls in SECTIONS.items():
         kwargs[name] = from_dict(cls, data.get(name, {}), f"{where}: [{name}]")
@@ -217,7 +233,8 @@ def load_run_config(
     controller: str | None = None,
     seed: int | None = None,
 ) -> RunConfig:
-    """Resolve defaults, the user's file and the overrides, under the paper mode's PID preset."""
+    """Resolve defaults, the user's file and the overrides; in the PID's paper mode, under the
+    preset tuned for ``scenario_name`` (the lane change's for a scenario without one)."""
     data: dict[str, Any] = {}
     sources = []
     if config_file is not None:
@@ -231,20 +248,11 @@ def load_run_config(
         data = apply_overrides(data, overrides)
         sources.append("--set")
     # The paper's PID has gains per scenario (its PSO tuned each run); ours has one set for all.
+    # Without a scenario's name no preset applies: the gains are the file's, or the defaults.
     pid = data.get("pid", {})
-    if isinstance(pid, dict) and pid.get("mode") == "paper":
-        preset = pid_preset_path(scenario_name or "") or pid_preset_path("paper-lane-change")
+    if isinstance(pid, dict) and pid.get("mode") == "paper" and scenario_name is not None:
+        preset = pid_preset_path(scenario_name) or pid_preset_path("paper-lane-change")
         if preset is not None:
             data = merge(read_toml(preset), data)
             sources.insert(0, preset.name)
-    cfg = build_config(data, " + ".join(sources) or "defaults")
-    # The MPC's cost follows the controller's name: "mpc" is eq. 20, "e-mpc" eq. 25.
-    if cfg.run.controller in ("e-mpc", "mpc"):
-        cost = "enhanced" if cfg.run.controller == "e-mpc" else "standard"
-        asked = data.get("mpc", {}).get("cost")
-        if asked is not None and asked != cost:
-            raise ConfigError(
-                f"mpc.cost = {asked!r} contradicts --controller {cfg.run.controller} (which means {cost!r})"
-            )
-        cfg = dataclasses.replace(cfg, mpc=dataclasses.replace(cfg.mpc, cost=cost))
-    return cfg
+    return build_config(data, " + ".join(sources) or "defaults")

@@ -12,7 +12,7 @@ import pandas as pd
 from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
 from avctl.config import dumps_toml
-from avctl.control.coordinator import CoordinatedController
+from avctl.control.factory import nominal_planner
 from avctl.errors import ConfigError
 from avctl.road.scenario import Scenario
 from avctl.sim.loop import scenario_for, simulate
@@ -50,9 +50,9 @@ def gains_toml(
 
 
 def convergence_figure(result: PSOResult, path: Path, title: str, label: str) -> None:
-    from avctl.report.figures import plt
+    from avctl.report.canvas import subplots
 
-    fig, ax = plt.subplots(figsize=(7, 4))
+    fig, ax = subplots(figsize=(7, 4))
     g = np.arange(len(result.best_history))
     ax.semilogy(g, result.best_history, "o-", label="best")
     ax.semilogy(g, np.clip(result.mean_history, 1e-9, None), ".--", label="swarm mean")
@@ -62,7 +62,6 @@ def convergence_figure(result: PSOResult, path: Path, title: str, label: str) ->
     ax.legend()
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 def _objective(scenario: Scenario, cfg: RunConfig, objective: str) -> SpeedObjective:
@@ -70,7 +69,7 @@ def _objective(scenario: Scenario, cfg: RunConfig, objective: str) -> SpeedObjec
     Tuned offline on the controller's nominal car and assumed friction, as it plans."""
     ts = cfg.sim.sample_time_s
     car = cfg.nominal.vehicle
-    planner = CoordinatedController(scenario, cfg).planner
+    planner = nominal_planner(scenario, cfg)
     profile = speed_profile(scenario, planner, ts, cfg.nominal.mu, cfg.pid.preview_s(car))
     return SpeedObjective(car, profile, cfg.pid, ts, kind=objective)
 
@@ -149,11 +148,10 @@ def tune_and_write(
         ),
     )
     run = simulate(scenario, tuned)
-    from avctl.report.figures import fig_speed, plt
+    from avctl.report.figures import fig_speed
 
     fig = fig_speed([run])
     fig.savefig(out / "speed.png", dpi=110)
-    plt.close(fig)
     for key in ("speed_mse_mps2", "longitudinal_jerk_rms_mps3", "pedal_reversals", "energy_wh", "energy_wh_per_km"):
         summary[f"full_plant_{key}"] = run.metrics[key]
     summary["full_plant_status"] = run.status
@@ -218,9 +216,9 @@ def write_pareto(scenario: Scenario, cfg: RunConfig, objective: SpeedObjective, 
     marks = {"tuned now": trade_offs(objective, objective.outcomes(tuned))[0]}
     for mode in ("production", "paper"):
         marks[f"shipped, {mode} mode"] = _shipped_trade_offs(scenario, mode, objective.kind)
-    from avctl.report.figures import plt
+    from avctl.report.canvas import subplots
 
-    fig, ax = plt.subplots(figsize=(7, 5))
+    fig, ax = subplots(figsize=(7, 5))
     sc = ax.scatter(f[:, 0], f[:, 1], c=f[:, 2], cmap="viridis", s=22, label="NSGA-II front")
     fig.colorbar(sc, ax=ax, label="energy [Wh/km]")
     for (name, point), marker in zip(marks.items(), ("*", "D", "X"), strict=True):
@@ -242,5 +240,4 @@ def write_pareto(scenario: Scenario, cfg: RunConfig, objective: SpeedObjective, 
     ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(out / "pareto.png", dpi=110)
-    plt.close(fig)
     return int(len(x))

@@ -1,0 +1,256 @@
+"""avctl's public Python API: the functions behind the command line, and the protocols your own
+controller implements. Everything here is importable from ``avctl`` itself.
+
+Examples
+--------
+>>> import avctl
+>>> result = avctl.simulate("paper-lane-change")
+>>> result.status
+'ok'
+>>> bool(result.metrics["lateral_max_abs_m"] < 0.05)
+True
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from avctl.control.factory import ControllerSetup
+from avctl.control.interfaces import (
+    Command,
+    Controller,
+    LateralContext,
+    LateralLaw,
+    LongitudinalContext,
+    LongitudinalLaw,
+    Measurement,
+    StepInfo,
+)
+from avctl.road.scenario import Scenario
+from avctl.sim.result import RunResult
+from avctl.sim.run_config import CONTROLLERS, RunConfig
+
+__all__ = [
+    "CONTROLLERS",
+    "Command",
+    "Controller",
+    "ControllerSetup",
+    "LateralContext",
+    "LateralLaw",
+    "LongitudinalContext",
+    "LongitudinalLaw",
+    "Measurement",
+    "RunConfig",
+    "RunResult",
+    "Scenario",
+    "StepInfo",
+    "compare",
+    "load_config",
+    "load_scenario",
+    "run_campaign",
+    "scenarios",
+    "simulate",
+    "tune_pid",
+]
+
+
+def scenarios() -> dict[str, str]:
+    """The built-in scenarios, by name, with a line on each.
+
+    Examples
+    --------
+    >>> import avctl
+    >>> "paper-lane-change" in avctl.scenarios()
+    True
+    """
+    from avctl.road.library import DESCRIPTIONS
+
+    return dict(DESCRIPTIONS)
+
+
+def load_config(
+    file: str | Path | None = None,
+    overrides: Iterable[str] = (),
+    *,
+    scenario: str | None = None,
+    controller: str | None = None,
+    seed: int | None = None,
+) -> RunConfig:
+    """The configuration of a run: defaults, then ``file`` (TOML), then ``overrides``.
+
+    Parameters
+    ----------
+    file
+        A run configuration TOML file, as a run's ``config.toml``.
+    overrides
+        ``"section.key=value"`` strings, as ``--set`` takes them.
+    scenario
+        The scenario's name or file: in the PID's paper mode, its PSO-tuned gains apply.
+    controller
+        ``run.controller``: a built-in name (:data:`CONTROLLERS`) or a plugin spec.
+    seed
+        ``run.seed``, the seed every random draw of the run derives from.
+
+    Returns
+    -------
+    RunConfig
+        Frozen dataclasses, one per section; ``dataclasses.replace`` makes variants.
+
+    Raises
+    ------
+    avctl.errors.ConfigError
+        A malformed file, an unknown section or key, an out-of-range value.
+
+    Examples
+    --------
+    >>> import avctl
+    >>> cfg = avctl.load_config(overrides=["vehicle.mass_kg=1700"])
+    >>> cfg.vehicle.mass_kg, cfg.nominal.vehicle.mass_kg  # the plant's car, the controller's
+    (1700.0, 1575.0)
+    """
+    from avctl.sim.run_config import load_run_config
+
+    return load_run_config(file, list(overrides), scenario, controller, seed)
+
+
+def load_scenario(source: str | Path, config: RunConfig | None = None) -> Scenario:
+    """A scenario: a built-in name, a scenario TOML file or a CommonRoad XML file.
+
+    ``config``'s ``[scenario]`` options (speed, friction, wind, duration) apply; a CommonRoad
+    route is smoothed to the turning radius of ``config``'s nominal car.
+
+    Examples
+    --------
+    >>> import avctl
+    >>> sc = avctl.load_scenario("paper-lane-change")
+    >>> round(sc.path.length_m), sc.duration_s
+    (140, 8.6)
+    """
+    from avctl.sim.loop import scenario_for
+
+    return scenario_for(str(source), config if config is not None else load_config(scenario=str(source)))
+
+
+def _scenario_and_config(
+    scenario: str | Path | Scenario, config: RunConfig | None, overrides: Iterable[str]
+) -> tuple[Scenario, RunConfig]:
+    name = scenario.name if isinstance(scenario, Scenario) else str(scenario)
+    overrides = list(overrides)
+    if config is None:
+        config = load_config(overrides=overrides, scenario=name)
+    elif overrides:
+        from avctl.config import apply_overrides
+        from avctl.sim.run_config import build_config
+
+        config = build_config(apply_overrides(config.to_dict(), overrides), "the configuration + overrides")
+    sc = scenario if isinstance(scenario, Scenario) else load_scenario(name, config)
+    return sc, config
+
+
+def simulate(
+    scenario: str | Path | Scenario,
+    config: RunConfig | None = None,
+    *,
+    controller: Any = None,
+    overrides: Iterable[str] = (),
+) -> RunResult:
+    """Run one closed loop: a controller drives the simulated car through the scenario.
+
+    Parameters
+    ----------
+    scenario
+        A :class:`Scenario`, or a built-in name or file (see :func:`load_scenario`).
+    config
+        The run's configuration (default: :func:`load_config` for this scenario).
+    controller
+        What steers (default ``config.run.controller``): a built-in name, a plugin spec
+        (``"file.py:Class"``, ``"module:Class"``, an entry point), or your own class or object
+        implementing :class:`LateralLaw`, :class:`LongitudinalLaw` or :class:`Controller`.
+    overrides
+        ``"section.key=value"`` strings applied over ``config``.
+
+    Returns
+    -------
+    RunResult
+        ``.status`` (``"ok"`` or how the run ended), ``.metrics``, ``.trace`` (a pandas DataFrame,
+        one row a controller step), ``.plot()`` and ``.save(directory)``.
+
+    Examples
+    --------
+    >>> import avctl
+    >>> r = avctl.simulate("paper-lane-change", controller="mpc", overrides=["scenario.mu=0.8"])
+    >>> r.controller, r.status, len(r.trace) > 80
+    ('mpc', 'ok', True)
+    """
+    from avctl.sim.loop import simulate as run_loop
+
+    sc, cfg = _scenario_and_config(scenario, config, overrides)
+    return run_loop(sc, cfg, controller)
+
+
+def compare(
+    scenario: str | Path | Scenario,
+    controllers: Sequence[Any] = ("e-mpc", "mpc"),
+    config: RunConfig | None = None,
+    *,
+    overrides: Iterable[str] = (),
+) -> list[RunResult]:
+    """Run several controllers on one scenario, on the same plant and seed.
+
+    Examples
+    --------
+    >>> import avctl
+    >>> results = avctl.compare("paper-lane-change", ["e-mpc", "lqr"])
+    >>> [r.controller for r in results]
+    ['e-mpc', 'lqr']
+    """
+    sc, cfg = _scenario_and_config(scenario, config, overrides)
+    return [simulate(sc, cfg, controller=c) for c in controllers]
+
+
+def tune_pid(
+    scenario: str | Path,
+    out: str | Path,
+    *,
+    optimizer: str = "improved-pso",
+    objective: str = "comfort",
+    pareto: bool = False,
+    config_file: str | Path | None = None,
+    overrides: Iterable[str] = (),
+    seed: int | None = None,
+) -> dict[str, Any]:
+    """Tune the speed PID's gains offline on the nominal car's longitudinal model (``tune-pid``).
+
+    Writes ``gains.toml`` (load it with ``config_file=``), ``history.parquet`` and figures into
+    ``out``; returns the summary (gains, objective, closed-loop check).
+    """
+    from avctl.tuning.command import tune_and_write
+
+    return tune_and_write(
+        str(scenario),
+        optimizer,
+        None if config_file is None else str(config_file),
+        list(overrides),
+        seed,
+        Path(out),
+        objective,
+        pareto,
+    )
+
+
+def run_campaign(
+    spec: str | Path, out: str | Path, *, workers: int | None = None, scheduler: Any = None, progress: bool = False
+) -> pd.DataFrame:
+    """Run (or resume) a Monte Carlo or sweep campaign from a spec file (``avctl campaign``).
+
+    ``workers`` local processes, or a Dask ``scheduler`` (an address or a ``distributed.Client``).
+    Returns one row a run: its parameters, status and metrics (also in ``out/campaign.parquet``).
+    """
+    from avctl.campaign.runner import run_campaign as run
+    from avctl.campaign.spec import load_campaign
+
+    return run(load_campaign(spec), out, workers, scheduler, progress)

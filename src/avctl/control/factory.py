@@ -1,0 +1,178 @@
+"""One factory builds the controller a run asks for, from its configuration.
+
+Everything is designed on the nominal car and the assumed friction (``[nominal]``), never on the
+plant's truth. ``run.controller`` (or ``simulate(controller=...)``) names the steering law: a
+built-in (``e-mpc``, ``mpc``, ``pure-pursuit``, ``stanley``, ``lqr``) or a plugin
+(:mod:`avctl.control.plugins`). A plugin, or an object passed from Python, may be a
+:class:`~avctl.control.interfaces.LateralLaw` (steering inside the coordinated controller), a
+:class:`~avctl.control.interfaces.LongitudinalLaw` (pedals, with the E-MPC steering), or a whole
+:class:`~avctl.control.interfaces.Controller`.
+"""
+
+from __future__ import annotations
+
+import inspect
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+from avctl.control.baselines import LQRSteering, PurePursuit, Stanley
+from avctl.control.coordinator import CoordinatedController
+from avctl.control.estimation import FrictionEstimator, StiffnessRLS
+from avctl.control.following import Follower
+from avctl.control.interfaces import Controller, LateralLaw, LongitudinalLaw
+from avctl.control.lateral import MPCSteering, SteeringLimits, mpc_settings_for
+from avctl.control.longitudinal import SpeedControl
+from avctl.control.observer import Observer
+from avctl.control.pid import SpeedPID
+from avctl.control.plugins import load_plugin
+from avctl.control.pose_filter import PoseFilter
+from avctl.control.speed_planner import SpeedPlanner, SteeringDemand
+from avctl.control.stability import understeer_gradient
+from avctl.errors import ConfigError
+from avctl.road.scenario import Scenario
+from avctl.vehicle.params import VehicleParams
+from avctl.vehicle.tire import nominal_cornering_stiffness
+
+if TYPE_CHECKING:
+    from avctl.sim.run_config import RunConfig
+
+
+@dataclass(frozen=True)
+class ControllerSetup:
+    """What a control law is built with (passed to a plugin's constructor when it takes one)."""
+
+    scenario: Scenario
+    """The scenario the run drives (its path, goal, road users)."""
+    config: RunConfig
+    """The run's resolved configuration."""
+    car: VehicleParams
+    """The nominal car the controller is designed on (``[nominal]``, not the plant's truth)."""
+    sample_time_s: float
+    """The controller's sample time [s]."""
+
+
+def _mpc(cost: str) -> Callable[[ControllerSetup], LateralLaw]:
+    def build(setup: ControllerSetup) -> LateralLaw:
+        cfg, ts = setup.config, setup.sample_time_s
+        if abs(cfg.mpc.sample_time_s - ts) > 1e-12:
+            raise ConfigError("mpc.sample_time_s must equal sim.sample_time_s")
+        return MPCSteering(mpc_settings_for(cfg.mpc, cost, setup.car, ts), setup.car, ts)
+
+    return build
+
+
+def _lqr(setup: ControllerSetup) -> LateralLaw:
+    car = setup.car
+    lf, lr = car.cg_to_front_axle_m, car.cg_to_rear_axle_m
+    return LQRSteering(setup.config.baseline, car.mass_kg, car.yaw_inertia_kgm2, lf, lr, setup.sample_time_s)
+
+
+LATERAL_LAWS: dict[str, Callable[[ControllerSetup], LateralLaw]] = {
+    "e-mpc": _mpc("enhanced"),
+    "mpc": _mpc("standard"),
+    "pure-pursuit": lambda s: PurePursuit(s.config.baseline, s.car.wheelbase_m, s.car.cg_to_rear_axle_m),
+    "stanley": lambda s: Stanley(s.config.baseline, s.car.wheelbase_m, s.car.cg_to_front_axle_m),
+    "lqr": _lqr,
+}
+"""The built-in steering laws by name (the LPV-MPC with eq. 25's or eq. 20's cost, and the peers)."""
+
+
+def steering_limits(cfg: RunConfig) -> SteeringLimits:
+    """The steering bound and rate every lateral law of this configuration obeys."""
+    return SteeringLimits(cfg.mpc, cfg.nominal.vehicle, cfg.sim.sample_time_s)
+
+
+def nominal_planner(scenario: Scenario, cfg: RunConfig) -> SpeedPlanner:
+    """The speed planner on the controller's knowledge: the nominal car's steering and steering
+    bound, the assumed friction. The PID tuning plans with the same one."""
+    car = cfg.nominal.vehicle
+    lf, lr = car.cg_to_front_axle_m, car.cg_to_rear_axle_m
+    steering = SteeringDemand(
+        car.wheelbase_m,
+        understeer_gradient(car.mass_kg, lf, lr, *nominal_cornering_stiffness(car)),
+        steering_limits(cfg).bound,
+        car.steer_rate_max_rad_s,
+    )
+    return SpeedPlanner(scenario, cfg.planner, cfg.nominal.mu, steering)
+
+
+def controller_name(obj: object) -> str:
+    """The name that labels a law's results: its ``name`` attribute, else its class's name."""
+    name = getattr(obj, "name", None)
+    return name if isinstance(name, str) and name else type(obj).__name__
+
+
+def _instantiate(cls: type, setup: ControllerSetup, spec: str) -> object:
+    """``cls(setup)`` when its constructor takes a required argument, else ``cls()``."""
+    try:
+        params = inspect.signature(cls).parameters.values()
+        wants = any(p.default is p.empty and p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD) for p in params)
+    except (TypeError, ValueError):
+        wants = False
+    try:
+        return cls(setup) if wants else cls()
+    except ConfigError:
+        raise
+    except Exception as exc:  # the user's constructor: say whose it is
+        raise ConfigError(f"controller {spec}: building it failed: {type(exc).__name__}: {exc}") from exc
+
+
+def _resolve(spec: Any, setup: ControllerSetup) -> object:
+    """A law or controller object from a name, a plugin spec, a class or an instance."""
+    if isinstance(spec, str):
+        if spec in LATERAL_LAWS:
+            return LATERAL_LAWS[spec](setup)
+        spec_obj = load_plugin(spec)
+        return _instantiate(spec_obj, setup, spec) if isinstance(spec_obj, type) else spec_obj
+    if isinstance(spec, type):
+        return _instantiate(spec, setup, spec.__name__)
+    return spec
+
+
+def build_controller(scenario: Scenario, cfg: RunConfig, controller: Any = None) -> Controller:
+    """The controller of a run: ``controller`` (a name, a plugin spec, a class or an object), or
+    ``cfg.run.controller``. A steering or pedal law is wrapped in the coordinated controller."""
+    setup = ControllerSetup(scenario, cfg, cfg.nominal.vehicle, cfg.sim.sample_time_s)
+    obj = _resolve(controller if controller is not None else cfg.run.controller, setup)
+    lateral: Any = obj
+    longitudinal: Any = None
+    if not isinstance(obj, LateralLaw):
+        if isinstance(obj, LongitudinalLaw):
+            default = cfg.run.controller if cfg.run.controller in LATERAL_LAWS else "e-mpc"
+            lateral, longitudinal = LATERAL_LAWS[default](setup), obj
+        elif isinstance(obj, Controller):
+            if not hasattr(obj, "name"):
+                obj.name = controller_name(obj)  # type: ignore[attr-defined]
+            return obj
+        else:
+            raise ConfigError(
+                f"controller {controller_name(obj)}: has neither steer(ctx), pedals(ctx) nor step(measurement, t)"
+            )
+    return coordinated(scenario, cfg, lateral, longitudinal, controller_name(obj))
+
+
+def coordinated(
+    scenario: Scenario, cfg: RunConfig, lateral: LateralLaw, longitudinal: LongitudinalLaw | None, name: str
+) -> CoordinatedController:
+    """The coordinated controller around a steering law (and a pedal law; default the PID)."""
+    car, ts = cfg.nominal.vehicle, cfg.sim.sample_time_s
+    if longitudinal is None:
+        longitudinal = SpeedPID(cfg.pid, ts, car)
+    front = car.cg_to_front_axle_m + car.front_overhang_m
+    speed = SpeedControl(
+        scenario,
+        nominal_planner(scenario, cfg),
+        Follower(cfg.follow, scenario.traffic, scenario.path, front, car.width_m),
+        longitudinal,
+        ts,
+        cfg.pid.preview_s(car),
+        cfg.pid.emergency_decel_mps2,
+    )
+    observer = Observer(
+        PoseFilter.from_sensors(ts, cfg.plant),
+        StiffnessRLS(*nominal_cornering_stiffness(car), cfg.rls),
+        FrictionEstimator(cfg.nominal.mu, car, cfg.friction),
+        ts,
+    )
+    return CoordinatedController(scenario.path, observer, speed, lateral, steering_limits(cfg), name)

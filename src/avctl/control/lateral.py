@@ -1,0 +1,112 @@
+"""The lateral part of the coordinated controller: the steering limits every law obeys, and the
+LPV-MPC as a :class:`~avctl.control.interfaces.LateralLaw`.
+
+The limits are the MPC's: eq. 23's angle bound tightened by the side-slip bound of eq. 15
+(:func:`avctl.control.stability.steering_bound_rad`), and the step per sample, capped by the
+actuator's rate. The MPC enforces them inside its QP; any other law's answer is clipped to them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from avctl.control.interfaces import LateralContext
+from avctl.control.lpv_model import BicycleParams, rate_limited_lag
+from avctl.control.mpc import LateralMPC, MPCSettings
+from avctl.control.stability import steering_bound_rad
+from avctl.vehicle.params import VehicleParams
+
+
+class SteeringLimits:
+    """The one steering bound and rate limit of every lateral law, from the MPC's settings."""
+
+    def __init__(self, settings: MPCSettings, car: VehicleParams, sample_time_s: float) -> None:
+        self.settings, self.car = settings, car
+        self.step_max_rad = settings.steer_step_max_rad
+        if settings.match_actuator:
+            self.step_max_rad = min(self.step_max_rad, car.steer_rate_max_rad_s * sample_time_s)
+
+    def bound(self, vx_mps: float) -> float:
+        """Eq. 23's bound, tightened by eq. 15 where it applies, at speed ``vx_mps`` [rad]."""
+        s, car = self.settings, self.car
+        return steering_bound_rad(
+            vx_mps,
+            car.cg_to_front_axle_m,
+            car.cg_to_rear_axle_m,
+            s.steer_max_rad,
+            car.steer_max_rad,
+            s.sideslip_steer_bound,
+            s.sideslip_free_lateral_accel_mps2,
+        )
+
+    def apply(self, raw_rad: float, prev_rad: float, bound_rad: float) -> float:
+        """``raw_rad`` moved at most one step from ``prev_rad`` and clipped to the bound [rad]; a
+        non-finite answer holds the last angle."""
+        if not math.isfinite(raw_rad):
+            return prev_rad
+        step = float(np.clip(raw_rad - prev_rad, -self.step_max_rad, self.step_max_rad))
+        return float(np.clip(prev_rad + step, -bound_rad, bound_rad))
+
+
+def mpc_settings_for(settings: MPCSettings, cost: str, car: VehicleParams, sample_time_s: float) -> MPCSettings:
+    """The MPC's settings for a cost (``"standard"``, eq. 20, or ``"enhanced"``, eq. 25), matched to
+    the nominal car's steering actuator when ``match_actuator`` is on: the lag its model carries
+    (``steering_lag_model``) and the step its rate allows."""
+    settings = dataclasses.replace(settings, cost=cost)  # type: ignore[arg-type]
+    if not settings.match_actuator:
+        return settings
+    limits = SteeringLimits(settings, car, sample_time_s)
+    kind = "exact" if settings.steering_lag_model in ("auto", "exact") else settings.steering_lag_model
+    lag = car.steer_time_constant_s
+    if kind != "exact":
+        lag = rate_limited_lag(lag, car.steer_rate_max_rad_s, limits.step_max_rad, sample_time_s)
+    return dataclasses.replace(settings, steering_lag_s=lag, steer_step_max_rad=limits.step_max_rad)
+
+
+class MPCSteering:
+    """The LPV-MPC (eq. 17-25) as a steering law: the Frenet state ``[v_y, e_psi, r, e_y]`` (and the
+    measured road-wheel angle when the model carries the steering lag), the path's yaw rate over
+    the horizon, the stiffnesses of the RLS and the planning friction for the yaw-rate bound."""
+
+    enforces_limits = True
+    """The QP holds the steering limits itself: the coordinator does not clip its answer again."""
+
+    def __init__(self, settings: MPCSettings, car: VehicleParams, sample_time_s: float) -> None:
+        bicycle = BicycleParams(
+            car.mass_kg, car.yaw_inertia_kgm2, car.cg_to_front_axle_m, car.cg_to_rear_axle_m, car.steer_max_rad
+        )
+        self.mpc = LateralMPC(bicycle, settings)
+        self.name = "e-mpc" if settings.cost == "enhanced" else "mpc"
+        self.ts = sample_time_s
+        self._info: dict[str, float] = {}
+
+    def reset(self) -> None:
+        self.mpc.reset()
+        self._info = {}
+
+    def steer(self, ctx: LateralContext) -> float:
+        s = self.mpc.settings
+        m = ctx.meas
+        vx = max(m.vx_mps, s.min_speed_mps)
+        # Stations the car reaches at the middle of each sample interval (ZOH holds r_ref over it).
+        s_ahead = ctx.s_m + vx * self.ts * (np.arange(s.horizon) + 0.5)
+        r_ref = vx * ctx.path.curvature_at(s_ahead)
+        x = np.array([m.vy_mps, ctx.heading_error_rad, m.r_rad_s, ctx.lateral_error_m])
+        if s.steering_lag_s > 0:
+            x = np.append(x, m.delta_rad)
+        out = self.mpc.step(x, ctx.steer_prev_rad, vx, ctx.cf, ctx.cr, r_ref, mu=ctx.mu)
+        self._info = {
+            "qp_status": int(out.status),
+            "qp_fallback": out.fallback,
+            "slack": out.slack,
+            "step_time_us": out.step_time_s * 1e6,
+            "qp_iterations": out.iterations,
+        }
+        return out.steer_rad if math.isfinite(out.steer_rad) else ctx.steer_prev_rad
+
+    def diagnostics(self) -> dict[str, float]:
+        """The last step's QP status, fallback flag, slack, time [us] and iterations."""
+        return self._info

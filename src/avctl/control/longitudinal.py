@@ -1,0 +1,93 @@
+"""The longitudinal part of the coordinated controller: the speed to track and the pedals.
+
+The reference is the speed planner's (eq. 12 with acceleration limits, on the nominal car and the
+planning friction), capped so that a goal with a time window is not reached early, and by the
+following policy behind the road user ahead. Its feed-forward acceleration is the planner's,
+previewed by the pedal lag, or, when a cap governs, the cap's own rate of fall. A
+:class:`~avctl.control.interfaces.LongitudinalLaw` (the PID of eq. 16 by default) turns it into
+throttle and brake.
+"""
+
+from __future__ import annotations
+
+import math
+
+from avctl.control.following import Follower
+from avctl.control.interfaces import LongitudinalContext, LongitudinalLaw, StepInfo
+from avctl.control.speed_planner import SpeedPlanner
+from avctl.road.scenario import Scenario
+from avctl.vehicle.plant import Measurement
+
+GOAL_CREEP_MPS = 1.0
+"""Slowing to reach a goal on time never goes below this speed [m/s]."""
+REPLAN_MU_CHANGE = 0.03
+"""The planner re-plans when the friction estimate has moved by this share since its last plan."""
+
+
+class SpeedControl:
+    """Planner, goal timing and car following -> the reference; a pedal law tracks it."""
+
+    def __init__(
+        self,
+        scenario: Scenario,
+        planner: SpeedPlanner,
+        follower: Follower,
+        law: LongitudinalLaw,
+        sample_time_s: float,
+        preview_s: float,
+        emergency_decel_mps2: float,
+    ) -> None:
+        self.scenario, self.planner, self.follower, self.law = scenario, planner, follower, law
+        self.ts, self.preview_s, self.emergency_decel = sample_time_s, preview_s, emergency_decel_mps2
+        self.mu_assumed = planner.mu
+        self.reset()
+
+    def reset(self) -> None:
+        self.law.reset()
+        self.follower.reset()
+        if self.planner.mu != self.mu_assumed:
+            self.planner.replan(self.mu_assumed)
+        self._v_ref_prev: float | None = None
+
+    def plan_with(self, mu: float) -> None:
+        """Re-plan when the planning friction has moved by ``REPLAN_MU_CHANGE`` since the last plan."""
+        if abs(mu - self.planner.mu) > REPLAN_MU_CHANGE * self.planner.mu:
+            self.planner.replan(mu)
+
+    def step(self, m: Measurement, t: float, s: float, info: StepInfo) -> tuple[float, float]:
+        """Throttle [0-1] and brake pressure [MPa] at station ``s`` [m] and time ``t`` [s]."""
+        v_ref, a_ff = self.reference(m, t, s, info)
+        # The map's grade, for slope compensation (an HD map carries it).
+        grade = float(self.scenario.grade_rad(s))
+        throttle, brake = self.law.pedals(LongitudinalContext(m, t, v_ref, a_ff, grade))
+        info.v_ref_mps = v_ref
+        info.v_ref_scenario_mps = self.scenario.reference_speed(t, s)
+        return throttle, brake
+
+    def reference(self, m: Measurement, t: float, s: float, info: StepInfo) -> tuple[float, float]:
+        """The speed to track [m/s] and its feed-forward acceleration [m/s^2]: the planner's speed,
+        capped so that a goal on the path with a time window is not reached early (never a reason to
+        go faster than planned), and by the following policy behind the road user ahead."""
+        v = max(m.vx_mps, 0.0)
+        v_plan = v_ref = self.planner.speed(t, s)
+        goal = self.scenario.goal
+        if goal is not None and goal.s_m is not None and math.isfinite(goal.time_s[1]):
+            t_mid = 0.5 * (goal.time_s[0] + goal.time_s[1])
+            if t < t_mid and s < goal.s_m:
+                on_time = max((goal.s_m - s) / max(t_mid - t, self.ts), GOAL_CREEP_MPS)
+                v_ref = min(v_ref, on_time)
+        lead = self.follower.lead(t, s)
+        if lead is not None:
+            v_ref = min(v_ref, self.follower.speed(lead, m.vx_mps, self.ts))
+            info.lead_id, info.lead_gap_m, info.lead_speed_mps = lead.user.id, lead.gap_m, lead.speed_mps
+        v_prev, self._v_ref_prev = self._v_ref_prev, v_ref
+        if v_ref < v_plan:
+            # A cap governs: its own rate of fall, from the last step (a cap that starts now is a
+            # step, not a rate), no more than an emergency stop. A cap that rises (a creeping or
+            # departing lead) gives no push: the feedback follows it.
+            rate = (v_ref - v_prev) / self.ts if v_prev is not None and v_prev < v_plan else 0.0
+            return v_ref, min(max(rate, -self.emergency_decel), 0.0)
+        ahead = self.preview_s
+        v_ahead = v_plan if ahead == 0.0 else self.planner.speed(t + ahead, s + v * ahead)
+        v_after = self.planner.speed(t + ahead + self.ts, s + v * (ahead + self.ts))
+        return v_ref, (v_after - v_ahead) / self.ts
