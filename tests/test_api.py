@@ -255,3 +255,15 @@ def test_there_are_the_five_examples():
     names = {p.name for p in (ROOT / "examples").glob("*.py")}
     assert {"run_and_plot.py", "compare_controllers.py", "custom_steering.py", "small_campaign.py",
             "commonroad_file.py"} <= names  # fmt: skip
+
+
+def test_the_readme_python_example_runs(tmp_path, monkeypatch, capsys):
+    readme = (ROOT / "README.md").read_text()
+    assert len(readme.split()) <= 1200
+    blocks = readme.split("```python\n")[1:]
+    assert len(blocks) == 1
+    monkeypatch.chdir(tmp_path)
+    exec(compile(blocks[0].split("```")[0], "README.md", "exec"), {})
+    out = capsys.readouterr().out
+    assert out.startswith("ok 0.01") and "Proportional ok" in out
+    assert (tmp_path / "figures" / "lateral.png").exists()

@@ -91,7 +91,7 @@ def load_config(
     scenario
         The scenario's name or file: in the PID's paper mode, its PSO-tuned gains apply.
     controller
-        ``run.controller``: a built-in name (:data:`CONTROLLERS`) or a plugin spec.
+        ``run.controller``: a built-in name (`CONTROLLERS`) or a plugin spec.
     seed
         ``run.seed``, the seed every random draw of the run derives from.
 
@@ -163,13 +163,13 @@ def simulate(
     Parameters
     ----------
     scenario
-        A :class:`Scenario`, or a built-in name or file (see :func:`load_scenario`).
+        A `Scenario`, or a built-in name or file (see `load_scenario`).
     config
-        The run's configuration (default: :func:`load_config` for this scenario).
+        The run's configuration (default: `load_config` for this scenario).
     controller
         What steers (default ``config.run.controller``): a built-in name, a plugin spec
         (``"file.py:Class"``, ``"module:Class"``, an entry point), or your own class or object
-        implementing :class:`LateralLaw`, :class:`LongitudinalLaw` or :class:`Controller`.
+        implementing `LateralLaw`, `LongitudinalLaw` or `Controller`.
     overrides
         ``"section.key=value"`` strings applied over ``config``.
 

@@ -3,10 +3,10 @@
 Everything is designed on the nominal car and the assumed friction (``[nominal]``), never on the
 plant's truth. ``run.controller`` (or ``simulate(controller=...)``) names the steering law: a
 built-in (``e-mpc``, ``mpc``, ``pure-pursuit``, ``stanley``, ``lqr``) or a plugin
-(:mod:`avctl.control.plugins`). A plugin, or an object passed from Python, may be a
-:class:`~avctl.control.interfaces.LateralLaw` (steering inside the coordinated controller), a
-:class:`~avctl.control.interfaces.LongitudinalLaw` (pedals, with the E-MPC steering), or a whole
-:class:`~avctl.control.interfaces.Controller`.
+(`avctl.control.plugins`). A plugin, or an object passed from Python, may be a
+`LateralLaw` (steering inside the coordinated controller), a
+`LongitudinalLaw` (pedals, with the E-MPC steering), or a whole
+`Controller`.
 """
 
 from __future__ import annotations

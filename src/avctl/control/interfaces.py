@@ -1,13 +1,13 @@
 """What a controller is to the loop, and what the laws inside one receive and return.
 
-Three ways to bring your own control law, each a :class:`typing.Protocol` (duck typing: no base
+Three ways to bring your own control law, each a `typing.Protocol` (duck typing: no base
 class to inherit):
 
-* a :class:`LateralLaw` steers; avctl runs it inside its coordinated controller, with the speed
+* a `LateralLaw` steers; avctl runs it inside its coordinated controller, with the speed
   planner and the PID on the pedals, the same steering limits as the MPC's, and the same
   estimators (``avctl run ... --controller file.py:Class``);
-* a :class:`LongitudinalLaw` works the pedals; the E-MPC steers;
-* a :class:`Controller` does everything: measurement in, command out.
+* a `LongitudinalLaw` works the pedals; the E-MPC steers;
+* a `Controller` does everything: measurement in, command out.
 
 Units are SI throughout; angles in rad, counter-clockwise positive; the lateral error is positive
 with the car left of the path.
@@ -40,7 +40,7 @@ class LateralContext:
     """What a steering law sees at one controller step."""
 
     meas: Measurement
-    """The measured state (pose already filtered; see :class:`~avctl.vehicle.plant.Measurement`)."""
+    """The measured state (pose already filtered; see `Measurement`)."""
     path: Path
     """The reference path: ``path.curvature_at(s)`` [1/m], ``path.heading_at(s)`` [rad], ..."""
     s_m: float
@@ -86,10 +86,10 @@ class LongitudinalContext:
 class LateralLaw(Protocol):
     """A steering law: the road-wheel angle for one step.
 
-    The factory builds it with the :class:`~avctl.control.factory.ControllerSetup` when its
+    The factory builds it with the `ControllerSetup` when its
     constructor takes one argument (the nominal car, the sample time, the scenario), else with none.
     A ``name`` attribute, if any, labels the results (else the class's name). A ``diagnostics()``
-    method, if any, returns :class:`StepInfo` fields (e.g. ``{"qp_status": 1}``) for the trace.
+    method, if any, returns `StepInfo` fields (e.g. ``{"qp_status": 1}``) for the trace.
     """
 
     def reset(self) -> None:
@@ -101,7 +101,7 @@ class LateralLaw(Protocol):
 
 @runtime_checkable
 class LongitudinalLaw(Protocol):
-    """A pedal law: throttle and brake for one step. Built like a :class:`LateralLaw`."""
+    """A pedal law: throttle and brake for one step. Built like a `LateralLaw`."""
 
     def reset(self) -> None:
         """Forget everything from an earlier run."""
@@ -112,7 +112,7 @@ class LongitudinalLaw(Protocol):
 
 @runtime_checkable
 class Controller(Protocol):
-    """What the loop drives the car with. A ``last`` attribute holding a :class:`StepInfo`, if any,
+    """What the loop drives the car with. A ``last`` attribute holding a `StepInfo`, if any,
     is logged each step; a ``name`` labels the results."""
 
     def reset(self) -> None:

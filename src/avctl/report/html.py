@@ -9,6 +9,7 @@ from pathlib import Path
 from avctl.campaign.report import campaign_section
 from avctl.errors import AvctlError
 from avctl.report.embed import img_tag
+from avctl.report.tables import fmt
 
 
 def _metrics_table(metrics: list[dict]) -> str:
@@ -18,7 +19,7 @@ def _metrics_table(metrics: list[dict]) -> str:
     head = "".join(f"<th>{html.escape(str(m.get('controller', '')))}</th>" for m in metrics)
     body = "".join(
         f"<tr><td>{html.escape(k)}</td>"
-        + "".join(f"<td>{html.escape(str(m.get(k, '')))}</td>" for m in metrics)
+        + "".join(f"<td>{html.escape(fmt(m.get(k, '')))}</td>" for m in metrics)
         + "</tr>"
         for k in keys
         if k not in ("controller",)
@@ -49,7 +50,8 @@ def write_report(directory: str | Path) -> Path:
     )
     out = d / "report.html"
     out.write_text(
-        f"<!doctype html><html><head><meta charset='utf-8'><title>avctl report</title>"
+        # An empty inline icon: the page is one file, and a browser asks for /favicon.ico otherwise.
+        f"<!doctype html><html><head><meta charset='utf-8'><title>avctl report</title><link rel='icon' href='data:,'>"
         f"<style>{style}</style></head><body>{''.join(parts)}</body></html>"
     )
     return out

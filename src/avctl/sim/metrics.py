@@ -127,8 +127,10 @@ def compute_metrics(trace: pd.DataFrame, scenario: Scenario, car: VehicleParams,
     solves = trace["qp_status"].to_numpy() != 0
     m["qp_solves"] = int(np.sum(solves))
     m["qp_failures"] = int(np.sum(trace["qp_fallback"].to_numpy()))
-    step_us = trace["controller_step_us"].to_numpy()
-    mpc_us = trace.loc[solves, "mpc_step_us"].to_numpy() if solves.any() else np.array([])
+    # Timing from the second step on: the first loads (on a new machine, compiles) the kernels.
+    later = np.arange(len(trace)) > 0
+    step_us = trace["controller_step_us"].to_numpy()[later]
+    mpc_us = trace.loc[solves & later, "mpc_step_us"].to_numpy()
     m["mpc_step_median_us"] = float(np.median(mpc_us)) if mpc_us.size else float("nan")
     m["mpc_step_p99_us"] = float(np.percentile(mpc_us, 99)) if mpc_us.size else float("nan")
     m["controller_step_mean_us"] = float(np.mean(step_us)) if step_us.size else float("nan")

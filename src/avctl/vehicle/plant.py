@@ -1,7 +1,7 @@
 """The plant object: holds the state, advances it at its own fine step, and measures it.
 
 ``Plant.advance(command, env, dt)`` integrates the compiled two-track dynamics
-(:mod:`avctl.vehicle.dynamics`) with RK4 at ``PlantSettings.step_s`` (1 ms by default; the step is
+(`avctl.vehicle.dynamics`) with RK4 at ``PlantSettings.step_s`` (1 ms by default; the step is
 justified by the convergence test in ``tests/vehicle/test_plant.py``), holding the command and the
 environment over ``dt``. The plant never knows who drives it.
 """
@@ -273,10 +273,10 @@ class Plant:
             )
 
     def outputs(self) -> np.ndarray:
-        """The intermediate forces (indices :class:`~avctl.vehicle.dynamics.O`) at the current state.
+        """The intermediate forces (indices `O`) at the current state.
 
-        Cached until the state changes through :meth:`advance` or :meth:`reset` (code that writes
-        ``state`` directly must call :meth:`invalidate`).
+        Cached until the state changes through `advance` or `reset` (code that writes
+        ``state`` directly must call `invalidate`).
         """
         if self._outputs is None:
             self._outputs = evaluate(self.state, self._u, self._env, self.kp)[1]
@@ -310,7 +310,7 @@ class Plant:
         }
 
     def true_measurement(self) -> Measurement:
-        """The measurement without noise (cached until the state changes, like :meth:`outputs`)."""
+        """The measurement without noise (cached until the state changes, like `outputs`)."""
         if self._truth is None:
             self._truth = self._measure_truth()
         return self._truth
