@@ -114,8 +114,10 @@ def _turn(mu_road, share=0.9, ax=0.0):
         # Each wheel at the slip ratio that gives it its traction share at this slip angle.
         total = 0.0
         for fz in (fz_l, fz_r):
-            kappa = bisect(lambda k, fz=fz: combined_forces(k, alpha, fz, mu_road, est.kp)[0], fx, 0.5) if fx else 0.0
-            total += combined_forces(kappa, alpha, fz, mu_road, est.kp)[1]
+            kappa = (
+                bisect(lambda k, fz=fz: combined_forces(k, alpha, fz, mu_road, est.kernel)[0], fx, 0.5) if fx else 0.0
+            )
+            total += combined_forces(kappa, alpha, fz, mu_road, est.kernel)[1]
         return total
 
     ff, fr_ = car.mass_kg * ay * front_share, car.mass_kg * ay * (1 - front_share)

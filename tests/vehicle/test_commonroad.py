@@ -49,14 +49,14 @@ def test_pedals_go_through_our_powertrain(model):
     v0 = plant.true_measurement().vx_mps
     plant.advance(Command(throttle=1.0), Environment(), 0.1)
     v1 = plant.true_measurement().vx_mps
-    kp, m = plant.kp, plant.m
+    kernel, m = plant.kernel, plant.m
     v = 0.5 * (v0 + v1)
-    omega_m = kp.gear_ratio * v / kp.wheel_radius
-    force = min(kp.motor_max_torque, kp.motor_max_power / omega_m) * kp.gear_ratio / kp.wheel_radius
-    drag = 0.5 * kp.air_density_kgm3 * kp.drag_coefficient * kp.frontal_area_m2 * v**2
+    omega_m = kernel.gear_ratio * v / kernel.wheel_radius
+    force = min(kernel.motor_max_torque, kernel.motor_max_power / omega_m) * kernel.gear_ratio / kernel.wheel_radius
+    drag = 0.5 * kernel.air_density_kgm3 * kernel.drag_coefficient * kernel.frontal_area_m2 * v**2
     # Their wheels take the torque m R a and spin up with it: 4 I_w / R^2 more mass to accelerate.
     m_eff = m + 4 * float(plant.p.I_y_w) / float(plant.p.R_w) ** 2
-    expected = (force - drag - kp.rolling_resistance * m * 9.81) / m_eff
+    expected = (force - drag - kernel.rolling_resistance * m * 9.81) / m_eff
     assert (v1 - v0) / 0.1 == pytest.approx(expected, rel=0.05)
 
 

@@ -10,7 +10,7 @@ import pytest
 
 from avctl.errors import DivergenceError
 from avctl.vehicle import Command, Environment, Plant, load_vehicle
-from avctl.vehicle.dynamics import O, S
+from avctl.vehicle.dynamics import Out, State
 from avctl.vehicle.params import GRAVITY_MPS2
 from avctl.vehicle.plant import PlantSettings
 from avctl.vehicle.tire import lateral_stiffness
@@ -42,7 +42,7 @@ def test_coast_down_matches_closed_form(car):
     b = car.mass_kg * G * car.rolling_resistance_coefficient
     m_eff = car.mass_kg + 4 * car.wheel_inertia_kgm2 / car.wheel_radius_m**2
     times, speeds = [], []
-    drive(plant, 40.0, each=lambda p: (times.append(p.t), speeds.append(p.state[S.VX])))
+    drive(plant, 40.0, each=lambda p: (times.append(p.t), speeds.append(p.state[State.VX])))
     t = np.array(times)
     k = math.sqrt(a / b)
     for mass in (m_eff, car.mass_kg):
@@ -55,7 +55,7 @@ def test_coast_down_matches_closed_form(car):
 
 def hold_speed(v_ref: float, steer: float):
     def command(p: Plant) -> Command:
-        return Command(throttle=float(np.clip(0.05 + 0.5 * (v_ref - p.state[S.VX]), 0, 1)), steer_rad=steer)
+        return Command(throttle=float(np.clip(0.05 + 0.5 * (v_ref - p.state[State.VX]), 0, 1)), steer_rad=steer)
 
     return command
 
@@ -84,7 +84,7 @@ def test_zero_steer_goes_straight_and_mirrored_steer_mirrors(car):
     plant = Plant(car)
     plant.reset(speed_mps=20.0)
     drive(plant, 5.0, Command(throttle=0.3))
-    assert plant.state[S.Y] == 0.0 and plant.state[S.PSI] == 0.0
+    assert plant.state[State.Y] == 0.0 and plant.state[State.PSI] == 0.0
     traces = {}
     for sign in (1, -1):
         plant = Plant(car)
@@ -94,7 +94,7 @@ def test_zero_steer_goes_straight_and_mirrored_steer_mirrors(car):
             plant,
             6.0,
             lambda p, s=sign: Command(throttle=0.2, steer_rad=s * 0.05 * math.sin(2 * p.t)),
-            each=lambda p, ys=ys: ys.append((p.state[S.Y], p.state[S.PSI], p.state[S.X])),
+            each=lambda p, ys=ys: ys.append((p.state[State.Y], p.state[State.PSI], p.state[State.X])),
         )
         traces[sign] = np.array(ys)
     assert np.max(np.abs(traces[1][:, 0])) > 1.0
@@ -109,23 +109,23 @@ def test_full_throttle_is_power_limited_and_reaches_100_kph(car):
     checked = 0
     while plant.t < 20.0:
         plant.advance(Command(throttle=1.0), FLAT, 0.1)
-        v = plant.state[S.VX]
+        v = plant.state[State.VX]
         if t100 is None and v >= 100 / 3.6:
             t100 = plant.t
         out = plant.outputs()
-        omega_m = out[O.MOTOR_SPEED]
-        if plant.state[S.THROTTLE] > 0.999 and omega_m > 1.1 * car.motor_max_power_w / car.motor_max_torque_nm:
+        omega_m = out[Out.MOTOR_SPEED]
+        if plant.state[State.THROTTLE] > 0.999 and omega_m > 1.1 * car.motor_max_power_w / car.motor_max_torque_nm:
             # Power limit: the drive torque at the wheels is P / omega_wheel.
-            omega = plant.state[S.OMEGA_FL : S.OMEGA_RR + 1]
+            omega = plant.state[State.OMEGA_FL : State.OMEGA_RR + 1]
             omega_w = omega_m / car.gear_ratio
-            drive_force = sum(out[O.T_DRIVE_FL + i] for i in range(4)) / car.wheel_radius_m
+            drive_force = sum(out[Out.T_DRIVE_FL + i] for i in range(4)) / car.wheel_radius_m
             assert drive_force == pytest.approx(
-                plant.state[S.THROTTLE] * car.motor_max_power_w / (omega_w * car.wheel_radius_m), rel=1e-9
+                plant.state[State.THROTTLE] * car.motor_max_power_w / (omega_w * car.wheel_radius_m), rel=1e-9
             )
             # At the ground it is that minus what spins the wheels up (eq. 4) ...
-            spin = plant.derivative()[S.OMEGA_FL : S.OMEGA_RR + 1]
+            spin = plant.derivative()[State.OMEGA_FL : State.OMEGA_RR + 1]
             losses = np.sum(car.wheel_inertia_kgm2 * spin + car.wheel_damping_nms * omega) / car.wheel_radius_m
-            tractive = sum(out[O.FX_FL + i] for i in range(4))
+            tractive = sum(out[Out.FX_FL + i] for i in range(4))
             assert tractive == pytest.approx(drive_force - losses, rel=1e-3)
             # ... and P / v up to the tyre slip (omega R > v) and those spin-up losses, a few %.
             assert tractive == pytest.approx(car.motor_max_power_w / v, rel=0.06)
@@ -140,11 +140,11 @@ def stopping_distance(car, mu: float, precharged: bool) -> float:
     plant = Plant(car)
     plant.reset(speed_mps=100 / 3.6)
     if precharged:
-        plant.state[S.BRAKE_MPA] = car.brake_max_pressure_mpa
-    x0 = plant.state[S.X]
-    while plant.state[S.VX] > 0.05:
+        plant.state[State.BRAKE_MPA] = car.brake_max_pressure_mpa
+    x0 = plant.state[State.X]
+    while plant.state[State.VX] > 0.05:
         plant.advance(Command(brake_mpa=car.brake_max_pressure_mpa), Environment(mu=mu), 0.01)
-    return plant.state[S.X] - x0
+    return plant.state[State.X] - x0
 
 
 def test_full_braking_distance_near_friction_limit(car):
@@ -161,12 +161,12 @@ def test_crosswind_drifts_downwind_and_yaw_follows_centre_of_pressure(car):
         plant = Plant(dataclasses.replace(car, center_of_pressure_ahead_of_cg_m=cp))
         plant.reset(speed_mps=20.0)
         drive(plant, 0.5, hold_speed(20.0, 0.0), env=wind)
-        assert plant.state[S.Y] < 0.0 and plant.state[S.VY] < 0.0  # pushed downwind first
-        assert np.sign(plant.state[S.R]) == yaw_sign  # nose downwind iff the CP is ahead
+        assert plant.state[State.Y] < 0.0 and plant.state[State.VY] < 0.0  # pushed downwind first
+        assert np.sign(plant.state[State.R]) == yaw_sign  # nose downwind iff the CP is ahead
         drive(plant, 2.5, hold_speed(20.0, 0.0), env=wind)
         # CP ahead of the neutral-steer point: the car keeps turning downwind. Behind it, the car
         # weathercocks into the wind and eventually heads upwind, as real cars do.
-        assert (plant.state[S.Y] < -0.3) if cp > 0 else (plant.state[S.PSI] > 0.0)
+        assert (plant.state[State.Y] < -0.3) if cp > 0 else (plant.state[State.PSI] > 0.0)
 
 
 def test_standstill_stays_still_and_standing_start_works(car):
@@ -175,7 +175,7 @@ def test_standstill_stays_still_and_standing_start_works(car):
     drive(plant, 5.0)
     assert np.all(np.abs(plant.state) < 1e-9)
     speeds = []
-    drive(plant, 5.0, Command(throttle=0.3), each=lambda p: speeds.append(p.state[S.VX]))
+    drive(plant, 5.0, Command(throttle=0.3), each=lambda p: speeds.append(p.state[State.VX]))
     assert np.all(np.isfinite(plant.state))
     assert np.all(np.diff(speeds) > 0) and speeds[-1] > 3.0
 
@@ -184,7 +184,7 @@ def test_braking_to_a_stop_ends_at_rest(car):
     plant = Plant(car)
     plant.reset(speed_mps=10.0)
     speeds = []
-    drive(plant, 8.0, Command(brake_mpa=2.0), each=lambda p: speeds.append(p.state[S.VX]))
+    drive(plant, 8.0, Command(brake_mpa=2.0), each=lambda p: speeds.append(p.state[State.VX]))
     assert min(speeds) > -0.01
     assert abs(speeds[-1]) < 0.01
     assert np.all(np.isfinite(plant.state))
@@ -200,7 +200,7 @@ def sine_run(car, step: float) -> np.ndarray:
 def test_one_millisecond_step_is_converged(car):
     """RK4 at 1 ms is within 1e-4 relative of 0.25 ms; at 4 ms it is visibly worse (order check)."""
     ref = sine_run(car, 0.00025)
-    idx = [S.X, S.Y, S.PSI, S.VX, S.VY, S.R]
+    idx = [State.X, State.Y, State.PSI, State.VX, State.VY, State.R]
     scale = np.maximum(np.abs(ref[idx]), 0.1)
     err_1ms = np.max(np.abs(sine_run(car, 0.001)[idx] - ref[idx]) / scale)
     err_2ms = np.max(np.abs(sine_run(car, 0.002)[idx] - ref[idx]) / scale)
@@ -212,7 +212,7 @@ def test_divergence_raises_with_time_and_keeps_last_state(car):
     plant = Plant(car)
     plant.reset(speed_mps=20.0)
     drive(plant, 1.0)
-    plant.state[S.VX] = 1e200  # forces overflow to inf on the next step
+    plant.state[State.VX] = 1e200  # forces overflow to inf on the next step
     with pytest.raises(DivergenceError) as info:
         plant.advance(Command(), FLAT, 0.1)
     assert info.value.t == pytest.approx(1.0)
@@ -247,38 +247,38 @@ def test_battery_energy_of_a_cruise_is_the_resistance_work_over_the_motor_effici
         * car.wheel_radius_m
         / (car.gear_ratio * min(car.motor_max_torque_nm, car.motor_max_power_w / omega_m))
     )
-    plant.state[S.THROTTLE] = throttle
+    plant.state[State.THROTTLE] = throttle
     drive(plant, 5.0, Command(throttle=throttle))  # settle the tyre slip
-    e0, x0 = plant.state[S.ENERGY_J], plant.state[S.X]
+    e0, x0 = plant.state[State.ENERGY_J], plant.state[State.X]
     drive(plant, 20.0, Command(throttle=throttle))
-    distance = plant.state[S.X] - x0
-    assert plant.state[S.VX] == pytest.approx(v, abs=0.05)  # it was a cruise
+    distance = plant.state[State.X] - x0
+    assert plant.state[State.VX] == pytest.approx(v, abs=0.05)  # it was a cruise
     expected = (drag + rolling) * distance / car.motor_efficiency
-    assert plant.state[S.ENERGY_J] - e0 == pytest.approx(expected, rel=0.01)
-    assert plant.diagnostics()["battery_energy_j"] == plant.state[S.ENERGY_J]
+    assert plant.state[State.ENERGY_J] - e0 == pytest.approx(expected, rel=0.01)
+    assert plant.diagnostics()["battery_energy_j"] == plant.state[State.ENERGY_J]
 
 
 def test_coasting_draws_no_energy_and_regeneration_returns_some(car):
     plant = Plant(car)
     plant.reset(speed_mps=25.0)
     drive(plant, 5.0)
-    assert plant.state[S.ENERGY_J] == 0.0
+    assert plant.state[State.ENERGY_J] == 0.0
     # A gentle stop the motor can do alone: it returns eta x (kinetic energy - what drag, rolling
     # resistance and the friction brakes took); the friction brakes add only below the fade speed.
     plant.reset(speed_mps=25.0)
     kinetic = 0.5 * (car.mass_kg + 4 * car.wheel_inertia_kgm2 / car.wheel_radius_m**2) * 25.0**2
     drive(plant, 35.0, Command(brake_mpa=0.2))
-    assert plant.state[S.VX] < 0.1
-    returned = -plant.state[S.ENERGY_J]
+    assert plant.state[State.VX] < 0.1
+    returned = -plant.state[State.ENERGY_J]
     assert 0.5 * car.motor_efficiency * kinetic < returned < car.motor_efficiency * kinetic
     # Without regeneration (the paper's car) all of it goes to heat.
     paper_car = dataclasses.replace(car, regen_braking=False)
     plain = Plant(paper_car)
     plain.reset(speed_mps=25.0)
     drive(plain, 35.0, Command(brake_mpa=0.2))
-    assert plain.state[S.ENERGY_J] == 0.0
+    assert plain.state[State.ENERGY_J] == 0.0
     # Both stop alike: the blend keeps the deceleration the pedal asks for.
-    assert plain.state[S.X] == pytest.approx(plant.state[S.X], rel=0.05)
+    assert plain.state[State.X] == pytest.approx(plant.state[State.X], rel=0.05)
 
 
 def test_regeneration_respects_power_charge_current_and_abs(car):

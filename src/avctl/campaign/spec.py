@@ -135,7 +135,38 @@ def load_campaign(path: str | Path) -> CampaignSpec:
     unknown = sorted(set(data) - {"campaign", "base", "grid", "random"})
     if unknown:
         raise ConfigError(f"{where}: unknown table [{unknown[0]}] (known: campaign, base, grid, random)")
-    c = data.get("campaign")
+    c = _campaign_table(data.get("campaign"), where)
+    base, grid, rand = _override_tables(data, where)
+    random = {key: _distribution(key, d, where) for key, d in rand.items()}
+    overlap = set(grid) & set(random)
+    if overlap:
+        raise ConfigError(f"{where}: {sorted(overlap)[0]!r} is both a grid axis and a random one")
+    scenario, scenarios = _scenarios(c["scenario"], path, where)
+    config = c.get("config")
+    if config is not None and not isinstance(config, str):
+        raise ConfigError(f"{where}: [campaign].config: expected a file name, got {config!r}")
+    return CampaignSpec(
+        name=c["name"],
+        scenario=scenario,
+        scenarios=scenarios,
+        controller=c.get("controller", "e-mpc"),
+        samples=c.get("samples", 1),
+        seed=c.get("seed", 0),
+        config=None if config is None else _relative(config, path),
+        traces=c.get("traces", False),
+        base=dict(base),
+        grid={k: list(v) for k, v in grid.items()},
+        random=random,
+        source=str(path),
+    )
+
+
+def _is_int(v: Any) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
+def _campaign_table(c: Any, where: str) -> dict[str, Any]:
+    """The [campaign] table, checked key by key."""
     if not isinstance(c, dict):
         raise ConfigError(f"{where}: missing table [campaign]")
     bad = sorted(set(c) - _CAMPAIGN_KEYS)
@@ -144,82 +175,69 @@ def load_campaign(path: str | Path) -> CampaignSpec:
     for key in ("name", "scenario"):
         if not isinstance(c.get(key), str) or not c[key]:
             raise ConfigError(f"{where}: [campaign].{key}: missing or not a string")
-    samples = c.get("samples", 1)
-    seed = c.get("seed", 0)
-    if isinstance(samples, bool) or not isinstance(samples, int) or not 1 <= samples <= 1_000_000:
+    samples, seed = c.get("samples", 1), c.get("seed", 0)
+    if not _is_int(samples) or not 1 <= samples <= 1_000_000:
         raise ConfigError(f"{where}: [campaign].samples: expected an integer in 1 .. 1000000, got {samples!r}")
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+    if not _is_int(seed) or seed < 0:
         raise ConfigError(f"{where}: [campaign].seed: expected a non-negative integer, got {seed!r}")
     if not isinstance(c.get("traces", False), bool):
         raise ConfigError(f"{where}: [campaign].traces: expected true or false")
-    controller = c.get("controller", "e-mpc")
-    if not isinstance(controller, str):
+    if not isinstance(c.get("controller", "e-mpc"), str):
         raise ConfigError(f"{where}: [campaign].controller: expected a string")
+    return c
 
-    def relative(p: str | None) -> str | None:
-        if p is None:
-            return None
-        if not isinstance(p, str):
-            raise ConfigError(f"{where}: expected a file name, got {p!r}")
-        q = Path(p)
-        return str(q if q.is_absolute() else (path.parent / q))
 
-    scenario = c["scenario"]
-    scenarios: tuple[str, ...] = (scenario,)
+def _relative(file: str, spec: Path) -> str:
+    """A file named in the spec, relative to the spec's folder unless absolute."""
+    q = Path(file)
+    return str(q if q.is_absolute() else (spec.parent / q))
+
+
+def _scenarios(scenario: str, spec: Path, where: str) -> tuple[str, tuple[str, ...]]:
+    """The spec's scenario entry (files made relative to the spec) and the scenarios it runs: one,
+    or every file a glob matches."""
     if any(ch in scenario for ch in "*?["):
-        root = Path(scenario) if Path(scenario).is_absolute() else path.parent / scenario
+        root = Path(scenario) if Path(scenario).is_absolute() else spec.parent / scenario
         scenarios = tuple(sorted(str(p) for p in root.parent.glob(root.name)))
         if not scenarios:
             raise ConfigError(f"{where}: [campaign].scenario: no file matches {scenario!r}")
-    elif scenario.endswith((".toml", ".xml", ".pb")):
-        scenario = relative(scenario)  # type: ignore[assignment]
-        scenarios = (scenario,)
-    base = data.get("base", {})
-    grid = data.get("grid", {})
-    rand = data.get("random", {})
-    for table, name in ((base, "base"), (grid, "grid"), (rand, "random")):
+        return scenario, scenarios
+    if scenario.endswith((".toml", ".xml", ".pb")):
+        scenario = _relative(scenario, spec)
+    return scenario, (scenario,)
+
+
+def _override_tables(data: dict[str, Any], where: str) -> tuple[dict[str, Any], dict[str, Any], dict[str, Any]]:
+    """[base], [grid] and [random], each a table of ``section.key`` entries; grid values lists."""
+    tables = {name: data.get(name, {}) for name in ("base", "grid", "random")}
+    for name, table in tables.items():
         if not isinstance(table, dict):
             raise ConfigError(f"{where}: [{name}] must be a table")
         for key in table:
             if key.count(".") < 1 or not all(key.split(".")):
                 raise ConfigError(f"{where}: [{name}] key {key!r} must be section.key (as for --set)")
-    for key, values in grid.items():
+    for key, values in tables["grid"].items():
         if not isinstance(values, list) or not values:
             raise ConfigError(f"{where}: [grid].{key!r}: expected a non-empty list of values")
-    random: dict[str, tuple[str, list[Any]]] = {}
-    for key, d in rand.items():
-        if not isinstance(d, dict) or len(d) != 1 or next(iter(d)) not in DISTRIBUTIONS:
-            raise ConfigError(
-                f"{where}: [random].{key!r}: expected one of {{uniform = [low, high]}}, "
-                "{normal = [mean, std]}, {choice = [values...]}"
-            )
-        dist, args = next(iter(d.items()))
-        if not isinstance(args, list) or not args:
-            raise ConfigError(f"{where}: [random].{key!r}: {dist} needs a list")
-        if dist in ("uniform", "normal"):
-            if len(args) != 2 or not all(
-                isinstance(a, (int, float)) and not isinstance(a, bool) and math.isfinite(a) for a in args
-            ):
-                raise ConfigError(f"{where}: [random].{key!r}: {dist} needs two finite numbers")
-            if dist == "uniform" and not args[0] < args[1]:
-                raise ConfigError(f"{where}: [random].{key!r}: uniform needs low < high")
-            if dist == "normal" and not args[1] >= 0:
-                raise ConfigError(f"{where}: [random].{key!r}: normal needs std >= 0")
-        random[key] = (dist, args)
-    overlap = set(grid) & set(random)
-    if overlap:
-        raise ConfigError(f"{where}: {sorted(overlap)[0]!r} is both a grid axis and a random one")
-    return CampaignSpec(
-        name=c["name"],
-        scenario=scenario,
-        scenarios=scenarios,
-        controller=controller,
-        samples=samples,
-        seed=seed,
-        config=relative(c.get("config")),
-        traces=c.get("traces", False),
-        base=dict(base),
-        grid={k: list(v) for k, v in grid.items()},
-        random=random,
-        source=str(path),
-    )
+    return tables["base"], tables["grid"], tables["random"]
+
+
+def _distribution(key: str, d: Any, where: str) -> tuple[str, list[Any]]:
+    """One [random] entry: ``{uniform = [low, high]}``, ``{normal = [mean, std]}`` or ``{choice = [...]}``."""
+    if not isinstance(d, dict) or len(d) != 1 or next(iter(d)) not in DISTRIBUTIONS:
+        raise ConfigError(
+            f"{where}: [random].{key!r}: expected one of {{uniform = [low, high]}}, "
+            "{normal = [mean, std]}, {choice = [values...]}"
+        )
+    dist, args = next(iter(d.items()))
+    if not isinstance(args, list) or not args:
+        raise ConfigError(f"{where}: [random].{key!r}: {dist} needs a list")
+    if dist in ("uniform", "normal"):
+        finite = all(isinstance(a, (int, float)) and not isinstance(a, bool) and math.isfinite(a) for a in args)
+        if len(args) != 2 or not finite:
+            raise ConfigError(f"{where}: [random].{key!r}: {dist} needs two finite numbers")
+        if dist == "uniform" and not args[0] < args[1]:
+            raise ConfigError(f"{where}: [random].{key!r}: uniform needs low < high")
+        if dist == "normal" and not args[1] >= 0:
+            raise ConfigError(f"{where}: [random].{key!r}: normal needs std >= 0")
+    return dist, args

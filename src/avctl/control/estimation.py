@@ -147,22 +147,22 @@ class FrictionSettings:
 
 
 @njit(cache=True)
-def axle_lateral_force(alpha, fz_left, fz_right, mu, kp):  # type: ignore[no-untyped-def]
+def axle_lateral_force(alpha, fz_left, fz_right, mu, params):  # type: ignore[no-untyped-def]
     """Lateral force of an axle's two tyres [N] at slip angle ``alpha`` (pure lateral slip)."""
-    return combined_forces(0.0, alpha, fz_left, mu, kp)[1] + combined_forces(0.0, alpha, fz_right, mu, kp)[1]
+    return combined_forces(0.0, alpha, fz_left, mu, params)[1] + combined_forces(0.0, alpha, fz_right, mu, params)[1]
 
 
 @njit(cache=True)
-def mu_explaining(force, alpha, fz_left, fz_right, mu_hi, kp):  # type: ignore[no-untyped-def]
+def mu_explaining(force, alpha, fz_left, fz_right, mu_hi, params):  # type: ignore[no-untyped-def]
     """The mu in [0.02, mu_hi] at which the tyre model gives ``|force|`` at ``|alpha|`` (bisection;
     the force grows with mu at a fixed slip); ``mu_hi`` when even that gives no more."""
     f, a = abs(force), abs(alpha)
-    if axle_lateral_force(a, fz_left, fz_right, mu_hi, kp) <= f:
+    if axle_lateral_force(a, fz_left, fz_right, mu_hi, params) <= f:
         return mu_hi
     lo, hi = 0.02, mu_hi
     for _ in range(40):
         mid = 0.5 * (lo + hi)
-        if axle_lateral_force(a, fz_left, fz_right, mid, kp) < f:
+        if axle_lateral_force(a, fz_left, fz_right, mid, params) < f:
             lo = mid
         else:
             hi = mid
@@ -190,7 +190,7 @@ class FrictionEstimator:
     def __init__(self, assumed_mu: float, car: VehicleParams, settings: FrictionSettings | None = None) -> None:
         self.settings = settings or FrictionSettings()
         self.assumed = assumed_mu
-        self.kp = kernel_params(car)
+        self.kernel = kernel_params(car)
         self.nominal_stiffness = nominal_cornering_stiffness(car)
         self.car = car
         self.reset()
@@ -252,11 +252,11 @@ class FrictionEstimator:
                 floor = max(floor, math.hypot(f, fx) / fz)
                 mu_y_hi = math.sqrt(self.assumed**2 - ux**2)  # lateral peak on the assumed road
                 a_eq = abs(a) * c / c_nominal  # the nominal tyre's slip that gives the same linear force
-                full = axle_lateral_force(a_eq, fz_l, fz_r, mu_y_hi, self.kp)
-                less = axle_lateral_force(a_eq, fz_l, fz_r, 0.7 * mu_y_hi, self.kp)
+                full = axle_lateral_force(a_eq, fz_l, fz_r, mu_y_hi, self.kernel)
+                less = axle_lateral_force(a_eq, fz_l, fz_r, 0.7 * mu_y_hi, self.kernel)
                 if full - less < s.sensitivity_min * full:
                     continue
-                mu_y = mu_explaining(f, a_eq, fz_l, fz_r, mu_y_hi, self.kp)
+                mu_y = mu_explaining(f, a_eq, fz_l, fz_r, mu_y_hi, self.kernel)
                 mu_obs = math.hypot(mu_y, ux)
                 self.mu += s.gain * (mu_obs - self.mu)
                 self.observations += 1

@@ -225,47 +225,24 @@ def condense(a, b, e, n_p, n_c):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True)
-def build_qp_arrays(
-    xi0,
-    r_ref,
-    y_ref,
-    a,
-    b,
-    e,
-    c,
-    n_c,
-    q_stack,
-    r_w,
-    enhanced,
-    rho,
-    rho_lin,
-    slack_max,
-    du_max,
-    u_lim,
-    state_idx,
-    state_lim,
-    p_terminal,
-    xi_terminal,
-):  # type: ignore[no-untyped-def]
-    """Condense the augmented model over the horizon and fill the QP (H, f, G, bu, bl).
-
-    Variables ``z = [dU; eps]`` (eps only when ``enhanced``). Rows of the bounds: first the simple
-    bounds of z, then the general rows: N_c input rows, then the state rows (v_y and y per stage;
-    twice, one per side, when softened by eps). Returns also the free output response and the
-    output sensitivity, for the prediction a step reports.
-    """
-    n_p = q_stack.shape[0]
-    omega, theta, lam = condense(a, b, e, n_p, n_c)
-    n = a.shape[0]
+def free_response(omega, theta, lam, xi0, r_ref, c):  # type: ignore[no-untyped-def]
+    """The states with no input move ``x_free`` (N_p x n), their outputs, and the outputs'
+    sensitivity to the moves ``gamma`` (N_p x outputs x N_c)."""
+    n_p, n = omega.shape[0], omega.shape[1]
     x_free = np.empty((n_p, n))
     for j in range(n_p):
         x_free[j] = omega[j] @ xi0 + lam[j] @ r_ref
-    y_free = x_free @ c.T
-    n_out = c.shape[0]
-    gamma = np.empty((n_p, n_out, n_c))
+    gamma = np.empty((n_p, c.shape[0], theta.shape[2]))
     for j in range(n_p):
         gamma[j] = c @ theta[j]
-    n_z = n_c + (1 if enhanced else 0)
+    return x_free, x_free @ c.T, gamma
+
+
+@njit(cache=True)
+def cost_terms(y_free, y_ref, gamma, theta, x_free, q_stack, r_w, p_terminal, xi_terminal, n_z):  # type: ignore[no-untyped-def]
+    """Hessian and gradient of the tracking cost (eq. 20/25: weighted output errors and moves)
+    plus the terminal cost ``(xi_N - xi_ss)' P (xi_N - xi_ss)``, P already weighted."""
+    n_p, n_out, n_c = gamma.shape
     h = np.zeros((n_z, n_z))
     f = np.zeros(n_z)
     for j in range(n_p):
@@ -278,11 +255,18 @@ def build_qp_arrays(
                     h[k, m] += 2.0 * w * gamma[j, o, k] * gamma[j, o, m]
     for k in range(n_c):
         h[k, k] += 2.0 * r_w[k]
-    # Terminal cost (xi_N - xi_ss)' P (xi_N - xi_ss), P already weighted.
     theta_n = theta[n_p - 1]
     pt = p_terminal @ theta_n
     h[:n_c, :n_c] += 2.0 * theta_n.T @ pt
     f[:n_c] += 2.0 * pt.T @ (x_free[n_p - 1] - xi_terminal)
+    return h, f
+
+
+@njit(cache=True)
+def constraint_rows(x_free, theta, u_prev, n_c, n_z, enhanced, slack_max, du_max, u_lim, state_idx, state_lim):  # type: ignore[no-untyped-def]
+    """The QP's rows (G, bu, bl): first the simple bounds of z, then N_c input rows (eq. 23), then
+    the state rows (eq. 24: v_y and y per stage; twice, one per side, when softened by eps)."""
+    n_p = x_free.shape[0]
     n_con = state_idx.shape[0]
     n_state = n_con * n_p
     n_general = n_c + (2 * n_state if enhanced else n_state)
@@ -292,18 +276,14 @@ def build_qp_arrays(
     bu[:n_c] = du_max
     bl[:n_c] = -du_max
     if enhanced:
-        h[n_c, n_c] = 2.0 * rho
-        f[n_c] = rho_lin
         bu[n_c] = slack_max
         bl[n_c] = 0.0
     # Input rows: u_prev + sum_{i<=k} du_i within +-u_lim[k] (eq. 23).
-    u_prev = xi0[n - 1]
     for k in range(n_c):
         for i in range(k + 1):
             g[k, i] = 1.0
         bu[n_z + k] = u_lim[k] - u_prev
         bl[n_z + k] = -u_lim[k] - u_prev
-    # State rows (eq. 24): v_y and y at each stage.
     for j in range(n_p):
         for q in range(n_con):
             state = state_idx[q]
@@ -333,6 +313,49 @@ def build_qp_arrays(
             else:
                 bu[n_z + r] = limit - free
                 bl[n_z + r] = -limit - free
+    return g, bu, bl
+
+
+@njit(cache=True)
+def build_qp_arrays(
+    xi0,
+    r_ref,
+    y_ref,
+    a,
+    b,
+    e,
+    c,
+    n_c,
+    q_stack,
+    r_w,
+    enhanced,
+    rho,
+    rho_lin,
+    slack_max,
+    du_max,
+    u_lim,
+    state_idx,
+    state_lim,
+    p_terminal,
+    xi_terminal,
+):  # type: ignore[no-untyped-def]
+    """Condense the augmented model over the horizon and fill the QP (H, f, G, bu, bl).
+
+    Variables ``z = [dU; eps]`` (eps only when ``enhanced``, weighed by ``rho`` eps^2 +
+    ``rho_lin`` eps). Returns also the free output response and the output sensitivity, for the
+    prediction a step reports.
+    """
+    omega, theta, lam = condense(a, b, e, q_stack.shape[0], n_c)
+    x_free, y_free, gamma = free_response(omega, theta, lam, xi0, r_ref, c)
+    n_z = n_c + (1 if enhanced else 0)
+    h, f = cost_terms(y_free, y_ref, gamma, theta, x_free, q_stack, r_w, p_terminal, xi_terminal, n_z)
+    if enhanced:
+        h[n_c, n_c] = 2.0 * rho
+        f[n_c] = rho_lin
+    u_prev = xi0[a.shape[0] - 1]
+    g, bu, bl = constraint_rows(
+        x_free, theta, u_prev, n_c, n_z, enhanced, slack_max, du_max, u_lim, state_idx, state_lim
+    )
     return h, f, g, bu, bl, y_free, gamma
 
 

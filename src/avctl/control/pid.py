@@ -43,9 +43,10 @@ import numpy as np
 from numba import njit
 
 from avctl.config import check_nonnegative, check_positive
-from avctl.vehicle.dynamics import RR_SMOOTH_SPEED_MPS, KernelParams, kernel_params
+from avctl.vehicle.dynamics import KernelParams, kernel_params
 from avctl.vehicle.params import GRAVITY_MPS2, VehicleParams
 from avctl.vehicle.powertrain import motor_torque_limit
+from avctl.vehicle.road_load import drag_n, rolling_resistance_n
 
 if TYPE_CHECKING:
     from avctl.control.interfaces import LongitudinalContext
@@ -188,15 +189,14 @@ def pedal_split(u, brake_max_mpa):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True)
-def wheel_force_demand(a_cmd, v, grade, kp):  # type: ignore[no-untyped-def]
+def wheel_force_demand(a_cmd, v, grade, params):  # type: ignore[no-untyped-def]
     """The wheel force [N] that gives acceleration ``a_cmd`` [m/s^2] at speed ``v`` on ``grade``
     [rad] by the nominal car's eq. 1 (still air) and eq. 4 (the wheels' inertia)."""
-    r = kp.wheel_radius
-    m_eff = kp.mass_kg + 4.0 * kp.wheel_inertia / (r * r)
-    weight = kp.mass_kg * GRAVITY_MPS2
-    drag = 0.5 * kp.air_density_kgm3 * kp.drag_coefficient * kp.frontal_area_m2 * v * abs(v)
-    rolling = kp.rolling_resistance * weight * math.cos(grade) * math.tanh(v / RR_SMOOTH_SPEED_MPS)
-    return m_eff * a_cmd + drag + rolling + weight * math.sin(grade)
+    r = params.wheel_radius
+    m_eff = params.mass_kg + 4.0 * params.wheel_inertia / (r * r)
+    weight = params.mass_kg * GRAVITY_MPS2
+    road_load = drag_n(v, params) + rolling_resistance_n(v, weight * math.cos(grade), params)
+    return m_eff * a_cmd + road_load + weight * math.sin(grade)
 
 
 @njit(cache=True)

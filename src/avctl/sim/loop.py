@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import time
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -178,28 +179,68 @@ def _collision(scenario: Scenario, cfg: RunConfig, t: float, truth: Measurement)
     return "collision", why, facts
 
 
+@dataclass
+class Referee:
+    """What ends a run, step by step: a failure (``_failure``), a collision, the goal, the path's
+    end, standing still. It keeps what it needs across steps, and the facts the metrics report."""
+
+    scenario: Scenario
+    cfg: RunConfig
+    fault_steps: int = 0
+    standing_s: float = 0.0
+    goal_time: float = math.nan
+    facts: dict[str, Any] = field(default_factory=dict)
+
+    def verdict(self, t: float, proj: Projection, truth: Measurement, info: StepInfo) -> tuple[str, str] | None:
+        """(status, message) when the run ends at this step, else None."""
+        self.fault_steps = self.fault_steps + 1 if info.sensor_fault else 0
+        failed, why = _failure(self.cfg, t, proj, truth, self.fault_steps)
+        if not failed:
+            failed, why, self.facts = _collision(self.scenario, self.cfg, t, truth)
+        if failed:
+            return failed, why
+        goal = self.scenario.goal
+        if goal is not None and math.isnan(self.goal_time):
+            if goal.reached(t, truth.x_m, truth.y_m, truth.psi_rad, truth.vx_mps):
+                self.goal_time = t
+                if goal.has_position:  # a goal of time alone is judged, and the run goes on
+                    return "ok", f"reached the goal at t = {t:.2f} s"
+        if proj.s_m >= self.scenario.path.length_m - 0.05:
+            return "ok", f"reached the end of the path at t = {t:.2f} s"
+        ts = self.cfg.sim.sample_time_s
+        still = abs(truth.vx_mps) < 0.05 and info.v_ref_mps < 0.05
+        self.standing_s = self.standing_s + ts if still else 0.0
+        if self.standing_s >= self.cfg.sim.standstill_end_s:
+            held = f"behind road user {info.lead_id}" if info.lead_id >= 0 else "where its reference stops"
+            return "ok", f"stood still {held} for {self.standing_s:.0f} s at t = {t:.2f} s"
+        return None
+
+    def goal_metrics(self, status: str, message: str, t_end: float) -> tuple[dict[str, Any], str]:
+        """``goal_reached`` and ``time_to_goal_s`` where there is a goal, and the final message."""
+        if self.scenario.goal is None:
+            return {}, message or f"ran to the scenario's end at t = {t_end:.2f} s"
+        reached = math.isfinite(self.goal_time)
+        if not reached and status == "ok":
+            message = (message or f"the time limit at t = {t_end:.2f} s") + ", goal not reached"
+        return {"goal_reached": reached, "time_to_goal_s": self.goal_time}, message
+
+
 def simulate(scenario: Scenario, cfg: RunConfig, controller: Any = None) -> RunResult:
     """Run a controller on the plant through the scenario: ``controller`` (a name, a plugin spec,
     a law or controller class or object; see :func:`avctl.control.factory.build_controller`), or
     the configuration's ``run.controller``."""
-    rng = np.random.default_rng(cfg.run.seed)
-    plant = make_plant(cfg, rng)
+    plant = make_plant(cfg, np.random.default_rng(cfg.run.seed))
     _place(plant, scenario)
     ctl: Controller = build_controller(scenario, cfg, controller)
-    name = getattr(ctl, "name", None) or type(ctl).__name__
     ts = cfg.sim.sample_time_s
-    n_steps = max(1, math.ceil(scenario.duration_s / ts - 1e-9))
+    referee = Referee(scenario, cfg)
     rows: list[dict[str, float]] = []
     status, message = "ok", ""
     s_true: float | None = None
-    fault_steps = 0
-    facts: dict = {}
-    goal_time = math.nan
-    standing_s = 0.0
     # The wall clock starts after the first step, which loads (on a new machine, compiles) the
     # numba kernels: the real-time factor measures the run, not the compiler.
     wall0 = math.nan
-    for k in range(n_steps):
+    for k in range(max(1, math.ceil(scenario.duration_s / ts - 1e-9))):
         if k == 1:
             wall0 = time.perf_counter()
         t = k * ts
@@ -214,30 +255,9 @@ def simulate(scenario: Scenario, cfg: RunConfig, controller: Any = None) -> RunR
         s_true = proj.s_m
         env = scenario.environment(t, proj.s_m)
         rows.append(_log_row(t, truth, cmd, info, proj, plant, scenario, env.mu, step_us))
-        fault_steps = fault_steps + 1 if info.sensor_fault else 0
-        failed, why = _failure(cfg, t, proj, truth, fault_steps)
-        if not failed:
-            failed, why, facts = _collision(scenario, cfg, t, truth)
-        if failed:
-            status, message = failed, why
-            break
-        goal = scenario.goal
-        if (
-            goal is not None
-            and math.isnan(goal_time)
-            and goal.reached(t, truth.x_m, truth.y_m, truth.psi_rad, truth.vx_mps)
-        ):
-            goal_time = t
-            if goal.has_position:  # a goal of time alone is judged, and the run goes on
-                message = f"reached the goal at t = {t:.2f} s"
-                break
-        if proj.s_m >= scenario.path.length_m - 0.05:
-            message = f"reached the end of the path at t = {t:.2f} s"
-            break
-        standing_s = standing_s + ts if abs(truth.vx_mps) < 0.05 and info.v_ref_mps < 0.05 else 0.0
-        if standing_s >= cfg.sim.standstill_end_s:
-            held = f"behind road user {info.lead_id}" if info.lead_id >= 0 else "where its reference stops"
-            message = f"stood still {held} for {standing_s:.0f} s at t = {t:.2f} s"
+        end = referee.verdict(t, proj, truth, info)
+        if end is not None:
+            status, message = end
             break
         try:
             plant.advance(cmd, env, ts)
@@ -246,28 +266,17 @@ def simulate(scenario: Scenario, cfg: RunConfig, controller: Any = None) -> RunR
             break
     wall = time.perf_counter() - wall0 if math.isfinite(wall0) else math.nan
     trace = pd.DataFrame(rows)
-    metrics = compute_metrics(trace, scenario, cfg.vehicle, ts)
-    metrics.update(facts)
-    if scenario.goal is not None:
-        metrics["goal_reached"] = bool(math.isfinite(goal_time))
-        metrics["time_to_goal_s"] = goal_time
-        if not math.isfinite(goal_time) and status == "ok":
-            message = (message or f"the time limit at t = {trace.t_s.iloc[-1]:.2f} s") + ", goal not reached"
-    elif not message:
-        message = f"ran to the scenario's end at t = {trace.t_s.iloc[-1]:.2f} s"
+    metrics = {**compute_metrics(trace, scenario, cfg.vehicle, ts), **referee.facts}
+    goal, message = referee.goal_metrics(status, message, float(trace.t_s.iloc[-1]))
+    metrics.update(goal)
     metrics["wall_time_s"] = wall
     timed_s = (len(trace) - 1) * ts  # the steps after the first
     metrics["real_time_factor"] = timed_s / wall if wall > 0 else float("nan")
+    name = getattr(ctl, "name", None) or type(ctl).__name__
     return RunResult(
-        scenario.name,
-        name,
-        status,
-        trace,
-        {"status": status, **metrics},
-        cfg.to_dict(),
-        message,
+        scenario.name, name, status, trace, {"status": status, **metrics}, cfg.to_dict(), message,
         extras={"scenario": scenario},
-    )
+    )  # fmt: skip
 
 
 def run(

@@ -26,9 +26,10 @@ from avctl.control.speed_planner import SpeedPlanner
 from avctl.road.scenario import Scenario
 from avctl.sim.metrics import PEDAL_DEADBAND
 from avctl.tuning.pso import PSOResult, PSOSettings, minimize
-from avctl.vehicle.dynamics import RR_SMOOTH_SPEED_MPS, KernelParams, kernel_params
+from avctl.vehicle.dynamics import KernelParams, kernel_params
 from avctl.vehicle.params import GRAVITY_MPS2, VehicleParams
 from avctl.vehicle.powertrain import battery_power, rigid_wheel_forces
+from avctl.vehicle.road_load import drag_n, rolling_resistance_n
 
 OBJECTIVES = ("comfort", "mse")
 
@@ -121,23 +122,23 @@ def speed_profile(
 
 
 @njit(cache=True)
-def _longitudinal_rate(v, thr, brk, headwind, grade, mu, kp):  # type: ignore[no-untyped-def]
+def _longitudinal_rate(v, thr, brk, headwind, grade, mu, params):  # type: ignore[no-untyped-def]
     """(dv/dt [m/s^2], battery power [W]) of the tuning model at speed ``v`` with actuator
     states ``thr``, ``brk``."""
     g = GRAVITY_MPS2
-    r = kp.wheel_radius
-    wheelbase = kp.lf + kp.lr
-    weight = kp.mass_kg * g * math.cos(grade)
-    fz_driven = weight * (2.0 * kp.drive_front * kp.lr + 2.0 * kp.drive_rear * kp.lf) / wheelbase
-    grip = mu * kp.tire_long_d
-    f_drive, f_brake, t_motor = rigid_wheel_forces(v, thr, brk, grip * fz_driven, grip * weight, 1.0, kp)
-    f_damp = 4.0 * kp.wheel_damping * v / (r * r)
+    r = params.wheel_radius
+    wheelbase = params.lf + params.lr
+    weight = params.mass_kg * g * math.cos(grade)
+    fz_driven = weight * (2.0 * params.drive_front * params.lr + 2.0 * params.drive_rear * params.lf) / wheelbase
+    grip = mu * params.tire_long_d
+    f_drive, f_brake, t_motor = rigid_wheel_forces(v, thr, brk, grip * fz_driven, grip * weight, 1.0, params)
+    f_damp = 4.0 * params.wheel_damping * v / (r * r)
     v_air = v + headwind
-    f_drag = 0.5 * kp.air_density_kgm3 * kp.drag_coefficient * kp.frontal_area_m2 * v_air * abs(v_air)
-    f_roll = kp.rolling_resistance * weight * math.tanh(v / RR_SMOOTH_SPEED_MPS)
-    m_eff = kp.mass_kg + 4.0 * kp.wheel_inertia / (r * r)
-    rate = (f_drive - f_brake - f_damp - f_drag - f_roll - kp.mass_kg * g * math.sin(grade)) / m_eff
-    power = battery_power(t_motor, kp.gear_ratio * v / r, kp.motor_efficiency)
+    f_drag = drag_n(v_air, params)
+    f_roll = rolling_resistance_n(v, weight, params)
+    m_eff = params.mass_kg + 4.0 * params.wheel_inertia / (r * r)
+    rate = (f_drive - f_brake - f_damp - f_drag - f_roll - params.mass_kg * g * math.sin(grade)) / m_eff
+    power = battery_power(t_motor, params.gear_ratio * v / r, params.motor_efficiency)
     return rate, power
 
 
@@ -146,7 +147,7 @@ SPEED_MSE, JERK_RMS, REVERSALS, ENERGY_WH, DISTANCE_M = range(5)
 
 
 @njit(cache=True)
-def swarm_outcomes(gains, v_ref, a_ref, headwind, grade, mu, v0, kp, ts, h, law, paper_mode):  # type: ignore[no-untyped-def]
+def swarm_outcomes(gains, v_ref, a_ref, headwind, grade, mu, v0, params, ts, h, law, paper_mode):  # type: ignore[no-untyped-def]
     """Per gain row ``[Kp, Ki, Kd]``: speed MSE [(m/s)^2], RMS jerk [m/s^3], pedal reversals,
     battery energy [Wh] and distance [m] over the profile (columns ``SPEED_MSE`` ...).
 
@@ -174,28 +175,30 @@ def swarm_outcomes(gains, v_ref, a_ref, headwind, grade, mu, v0, kp, ts, h, law,
                 thr_cmd, brk_cmd = pedal_split(u, brake_max)
             else:
                 thr_cmd, brk_cmd, _ = production_step(
-                    state, e, v_ref[k], a_ref[k], v, grade[k], kp_, ki_, kd_, law, ts, kp
+                    state, e, v_ref[k], a_ref[k], v, grade[k], kp_, ki_, kd_, law, ts, params
                 )
-            pedal = 1.0 if thr_cmd > PEDAL_DEADBAND else (-1.0 if brk_cmd > PEDAL_DEADBAND * kp.brake_max_mpa else 0.0)
+            pedal = (
+                1.0 if thr_cmd > PEDAL_DEADBAND else (-1.0 if brk_cmd > PEDAL_DEADBAND * params.brake_max_mpa else 0.0)
+            )
             if pedal != 0.0:
                 if last_pedal != 0.0 and pedal != last_pedal:
                     reversals += 1
                 last_pedal = pedal
             for i in range(n_sub):  # Heun's method
-                a1, p1 = _longitudinal_rate(v, thr, brk, headwind[k], grade[k], mu[k], kp)
+                a1, p1 = _longitudinal_rate(v, thr, brk, headwind[k], grade[k], mu[k], params)
                 if i == 0:  # the sample instant: jerk of what an accelerometer feels
                     a_now = a1 + GRAVITY_MPS2 * math.sin(grade[k])
                     if k > 0:
                         jerk_sq += ((a_now - a_prev) / ts) ** 2
                     a_prev = a_now
-                dthr1 = (thr_cmd - thr) / kp.throttle_tau
-                dbrk1 = (brk_cmd - brk) / kp.brake_tau
+                dthr1 = (thr_cmd - thr) / params.throttle_tau
+                dbrk1 = (brk_cmd - brk) / params.brake_tau
                 v_p, thr_p, brk_p = v + dt * a1, thr + dt * dthr1, brk + dt * dbrk1
-                a2, p2 = _longitudinal_rate(v_p, thr_p, brk_p, headwind[k], grade[k], mu[k], kp)
+                a2, p2 = _longitudinal_rate(v_p, thr_p, brk_p, headwind[k], grade[k], mu[k], params)
                 dist += 0.5 * dt * (v + v_p)
                 v += 0.5 * dt * (a1 + a2)
-                thr += 0.5 * dt * (dthr1 + (thr_cmd - thr_p) / kp.throttle_tau)
-                brk += 0.5 * dt * (dbrk1 + (brk_cmd - brk_p) / kp.brake_tau)
+                thr += 0.5 * dt * (dthr1 + (thr_cmd - thr_p) / params.throttle_tau)
+                brk += 0.5 * dt * (dbrk1 + (brk_cmd - brk_p) / params.brake_tau)
                 energy += 0.5 * dt * (p1 + p2)
         ok = math.isfinite(sq) and math.isfinite(v)
         out[p, SPEED_MSE] = sq / n_steps if ok else np.inf
@@ -258,7 +261,7 @@ class SpeedObjective:
     ) -> None:
         if kind not in OBJECTIVES:
             raise ValueError(f"objective must be one of {', '.join(OBJECTIVES)}, got {kind!r}")
-        self.kp: KernelParams = kernel_params(car)
+        self.kernel: KernelParams = kernel_params(car)
         self.profile, self.pid, self.ts, self.step_s = profile, pid, ts, step_s
         self.kind, self.weights = kind, weights or ObjectiveWeights()
         self.evaluations = 0
@@ -275,7 +278,7 @@ class SpeedObjective:
         self.evaluations += gains.shape[0]
         p = self.profile
         return swarm_outcomes(
-            gains, p.v_ref, p.a_ref, p.headwind, p.grade, p.mu, p.v0, self.kp, self.ts, self.step_s,
+            gains, p.v_ref, p.a_ref, p.headwind, p.grade, p.mu, p.v0, self.kernel, self.ts, self.step_s,
             self.law, self.pid.mode == "paper",
         )  # fmt: skip
 

@@ -12,6 +12,8 @@ import math
 
 from numba import njit
 
+from avctl.vehicle.road_load import drag_n
+
 
 def wind_velocity(speed_mps: float, from_direction_rad: float) -> tuple[float, float]:
     """The air's ground-frame velocity [m/s] for a wind of ``speed_mps`` coming from a direction."""
@@ -19,7 +21,7 @@ def wind_velocity(speed_mps: float, from_direction_rad: float) -> tuple[float, f
 
 
 @njit(cache=True)
-def aero_forces(vx, vy, psi, wind_x, wind_y, kp):  # type: ignore[no-untyped-def]
+def aero_forces(vx, vy, psi, wind_x, wind_y, params):  # type: ignore[no-untyped-def]
     """Body-frame aerodynamic force (F_x, F_y) [N] and yaw moment M_z [N m] about the CG.
 
     The relative air speed is the car's velocity minus the air's, in body axes; drag acts on its
@@ -28,7 +30,6 @@ def aero_forces(vx, vy, psi, wind_x, wind_y, kp):  # type: ignore[no-untyped-def
     c, s = math.cos(psi), math.sin(psi)
     u_rel = vx - (wind_x * c + wind_y * s)
     v_rel = vy - (-wind_x * s + wind_y * c)
-    q = 0.5 * kp.air_density_kgm3
-    fx = -q * kp.drag_coefficient * kp.frontal_area_m2 * u_rel * abs(u_rel)
-    fy = -q * kp.side_force_coefficient * kp.side_area_m2 * v_rel * abs(v_rel)
-    return fx, fy, kp.center_of_pressure_ahead_of_cg_m * fy
+    fx = -drag_n(u_rel, params)
+    fy = -0.5 * params.air_density_kgm3 * params.side_force_coefficient * params.side_area_m2 * v_rel * abs(v_rel)
+    return fx, fy, params.center_of_pressure_ahead_of_cg_m * fy

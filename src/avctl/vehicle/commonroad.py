@@ -42,10 +42,11 @@ import numpy as np
 from avctl.errors import ConfigError, DivergenceError
 from avctl.vehicle.aero import aero_forces
 from avctl.vehicle.brakes import abs_factor
-from avctl.vehicle.dynamics import RR_SMOOTH_SPEED_MPS, kernel_params
+from avctl.vehicle.dynamics import kernel_params
 from avctl.vehicle.params import GRAVITY_MPS2, VehicleParams
 from avctl.vehicle.plant import Command, Environment, Measurement, PlantSettings, noisy
 from avctl.vehicle.powertrain import battery_power, rigid_wheel_forces
+from avctl.vehicle.road_load import rolling_resistance_n
 
 Model = Literal["mb", "std"]
 
@@ -199,7 +200,7 @@ class CommonRoadPlant:
         self.params = controller_view(car, vehicle_id)
         self.settings = settings or PlantSettings()
         self.rng = rng if rng is not None else np.random.default_rng(0)
-        self.kp = kernel_params(self.params)  # our powertrain, brake and aero numbers
+        self.kernel = kernel_params(self.params)  # our powertrain, brake and aero numbers
         self.m = float(self.p.m)
         self.t = 0.0
         self.x = np.zeros(29 if model == "mb" else 9)
@@ -221,18 +222,20 @@ class CommonRoadPlant:
 
     def _inputs(self, x: np.ndarray, pedals: np.ndarray, cmd: Command, env: Environment) -> tuple[list[float], tuple]:
         """Their inputs (steering rate, acceleration) and our aero forces, at state ``x``."""
-        kp, car = self.kp, self.params
+        kernel, car = self.kernel, self.params
         vx, vy = self._speeds(x)
         steer_cmd = min(max(cmd.steer_rad, -car.steer_max_rad), car.steer_max_rad)
         rate = min(
             max((steer_cmd - x[DELTA]) / car.steer_time_constant_s, -car.steer_rate_max_rad_s), car.steer_rate_max_rad_s
         )
         weight = self.m * GRAVITY_MPS2 * math.cos(env.grade_rad)
-        grip = env.mu * kp.tire_long_d * weight
+        grip = env.mu * kernel.tire_long_d * weight
         abs_share = self._abs(x, vx) if pedals[1] > 0.0 else 1.0
-        f_drive, f_brake, t_motor = rigid_wheel_forces(vx, pedals[0], max(pedals[1], 0.0), grip, grip, abs_share, kp)
-        fxa, fya, mza = aero_forces(vx, vy, float(x[PSI]), env.wind_x_mps, env.wind_y_mps, kp)
-        f_roll = kp.rolling_resistance * weight * math.tanh(vx / RR_SMOOTH_SPEED_MPS)
+        f_drive, f_brake, t_motor = rigid_wheel_forces(
+            vx, pedals[0], max(pedals[1], 0.0), grip, grip, abs_share, kernel
+        )
+        fxa, fya, mza = aero_forces(vx, vy, float(x[PSI]), env.wind_x_mps, env.wind_y_mps, kernel)
+        f_roll = rolling_resistance_n(vx, weight, kernel)
         accel = (f_drive - f_brake + fxa - f_roll) / self.m - GRAVITY_MPS2 * math.sin(env.grade_rad)
         return [rate, accel], (fya, mza, t_motor)
 
@@ -269,7 +272,7 @@ class CommonRoadPlant:
         f[R] += mza / float(self.p.I_z)
         thr = min(max(cmd.throttle, 0.0), 1.0)
         brk = min(max(cmd.brake_mpa, 0.0), car.brake_max_pressure_mpa)
-        omega_m = self.kp.gear_ratio * self._speeds(x)[0] / self.kp.wheel_radius
+        omega_m = self.kernel.gear_ratio * self._speeds(x)[0] / self.kernel.wheel_radius
         dp = np.array(
             [
                 (thr - pedals[0]) / car.throttle_time_constant_s,
@@ -358,7 +361,7 @@ class CommonRoadPlant:
             fy_front, fy_rear, alpha_f, alpha_r = _std_tyres(
                 x, acceleration_constraints(x[VX], u[1], p.longitudinal), p
             )
-        omega_m = self.kp.gear_ratio * vx / self.kp.wheel_radius
+        omega_m = self.kernel.gear_ratio * vx / self.kernel.wheel_radius
         return Measurement(
             t=self.t,
             x_m=float(x[X]),

@@ -16,7 +16,7 @@ import numpy as np
 
 from avctl.config import check_nonnegative, check_positive
 from avctl.errors import DivergenceError
-from avctl.vehicle.dynamics import N_STATES, O, S, evaluate, integrate, kernel_params
+from avctl.vehicle.dynamics import N_STATES, Out, State, evaluate, integrate, kernel_params
 from avctl.vehicle.params import VehicleParams
 from avctl.vehicle.tire import lateral_stiffness
 
@@ -218,7 +218,7 @@ class Plant:
     ) -> None:
         self.params = params
         self.settings = settings or PlantSettings()
-        self.kp = kernel_params(params)
+        self.kernel = kernel_params(params)
         self.rng = rng if rng is not None else np.random.default_rng(0)
         self.state = np.zeros(N_STATES)
         self.t = 0.0
@@ -240,10 +240,14 @@ class Plant:
         """Place the car at ``speed_mps`` (the speed's direction ``sideslip_rad`` off the body's),
         turning at ``yaw_rate_rad_s``, with free-rolling wheels and the steering straight."""
         self.state[:] = 0.0
-        self.state[S.X], self.state[S.Y], self.state[S.PSI] = x_m, y_m, psi_rad
+        self.state[State.X], self.state[State.Y], self.state[State.PSI] = x_m, y_m, psi_rad
         vx = speed_mps * math.cos(sideslip_rad)
-        self.state[S.VX], self.state[S.VY], self.state[S.R] = vx, speed_mps * math.sin(sideslip_rad), yaw_rate_rad_s
-        self.state[S.OMEGA_FL : S.OMEGA_RR + 1] = vx / self.params.wheel_radius_m
+        self.state[State.VX], self.state[State.VY], self.state[State.R] = (
+            vx,
+            speed_mps * math.sin(sideslip_rad),
+            yaw_rate_rad_s,
+        )
+        self.state[State.OMEGA_FL : State.OMEGA_RR + 1] = vx / self.params.wheel_radius_m
         self.t = t
         self._u[:] = 0.0
         self._outputs = self._truth = None
@@ -262,12 +266,12 @@ class Plant:
         h = self.settings.step_s
         n = max(1, round(dt / h))
         self._outputs = self._truth = None
-        done = integrate(self.state, self._u, self._env, self.kp, dt / n, n)
+        done = integrate(self.state, self._u, self._env, self.kernel, dt / n, n)
         self.t += done * dt / n
         if done < n:
             raise DivergenceError(
-                f"plant diverged at t = {self.t:.3f} s (v_x = {self.state[S.VX]:.3g} m/s, "
-                f"r = {self.state[S.R]:.3g} rad/s)",
+                f"plant diverged at t = {self.t:.3f} s (v_x = {self.state[State.VX]:.3g} m/s, "
+                f"r = {self.state[State.R]:.3g} rad/s)",
                 self.t,
                 self.state.copy(),
             )
@@ -279,7 +283,7 @@ class Plant:
         ``state`` directly must call `invalidate`).
         """
         if self._outputs is None:
-            self._outputs = evaluate(self.state, self._u, self._env, self.kp)[1]
+            self._outputs = evaluate(self.state, self._u, self._env, self.kernel)[1]
         return self._outputs
 
     def invalidate(self) -> None:
@@ -288,25 +292,28 @@ class Plant:
 
     def derivative(self) -> np.ndarray:
         """The state derivative at the current state, command and environment."""
-        return evaluate(self.state, self._u, self._env, self.kp)[0]
+        return evaluate(self.state, self._u, self._env, self.kernel)[0]
 
     def diagnostics(self) -> dict[str, float]:
         """What the logs show beyond the measurement: actuator states, the tyres' true per-tyre
         cornering stiffness at the current loads (axle means) [N/rad], to judge the RLS by, and the
         battery energy drawn since the reset, net of regeneration [J]."""
-        out, kp = self.outputs(), self.kp
+        out, kernel = self.outputs(), self.kernel
         k = [
             lateral_stiffness(
-                out[O.FZ_FL + i], kp.tire_lat_k1_fz0, kp.tire_lat_stiffness_load_curvature, kp.tire_nominal_load_n
+                out[Out.FZ_FL + i],
+                kernel.tire_lat_k1_fz0,
+                kernel.tire_lat_stiffness_load_curvature,
+                kernel.tire_nominal_load_n,
             )
             for i in range(4)
         ]
         return {
-            "throttle": float(self.state[S.THROTTLE]),
-            "brake_mpa": float(self.state[S.BRAKE_MPA]),
+            "throttle": float(self.state[State.THROTTLE]),
+            "brake_mpa": float(self.state[State.BRAKE_MPA]),
             "cf_true_n_rad": 0.5 * (k[0] + k[1]),
             "cr_true_n_rad": 0.5 * (k[2] + k[3]),
-            "battery_energy_j": float(self.state[S.ENERGY_J]),
+            "battery_energy_j": float(self.state[State.ENERGY_J]),
         }
 
     def true_measurement(self) -> Measurement:
@@ -318,24 +325,24 @@ class Plant:
     def _measure_truth(self) -> Measurement:
         x = self.state
         out = self.outputs()
-        t_m = out[O.MOTOR_TORQUE]
+        t_m = out[Out.MOTOR_TORQUE]
         return _as_floats(
             t=self.t,
-            x_m=x[S.X],
-            y_m=x[S.Y],
-            psi_rad=x[S.PSI],
-            vx_mps=x[S.VX],
-            vy_mps=x[S.VY],
-            r_rad_s=x[S.R],
-            ax_mps2=out[O.AX_SPEC],
-            ay_mps2=out[O.AY_SPEC],
-            delta_rad=x[S.DELTA],
-            fy_front_n=out[O.FY_FL] + out[O.FY_FL + 1],
-            fy_rear_n=out[O.FY_FL + 2] + out[O.FY_FL + 3],
-            alpha_front_rad=0.5 * (out[O.ALPHA_FL] + out[O.ALPHA_FL + 1]),
-            alpha_rear_rad=0.5 * (out[O.ALPHA_FL + 2] + out[O.ALPHA_FL + 3]),
+            x_m=x[State.X],
+            y_m=x[State.Y],
+            psi_rad=x[State.PSI],
+            vx_mps=x[State.VX],
+            vy_mps=x[State.VY],
+            r_rad_s=x[State.R],
+            ax_mps2=out[Out.AX_SPEC],
+            ay_mps2=out[Out.AY_SPEC],
+            delta_rad=x[State.DELTA],
+            fy_front_n=out[Out.FY_FL] + out[Out.FY_FL + 1],
+            fy_rear_n=out[Out.FY_FL + 2] + out[Out.FY_FL + 3],
+            alpha_front_rad=0.5 * (out[Out.ALPHA_FL] + out[Out.ALPHA_FL + 1]),
+            alpha_rear_rad=0.5 * (out[Out.ALPHA_FL + 2] + out[Out.ALPHA_FL + 3]),
             motor_torque_nm=t_m,
-            battery_current_a=out[O.BATTERY_POWER] / self.params.battery_voltage_v,
+            battery_current_a=out[Out.BATTERY_POWER] / self.params.battery_voltage_v,
         )
 
     def measure(self) -> Measurement:

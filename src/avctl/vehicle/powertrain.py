@@ -41,20 +41,24 @@ def battery_power(t_e: float, omega_m: float, eta: float) -> float:
 
 
 @njit(cache=True)
-def regen_torque_limit(omega_m: float, v: float, kp) -> float:  # type: ignore[no-untyped-def]
+def regen_torque_limit(omega_m: float, v: float, params) -> float:  # type: ignore[no-untyped-def]
     """The largest generating torque the motor may apply [N m, >= 0] at motor speed ``omega_m``
     [rad/s] and car speed ``v`` [m/s]: its torque map, capped by the generating power and by the
     battery's charge current (``|T omega| eta <= I_max u_b``), fading to 0 below the fade speed."""
     w = abs(omega_m)
-    if kp.regen_on == 0.0 or w < 1e-6 or v <= 0.0:
+    if params.regen_on == 0.0 or w < 1e-6 or v <= 0.0:
         return 0.0
-    t = motor_torque_limit(w, kp.motor_max_torque, kp.motor_max_power, kp.motor_max_speed)
-    t = min(t, kp.regen_max_power / w, kp.charge_current_max * kp.battery_voltage / (w * kp.motor_efficiency))
-    return t * min(1.0, v / kp.regen_fade_speed)
+    t = motor_torque_limit(w, params.motor_max_torque, params.motor_max_power, params.motor_max_speed)
+    t = min(
+        t,
+        params.regen_max_power / w,
+        params.charge_current_max * params.battery_voltage / (w * params.motor_efficiency),
+    )
+    return t * min(1.0, v / params.regen_fade_speed)
 
 
 @njit(cache=True)
-def brake_blend(brake_mpa: float, omega_m: float, v: float, abs_share: float, kp) -> tuple[float, float]:  # type: ignore[no-untyped-def]
+def brake_blend(brake_mpa: float, omega_m: float, v: float, abs_share: float, params) -> tuple[float, float]:  # type: ignore[no-untyped-def]
     """Split a brake pressure demand between the motor and the friction brakes.
 
     Returns ``(generating torque at the motor [N m, >= 0], share of the friction brakes' torque
@@ -62,28 +66,30 @@ def brake_blend(brake_mpa: float, omega_m: float, v: float, abs_share: float, kp
     wheels (eq. 6); ``abs_share`` in [0, 1] is what ABS lets through on the driven wheels, so that
     ABS keeps precedence over regeneration.
     """
-    demand = brake_mpa * kp.brake_nm_per_mpa_car
+    demand = brake_mpa * params.brake_nm_per_mpa_car
     if demand <= 0.0:
         return 0.0, 1.0
-    regen_wheel = min(demand, kp.gear_ratio * regen_torque_limit(omega_m, v, kp) * abs_share)
-    return regen_wheel / kp.gear_ratio, (demand - regen_wheel) / demand
+    regen_wheel = min(demand, params.gear_ratio * regen_torque_limit(omega_m, v, params) * abs_share)
+    return regen_wheel / params.gear_ratio, (demand - regen_wheel) / demand
 
 
 @njit(cache=True)
-def rigid_wheel_forces(v, throttle, brake_mpa, grip_driven, grip_all, abs_share, kp):  # type: ignore[no-untyped-def]
+def rigid_wheel_forces(v, throttle, brake_mpa, grip_driven, grip_all, abs_share, params):  # type: ignore[no-untyped-def]
     """Ground forces of wheels rolling without slip (eq. 4 under its own assumption): the one
     longitudinal force model of the models with no wheel dynamics (the CommonRoad adapter, the
     tuning model). Returns ``(drive force [N], signed, negative when regenerating; friction brake
     force [N], >= 0, against forward motion; motor torque [N m])``; each capped by the grip of the
     wheels it acts on, the brakes regularised below the brake hold speed like the plant's."""
-    r = kp.wheel_radius
-    omega_m = kp.gear_ratio * v / r
-    t_regen, friction_share = brake_blend(brake_mpa, omega_m, v, abs_share, kp)
-    t_motor = throttle * motor_torque_limit(omega_m, kp.motor_max_torque, kp.motor_max_power, kp.motor_max_speed)
+    r = params.wheel_radius
+    omega_m = params.gear_ratio * v / r
+    t_regen, friction_share = brake_blend(brake_mpa, omega_m, v, abs_share, params)
+    t_motor = throttle * motor_torque_limit(
+        omega_m, params.motor_max_torque, params.motor_max_power, params.motor_max_speed
+    )
     t_motor -= t_regen
-    f_drive = min(max(kp.gear_ratio * t_motor / r, -grip_driven), grip_driven)
-    hold = min(1.0, max(v, 0.0) / (kp.brake_hold_speed * r))  # forward motion only
+    f_drive = min(max(params.gear_ratio * t_motor / r, -grip_driven), grip_driven)
+    hold = min(1.0, max(v, 0.0) / (params.brake_hold_speed * r))  # forward motion only
     # The friction brakes get what grip the regeneration leaves.
     grip_left = max(grip_all - max(-f_drive, 0.0), 0.0)
-    f_brake = min(brake_mpa * friction_share * kp.brake_nm_per_mpa_car / r, grip_left) * hold * abs_share
+    f_brake = min(brake_mpa * friction_share * params.brake_nm_per_mpa_car / r, grip_left) * hold * abs_share
     return f_drive, f_brake, t_motor

@@ -46,31 +46,33 @@ def lateral_stiffness(fz: float, k1_fz0: float, p_ky2: float, fz0: float) -> flo
 
 
 @njit(cache=True)
-def combined_forces(kappa, alpha, fz, mu, kp):  # type: ignore[no-untyped-def]
+def combined_forces(kappa, alpha, fz, mu, params):  # type: ignore[no-untyped-def]
     """Longitudinal and lateral force of one tyre [N] at slip ratio ``kappa`` and slip angle
     ``alpha`` [rad] (positive alpha gives a positive lateral force), load ``fz`` [N], road ``mu``.
 
-    ``kp`` is the plant's kernel parameter tuple (:func:`avctl.vehicle.dynamics.kernel_params`).
+    ``params`` is the plant's kernel parameter tuple (:func:`avctl.vehicle.dynamics.kernel_params`).
     """
     if fz <= 0.0:
         return 0.0, 0.0
     # Longitudinal: stiffness B C D F_z fixed at mu = 1; peak scales with mu.
-    dx = mu * kp.tire_long_d
-    bx = kp.tire_long_b * kp.tire_long_d / dx
+    dx = mu * params.tire_long_d
+    bx = params.tire_long_b * params.tire_long_d / dx
     # Lateral: degressive stiffness and load-sensitive peak.
-    dfz = (fz - kp.tire_nominal_load_n) / kp.tire_nominal_load_n
-    dy = mu * kp.tire_lat_d * (1.0 + kp.tire_lat_friction_load_sensitivity * dfz)
+    dfz = (fz - params.tire_nominal_load_n) / params.tire_nominal_load_n
+    dy = mu * params.tire_lat_d * (1.0 + params.tire_lat_friction_load_sensitivity * dfz)
     dy = max(dy, 0.05 * mu)
-    ky = lateral_stiffness(fz, kp.tire_lat_k1_fz0, kp.tire_lat_stiffness_load_curvature, kp.tire_nominal_load_n)
-    by = ky / (kp.tire_lat_c * dy * fz)
-    sx = kappa * bx / kp.tire_long_peak_x
-    sy = alpha * by / kp.tire_lat_peak_x
+    ky = lateral_stiffness(
+        fz, params.tire_lat_k1_fz0, params.tire_lat_stiffness_load_curvature, params.tire_nominal_load_n
+    )
+    by = ky / (params.tire_lat_c * dy * fz)
+    sx = kappa * bx / params.tire_long_peak_x
+    sy = alpha * by / params.tire_lat_peak_x
     s = math.sqrt(sx * sx + sy * sy)
     if s < 1e-9:
         # Linear limit of eq. 5: F = B C D F_z s.
-        return bx * kp.tire_long_c * dx * fz * kappa, by * kp.tire_lat_c * dy * fz * alpha
-    fx_s = fz * dx * magic_formula(s * kp.tire_long_peak_x, kp.tire_long_c, kp.tire_long_e)
-    fy_s = fz * dy * magic_formula(s * kp.tire_lat_peak_x, kp.tire_lat_c, kp.tire_lat_e)
+        return bx * params.tire_long_c * dx * fz * kappa, by * params.tire_lat_c * dy * fz * alpha
+    fx_s = fz * dx * magic_formula(s * params.tire_long_peak_x, params.tire_long_c, params.tire_long_e)
+    fy_s = fz * dy * magic_formula(s * params.tire_lat_peak_x, params.tire_lat_c, params.tire_lat_e)
     return fx_s * sx / s, fy_s * sy / s
 
 
