@@ -21,8 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_robustness import after_settle  # noqa: E402
+from avctl.sim.metrics import after_settle
 
 DEFAULT_FOLDER = Path(__file__).resolve().parents[2] / "shared" / "data" / "commonroad"
 

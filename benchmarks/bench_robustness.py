@@ -96,23 +96,6 @@ def _offset_run_s(v: float) -> float:
     return max(12.0, min(20.0, 150.0 / v))
 
 
-def after_settle(t: np.ndarray, e: np.ndarray, settle_s: float = 3.0) -> float:
-    """Max |e| after ``settle_s`` or after the initial offset has halved, whichever is later [m];
-    NaN for a run that ended before then (it has no settled part to judge), and the whole run's
-    max when the offset never halved."""
-    if e.size == 0:
-        return math.nan
-    e0 = abs(e[0])
-    t_half = 0.0
-    if e0 > 0.05:
-        halved = np.flatnonzero(np.abs(e) <= 0.5 * e0)
-        if not halved.size:
-            return float(np.max(np.abs(e)))
-        t_half = float(t[halved[0]])
-    later = np.abs(e[t >= max(settle_s, t_half)])
-    return float(later.max()) if later.size else math.nan
-
-
 def run_one(job: tuple[Case, str]) -> Outcome:
     import warnings
 
@@ -125,7 +108,7 @@ def run_one(job: tuple[Case, str]) -> Outcome:
     except Exception as exc:  # noqa: BLE001 - a crash is a result here
         return Outcome(case.name, controller, "error", f"{type(exc).__name__}: {exc}", math.nan, math.nan, None)
     tr = res.trace
-    t, e = tr.t_s.to_numpy(), tr.lateral_error_m.to_numpy()
+    e = tr.lateral_error_m.to_numpy()
     car = res.config["vehicle"]
     turning_radius = (car["cg_to_front_axle_m"] + car["cg_to_rear_axle_m"]) / math.tan(car["steer_max_rad"])
     tight = res.extras["scenario"].path.tighter_than(turning_radius)
@@ -135,7 +118,7 @@ def run_one(job: tuple[Case, str]) -> Outcome:
         controller,
         res.status,
         res.message,
-        after_settle(t, e),
+        res.metrics["lateral_max_after_settle_m"],
         float(np.max(np.abs(e))) if e.size else math.nan,
         None if cones is None else int(cones),
         tight,

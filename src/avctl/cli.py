@@ -16,8 +16,12 @@ import os
 import sys
 import traceback
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from avctl.errors import AvctlError
+
+if TYPE_CHECKING:
+    from avctl.sim.result import RunResult
 
 BUG_REPORT = "this is a bug in avctl; please report it with the command line on the project's issue tracker"
 
@@ -150,7 +154,7 @@ def run_log(out: Path):  # type: ignore[no-untyped-def]
         handler.close()
 
 
-def _run_one(scenario: str, controller: str | None, args: argparse.Namespace, out: Path, figures: bool):
+def _run_one(scenario: str, controller: str | None, args: argparse.Namespace, out: Path, figures: bool) -> RunResult:
     from avctl.report.commonroad_output import scenario_figure, write_solution
     from avctl.report.figures import save_figures
     from avctl.sim.loop import run

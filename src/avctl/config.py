@@ -17,7 +17,6 @@ Overrides (``--set section.key=value``) are parsed as TOML values (``1700``, ``0
 from __future__ import annotations
 
 import dataclasses
-import functools
 import math
 import tomllib
 import types
@@ -106,9 +105,14 @@ def _coerce(value: Any, tp: Any, where: str) -> Any:
     raise ConfigError(f"{where}: unsupported field type {_type_name(tp)}")  # pragma: no cover
 
 
-@functools.cache
+_HINTS: dict[type, dict[str, Any]] = {}
+
+
 def _hints(cls: type) -> dict[str, Any]:
-    return typing.get_type_hints(cls)
+    """A dataclass's resolved field types (resolved once per class)."""
+    if cls not in _HINTS:
+        _HINTS[cls] = typing.get_type_hints(cls)
+    return _HINTS[cls]
 
 
 def from_dict(cls: type[T], data: Mapping[str, Any], where: str, base: T | None = None) -> T:
@@ -154,7 +158,7 @@ def to_dict(obj: Any) -> dict[str, Any]:
             return [plain(x) for x in v]
         return v
 
-    return plain(obj)  # type: ignore[no-any-return]
+    return plain(obj)
 
 
 def _toml_value(v: Any) -> str:

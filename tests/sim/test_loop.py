@@ -21,17 +21,12 @@ def lane_change():
     return run("paper-lane-change", "e-mpc")
 
 
-def test_lane_change_beats_the_papers_carsim_figures(lane_change):
+def test_lane_change_runs_clean(lane_change):
+    """Its figures are held by the golden bands (tests/golden.py); here what must be exact."""
     m = lane_change.metrics
     assert lane_change.status == "ok"
-    # The paper's E-MPC in CarSim: 2.12e-4 m^2, 0.053 m, 1.23e-4 rad^2, 0.0213 (m/s)^2. We aim for
-    # ten times better on lateral MSE with the wind, the actuator lags and the RLS all on.
-    assert m["lateral_mse_m2"] <= 2.12e-5
-    assert m["lateral_max_abs_m"] <= 0.05
-    assert m["heading_mse_rad2"] <= 1.23e-4
-    assert m["speed_mse_mps2"] <= 0.0213
-    assert m["qp_failures"] == 0
-    assert m["sim_time_s"] == pytest.approx(8.6, abs=0.11)
+    assert m["qp_failures"] == 0 and m["qp_solves"] == len(lane_change.trace)
+    assert m["sim_time_s"] == pytest.approx(8.6, abs=1e-9)
 
 
 def test_lane_change_trace_is_complete(lane_change):
@@ -124,14 +119,10 @@ def test_authors_code_mpc_preset_loads():
     assert cfg.pid.kp == load_run_config(scenario_name="paper-lane-change").pid.kp  # the PID preset stays
 
 
-def test_general_trajectory_meets_the_targets():
+def test_general_trajectory_solves_every_qp():
     r = run("paper-general", "e-mpc")
-    m = r.metrics
     assert r.status == "ok"
-    assert m["lateral_mse_m2"] <= 0.032  # ten times better than the paper's 0.32 (its own measure)
-    assert m["speed_mse_mps2"] <= 0.0187  # the paper's figure
-    assert m["heading_mse_rad2"] <= 6.56e-4
-    assert m["qp_failures"] == 0
+    assert r.metrics["qp_failures"] == 0 and r.metrics["qp_solves"] == len(r.trace)
 
 
 @pytest.mark.slow
@@ -174,19 +165,14 @@ def test_a_tight_turn_at_walking_pace_is_not_lost_control():
     # kinematic side slip of that much steering (up to 20 deg) is not a loss of control.
     r = run("junction-turn", "mpc")
     assert r.status == "ok", r.message
-    assert r.metrics["lateral_max_abs_m"] < 0.05
     tr = r.trace
     in_turn = tr[tr.s_m.between(35.0, 38.0)]
     assert in_turn.vx_mps.max() < 6.0 and in_turn.steer_cmd_rad.abs().max() > 0.35  # beyond eq. 15's 0.29
 
 
-def test_lane_change_rides_smoothly_and_saves_energy(lane_change):
-    # Issue 13's targets; measured 2 reversals, 1.00 m/s^3, 20 Wh (the paper's raw PID: 21, 3.5, 68
-    # without regeneration). Bands: +1 reversal, +10 % jerk, +25 % energy.
+def test_energy_per_km_is_the_energy_over_the_distance(lane_change):
+    # The figures themselves are golden (tests/golden.py).
     m = lane_change.metrics
-    assert m["pedal_reversals"] <= 3
-    assert m["longitudinal_jerk_rms_mps3"] <= 1.1
-    assert m["energy_wh"] <= 25.0
     assert m["energy_wh_per_km"] == pytest.approx(m["energy_wh"] / (m["distance_m"] / 1000))
 
 
@@ -204,4 +190,3 @@ def test_paper_mode_keeps_the_papers_pid(lane_change):
     r = run("paper-lane-change", "e-mpc", overrides=["pid.mode=paper"])
     assert r.config["pid"]["kp"] == 6.0  # its own PSO-tuned gains, loaded in that mode only
     assert r.metrics["pedal_reversals"] > 5 * max(lane_change.metrics["pedal_reversals"], 1)
-    assert r.metrics["speed_mse_mps2"] <= 0.0213

@@ -108,7 +108,7 @@ def test_controllers_see_the_commonroad_car():
 @pytest.mark.parametrize("plant", ["commonroad-mb", "commonroad-std"])
 def test_paper_lane_change_on_their_models(controller, plant):
     r = run("paper-lane-change", controller, overrides=[f"run.plant={plant}"])
-    assert r.status == "ok" and r.metrics["lateral_max_abs_m"] <= 0.10
+    assert r.status == "ok" and r.metrics["qp_failures"] == 0  # its figures: tests/golden.py
     # The controllers are designed on the CommonRoad car's data sheet, not on our sedan.
     assert r.config["nominal"]["mass_kg"] == pytest.approx(1093.3, abs=0.1)
     assert r.config["vehicle"]["mass_kg"] == 1575.0

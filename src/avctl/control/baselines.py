@@ -170,8 +170,8 @@ class LQRSteering:
             or abs(vx - last[0][0]) > RESCHEDULE_SPEED_MPS
             or np.any(np.abs(point[1:] / last[0][1:] - 1.0) > RESCHEDULE_STIFFNESS)
         ):
-            self._scheduled = (point, self.gain(vx, cf, cr))
-        return self._scheduled[1]
+            last = self._scheduled = (point, self.gain(vx, cf, cr))
+        return last[1]
 
     def gain(self, vx: float, cf: float, cr: float) -> np.ndarray:
         a, b = self.error_model(vx, cf, cr)

@@ -317,7 +317,7 @@ def constraint_rows(x_free, theta, u_prev, n_c, n_z, enhanced, slack_max, du_max
 
 
 @njit(cache=True)
-def build_qp_arrays(
+def build_qp_arrays(  # type: ignore[no-untyped-def]
     xi0,
     r_ref,
     y_ref,
@@ -338,7 +338,7 @@ def build_qp_arrays(
     state_lim,
     p_terminal,
     xi_terminal,
-):  # type: ignore[no-untyped-def]
+):
     """Condense the augmented model over the horizon and fill the QP (H, f, G, bu, bl).
 
     Variables ``z = [dU; eps]`` (eps only when ``enhanced``, weighed by ``rho`` eps^2 +

@@ -54,7 +54,8 @@ class Observer:
             m = dataclasses.replace(m, x_m=pose[0], y_m=pose[1], psi_rad=pose[2])
         # The friction first, on the stiffnesses of the last step; its grip bounds the RLS's.
         self.friction.update(m, (self.rls.cf, self.rls.cr), self.ts)
-        grip = tuple(self.friction.mu * fz for fz in self._axle_loads(m))
+        front, rear = self._axle_loads(m)
+        grip = (self.friction.mu * front, self.friction.mu * rear)
         cf, cr = self.rls.update(m.fy_front_n, m.fy_rear_n, m.alpha_front_rad, m.alpha_rear_rad, grip)
         return Estimate(m, fault, cf, cr, self.friction.mu_for_planning)
 

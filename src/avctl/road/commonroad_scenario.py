@@ -37,6 +37,7 @@ import io
 import logging
 import math
 import warnings
+from collections.abc import Iterator
 from pathlib import Path as FsPath
 from typing import Any
 
@@ -71,7 +72,7 @@ DEFAULT_LIMIT_KPH = {"urban": 50.0, "country": 100.0, "highway": 130.0, "interst
 
 
 @contextlib.contextmanager
-def _quiet():
+def _quiet() -> Iterator[None]:
     """commonroad-io prints and warns about old formats; keep that off the console, in the log."""
     out = io.StringIO()
     with warnings.catch_warnings(record=True) as caught, contextlib.redirect_stdout(out):

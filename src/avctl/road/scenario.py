@@ -316,7 +316,7 @@ def load_scenario_file(file: str | FsPath) -> Scenario:
     for required in ("scenario", "path", "speed"):
         if required not in data:
             raise ConfigError(f"{file}: missing table [{required}]")
-    t = {k: from_dict(cls, data.get(k, {}), f"{file.name}: [{k}]") for k, cls in _TABLES.items()}
+    t: dict[str, Any] = {k: from_dict(cls, data.get(k, {}), f"{file.name}: [{k}]") for k, cls in _TABLES.items()}
     p: _PathTable = t["path"]
     try:
         if p.csv is not None:

@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 import pandas as pd
@@ -138,7 +138,7 @@ def make_plant(cfg: RunConfig, rng: np.random.Generator) -> PlantInterface:
     """The plant the run asks for (``run.plant``)."""
     if cfg.run.plant == "avctl":
         return Plant(cfg.vehicle, cfg.plant, rng)
-    model = "mb" if cfg.run.plant == "commonroad-mb" else "std"
+    model: Literal["mb", "std"] = "mb" if cfg.run.plant == "commonroad-mb" else "std"
     return CommonRoadPlant(cfg.vehicle, cfg.plant, rng, model, cfg.plant.commonroad_vehicle)
 
 

@@ -105,6 +105,27 @@ def following_metrics(trace: pd.DataFrame) -> dict[str, float]:
     }
 
 
+SETTLE_S = 3.0
+"""A run's tracking is judged after this time, or after its initial offset has halved [s]."""
+
+
+def after_settle(t: np.ndarray, e: np.ndarray, settle_s: float = SETTLE_S) -> float:
+    """Max |e| after ``settle_s`` or after the initial offset has halved, whichever is later [m];
+    NaN for a run that ended before then (it has no settled part to judge), and the whole run's
+    max when the offset never halved."""
+    if e.size == 0:
+        return math.nan
+    e0 = abs(e[0])
+    t_half = 0.0
+    if e0 > 0.05:
+        halved = np.flatnonzero(np.abs(e) <= 0.5 * e0)
+        if not halved.size:
+            return float(np.max(np.abs(e)))
+        t_half = float(t[halved[0]])
+    later = np.abs(e[t >= max(settle_s, t_half)])
+    return float(later.max()) if later.size else math.nan
+
+
 def compute_metrics(trace: pd.DataFrame, scenario: Scenario, car: VehicleParams, ts: float) -> dict[str, float]:
     """The metrics of one run from its trace."""
     m: dict[str, float] = {}
@@ -112,6 +133,7 @@ def compute_metrics(trace: pd.DataFrame, scenario: Scenario, car: VehicleParams,
     m["lateral_mse_m2"] = _mse(e)
     m["lateral_rms_m"] = math.sqrt(m["lateral_mse_m2"]) if np.isfinite(m["lateral_mse_m2"]) else float("nan")
     m["lateral_max_abs_m"] = _max_abs(e)
+    m["lateral_max_after_settle_m"] = after_settle(trace["t_s"].to_numpy(), e)
     m["heading_mse_rad2"] = _mse(trace["heading_error_rad"].to_numpy())
     m["speed_mse_mps2"] = _mse(trace["v_ref_mps"].to_numpy() - trace["vx_mps"].to_numpy())
     m["speed_mse_vs_scenario_mps2"] = _mse(trace["v_ref_scenario_mps"].to_numpy() - trace["vx_mps"].to_numpy())

@@ -176,7 +176,7 @@ def pareto_front(
     from pymoo.core.problem import Problem
     from pymoo.optimize import minimize as moo_minimize
 
-    class Front(Problem):  # type: ignore[misc]
+    class Front(Problem):
         def __init__(self) -> None:
             super().__init__(n_var=3, n_obj=3, xl=bounds[:, 0], xu=bounds[:, 1])
 
@@ -202,7 +202,7 @@ def _shipped_trade_offs(scenario: Scenario, mode: str, kind: str) -> np.ndarray:
     """(speed MSE, comfort, energy) of the PID mode's shipped gains on the scenario."""
     shipped = load_run_config(None, [f"pid.mode={mode}"], scenario.name)
     objective = _objective(scenario, shipped, kind)
-    return trade_offs(objective, objective.outcomes([shipped.pid.kp, shipped.pid.ki, shipped.pid.kd]))[0]
+    return trade_offs(objective, objective.outcomes(np.array([shipped.pid.kp, shipped.pid.ki, shipped.pid.kd])))[0]
 
 
 def write_pareto(scenario: Scenario, cfg: RunConfig, objective: SpeedObjective, tuned: np.ndarray, out: Path) -> int:

@@ -20,8 +20,8 @@ the road slopes down to the car's left), the air's ground velocity [m/s].
 from __future__ import annotations
 
 import math
-from collections import namedtuple
 from enum import IntEnum
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -103,43 +103,87 @@ class Out(IntEnum):
 
 N_OUT = 34
 
-VEHICLE_FIELDS = {
-    "mass_kg": "mass_kg",
-    "yaw_inertia_kgm2": "yaw_inertia_kgm2",
+
+class KernelParams(NamedTuple):
+    """The car as the compiled kernels read it: floats, by name. Most are a :class:`VehicleParams`
+    field under the same name or the one ``RENAMED`` gives; the rest are derived in
+    :func:`kernel_params`."""
+
+    mass_kg: float
+    yaw_inertia_kgm2: float
+    lf: float
+    lr: float
+    cg_height_m: float
+    track_front_m: float
+    track_rear_m: float
+    roll_front_share: float
+    load_transfer_tau: float
+    drag_coefficient: float
+    frontal_area_m2: float
+    air_density_kgm3: float
+    side_force_coefficient: float
+    side_area_m2: float
+    center_of_pressure_ahead_of_cg_m: float
+    rolling_resistance: float
+    wheel_radius: float
+    wheel_inertia: float
+    wheel_damping: float
+    tire_nominal_load_n: float
+    tire_long_b: float
+    tire_long_c: float
+    tire_long_d: float
+    tire_long_e: float
+    tire_lat_c: float
+    tire_lat_d: float
+    tire_lat_e: float
+    tire_lat_stiffness_load_curvature: float
+    tire_lat_friction_load_sensitivity: float
+    relaxation_length: float
+    low_speed: float
+    motor_max_torque: float
+    motor_max_power: float
+    motor_max_speed: float
+    gear_ratio: float
+    motor_efficiency: float
+    battery_voltage: float
+    regen_max_power: float
+    charge_current_max: float
+    regen_fade_speed: float
+    throttle_tau: float
+    brake_max_mpa: float
+    brake_tau: float
+    abs_slip_start: float
+    abs_slip_full: float
+    brake_hold_speed: float
+    steer_max: float
+    steer_rate_max: float
+    steer_tau: float
+    tire_long_peak_x: float
+    tire_lat_peak_x: float
+    tire_lat_k1_fz0: float
+    drive_front: float
+    drive_rear: float
+    brake_nm_per_mpa_front: float
+    brake_nm_per_mpa_rear: float
+    brake_nm_per_mpa_car: float
+    regen_on: float
+    abs_on: float
+
+
+RENAMED = {
     "lf": "cg_to_front_axle_m",
     "lr": "cg_to_rear_axle_m",
-    "cg_height_m": "cg_height_m",
-    "track_front_m": "track_front_m",
-    "track_rear_m": "track_rear_m",
     "roll_front_share": "roll_stiffness_front_share",
     "load_transfer_tau": "load_transfer_time_constant_s",
-    "drag_coefficient": "drag_coefficient",
-    "frontal_area_m2": "frontal_area_m2",
-    "air_density_kgm3": "air_density_kgm3",
-    "side_force_coefficient": "side_force_coefficient",
-    "side_area_m2": "side_area_m2",
-    "center_of_pressure_ahead_of_cg_m": "center_of_pressure_ahead_of_cg_m",
     "rolling_resistance": "rolling_resistance_coefficient",
     "wheel_radius": "wheel_radius_m",
     "wheel_inertia": "wheel_inertia_kgm2",
     "wheel_damping": "wheel_damping_nms",
-    "tire_nominal_load_n": "tire_nominal_load_n",
-    "tire_long_b": "tire_long_b",
-    "tire_long_c": "tire_long_c",
-    "tire_long_d": "tire_long_d",
-    "tire_long_e": "tire_long_e",
-    "tire_lat_c": "tire_lat_c",
-    "tire_lat_d": "tire_lat_d",
-    "tire_lat_e": "tire_lat_e",
-    "tire_lat_stiffness_load_curvature": "tire_lat_stiffness_load_curvature",
-    "tire_lat_friction_load_sensitivity": "tire_lat_friction_load_sensitivity",
     "relaxation_length": "tire_long_relaxation_length_m",
     "low_speed": "tire_low_speed_m_s",
     "motor_max_torque": "motor_max_torque_nm",
     "motor_max_power": "motor_max_power_w",
     "motor_max_speed": "motor_max_speed_rad_s",
-    "gear_ratio": "gear_ratio",
-    "motor_efficiency": "motor_efficiency",
     "battery_voltage": "battery_voltage_v",
     "regen_max_power": "regen_max_power_w",
     "charge_current_max": "battery_max_charge_current_a",
@@ -154,7 +198,7 @@ VEHICLE_FIELDS = {
     "steer_rate_max": "steer_rate_max_rad_s",
     "steer_tau": "steer_time_constant_s",
 }
-"""The kernel's names for the :class:`VehicleParams` fields it reads as they are."""
+"""Kernel names that differ from their :class:`VehicleParams` field's."""
 
 
 def _tyre_derived(p: VehicleParams) -> dict[str, float]:
@@ -184,20 +228,25 @@ def _drive_and_brakes(p: VehicleParams) -> dict[str, float]:
     }
 
 
-_DERIVED = (
-    *("tire_long_peak_x", "tire_lat_peak_x", "tire_lat_k1_fz0"),
-    *("drive_front", "drive_rear", "brake_nm_per_mpa_front", "brake_nm_per_mpa_rear", "brake_nm_per_mpa_car"),
-    *("regen_on", "abs_on"),
+DERIVED = (
+    "tire_long_peak_x",
+    "tire_lat_peak_x",
+    "tire_lat_k1_fz0",
+    "drive_front",
+    "drive_rear",
+    "brake_nm_per_mpa_front",
+    "brake_nm_per_mpa_rear",
+    "brake_nm_per_mpa_car",
+    "regen_on",
+    "abs_on",
 )
-"""What :func:`_tyre_derived` and :func:`_drive_and_brakes` compute, in that order."""
-KernelParams = namedtuple("KernelParams", [*VEHICLE_FIELDS, *_DERIVED])  # type: ignore[misc]
-"""The car as the compiled kernels read it: a tuple of floats, by name."""
+"""What :func:`_tyre_derived` and :func:`_drive_and_brakes` compute."""
 
 
 def kernel_params(p: VehicleParams) -> KernelParams:
     """Flatten :class:`VehicleParams` into the float tuple the compiled kernels read; the
     quantities derived from several fields are computed here, once."""
-    direct = {name: float(getattr(p, field)) for name, field in VEHICLE_FIELDS.items()}
+    direct = {name: float(getattr(p, RENAMED.get(name, name))) for name in KernelParams._fields if name not in DERIVED}
     return KernelParams(**direct, **_tyre_derived(p), **_drive_and_brakes(p))
 
 
