@@ -2,11 +2,8 @@
 
 from __future__ import annotations
 
-import json
+import dataclasses
 import os
-import signal
-import threading
-import time
 
 import pandas as pd
 import pytest
@@ -118,8 +115,8 @@ def full_local(tmp_path_factory):
 def test_local_pool_runs_everything(full_local):
     spec, df = full_local
     assert sorted(df.run_id) == list(range(spec.n_runs))
-    assert (df.status == "ok").all()
-    assert df.worker_pid.nunique() == 2
+    assert (df.status == "ok").all() and (df.attempts == 1).all()
+    assert (df.worker_pid != os.getpid()).all()  # in worker processes, not here
 
 
 def test_dask_local_cluster_gives_the_same_rows(full_local, tmp_path):
@@ -142,30 +139,114 @@ def test_interrupt_and_resume_gives_the_uninterrupted_set(full_local, tmp_path):
     pd.testing.assert_frame_equal(comparable(df), comparable(local))
 
 
-def test_a_killed_worker_costs_only_a_retry(full_local, tmp_path):
-    spec, local = full_local
-    out = tmp_path / "k"
-    killed = []
+CRASH_ONCE = """
+import os
+from pathlib import Path
 
-    def killer():
-        rows = out / "rows"
-        deadline = time.monotonic() + 60
-        while time.monotonic() < deadline:
-            files = sorted(rows.glob("run_*.json")) if rows.exists() else []
-            if files:
-                pid = json.loads(files[0].read_text())["worker_pid"]
-                os.kill(pid, signal.SIGKILL)
-                killed.append(pid)
-                return
-            time.sleep(0.01)
 
-    t = threading.Thread(target=killer)
-    t.start()
-    df = run_campaign(spec, out, workers=2, progress=False)
-    t.join()
-    assert killed
+class CrashOnce:
+    \"\"\"Steers straight; the first time it is built in run {run_id}, it kills its worker process.\"\"\"
+
+    def __init__(self, setup):
+        marker = Path({marker!r})
+        if setup.config.run.seed == {seed} and not marker.exists():
+            marker.write_text("crashed")
+            os._exit(9)  # as a segfault or the OOM killer would: no exception, no row
+
+    def reset(self):
+        pass
+
+    def steer(self, ctx):
+        return 0.0
+"""
+
+
+def test_a_worker_that_dies_once_costs_one_retry_of_its_run(tmp_path):
+    """A run whose worker dies (once, injected) is run again and its row says it took 2 attempts;
+    the other runs are unaffected, and every row is there once."""
+    spec = load_campaign(spec_file(tmp_path, samples=2))
+    victim = spec.runs()[1]
+    law = tmp_path / "crash_once.py"
+    law.write_text(CRASH_ONCE.format(run_id=victim.run_id, marker=str(tmp_path / "crashed"), seed=victim.seed))
+    spec = dataclasses.replace(spec, controller=f"{law}:CrashOnce")
+    df = run_campaign(spec, tmp_path / "out", workers=2, progress=False)
+    assert (tmp_path / "crashed").exists()
     assert len(df) == spec.n_runs and df.run_id.is_unique and (df.status == "ok").all()
-    pd.testing.assert_frame_equal(comparable(df), comparable(local))
+    by_id = df.set_index("run_id").attempts
+    assert by_id[victim.run_id] == 2
+    # The run that shared the dead pool may be retried too; none of the rest.
+    assert (by_id <= 2).all() and (by_id == 1).sum() >= spec.n_runs - 2
+
+
+def test_a_run_that_always_kills_its_worker_is_a_row_after_three_attempts(tmp_path):
+    spec = load_campaign(spec_file(tmp_path, samples=1))
+    law = tmp_path / "crash_always.py"
+    law.write_text("import os\nclass Crash:\n    def __init__(self, setup):\n        os._exit(9)\n")
+    spec = dataclasses.replace(spec, controller=f"{law}:Crash")
+    df = run_campaign(spec, tmp_path / "out", workers=1, progress=False)
+    assert list(df.status) == ["worker-died"] * spec.n_runs
+    assert (df.attempts == 3).all() and df.error.str.contains("died 3 times").all()
+
+
+def test_resuming_after_the_spec_changed_reruns_the_rows_it_no_longer_asks_for(tmp_path, capsys):
+    out = tmp_path / "out"
+    wide = load_campaign(spec_file(tmp_path, samples=1))
+    first = run_campaign(wide, out, workers=1, progress=False)
+    assert first["param.scenario.mu"].min() < 0.95
+    # The friction range narrowed: the same run ids now mean other parameters.
+    narrow = load_campaign(spec_file(tmp_path, samples=1).parent / "spec.toml")
+    narrow = dataclasses.replace(narrow, random={**narrow.random, "scenario.mu": ("uniform", [0.95, 1.0])})
+    df = run_campaign(narrow, out, workers=1, progress=False)
+    assert "2 stored rows ran other parameters" in capsys.readouterr().err
+    assert df["param.scenario.mu"].between(0.95, 1.0).all() and len(df) == narrow.n_runs
+    assert len(list((out / "rows" / "stale").glob("run_*.json"))) == 2  # kept, not lost
+    # Resuming the unchanged spec again runs nothing more.
+    again = run_campaign(narrow, out, workers=1, progress=False)
+    assert "ran other parameters" not in capsys.readouterr().err
+    pd.testing.assert_frame_equal(comparable(again), comparable(df))
+
+
+def test_the_replay_command_is_quoted_typed_and_replays_the_row(tmp_path):
+    """A configuration file in a folder with a space, and a string value that reads as a number:
+    the command quotes the one and keeps the other a string, and replays the row exactly."""
+    import json
+    import shlex
+
+    from avctl.cli import main
+
+    folder = tmp_path / "my runs"
+    folder.mkdir()
+    (folder / "base config.toml").write_text("[sim]\noff_path_m = 6.0\n")
+    spec = load_campaign(spec_file(tmp_path, samples=1))
+    spec = dataclasses.replace(
+        spec, config=str(folder / "base config.toml"), base={**spec.base, "nominal.preset": "paper_sedan"}
+    )
+    run0 = spec.runs()[0]
+    argv = shlex.split(run0.command())
+    assert argv == ["avctl", *run0.argv()]
+    assert str(folder / "base config.toml") in argv and 'nominal.preset="paper_sedan"' in argv
+    assert "'" in run0.command()  # quoted for the shell
+    row = execute(run0)
+    out = tmp_path / "replay"
+    assert main([*argv[1:], "--out", str(out), "--no-figures"]) == 0
+    replay = json.loads((out / "metrics.json").read_text())
+    assert replay["lateral_mse_m2"] == row["lateral_mse_m2"] and replay["status"] == row["status"] == "ok"
+
+
+def test_the_campaign_report_shows_its_runs(full_local, tmp_path):
+    import shutil
+
+    from avctl.report.html import write_report
+
+    spec, df = full_local
+    d = tmp_path / "c"
+    d.mkdir()
+    df.to_parquet(d / "campaign.parquet")
+    html = write_report(d).read_text()
+    assert f"Campaign: {spec.n_runs} runs" in html and "ok: 6" in html
+    assert html.count("<img") >= 2 and "Worst runs" in html
+    assert all(f"--seed {seed}" in html for seed in df.seed)  # each row's replay command
+    shutil.rmtree(d)
 
 
 def test_traces_are_kept_when_asked(tmp_path):

@@ -37,7 +37,15 @@ def test_circle_steady_state_and_limits(controller):
 
 
 @pytest.mark.parametrize("controller", list(STEADY))
-def test_straight_line_has_no_error(controller):
-    r = run("straight", controller, overrides=["scenario.duration_s=15"])
+def test_an_offset_start_is_brought_back_to_the_line(controller):
+    """0.5 m left of a straight road at 36 km/h: every law first steers right, overshoots by less
+    than half the offset (measured at most 0.19 m, the E-MPC), and holds the line after 10 s."""
+    r = run("straight", controller, overrides=["scenario.speed_kph=36", "scenario.lateral_offset_m=0.5",
+                                               "scenario.duration_s=15"])  # fmt: skip
     assert r.status == "ok"
-    assert r.metrics["lateral_max_abs_m"] < 1e-9
+    tr = r.trace
+    assert tr.lateral_error_m.iloc[0] == pytest.approx(0.5)
+    assert tr.steer_cmd_rad.iloc[1] < -0.05  # toward the line (negative: to the right)
+    assert tr.lateral_error_m.min() > -0.25
+    assert tr[tr.t_s > 10.0].lateral_error_m.abs().max() < 1e-3
+    assert np.all(np.abs(tr.steer_cmd_rad) <= tr.steer_bound_rad + 1e-9)

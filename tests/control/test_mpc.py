@@ -31,7 +31,7 @@ def loose(**kw):
 
 def brute_force_prediction(settings, x, u_prev, vx, r_ref, du):
     """Outputs [e_y, e_psi, r] at stages 1..Np, and the last augmented state, by simulation."""
-    a, b, e, c = model_matrices(vx, CF, CR, CAR, settings.sample_time_s)
+    a, b, e, c = model_matrices(vx, CF, CR, CAR, settings.sample_time_s, steering_lag_s=settings.steering_lag_s)
     xi, ys = np.append(x, u_prev), []
     for j in range(settings.horizon):
         d = du[j] if j < settings.control_horizon else 0.0
@@ -40,12 +40,16 @@ def brute_force_prediction(settings, x, u_prev, vx, r_ref, du):
     return np.array(ys), xi
 
 
+@pytest.mark.parametrize("lag", [0.0, 0.05])
 @pytest.mark.parametrize("terminal", [False, True])
 @pytest.mark.parametrize("cost", ["standard", "enhanced"])
-def test_unconstrained_solution_is_the_least_squares_one(cost, terminal):
-    s = loose(cost=cost, terminal_cost=terminal, q_yaw_rate=2.0, heading_weight_speed_mps=5.0)
+def test_unconstrained_solution_is_the_least_squares_one(cost, terminal, lag):
+    """Against least squares on a brute-force simulation; ``lag`` 0.05 s is the default model
+    (five states: the road-wheel angle lags the command)."""
+    s = loose(cost=cost, terminal_cost=terminal, q_yaw_rate=2.0, heading_weight_speed_mps=5.0, steering_lag_s=lag)
     mpc = LateralMPC(CAR, s)
-    x, u_prev, vx = np.array([0.05, 0.02, 0.01, 0.3]), 0.01, 15.0
+    x = np.array([0.05, 0.02, 0.01, 0.3] + ([0.004] if lag else []))
+    u_prev, vx = 0.01, 15.0
     r_ref = np.full(s.horizon, 0.05)
     step = mpc.step(x, u_prev, vx, CF, CR, r_ref)
     assert step.status.ok and not step.fallback
@@ -66,10 +70,11 @@ def test_unconstrained_solution_is_the_least_squares_one(cost, terminal):
     blocks = [sq[:, None] * np.concatenate([gamma[:, k, :] for k in range(3)]), np.diag(np.sqrt(s.r_steer_rate * wu))]
     rhs = [-sq * np.concatenate([y_err[:, k] for k in range(3)]), np.zeros(n_c)]
     if terminal:
-        a, b, e, _ = model_matrices(vx, CF, CR, CAR, s.sample_time_s)
-        c_cost = np.zeros((3, 5))
+        a, b, e, _ = model_matrices(vx, CF, CR, CAR, s.sample_time_s, steering_lag_s=lag)
+        n = a.shape[0]
+        c_cost = np.zeros((3, n))
         c_cost[0, 3] = c_cost[1, 1] = c_cost[2, 2] = 1.0
-        p = scipy.linalg.solve_discrete_are(a, b, c_cost.T @ np.diag(q) @ c_cost + 1e-9 * np.eye(5), s.r_steer_rate)
+        p = scipy.linalg.solve_discrete_are(a, b, c_cost.T @ np.diag(q) @ c_cost + 1e-9 * np.eye(n), s.r_steer_rate)
         p *= w[0]  # terminal_weight "first-stage"
         chol = np.linalg.cholesky(p).T
         blocks.append(chol @ theta_n)
@@ -99,23 +104,53 @@ def test_enhanced_weights_are_beta_to_the_minus_j():
     assert np.all(LateralMPC(CAR, MPCSettings(cost="standard")).w_out == 1.0)
 
 
+def paper_steering_bound_deg(vx: float) -> float:
+    """Eq. 13 and 15 by hand, for l_f = 1.2 m, l_r = 1.6 m: beta_max = 10 - 7 v^2 / 40^2 deg and
+    delta = atan(2.8 tan(beta_max) / 1.6), with Table II's 0.5 rad cap."""
+    beta = math.radians(10.0 - 7.0 * vx**2 / 1600.0)
+    return math.degrees(min(0.5, math.atan(2.8 * math.tan(beta) / 1.6)))
+
+
+def test_the_steering_bound_has_the_papers_values():
+    mpc = LateralMPC(CAR, MPCSettings())
+    # Hand values: 20 m/s: beta 8.25 deg, delta 14.24 deg; 35 m/s: beta 4.64 deg, delta 8.09 deg.
+    assert math.degrees(mpc.steer_bound(20.0)) == pytest.approx(14.24, abs=0.01)
+    assert math.degrees(mpc.steer_bound(35.0)) == pytest.approx(8.09, abs=0.01)
+    for v in (12.0, 25.0, 39.0):
+        assert math.degrees(mpc.steer_bound(v)) == pytest.approx(paper_steering_bound_deg(v), abs=1e-9)
+
+
 @pytest.mark.parametrize("cost", ["standard", "enhanced"])
 def test_every_sequence_respects_du_u_and_sideslip_limits(cost):
-    s = MPCSettings(cost=cost, lateral_error_max_m=50.0)
+    """Random states within the bounds, at the paper's speeds: every QP solves (no fallback), and
+    the moves, the angles and the predicted side slip (eq. 13 on the model's v_y, simulated here
+    from the returned moves) stay within their limits."""
+    s = MPCSettings(cost=cost, lateral_error_max_m=50.0, steering_lag_s=0.05)
     mpc = LateralMPC(CAR, s)
     rng = np.random.default_rng(5)
+    tightest = 0.0
     for _ in range(300):
-        vx = rng.uniform(5, 35)
-        x = rng.normal(0, [0.3, 0.05, 0.1, 1.0])
-        u_prev = rng.uniform(-0.1, 0.1)
-        step = mpc.step(x, u_prev, vx, rng.uniform(3e4, 1.2e5), rng.uniform(3e4, 1.2e5), rng.normal(0, 0.1, s.horizon))
-        # Above 10 m/s eq. 15 sets the bound (4 m/s^2 of kinematic turning needs less steering).
-        bound = min(s.steer_max_rad, sideslip_steering_bound_rad(vx, CAR.lf_m, CAR.lr_m))
-        bound = bound if vx > 10 else max(bound, math.atan(2.8 * 4 / vx**2))
-        assert step.steer_bound_rad == pytest.approx(bound)
+        vx = rng.uniform(12, 35)
+        bound = math.radians(paper_steering_bound_deg(vx))
+        beta_max = math.atan(1.6 * math.tan(bound) / 2.8)  # eq. 14 at the bound
+        u_prev = rng.uniform(-0.5, 0.5) * bound
+        x = np.array([rng.uniform(-0.3, 0.3) * vx * math.tan(beta_max), *rng.normal(0, [0.02, 0.05, 0.5]), u_prev])
+        r_ref = rng.normal(0, 0.05, s.horizon)
+        cf, cr = rng.uniform(5e4, 1.1e5, 2)
+        step = mpc.step(x, u_prev, vx, cf, cr, r_ref)
+        assert step.status.ok and not step.fallback
+        assert step.steer_bound_rad == pytest.approx(bound, abs=1e-12)
         u = u_prev + np.cumsum(step.du_sequence)
         assert np.all(np.abs(step.du_sequence) <= s.steer_step_max_rad + 1e-9)
-        assert np.all(np.abs(u) <= max(bound, abs(u_prev)) + 1e-9)
+        assert np.all(np.abs(u) <= bound + 1e-9)
+        a, b, e, _ = model_matrices(vx, cf, cr, CAR, s.sample_time_s, steering_lag_s=0.05)
+        xi = np.append(x, u_prev)
+        allowed = vx * math.tan(beta_max) * (1.0 + (step.slack if cost == "enhanced" else 0.0))
+        for j in range(s.horizon):
+            xi = a @ xi + b[:, 0] * (step.du_sequence[j] if j < s.control_horizon else 0.0) + e[:, 0] * r_ref[j]
+            assert abs(xi[0]) <= allowed + 1e-6
+            tightest = max(tightest, abs(xi[0]) / allowed)
+    assert tightest > 0.5  # the side-slip rows were near binding somewhere: the check had teeth
 
 
 def test_slack_is_zero_when_feasible_and_positive_only_when_not():

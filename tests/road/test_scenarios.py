@@ -219,7 +219,10 @@ def test_bad_scenario_files(tmp_path, body, error, message):
     f.write_text(body)
     with pytest.raises(error, match=message):
         load_scenario(str(f))
-    assert issubclass(error, Exception)
+    # The command line reports it as bad input: one line, exit code 2.
+    from avctl.cli import main
+
+    assert main(["run", str(f), "--no-figures", "--out", str(tmp_path / "out")]) == 2
 
 
 def test_shipped_example_files_load():

@@ -190,3 +190,32 @@ def test_paper_mode_keeps_the_papers_pid(lane_change):
     r = run("paper-lane-change", "e-mpc", overrides=["pid.mode=paper"])
     assert r.config["pid"]["kp"] == 6.0  # its own PSO-tuned gains, loaded in that mode only
     assert r.metrics["pedal_reversals"] > 5 * max(lane_change.metrics["pedal_reversals"], 1)
+
+
+def test_a_run_that_ends_at_a_step_has_not_simulated_past_it():
+    # 1 m off a straight road with a 0.5 m off-path bound: it ends at its first step, t = 0.
+    r = run("straight", "e-mpc", overrides=["scenario.lateral_offset_m=1.0", "sim.off_path_m=0.5"])
+    assert r.status == "off-path" and len(r.trace) == 1
+    assert r.metrics["sim_time_s"] == 0.0
+    full = run("straight", "e-mpc", overrides=["scenario.duration_s=2.0"])
+    assert full.metrics["sim_time_s"] == pytest.approx(2.0) and len(full.trace) == 20
+
+
+@pytest.mark.parametrize(("gap_steps", "status"), [(3, "ok"), (4, "sensor-fault")])
+def test_a_sensor_gap_of_exactly_the_limit_is_bridged(monkeypatch, gap_steps, status):
+    """sim.sensor_fault_max_s = 0.3 at 0.1 s steps: a gap of 3 steps is within it (3 x 0.1 is
+    0.30000000000000004 in floating point, which must not count as more), 4 steps is not."""
+    import math
+
+    original = Plant.measure
+    start = 20
+
+    def gappy(self):
+        m = original(self)
+        k = round(self.t / 0.1)
+        return dataclasses.replace(m, vx_mps=math.nan, r_rad_s=math.nan) if start <= k < start + gap_steps else m
+
+    monkeypatch.setattr(Plant, "measure", gappy)
+    r = run("paper-lane-change", "e-mpc", overrides=["sim.sensor_fault_max_s=0.3"])
+    assert r.status == status
+    assert r.metrics["sensor_faults"] == (gap_steps if status == "ok" else 4)

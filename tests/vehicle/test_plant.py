@@ -305,3 +305,37 @@ def test_regeneration_respects_power_charge_current_and_abs(car):
     slow, walking = (brake_blend(5.0, v * omega_m / 20.0, v, 1.0, kp)[0] for v in (0.5, 3.0))
     assert slow == pytest.approx(walking * 0.5 / car.regen_fade_speed_mps)
     assert brake_blend(5.0, 0.0, 0.0, 1.0, kp) == (0.0, 1.0)
+
+
+def test_a_grade_adds_its_weight_component_to_the_coast_down(car):
+    """Coasting at 10 m/s: a 6 % downhill grade changes the deceleration by g sin(theta) m / m_eff
+    (the wheels' inertia takes its share), and rolling resistance shrinks by cos(theta)."""
+
+    def accel(grade_rad: float) -> float:
+        plant = Plant(car)
+        plant.reset(speed_mps=10.0)
+        drive(plant, 0.5, env=Environment(mu=0.95, grade_rad=grade_rad))  # the tyres settle
+        v0 = plant.state[State.VX]
+        drive(plant, 1.0, env=Environment(mu=0.95, grade_rad=grade_rad))
+        return plant.state[State.VX] - v0
+
+    theta = -math.atan(0.06)
+    m_eff = car.mass_kg + 4 * car.wheel_inertia_kgm2 / car.wheel_radius_m**2
+    rolling = car.mass_kg * G * car.rolling_resistance_coefficient
+    expected = (-car.mass_kg * G * math.sin(theta) + rolling * (1 - math.cos(theta))) / m_eff
+    assert accel(theta) - accel(0.0) == pytest.approx(expected, rel=0.02)
+
+
+def test_a_bank_pulls_the_car_down_its_slope(car):
+    """At 20 m/s with the wheels straight on a road banked 4 deg down to the left, the first
+    instant's lateral acceleration is g sin(phi) to the left, before the tyres slip to resist it;
+    then the tyres' side force holds the car and it yaws downhill slowly."""
+    phi = math.radians(4.0)
+    plant = Plant(car)
+    plant.reset(speed_mps=20.0)
+    env = Environment(mu=0.95, bank_rad=phi)
+    plant.advance(COAST, env, 0.01)
+    vy_dot = plant.state[State.VY] / 0.01
+    assert vy_dot == pytest.approx(G * math.sin(phi), rel=0.05)
+    drive(plant, 2.0, env=env)
+    assert plant.state[State.Y] > 0.1 and plant.state[State.PSI] > 0  # drifted and turned downhill

@@ -14,6 +14,7 @@ from __future__ import annotations
 import json
 import multiprocessing
 import os
+import sys
 import time
 from collections.abc import Callable, Iterable
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
@@ -35,6 +36,7 @@ TIMING_COLUMNS = (
     "controller_step_mean_us",
     "worker_wall_s",
     "worker_pid",
+    "attempts",
 )
 """Row columns that depend on the machine, not on the run (left out when comparing rows)."""
 
@@ -49,6 +51,7 @@ def _row(spec: RunSpec, status: str = "", error: str = "") -> dict[str, Any]:
         "message": "",
         "error": error,
         "command": spec.command(),
+        "spec_hash": spec.fingerprint,
     }
 
 
@@ -88,6 +91,23 @@ class RowStore:
 
     def done_ids(self) -> set[int]:
         return {int(p.stem.split("_")[1]) for p in self.rows_dir.glob("run_*.json")}
+
+    def set_aside_stale(self, runs: list[RunSpec]) -> int:
+        """Move the stored rows that no run of ``runs`` produced (another spec's parameters, or a
+        run the spec no longer has) to ``rows/stale/``, so they are run again, not sold as new;
+        returns how many."""
+        current = {r.run_id: r.fingerprint for r in runs}
+        stale = []
+        for p in self.rows_dir.glob("run_*.json"):
+            row = json.loads(p.read_text())
+            if current.get(int(row["run_id"])) != row.get("spec_hash"):
+                stale.append(p)
+        if stale:
+            aside = self.rows_dir / "stale"
+            aside.mkdir(exist_ok=True)
+            for p in stale:
+                os.replace(p, aside / p.name)
+        return len(stale)
 
     def write(self, row: dict[str, Any]) -> None:
         path = self.path(int(row["run_id"]))
@@ -142,7 +162,12 @@ def run_local(
                     done, _ = wait(in_flight, return_when=FIRST_COMPLETED)
                     for fut in done:
                         spec = in_flight.pop(fut)
-                        on_row(fut.result())
+                        try:
+                            row = fut.result()
+                        except BrokenProcessPool:
+                            in_flight[fut] = spec  # unfinished: its attempt is counted below
+                            raise
+                        on_row({**row, "attempts": attempts.get(spec.run_id, 0) + 1})
                         remaining.remove(spec)
                         finished += 1
                         if stop_after is not None and finished >= stop_after:
@@ -157,6 +182,7 @@ def run_local(
                                 status="worker-died",
                                 error=f"the worker process died {MAX_ATTEMPTS} times running this run",
                             )
+                            | {"attempts": MAX_ATTEMPTS}
                         )
                         remaining.remove(spec)
 
@@ -213,6 +239,13 @@ def run_campaign(
     out = Path(out)
     store = RowStore(out)
     runs = spec.runs()
+    stale = store.set_aside_stale(runs)
+    if stale:
+        print(
+            f"{spec.name}: {stale} stored rows ran other parameters than this spec's (it changed since); "
+            f"moved to {store.rows_dir / 'stale'} and running them again",
+            file=sys.stderr,
+        )
     done = store.done_ids()
     pending = [r for r in runs if r.run_id not in done]
     if pending:

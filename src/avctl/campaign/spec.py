@@ -30,8 +30,11 @@ draws from the generator of that seed, so any run can be replayed alone from its
 
 from __future__ import annotations
 
+import hashlib
 import itertools
+import json
 import math
+import shlex
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -57,14 +60,25 @@ class RunSpec:
     params: dict[str, Any] = field(default_factory=dict)
     """The swept values (grid and random), by --set key."""
 
-    def command(self) -> str:
-        """The ``avctl run`` command line that replays this run."""
-        parts = ["avctl", "run", self.scenario, "--controller", self.controller, "--seed", str(self.seed)]
+    def argv(self) -> list[str]:
+        """The ``avctl run`` arguments that replay this run."""
+        parts = ["run", self.scenario, "--controller", self.controller, "--seed", str(self.seed)]
         if self.config:
             parts += ["--config", self.config]
         for o in self.overrides:
             parts += ["--set", o]
-        return " ".join(parts)
+        return parts
+
+    def command(self) -> str:
+        """The ``avctl run`` command line that replays this run, quoted for a POSIX shell."""
+        return shlex.join(["avctl", *self.argv()])
+
+    @property
+    def fingerprint(self) -> str:
+        """A hash of everything that decides the run's outcome (scenario, controller, configuration
+        file, overrides, seed): a stored row with another one ran something else."""
+        what = json.dumps([self.scenario, self.controller, self.config, list(self.overrides), self.seed])
+        return hashlib.sha256(what.encode()).hexdigest()[:16]
 
 
 @dataclass(frozen=True)
@@ -117,10 +131,13 @@ def _draw(rng: np.random.Generator, dist: str, args: list[Any]) -> Any:
 
 
 def _toml(v: Any) -> str:
+    """A value as ``--set`` reads it back with its type (a string stays a string)."""
     if isinstance(v, bool):
         return "true" if v else "false"
     if isinstance(v, str):
-        return v
+        return json.dumps(v)  # a TOML basic string
+    if isinstance(v, list):
+        return "[" + ", ".join(_toml(x) for x in v) + "]"
     return repr(v)
 
 

@@ -124,7 +124,8 @@ def _failure(cfg: RunConfig, t: float, proj: Projection, truth: Measurement, fau
     # Below walking pace the side slip is ill-defined (v_y / v_x of two small numbers).
     moving = abs(truth.vx_mps) > SIDESLIP_MIN_SPEED_MPS
     beta_deg = math.degrees(truth.sideslip_rad - kinematic) if moving else 0.0
-    if fault_steps * ts > cfg.sim.sensor_fault_max_s:
+    # Counted in steps: 3 x 0.1 s is more than 0.3 s in floating point.
+    if fault_steps > math.floor(cfg.sim.sensor_fault_max_s / ts + 1e-9):
         return "sensor-fault", f"non-finite measurements for {fault_steps * ts:.1f} s at t = {t:.2f} s"
     if abs(proj.lateral_error_m) > cfg.sim.off_path_m:
         return "off-path", f"cross-track error {proj.lateral_error_m:.2f} m at t = {t:.2f} s"
@@ -240,6 +241,7 @@ def simulate(scenario: Scenario, cfg: RunConfig, controller: Any = None) -> RunR
     # The wall clock starts after the first step, which loads (on a new machine, compiles) the
     # numba kernels: the real-time factor measures the run, not the compiler.
     wall0 = math.nan
+    advanced = 0  # sample intervals the plant has integrated
     for k in range(max(1, math.ceil(scenario.duration_s / ts - 1e-9))):
         if k == 1:
             wall0 = time.perf_counter()
@@ -264,13 +266,15 @@ def simulate(scenario: Scenario, cfg: RunConfig, controller: Any = None) -> RunR
         except DivergenceError as exc:
             status, message = "diverged", str(exc)
             break
+        advanced += 1
     wall = time.perf_counter() - wall0 if math.isfinite(wall0) else math.nan
     trace = pd.DataFrame(rows)
     metrics = {**compute_metrics(trace, scenario, cfg.vehicle, ts), **referee.facts}
+    metrics["sim_time_s"] = advanced * ts  # a run that ends at a step has not simulated past it
     goal, message = referee.goal_metrics(status, message, float(trace.t_s.iloc[-1]))
     metrics.update(goal)
     metrics["wall_time_s"] = wall
-    timed_s = (len(trace) - 1) * ts  # the steps after the first
+    timed_s = (advanced - 1) * ts  # the steps after the first
     metrics["real_time_factor"] = timed_s / wall if wall > 0 else float("nan")
     name = getattr(ctl, "name", None) or type(ctl).__name__
     return RunResult(

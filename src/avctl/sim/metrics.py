@@ -158,7 +158,6 @@ def compute_metrics(trace: pd.DataFrame, scenario: Scenario, car: VehicleParams,
     m["controller_step_mean_us"] = float(np.mean(step_us)) if step_us.size else float("nan")
     m["max_slack"] = float(np.nanmax(trace["slack"].to_numpy())) if np.isfinite(trace["slack"]).any() else 0.0
     m["sensor_faults"] = int(trace["sensor_fault"].sum()) if "sensor_fault" in trace else 0
-    m["sim_time_s"] = float(trace["t_s"].iloc[-1] + ts) if len(trace) else 0.0
     m["distance_m"] = float(trace["s_m"].iloc[-1]) if len(trace) else 0.0
     if scenario.cones is not None:
         m["cones_hit"] = cones_hit(trace, scenario.cones, car)
