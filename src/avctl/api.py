@@ -226,7 +226,19 @@ def tune_pid(
     """Tune the speed PID's gains offline on the nominal car's longitudinal model (``tune-pid``).
 
     Writes ``gains.toml`` (load it with ``config_file=``), ``history.parquet`` and figures into
-    ``out``; returns the summary (gains, objective, closed-loop check).
+    ``out``; returns the summary: the gains, the objective's terms on the tuning model, and the
+    same figures from a closed-loop run on the full plant (``full_plant_*``).
+
+    Examples
+    --------
+    >>> import tempfile, avctl
+    >>> out = tempfile.mkdtemp()
+    >>> s = avctl.tune_pid("paper-lane-change", out, seed=1)
+    >>> s["full_plant_status"], 0 < s["kp"] <= 5
+    ('ok', True)
+    >>> cfg = avctl.load_config(f"{out}/gains.toml")
+    >>> abs(cfg.pid.kp - s["kp"]) < 1e-6  # gains.toml keeps 6 decimals
+    True
     """
     from avctl.tuning.command import tune_and_write
 
@@ -239,6 +251,7 @@ def tune_pid(
         Path(out),
         objective,
         pareto,
+        progress=False,
     )
 
 
@@ -248,7 +261,24 @@ def run_campaign(
     """Run (or resume) a Monte Carlo or sweep campaign from a spec file (``avctl campaign``).
 
     ``workers`` local processes, or a Dask ``scheduler`` (an address or a ``distributed.Client``).
-    Returns one row a run: its parameters, status and metrics (also in ``out/campaign.parquet``).
+    Returns one row a run: its parameters, status, metrics and the command that replays it alone
+    (also in ``out/campaign.parquet``). Run again into the same ``out``, it resumes.
+
+    Examples
+    --------
+    >>> import pathlib, tempfile, avctl
+    >>> d = pathlib.Path(tempfile.mkdtemp())
+    >>> _ = (d / "spec.toml").write_text('''
+    ... [campaign]
+    ... name = "demo"
+    ... scenario = "paper-lane-change"
+    ... samples = 2
+    ... [random]
+    ... "scenario.mu" = { uniform = [0.7, 1.0] }
+    ... ''')
+    >>> rows = avctl.run_campaign(d / "spec.toml", d / "out", workers=1)
+    >>> list(rows.status), bool(rows["param.scenario.mu"].between(0.7, 1.0).all())
+    (['ok', 'ok'], True)
     """
     from avctl.campaign.runner import run_campaign as run
     from avctl.campaign.spec import load_campaign

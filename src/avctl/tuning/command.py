@@ -83,9 +83,10 @@ def tune_and_write(
     out: Path,
     objective: str = "comfort",
     pareto: bool = False,
+    progress: bool = True,
 ) -> dict[str, Any]:
     """Tune, write gains.toml, history.parquet, convergence.png and speed.png (and, with
-    ``pareto``, pareto.csv and pareto.png); return a summary."""
+    ``pareto``, pareto.csv and pareto.png); return a summary. ``progress``: a bar on the console."""
     cfg = load_run_config(config_file, overrides, scenario_name, None, seed)
     scenario = scenario_for(scenario_name, cfg)
     settings = TuningSettings.for_mode(cfg.pid.mode, optimizer=optimizer, objective=objective)
@@ -101,6 +102,7 @@ def tune_and_write(
         TextColumn("best {task.fields[best]:.5g}"),
         TimeRemainingColumn(),
         transient=True,
+        disable=not progress,
     ) as bar:
         task = bar.add_task("pso", total=settings.pso.generations, best=float("nan"))
         result = tune_pid(
