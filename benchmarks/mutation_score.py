@@ -21,6 +21,7 @@ import json
 import math
 import os
 import random
+import shlex
 import shutil
 import sqlite3
 import subprocess
@@ -29,18 +30,27 @@ import tempfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-GOLDEN_LANE_CHANGE = "lane change / e-mpc or lane change / mpc or paper PID"
+LANE_CHANGE = ("lane change / e-mpc", "lane change / mpc", "lane change, paper PID / e-mpc")
 TARGETS = {
-    "mpc": ("control/mpc.py", ["tests/control/test_mpc.py"], GOLDEN_LANE_CHANGE),
-    "estimation": ("control/estimation.py", ["tests/control/test_estimation.py"], GOLDEN_LANE_CHANGE + " or mu 0.5"),
-    "pid": ("control/pid.py", ["tests/control/test_pid.py"], GOLDEN_LANE_CHANGE),
+    "mpc": ("control/mpc.py", ["tests/control/test_mpc.py"], LANE_CHANGE),
+    "estimation": (
+        "control/estimation.py",
+        ["tests/control/test_estimation.py"],
+        (*LANE_CHANGE, "robust: lane change, mu 0.5 / e-mpc"),
+    ),
+    "pid": ("control/pid.py", ["tests/control/test_pid.py"], LANE_CHANGE),
     "speed_planner": (
         "control/speed_planner.py",
         ["tests/control/test_speed_planner.py"],
-        "general / e-mpc or junction turn or S-bend",
+        ("general / e-mpc", "robust: junction turn 6 m / e-mpc", "robust: S-bend 10 m / e-mpc"),
     ),
-    "stability": ("control/stability.py", ["tests/control/test_mpc.py"], "junction turn or lane change / e-mpc"),
+    "stability": (
+        "control/stability.py",
+        ["tests/control/test_mpc.py"],
+        ("lane change / e-mpc", "robust: junction turn 6 m / e-mpc"),
+    ),
 }
+"""Each file, its own tests, and the golden end-to-end cases that exercise it."""
 
 
 def copy_tree(work: Path) -> None:
@@ -49,12 +59,11 @@ def copy_tree(work: Path) -> None:
     shutil.copy(ROOT / "pyproject.toml", work / "pyproject.toml")
 
 
-def test_command(tests: list[str], golden: str) -> str:
-    py = sys.executable
-    return (
-        f"{py} -m pytest -x -q -p no:cacheprovider -o addopts='' {' '.join(tests)} "
-        f'tests/test_golden.py -k "{golden} or not within_band"'
-    )
+def test_command(tests: list[str], golden: tuple[str, ...]) -> str:
+    """The pytest command a mutant must pass to survive (cosmic-ray splits it with shlex)."""
+    cases = [f"tests/test_golden.py::test_within_band[{name}]" for name in golden]
+    return shlex.join([sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", "-o", "addopts=",
+                       *tests, *cases])  # fmt: skip
 
 
 def sample_work(session: Path, n: int, rng: random.Random) -> int:
@@ -97,6 +106,9 @@ def run_file(name: str, work: Path, n: int, rng: random.Random, timeout_s: float
     session = work / f"{name}.sqlite"
     env = {**os.environ, "PYTHONPATH": str(work / "src"), "NUMBA_CACHE_DIR": str(work / "numba-cache")}
     cr = shutil.which("cosmic-ray") or str(Path(sys.executable).with_name("cosmic-ray"))
+    baseline = subprocess.run(shlex.split(test_command(tests, golden)), cwd=work, env=env, capture_output=True)
+    if baseline.returncode != 0:  # else every mutant would count as killed
+        raise SystemExit(f"{name}: the tests fail without a mutant:\n{baseline.stdout.decode()[-2000:]}")
     subprocess.run([cr, "init", str(cfg), str(session)], cwd=work, env=env, check=True, capture_output=True)
     total = sample_work(session, n, rng)
     subprocess.run([cr, "exec", str(cfg), str(session)], cwd=work, env=env, check=True, capture_output=True)
