@@ -267,3 +267,28 @@ def test_the_readme_python_example_runs(tmp_path, monkeypatch, capsys):
     out = capsys.readouterr().out
     assert out.startswith("ok 0.01") and "Proportional ok" in out
     assert (tmp_path / "figures" / "lateral.png").exists()
+
+
+class NoReset:
+    """A steering law with no reset(): avctl supplies one."""
+
+    def steer(self, ctx):
+        return 0.0
+
+
+def test_reset_is_optional_for_your_own_law():
+    r = avctl.simulate("straight", controller=NoReset, overrides=SHORT)
+    assert r.status == "ok" and r.controller == "NoReset"
+
+
+def test_a_campaign_runs_a_plugin_given_relative_to_its_spec(tmp_path):
+    (tmp_path / "laws").mkdir()
+    (tmp_path / "laws" / "p.py").write_text(EXAMPLE.read_text())
+    spec = tmp_path / "spec.toml"
+    spec.write_text(
+        '[campaign]\nname = "p"\nscenario = "straight"\ncontroller = "laws/p.py:ProportionalSteering"\n'
+        '[base]\n"scenario.duration_s" = 2.0\n'
+    )
+    rows = avctl.run_campaign(spec, tmp_path / "out", workers=1)
+    assert list(rows.status) == ["ok"]
+    assert str(tmp_path / "laws" / "p.py") in rows.command[0]

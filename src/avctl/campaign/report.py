@@ -40,7 +40,6 @@ def metrics_figure(df: pd.DataFrame, path: Path) -> Path:
         if log and values.size and np.all(values > 0):
             ax.set_yscale("log")
     fig.suptitle(f"metric distributions over {len(ok)} ok runs of {len(df)}")
-    fig.tight_layout()
     fig.savefig(path, dpi=100)
     return path
 
@@ -67,7 +66,6 @@ def failures_figure(df: pd.DataFrame, path: Path, bins: int = 5) -> Path:
         ax.set_ylim(0, 1)
         ax.set_title(p.removeprefix("param."), fontsize=9)
         ax.set_ylabel("failure rate")
-    fig.tight_layout()
     fig.savefig(path, dpi=100)
     return path
 

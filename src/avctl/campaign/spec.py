@@ -166,7 +166,7 @@ def load_campaign(path: str | Path) -> CampaignSpec:
         name=c["name"],
         scenario=scenario,
         scenarios=scenarios,
-        controller=c.get("controller", "e-mpc"),
+        controller=_controller(c.get("controller", "e-mpc"), path),
         samples=c.get("samples", 1),
         seed=c.get("seed", 0),
         config=None if config is None else _relative(config, path),
@@ -202,6 +202,12 @@ def _campaign_table(c: Any, where: str) -> dict[str, Any]:
     if not isinstance(c.get("controller", "e-mpc"), str):
         raise ConfigError(f"{where}: [campaign].controller: expected a string")
     return c
+
+
+def _controller(controller: str, spec: Path) -> str:
+    """A controller of the spec; a plugin file (``FILE.py:CLASS``) relative to the spec's folder."""
+    file, sep, cls = controller.rpartition(":")
+    return f"{_relative(file, spec)}:{cls}" if sep and file.endswith(".py") else controller
 
 
 def _relative(file: str, spec: Path) -> str:

@@ -19,7 +19,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import expm, solve_discrete_are
 
 from avctl.config import check_nonnegative, check_positive
 from avctl.control.interfaces import LateralContext
@@ -174,6 +173,8 @@ class LQRSteering:
         return last[1]
 
     def gain(self, vx: float, cf: float, cr: float) -> np.ndarray:
+        from scipy.linalg import expm, solve_discrete_are  # only the LQR needs it: loaded on its first use
+
         a, b = self.error_model(vx, cf, cr)
         mm = np.zeros((5, 5))
         mm[:4, :4], mm[:4, 4:] = a, b

@@ -135,21 +135,44 @@ def build_controller(scenario: Scenario, cfg: RunConfig, controller: Any = None)
     ``cfg.run.controller``. A steering or pedal law is wrapped in the coordinated controller."""
     setup = ControllerSetup(scenario, cfg, cfg.nominal.vehicle, cfg.sim.sample_time_s)
     obj = _resolve(controller if controller is not None else cfg.run.controller, setup)
-    lateral: Any = obj
-    longitudinal: Any = None
-    if not isinstance(obj, LateralLaw):
-        if isinstance(obj, LongitudinalLaw):
-            default = cfg.run.controller if cfg.run.controller in LATERAL_LAWS else "e-mpc"
-            lateral, longitudinal = LATERAL_LAWS[default](setup), obj
-        elif isinstance(obj, Controller):
-            if not hasattr(obj, "name"):
-                obj.name = controller_name(obj)  # type: ignore[attr-defined]
-            return obj
-        else:
-            raise ConfigError(
-                f"controller {controller_name(obj)}: has neither steer(ctx), pedals(ctx) nor step(measurement, t)"
-            )
-    return coordinated(scenario, cfg, lateral, longitudinal, controller_name(obj))
+    kind = _kind(obj)
+    if not kind:
+        raise ConfigError(
+            f"controller {controller_name(obj)}: has neither steer(ctx), pedals(ctx) nor step(measurement, t)"
+        )
+    if not callable(getattr(obj, "reset", None)):  # reset() is optional for your own objects
+        obj = _Resettable(obj)
+    if kind == "lateral":
+        return coordinated(scenario, cfg, obj, None, controller_name(obj))  # type: ignore[arg-type]
+    if kind == "longitudinal":
+        default = cfg.run.controller if cfg.run.controller in LATERAL_LAWS else "e-mpc"
+        return coordinated(scenario, cfg, LATERAL_LAWS[default](setup), obj, controller_name(obj))  # type: ignore[arg-type]
+    if not hasattr(obj, "name"):
+        obj.name = controller_name(obj)  # type: ignore[attr-defined]
+    return obj  # type: ignore[return-value]
+
+
+def _kind(obj: object) -> str:
+    """Which protocol ``obj`` follows, by its methods (duck typing: no base class needed)."""
+    for method, kind in (("steer", "lateral"), ("pedals", "longitudinal"), ("step", "controller")):
+        if callable(getattr(obj, method, None)):
+            return kind
+    return ""
+
+
+class _Resettable:
+    """A law or controller of yours without ``reset()``: the same object, with a reset that does
+    nothing (it has no state to forget, or keeps it on purpose)."""
+
+    def __init__(self, inner: object) -> None:
+        self._inner = inner
+        self.name = controller_name(inner)
+
+    def __getattr__(self, attr: str) -> Any:
+        return getattr(self._inner, attr)
+
+    def reset(self) -> None:
+        pass
 
 
 def coordinated(

@@ -9,6 +9,7 @@ from matplotlib.figure import Figure
 
 
 def subplots(nrows: int = 1, ncols: int = 1, *, figsize: tuple[float, float], **kwargs: Any) -> tuple[Figure, Any]:
-    """A new figure and its axes, as ``pyplot.subplots`` returns them."""
-    fig = Figure(figsize=figsize)
+    """A new figure and its axes, as ``pyplot.subplots`` returns them. The tight layout is worked
+    out once, when the figure is drawn (a ``tight_layout()`` call draws it one more time)."""
+    fig = Figure(figsize=figsize, layout="tight")
     return fig, fig.subplots(nrows, ncols, **kwargs)

@@ -65,7 +65,6 @@ def fig_speed(results: Sequence[RunResult]) -> Figure:
     ax[2].set_xlabel("time [s]")
     ax[2].legend(fontsize=8)
     fig.suptitle(f"{r0.title}: wind, speed tracking and pedals")
-    fig.tight_layout()
     return fig
 
 
@@ -102,7 +101,6 @@ def fig_lateral(results: Sequence[RunResult]) -> Figure:
         a.legend(fontsize=7)
         a.grid(alpha=0.3)
     fig.suptitle(f"{r0.title}: lateral tracking")
-    fig.tight_layout()
     return fig
 
 
@@ -121,7 +119,6 @@ def fig_xy(results: Sequence[RunResult]) -> Figure:
     ax.set_ylabel("Y [m]")
     ax.legend(fontsize=8)
     ax.set_title(f"{results[0].title}: trajectory")
-    fig.tight_layout()
     return fig
 
 
@@ -139,7 +136,6 @@ def fig_stiffness(results: Sequence[RunResult]) -> Figure:
         ax[i].legend(fontsize=8)
     ax[1].set_xlabel("time [s]")
     fig.suptitle(f"{results[0].title}: cornering stiffness estimates")
-    fig.tight_layout()
     return fig
 
 
@@ -158,7 +154,6 @@ def fig_sideslip(results: Sequence[RunResult]) -> Figure:
     ax[1].set_xlabel("time [s]")
     ax[0].legend(fontsize=8)
     fig.suptitle(f"{results[0].title}: side slip and steering within their bounds (dashed)")
-    fig.tight_layout()
     return fig
 
 
@@ -175,7 +170,6 @@ def fig_timing(results: Sequence[RunResult]) -> Figure:
     ax.set_ylabel("time [us]")
     ax.set_xlabel("time [s]")
     ax.legend(fontsize=8)
-    fig.tight_layout()
     return fig
 
 

@@ -60,7 +60,6 @@ def convergence_figure(result: PSOResult, path: Path, title: str, label: str) ->
     ax.set_ylabel(label)
     ax.set_title(title)
     ax.legend()
-    fig.tight_layout()
     fig.savefig(path, dpi=110)
 
 
@@ -240,6 +239,5 @@ def write_pareto(scenario: Scenario, cfg: RunConfig, objective: SpeedObjective, 
     ax.set_ylabel(f"comfort: (jerk RMS / {w.jerk_scale_mps3:g} m/s^3)^2 + {w.reversal_weight_per_min:g} reversals/min")
     ax.set_title(f"{scenario.name}: speed error, comfort and energy of the PID gains")
     ax.legend(fontsize=8)
-    fig.tight_layout()
     fig.savefig(out / "pareto.png", dpi=110)
     return int(len(x))

@@ -18,7 +18,6 @@ from __future__ import annotations
 import math
 
 from numba import njit
-from scipy.optimize import brentq
 
 
 def peak_argument(c: float, e: float) -> float:
@@ -30,7 +29,17 @@ def peak_argument(c: float, e: float) -> float:
     if c <= 1.0:
         return 50.0
     target = math.tan(math.pi / (2.0 * c))
-    return float(brentq(lambda x: x - e * (x - math.atan(x)) - target, 1e-9, 1e6))
+
+    def gap(x: float) -> float:  # increasing in x for E <= 1
+        return x - e * (x - math.atan(x)) - target
+
+    lo, hi = 1e-9, 1e6
+    if gap(lo) > 0 or gap(hi) < 0:
+        raise ValueError(f"the Magic Formula with C = {c}, E = {e} has no peak below x = {hi:g}")
+    while hi - lo > 1e-13 * hi:  # bisection to a relative 1e-13 (no scipy at import)
+        mid = 0.5 * (lo + hi)
+        lo, hi = (lo, mid) if gap(mid) > 0 else (mid, hi)
+    return 0.5 * (lo + hi)
 
 
 @njit(cache=True)
