@@ -229,3 +229,38 @@ def test_the_steering_bound_is_eq_15_at_speed_and_the_lock_at_walking_pace():
     assert mpc.steer_bound(2.0) == pytest.approx(lock)
     paper = LateralMPC(CAR, MPCSettings(sideslip_free_lateral_accel_mps2=0.0))
     assert paper.steer_bound(2.0) == pytest.approx(sideslip_steering_bound_rad(2.0, 1.2, 1.6))
+
+
+def test_a_fallback_keeps_the_steering_within_a_bound_that_shrank(monkeypatch):
+    """The shifted plan of a failed step is clipped to the new bound: at 35 m/s eq. 15 allows
+    8.1 deg, and the last plan (made at 12 m/s, near its 19 deg) would leave it."""
+    import avctl.control.mpc as mpc_module
+    from avctl.control.qp import QPResult, QPStatus
+
+    s = MPCSettings(cost="standard", lateral_error_max_m=50.0)
+    mpc = LateralMPC(CAR, s)
+    u_prev = math.radians(17.0)
+    good = mpc.step(np.array([0.0, 0.0, 0.0, 2.0]), u_prev, 12.0, CF, CR, np.full(9, 0.3))
+    failed = QPResult(np.full(s.control_horizon, np.nan), QPStatus.INFEASIBLE, 0, 0.0)
+    monkeypatch.setattr(mpc_module, "solve_qp", lambda *args: failed)
+    bound = mpc.steer_bound(35.0)
+    bad = mpc.step(np.array([0.0, 0.0, 0.0, 2.0]), good.steer_rad, 35.0, CF, CR, np.zeros(9))
+    assert bad.fallback
+    # Toward the bound by one actuator step at most, never beyond where it started.
+    assert abs(bad.steer_rad) <= max(bound, abs(good.steer_rad) - s.steer_step_max_rad) + 1e-12
+    assert abs(bad.steer_rad - good.steer_rad) <= s.steer_step_max_rad + 1e-12
+
+
+def test_the_heading_weight_grows_with_speed_from_any_positive_scale():
+    for scale in (0.5, 4.0):
+        w = LateralMPC(CAR, MPCSettings(heading_weight_speed_mps=scale)).stage_weights(10.0)
+        assert w[1] == pytest.approx(MPCSettings().q_heading * (1 + (10.0 / scale) ** 2))
+    assert LateralMPC(CAR, MPCSettings(heading_weight_speed_mps=0.0)).stage_weights(10.0)[1] == MPCSettings().q_heading
+
+
+@pytest.mark.parametrize(("field", "value", "message"), [("horizon", 101, "horizon must be <= 100"),
+                                                         ("control_horizon", 12, "must not exceed horizon")])  # fmt: skip
+def test_horizons_out_of_range_are_refused(field, value, message):
+    MPCSettings(horizon=100, control_horizon=9)  # the largest horizon is fine
+    with pytest.raises(ValueError, match=message):
+        MPCSettings(**{field: value})
