@@ -258,8 +258,10 @@ def test_the_heading_weight_grows_with_speed_from_any_positive_scale():
     assert LateralMPC(CAR, MPCSettings(heading_weight_speed_mps=0.0)).stage_weights(10.0)[1] == MPCSettings().q_heading
 
 
-@pytest.mark.parametrize(("field", "value", "message"), [("horizon", 101, "horizon must be <= 100"),
-                                                         ("control_horizon", 12, "must not exceed horizon")])  # fmt: skip
+@pytest.mark.parametrize(
+    ("field", "value", "message"),
+    [("horizon", 101, "horizon must be <= 100"), ("control_horizon", 12, "must not exceed horizon")],
+)
 def test_horizons_out_of_range_are_refused(field, value, message):
     MPCSettings(horizon=100, control_horizon=9)  # the largest horizon is fine
     with pytest.raises(ValueError, match=message):
