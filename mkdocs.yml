@@ -21,6 +21,7 @@ nav:
   - Command line: cli.md
   - Results, trace and metrics: results.md
   - Benchmarks: benchmarks.md
+  - Development: development.md
   - API reference: api.md
 markdown_extensions:
   - admonition
