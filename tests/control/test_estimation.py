@@ -164,3 +164,29 @@ def test_friction_estimate_is_not_fooled_by_traction():
     for _ in range(30):
         est.update(m_drive, stiffness, 0.1)
     assert est.mu == pytest.approx(0.6, abs=0.06)
+
+
+def test_the_friction_estimates_wheel_loads_are_the_quasi_static_transfer():
+    """Braking at 3 m/s^2 in a left turn at 4 m/s^2: the front axle gains m h a_x / L, and each
+    axle's outer (right) wheel its roll share of m h a_y over the track; the plant's own model of
+    the same car agrees."""
+    import numpy as np
+
+    from avctl.control.estimation import FrictionEstimator
+    from avctl.vehicle import load_vehicle
+    from avctl.vehicle.dynamics import N_STATES, State, kernel_params, wheel_loads
+    from avctl.vehicle.params import GRAVITY_MPS2
+
+    car = load_vehicle("paper_sedan")
+    est = FrictionEstimator(1.0, car)
+    (fl, fr), (rl, rr) = est.wheel_loads(-3.0, 4.0)
+    m, h, wb = car.mass_kg, car.cg_height_m, car.wheelbase_m
+    front = m * GRAVITY_MPS2 * car.cg_to_rear_axle_m / wb + m * h * 3.0 / wb
+    d_front = m * 4.0 * h * car.roll_stiffness_front_share / car.track_front_m
+    assert (fl, fr) == pytest.approx((0.5 * front - d_front, 0.5 * front + d_front), rel=1e-12)
+    d_rear = m * 4.0 * h * (1 - car.roll_stiffness_front_share) / car.track_rear_m
+    assert rr - rl == pytest.approx(2 * d_rear, rel=1e-12)
+    assert fl + fr + rl + rr == pytest.approx(m * GRAVITY_MPS2, rel=1e-12)
+    x = np.zeros(N_STATES)
+    x[State.AX_LT], x[State.AY_LT] = -3.0, 4.0
+    assert wheel_loads(x, m * GRAVITY_MPS2, kernel_params(car)) == pytest.approx((fl, fr, rl, rr), rel=1e-9)

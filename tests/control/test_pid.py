@@ -140,3 +140,34 @@ def test_production_mode_needs_the_nominal_car():
         SpeedPID(PIDSettings(), 0.1)
     with pytest.raises(ValueError, match="mode"):
         PIDSettings(mode="bang-bang")  # type: ignore[arg-type]
+
+
+def test_the_feed_forward_is_the_production_modes_not_the_papers():
+    assert PIDSettings(mode="paper").ff_gain == 0.0  # eq. 16 has none
+    assert PIDSettings(mode="production").ff_gain == 1.0
+    assert PIDSettings(mode="paper", feedforward_gain=0.5).ff_gain == 0.5
+    with pytest.raises(ValueError, match="feedforward_gain"):
+        PIDSettings(feedforward_gain=-1.0)
+    with pytest.raises(ValueError, match="feedforward_preview_s"):
+        PIDSettings(feedforward_preview_s=-0.1)
+
+
+def test_clamping_holds_the_integrator_at_the_lower_limit_too():
+    pid = SpeedPID(PIDSettings(mode="paper", kp=1.0, ki=1.0, kd=0.0), sample_time_s=0.1)
+    for _ in range(50):  # 5 s far too fast: the output sits at full braking
+        pid.step(10.0, 30.0)
+    assert pid.state[0] > -1.0  # the integral did not wind down with the error
+    u, throttle, _ = pid.step(30.0, 29.5)  # the error reverses: the brake lets go at once
+    assert u > 0 and throttle > 0
+
+
+def test_the_brake_estimate_follows_the_brake_lag():
+    """The jerk limit holds each pedal command near the actuator's estimated state; that estimate
+    is the nominal brake's first-order lag driven by the commands sent."""
+    pid = production(kp=1.0, ki=0.0, kd=0.0)
+    _, _, brake = pid.step(15.0, 16.0)  # 1 m/s too fast: a braking demand below the emergency one
+    assert brake > 0
+    from avctl.control.pid import BRAKE_EST
+
+    expected = brake * (1.0 - math.exp(-0.1 / CAR.brake_time_constant_s))
+    assert pid.state[BRAKE_EST] == pytest.approx(expected, rel=1e-12)
