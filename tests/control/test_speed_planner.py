@@ -124,3 +124,27 @@ def test_friction_circle_limits_acceleration_in_bends():
     room = np.sqrt(np.maximum(grip[0] ** 2 - ay**2, 0.0))
     assert np.all(ax <= np.maximum(room, 0.2) + 1e-9)  # inside the circle (or at the 0.2 m/s^2 floor)
     assert np.max(ax) > 2.9 and ax[-1] < 1.0  # full acceleration while slow, little near the cap
+
+
+def test_a_car_starting_faster_than_its_reference_slows_at_the_planned_deceleration():
+    """20 m/s on a straight road whose reference is 10 m/s: v(s) = sqrt(v0^2 - 2 d s) until it
+    meets the reference, d = decel_max (2 m/s^2): 75 m to get there."""
+    from avctl.road.path import from_curvature
+    from avctl.road.profile import Profile
+    from avctl.road.scenario import Scenario
+
+    path = from_curvature([(300.0, 0.0, 0.0)])
+    sc = Scenario("fast start", "", path, Profile.constant(10.0, "speed"), "s", 30.0, initial_speed_mps=20.0)
+    planner = SpeedPlanner(sc, PlannerSettings(decel_max_mps2=2.0))
+    for s in (0.0, 20.0, 50.0):
+        assert planner.speed(0.0, s) == pytest.approx(math.sqrt(400.0 - 4.0 * s), rel=1e-3)
+    assert planner.speed(0.0, 80.0) == pytest.approx(10.0)
+
+
+def test_understeer_gradient_has_its_closed_form():
+    from avctl.control.stability import understeer_gradient
+
+    # K = m / L (l_r / 2 c_f - l_f / 2 c_r) = 1575 / 2.8 (1.6 / 160000 - 1.2 / 140000) rad / (m/s^2)
+    assert understeer_gradient(1575.0, 1.2, 1.6, 80000.0, 70000.0) == pytest.approx(8.0357e-4, rel=1e-4)
+    # An oversteering car (rear tyres much softer): negative.
+    assert understeer_gradient(1575.0, 1.2, 1.6, 80000.0, 30000.0) < 0

@@ -245,6 +245,8 @@ class SpeedPlanner:
         v = self.scenario.reference_speed(t, s)
         if not self.settings.enabled:
             return v
+        if self._reference is not None:  # along s: with the slowing from a start above it
+            v = float(np.interp(s, self.s, self._reference))
         ahead = s + self.settings.preview_s * v
         i0, i1 = np.searchsorted(self.s, [s, ahead])
         road = min(np.interp(ahead, self.s, self.v_road), float(np.min(self.v_road[i0 : i1 + 1], initial=np.inf)))
