@@ -1,9 +1,10 @@
 """Mutation score of the controller's core modules, with cosmic-ray (slow: not in CI).
 
 For each file, cosmic-ray lists every mutant (an operator swapped, a comparison flipped, a
-constant changed, ...); a random sample of ``--sample`` of them is run against the file's own
-tests plus the golden end-to-end cases that exercise it, and a mutant is killed when a test fails
-(or times out). The share killed is reported with its binomial standard error.
+constant changed, ...); mutants inside function annotations are left out (never evaluated, so
+equivalent by construction); a random sample of ``--sample`` of the rest is run against the file's
+own tests plus the golden end-to-end cases that exercise it, and a mutant is killed when a test
+fails (or times out). The share killed is reported with its binomial standard error.
 
 The mutants run on a copy of ``src/`` and ``tests/`` (cosmic-ray edits the file on disk), with a
 numba cache of their own: numba compiles each mutated kernel afresh, so the njit-compiled paths
@@ -17,6 +18,7 @@ Usage: ``pip install cosmic-ray; python benchmarks/mutation_score.py [--sample 3
 from __future__ import annotations
 
 import argparse
+import ast
 import json
 import math
 import os
@@ -66,17 +68,37 @@ def test_command(tests: list[str], golden: tuple[str, ...]) -> str:
                        *tests, *cases])  # fmt: skip
 
 
-def sample_work(session: Path, n: int, rng: random.Random) -> int:
-    """Keep a random sample of ``n`` of the session's work items; returns how many there were."""
+def annotation_spans(source: str) -> list[tuple[tuple[int, int], tuple[int, int]]]:
+    """Where the file's function annotations are, as ((line, col), (end line, end col)): with
+    ``from __future__ import annotations`` nothing evaluates them, so a mutant there is equivalent
+    by construction. (Dataclass field annotations are kept: the configuration loader resolves
+    them with ``typing.get_type_hints``.)"""
+    spans = []
+    for node in ast.walk(ast.parse(source)):
+        notes = []
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)) and node.returns is not None:
+            notes.append(node.returns)
+        if isinstance(node, ast.arg) and node.annotation is not None:
+            notes.append(node.annotation)
+        spans += [((a.lineno, a.col_offset), (a.end_lineno or a.lineno, a.end_col_offset or 0)) for a in notes]
+    return spans
+
+
+def sample_work(session: Path, source: str, n: int, rng: random.Random) -> tuple[int, int]:
+    """Keep a random sample of ``n`` of the session's work items, none in an annotation; returns
+    how many there were, and how many of those were annotation mutants (left out)."""
     con = sqlite3.connect(session)
-    ids = [r[0] for r in con.execute("SELECT job_id FROM work_items")]
+    spans = annotation_spans(source)
+    rows = con.execute("SELECT job_id, start_pos_row, start_pos_col FROM mutation_specs").fetchall()
+    in_note = {j for j, r, c in rows if any(a <= (r, c) < b for a, b in spans)}
+    ids = [r[0] for r in con.execute("SELECT job_id FROM work_items") if r[0] not in in_note]
     keep = set(rng.sample(ids, min(n, len(ids))))
-    drop = [(i,) for i in ids if i not in keep]
+    drop = [(i,) for i in [*ids, *in_note] if i not in keep]
     con.executemany("DELETE FROM mutation_specs WHERE job_id = ?", drop)
     con.executemany("DELETE FROM work_items WHERE job_id = ?", drop)
     con.commit()
     con.close()
-    return len(ids)
+    return len(ids) + len(in_note), len(in_note)
 
 
 def score(session: Path) -> tuple[int, int, list[str]]:
@@ -110,12 +132,13 @@ def run_file(name: str, work: Path, n: int, rng: random.Random, timeout_s: float
     if baseline.returncode != 0:  # else every mutant would count as killed
         raise SystemExit(f"{name}: the tests fail without a mutant:\n{baseline.stdout.decode()[-2000:]}")
     subprocess.run([cr, "init", str(cfg), str(session)], cwd=work, env=env, check=True, capture_output=True)
-    total = sample_work(session, n, rng)
+    total, annotations = sample_work(session, (work / "src" / "avctl" / rel).read_text(), n, rng)
     subprocess.run([cr, "exec", str(cfg), str(session)], cwd=work, env=env, check=True, capture_output=True)
     killed, ran, survivors = score(session)
     share = killed / ran if ran else math.nan
     return {
         "mutants": total,
+        "annotation_mutants_left_out": annotations,
         "run": ran,
         "killed": killed,
         "score": share,
