@@ -292,3 +292,22 @@ def test_a_campaign_runs_a_plugin_given_relative_to_its_spec(tmp_path):
     rows = avctl.run_campaign(spec, tmp_path / "out", workers=1)
     assert list(rows.status) == ["ok"]
     assert str(tmp_path / "laws" / "p.py") in rows.command[0]
+
+
+def test_an_installed_packages_entry_point_is_found_by_name(tmp_path, monkeypatch, capsys):
+    """A real distribution on the path (its dist-info with an ``avctl.controllers`` entry point),
+    as ``pip install`` of a package declaring one leaves it."""
+    (tmp_path / "their_laws.py").write_text(EXAMPLE.read_text())
+    info = tmp_path / "their_laws-0.1.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: their-laws\nVersion: 0.1\n")
+    (info / "entry_points.txt").write_text("[avctl.controllers]\ntheir-p = their_laws:ProportionalSteering\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    from avctl.control.plugins import plugin_names
+
+    assert "their-p" in plugin_names()
+    out = tmp_path / "r"
+    assert (
+        main(["run", "straight", "--set", SHORT[0], "--controller", "their-p", "--out", str(out), "--no-figures"]) == 0
+    )
+    assert json.loads((out / "metrics.json").read_text())["controller"] == "proportional"
