@@ -266,3 +266,33 @@ def test_horizons_out_of_range_are_refused(field, value, message):
     MPCSettings(horizon=100, control_horizon=9)  # the largest horizon is fine
     with pytest.raises(ValueError, match=message):
         MPCSettings(**{field: value})
+
+
+def test_steady_cornering_is_odd_in_the_path_yaw_rate():
+    a, _, e, _ = model_matrices(12.0, CF, CR, CAR, 0.1, steering_lag_s=0.05)
+    left, right = steady_cornering(a, e, 0.3), steady_cornering(a, e, -0.3)
+    np.testing.assert_allclose(right, -left, atol=1e-12)
+    assert left[2] == pytest.approx(0.3) and right[2] == pytest.approx(-0.3)
+
+
+def predicted_yaw_rates(s, x, u_prev, vx, r_ref, du):
+    a, b, e, _ = model_matrices(vx, CF, CR, CAR, s.sample_time_s, steering_lag_s=s.steering_lag_s)
+    xi, out = np.append(x, u_prev), []
+    for j in range(s.horizon):
+        xi = a @ xi + b[:, 0] * (du[j] if j < s.control_horizon else 0.0) + e[:, 0] * r_ref[j]
+        out.append(xi[2])
+    return np.array(out)
+
+
+def test_the_yaw_rate_stays_within_the_friction_bound():
+    """On mu 0.3 at 20 m/s the tyres turn the car at most 0.9 x 0.3 g / v = 0.132 rad/s: a plan
+    that recovers a 1.5 m offset in a bend stays within it; without the bound it does not."""
+    x, vx, r_ref = np.array([0.0, 0.0, 0.1, 1.5, 0.0]), 20.0, np.full(9, 0.1)
+    r_max = 0.9 * 0.3 * 9.81 / vx
+    bounded = MPCSettings(cost="standard", lateral_error_max_m=50.0, steering_lag_s=0.05, yaw_rate_friction_share=0.9)
+    step = LateralMPC(CAR, bounded).step(x, 0.0, vx, CF, CR, r_ref, mu=0.3)
+    assert step.status.ok and not step.fallback
+    assert np.all(np.abs(predicted_yaw_rates(bounded, x, 0.0, vx, r_ref, step.du_sequence)) <= r_max + 1e-6)
+    free = dataclasses.replace(bounded, yaw_rate_friction_share=0.0)
+    loose_step = LateralMPC(CAR, free).step(x, 0.0, vx, CF, CR, r_ref, mu=0.3)
+    assert np.max(np.abs(predicted_yaw_rates(free, x, 0.0, vx, r_ref, loose_step.du_sequence))) > r_max + 0.01
