@@ -48,7 +48,7 @@ TARGETS = {
     ),
     "stability": (
         "control/stability.py",
-        ["tests/control/test_mpc.py"],
+        ["tests/control/test_mpc.py", "tests/control/test_speed_planner.py"],
         ("lane change / e-mpc", "robust: junction turn 6 m / e-mpc"),
     ),
 }
