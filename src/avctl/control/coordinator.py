@@ -14,10 +14,9 @@ from __future__ import annotations
 import dataclasses
 
 from avctl.control.interfaces import LateralContext, LateralLaw, StepInfo
-from avctl.control.lateral import SteeringLimits
 from avctl.control.longitudinal import SpeedControl
 from avctl.control.observer import Observer
-from avctl.control.stability import kinematic_sideslip_rad
+from avctl.control.stability import SteeringLimits, kinematic_sideslip_rad
 from avctl.road.path import Path
 from avctl.vehicle.plant import Command, Measurement
 
@@ -45,8 +44,7 @@ class CoordinatedController:
         self.path, self.observer, self.longitudinal, self.lateral = path, observer, longitudinal, lateral
         self.limits, self.name = limits, name
         self.ts = observer.ts
-        car = limits.car
-        self.lf, self.lr = car.cg_to_front_axle_m, car.cg_to_rear_axle_m
+        self.lf, self.lr = limits.lf_m, limits.lr_m
         self.reset()
 
     def reset(self) -> None:

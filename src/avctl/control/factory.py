@@ -21,14 +21,14 @@ from avctl.control.coordinator import CoordinatedController
 from avctl.control.estimation import FrictionEstimator, StiffnessRLS
 from avctl.control.following import Follower
 from avctl.control.interfaces import Controller, LateralLaw, LongitudinalLaw
-from avctl.control.lateral import MPCSteering, SteeringLimits, mpc_settings_for
+from avctl.control.lateral import MPCSteering, mpc_settings_for, steering_limits
 from avctl.control.longitudinal import SpeedControl
 from avctl.control.observer import Observer
 from avctl.control.pid import SpeedPID
 from avctl.control.plugins import load_plugin
 from avctl.control.pose_filter import PoseFilter
 from avctl.control.speed_planner import SpeedPlanner, SteeringDemand
-from avctl.control.stability import understeer_gradient
+from avctl.control.stability import SteeringLimits, understeer_gradient
 from avctl.errors import ConfigError
 from avctl.road.scenario import Scenario
 from avctl.vehicle.params import VehicleParams
@@ -78,9 +78,9 @@ LATERAL_LAWS: dict[str, Callable[[ControllerSetup], LateralLaw]] = {
 """The built-in steering laws by name (the LPV-MPC with eq. 25's or eq. 20's cost, and the peers)."""
 
 
-def steering_limits(cfg: RunConfig) -> SteeringLimits:
+def configured_limits(cfg: RunConfig) -> SteeringLimits:
     """The steering bound and rate every lateral law of this configuration obeys."""
-    return SteeringLimits(cfg.mpc, cfg.nominal.vehicle, cfg.sim.sample_time_s)
+    return steering_limits(cfg.mpc, cfg.nominal.vehicle, cfg.sim.sample_time_s)
 
 
 def nominal_planner(scenario: Scenario, cfg: RunConfig) -> SpeedPlanner:
@@ -91,7 +91,7 @@ def nominal_planner(scenario: Scenario, cfg: RunConfig) -> SpeedPlanner:
     steering = SteeringDemand(
         car.wheelbase_m,
         understeer_gradient(car.mass_kg, lf, lr, *nominal_cornering_stiffness(car)),
-        steering_limits(cfg).bound,
+        configured_limits(cfg).bound,
         car.steer_rate_max_rad_s,
     )
     return SpeedPlanner(scenario, cfg.planner, cfg.nominal.mu, steering)
@@ -198,4 +198,4 @@ def coordinated(
         FrictionEstimator(cfg.nominal.mu, car, cfg.friction),
         ts,
     )
-    return CoordinatedController(scenario.path, observer, speed, lateral, steering_limits(cfg), name)
+    return CoordinatedController(scenario.path, observer, speed, lateral, configured_limits(cfg), name)

@@ -1,5 +1,5 @@
-"""The lateral part of the coordinated controller: the steering limits every law obeys, and the
-LPV-MPC as a :class:`~avctl.control.interfaces.LateralLaw`.
+"""The lateral part of the coordinated controller: the steering limits every law obeys (built from
+the MPC's settings), and the LPV-MPC as a :class:`~avctl.control.interfaces.LateralLaw`.
 
 The limits are the MPC's: eq. 23's angle bound tightened by the side-slip bound of eq. 15
 (:func:`avctl.control.stability.steering_bound_rad`), and the step per sample, capped by the
@@ -16,39 +16,20 @@ import numpy as np
 from avctl.control.interfaces import LateralContext
 from avctl.control.lpv_model import BicycleParams, rate_limited_lag
 from avctl.control.mpc import LateralMPC, MPCSettings
-from avctl.control.stability import steering_bound_rad
+from avctl.control.stability import SteeringLimits
 from avctl.vehicle.params import VehicleParams
 
 
-class SteeringLimits:
-    """The one steering bound and rate limit of every lateral law, from the MPC's settings."""
-
-    def __init__(self, settings: MPCSettings, car: VehicleParams, sample_time_s: float) -> None:
-        self.settings, self.car = settings, car
-        self.step_max_rad = settings.steer_step_max_rad
-        if settings.match_actuator:
-            self.step_max_rad = min(self.step_max_rad, car.steer_rate_max_rad_s * sample_time_s)
-
-    def bound(self, vx_mps: float) -> float:
-        """Eq. 23's bound, tightened by eq. 15 where it applies, at speed ``vx_mps`` [rad]."""
-        s, car = self.settings, self.car
-        return steering_bound_rad(
-            vx_mps,
-            car.cg_to_front_axle_m,
-            car.cg_to_rear_axle_m,
-            s.steer_max_rad,
-            car.steer_max_rad,
-            s.sideslip_steer_bound,
-            s.sideslip_free_lateral_accel_mps2,
-        )
-
-    def apply(self, raw_rad: float, prev_rad: float, bound_rad: float) -> float:
-        """``raw_rad`` moved at most one step from ``prev_rad`` and clipped to the bound [rad]; a
-        non-finite answer holds the last angle."""
-        if not math.isfinite(raw_rad):
-            return prev_rad
-        step = float(np.clip(raw_rad - prev_rad, -self.step_max_rad, self.step_max_rad))
-        return float(np.clip(prev_rad + step, -bound_rad, bound_rad))
+def steering_limits(settings: MPCSettings, car: VehicleParams, sample_time_s: float) -> SteeringLimits:
+    """The limits of the MPC's settings on the nominal car; with ``match_actuator`` the step is
+    capped by the actuator's rate."""
+    step = settings.steer_step_max_rad
+    if settings.match_actuator:
+        step = min(step, car.steer_rate_max_rad_s * sample_time_s)
+    return SteeringLimits(
+        car.cg_to_front_axle_m, car.cg_to_rear_axle_m, settings.steer_max_rad, car.steer_max_rad,
+        settings.sideslip_steer_bound, settings.sideslip_free_lateral_accel_mps2, step,
+    )  # fmt: skip
 
 
 def mpc_settings_for(settings: MPCSettings, cost: str, car: VehicleParams, sample_time_s: float) -> MPCSettings:
@@ -58,7 +39,7 @@ def mpc_settings_for(settings: MPCSettings, cost: str, car: VehicleParams, sampl
     settings = dataclasses.replace(settings, cost=cost)  # type: ignore[arg-type]
     if not settings.match_actuator:
         return settings
-    limits = SteeringLimits(settings, car, sample_time_s)
+    limits = steering_limits(settings, car, sample_time_s)
     kind = "exact" if settings.steering_lag_model in ("auto", "exact") else settings.steering_lag_model
     lag = car.steer_time_constant_s
     if kind != "exact":

@@ -42,7 +42,7 @@ from numba import njit
 from avctl.config import check_nonnegative, check_positive
 from avctl.control.lpv_model import LX, BicycleParams, model_matrices
 from avctl.control.qp import QPStatus, solve_qp
-from avctl.control.stability import kinematic_sideslip_rad, steering_bound_rad
+from avctl.control.stability import SteeringLimits, kinematic_sideslip_rad
 from avctl.vehicle.params import GRAVITY_MPS2
 
 INF = 1e30
@@ -419,6 +419,10 @@ class LateralMPC:
     def __init__(self, car: BicycleParams, settings: MPCSettings | None = None) -> None:
         self.car = car
         self.settings = s = settings or MPCSettings()
+        self.limits = SteeringLimits(
+            car.lf_m, car.lr_m, s.steer_max_rad, car.steer_lock_rad, s.sideslip_steer_bound,
+            s.sideslip_free_lateral_accel_mps2, s.steer_step_max_rad,
+        )  # fmt: skip
         n_p, n_c = s.horizon, s.control_horizon
         enhanced = s.cost == "enhanced"
         self.n_z = n_c + (1 if enhanced else 0)
@@ -447,16 +451,7 @@ class LateralMPC:
 
     def steer_bound(self, vx: float) -> float:
         """Eq. 23's bound, tightened by eq. 15 where it applies, at speed ``vx`` [rad]."""
-        s, car = self.settings, self.car
-        return steering_bound_rad(
-            vx,
-            car.lf_m,
-            car.lr_m,
-            s.steer_max_rad,
-            car.steer_lock_rad,
-            s.sideslip_steer_bound,
-            s.sideslip_free_lateral_accel_mps2,
-        )
+        return self.limits.bound(vx)
 
     def model(self, vx: float, cf: float, cr: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """The augmented discrete model (A, B, E, C) at this speed and these stiffnesses."""

@@ -14,6 +14,7 @@ about 7 m/s the car may use its full lock.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 BETA_FLOOR_DEG = 0.5
 """Eq. 13 falls to zero near 96 m/s; we keep at least this bound [deg]."""
@@ -56,6 +57,39 @@ def steering_bound_rad(
         v2 = max(vx_mps, 0.1) ** 2
         bound = max(bound, math.atan((lf_m + lr_m) * free_lateral_accel_mps2 / v2))
     return min(bound, lock_rad)
+
+
+@dataclass(frozen=True)
+class SteeringLimits:
+    """The one steering bound and rate limit every lateral law obeys, the MPC's own QP included."""
+
+    lf_m: float
+    lr_m: float
+    steer_max_rad: float
+    """Eq. 23's u_max [rad]."""
+    lock_rad: float
+    """The car's geometric limit [rad]."""
+    sideslip: bool
+    """Tighten by eq. 15."""
+    free_lateral_accel_mps2: float
+    """See :func:`steering_bound_rad`."""
+    step_max_rad: float
+    """The largest change per sample [rad]."""
+
+    def bound(self, vx_mps: float) -> float:
+        """Eq. 23's bound, tightened by eq. 15 where it applies, at speed ``vx_mps`` [rad]."""
+        return steering_bound_rad(
+            vx_mps, self.lf_m, self.lr_m, self.steer_max_rad, self.lock_rad, self.sideslip,
+            self.free_lateral_accel_mps2,
+        )  # fmt: skip
+
+    def apply(self, raw_rad: float, prev_rad: float, bound_rad: float) -> float:
+        """``raw_rad`` moved at most one step from ``prev_rad`` and clipped to the bound [rad]; a
+        non-finite answer holds the last angle."""
+        if not math.isfinite(raw_rad):
+            return prev_rad
+        step = min(max(raw_rad - prev_rad, -self.step_max_rad), self.step_max_rad)
+        return min(max(prev_rad + step, -bound_rad), bound_rad)
 
 
 def kinematic_sideslip_rad(delta_rad: float, lf_m: float, lr_m: float) -> float:
