@@ -22,6 +22,7 @@ from avctl.errors import AvctlError
 
 if TYPE_CHECKING:
     from avctl.sim.result import RunResult
+    from avctl.sim.run_config import RunConfig
 
 BUG_REPORT = "this is a bug in avctl; please report it with the command line on the project's issue tracker"
 
@@ -154,13 +155,20 @@ def run_log(out: Path):  # type: ignore[no-untyped-def]
         handler.close()
 
 
-def _run_one(scenario: str, controller: str | None, args: argparse.Namespace, out: Path, figures: bool) -> RunResult:
+def _config(args: argparse.Namespace, controller: str | None) -> RunConfig:
+    """The run's resolved configuration: the file, the overrides, the controller and the seed."""
+    from avctl.sim.run_config import load_run_config
+
+    return load_run_config(args.config, _overrides(args), args.scenario, controller, args.seed)
+
+
+def _run_one(cfg: RunConfig, scenario: str, out: Path, figures: bool) -> RunResult:
     from avctl.report.commonroad_output import scenario_figure, write_solution
     from avctl.report.figures import save_figures
-    from avctl.sim.loop import run
+    from avctl.sim.loop import scenario_for, simulate
 
     with run_log(out):
-        result = run(scenario, controller, args.config, _overrides(args), args.seed)
+        result = simulate(scenario_for(scenario, cfg), cfg)
         result.save(out)  # the trace first: a failed figure must not lose it
         write_solution(result, out / "solution.xml")
         if figures:
@@ -171,12 +179,11 @@ def _run_one(scenario: str, controller: str | None, args: argparse.Namespace, ou
 
 def cmd_run(args: argparse.Namespace) -> int:
     from avctl.report.tables import print_table
-    from avctl.sim.run_config import load_run_config
 
     # Named after what runs: the resolved configuration's controller and plant, however set.
-    cfg = load_run_config(args.config, _overrides(args), args.scenario, args.controller, args.seed)
+    cfg = _config(args, args.controller)
     out = _out_dir(args, _label(cfg.run.controller), cfg.run.plant)
-    result = _run_one(args.scenario, args.controller, args, out, not args.no_figures)
+    result = _run_one(cfg, args.scenario, out, not args.no_figures)
     if args.animate:
         from avctl.report.animation import animate
 
@@ -202,7 +209,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
             else "--controllers: give at least one"
         )
     out = _out_dir(args, "compare")
-    results = [_run_one(args.scenario, c, args, out / _label(c), figures=False) for c in controllers]
+    results = [_run_one(_config(args, c), args.scenario, out / _label(c), figures=False) for c in controllers]
     save_figures(results, out)
     (out / "compare.md").write_text(markdown_table(results) + "\n")
     print_table(results)
