@@ -171,3 +171,17 @@ def test_the_brake_estimate_follows_the_brake_lag():
 
     expected = brake * (1.0 - math.exp(-0.1 / CAR.brake_time_constant_s))
     assert pid.state[BRAKE_EST] == pytest.approx(expected, rel=1e-12)
+
+
+def test_one_pedal_at_a_time_after_a_hard_stop():
+    """A hard brake, then a demand to drive: the throttle waits until the (jerk limited) brake
+    command is back to zero; the two never fight."""
+    pid = production()
+    for _ in range(10):
+        pid.step(5.0, 12.0)  # 7 m/s too fast: braking hard
+    both = []
+    for _ in range(40):
+        _, throttle, brake = pid.step(15.0, 6.0)  # now far too slow
+        both.append(throttle > 0.0 and brake > 0.0)
+    assert not any(both)
+    assert throttle > 0.0 and brake == 0.0

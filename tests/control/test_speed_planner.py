@@ -148,3 +148,36 @@ def test_understeer_gradient_has_its_closed_form():
     assert understeer_gradient(1575.0, 1.2, 1.6, 80000.0, 70000.0) == pytest.approx(8.0357e-4, rel=1e-4)
     # An oversteering car (rear tyres much softer): negative.
     assert understeer_gradient(1575.0, 1.2, 1.6, 80000.0, 30000.0) < 0
+
+
+def test_a_fast_start_ahead_of_the_paths_beginning_is_not_capped_to_the_reference():
+    """The car starts 3 m along the path (a CommonRoad path begins behind the car): the slowing
+    is from the car's own speed there, not carried up from the slower reference behind it."""
+    from avctl.road.path import from_curvature
+    from avctl.road.profile import Profile
+    from avctl.road.scenario import Scenario, StartState
+
+    path = from_curvature([(300.0, 0.0, 0.0)])
+    start = StartState(3.0, 0.0, 0.0, 20.0)
+    ref = Profile.constant(10.0, "speed")
+    sc = Scenario("fast start", "", path, ref, "s", 30.0, initial_speed_mps=20.0, start=start)
+    planner = SpeedPlanner(sc, PlannerSettings(decel_max_mps2=2.0))
+    for s in (3.0, 23.0, 53.0):
+        assert planner.speed(0.0, s) == pytest.approx(math.sqrt(400.0 - 4.0 * (s - 3.0)), rel=1e-3)
+
+
+def test_the_cap_to_arrive_on_time_is_exact_over_the_planned_profile():
+    """A straight 100 m at 10 m/s, then 100 m below a 5 m/s limit: the uncapped plan takes
+    30 s. To take 40 s the cap c solves 100 / c + 20 = 40 (c = 5, the second part unchanged);
+    to take 60 s, 200 / c = 60; a goal later than the plan needs no cap."""
+    from avctl.road.path import from_curvature
+    from avctl.road.profile import Profile
+    from avctl.road.scenario import Scenario
+
+    path = from_curvature([(200.0, 0.0, 0.0)])
+    ref = Profile(np.array([0.0, 100.0, 100.01, 200.0]), np.array([10.0, 10.0, 5.0, 5.0]), "speed")
+    sc = Scenario("two limits", "", path, ref, "s", 60.0, initial_speed_mps=10.0)
+    planner = SpeedPlanner(sc, PlannerSettings(decel_max_mps2=100.0, accel_max_mps2=100.0))
+    assert planner.cap_to_arrive(0.0, 200.0, 25.0) == math.inf
+    assert planner.cap_to_arrive(0.0, 200.0, 35.0) == pytest.approx(100.0 / 15.0, rel=0.01)
+    assert planner.cap_to_arrive(0.0, 200.0, 60.0) == pytest.approx(200.0 / 60.0, rel=0.01)

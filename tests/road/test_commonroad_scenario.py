@@ -199,3 +199,29 @@ def test_the_cli_writes_a_solution_commonroad_reads_back_and_a_picture(tmp_path)
     assert states[0].time_step == 0 and states[0].position[0] == pytest.approx(2.0)
     assert states[-1].position[0] > 145.0  # it drove to the goal
     assert (out / "scenario.png").stat().st_size > 10_000 and (out / "run.log").is_file()
+
+
+def _candidate(xy, lane_changes=0):
+    from types import SimpleNamespace
+
+    return SimpleNamespace(reference_path=np.asarray(xy, dtype=float), num_lane_change_actions=lane_changes)
+
+
+def test_the_route_choice_takes_the_corners_the_car_can_brake_for():
+    from avctl.road.commonroad_scenario import _route_key
+    from avctl.road.scenario import StartState
+
+    # Two routes from one start heading north: a hairpin of 5 m radius 10 m ahead (70 m long),
+    # and a straight road (120 m). The shorter one wins only for a car slow enough to take it.
+    a = np.linspace(0.0, np.pi, 40)
+    turn = np.column_stack([-5 + 5 * np.cos(a), 10 + 5 * np.sin(a)])
+    back = [(-10.0, 10.0 - y) for y in np.arange(1.0, 40.0)]
+    hairpin = [*[(0.0, y) for y in np.arange(-3.0, 10.0, 1.0)], *turn, *back]
+    straight = [(0.0, y) for y in np.arange(-3.0, 120.0, 1.0)]
+    routes = [_candidate(hairpin), _candidate(straight)]
+    fast, slow = StartState(0.0, 0.0, np.pi / 2, 14.0), StartState(0.0, 0.0, np.pi / 2, 3.0)
+    assert min(routes, key=lambda c: _route_key(c, fast)) is routes[1]
+    assert min(routes, key=lambda c: _route_key(c, slow)) is routes[0]
+    # A route running across the car's heading is taken last, whatever its length.
+    across = _candidate([(x, 0.0) for x in np.arange(-3.0, 30.0, 1.0)])
+    assert min([across, routes[0]], key=lambda c: _route_key(c, slow)) is routes[0]

@@ -3,8 +3,9 @@
 Adaptive cruise control with a constant time gap (ours; the paper has no traffic). Each step the
 road users present (:class:`~avctl.road.traffic.Traffic`, read at the current time) are projected
 on the reference path; the nearest one ahead whose footprint reaches into the car's corridor is
-the lead. A pedestrian or cyclist whose own trajectory enters the corridor within ``preview_s``
-is a standing target where it enters. With the bumper-to-bumper gap ``g`` and the lead's speed
+the lead. A pedestrian or cyclist whose own trajectory enters the corridor ahead within
+``preview_s``, moving across the path (not along it), is a standing target where it enters.
+With the bumper-to-bumper gap ``g`` and the lead's speed
 along the path ``v_l``, the desired gap is ``g* = d_0 + T v`` and the speed to track
 
     v_follow = min(v_l + (g - g*) / tau,  sqrt(v_l^2 + 2 b (g - d_0)))      for g >= g*
@@ -31,6 +32,8 @@ from avctl.road.traffic import RoadUser, Traffic
 
 STANDING_LEAD_MPS = 0.5
 """A lead slower than this is treated as standing [m/s]."""
+ALONG_MAX_RAD = math.radians(30.0)
+"""A moving pedestrian or cyclist heading within this of the path runs along it, not across."""
 FINAL_APPROACH_DECEL_MPS2 = 0.5
 """Deceleration of the last metres up to a standing lead [m/s^2] (a gentle stop)."""
 
@@ -80,6 +83,15 @@ class Lead:
     """Its speed along the path [m/s] (0 for a crossing pedestrian's target)."""
 
 
+def _runs_along(path: Path, state: tuple[float, float, float, float], s_ego: float) -> bool:
+    """Whether a moving road user heads within ``ALONG_MAX_RAD`` of the path's direction."""
+    x, y, psi, v = state
+    if v < STANDING_LEAD_MPS:
+        return False
+    p = path.project(x, y, s_guess=s_ego, back_m=50.0, ahead_m=200.0)
+    return abs(math.remainder(psi - float(path.heading_at(p.s_m)), 2 * math.pi)) < ALONG_MAX_RAD
+
+
 class Follower:
     """The lead and the speed to follow it at (see the module doc)."""
 
@@ -127,14 +139,19 @@ class Follower:
         return Lead(user, gap, max(v * math.cos(rel), 0.0))
 
     def _crossing(self, user: RoadUser, t: float, s_ego: float) -> Lead | None:
-        """A pedestrian or cyclist whose trajectory enters the corridor within the preview."""
+        """A pedestrian or cyclist whose trajectory enters the corridor ahead of the car's front
+        within the preview, moving across the path. One riding along it is no crossing: ahead,
+        in the corridor, it is a lead; beside or behind the car, it is being passed or passes."""
+        now = user.state(t)
+        if now is None or _runs_along(self.path, now, s_ego):
+            return None
         for k in range(1, 1 + round(self.settings.preview_s / 0.5)):
             state = user.state(t + 0.5 * k)
             if state is None:
                 return None
             found = self._in_the_way(user, state[0], state[1], state[2], 0.0, s_ego)
             if found is not None:
-                return found
+                return found if found.gap_m > 0.0 else None
         return None
 
     def speed(self, lead: Lead, v_ego: float, dt: float) -> float:

@@ -1,7 +1,8 @@
 """The longitudinal part of the coordinated controller: the speed to track and the pedals.
 
 The reference is the speed planner's (eq. 12 with acceleration limits, on the nominal car and the
-planning friction), capped so that a goal with a time window is not reached early, and by the
+planning friction), capped so that a goal with a time window is not reached early (that cap falls
+no faster than the planner's deceleration), and by the
 following policy behind the road user ahead. Its feed-forward acceleration is the planner's,
 previewed by the pedal lag, or, when a cap governs, the cap's own rate of fall. A
 :class:`~avctl.control.interfaces.LongitudinalLaw` (the PID of eq. 16 by default) turns it into
@@ -48,6 +49,7 @@ class SpeedControl:
         if self.planner.mu != self.mu_assumed:
             self.planner.replan(self.mu_assumed)
         self._v_ref_prev: float | None = None
+        self._goal_cap: float | None = None
 
     def plan_with(self, mu: float) -> None:
         """Re-plan when the planning friction has moved by ``REPLAN_MU_CHANGE`` since the last plan."""
@@ -74,8 +76,12 @@ class SpeedControl:
         if goal is not None and goal.s_m is not None and math.isfinite(goal.time_s[1]):
             t_mid = 0.5 * (goal.time_s[0] + goal.time_s[1])
             if t < t_mid and s < goal.s_m:
-                on_time = max((goal.s_m - s) / max(t_mid - t, self.ts), GOAL_CREEP_MPS)
-                v_ref = min(v_ref, on_time)
+                on_time = max(self.planner.cap_to_arrive(s, goal.s_m, t_mid - t), GOAL_CREEP_MPS)
+                # Timing is no reason to brake hard: the cap falls at the planned deceleration
+                # (re-timed each step, the distance covered meanwhile lowers it further).
+                last = v if self._goal_cap is None else self._goal_cap
+                self._goal_cap = max(on_time, last - self.planner.settings.decel_max_mps2 * self.ts)
+                v_ref = min(v_ref, self._goal_cap)
         lead = self.follower.lead(t, s)
         if lead is not None:
             v_ref = min(v_ref, self.follower.speed(lead, m.vx_mps, self.ts))

@@ -27,7 +27,11 @@ Two modes (``pid.mode``):
   is then jerk limited: held close enough to the actuator's state (estimated with the nominal
   lags) that the wheel force it leads to changes no faster than ``mass x jerk_max`` (applying) or
   ``mass x brake_jerk_max`` (releasing the throttle, applying the brake), unless the demand is an
-  emergency stop. At a standstill with a standing reference the brake holds the car.
+  emergency stop. Pressure above the largest deceleration's moves no force (ABS holds the tyres
+  at their peak), so it is released at once and the jerk limit counts from below it. One pedal
+  at a time: a pedal is commanded only once the other's (jerk limited) command is back to zero
+  (an emergency drops the throttle at once). At a standstill with a standing
+  reference the brake holds the car.
 
 Both modes are compiled pure functions (:func:`pid_update`, :func:`production_step`), used by the
 closed loop through :class:`SpeedPID` and by the swarm tuner's batch simulation alike.
@@ -250,9 +254,22 @@ def production_step(state, error, v_ref, a_ref, v, grade, kp_, ki_, kd_, law, ts
             _jerk_limited(throttle, state[THROTTLE_EST], car.throttle_tau, drive_max, car.mass_kg, j_up, j_down), 0.0
         )
         if u > -emergency:  # an emergency brakes at once
-            brake = max(
-                _jerk_limited(brake, state[BRAKE_EST], car.brake_tau, brake_per_mpa, car.mass_kg, j_down, j_up), 0.0
-            )
+            # Pressure beyond the largest deceleration's (a full stop, ABS at the tyres' peak)
+            # moves no force along, so releasing it is no jerk: the limit counts from there.
+            # Above it, the command brings the estimate down to it in one step (dead beat).
+            est, felt = state[BRAKE_EST], -wheel_force_demand(-d_max, v, grade, car) / brake_per_mpa
+            brake = _jerk_limited(brake, min(est, felt), car.brake_tau, brake_per_mpa, car.mass_kg, j_down, j_up)
+            brake = max(brake, 0.0)
+            if est > felt:
+                brake = min(brake, max(est + (felt - est) / (1.0 - math.exp(-ts / car.brake_tau)), 0.0))
+            # One pedal at a time: the other one's release (itself jerk limited) comes first, or
+            # the two fight and their sum's jerk is twice the limit.
+            if mode == BRAKE and throttle > 0.0:
+                brake = 0.0
+        else:
+            throttle = 0.0
+        if mode == DRIVE and brake > 0.0:
+            throttle = 0.0
     # The actuators' lags held over one sample (exact for a first order lag and a held command).
     state[THROTTLE_EST] += (throttle - state[THROTTLE_EST]) * (1.0 - math.exp(-ts / car.throttle_tau))
     state[BRAKE_EST] += (brake - state[BRAKE_EST]) * (1.0 - math.exp(-ts / car.brake_tau))

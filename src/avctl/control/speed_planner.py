@@ -215,11 +215,14 @@ class SpeedPlanner:
         # ahead (the preview is for the pedal lags in bends: it would stop the car short of a stop).
         self._reference = None
         if scenario.speed_along == "s":
-            # A car that starts faster than its reference brings it down at the planned deceleration.
+            # A car that starts faster than its reference brings it down at the planned deceleration
+            # (behind the start the initial speed: the passes' acceleration limit would otherwise
+            # carry a lower reference from behind the car up to it).
             x0, y0, _ = scenario.initial_pose()
             s0 = path.project(x0, y0).s_m
-            slowing = np.sqrt(np.maximum(scenario.v0**2 - 2 * self.settings.decel_max_mps2 * (self.s - s0), 0.0))
-            self._reference = np.maximum(scenario.speed_mps(self.s), np.where(self.s >= s0, slowing, 0.0))
+            ds_ahead = np.maximum(self.s - s0, 0.0)
+            slowing = np.sqrt(np.maximum(scenario.v0**2 - 2 * self.settings.decel_max_mps2 * ds_ahead, 0.0))
+            self._reference = np.maximum(scenario.speed_mps(self.s), slowing)
         self._bank = scenario.bank_rad(self.s)
         self.replan(mu)
 
@@ -237,6 +240,31 @@ class SpeedPlanner:
     def limit(self, s: float) -> float:
         """The planner's cap at arc length ``s`` [m/s]."""
         return float(np.interp(s, self.s, self.v_limit))
+
+    def cap_to_arrive(self, s0: float, s1: float, duration_s: float) -> float:
+        """The speed cap ``c`` with which driving the plan ``min(v_limit, c)`` from ``s0`` to
+        ``s1`` takes ``duration_s`` [m/s]; ``inf`` when even the uncapped plan takes that long
+        (the cap would only make the car later). Exact on the planner's grid: with the cells'
+        speeds sorted, the time ``T(c) = sum w_i / min(v_i, c)`` is piecewise ``a + b / c``."""
+        i0, i1 = np.searchsorted(self.s, [s0, s1])
+        if i1 <= i0 or duration_s <= 0.0:
+            return math.inf
+        edges = np.concatenate([[s0], self.s[i0:i1], [s1]])
+        w = np.diff(edges)
+        v = np.maximum(np.interp(0.5 * (edges[:-1] + edges[1:]), self.s, self.v_limit), self.settings.min_speed_mps)
+        order = np.argsort(v)
+        v, w = v[order], w[order]
+        slow = np.concatenate([[0.0], np.cumsum(w / v)])  # the time of the cells below each speed
+        rest = np.concatenate([np.cumsum(w[::-1])[::-1], [0.0]])  # the length of those at or above
+        if slow[-1] >= duration_s:
+            return math.inf
+        # T at each breakpoint c = v_j falls with j; find the last j with T(v_j) >= duration.
+        t_at = slow[:-1] + rest[:-1] / v
+        j = int(np.searchsorted(-t_at, -duration_s, side="right")) - 1
+        if j < 0:  # slower than the slowest cell everywhere
+            return float(rest[0] / duration_s)
+        # Between v_j and v_j+1 cells 0..j drive their own speed, the rest the cap.
+        return float(rest[j + 1] / max(duration_s - slow[j + 1], 1e-9))
 
     def speed(self, t: float, s: float) -> float:
         """The planned speed at time ``t`` for a car at ``s``: the scenario's reference, capped by

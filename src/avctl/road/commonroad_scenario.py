@@ -5,8 +5,9 @@ Read with ``commonroad-io``; the first planning problem poses the question:
 * **Start.** The car starts exactly at the planning problem's initial state: position, orientation,
   speed (a standing start included), yaw rate and side slip.
 * **Route.** ``commonroad-route-planner`` (the CommonRoad team's) plans the lanelet routes from
-  the lanelets under the start to the goal and picks the shortest one with the fewest lane changes
-  whose start matches the car's heading. A start on no lanelet routes from the nearest lanelet
+  the lanelets under the start to the goal and picks, of those that run the car's way and whose
+  corners the car can brake for from its initial speed, the one with the fewest lane changes,
+  then the shortest. A start on no lanelet routes from the nearest lanelet
   that runs the car's way; the car drives onto it.
 * **Reference path.** The route's centre line, from just behind the car (a car more than
   ``JOIN_DISTANCE_M`` off it first joins it along a tangent curve), smoothed until its radius
@@ -67,6 +68,13 @@ STANDING_MPS = 1.0
 """An initial speed below this is a standing start for the reference speed's choice [m/s]."""
 GOAL_ON_PATH_M = 3.5
 """A goal region whose centre lies within this of the path is on the route (a lane's width) [m]."""
+ROUTE_HEADING_MAX_RAD = math.pi / 4
+"""A candidate route whose direction where the car meets it differs more runs across the car."""
+ROUTE_DECEL_MPS2 = 3.0
+"""A candidate route whose corners ask more braking of the initial speed than this is taken only
+when every route does (a firm but ordinary stop) [m/s^2]."""
+ROUTE_LATERAL_ACCEL_MPS2 = 4.0
+"""Lateral acceleration at which the route choice takes the corners (a brisk driver's) [m/s^2]."""
 DEFAULT_LIMIT_KPH = {"urban": 50.0, "country": 100.0, "highway": 130.0, "interstate": 130.0}
 """Speed limit of a lanelet without a MAX_SPEED sign, by its type [km/h]."""
 
@@ -151,8 +159,9 @@ def _routing_problem(network: Any, problem: Any, start: StartState, file: FsPath
     return moved
 
 
-def _route(network: Any, problem: Any, file: FsPath) -> Any:
-    """The reference path object of commonroad-route-planner for the planning problem."""
+def _route(network: Any, problem: Any, start: StartState, file: FsPath) -> Any:
+    """The reference path object of commonroad-route-planner for the planning problem: of its
+    candidates, the one :func:`_route_key` ranks first."""
     try:
         from commonroad_route_planner.reference_path_planner import ReferencePathPlanner
         from commonroad_route_planner.route_planner import RoutePlanner
@@ -162,9 +171,54 @@ def _route(network: Any, problem: Any, file: FsPath) -> Any:
         with _quiet():
             routes = RoutePlanner(network, problem, logging_level=logging.CRITICAL).plan_routes()
             planner = ReferencePathPlanner(network, problem, routes, logging_level=logging.CRITICAL)
-            return planner.plan_shortest_reference_path(retrieve_shortest=True, consider_least_lance_changes=True)
+            candidates = planner.plan_all_reference_paths()[0]
     except (ValueError, KeyError, IndexError) as exc:
         raise ScenarioError(f"{file}: no route from the start to the goal ({exc})") from None
+    candidates = [c for c in candidates if len(np.asarray(c.reference_path)) >= 2]
+    if not candidates:
+        raise ScenarioError(f"{file}: no route from the start to the goal")
+    return min(candidates, key=lambda c: _route_key(c, start))
+
+
+def _route_key(route: Any, start: StartState) -> tuple[bool, bool, int, float]:
+    """Rank of a candidate route, best first: one that runs the car's way (heading within
+    ``ROUTE_HEADING_MAX_RAD`` where the car meets it), that the car can enter from its initial
+    speed braking no harder than ``ROUTE_DECEL_MPS2`` for corners taken at
+    ``ROUTE_LATERAL_ACCEL_MPS2``, then the fewest lane changes, then the shortest. Without the
+    second test a goal that is only a time interval picks the shortest route, even a hairpin that
+    begins under a fast car."""
+    xy = np.asarray(route.reference_path, dtype=float)
+    length = _arc_lengths(xy)
+    s_car, _ = _foot(xy, np.array([start.x_m, start.y_m]))
+    i = int(np.clip(np.searchsorted(length, s_car), 1, len(xy) - 1))
+    heading = math.atan2(*(xy[i] - xy[i - 1])[::-1])
+    wrong_way = abs(math.remainder(heading - start.psi_rad, 2 * math.pi)) > ROUTE_HEADING_MAX_RAD
+    return (
+        wrong_way,
+        _entry_decel(xy, length, s_car, start.speed_mps) > ROUTE_DECEL_MPS2,
+        int(route.num_lane_change_actions),
+        float(length[-1]),
+    )
+
+
+def _entry_decel(xy: np.ndarray, length: np.ndarray, s_car: float, v0: float) -> float:
+    """The deceleration the route's corners ahead ask of a car at ``s_car`` driving ``v0``:
+    max over points ahead of (v0^2 - a_lat / kappa) / (2 ds) [m/s^2]; the curvature from the
+    circle through neighbouring points 2 m apart."""
+    if len(xy) < 3:
+        return 0.0
+    s = np.arange(0.0, length[-1], 2.0)
+    pts = np.column_stack([np.interp(s, length, xy[:, 0]), np.interp(s, length, xy[:, 1])])
+    if len(pts) < 3:
+        return 0.0
+    a, b = pts[1:-1] - pts[:-2], pts[2:] - pts[1:-1]
+    cross = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+    chord = np.hypot(*(pts[2:] - pts[:-2]).T)
+    kappa = 2.0 * np.abs(cross) / np.maximum(np.hypot(*a.T) * np.hypot(*b.T) * chord, 1e-9)
+    ahead = s[1:-1] > s_car
+    v_corner_sq = ROUTE_LATERAL_ACCEL_MPS2 / np.maximum(kappa[ahead], 1e-9)
+    ds = np.maximum(s[1:-1][ahead] - s_car, 1.0)
+    return float(np.max((v0**2 - v_corner_sq) / (2.0 * ds), initial=0.0))
 
 
 def _smoothed_path(xy: np.ndarray, turning_radius_m: float, file: FsPath) -> Path:
@@ -456,7 +510,7 @@ def load_commonroad(file: str | FsPath, turning_radius_m: float = 4.2, speed_kph
     problem = problems.planning_problem_dict[min(problems.planning_problem_dict)]
     start = _start_state(file, problem.initial_state)
     network = cr.lanelet_network
-    route = _route(network, _routing_problem(network, problem, start, file), file)
+    route = _route(network, _routing_problem(network, problem, start, file), start, file)
     ref_xy = np.asarray(route.reference_path, dtype=float)
     path = _smoothed_path(_path_points(ref_xy, start), turning_radius_m, file)
     goal = _goal(problem.goal, float(cr.dt))

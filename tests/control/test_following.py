@@ -1,0 +1,61 @@
+"""The following policy on a straight road: who is a lead, who is a crossing target, who is neither."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from avctl.control.following import Follower, FollowSettings
+from avctl.road.path import Path
+from avctl.road.traffic import RoadUser, Traffic
+
+ROAD = Path(np.linspace(0.0, 300.0, 61), np.zeros(61))
+FRONT_M, WIDTH_M = 2.5, 1.8
+
+
+def mover(uid, kind, x0, y0, psi, v, length=2.0, width=0.7, duration=10.0, dt=0.1):
+    t = np.arange(0.0, duration, dt)
+    return RoadUser(
+        uid, kind, length, width, t, x0 + v * t * math.cos(psi), y0 + v * t * math.sin(psi), np.full_like(t, psi),
+        np.full_like(t, v),
+    )  # fmt: skip
+
+
+def follower(*users):
+    return Follower(FollowSettings(), Traffic(tuple(users)), ROAD, FRONT_M, WIDTH_M)
+
+
+def test_a_pedestrian_about_to_cross_ahead_is_a_standing_target_where_it_enters():
+    # 40 m ahead, 4 m to the left, walking across at 1.5 m/s: it enters the corridor within 3 s.
+    walker = mover(1, "pedestrian", 40.0, 4.0, -math.pi / 2, 1.5, length=0.5, width=0.5)
+    lead = follower(walker).lead(0.0, 0.0)
+    assert lead is not None and lead.user.id == 1 and lead.speed_mps == 0.0
+    assert lead.gap_m == pytest.approx(40.0 - FRONT_M - 0.25, abs=0.1)
+
+
+def test_a_pedestrian_walking_away_from_the_road_is_no_target():
+    walker = mover(1, "pedestrian", 40.0, 4.0, math.pi / 2, 1.5, length=0.5, width=0.5)
+    assert follower(walker).lead(0.0, 0.0) is None
+
+
+def test_a_cyclist_riding_along_beside_the_car_is_not_a_standing_target():
+    # Just behind the car's reference point, at the lane's edge, slower than the car: the car
+    # passes it. Its trajectory enters the corridor ahead of the car's *current* position, which
+    # once made it a target to stop for where no stop could help.
+    cyclist = mover(2, "bicycle", -2.0, -1.4, 0.0, 7.5)
+    assert follower(cyclist).lead(0.0, 0.0) is None
+
+
+def test_a_cyclist_riding_ahead_in_the_corridor_is_followed_at_its_speed():
+    cyclist = mover(2, "bicycle", 30.0, -1.0, 0.0, 5.0)
+    lead = follower(cyclist).lead(0.0, 0.0)
+    assert lead is not None and lead.speed_mps == pytest.approx(5.0)
+    assert lead.gap_m == pytest.approx(30.0 - FRONT_M - 1.0, abs=0.1)
+
+
+def test_a_crossing_that_enters_beside_the_car_is_no_target():
+    # A pedestrian entering the corridor next to the car's side: braking cannot help.
+    walker = mover(3, "pedestrian", 1.0, 3.0, -math.pi / 2, 1.5, length=0.5, width=0.5)
+    assert follower(walker).lead(0.0, 0.0) is None
