@@ -12,7 +12,9 @@ from avctl.config import from_dict
 from avctl.errors import ConfigError, ScenarioError
 from avctl.road.library import (
     BUILTINS,
+    CONE_RADIUS_M,
     DESCRIPTIONS,
+    GATE_MARGIN_SHARE,
     falcone_reference,
     general_trace_scale,
     iso3888_1_gates,
@@ -102,6 +104,27 @@ def test_iso_line_takes_a_car_through_its_gates_without_a_cone():
         assert sc.path.length_m == pytest.approx(60.0 + gates[-1].x_end_m + 50.0, abs=1.0)
         shifted = exact.assign(y_m=exact.y_m + 0.12)
         assert cones_hit(shifted, sc.cones, car) > 0  # the margins are tight, as the standard's are
+        # Each gate's cones keep GATE_MARGIN_SHARE of its spare width from the body: room for the
+        # tracking error, more where the gate is wider.
+        for gate in gates:
+            spare = 0.5 * (gate.width_m - car.width_m) - CONE_RADIUS_M
+            clear = _body_clearance(exact, sc.cones[np.abs(sc.cones[:, 0] - 60.0 - gate.x_start_m) < 1e-6], car)
+            assert clear >= GATE_MARGIN_SHARE * spare - 0.005, (name, gate)
+
+
+def _body_clearance(trace, cones, car):
+    """Least distance between the body's rectangle and the cones' bases along ``trace`` [m]."""
+    front = car.cg_to_front_axle_m + car.front_overhang_m
+    rear = front - car.length_m
+    c, s = np.cos(trace.psi_rad.to_numpy()), np.sin(trace.psi_rad.to_numpy())
+    best = np.inf
+    for cx, cy in cones:
+        dx, dy = cx - trace.x_m.to_numpy(), cy - trace.y_m.to_numpy()
+        lon, lat = dx * c + dy * s, -dx * s + dy * c
+        beside = (lon > rear - CONE_RADIUS_M) & (lon < front + CONE_RADIUS_M)
+        if beside.any():
+            best = min(best, float(np.min(np.abs(lat[beside]))) - 0.5 * car.width_m - CONE_RADIUS_M)
+    return best
 
 
 def test_urban_builtins_have_their_radius():

@@ -11,6 +11,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path as FsPath
+from typing import NamedTuple
 
 import numpy as np
 import pandas as pd
@@ -20,6 +21,7 @@ from avctl.road.path import Path, from_curvature
 from avctl.road.profile import Profile
 from avctl.road.scenario import KPH, Scenario, ScenarioOptions, load_scenario_file
 from avctl.road.wind import Wind
+from avctl.vehicle.params import VehicleParams, load_vehicle
 
 # The paper's figures (PAPER.md's table, re-derived by the data README from the authors' files).
 PAPER_LANE_CHANGE = {
@@ -51,7 +53,7 @@ def _wind_from_trace(t: np.ndarray, speed_kph: np.ndarray, from_deg: np.ndarray)
     return Wind(Profile(t, speed_kph * KPH, "wind speed"), Profile(t, np.deg2rad(from_deg), "wind direction"))
 
 
-def paper_lane_change(opts: ScenarioOptions, car_width_m: float) -> Scenario:
+def paper_lane_change(opts: ScenarioOptions, car: CarShape) -> Scenario:
     df = pd.read_csv(trace_path("kebbati_ecc2022_dlc_100hz.csv"))
     t = df["t_s"].to_numpy()
     return Scenario(
@@ -109,15 +111,31 @@ def _paper_general(scale_geometry: bool) -> Scenario:
     )
 
 
-def paper_general(opts: ScenarioOptions, car_width_m: float) -> Scenario:
+def paper_general(opts: ScenarioOptions, car: CarShape) -> Scenario:
     return _paper_general(scale_geometry=True)
 
 
-def paper_general_raw(opts: ScenarioOptions, car_width_m: float) -> Scenario:
+def paper_general_raw(opts: ScenarioOptions, car: CarShape) -> Scenario:
     return _paper_general(scale_geometry=False)
 
 
 # ---- ISO 3888 gated tracks ---------------------------------------------------------------------
+
+
+class CarShape(NamedTuple):
+    """The car under test as a cone track sees it: width, its front and rear ends ahead of and
+    behind the reference point (the CG), and the CG's distance to the rear axle (the lever of its
+    kinematic side slip) [m]."""
+
+    width_m: float
+    front_m: float
+    rear_m: float
+    cg_to_rear_axle_m: float
+
+    @classmethod
+    def of(cls, car: VehicleParams) -> CarShape:
+        front = car.cg_to_front_axle_m + car.front_overhang_m
+        return cls(car.width_m, front, car.length_m - front, car.cg_to_rear_axle_m)
 
 
 @dataclass(frozen=True)
@@ -158,27 +176,25 @@ def iso3888_2_gates(car_width_m: float) -> list[Gate]:
     return [Gate(0.0, 12.0, 0.0, w1), Gate(25.5, 36.5, w1 + 1.0, w1 + 1.0 + w3), Gate(49.0, 61.0, 0.0, w5)]
 
 
-GATE_MARGIN_M = 0.05
-"""Clearance the car's body keeps from a cone's base on the ISO reference line [m]."""
+GATE_MARGIN_SHARE = 0.3
+"""Share of a gate's spare width (each side, beyond the car and the cones' bases) that the car's
+body keeps clear on the ISO reference line: the rest is the tracking's."""
 CURVATURE_RATE_LENGTH_M = 5.0
 """Weight of the curvature rate against the curvature in the ISO line's objective: a length [m]."""
-LR_M = 1.6
-"""CG to rear axle of the car the ISO line is laid for [m] (the kinematic side slip's lever)."""
 CONE_RADIUS_M = 0.15
 """Base radius of a traffic cone [m] (the cones-hit metric's)."""
 
 
-def _gated_path(
-    gates: list[Gate], car: tuple[float, float, float], approach_m: float = 60.0, exit_m: float = 50.0
-) -> Path:
+def _gated_path(gates: list[Gate], car: CarShape, approach_m: float = 60.0, exit_m: float = 50.0) -> Path:
     """The minimum-curvature line through the gates (ISO 3888), straight before and after.
 
-    ``car`` is (width, front, rear): the car's width and the distances from its reference point to
-    its front and rear ends [m]. On a 0.5 m grid along the track, the line's offset y(x) minimises
+    ``car``: the car under test. On a 0.5 m grid along the track, the line's offset y(x) minimises
     the summed squared second difference (its curvature, for the small slopes of a lane change)
-    while the car's body, a rectangle, keeps ``GATE_MARGIN_M`` from every cone's base inside each
-    gate: the body's centre line at ``l`` ahead of the reference point lies at
-    ``y + l (y' - l_r y'')`` (the body turned from the tangent by its kinematic side slip), for l
+    while the car's body, a rectangle, keeps ``GATE_MARGIN_SHARE`` of the gate's spare width
+    from every cone's base inside each gate: the body's centre line at ``l`` ahead of the reference point lies at
+    ``y + l (y' - l_r y'')`` (the body turned from the tangent by its kinematic side slip; the
+    steady one of the linear bicycle at 80 km/h, of the other sign, measured worse: the body's
+    slip lags the curvature through a lane change), for l
     every 0.6 m along it, each within the gate's edges less half the width, the cone's radius and
     the margin. The objective also weighs the curvature's rate over ``CURVATURE_RATE_LENGTH_M``,
     so that the curvature, and the steering, change smoothly where the line meets a gate. The
@@ -188,12 +204,16 @@ def _gated_path(
     """
     import daqp
 
-    width, front, rear = car
+    width, front, rear = car.width_m, car.front_m, car.rear_m
+    lever = car.cg_to_rear_axle_m
     dx = 0.5
     x = np.arange(gates[0].x_start_m - approach_m, gates[-1].x_end_m + exit_m + dx, dx)
     n = x.size
-    inset = 0.5 * width + CONE_RADIUS_M + GATE_MARGIN_M
-    bands = [(g.x_start_m, g.x_end_m, g.y_right_m + inset, g.y_left_m - inset) for g in gates]
+    bands = []
+    for g in gates:
+        spare = 0.5 * (g.width_m - width) - CONE_RADIUS_M  # each side, the car centred in the gate
+        inset = 0.5 * width + CONE_RADIUS_M + max(GATE_MARGIN_SHARE * spare, 0.0)
+        bands.append((g.x_start_m, g.x_end_m, g.y_right_m + inset, g.y_left_m - inset))
     bands = [(-np.inf, gates[0].x_start_m, *bands[0][2:]), *bands, (gates[-1].x_end_m, np.inf, *bands[-1][2:])]
     if any(lo > hi for *_, lo, hi in bands):
         raise ScenarioError(f"ISO gates narrower than a car {width:g} m wide with its margins")
@@ -208,9 +228,9 @@ def _gated_path(
                     row = np.zeros(n)
                     row[i] = 1.0
                     # The body turned from the tangent by its kinematic side slip l_r kappa ~ l_r y''.
-                    row[i + 1] += ell / (2 * dx) - ell * LR_M / dx**2
-                    row[i] += 2 * ell * LR_M / dx**2
-                    row[i - 1] -= ell / (2 * dx) + ell * LR_M / dx**2
+                    row[i + 1] += ell / (2 * dx) - ell * lever / dx**2
+                    row[i] += 2 * ell * lever / dx**2
+                    row[i - 1] -= ell / (2 * dx) + ell * lever / dx**2
                     rows.append(row)
                     lower.append(lo)
                     upper.append(hi)
@@ -240,30 +260,29 @@ def _cones(gates: list[Gate], x_shift: float, spacing_m: float = 3.0) -> np.ndar
 
 
 def _iso(
-    name: str, gates: list[Gate], car_width_m: float, default_kph: float, opts: ScenarioOptions, description: str
+    name: str, gates: list[Gate], car: CarShape, default_kph: float, opts: ScenarioOptions, description: str
 ) -> Scenario:
     approach = 60.0
-    # The body's ends from the reference point (the CG): a mid-size sedan's 2.4 m either way.
-    path = _gated_path(gates, (car_width_m, 2.4, 2.4), approach)
+    path = _gated_path(gates, car, approach)
     return _to_the_end(name, description, path, opts, default_kph, ("speed_kph",), _cones(gates, approach))
 
 
-def iso3888_1(opts: ScenarioOptions, car_width_m: float) -> Scenario:
+def iso3888_1(opts: ScenarioOptions, car: CarShape) -> Scenario:
     return _iso(
         "iso3888-1",
-        iso3888_1_gates(car_width_m),
-        car_width_m,
+        iso3888_1_gates(car.width_m),
+        car,
         80.0,
         opts,
         "ISO 3888-1 double lane change, cone gates from the car's width, 80 km/h",
     )
 
 
-def iso3888_2(opts: ScenarioOptions, car_width_m: float) -> Scenario:
+def iso3888_2(opts: ScenarioOptions, car: CarShape) -> Scenario:
     return _iso(
         "iso3888-2",
-        iso3888_2_gates(car_width_m),
-        car_width_m,
+        iso3888_2_gates(car.width_m),
+        car,
         70.0,
         opts,
         "ISO 3888-2 obstacle avoidance, cone gates from the car's width, 70 km/h",
@@ -280,7 +299,7 @@ def falcone_reference(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return y, psi
 
 
-def falcone_dlc(opts: ScenarioOptions, car_width_m: float) -> Scenario:
+def falcone_dlc(opts: ScenarioOptions, car: CarShape) -> Scenario:
     x = np.arange(0.0, 160.0, 0.25)
     v = (opts.speed_kph or 54.0) * KPH
     path = Path(x, falcone_reference(x)[0])
@@ -295,7 +314,7 @@ def falcone_dlc(opts: ScenarioOptions, car_width_m: float) -> Scenario:
     )
 
 
-def circle(opts: ScenarioOptions, car_width_m: float) -> Scenario:
+def circle(opts: ScenarioOptions, car: CarShape) -> Scenario:
     r = opts.radius_m or 50.0
     v = (opts.speed_kph or 50.0) * KPH
     a = np.linspace(-math.pi / 2, -math.pi / 2 + 1.5 * 2 * math.pi, 600)
@@ -311,7 +330,7 @@ def circle(opts: ScenarioOptions, car_width_m: float) -> Scenario:
     )
 
 
-def straight(opts: ScenarioOptions, car_width_m: float) -> Scenario:
+def straight(opts: ScenarioOptions, car: CarShape) -> Scenario:
     if opts.speed_kph is not None:
         speed = Profile.constant(opts.speed_kph * KPH, "speed")
     else:
@@ -353,7 +372,7 @@ def _to_the_end(
     )
 
 
-def junction_turn(opts: ScenarioOptions, car_width_m: float) -> Scenario:
+def junction_turn(opts: ScenarioOptions, car: CarShape) -> Scenario:
     """A right-angle junction turn: 30 m straight, a 90 deg arc between two short clothoids
     (2 m each), 30 m straight; 50 km/h asked, the planner sets what the turn allows."""
     r = opts.radius_m or 6.0
@@ -364,7 +383,7 @@ def junction_turn(opts: ScenarioOptions, car_width_m: float) -> Scenario:
     return _to_the_end("junction-turn", description, path, opts, 50.0, ("speed_kph", "radius_m"))
 
 
-def s_bend(opts: ScenarioOptions, car_width_m: float) -> Scenario:
+def s_bend(opts: ScenarioOptions, car: CarShape) -> Scenario:
     """An S-bend: two opposite 90 deg arcs of the same radius, joined by clothoids (4 m each)."""
     r = opts.radius_m or 10.0
     ramp = 4.0
@@ -386,7 +405,7 @@ def s_bend(opts: ScenarioOptions, car_width_m: float) -> Scenario:
     return _to_the_end("s-bend", description, path, opts, 50.0, ("speed_kph", "radius_m"))
 
 
-BUILTINS: dict[str, Callable[[ScenarioOptions, float], Scenario]] = {
+BUILTINS: dict[str, Callable[[ScenarioOptions, CarShape], Scenario]] = {
     "paper-lane-change": paper_lane_change,
     "paper-general": paper_general,
     "paper-general-raw": paper_general_raw,
@@ -414,13 +433,16 @@ DESCRIPTIONS = {
 
 
 def load_scenario(
-    name_or_file: str, opts: ScenarioOptions | None = None, car_width_m: float = 1.85, turning_radius_m: float = 4.2
+    name_or_file: str, opts: ScenarioOptions | None = None, car: CarShape | None = None, turning_radius_m: float = 4.2
 ) -> Scenario:
     """A built-in scenario by name or a scenario TOML or CommonRoad file by path, with ``opts``
-    applied; ``turning_radius_m``: the controller's car's, which a CommonRoad route is smoothed to."""
+    applied; ``car``: the outline of the car under test (ISO 3888's gates and line are laid for
+    it; the paper's sedan by default); ``turning_radius_m``: the controller's car's, which a
+    CommonRoad route is smoothed to."""
     opts = opts or ScenarioOptions()
+    car = car or CarShape.of(load_vehicle())
     if name_or_file in BUILTINS:
-        scenario = BUILTINS[name_or_file](opts, car_width_m)
+        scenario = BUILTINS[name_or_file](opts, car)
     elif name_or_file.endswith(".toml"):
         scenario = load_scenario_file(name_or_file)
     elif name_or_file.endswith((".xml", ".pb")):

@@ -20,7 +20,7 @@ from avctl.control.factory import build_controller
 from avctl.control.interfaces import Controller, StepInfo
 from avctl.control.stability import kinematic_sideslip_rad
 from avctl.errors import DivergenceError
-from avctl.road.library import load_scenario
+from avctl.road.library import CarShape, load_scenario
 from avctl.road.path import Projection
 from avctl.road.scenario import Scenario
 from avctl.sim.metrics import compute_metrics
@@ -300,4 +300,4 @@ def scenario_for(name_or_file: str, cfg: RunConfig) -> Scenario:
     route smoothed to the controller's car's turning radius."""
     car = cfg.nominal.vehicle
     turning_radius = car.wheelbase_m / math.tan(car.steer_max_rad)
-    return load_scenario(name_or_file, cfg.scenario, cfg.vehicle.width_m, turning_radius)
+    return load_scenario(name_or_file, cfg.scenario, CarShape.of(cfg.vehicle), turning_radius)
