@@ -97,7 +97,9 @@ def test_cones_hit_counts_the_footprint():
     straight = pd.DataFrame({"t_s": x / 20.0, "x_m": x, "y_m": np.full_like(x, 3.5), "psi_rad": 0.0 * x})
     assert cones_hit(straight, sc.cones, car) == 9 + 11
     px, py = sc.path.position(x)
-    on_path = pd.DataFrame({"t_s": x / 20.0, "x_m": px, "y_m": py, "psi_rad": sc.path.heading_at(x)})
+    # On the line, the body turned by the kinematic side slip it is laid for: no cone.
+    psi = sc.path.heading_at(x) - np.arctan(car.cg_to_rear_axle_m * sc.path.curvature_at(x))
+    on_path = pd.DataFrame({"t_s": x / 20.0, "x_m": px, "y_m": py, "psi_rad": psi})
     assert cones_hit(on_path, sc.cones, car) == 0
 
 
