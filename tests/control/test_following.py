@@ -59,3 +59,21 @@ def test_a_crossing_that_enters_beside_the_car_is_no_target():
     # A pedestrian entering the corridor next to the car's side: braking cannot help.
     walker = mover(3, "pedestrian", 1.0, 3.0, -math.pi / 2, 1.5, length=0.5, width=0.5)
     assert follower(walker).lead(0.0, 0.0) is None
+
+
+def test_a_car_that_may_cross_is_yielded_to_only_in_the_corridor():
+    # 20 m ahead, 15 m to the left, crossing at 10 m/s: no target until it is in the corridor
+    # (the map does not say who has the right of way); then it is one.
+    crosser = mover(4, "car", 20.0, 15.0, -math.pi / 2, 10.0, length=4.5, width=1.8)
+    assert follower(crosser).lead(0.0, 0.0, 10.0) is None
+    lead = follower(crosser).lead(1.5, 0.0, 10.0)
+    assert lead is not None and lead.user.id == 4 and lead.speed_mps == pytest.approx(0.0, abs=1e-9)
+
+
+def test_a_pedestrian_that_will_have_crossed_before_the_car_gets_there_is_no_target():
+    # 60 m ahead at 10 m/s: the car gets there in ~6 s; the pedestrian crossing 2 m to the left at
+    # 2 m/s has left the corridor within 2.5 s.
+    walker = mover(7, "pedestrian", 60.0, 2.5, -math.pi / 2, 2.0, length=0.5, width=0.5)
+    assert follower(walker).lead(0.0, 0.0, 10.0) is None
+    # The same at 25 m/s: the car would be there as it leaves.
+    assert follower(walker).lead(0.0, 0.0, 25.0) is not None

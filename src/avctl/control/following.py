@@ -3,8 +3,9 @@
 Adaptive cruise control with a constant time gap (ours; the paper has no traffic). Each step the
 road users present (:class:`~avctl.road.traffic.Traffic`, read at the current time) are projected
 on the reference path; the nearest one ahead whose footprint reaches into the car's corridor is
-the lead. A pedestrian or cyclist whose own trajectory enters the corridor ahead within
-``preview_s``, moving across the path (not along it), is a standing target where it enters.
+the lead. A road user whose own trajectory enters the corridor ahead within ``preview_s``,
+moving across the path (not along it), is a standing target where it enters: unless it will
+have crossed well before the car gets there. A vehicle is yielded to once in the corridor.
 With the bumper-to-bumper gap ``g`` and the lead's speed
 along the path ``v_l``, the desired gap is ``g* = d_0 + T v`` and the speed to track
 
@@ -34,6 +35,10 @@ STANDING_LEAD_MPS = 0.5
 """A lead slower than this is treated as standing [m/s]."""
 ALONG_MAX_RAD = math.radians(30.0)
 """A moving pedestrian or cyclist heading within this of the path runs along it, not across."""
+CROSSING_STEP_S = 0.25
+"""Time step at which a pedestrian's or cyclist's trajectory is read for a crossing [s]."""
+CROSSING_CLEAR_S = 1.0
+"""Time the car and a crossing road user keep between them at the crossing [s]."""
 FINAL_APPROACH_DECEL_MPS2 = 0.5
 """Deceleration of the last metres up to a standing lead [m/s^2] (a gentle stop)."""
 
@@ -104,22 +109,23 @@ class Follower:
     def reset(self) -> None:
         self.v_last: float | None = None
 
-    def lead(self, t: float, s_ego: float) -> Lead | None:
-        """The nearest road user in the car's way ahead at time ``t``, or None."""
+    def lead(self, t: float, s_ego: float, v_ego: float = 0.0) -> Lead | None:
+        """The nearest road user in the car's way ahead at time ``t`` for a car at ``s_ego``
+        driving ``v_ego``, or None."""
         s = self.settings
         if not s.enabled or not len(self.traffic):
             return None
-        found = self._nearest(t, s_ego)
+        found = self._nearest(t, s_ego, max(v_ego, 0.0))
         if found is None:
             self.v_last = None
         return found
 
-    def _nearest(self, t: float, s_ego: float) -> Lead | None:
+    def _nearest(self, t: float, s_ego: float, v_ego: float) -> Lead | None:
         best: Lead | None = None
         for user, (x, y, psi, v) in self.traffic.at(t):
             found = self._in_the_way(user, x, y, psi, v, s_ego)
-            if found is None and user.vulnerable:
-                found = self._crossing(user, t, s_ego)
+            if found is None and user.vulnerable and v >= STANDING_LEAD_MPS:
+                found = self._crossing(user, t, s_ego, v_ego)
             if found is not None and (best is None or found.gap_m < best.gap_m):
                 best = found
         return best
@@ -138,21 +144,38 @@ class Follower:
         gap = p.s_m - s_ego - self.front_m - along
         return Lead(user, gap, max(v * math.cos(rel), 0.0))
 
-    def _crossing(self, user: RoadUser, t: float, s_ego: float) -> Lead | None:
+    def _crossing(self, user: RoadUser, t: float, s_ego: float, v_ego: float) -> Lead | None:
         """A pedestrian or cyclist whose trajectory enters the corridor ahead of the car's front
-        within the preview, moving across the path. One riding along it is no crossing: ahead,
-        in the corridor, it is a lead; beside or behind the car, it is being passed or passes."""
+        within the preview, moving across the path: a standing target where it enters. One moving
+        along it is no crossing: ahead, in the corridor, it is a lead; beside or behind the car,
+        it is being passed or passes. None either when, at the car's present speed, it will have
+        left the corridor ``CROSSING_CLEAR_S`` before the car's front gets there.
+
+        Vehicles crossing are yielded to only once in the corridor (:meth:`_in_the_way`): without
+        the right of way, which the map does not say, a preview of every car that may pull out
+        stops the car for those that would wait for it (measured: two CommonRoad files lost their
+        goals to it)."""
         now = user.state(t)
         if now is None or _runs_along(self.path, now, s_ego):
             return None
-        for k in range(1, 1 + round(self.settings.preview_s / 0.5)):
-            state = user.state(t + 0.5 * k)
+        entry: Lead | None = None
+        leaves = math.inf
+        for k in range(1, 1 + round(self.settings.preview_s / CROSSING_STEP_S)):
+            state = user.state(t + CROSSING_STEP_S * k)
             if state is None:
-                return None
+                break
             found = self._in_the_way(user, state[0], state[1], state[2], 0.0, s_ego)
-            if found is not None:
-                return found if found.gap_m > 0.0 else None
-        return None
+            if entry is None and found is not None:
+                entry = found
+            elif entry is not None and found is None:
+                leaves = CROSSING_STEP_S * k
+                break
+        if entry is None or entry.gap_m <= 0.0:  # no crossing, or one beside the car
+            return None
+        # It has crossed CROSSING_CLEAR_S before the car's front gets there.
+        if v_ego * (leaves + CROSSING_CLEAR_S) < entry.gap_m:
+            return None
+        return entry
 
     def speed(self, lead: Lead, v_ego: float, dt: float) -> float:
         """The speed to track behind ``lead`` [m/s], ``dt`` after the last call [s]."""

@@ -82,7 +82,7 @@ class SpeedControl:
                 last = v if self._goal_cap is None else self._goal_cap
                 self._goal_cap = max(on_time, last - self.planner.settings.decel_max_mps2 * self.ts)
                 v_ref = min(v_ref, self._goal_cap)
-        lead = self.follower.lead(t, s)
+        lead = self.follower.lead(t, s, m.vx_mps)
         if lead is not None:
             v_ref = min(v_ref, self.follower.speed(lead, m.vx_mps, self.ts))
             info.lead_id, info.lead_gap_m, info.lead_speed_mps = lead.user.id, lead.gap_m, lead.speed_mps
