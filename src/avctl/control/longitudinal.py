@@ -50,11 +50,14 @@ class SpeedControl:
             self.planner.replan(self.mu_assumed)
         self._v_ref_prev: float | None = None
         self._goal_cap: float | None = None
+        self._v_plan_prev: float | None = None
+        self._replanned = False
 
     def plan_with(self, mu: float) -> None:
         """Re-plan when the planning friction has moved by ``REPLAN_MU_CHANGE`` since the last plan."""
         if abs(mu - self.planner.mu) > REPLAN_MU_CHANGE * self.planner.mu:
             self.planner.replan(mu)
+            self._replanned = True
 
     def step(self, m: Measurement, t: float, s: float, info: StepInfo) -> tuple[float, float]:
         """Throttle [0-1] and brake pressure [MPa] at station ``s`` [m] and time ``t`` [s]."""
@@ -71,7 +74,17 @@ class SpeedControl:
         capped so that a goal on the path with a time window is not reached early (never a reason to
         go faster than planned), and by the following policy behind the road user ahead."""
         v = max(m.vx_mps, 0.0)
-        v_plan = v_ref = self.planner.speed(t, s)
+        v_plan = self.planner.speed(t, s)
+        if self._replanned and self._v_plan_prev is not None:
+            # A re-plan (a new friction estimate) moves the whole profile at once: the reference
+            # moves to the new plan no faster than the planner's own limits, or the PID's
+            # derivative kicks the pedals (an emergency stop on a slippery road, mid-manoeuvre).
+            ps = self.planner.settings
+            lo = self._v_plan_prev - ps.decel_max_mps2 * self.ts
+            hi = self._v_plan_prev + ps.accel_max_mps2 * self.ts
+            self._replanned = not lo <= v_plan <= hi
+            v_plan = min(max(v_plan, lo), hi)
+        v_ref = self._v_plan_prev = v_plan
         goal = self.scenario.goal
         if goal is not None and goal.s_m is not None and math.isfinite(goal.time_s[1]):
             t_mid = 0.5 * (goal.time_s[0] + goal.time_s[1])

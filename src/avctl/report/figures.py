@@ -191,6 +191,7 @@ def save_figures(results: Sequence[RunResult], directory: str | Path, dpi: int =
     for name, make in FIGURES.items():
         fig = make(results)
         path = d / f"{name}.png"
-        fig.savefig(path, dpi=dpi)
+        # zlib level 1: a third of the default's (6) encoding time, for files ~1.5x the size.
+        fig.savefig(path, dpi=dpi, pil_kwargs={"compress_level": 1})
         paths.append(path)
     return paths
