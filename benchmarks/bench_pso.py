@@ -37,7 +37,9 @@ def objective_for(mode: str, kind: str) -> tuple[SpeedObjective, np.ndarray]:
     sc = load_scenario("paper-lane-change")
     car = cfg.nominal.vehicle
     ts = cfg.sim.sample_time_s
-    profile = speed_profile(sc, nominal_planner(sc, cfg), ts, cfg.nominal.mu, cfg.pid.preview_s(car))
+    profile = speed_profile(
+        sc, nominal_planner(sc, cfg), ts, cfg.nominal.mu, cfg.pid.preview_s(car), cfg.pid.ff_filter_s
+    )
     return SpeedObjective(car, profile, cfg.pid, ts, kind=kind), TuningSettings.for_mode(mode).bounds
 
 

@@ -27,7 +27,7 @@ def objective_for(mode: str, kind: str = "mse"):
     sc = load_scenario("straight")
     pid = PIDSettings(mode=mode)
     car = load_vehicle()
-    profile = speed_profile(sc, SpeedPlanner(sc), 0.1, 1.0, pid.preview_s(car))
+    profile = speed_profile(sc, SpeedPlanner(sc), 0.1, 1.0, pid.preview_s(car), pid.ff_filter_s)
     return SpeedObjective(car, profile, pid, 0.1, kind=kind)
 
 

@@ -191,6 +191,7 @@ def coordinated(
         ts,
         cfg.pid.preview_s(car),
         cfg.pid.emergency_decel_mps2,
+        cfg.pid.ff_filter_s,
     )
     observer = Observer(
         PoseFilter.from_sensors(ts, cfg.plant),

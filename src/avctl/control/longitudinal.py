@@ -4,7 +4,8 @@ The reference is the speed planner's (eq. 12 with acceleration limits, on the no
 planning friction), capped so that a goal with a time window is not reached early (that cap falls
 no faster than the planner's deceleration), and by the
 following policy behind the road user ahead. Its feed-forward acceleration is the planner's,
-previewed by the pedal lag, or, when a cap governs, the cap's own rate of fall. A
+previewed by the pedal lag, or, when a cap governs, the cap's own rate of fall; first-order
+filtered (``pid.feedforward_filter_s``). A
 :class:`~avctl.control.interfaces.LongitudinalLaw` (the PID of eq. 16 by default) turns it into
 throttle and brake.
 """
@@ -37,9 +38,12 @@ class SpeedControl:
         sample_time_s: float,
         preview_s: float,
         emergency_decel_mps2: float,
+        feedforward_filter_s: float = 0.0,
     ) -> None:
         self.scenario, self.planner, self.follower, self.law = scenario, planner, follower, law
         self.ts, self.preview_s, self.emergency_decel = sample_time_s, preview_s, emergency_decel_mps2
+        # The feed-forward's first-order filter: its share of the gap closed per step.
+        self._ff_gain = 1.0 - math.exp(-sample_time_s / feedforward_filter_s) if feedforward_filter_s > 0 else 1.0
         self.mu_assumed = planner.mu
         self.reset()
 
@@ -52,6 +56,7 @@ class SpeedControl:
         self._goal_cap: float | None = None
         self._v_plan_prev: float | None = None
         self._replanned = False
+        self._a_ff: float | None = None
 
     def plan_with(self, mu: float) -> None:
         """Re-plan when the planning friction has moved by ``REPLAN_MU_CHANGE`` since the last plan."""
@@ -62,6 +67,8 @@ class SpeedControl:
     def step(self, m: Measurement, t: float, s: float, info: StepInfo) -> tuple[float, float]:
         """Throttle [0-1] and brake pressure [MPa] at station ``s`` [m] and time ``t`` [s]."""
         v_ref, a_ff = self.reference(m, t, s, info)
+        self._a_ff = a_ff if self._a_ff is None else self._a_ff + (a_ff - self._a_ff) * self._ff_gain
+        a_ff = self._a_ff
         # The map's grade, for slope compensation (an HD map carries it).
         grade = float(self.scenario.grade_rad(s))
         throttle, brake = self.law.pedals(LongitudinalContext(m, t, v_ref, a_ff, grade))

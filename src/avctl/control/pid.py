@@ -95,6 +95,11 @@ class PIDSettings:
     feedforward_preview_s: float | None = None
     """How far ahead the feed-forward reads the planned acceleration [s]: unset means the nominal
     car's throttle lag in production (the pedal's delay, compensated), 0 in paper mode."""
+    feedforward_filter_s: float = 0.3
+    """Production: time constant of a first-order filter on the feed-forward acceleration [s]
+    (0: none). The planned acceleration steps between the passes' limits, and read through the
+    preview of a capped profile it jumps; filtered, the lane change's speed MSE falls from 0.0198
+    to 0.0143 and the general run's pedal reversals from 26 to 20 (measured 0.2-0.4 s alike)."""
     brake_max_mpa: float = 5.0
     """Brake pressure at the negative saturation [MPa]. [code]."""
     accel_max_mps2: float = 3.0
@@ -119,7 +124,16 @@ class PIDSettings:
     def __post_init__(self) -> None:
         if self.mode not in ("production", "paper"):
             raise ValueError(f"mode must be 'production' or 'paper', got {self.mode!r}")
-        check_nonnegative(self, "kp", "ki", "kd", "derivative_filter_s", "coast_band_mps2", "standstill_brake_mpa")
+        check_nonnegative(
+            self,
+            "kp",
+            "ki",
+            "kd",
+            "derivative_filter_s",
+            "coast_band_mps2",
+            "standstill_brake_mpa",
+            "feedforward_filter_s",
+        )
         for name in ("feedforward_gain", "feedforward_preview_s"):
             if getattr(self, name) is not None:
                 check_nonnegative(self, name)
@@ -139,6 +153,11 @@ class PIDSettings:
         if self.feedforward_gain is not None:
             return self.feedforward_gain
         return 1.0 if self.mode == "production" else 0.0
+
+    @property
+    def ff_filter_s(self) -> float:
+        """The feed-forward filter's time constant in effect [s] (none in paper mode)."""
+        return self.feedforward_filter_s if self.mode == "production" else 0.0
 
     def preview_s(self, car: VehicleParams) -> float:
         """The feed-forward's preview in effect [s], for the nominal ``car``."""

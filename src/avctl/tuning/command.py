@@ -69,7 +69,7 @@ def _objective(scenario: Scenario, cfg: RunConfig, objective: str) -> SpeedObjec
     ts = cfg.sim.sample_time_s
     car = cfg.nominal.vehicle
     planner = nominal_planner(scenario, cfg)
-    profile = speed_profile(scenario, planner, ts, cfg.nominal.mu, cfg.pid.preview_s(car))
+    profile = speed_profile(scenario, planner, ts, cfg.nominal.mu, cfg.pid.preview_s(car), cfg.pid.ff_filter_s)
     return SpeedObjective(car, profile, cfg.pid, ts, kind=objective)
 
 

@@ -95,14 +95,20 @@ class SpeedProfile:
 
 
 def speed_profile(
-    scenario: Scenario, planner: SpeedPlanner, ts: float, mu: float = 1.0, preview_s: float = 0.0
+    scenario: Scenario,
+    planner: SpeedPlanner,
+    ts: float,
+    mu: float = 1.0,
+    preview_s: float = 0.0,
+    filter_s: float = 0.0,
 ) -> SpeedProfile:
     """Sample the scenario's planned speed, wind and road along the reference's own progress, on a
     road of friction ``mu`` (the one the controller assumes).
 
     The car is assumed to be where the reference speed would have taken it (s from integrating
     v_ref); the wind's component along the path heading there is eq. 1's v_w. The feed-forward
-    acceleration is the reference's, ``preview_s`` ahead (as the closed loop's coordinator reads it).
+    acceleration is the reference's, ``preview_s`` ahead and first-order filtered over
+    ``filter_s`` (as the closed loop's speed control reads it).
     """
     t = np.arange(0.0, scenario.duration_s + 1e-9, ts)
     v_ref = np.empty_like(t)
@@ -118,6 +124,10 @@ def speed_profile(
         s += v_ref[k] * ts
     ahead = np.interp(t + preview_s + ts, t, v_ref) - np.interp(t + preview_s, t, v_ref)
     a_ref = ahead / ts if t.size > 1 else np.zeros_like(t)
+    if filter_s > 0.0:
+        share = 1.0 - math.exp(-ts / filter_s)
+        for k in range(1, a_ref.size):
+            a_ref[k] = a_ref[k - 1] + (a_ref[k] - a_ref[k - 1]) * share
     return SpeedProfile(t, v_ref, a_ref, headwind, grade, np.full_like(t, mu), scenario.v0)
 
 
