@@ -94,10 +94,13 @@ def write_scenario(
 def test_route_speed_and_start_come_from_the_file(tmp_path):
     sc = load_scenario(write_scenario(tmp_path / "road.xml"))
     assert sc.name.startswith("ZAM_Avctl")
-    # The car starts exactly at the planning problem's pose; the path from 3 m behind it.
+    # The car starts exactly at the planning problem's pose, 0.3 m off the lane centre: the path
+    # begins 3 m behind it and joins the centre line along a tangent curve (no snap back).
     assert sc.initial_pose() == pytest.approx((2.0, 0.3, 0.02))
     assert sc.path.length_m == pytest.approx(201.0 + 80 * np.pi / 3, abs=1.0)
-    assert sc.path.project(2.0, 0.3).lateral_error_m == pytest.approx(0.3, abs=0.02)
+    assert abs(sc.path.project(2.0, 0.3).lateral_error_m) < 0.05  # within the smoothing spline
+    assert abs(sc.path.project(80.0, 0.0).lateral_error_m) < 0.01  # joined 3 s of its speed ahead
+    assert float(np.max(np.abs(sc.path.curvature_at(np.arange(0.0, 60.0, 0.5))))) < 0.01  # gently
     assert sc.reference_speed(0.0, 10.0) == 16.0 and sc.reference_speed(0.0, 230.0) == pytest.approx(13.9)
     assert float(np.max(sc.path.curvature)) == pytest.approx(1 / 80.0, rel=0.1)
 

@@ -59,9 +59,11 @@ BEHIND_START_M = 3.0
 """The reference path starts this far behind the car's projection on the route [m]."""
 JOIN_TIME_S = 3.0
 """A joining curve reaches the route no sooner than this at the initial speed [s]."""
-JOIN_DISTANCE_M = 2.0
+JOIN_DISTANCE_M = 0.25
 """A car farther than this from its route's centre line first drives onto it along a joining
-curve; nearer, the controller closes the offset [m]."""
+curve; nearer, the controller closes the offset [m]. Recorded starts lie up to a metre off the
+centre line; closing that as a tracking error yaws the car 10 deg into the next lane (measured:
+into a car passing there, on USA_US101)."""
 DEFAULT_SPEED_KPH = 30.0
 """Reference speed when the file gives none and the car starts (near) standing [km/h]."""
 STANDING_MPS = 1.0
