@@ -3,9 +3,10 @@
 Adaptive cruise control with a constant time gap (ours; the paper has no traffic). Each step the
 road users present (:class:`~avctl.road.traffic.Traffic`, read at the current time) are projected
 on the reference path; the nearest one ahead whose footprint reaches into the car's corridor is
-the lead. A road user whose own trajectory enters the corridor ahead within ``preview_s``,
-moving across the path (not along it), is a standing target where it enters: unless it will
-have crossed well before the car gets there. A vehicle is yielded to once in the corridor.
+the lead. A pedestrian or cyclist whose own trajectory enters the corridor ahead within
+``preview_s``, moving across the path (not along it), is a standing target where it enters,
+unless it will have crossed well before the car gets there. A vehicle is yielded to once in the
+corridor.
 With the bumper-to-bumper gap ``g`` and the lead's speed
 along the path ``v_l``, the desired gap is ``g* = d_0 + T v`` and the speed to track
 

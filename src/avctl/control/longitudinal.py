@@ -16,6 +16,7 @@ import math
 
 from avctl.control.following import Follower
 from avctl.control.interfaces import LongitudinalContext, LongitudinalLaw, StepInfo
+from avctl.control.pid import lag_share
 from avctl.control.speed_planner import SpeedPlanner
 from avctl.road.scenario import Scenario
 from avctl.vehicle.plant import Measurement
@@ -42,8 +43,7 @@ class SpeedControl:
     ) -> None:
         self.scenario, self.planner, self.follower, self.law = scenario, planner, follower, law
         self.ts, self.preview_s, self.emergency_decel = sample_time_s, preview_s, emergency_decel_mps2
-        # The feed-forward's first-order filter: its share of the gap closed per step.
-        self._ff_gain = 1.0 - math.exp(-sample_time_s / feedforward_filter_s) if feedforward_filter_s > 0 else 1.0
+        self._ff_share = lag_share(sample_time_s, feedforward_filter_s)  # the feed-forward's filter
         self.mu_assumed = planner.mu
         self.reset()
 
@@ -67,7 +67,7 @@ class SpeedControl:
     def step(self, m: Measurement, t: float, s: float, info: StepInfo) -> tuple[float, float]:
         """Throttle [0-1] and brake pressure [MPa] at station ``s`` [m] and time ``t`` [s]."""
         v_ref, a_ff = self.reference(m, t, s, info)
-        self._a_ff = a_ff if self._a_ff is None else self._a_ff + (a_ff - self._a_ff) * self._ff_gain
+        self._a_ff = a_ff if self._a_ff is None else self._a_ff + (a_ff - self._a_ff) * self._ff_share
         a_ff = self._a_ff
         # The map's grade, for slope compensation (an HD map carries it).
         grade = float(self.scenario.grade_rad(s))

@@ -204,6 +204,13 @@ def pid_update(state, error, a_ref, kp, ki, kd, tau_d, k_ff, ts, u_min, u_max): 
 
 
 @njit(cache=True)
+def lag_share(ts, tau):  # type: ignore[no-untyped-def]
+    """The share of the gap to its input that a first-order lag of time constant ``tau`` [s]
+    closes over ``ts`` [s] (exact for an input held over the step); 1 without a lag."""
+    return 1.0 - math.exp(-ts / tau) if tau > 0.0 else 1.0
+
+
+@njit(cache=True)
 def pedal_split(u, brake_max_mpa):  # type: ignore[no-untyped-def]
     """(throttle [0, 1], brake [MPa]) from the PID output's sign."""
     if u >= 0.0:
@@ -280,7 +287,7 @@ def production_step(state, error, v_ref, a_ref, v, grade, kp_, ki_, kd_, law, ts
             brake = _jerk_limited(brake, min(est, felt), car.brake_tau, brake_per_mpa, car.mass_kg, j_down, j_up)
             brake = max(brake, 0.0)
             if est > felt:
-                brake = min(brake, max(est + (felt - est) / (1.0 - math.exp(-ts / car.brake_tau)), 0.0))
+                brake = min(brake, max(est + (felt - est) / lag_share(ts, car.brake_tau), 0.0))
             # One pedal at a time: the other one's release (itself jerk limited) comes first, or
             # the two fight and their sum's jerk is twice the limit.
             if mode == BRAKE and throttle > 0.0:
@@ -290,8 +297,8 @@ def production_step(state, error, v_ref, a_ref, v, grade, kp_, ki_, kd_, law, ts
         if mode == DRIVE and brake > 0.0:
             throttle = 0.0
     # The actuators' lags held over one sample (exact for a first order lag and a held command).
-    state[THROTTLE_EST] += (throttle - state[THROTTLE_EST]) * (1.0 - math.exp(-ts / car.throttle_tau))
-    state[BRAKE_EST] += (brake - state[BRAKE_EST]) * (1.0 - math.exp(-ts / car.brake_tau))
+    state[THROTTLE_EST] += (throttle - state[THROTTLE_EST]) * lag_share(ts, car.throttle_tau)
+    state[BRAKE_EST] += (brake - state[BRAKE_EST]) * lag_share(ts, car.brake_tau)
     if holding:
         # A standing car's brake holds by static friction and moves no force along: releasing it
         # to drive off is no jerk, so the release is not rate limited.

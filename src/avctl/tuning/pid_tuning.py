@@ -21,7 +21,7 @@ import numpy as np
 from numba import njit
 
 from avctl.config import check_positive
-from avctl.control.pid import PID_STATE_SIZE, PIDSettings, pedal_split, pid_update, production_step
+from avctl.control.pid import PID_STATE_SIZE, PIDSettings, lag_share, pedal_split, pid_update, production_step
 from avctl.control.speed_planner import SpeedPlanner
 from avctl.road.scenario import Scenario
 from avctl.sim.metrics import PEDAL_DEADBAND
@@ -125,7 +125,7 @@ def speed_profile(
     ahead = np.interp(t + preview_s + ts, t, v_ref) - np.interp(t + preview_s, t, v_ref)
     a_ref = ahead / ts if t.size > 1 else np.zeros_like(t)
     if filter_s > 0.0:
-        share = 1.0 - math.exp(-ts / filter_s)
+        share = lag_share(ts, filter_s)
         for k in range(1, a_ref.size):
             a_ref[k] = a_ref[k - 1] + (a_ref[k] - a_ref[k - 1]) * share
     return SpeedProfile(t, v_ref, a_ref, headwind, grade, np.full_like(t, mu), scenario.v0)
