@@ -77,3 +77,21 @@ def test_a_pedestrian_that_will_have_crossed_before_the_car_gets_there_is_no_tar
     assert follower(walker).lead(0.0, 0.0, 10.0) is None
     # The same at 25 m/s: the car would be there as it leaves.
     assert follower(walker).lead(0.0, 0.0, 25.0) is not None
+
+
+def test_a_car_cutting_in_close_is_dropped_behind_gently_unless_safety_asks_for_more():
+    # A car cuts in 4 m ahead at 10 m/s while the ego drives 10 m/s: the desired gap is 20 m.
+    # The gap's correction alone lowers the followed speed at the gap-recovery rate, not by a
+    # braking step (non-reactive traffic behind would run into such a stop).
+    s = FollowSettings()
+    cut_in = mover(4, "car", 4.0 + FRONT_M + 2.0, 0.0, 0.0, 10.0, length=4.0, width=1.8)
+    f = follower(cut_in)
+    lead = f.lead(0.0, 0.0, 10.0)
+    assert lead is not None and lead.gap_m == pytest.approx(4.0, abs=0.1)
+    first = f.speed(lead, 10.0, 0.1)
+    assert first == pytest.approx(10.0 - s.gap_recovery_decel_mps2 * 0.1)
+    # The same cut-in 1 m ahead, inside the standstill distance: the stopping bound governs.
+    close = mover(5, "car", 1.0 + FRONT_M + 2.0, 0.0, 0.0, 10.0, length=4.0, width=1.8)
+    g = follower(close)
+    bound = math.sqrt(10.0**2 - 2.0 * s.comfort_decel_mps2 * 0.0)  # room = max(1 - d0, 0) = 0
+    assert g.speed(g.lead(0.0, 0.0, 10.0), 12.0, 0.1) == pytest.approx(bound, abs=1e-6)

@@ -125,6 +125,24 @@ def test_the_speed_reaches_the_goal_in_its_time(tmp_path):
     assert sc.reference_speed(0.0, 20.0) == pytest.approx(10.0, rel=0.05)
 
 
+def test_the_speed_to_a_timed_goal_allows_for_the_launch_from_a_standing_start(tmp_path):
+    from avctl.road.commonroad_scenario import GOAL_LAUNCH_ACCEL_MPS2, _cruise_to_arrive
+
+    # Closed form: accelerate from v0 at a to v, hold it; the distance covered in T is D.
+    d, t, v0, a = 40.0, 10.0, 0.0, GOAL_LAUNCH_ACCEL_MPS2
+    v = _cruise_to_arrive(d, t, v0, a)
+    assert v > d / t and v * t - (v - v0) ** 2 / (2 * a) == pytest.approx(d)
+    assert _cruise_to_arrive(d, t, 6.0, a) == pytest.approx(4.0)  # faster than the average
+    # Out of reach at `a`: the uniform acceleration that covers 100 m in 5 s ends at 40 m/s.
+    assert _cruise_to_arrive(100.0, 5.0, 0.0, a) == pytest.approx(40.0)
+    # From a standing start the 4 m/s average would arrive late; the run is on time.
+    file = write_scenario(tmp_path / "launch.xml", speed=0.0, goal_box=(42.0, 0.0), goal_steps=(90, 100))
+    on_time = _cruise_to_arrive(40.0, 9.5, 0.0, a)  # the goal's centre 40 m ahead, mid-window
+    assert load_scenario(file).reference_speed(0.0, 20.0) == pytest.approx(on_time, rel=0.02)
+    r = run(file, "e-mpc")
+    assert r.metrics["goal_reached"] is True and 9.0 <= r.metrics["time_to_goal_s"] <= 10.0
+
+
 def test_a_standing_start_drives_off(tmp_path):
     r = run(write_scenario(tmp_path / "stand.xml", speed=0.0, goal_box=(150.0, 0.0)), "e-mpc")
     assert r.status == "ok" and r.metrics["goal_reached"] is True

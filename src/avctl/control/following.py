@@ -16,8 +16,10 @@ along the path ``v_l``, the desired gap is ``g* = d_0 + T v`` and the speed to t
 (the first terms close the gap error in about ``tau``, or, inside the desired gap, drop behind
 a lead in proportion rather than brake to a stop for a gap that is merely short; the second is the
 speed from which a comfortable deceleration ``b`` still stops ``d_0`` behind a lead that stops),
-never below zero. The gap's correction lowers the followed speed by no more than the comfortable
-deceleration (a gap that is merely short is not a reason to brake hard); the stopping bound may.
+never below zero. The gap's correction lowers the followed speed by no more than
+``gap_recovery_decel_mps2`` (1 m/s^2: a car that cuts in close is dropped behind gently, as ACC
+systems do; braking hard for a gap that is merely short stopped the car in a dense urban queue,
+where the traffic behind ran into it); the stopping bound, which is safety, may ask for more.
 The planner's speed (curvature, steering, friction) is the ceiling: the PID tracks
 ``min(v_planned, v_follow)``, so following never asks for more than the road allows and the
 road never pushes the car into the lead.
@@ -58,6 +60,8 @@ class FollowSettings:
     """Time tau in which a gap error is closed [s]."""
     comfort_decel_mps2: float = 2.5
     """Deceleration b the stopping bound plans with [m/s^2]."""
+    gap_recovery_decel_mps2: float = 1.0
+    """Fastest fall of the followed speed that the gap's correction alone asks for [m/s^2]."""
     corridor_margin_m: float = 0.3
     """A road user counts as in the car's way when its footprint comes within half the car's
     width plus this of the path [m]."""
@@ -73,6 +77,7 @@ class FollowSettings:
             "standstill_m",
             "gap_time_constant_s",
             "comfort_decel_mps2",
+            "gap_recovery_decel_mps2",
             "lookahead_m",
             "preview_s",
         )
@@ -192,9 +197,9 @@ class Follower:
             # error shrinks with the speed); a gentle stop at FINAL_APPROACH_DECEL_MPS2 ends it.
             closing = max(closing, math.sqrt(2.0 * FINAL_APPROACH_DECEL_MPS2 * room))
         stopping = math.sqrt(max(lead.speed_mps**2 + 2.0 * s.comfort_decel_mps2 * room, 0.0))
-        # The gap's correction lowers the followed speed by no more than the comfortable
-        # deceleration; only the stopping bound (safety) may ask for more.
+        # The gap's correction lowers the followed speed by no more than the gap-recovery rate;
+        # only the stopping bound (safety) may ask for more.
         last = v_ego if self.v_last is None else self.v_last
-        closing = max(closing, last - s.comfort_decel_mps2 * dt)
+        closing = max(closing, last - s.gap_recovery_decel_mps2 * dt)
         self.v_last = max(min(closing, stopping), 0.0)
         return self.v_last

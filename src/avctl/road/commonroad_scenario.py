@@ -14,7 +14,9 @@ Read with ``commonroad-io``; the first planning problem poses the question:
   is nowhere below the car's turning radius (least smoothing first, up to ``SMOOTHING_MAX_M`` RMS);
   what is still tighter is reported by the run (:meth:`avctl.road.path.Path.tighter_than`).
 * **Speed.** The goal's speed interval (its middle), else the speed that reaches the goal region
-  at the middle of its time interval along the route, else the initial speed, or
+  at the middle of its time interval along the route (held after a launch from the initial speed
+  at ``GOAL_LAUNCH_ACCEL_MPS2``; the controller's arrival cap does the timing), else the initial
+  speed, or
   ``DEFAULT_SPEED_KPH`` when that is near zero. Capped per lanelet by MAX_SPEED signs, else by
   ``DEFAULT_LIMIT_KPH`` for its lanelet type (none for untyped lanelets); the planner then caps it
   by curvature, steering and friction. ``--set scenario.speed_kph=`` overrides it.
@@ -68,6 +70,12 @@ DEFAULT_SPEED_KPH = 30.0
 """Reference speed when the file gives none and the car starts (near) standing [km/h]."""
 STANDING_MPS = 1.0
 """An initial speed below this is a standing start for the reference speed's choice [m/s]."""
+GOAL_LAUNCH_ACCEL_MPS2 = 1.0
+"""Acceleration the speed to the goal allows for reaching it from the initial speed [m/s^2] (below
+the planner's 1.5, so the controller's arrival cap, not the launch, sets the timing)."""
+GOAL_SPEED_MARGIN_SHARE, GOAL_SPEED_MARGIN_MPS = 0.2, 1.0
+"""The speed aimed at inside a goal's speed interval keeps this share of its width, up to this
+many m/s, from either edge."""
 GOAL_ON_PATH_M = 3.5
 """A goal region whose centre lies within this of the path is on the route (a lane's width) [m]."""
 ROUTE_HEADING_MAX_RAD = math.pi / 4
@@ -343,6 +351,18 @@ def _goal(goal_region: Any, dt: float) -> Goal:
     return Goal(reached, (lo, hi), centre, ", ".join(parts), speeds, has_position=has_position)
 
 
+def _region_entry_s(goal_region: Any, path: Path, step_m: float = 0.5) -> float | None:
+    """Where along the path [m] it first enters the goal region's position, or None (no position
+    given, or one the path misses)."""
+    shapes = [st.position for st in goal_region.state_list if getattr(st, "position", None) is not None]
+    stations = np.arange(0.0, path.length_m, step_m)
+    xs, ys = path.position(stations)
+    for s, x, y in zip(stations, xs, ys, strict=True):
+        if any(shape.contains_point(np.array([x, y])) for shape in shapes):
+            return float(s)
+    return None
+
+
 def _exact(value: Any, default: float = 0.0) -> float:
     """A state attribute as a number: an interval's middle, or ``default`` when absent."""
     if value is None:
@@ -450,8 +470,29 @@ def _collision_test(obstacles: list[Any], users: list[RoadUser], dt: float):  # 
     return collision
 
 
+def _cruise_to_arrive(distance_m: float, time_s: float, v0: float, accel: float) -> float:
+    """The speed [m/s] that, reached from ``v0`` at ``accel`` and then held, covers ``distance_m``
+    in ``time_s``; when ``accel`` is too low for that, the end speed of the uniform acceleration
+    that does (the planner may accelerate harder). A start faster than the average needed gives
+    the average: the controller's arrival cap slows the car to it."""
+    average = distance_m / time_s
+    if average <= v0:
+        return average
+    # distance = v T - (v - v0)^2 / (2 a): with u = v - v0, u^2 - 2 a T u + 2 a (D - v0 T) = 0.
+    disc = (accel * time_s) ** 2 - 2.0 * accel * (distance_m - v0 * time_s)
+    if disc <= 0.0:
+        return 2.0 * average - v0
+    return v0 + accel * time_s - math.sqrt(disc)
+
+
 def _reference_speed(
-    network: Any, route: Any, path: Path, start: StartState, goal: Goal, speed_kph: float | None
+    network: Any,
+    route: Any,
+    path: Path,
+    start: StartState,
+    goal: Goal,
+    speed_kph: float | None,
+    s_enter: float | None = None,
 ) -> tuple[Profile, str]:
     """The speed reference along the path (see the module doc) and where it came from."""
     s_goal = None  # where along the path the goal is, when it is on it (within a lane's width)
@@ -464,7 +505,8 @@ def _reference_speed(
     elif s_goal is not None and math.isfinite(goal.time_s[1]) and goal.time_s[1] > 0:
         t_goal = 0.5 * (goal.time_s[0] + goal.time_s[1])
         ahead = s_goal - path.project(start.x_m, start.y_m).s_m
-        target, why = max(ahead, 0.0) / max(t_goal, 0.1), "the goal region at the middle of its time interval"
+        target = _cruise_to_arrive(max(ahead, 0.0), max(t_goal, 0.1), start.speed_mps, GOAL_LAUNCH_ACCEL_MPS2)
+        why = "the goal region at the middle of its time interval"
         if target < STANDING_MPS:
             target, why = (
                 max(start.speed_mps, DEFAULT_SPEED_KPH * KPH),
@@ -477,7 +519,10 @@ def _reference_speed(
     at_goal = target
     if goal.speed_mps is not None and speed_kph is None:
         # The goal's speed interval holds at the goal; with no goal position, everywhere.
-        at_goal = min(max(target, goal.speed_mps[0]), goal.speed_mps[1])
+        # Aimed inside the interval by a margin: a speed on its edge is lost to tracking error.
+        lo, hi = goal.speed_mps
+        margin = min(GOAL_SPEED_MARGIN_SHARE * (hi - lo), GOAL_SPEED_MARGIN_MPS)
+        at_goal = min(max(target, lo + margin), hi - margin)
         why += f", {at_goal:.1f} m/s at the goal (its speed interval)"
         if not goal.has_position:
             target = at_goal
@@ -492,9 +537,11 @@ def _reference_speed(
             break
         knots += [s_at - 0.01, s_at]
         values += [values[-1], min(target, limit)]
-    if s_goal is not None and at_goal != target and 0.0 < s_goal < path.length_m:
-        i = int(np.searchsorted(knots, s_goal))
-        knots = [*knots[:i], s_goal - 0.01, s_goal]
+    # The goal's speed holds from where the path enters its region (the centre's s when unknown).
+    s_at_goal = s_enter if s_enter is not None else s_goal
+    if s_at_goal is not None and at_goal != target and 0.0 < s_at_goal < path.length_m:
+        i = int(np.searchsorted(knots, s_at_goal))
+        knots = [*knots[:i], s_at_goal - 0.01, s_at_goal]
         values = [*values[:i], values[i - 1], min(at_goal, values[i - 1])]
     if len(knots) == 1:
         return Profile.constant(target, "speed"), why
@@ -516,7 +563,7 @@ def load_commonroad(file: str | FsPath, turning_radius_m: float = 4.2, speed_kph
     ref_xy = np.asarray(route.reference_path, dtype=float)
     path = _smoothed_path(_path_points(ref_xy, start), turning_radius_m, file)
     goal = _goal(problem.goal, float(cr.dt))
-    speed, why = _reference_speed(network, route, path, start, goal, speed_kph)
+    speed, why = _reference_speed(network, route, path, start, goal, speed_kph, _region_entry_s(problem.goal, path))
     if goal.centre_xy is not None:
         on_path = path.project(*goal.centre_xy)
         if abs(on_path.lateral_error_m) < GOAL_ON_PATH_M:
