@@ -131,3 +131,33 @@ def test_tune_pid_with_pareto_front_end_to_end(tmp_path, capsys):
         others = np.delete(f, i, axis=0)
         assert not np.any(np.all(others <= f[i], axis=1) & np.any(others < f[i], axis=1))
     assert summary["full_plant_status"] == "ok" and summary["pareto_points"] == len(f)
+
+
+def test_tune_pid_on_several_scenarios_at_once(tmp_path, capsys):
+    import numpy as np
+
+    from avctl.sim.loop import scenario_for
+    from avctl.sim.run_config import load_run_config
+    from avctl.tuning.command import _objective
+    from avctl.tuning.pid_tuning import SummedObjective
+
+    out = tmp_path / "both"
+    assert main(["tune-pid", "straight", "s-bend", "--out", str(out), "--set", "scenario.duration_s=6"]) == 0
+    text = capsys.readouterr().out
+    summary = json.loads(text[: text.rindex("}") + 1])
+    assert summary["scenario"] == "straight s-bend"
+    for name in ("straight", "s-bend"):
+        assert summary[name]["full_plant_status"] == "ok"
+        assert (out / f"speed-{name}.png").stat().st_size > 0
+    assert "avctl tune-pid straight s-bend" in (out / "gains.toml").read_text()
+    # One set of gains for both: the swarm minimised the sum of the two scenarios' objectives.
+    parts = []
+    for name in ("straight", "s-bend"):
+        cfg = load_run_config(None, ["scenario.duration_s=6"], name)
+        parts.append(_objective(scenario_for(name, cfg), cfg, "comfort"))
+    gains = np.array([[summary["kp"], summary["ki"], summary["kd"]], [0.3, 0.06, 0.0]])
+    total = SummedObjective(parts)(gains)
+    assert total == pytest.approx(parts[0](gains) + parts[1](gains))
+    assert total[0] == pytest.approx(summary["tuning_model_cost"]) and total[0] < total[1]
+    assert main(["tune-pid", "straight", "s-bend", "--pareto", "--out", str(tmp_path / "p")]) == 2
+    assert "--pareto takes one scenario" in capsys.readouterr().err

@@ -71,7 +71,7 @@ def build_parser() -> argparse.ArgumentParser:
     _common(cmp_)
 
     tune = sub.add_parser("tune-pid", help="tune the speed PID's gains with a particle swarm")
-    tune.add_argument("scenario")
+    tune.add_argument("scenario", nargs="+", help="one or more: several are tuned on at once (one set of gains)")
     tune.add_argument("--optimizer", choices=("improved-pso", "pso"), default="improved-pso")
     tune.add_argument(
         "--objective",
@@ -220,13 +220,14 @@ def cmd_compare(args: argparse.Namespace) -> int:
 def cmd_tune_pid(args: argparse.Namespace) -> int:
     from avctl.tuning.command import tune_and_write
 
-    out = _out_dir(args, "tune-pid")
+    out = Path(args.out) if args.out else Path(f"runs/{'+'.join(Path(n).stem for n in args.scenario)}-tune-pid")
     summary = tune_and_write(
         args.scenario, args.optimizer, args.config, args.overrides, args.seed, out, args.objective, args.pareto
     )
     print(json.dumps(summary, indent=2))
     extra = ", pareto.csv, pareto.png" if args.pareto else ""
-    print(f"wrote {out}/ (gains.toml, history.parquet, convergence.png, speed.png{extra})")
+    speed = "speed.png" if len(args.scenario) == 1 else "speed-NAME.png a scenario"
+    print(f"wrote {out}/ (gains.toml, history.parquet, convergence.png, {speed}{extra})")
     return 0
 
 

@@ -79,13 +79,14 @@ class PIDSettings:
     mode: Literal["production", "paper"] = "production"
     """``production``: feed-forward, acceleration and jerk limits, nominal-model pedal map with a
     coasting band and hysteresis, standstill hold. ``paper``: eq. 16 straight to the pedals."""
-    kp: float = 2.4913
+    kp: float = 2.419703
     """Proportional gain (units: see above). Production default: improved PSO on the comfort
-    objective over both paper runs' profiles at once (``benchmarks/bench_pso.py``), seed 0."""
+    objective over both paper runs' profiles at once, seed 0, with the feed-forward filter:
+    ``avctl tune-pid paper-lane-change paper-general --seed 0``."""
     ki: float = 0.05
     """Integral gain; the production search keeps it >= 0.05 1/s^2 so that a grade or a heavier car
     than the nominal leaves no steady speed error (the two paper runs alone would drop it)."""
-    kd: float = 1.5741
+    kd: float = 0.936766
     """Derivative gain."""
     derivative_filter_s: float = 0.1
     """Time constant of the derivative's first-order filter [s]. Assumed."""

@@ -24,6 +24,7 @@ from avctl.tuning.pid_tuning import (
     REVERSALS,
     SPEED_MSE,
     SpeedObjective,
+    SummedObjective,
     TuningSettings,
     speed_profile,
     tune_pid,
@@ -34,7 +35,8 @@ from avctl.tuning.pso import PSOResult
 def gains_toml(
     best: np.ndarray, scenario: str, optimizer: str, seed: int, cost: float, mode: str, objective: str
 ) -> str:
-    """A run-config fragment with the tuned gains, loadable by ``avctl run --config``."""
+    """A run-config fragment with the tuned gains, loadable by ``avctl run --config``
+    (``scenario``: the scenario names, space-separated when several were tuned on at once)."""
     header = (
         f"# PSO-tuned speed PID gains ({mode} mode) for {scenario}: {optimizer}, seed {seed}.\n"
         f"# {objective} objective on the tuning model: {cost:.6g}. Reproduce: avctl tune-pid {scenario} "
@@ -74,7 +76,7 @@ def _objective(scenario: Scenario, cfg: RunConfig, objective: str) -> SpeedObjec
 
 
 def tune_and_write(
-    scenario_name: str,
+    scenario_names: str | list[str],
     optimizer: str,
     config_file: str | None,
     overrides: list[str],
@@ -85,13 +87,20 @@ def tune_and_write(
     progress: bool = True,
 ) -> dict[str, Any]:
     """Tune, write gains.toml, history.parquet, convergence.png and speed.png (and, with
-    ``pareto``, pareto.csv and pareto.png); return a summary. ``progress``: a bar on the console."""
-    cfg = load_run_config(config_file, overrides, scenario_name, None, seed)
-    scenario = scenario_for(scenario_name, cfg)
+    ``pareto``, pareto.csv and pareto.png); return a summary. ``progress``: a bar on the console.
+    Several scenarios are tuned on at once (the sum of their objectives: one set of gains for all);
+    the summary and the speed figures (``speed-NAME.png``) then come per scenario."""
+    names = [scenario_names] if isinstance(scenario_names, str) else list(scenario_names)
+    if pareto and len(names) > 1:
+        raise ConfigError("--pareto takes one scenario")
+    cfgs = [load_run_config(config_file, overrides, name, None, seed) for name in names]
+    cfg = cfgs[0]
+    scenarios = [scenario_for(name, c) for name, c in zip(names, cfgs, strict=True)]
     settings = TuningSettings.for_mode(cfg.pid.mode, optimizer=optimizer, objective=objective)
     if pareto:
         check_pareto_available()
-    speed_objective = _objective(scenario, cfg, objective)
+    parts = [_objective(sc, c, objective) for sc, c in zip(scenarios, cfgs, strict=True)]
+    speed_objective = parts[0] if len(parts) == 1 else SummedObjective(parts)
     rng = np.random.default_rng(cfg.run.seed)
     t0 = time.perf_counter()
     with Progress(
@@ -109,8 +118,9 @@ def tune_and_write(
         )
     wall = time.perf_counter() - t0
     out.mkdir(parents=True, exist_ok=True)
+    label = " ".join(sc.name for sc in scenarios)
     (out / "gains.toml").write_text(
-        gains_toml(result.best_x, scenario.name, optimizer, cfg.run.seed, result.best_cost, cfg.pid.mode, objective)
+        gains_toml(result.best_x, label, optimizer, cfg.run.seed, result.best_cost, cfg.pid.mode, objective)
     )
     pd.DataFrame(
         {
@@ -119,11 +129,10 @@ def tune_and_write(
             "mean_cost": result.mean_history,
         }
     ).to_parquet(out / "history.parquet", index=False)
-    label = "speed MSE [(m/s)^2]" if objective == "mse" else "comfort objective [-]"
-    convergence_figure(result, out / "convergence.png", f"{scenario.name}: {optimizer} convergence", label)
-    outcome = speed_objective.outcomes(result.best_x)[0]
+    ylabel = "speed MSE [(m/s)^2]" if objective == "mse" else "comfort objective [-]"
+    convergence_figure(result, out / "convergence.png", f"{label}: {optimizer} convergence", ylabel)
     summary: dict[str, Any] = {
-        "scenario": scenario.name,
+        "scenario": label,
         "optimizer": optimizer,
         "objective": objective,
         "pid_mode": cfg.pid.mode,
@@ -132,31 +141,42 @@ def tune_and_write(
         "ki": float(result.best_x[1]),
         "kd": float(result.best_x[2]),
         "tuning_model_cost": result.best_cost,
+        "evaluations": result.evaluations,
+        "tuning_wall_s": wall,
+    }
+    for sc, c, part in zip(scenarios, cfgs, parts, strict=True):
+        figure = out / ("speed.png" if len(names) == 1 else f"speed-{sc.name}.png")
+        figures = _outcomes(sc, c, part, result.best_x, figure)
+        if len(names) == 1:
+            summary.update(figures)
+        else:
+            summary[sc.name] = figures
+    if pareto:
+        summary["pareto_points"] = write_pareto(scenarios[0], cfg, parts[0], result.best_x, out)
+    return summary
+
+
+def _outcomes(
+    scenario: Scenario, cfg: RunConfig, objective: SpeedObjective, gains: np.ndarray, figure: Path
+) -> dict[str, Any]:
+    """The tuned gains' figures on the tuning model and on the full plant (closed loop with the
+    lateral E-MPC, whose speed trace goes to ``figure``)."""
+    outcome = objective.outcomes(gains)[0]
+    figures: dict[str, Any] = {
         "tuning_model_speed_mse": float(outcome[SPEED_MSE]),
         "tuning_model_jerk_rms": float(outcome[JERK_RMS]),
         "tuning_model_reversals": int(outcome[REVERSALS]),
         "tuning_model_energy_wh": float(outcome[ENERGY_WH]),
-        "evaluations": result.evaluations,
-        "tuning_wall_s": wall,
     }
-    if pareto:
-        summary["pareto_points"] = write_pareto(scenario, cfg, speed_objective, result.best_x, out)
-    # The tuned gains on the full plant, closed loop with the lateral E-MPC.
-    tuned = dataclasses.replace(
-        cfg,
-        pid=dataclasses.replace(
-            cfg.pid, kp=float(result.best_x[0]), ki=float(result.best_x[1]), kd=float(result.best_x[2])
-        ),
-    )
-    run = simulate(scenario, tuned)
+    kp, ki, kd = (float(g) for g in gains)
+    run = simulate(scenario, dataclasses.replace(cfg, pid=dataclasses.replace(cfg.pid, kp=kp, ki=ki, kd=kd)))
     from avctl.report.figures import fig_speed
 
-    fig = fig_speed([run])
-    fig.savefig(out / "speed.png", dpi=110)
+    fig_speed([run]).savefig(figure, dpi=110)
     for key in ("speed_mse_mps2", "longitudinal_jerk_rms_mps3", "pedal_reversals", "energy_wh", "energy_wh_per_km"):
-        summary[f"full_plant_{key}"] = run.metrics[key]
-    summary["full_plant_status"] = run.status
-    return summary
+        figures[f"full_plant_{key}"] = run.metrics[key]
+    figures["full_plant_status"] = run.status
+    return figures
 
 
 def check_pareto_available() -> None:

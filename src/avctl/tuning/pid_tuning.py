@@ -299,7 +299,20 @@ class SpeedObjective:
         return self.weights.cost(out, self.duration_s)
 
 
-def tune_pid(objective: SpeedObjective, settings: TuningSettings, rng: np.random.Generator, callback=None) -> PSOResult:  # type: ignore[no-untyped-def]
+class SummedObjective:
+    """Several scenarios' objectives as one: the sum of their costs, for one set of gains that
+    serves every scenario (each part is scaled per its own duration and distance already)."""
+
+    def __init__(self, parts: list[SpeedObjective]) -> None:
+        self.parts = parts
+
+    def __call__(self, gains: np.ndarray) -> np.ndarray:
+        return np.sum([part(gains) for part in self.parts], axis=0)
+
+
+def tune_pid(  # type: ignore[no-untyped-def]
+    objective: SpeedObjective | SummedObjective, settings: TuningSettings, rng: np.random.Generator, callback=None
+) -> PSOResult:
     """Run the chosen swarm on the objective; the result's ``best_x`` is ``[Kp, Ki, Kd]``."""
     variant = "improved" if settings.optimizer == "improved-pso" else "standard"
     return minimize(objective, settings.bounds, rng, settings.pso, variant, callback)
