@@ -51,7 +51,15 @@ def car_obstacle(oid, x0, speed, dt=0.1, steps=300, static=False):
 
 
 def write_scenario(
-    path, start=(2.0, 0.3), speed=16.0, limit="13.9", obstacles=(), goal_box=None, goal_steps=(0, 200), heading=0.02
+    path,
+    start=(2.0, 0.3),
+    speed=16.0,
+    limit="13.9",
+    obstacles=(),
+    goal_box=None,
+    goal_steps=(0, 200),
+    heading=0.02,
+    goal_heading=None,
 ):
     from commonroad.common.file_writer import CommonRoadFileWriter, OverwriteExistingFile
     from commonroad.common.util import FileFormat, Interval
@@ -81,7 +89,12 @@ def write_scenario(
     )
     goal_state = CustomState(time_step=Interval(*goal_steps))
     if goal_box is not None:
-        goal_state = CustomState(time_step=Interval(*goal_steps), position=Rectangle(6.0, 3.5, np.array(goal_box)))
+        box = Rectangle(6.0, 3.5, np.array(goal_box), goal_heading or 0.0)
+        goal_state = CustomState(time_step=Interval(*goal_steps), position=box)
+        if goal_heading is not None:
+            from commonroad.common.util import AngleInterval
+
+            goal_state.orientation = AngleInterval(goal_heading - 0.3, goal_heading + 0.3)
     problems = PlanningProblemSet([PlanningProblem(1, init, GoalRegion([goal_state]))])
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # "no lanelet type": the default is fine here
@@ -141,6 +154,20 @@ def test_the_speed_to_a_timed_goal_allows_for_the_launch_from_a_standing_start(t
     assert load_scenario(file).reference_speed(0.0, 20.0) == pytest.approx(on_time, rel=0.02)
     r = run(file, "e-mpc")
     assert r.metrics["goal_reached"] is True and 9.0 <= r.metrics["time_to_goal_s"] <= 10.0
+
+
+def test_a_goal_off_every_lanelet_is_driven_to_unless_it_faces_back(tmp_path):
+    # A bay 12 m left of the straight lane, at x = 120 m, facing the lane's way: the path leaves
+    # the route 24 m before it and meets it at its orientation.
+    file = write_scenario(tmp_path / "bay.xml", speed=8.0, goal_box=(120.0, 12.0), goal_heading=0.0)
+    sc = load_scenario(file)
+    assert abs(sc.path.project(120.0, 12.0).lateral_error_m) < 0.05
+    assert abs(sc.path.project(80.0, 0.0).lateral_error_m) < 0.05  # on the lane until it leaves
+    r = run(file, "e-mpc")
+    assert r.status == "ok" and r.metrics["goal_reached"] is True
+    # The same bay facing back against the approach: no forward drive takes it; the route stays.
+    back = load_scenario(write_scenario(tmp_path / "back.xml", goal_box=(120.0, 12.0), goal_heading=np.pi))
+    assert abs(back.path.project(120.0, 12.0).lateral_error_m) > 10.0
 
 
 def test_a_standing_start_drives_off(tmp_path):

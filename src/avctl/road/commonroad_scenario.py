@@ -10,7 +10,8 @@ Read with ``commonroad-io``; the first planning problem poses the question:
   then the shortest. A start on no lanelet routes from the nearest lanelet
   that runs the car's way; the car drives onto it.
 * **Reference path.** The route's centre line, from just behind the car (a car more than
-  ``JOIN_DISTANCE_M`` off it first joins it along a tangent curve), smoothed until its radius
+  ``JOIN_DISTANCE_M`` off it first joins it along a tangent curve; a goal off every lanelet is
+  left for along another, :func:`_to_goal`, unless it faces back), smoothed until its radius
   is nowhere below the car's turning radius (least smoothing first, up to ``SMOOTHING_MAX_M`` RMS);
   what is still tighter is reported by the run (:meth:`avctl.road.path.Path.tighter_than`).
 * **Speed.** The goal's speed interval (its middle), else the speed that reaches the goal region
@@ -76,6 +77,11 @@ the planner's 1.5, so the controller's arrival cap, not the launch, sets the tim
 GOAL_SPEED_MARGIN_SHARE, GOAL_SPEED_MARGIN_MPS = 0.2, 1.0
 """The speed aimed at inside a goal's speed interval keeps this share of its width, up to this
 many m/s, from either edge."""
+GOAL_LEAVE_RATIO = 2.0
+"""A goal off every lanelet is driven to from this many times its offset before its foot on the
+route (the start's joining curve, mirrored)."""
+GOAL_PAST_M = 10.0
+"""The path runs on this far past such a goal's centre, along its orientation [m]."""
 GOAL_ON_PATH_M = 3.5
 """A goal region whose centre lies within this of the path is on the route (a lane's width) [m]."""
 ROUTE_HEADING_MAX_RAD = math.pi / 4
@@ -268,11 +274,51 @@ def _at(ref_xy: np.ndarray, length: np.ndarray, s: float) -> np.ndarray:
     return np.array([np.interp(s, length, ref_xy[:, 0]), np.interp(s, length, ref_xy[:, 1])])
 
 
-def _path_points(ref_xy: np.ndarray, start: StartState) -> np.ndarray:
-    """The reference path's points: the route's centre line from ``BEHIND_START_M`` behind the
-    car's nearest point on it. A car more than ``JOIN_DISTANCE_M`` off the route first joins it:
-    a cubic Hermite curve from the car's pose to the route, meeting it tangentially twice as far
-    ahead as the car is off it, or ``JOIN_TIME_S`` of its initial speed ahead, at least 10 m."""
+def _hermite(p0: np.ndarray, t0: np.ndarray, p1: np.ndarray, t1: np.ndarray) -> np.ndarray:
+    """Points every ~0.5 m of the cubic Hermite curve from ``p0`` to ``p1`` leaving and meeting
+    the unit tangents ``t0`` and ``t1``, scaled by the chord."""
+    chord = float(np.hypot(*(p1 - p0)))
+    u = np.linspace(0.0, 1.0, max(10, round(chord / 0.5)))[:, None]
+    h00, h10, h01, h11 = 2 * u**3 - 3 * u**2 + 1, u**3 - 2 * u**2 + u, -2 * u**3 + 3 * u**2, u**3 - u**2
+    return h00 * p0 + h10 * chord * t0 + h01 * p1 + h11 * chord * t1
+
+
+def _to_goal(
+    points: np.ndarray, s_on_route: float, start: StartState, centre: np.ndarray, heading: float | None
+) -> np.ndarray | None:
+    """The path's points with a last leg that leaves the route for a goal off every lanelet: a
+    Hermite curve from ``GOAL_LEAVE_RATIO`` times the goal's offset before its foot on the route
+    (or from the car, when that is before ``s_on_route``, where the car is on its route) to the
+    goal's centre, meeting it at its orientation
+    (else along the chord), then straight on past it. None when a forward drive cannot take it:
+    the goal lies behind the leaving point, or faces back against the chord (a bay to reverse into,
+    or a U-turn)."""
+    length = _arc_lengths(points)
+    s_foot, off = _foot(points, centre)
+    s_leave = s_foot - GOAL_LEAVE_RATIO * off
+    if s_leave > s_on_route + 1.0:
+        p0 = _at(points, length, s_leave)
+        t0 = _at(points, length, s_leave + 0.5) - _at(points, length, s_leave - 0.5)
+        kept = points[length < s_leave - 0.25]
+    else:  # straight from the car
+        p0 = np.array([start.x_m, start.y_m])
+        t0 = np.array([math.cos(start.psi_rad), math.sin(start.psi_rad)])
+        kept = (p0 - t0 * BEHIND_START_M)[None, :]
+    t0 /= max(float(np.hypot(*t0)), 1e-12)
+    chord = (centre - p0) / max(float(np.hypot(*(centre - p0))), 1e-12)
+    t1 = chord if heading is None else np.array([math.cos(heading), math.sin(heading)])
+    if float(chord @ t0) < 0.0 or float(chord @ t1) < 0.0:
+        return None
+    past = centre + t1 * np.arange(0.5, GOAL_PAST_M + 0.25, 0.5)[:, None]
+    return np.vstack([kept, _hermite(p0, t0, centre, t1), past])
+
+
+def _path_points(ref_xy: np.ndarray, start: StartState) -> tuple[np.ndarray, float]:
+    """The reference path's points, and where along them the car is on its route [m]: the route's
+    centre line from ``BEHIND_START_M`` behind the car's nearest point on it. A car more than
+    ``JOIN_DISTANCE_M`` off the route first joins it: a cubic Hermite curve from the car's pose to
+    the route, meeting it tangentially twice as far ahead as the car is off it, or ``JOIN_TIME_S``
+    of its initial speed ahead, at least 10 m."""
     xy = np.array([start.x_m, start.y_m])
     length = _arc_lengths(ref_xy)
     s_car, off = _foot(ref_xy, xy)
@@ -281,19 +327,15 @@ def _path_points(ref_xy: np.ndarray, start: StartState) -> np.ndarray:
         p1 = _at(ref_xy, length, s_join)
         t1 = _at(ref_xy, length, min(s_join + 0.5, length[-1])) - _at(ref_xy, length, s_join - 0.5)
         t1 /= max(np.hypot(*t1), 1e-12)
-        chord = float(np.hypot(*(p1 - xy)))
         t0 = np.array([math.cos(start.psi_rad), math.sin(start.psi_rad)])
-        u = np.linspace(0.0, 1.0, max(10, round(chord / 0.5)))[:, None]
-        h00, h10, h01, h11 = 2 * u**3 - 3 * u**2 + 1, u**3 - 2 * u**2 + u, -2 * u**3 + 3 * u**2, u**3 - u**2
-        joint = h00 * xy + h10 * chord * t0 + h01 * p1 + h11 * chord * t1
-        behind = xy - t0 * BEHIND_START_M
-        LOG.info("the car starts %.1f m off its route: a %.0f m curve joins it", off, chord)
-        return np.vstack([behind, joint, ref_xy[length > s_join + 0.25]])
+        LOG.info("the car starts %.1f m off its route: a curve joins it", off)
+        joint = np.vstack([xy - t0 * BEHIND_START_M, _hermite(xy, t0, p1, t1)])
+        return np.vstack([joint, ref_xy[length > s_join + 0.25]]), float(_arc_lengths(joint)[-1])
     s0 = s_car - BEHIND_START_M
     if s0 < 0.0:  # the route begins ahead of the car: extend it back along its first direction
         d = (ref_xy[1] - ref_xy[0]) / max(math.hypot(*(ref_xy[1] - ref_xy[0])), 1e-12)
-        return np.vstack([ref_xy[0] + d * s0, ref_xy])
-    return np.vstack([_at(ref_xy, length, s0), ref_xy[length > s0]])
+        return np.vstack([ref_xy[0] + d * s0, ref_xy]), BEHIND_START_M
+    return np.vstack([_at(ref_xy, length, s0), ref_xy[length > s0]]), BEHIND_START_M
 
 
 def _speed_limit(network: Any, lanelet: Any) -> float:
@@ -360,6 +402,21 @@ def _region_entry_s(goal_region: Any, path: Path, step_m: float = 0.5) -> float 
     for s, x, y in zip(stations, xs, ys, strict=True):
         if any(shape.contains_point(np.array([x, y])) for shape in shapes):
             return float(s)
+    return None
+
+
+def _off_the_road(network: Any, points: np.ndarray, centre: tuple[float, float]) -> bool:
+    """Whether a goal centre lies on no lanelet and farther than ``GOAL_ON_PATH_M`` from the path."""
+    if network.find_lanelet_by_position([np.asarray(centre, dtype=float)])[0]:
+        return False
+    return _foot(points, np.asarray(centre, dtype=float))[1] > GOAL_ON_PATH_M
+
+
+def _goal_heading(goal_region: Any) -> float | None:
+    """The middle of the goal's orientation interval, if it gives one [rad]."""
+    for st in goal_region.state_list:
+        if getattr(st, "orientation", None) is not None:
+            return _exact(st.orientation)
     return None
 
 
@@ -561,8 +618,15 @@ def load_commonroad(file: str | FsPath, turning_radius_m: float = 4.2, speed_kph
     network = cr.lanelet_network
     route = _route(network, _routing_problem(network, problem, start, file), start, file)
     ref_xy = np.asarray(route.reference_path, dtype=float)
-    path = _smoothed_path(_path_points(ref_xy, start), turning_radius_m, file)
     goal = _goal(problem.goal, float(cr.dt))
+    points, s_on_route = _path_points(ref_xy, start)
+    if goal.centre_xy is not None and _off_the_road(network, points, goal.centre_xy):
+        heading = _goal_heading(problem.goal)
+        leg = _to_goal(points, s_on_route, start, np.asarray(goal.centre_xy), heading)
+        if leg is not None:
+            LOG.info("the goal lies off every lanelet: the path leaves the route for it")
+            points = leg
+    path = _smoothed_path(points, turning_radius_m, file)
     speed, why = _reference_speed(network, route, path, start, goal, speed_kph, _region_entry_s(problem.goal, path))
     if goal.centre_xy is not None:
         on_path = path.project(*goal.centre_xy)
