@@ -12,7 +12,7 @@ from typing import Any, Protocol
 import numpy as np
 from matplotlib.figure import Figure
 
-from avctl.report.canvas import subplots
+from avctl.report.canvas import RUN_MARGINS_IN, subplots
 
 
 class RunResult(Protocol):
@@ -41,7 +41,7 @@ def _paper_trace(results: Sequence[RunResult]):  # type: ignore[no-untyped-def]
 
 def fig_speed(results: Sequence[RunResult]) -> Figure:
     """Wind, speed tracking and pedal commands (paper Fig. 4 and 7)."""
-    fig, ax = subplots(3, 1, figsize=(9, 8), sharex=True)
+    fig, ax = subplots(3, 1, figsize=(9, 8), sharex=True, margins_in=(0.85, 0.85, 0.55, 0.5))
     r0 = results[0]
     tr = r0.trace
     ax[0].plot(tr.t_s, tr.wind_speed_mps * 3.6, color="tab:blue")
@@ -70,7 +70,7 @@ def fig_speed(results: Sequence[RunResult]) -> Figure:
 
 def fig_lateral(results: Sequence[RunResult]) -> Figure:
     """Lateral position, errors and steering (paper Fig. 5 and 8)."""
-    fig, ax = subplots(4, 1, figsize=(9, 10), sharex=True)
+    fig, ax = subplots(4, 1, figsize=(9, 10), sharex=True, margins_in=RUN_MARGINS_IN)
     r0 = results[0]
     sc = r0.extras.get("scenario")
     ref = _paper_trace(results)
@@ -106,7 +106,7 @@ def fig_lateral(results: Sequence[RunResult]) -> Figure:
 
 def fig_xy(results: Sequence[RunResult]) -> Figure:
     """The trajectory over the path (paper Fig. 6), with cones for gated tracks."""
-    fig, ax = subplots(figsize=(8, 7))
+    fig, ax = subplots(figsize=(8, 7), margins_in=RUN_MARGINS_IN)
     sc = results[0].extras.get("scenario")
     if sc is not None:
         ax.plot(sc.path.x, sc.path.y, **REF_STYLE, label="path")
@@ -124,7 +124,7 @@ def fig_xy(results: Sequence[RunResult]) -> Figure:
 
 def fig_stiffness(results: Sequence[RunResult]) -> Figure:
     """RLS estimates (eq. 9-11) against the plant's cornering stiffness at its current loads."""
-    fig, ax = subplots(2, 1, figsize=(9, 6), sharex=True)
+    fig, ax = subplots(2, 1, figsize=(9, 6), sharex=True, margins_in=RUN_MARGINS_IN)
     tr = results[0].trace
     for i, (hat, true, name) in enumerate(
         (("cf_hat_n_rad", "cf_true_n_rad", "front"), ("cr_hat_n_rad", "cr_true_n_rad", "rear"))
@@ -141,7 +141,7 @@ def fig_stiffness(results: Sequence[RunResult]) -> Figure:
 
 def fig_sideslip(results: Sequence[RunResult]) -> Figure:
     """Side slip against its bound (eq. 13), steering against its bound (eq. 15)."""
-    fig, ax = subplots(2, 1, figsize=(9, 6), sharex=True)
+    fig, ax = subplots(2, 1, figsize=(9, 6), sharex=True, margins_in=RUN_MARGINS_IN)
     tr = results[0].trace
     for sign in (1, -1):
         ax[0].plot(tr.t_s, sign * np.degrees(tr.sideslip_bound_rad), "k--", lw=1)
@@ -159,7 +159,7 @@ def fig_sideslip(results: Sequence[RunResult]) -> Figure:
 
 def fig_timing(results: Sequence[RunResult]) -> Figure:
     """MPC step time per step (model, discretisation, condensing, QP)."""
-    fig, ax = subplots(figsize=(9, 3.5))
+    fig, ax = subplots(figsize=(9, 3.5), margins_in=RUN_MARGINS_IN)
     for r in results:
         ax.plot(r.trace.t_s, r.trace.controller_step_us, lw=0.8, label=f"{r.controller}: whole controller step")
         if np.isfinite(r.trace.mpc_step_us).any():
