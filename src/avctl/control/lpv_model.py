@@ -25,6 +25,8 @@ from typing import Literal
 import numpy as np
 from numba import njit
 
+from avctl.control.dense import matmul
+
 
 class LX(IntEnum):
     """Lateral model state indices."""
@@ -126,10 +128,10 @@ def expm_small(m):  # type: ignore[no-untyped-def]
     result = np.eye(n)
     term = np.eye(n)
     for k in range(1, 13):
-        term = term @ ms / k
+        term = matmul(term, ms) / k
         result += term
     for _ in range(squarings):
-        result = result @ result
+        result = matmul(result, result)
     return result
 
 

@@ -40,6 +40,7 @@ import numpy as np
 from numba import njit
 
 from avctl.config import check_nonnegative, check_positive
+from avctl.control.dense import inv, matmul, matvec, solve
 from avctl.control.lpv_model import LX, BicycleParams, model_matrices
 from avctl.control.qp import QPStatus, solve_qp
 from avctl.control.stability import SteeringLimits, kinematic_sideslip_rad
@@ -208,7 +209,7 @@ def condense(a, b, e, n_p, n_c):  # type: ignore[no-untyped-def]
     powers = np.empty((n_p + 1, n, n))
     powers[0] = np.eye(n)
     for k in range(1, n_p + 1):
-        powers[k] = a @ powers[k - 1]
+        powers[k] = matmul(a, powers[k - 1])
     omega = np.empty((n_p, n, n))
     theta = np.zeros((n_p, n, n_c))
     lam = np.zeros((n_p, n, n_p))
@@ -219,8 +220,8 @@ def condense(a, b, e, n_p, n_c):  # type: ignore[no-untyped-def]
         for i in range(j):
             pk = powers[j - 1 - i]
             if i < n_c:
-                theta[j - 1, :, i] = pk @ bcol
-            lam[j - 1, :, i] = pk @ ecol
+                theta[j - 1, :, i] = matvec(pk, bcol)
+            lam[j - 1, :, i] = matvec(pk, ecol)
     return omega, theta, lam
 
 
@@ -231,11 +232,11 @@ def free_response(omega, theta, lam, xi0, r_ref, c):  # type: ignore[no-untyped-
     n_p, n = omega.shape[0], omega.shape[1]
     x_free = np.empty((n_p, n))
     for j in range(n_p):
-        x_free[j] = omega[j] @ xi0 + lam[j] @ r_ref
+        x_free[j] = matvec(omega[j], xi0) + matvec(lam[j], r_ref)
     gamma = np.empty((n_p, c.shape[0], theta.shape[2]))
     for j in range(n_p):
-        gamma[j] = c @ theta[j]
-    return x_free, x_free @ c.T, gamma
+        gamma[j] = matmul(c, theta[j])
+    return x_free, matmul(x_free, c.T), gamma
 
 
 @njit(cache=True)
@@ -256,9 +257,9 @@ def cost_terms(y_free, y_ref, gamma, theta, x_free, q_stack, r_w, p_terminal, xi
     for k in range(n_c):
         h[k, k] += 2.0 * r_w[k]
     theta_n = theta[n_p - 1]
-    pt = p_terminal @ theta_n
-    h[:n_c, :n_c] += 2.0 * theta_n.T @ pt
-    f[:n_c] += 2.0 * pt.T @ (x_free[n_p - 1] - xi_terminal)
+    pt = matmul(p_terminal, theta_n)
+    h[:n_c, :n_c] += 2.0 * matmul(theta_n.T, pt)
+    f[:n_c] += 2.0 * matvec(pt.T, x_free[n_p - 1] - xi_terminal)
     return h, f
 
 
@@ -369,14 +370,15 @@ def riccati_cost_to_go(a, b, q, r):  # type: ignore[no-untyped-def]
     """
     n = a.shape[0]
     ak = a.copy()
-    gk = (b @ b.T) / r
+    gk = matmul(b, b.T) / r
     hk = q.copy()
     eye = np.eye(n)
     for _ in range(60):
-        w = np.linalg.inv(eye + gk @ hk)
-        a_next = ak @ w @ ak
-        g_next = gk + ak @ w @ gk @ ak.T
-        h_next = hk + ak.T @ hk @ w @ ak
+        w = inv(eye + matmul(gk, hk))
+        aw = matmul(ak, w)
+        a_next = matmul(aw, ak)
+        g_next = gk + matmul(matmul(aw, gk), ak.T)
+        h_next = hk + matmul(matmul(matmul(ak.T, hk), w), ak)
         done = np.max(np.abs(h_next - hk)) <= 1e-12 * max(np.max(np.abs(h_next)), 1e-300)
         ak, gk, hk = a_next, 0.5 * (g_next + g_next.T), 0.5 * (h_next + h_next.T)
         if done:
@@ -398,7 +400,7 @@ def steady_cornering(a, e, r_ref):  # type: ignore[no-untyped-def]
         return xi
     lhs = np.eye(n) - a[:n, :n]
     lhs[:, LX.Y] = -a[:n, n]  # e_y's column carries the unknown input instead
-    z = np.linalg.solve(lhs, e[:n, 0] * r_ref)
+    z = solve(lhs, (e[:n, 0] * r_ref).reshape(n, 1))[:, 0]
     xi[:n] = z
     xi[n] = z[LX.Y]
     xi[LX.Y] = 0.0
