@@ -181,15 +181,7 @@ def model_matrices(
 
     With ``steering_lag_s > 0`` the state carries the road-wheel angle (:func:`with_steering_lag`).
     """
-    m, iz = car.mass_kg, car.yaw_inertia_kgm2
-    return augmented_model(vx, cf, cr, m, iz, car.lf_m, car.lr_m, ts, method == "zoh", steering_lag_s)
-
-
-@njit(cache=True)
-def augmented_model(vx, cf, cr, m, iz, lf, lr, ts, zoh, steering_lag_s):  # type: ignore[no-untyped-def]
-    """:func:`model_matrices` on plain numbers, for a compiled caller."""
-    a, b, e = continuous_matrices(vx, cf, cr, m, iz, lf, lr)
+    a, b, e = continuous_matrices(vx, cf, cr, car.mass_kg, car.yaw_inertia_kgm2, car.lf_m, car.lr_m)
     if steering_lag_s > 0.0:
         a, b, e = with_steering_lag(a, b, e, steering_lag_s)
-    ad, bd, ed = discretise(a, b, e, ts, zoh)
-    return augment(ad, bd, ed)
+    return augment(*discretise(a, b, e, ts, method == "zoh"))

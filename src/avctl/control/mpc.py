@@ -41,7 +41,7 @@ from numba import njit
 
 from avctl.config import check_nonnegative, check_positive
 from avctl.control.dense import inv, matmul, matvec, solve
-from avctl.control.lpv_model import LX, BicycleParams, augmented_model, model_matrices
+from avctl.control.lpv_model import LX, BicycleParams, model_matrices
 from avctl.control.qp import QPStatus, solve_qp
 from avctl.control.stability import SteeringLimits, kinematic_sideslip_rad
 from avctl.vehicle.params import GRAVITY_MPS2
@@ -361,57 +361,6 @@ def build_qp_arrays(  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True)
-def step_qp(  # type: ignore[no-untyped-def]
-    xi0,
-    r_ref,
-    y_ref,
-    model,
-    n_c,
-    w_out,
-    q_diag,
-    r_w,
-    enhanced,
-    slack,
-    du_max,
-    u_lim,
-    state_idx,
-    state_lim,
-    terminal,
-):
-    """One step's QP in one compiled call: the model at the schedule (``model``: the arguments of
-    :func:`~avctl.control.lpv_model.augmented_model`), the cost's outputs, the terminal cost
-    (``terminal``: ``(on, its stage weight, R)``) and :func:`build_qp_arrays`. ``slack``:
-    ``(rho, rho_linear, slack_max)``."""
-    vx, cf, cr, m, iz, lf, lr, ts, zoh, lag = model
-    a, b, e, c = augmented_model(vx, cf, cr, m, iz, lf, lr, ts, zoh, lag)
-    c_cost = cost_output_matrix(c)
-    n = a.shape[0]
-    on, w_terminal, r_scalar = terminal
-    p_terminal = np.zeros((n, n))
-    xi_terminal = np.zeros(n)
-    if on:
-        q = matmul(c_cost.T * q_diag, c_cost) + 1e-9 * np.eye(n)
-        p_terminal = w_terminal * riccati_cost_to_go(a, b, q, r_scalar)
-        xi_terminal = steady_cornering(a, e, r_ref[r_ref.size - 1])
-    q_stack = np.empty((w_out.size, q_diag.size))
-    for j in range(w_out.size):
-        q_stack[j] = w_out[j] * q_diag
-    return build_qp_arrays(
-        xi0, r_ref, y_ref, a, b, e, c_cost, n_c, q_stack, r_w, enhanced, slack[0], slack[1], slack[2], du_max,
-        u_lim, state_idx, state_lim, p_terminal, xi_terminal,
-    )  # fmt: skip
-
-
-@njit(cache=True)
-def cost_output_matrix(c):  # type: ignore[no-untyped-def]
-    """The outputs the cost weighs: eq. 8's ``[e_y, e_psi]`` and the yaw rate."""
-    out = np.zeros((c.shape[0] + 1, c.shape[1]))
-    out[: c.shape[0]] = c
-    out[c.shape[0], LX.R] = 1.0
-    return out
-
-
-@njit(cache=True)
 def riccati_cost_to_go(a, b, q, r):  # type: ignore[no-untyped-def]
     """The stabilising solution P of ``P = Q + A'PA - A'PB (R + B'PB)^-1 B'PA`` (scalar input).
 
@@ -489,7 +438,6 @@ class LateralMPC:
         self.r_w = s.r_steer_rate * w_in
         self._w_terminal = float(w_out[-1] if s.terminal_weight == "last-stage" else w_out[0])
         self._steps = np.arange(1.0, n_c + 1)
-        self._zoh = s.discretisation == "zoh"
         # Constraint layout: N_c rows on u, then the state rows (v_y and y at each stage).
         self.state_idx = np.array([LX.VY, LX.Y, LX.R], dtype=np.int64)  # eq. 24's constrained states
         n_state_rows = len(self.state_idx) * n_p
@@ -528,6 +476,7 @@ class LateralMPC:
         """The QP data for one step (see :func:`avctl.control.qp.solve_qp`) and the free response."""
         s = self.settings
         n_c = s.control_horizon
+        a, b, e, c = self.model(vx, cf, cr)
         # Input bound (eq. 23 with eq. 15), relaxed along the horizon when u_prev is already outside
         # it (the bound shrank with speed): du_max per step brings it back, so the QP stays feasible.
         ub = self.steer_bound(vx)
@@ -542,31 +491,36 @@ class LateralMPC:
         # limit): keeps the linear model's plan within what the tyres can deliver.
         r_max = s.yaw_rate_friction_share * mu * GRAVITY_MPS2 / v_sched if s.yaw_rate_friction_share > 0 else INF
         state_lim = np.array([vy_max, s.lateral_error_max_m, r_max])
+        c_cost = self.cost_outputs(c)
+        p_terminal = self.terminal_weight(a, b, c_cost, vx)
         # References of the cost's outputs: the given [e_y, e_psi] (zero: on the path) and the
         # path's yaw rate (r_ref holds it at the middle of each interval; stage j ends interval j).
         y_ref3 = np.zeros((s.horizon, 3))
         if y_ref is not None:
             y_ref3[:, :2] = y_ref
         y_ref3[:, 2] = r_ref
-        car = self.car
-        h, f, g, bu, bl, y_free, gamma = step_qp(
+        h, f, g, bu, bl, y_free, gamma = build_qp_arrays(
             np.append(np.asarray(x, dtype=float), u_prev),
             np.asarray(r_ref, dtype=float),
             y_ref3,
-            (v_sched, cf, cr, car.mass_kg, car.yaw_inertia_kgm2, car.lf_m, car.lr_m, s.sample_time_s, self._zoh,
-             s.steering_lag_s),
+            a,
+            b,
+            e,
+            c_cost,
             n_c,
-            self.w_out,
-            self.stage_weights(vx),
+            np.outer(self.w_out, self.stage_weights(vx)),
             self.r_w,
             s.cost == "enhanced",
-            (s.rho, s.rho_linear, s.slack_max),
+            s.rho,
+            s.rho_linear,
+            s.slack_max,
             s.steer_step_max_rad,
             u_lim,
             self.state_idx,
             state_lim,
-            (s.terminal_cost, self._w_terminal, s.r_steer_rate),
-        )  # fmt: skip
+            p_terminal,
+            steady_cornering(a, e, float(r_ref[-1])) if s.terminal_cost else np.zeros(a.shape[0]),
+        )
         return {
             "H": h,
             "f": f,
@@ -578,6 +532,13 @@ class LateralMPC:
             "steer_bound": ub,
         }
 
+    @staticmethod
+    def cost_outputs(c: np.ndarray) -> np.ndarray:
+        """The outputs the cost weighs: eq. 8's ``[e_y, e_psi]`` and the yaw rate."""
+        rate = np.zeros((1, c.shape[1]))
+        rate[0, LX.R] = 1.0
+        return np.vstack([c, rate])
+
     def stage_weights(self, vx: float) -> np.ndarray:
         """The diagonal weights on the cost's outputs ``[e_y, e_psi, r - r_ref]`` at speed ``vx``."""
         s = self.settings
@@ -585,6 +546,16 @@ class LateralMPC:
         if s.heading_weight_speed_mps > 0:
             q_heading *= 1.0 + (max(vx, s.min_speed_mps) / s.heading_weight_speed_mps) ** 2
         return np.array([s.q_lateral, q_heading, s.q_yaw_rate])
+
+    def terminal_weight(self, a: np.ndarray, b: np.ndarray, c_cost: np.ndarray, vx: float) -> np.ndarray:
+        """The terminal cost's matrix on the augmented state: a stage's weight times the Riccati
+        cost-to-go of the model with the stage weights Q (on the cost's outputs) and R."""
+        s = self.settings
+        n = a.shape[0]
+        if not s.terminal_cost:
+            return np.zeros((n, n))
+        q = c_cost.T @ np.diag(self.stage_weights(vx)) @ c_cost + 1e-9 * np.eye(n)
+        return self._w_terminal * riccati_cost_to_go(a, b, q, s.r_steer_rate)
 
     # ---- the step ------------------------------------------------------------------------------
 
