@@ -5,7 +5,9 @@ Usage: ``python benchmarks/bench_commonroad.py [FOLDER] [--controller e-mpc] [--
 ``main`` (exit code, run directory, run.log), in a process pool. ``after_settle`` is the largest
 |cross-track error| after the first 3 s, or after the initial offset has halved, whichever is
 later (runs that ended before then have none and are left out of its median and p90); the
-start offset is the distance between the planning problem's position and the trace's first one. Last line: JSON.
+start offset is the distance between the planning problem's position and the trace's first one;
+``solutions_feasible`` counts the written solutions CommonRoad's feasibility checker accepts. Last
+line: JSON.
 """
 
 from __future__ import annotations
@@ -58,8 +60,26 @@ def run_file(job: tuple[str, str, str]) -> dict:
         start_offset_m=math.hypot(trace.x_m.iloc[0] - start.x_m, trace.y_m.iloc[0] - start.y_m),
         tighter_m=metrics.get("path_tighter_than_car_m", 0.0),
         max_speed_mps=float(trace.vx_mps.max()),
+        solution_feasible=solution_feasible(Path(file), out / "solution.xml"),
     )
     return row
+
+
+def solution_feasible(file: Path, solution_xml: Path) -> bool:
+    """Whether CommonRoad's feasibility checker (commonroad-drivability-checker) finds the written
+    solution's every step within its vehicle model's dynamics."""
+    from commonroad.common.solution import CommonRoadSolutionReader
+    from commonroad_dc.feasibility.solution_checker import SolutionCheckerException
+    from commonroad_dc.feasibility.solution_checker import solution_feasible as check
+
+    from avctl.road.commonroad_scenario import _open
+
+    scenario, problems = _open(file)
+    solution = CommonRoadSolutionReader.open(str(solution_xml))
+    try:
+        return all(ok for ok, *_ in check(solution, scenario.dt, problems).values())
+    except SolutionCheckerException:
+        return False
 
 
 def main() -> None:
@@ -104,6 +124,7 @@ def main() -> None:
                 "median_after_settle_m": float(np.median(settle)) if settle.size else math.nan,
                 "p90_after_settle_m": float(np.percentile(settle, 90)) if settle.size else math.nan,
                 "start_offset_max_m": max((r["start_offset_m"] for r in done), default=math.nan),
+                "solutions_feasible": sum(bool(r["solution_feasible"]) for r in done),
                 "statuses": {r["file"]: r.get("status", f"exit {r['exit']}") for r in rows},
             }
         )

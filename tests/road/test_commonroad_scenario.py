@@ -237,8 +237,8 @@ def test_the_cli_writes_a_solution_commonroad_reads_back_and_a_picture(tmp_path)
     from avctl.cli import main
 
     out = tmp_path / "run"
-    code = main(["run", write_scenario(tmp_path / "road.xml", goal_box=(150.0, 0.0)), "--controller", "mpc",
-                 "--out", str(out)])  # fmt: skip
+    file = write_scenario(tmp_path / "road.xml", goal_box=(150.0, 0.0))
+    code = main(["run", file, "--controller", "mpc", "--out", str(out)])
     assert code == 0
     solution = CommonRoadSolutionReader.open(str(out / "solution.xml"))
     (pps,) = solution.planning_problem_solutions
@@ -246,6 +246,12 @@ def test_the_cli_writes_a_solution_commonroad_reads_back_and_a_picture(tmp_path)
     states = pps.trajectory.state_list
     assert states[0].time_step == 0 and states[0].position[0] == pytest.approx(2.0)
     assert states[-1].position[0] > 145.0  # it drove to the goal
+    # CommonRoad's feasibility checker finds every step within its KS model's dynamics.
+    from commonroad.common.file_reader import CommonRoadFileReader
+    from commonroad_dc.feasibility.solution_checker import solution_feasible
+
+    scenario, problems = CommonRoadFileReader(file).open()
+    assert [ok for ok, *_ in solution_feasible(solution, scenario.dt, problems).values()] == [True]
     assert (out / "scenario.png").stat().st_size > 10_000 and (out / "run.log").is_file()
 
 
