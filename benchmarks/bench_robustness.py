@@ -77,6 +77,14 @@ def cases(commonroad: Path | None, quick: bool = False) -> list[Case]:
                 ),
             )
         )
+    # A car far off its lane at speed (a lane change aborted, a re-localisation).
+    out.append(
+        Case(
+            "2 m offset at 25 m/s",
+            "straight",
+            ("scenario.speed_kph=90", "scenario.lateral_offset_m=2.0", f"scenario.duration_s={_offset_run_s(25)}"),
+        )
+    )
     for plant in ("avctl", "commonroad-mb"):
         out.append(Case(f"ISO 3888-1, {plant}", "iso3888-1", (f"run.plant={plant}",), iso=True))
         out.append(Case(f"ISO 3888-2, {plant}", "iso3888-2", (f"run.plant={plant}", "scenario.mu=0.8"), iso=True))

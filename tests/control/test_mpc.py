@@ -166,21 +166,23 @@ def test_slack_is_zero_when_feasible_and_positive_only_when_not():
     assert hard.status.ok
     soft = mpc.step(x_active, 0.0, 15.0, CF, CR, np.zeros(9))
     assert soft.slack == pytest.approx(0.0, abs=1e-9)
-    # 0.7 m off: no input can satisfy |y| <= 0.5 at the first stage -> hard QP infeasible,
-    # soft one solves with eps > 0.
-    x_bad = np.array([0.0, 0.0, 0.0, 0.7])
+    # 0.7 m off and heading away: the bound widens to where the car is (0.7 m, so that a car
+    # beyond it is not forced back at any cost), but no input keeps |y| <= 0.7 at the first stage
+    # -> hard QP infeasible, soft one solves with eps > 0.
+    x_bad = np.array([0.0, 0.1, 0.0, 0.7])
     hard_bad = LateralMPC(CAR, dataclasses.replace(s, cost="standard")).step(x_bad, 0.0, 15.0, CF, CR, np.zeros(9))
     assert not hard_bad.status.ok and hard_bad.fallback
     soft_bad = mpc.step(x_bad, 0.0, 15.0, CF, CR, np.zeros(9))
     assert soft_bad.status.ok and soft_bad.slack > 0.0
-    # The slack is a share of the bound: |y| <= 0.5 (1 + eps).
-    assert np.max(np.abs(soft_bad.predicted[:, 0])) <= 0.5 * (1 + soft_bad.slack) + 1e-7
-    assert np.max(np.abs(soft_bad.predicted[:, 0])) > 0.5 + 1e-3
+    # The slack is a share of the bound: |y| <= 0.7 (1 + eps).
+    assert np.max(np.abs(soft_bad.predicted[:, 0])) <= 0.7 * (1 + soft_bad.slack) + 1e-7
+    assert np.max(np.abs(soft_bad.predicted[:, 0])) > 0.7 + 1e-3
 
 
 def test_infeasible_state_constraints_are_replanned_without_them():
     s = MPCSettings(cost="standard", lateral_error_max_m=0.5)
-    x_out = np.array([0.0, 0.0, 0.0, 3.0])  # 3 m left of the path: |y| <= 0.5 cannot hold at once
+    # 3 m left of the path, heading away: |y| <= 3 (the bound widened to the car) cannot hold.
+    x_out = np.array([0.0, 0.3, 0.0, 3.0])
     bad = LateralMPC(CAR, s).step(x_out, 0.0, 15.0, CF, CR, np.zeros(9))
     assert bad.fallback and not bad.status.ok
     # The move is the plan under the input constraints alone, not an old plan replayed.
@@ -296,3 +298,37 @@ def test_the_yaw_rate_stays_within_the_friction_bound():
     free = dataclasses.replace(bounded, yaw_rate_friction_share=0.0)
     loose_step = LateralMPC(CAR, free).step(x, 0.0, vx, CF, CR, r_ref, mu=0.3)
     assert np.max(np.abs(predicted_yaw_rates(free, x, 0.0, vx, r_ref, loose_step.du_sequence))) > r_max + 0.01
+
+
+def test_the_rejoining_reference_closes_an_offset_at_a_bounded_rate():
+    from avctl.control.mpc import REJOIN_HEADING_MAX_RAD, rejoin_reference
+
+    # 1.5 m off at 25 m/s, not moving across, a = 3 m/s^2, over a 2 s horizon.
+    ref = rejoin_reference(1.5, 0.0, 25.0, 0.1, 20, 3.0)
+    e = np.concatenate([[1.5], ref[:, 0]])
+    rate = np.diff(e) / 0.1
+    assert np.all(np.diff(e) <= 1e-12) and e[-1] < 0.3  # toward the path, never past it
+    assert np.all(np.abs(np.diff(np.concatenate([[0.0], rate]))) <= 3.0 * 0.1 + 1e-9)  # |accel| <= a
+    assert np.all(np.abs(rate) <= np.sqrt(3.0 * np.abs(e[:-1])) + 1e-9)
+    moving = ref[:, 0] > 0.0
+    np.testing.assert_allclose(ref[moving, 1], np.arctan(rate[moving] / 25.0))  # that speed's heading
+    odd = rejoin_reference(-1.5, 0.0, 25.0, 0.1, 20, 3.0)
+    np.testing.assert_allclose(odd, -ref)
+    # At walking pace the crossing heading is capped; a centimetre closes within a step (None).
+    slow = rejoin_reference(1.0, 0.0, 1.0, 0.1, 30, 3.0)
+    assert np.min(slow[:, 1]) == pytest.approx(-REJOIN_HEADING_MAX_RAD)
+    assert rejoin_reference(0.01, 0.0, 20.0, 0.1, 9, 3.0) is None
+    assert rejoin_reference(1.5, 0.0, 25.0, 0.1, 9, 0.0) is None  # off: the paper's zero reference
+
+
+@pytest.mark.parametrize("cost", ["enhanced", "standard"])
+def test_a_car_far_off_its_lane_at_speed_rejoins_it_without_spinning(cost):
+    # Measured before: 1.5 m off at 25 m/s, the soft lateral bound (1 m) asked for the whole
+    # offset at once, the lateral acceleration swung by +-8.8 m/s^2 and the E-MPC spun the car.
+    from avctl.sim.loop import run
+
+    over = ["scenario.speed_kph=90", "scenario.lateral_offset_m=1.5", "scenario.duration_s=6"]
+    r = run("straight", "e-mpc" if cost == "enhanced" else "mpc", overrides=over)
+    assert r.status == "ok", r.message
+    assert r.metrics["lateral_max_after_settle_m"] < 0.05
+    assert r.trace.ay_mps2.abs().max() < 6.0

@@ -15,7 +15,7 @@ import numpy as np
 
 from avctl.control.interfaces import LateralContext
 from avctl.control.lpv_model import BicycleParams, rate_limited_lag
-from avctl.control.mpc import LateralMPC, MPCSettings
+from avctl.control.mpc import LateralMPC, MPCSettings, rejoin_reference
 from avctl.control.stability import SteeringLimits
 from avctl.vehicle.params import VehicleParams
 
@@ -78,7 +78,9 @@ class MPCSteering:
         x = np.array([m.vy_mps, ctx.heading_error_rad, m.r_rad_s, ctx.lateral_error_m])
         if s.steering_lag_s > 0:
             x = np.append(x, m.delta_rad)
-        out = self.mpc.step(x, ctx.steer_prev_rad, vx, ctx.cf, ctx.cr, r_ref, mu=ctx.mu)
+        e_rate = vx * math.sin(ctx.heading_error_rad) + m.vy_mps * math.cos(ctx.heading_error_rad)
+        y_ref = rejoin_reference(ctx.lateral_error_m, e_rate, vx, self.ts, s.horizon, s.rejoin_lateral_accel_mps2)
+        out = self.mpc.step(x, ctx.steer_prev_rad, vx, ctx.cf, ctx.cr, r_ref, y_ref, mu=ctx.mu)
         self._info = {
             "qp_status": int(out.status),
             "qp_fallback": out.fallback,

@@ -131,6 +131,14 @@ class MPCSettings:
     wheel by 1.5 deg at 5 Hz on the lane change)."""
     min_speed_mps: float = 1.0
     """The model is scheduled at no less than this speed (it is singular at v_x = 0) [m/s]."""
+    rejoin_lateral_accel_mps2: float = 3.0
+    """A lateral error is closed along a reference whose lateral speed changes by no more than
+    this and reaches no more than ``sqrt(a |e_y|)`` (so that it can stop within ``a``), heading no
+    more than ``REJOIN_HEADING_MAX_RAD`` across the path [m/s^2] (:func:`rejoin_reference`; the
+    lateral bound of eq. 24 widens to a car already beyond it; ours; 0 is the paper's zero reference, which asks
+    for the whole offset at the first step: measured, a 1.5 m offset at 25 m/s then swung the lateral
+    acceleration by +-8.8 m/s^2 and spun the car). Errors of a few centimetres close within a step
+    either way."""
     terminal_weight: Literal["last-stage", "first-stage"] = "first-stage"
     """What the terminal cost is scaled by: the first stage's weight (beta^-1 for the enhanced
     cost), or the last one's (beta^-Np, the tail of eq. 25's decay, which is too light to matter:
@@ -169,6 +177,7 @@ class MPCSettings:
             "steering_lag_s",
             "yaw_rate_friction_share",
             "sideslip_free_lateral_accel_mps2",
+            "rejoin_lateral_accel_mps2",
         )
         if not self.r_steer_rate > 0:
             raise ValueError(f"r_steer_rate must be > 0 (the QP needs it), got {self.r_steer_rate}")
@@ -200,6 +209,32 @@ class MPCStep:
     """Predicted outputs [y, psi] over the horizon (N_p x 2)."""
     steer_bound_rad: float
     """The steering bound that applied (eq. 23 tightened by eq. 15) [rad]."""
+
+
+REJOIN_HEADING_MAX_RAD = 0.5
+"""The rejoining reference crosses toward the path at no more than this heading [rad]."""
+
+
+def rejoin_reference(e_y: float, e_rate: float, vx: float, ts: float, n_p: int, accel: float) -> np.ndarray | None:
+    """The ``[e_y, e_psi]`` reference (N_p x 2) at the end of each interval that closes the lateral
+    error ``e_y`` [m], moving now at ``e_rate`` [m/s], toward the path at no more than
+    ``sqrt(accel |e_y|)`` and ``vx tan(REJOIN_HEADING_MAX_RAD)``, its lateral speed changing by no
+    more than ``accel`` [m/s^2]; None when the error is closed within a step (or ``accel`` is 0)."""
+    if accel <= 0.0 or math.sqrt(accel * abs(e_y)) * ts >= abs(e_y):
+        return None
+    cap = vx * math.tan(REJOIN_HEADING_MAX_RAD)
+    ref = np.zeros((n_p, 2))
+    e, rate = e_y, e_rate
+    for j in range(n_p):
+        wanted = -math.copysign(min(math.sqrt(accel * abs(e)), cap), e)
+        rate += min(max(wanted - rate, -accel * ts), accel * ts)
+        step = rate * ts
+        if e * (e + step) <= 0.0:  # back on the path: stay there
+            e, rate = 0.0, 0.0
+        else:
+            e += step
+        ref[j] = e, math.atan(rate / vx)  # de_y/dt = v_x e_psi: the heading of that lateral speed
+    return ref
 
 
 @njit(cache=True)
@@ -490,14 +525,21 @@ class LateralMPC:
         # Friction bound on the yaw rate, r <= share mu g / v_x (steady cornering at the friction
         # limit): keeps the linear model's plan within what the tyres can deliver.
         r_max = s.yaw_rate_friction_share * mu * GRAVITY_MPS2 / v_sched if s.yaw_rate_friction_share > 0 else INF
-        state_lim = np.array([vy_max, s.lateral_error_max_m, r_max])
+        # A car already farther off than the lateral bound is not driven back inside it at any cost
+        # (measured: 1.5 m off at 25 m/s, the soft bound swung the car into a spin); the bound
+        # widens to where it is, and the rejoining reference brings it back.
+        lateral_max = max(s.lateral_error_max_m, abs(float(x[LX.Y])))
+        state_lim = np.array([vy_max, lateral_max, r_max])
         c_cost = self.cost_outputs(c)
         p_terminal = self.terminal_weight(a, b, c_cost, vx)
         # References of the cost's outputs: the given [e_y, e_psi] (zero: on the path) and the
         # path's yaw rate (r_ref holds it at the middle of each interval; stage j ends interval j).
         y_ref3 = np.zeros((s.horizon, 3))
+        xi_terminal = steady_cornering(a, e, float(r_ref[-1])) if s.terminal_cost else np.zeros(a.shape[0])
         if y_ref is not None:
             y_ref3[:, :2] = y_ref
+            # The terminal cost pulls toward where the reference ends, not toward the path.
+            xi_terminal[LX.Y] += y_ref[-1, 0]
         y_ref3[:, 2] = r_ref
         h, f, g, bu, bl, y_free, gamma = build_qp_arrays(
             np.append(np.asarray(x, dtype=float), u_prev),
@@ -519,7 +561,7 @@ class LateralMPC:
             self.state_idx,
             state_lim,
             p_terminal,
-            steady_cornering(a, e, float(r_ref[-1])) if s.terminal_cost else np.zeros(a.shape[0]),
+            xi_terminal,
         )
         return {
             "H": h,
