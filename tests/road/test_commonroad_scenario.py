@@ -24,8 +24,9 @@ def lanelet(centre, width, lid, **kw):
     return Lanelet(centre + n * width / 2, centre, centre - n * width / 2, lid, **kw)
 
 
-def car_obstacle(oid, x0, speed, dt=0.1, steps=300, static=False):
-    """A car 4.5 x 1.8 m on the lane centre (y = 0) at x0, driving at ``speed`` (or parked)."""
+def car_obstacle(oid, x0, speed, dt=0.1, steps=300, static=False, brake_at_s=None, decel=0.0):
+    """A car 4.5 x 1.8 m on the lane centre (y = 0) at x0, driving at ``speed`` (or parked), braking
+    to a stop at ``decel`` [m/s^2] from ``brake_at_s`` on."""
     from commonroad.geometry.shape import Rectangle
     from commonroad.prediction.prediction import TrajectoryPrediction
     from commonroad.scenario.obstacle import DynamicObstacle, ObstacleType, StaticObstacle
@@ -37,14 +38,14 @@ def car_obstacle(oid, x0, speed, dt=0.1, steps=300, static=False):
                         slip_angle=0.0)  # fmt: skip
     if static:
         return StaticObstacle(oid, ObstacleType.PARKED_VEHICLE, shape, init)
+    x, v, xs, vs = x0, speed, [], []
+    for k in range(steps):
+        xs.append(x)
+        vs.append(v)
+        v_next = max(v - decel * dt, 0.0) if brake_at_s is not None and k * dt >= brake_at_s else v
+        x, v = x + 0.5 * (v + v_next) * dt, v_next
     states = [
-        KSState(
-            time_step=k,
-            position=np.array([x0 + speed * k * dt, 0.0]),
-            orientation=0.0,
-            velocity=speed,
-            steering_angle=0.0,
-        )  # fmt: skip
+        KSState(time_step=k, position=np.array([xs[k], 0.0]), orientation=0.0, velocity=vs[k], steering_angle=0.0)
         for k in range(1, steps)
     ]
     return DynamicObstacle(oid, ObstacleType.CAR, shape, init, TrajectoryPrediction(Trajectory(1, states), shape))
@@ -205,6 +206,15 @@ def test_a_slower_car_ahead_is_followed_at_the_time_gap(tmp_path):
     headway = (late.lead_gap_m - 2.0) / late.vx_mps  # the time gap beyond the standstill distance
     assert headway.mean() == pytest.approx(1.8, rel=0.1)
     assert r.metrics["min_time_headway_s"] > 1.2
+
+
+def test_a_lead_braking_hard_is_stopped_behind(tmp_path):
+    # 25 m ahead at 20 m/s, then braking at 9 m/s^2 to a stop: more than the 2.5 m/s^2 the
+    # following policy plans with, so only its stopping bound and the emergency brake save it.
+    lead = car_obstacle(80, 2.0 + 2.5 + 2.25 + 25.0, 20.0, brake_at_s=3.0, decel=9.0)
+    r = run(write_scenario(tmp_path / "brake.xml", speed=20.0, obstacles=[lead], limit=None), "mpc")
+    assert r.status == "ok", r.message
+    assert 1.0 < r.metrics["min_gap_m"] < 2.5 and r.trace.vx_mps.iloc[-1] < 0.1
 
 
 def test_a_collision_is_detected_and_reported(tmp_path):
