@@ -473,6 +473,9 @@ class LateralMPC:
         self.r_w = s.r_steer_rate * w_in
         self._w_terminal = float(w_out[-1] if s.terminal_weight == "last-stage" else w_out[0])
         self._steps = np.arange(1.0, n_c + 1)
+        # The cost's outputs do not depend on the schedule; a trace of identity keeps Q definite.
+        self._c_cost = self.cost_outputs(self.model(10.0, 5e4, 5e4)[3])
+        self._q_floor = 1e-9 * np.eye(self._c_cost.shape[1])
         # Constraint layout: N_c rows on u, then the state rows (v_y and y at each stage).
         self.state_idx = np.array([LX.VY, LX.Y, LX.R], dtype=np.int64)  # eq. 24's constrained states
         n_state_rows = len(self.state_idx) * n_p
@@ -530,8 +533,9 @@ class LateralMPC:
         # widens to where it is, and the rejoining reference brings it back.
         lateral_max = max(s.lateral_error_max_m, abs(float(x[LX.Y])))
         state_lim = np.array([vy_max, lateral_max, r_max])
-        c_cost = self.cost_outputs(c)
-        p_terminal = self.terminal_weight(a, b, c_cost, vx)
+        c_cost = self._c_cost
+        weights = self.stage_weights(vx)
+        p_terminal = self.terminal_weight(a, b, c_cost, vx, weights)
         # References of the cost's outputs: the given [e_y, e_psi] (zero: on the path) and the
         # path's yaw rate (r_ref holds it at the middle of each interval; stage j ends interval j).
         y_ref3 = np.zeros((s.horizon, 3))
@@ -550,7 +554,7 @@ class LateralMPC:
             e,
             c_cost,
             n_c,
-            np.outer(self.w_out, self.stage_weights(vx)),
+            np.outer(self.w_out, weights),
             self.r_w,
             s.cost == "enhanced",
             s.rho,
@@ -589,14 +593,18 @@ class LateralMPC:
             q_heading *= 1.0 + (max(vx, s.min_speed_mps) / s.heading_weight_speed_mps) ** 2
         return np.array([s.q_lateral, q_heading, s.q_yaw_rate])
 
-    def terminal_weight(self, a: np.ndarray, b: np.ndarray, c_cost: np.ndarray, vx: float) -> np.ndarray:
+    def terminal_weight(
+        self, a: np.ndarray, b: np.ndarray, c_cost: np.ndarray, vx: float, weights: np.ndarray | None = None
+    ) -> np.ndarray:
         """The terminal cost's matrix on the augmented state: a stage's weight times the Riccati
-        cost-to-go of the model with the stage weights Q (on the cost's outputs) and R."""
+        cost-to-go of the model with the stage weights Q (on the cost's outputs; ``weights``, else
+        :meth:`stage_weights`) and R."""
         s = self.settings
         n = a.shape[0]
         if not s.terminal_cost:
             return np.zeros((n, n))
-        q = c_cost.T @ np.diag(self.stage_weights(vx)) @ c_cost + 1e-9 * np.eye(n)
+        w = self.stage_weights(vx) if weights is None else weights
+        q = (c_cost.T * w) @ c_cost + self._q_floor
         return self._w_terminal * riccati_cost_to_go(a, b, q, s.r_steer_rate)
 
     # ---- the step ------------------------------------------------------------------------------
