@@ -61,13 +61,23 @@ def test_a_crossing_that_enters_beside_the_car_is_no_target():
     assert follower(walker).lead(0.0, 0.0) is None
 
 
-def test_a_car_that_may_cross_is_yielded_to_only_in_the_corridor():
-    # 20 m ahead, 15 m to the left, crossing at 10 m/s: no target until it is in the corridor
-    # (the map does not say who has the right of way); then it is one.
+def test_a_car_that_may_cross_is_yielded_to_only_in_its_last_second_before_the_corridor():
+    # 20 m ahead, 15 m to the left, crossing at 10 m/s: no target while it is more than a second
+    # from the corridor (the map does not say who has the right of way); then it is one.
     crosser = mover(4, "car", 20.0, 15.0, -math.pi / 2, 10.0, length=4.5, width=1.8)
     assert follower(crosser).lead(0.0, 0.0, 10.0) is None
-    lead = follower(crosser).lead(1.5, 0.0, 10.0)
-    assert lead is not None and lead.user.id == 4 and lead.speed_mps == pytest.approx(0.0, abs=1e-9)
+    for t in (0.75, 1.5):  # within a second of pulling in, and in the corridor
+        lead = follower(crosser).lead(t, 0.0, 10.0)
+        assert lead is not None and lead.user.id == 4 and lead.speed_mps == pytest.approx(0.0, abs=1e-9)
+
+
+def test_a_standing_car_yields_to_a_crossing_it_would_drive_off_into():
+    # Standing 5 m before a pedestrian's crossing (in the corridor from 0.8 s to 2.2 s): at its
+    # present speed (0) it never gets there, but driving off at the planner's 1.5 m/s^2 it would
+    # in 2.6 s, less than a second after the pedestrian has left.
+    walker = mover(8, "pedestrian", 5.25 + FRONT_M, 3.0, -math.pi / 2, 2.0, length=0.5, width=0.5)
+    lead = follower(walker).lead(0.0, 0.0, 0.0)
+    assert lead is not None and lead.user.id == 8
 
 
 def test_a_pedestrian_that_will_have_crossed_before_the_car_gets_there_is_no_target():

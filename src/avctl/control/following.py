@@ -4,9 +4,9 @@ Adaptive cruise control with a constant time gap (ours; the paper has no traffic
 road users present (:class:`~avctl.road.traffic.Traffic`, read at the current time) are projected
 on the reference path; the nearest one ahead whose footprint reaches into the car's corridor is
 the lead. A pedestrian or cyclist whose own trajectory enters the corridor ahead within
-``preview_s``, moving across the path (not along it), is a standing target where it enters,
-unless it will have crossed well before the car gets there. A vehicle is yielded to once in the
-corridor.
+``preview_s`` (a vehicle: within ``VEHICLE_PREVIEW_S``), moving across the path (not along it),
+is a standing target where it enters, unless it will have crossed well before the car, driving
+on from its present speed, gets there.
 With the bumper-to-bumper gap ``g`` and the lead's speed
 along the path ``v_l``, the desired gap is ``g* = d_0 + T v`` and the speed to track
 
@@ -42,6 +42,11 @@ CROSSING_STEP_S = 0.25
 """Time step at which a pedestrian's or cyclist's trajectory is read for a crossing [s]."""
 CROSSING_CLEAR_S = 1.0
 """Time the car and a crossing road user keep between them at the crossing [s]."""
+ARRIVAL_ACCEL_MPS2 = 1.5
+"""Acceleration with which a car is assumed to drive on to a crossing [m/s^2] (the planner's)."""
+VEHICLE_PREVIEW_S = 1.0
+"""A vehicle's trajectory is read this far ahead for a crossing [s]: the last second before it
+pulls into the car's way, not the whole of a pedestrian's preview (see :meth:`Follower._crossing`)."""
 FINAL_APPROACH_DECEL_MPS2 = 0.5
 """Deceleration of the last metres up to a standing lead [m/s^2] (a gentle stop)."""
 
@@ -130,8 +135,9 @@ class Follower:
         best: Lead | None = None
         for user, (x, y, psi, v) in self.traffic.at(t):
             found = self._in_the_way(user, x, y, psi, v, s_ego)
-            if found is None and user.vulnerable and v >= STANDING_LEAD_MPS:
-                found = self._crossing(user, t, s_ego, v_ego)
+            if found is None and v >= STANDING_LEAD_MPS:
+                preview = self.settings.preview_s if user.vulnerable else VEHICLE_PREVIEW_S
+                found = self._crossing(user, t, s_ego, v_ego, preview)
             if found is not None and (best is None or found.gap_m < best.gap_m):
                 best = found
         return best
@@ -150,23 +156,24 @@ class Follower:
         gap = p.s_m - s_ego - self.front_m - along
         return Lead(user, gap, max(v * math.cos(rel), 0.0))
 
-    def _crossing(self, user: RoadUser, t: float, s_ego: float, v_ego: float) -> Lead | None:
+    def _crossing(self, user: RoadUser, t: float, s_ego: float, v_ego: float, preview_s: float) -> Lead | None:
         """A pedestrian or cyclist whose trajectory enters the corridor ahead of the car's front
         within the preview, moving across the path: a standing target where it enters. One moving
         along it is no crossing: ahead, in the corridor, it is a lead; beside or behind the car,
         it is being passed or passes. None either when, at the car's present speed, it will have
         left the corridor ``CROSSING_CLEAR_S`` before the car's front gets there.
 
-        Vehicles crossing are yielded to only once in the corridor (:meth:`_in_the_way`): without
-        the right of way, which the map does not say, a preview of every car that may pull out
-        stops the car for those that would wait for it (measured: two CommonRoad files lost their
-        goals to it)."""
+        Vehicles are read ``VEHICLE_PREVIEW_S`` ahead only: without the right of way, which the
+        map does not say, a 3 s preview of every car that may pull out stopped the car for those
+        that would wait for it (measured: two CommonRoad files lost their goals to it); the last
+        second before a car pulls in is not a question of right of way (measured: a car waiting at
+        a T-junction drove off into an oncoming car turning across it)."""
         now = user.state(t)
         if now is None or _runs_along(self.path, now, s_ego):
             return None
         entry: Lead | None = None
         leaves = math.inf
-        for k in range(1, 1 + round(self.settings.preview_s / CROSSING_STEP_S)):
+        for k in range(1, 1 + round(preview_s / CROSSING_STEP_S)):
             state = user.state(t + CROSSING_STEP_S * k)
             if state is None:
                 break
@@ -178,8 +185,11 @@ class Follower:
                 break
         if entry is None or entry.gap_m <= 0.0:  # no crossing, or one beside the car
             return None
-        # It has crossed CROSSING_CLEAR_S before the car's front gets there.
-        if v_ego * (leaves + CROSSING_CLEAR_S) < entry.gap_m:
+        # It has crossed CROSSING_CLEAR_S before the car's front gets there, driving on from its
+        # present speed at ARRIVAL_ACCEL_MPS2 (a standing car does not stay standing: judged at its
+        # present speed, every crossing ahead of it was harmless, it drove off into one).
+        arrive = (math.sqrt(v_ego**2 + 2.0 * ARRIVAL_ACCEL_MPS2 * entry.gap_m) - v_ego) / ARRIVAL_ACCEL_MPS2
+        if leaves + CROSSING_CLEAR_S < arrive:
             return None
         return entry
 
