@@ -105,10 +105,12 @@ def _plant_option(p: argparse.ArgumentParser) -> None:
 
 
 def _out_dir(args: argparse.Namespace, what: str, plant: str | None = None) -> Path:
-    """``--out``, or runs/NAME-WHAT[-PLANT]: NAME is a scenario file's stem or the built-in's name."""
+    """``--out``, or runs/NAME-WHAT[-PLANT]: NAME is a scenario file's stem or the built-in's name
+    (several scenarios' names joined by ``+``)."""
     if args.out:
         return Path(args.out)
-    name = Path(args.scenario).stem if Path(args.scenario).suffix else args.scenario
+    scenarios = args.scenario if isinstance(args.scenario, list) else [args.scenario]
+    name = "+".join(Path(s).stem if Path(s).suffix else s for s in scenarios)
     plant = plant or getattr(args, "plant", None)
     return Path(f"runs/{name}-{what}" + (f"-{plant}" if plant and plant != "avctl" else ""))
 
@@ -220,7 +222,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
 def cmd_tune_pid(args: argparse.Namespace) -> int:
     from avctl.tuning.command import tune_and_write
 
-    out = Path(args.out) if args.out else Path(f"runs/{'+'.join(Path(n).stem for n in args.scenario)}-tune-pid")
+    out = _out_dir(args, "tune-pid")
     summary = tune_and_write(
         args.scenario, args.optimizer, args.config, args.overrides, args.seed, out, args.objective, args.pareto
     )

@@ -535,7 +535,7 @@ class LateralMPC:
         state_lim = np.array([vy_max, lateral_max, r_max])
         c_cost = self._c_cost
         weights = self.stage_weights(vx)
-        p_terminal = self.terminal_weight(a, b, c_cost, vx, weights)
+        p_terminal = self.terminal_weight(a, b, c_cost, weights)
         # References of the cost's outputs: the given [e_y, e_psi] (zero: on the path) and the
         # path's yaw rate (r_ref holds it at the middle of each interval; stage j ends interval j).
         y_ref3 = np.zeros((s.horizon, 3))
@@ -593,18 +593,14 @@ class LateralMPC:
             q_heading *= 1.0 + (max(vx, s.min_speed_mps) / s.heading_weight_speed_mps) ** 2
         return np.array([s.q_lateral, q_heading, s.q_yaw_rate])
 
-    def terminal_weight(
-        self, a: np.ndarray, b: np.ndarray, c_cost: np.ndarray, vx: float, weights: np.ndarray | None = None
-    ) -> np.ndarray:
+    def terminal_weight(self, a: np.ndarray, b: np.ndarray, c_cost: np.ndarray, weights: np.ndarray) -> np.ndarray:
         """The terminal cost's matrix on the augmented state: a stage's weight times the Riccati
-        cost-to-go of the model with the stage weights Q (on the cost's outputs; ``weights``, else
-        :meth:`stage_weights`) and R."""
+        cost-to-go of the model with the stage weights Q (``weights``, on the cost's outputs) and R."""
         s = self.settings
         n = a.shape[0]
         if not s.terminal_cost:
             return np.zeros((n, n))
-        w = self.stage_weights(vx) if weights is None else weights
-        q = (c_cost.T * w) @ c_cost + self._q_floor
+        q = (c_cost.T * weights) @ c_cost + self._q_floor
         return self._w_terminal * riccati_cost_to_go(a, b, q, s.r_steer_rate)
 
     # ---- the step ------------------------------------------------------------------------------
