@@ -16,12 +16,14 @@ has halved, whichever is later. ``worst_after_settle_m`` takes the worst over th
 except the paths that turn tighter than the car can (listed in ``excepted``).
 
 Usage: ``python benchmarks/bench_robustness.py [--markdown] [--workers N] [--commonroad DIR]
-[--controllers e-mpc,mpc] [--quick]``. Last line: JSON.
+[--controllers e-mpc,mpc] [--quick] [--set section.key=value ...]``; ``--set`` applies over every
+case (a candidate setting measured on the whole suite). Last line: JSON.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import os
@@ -185,9 +187,12 @@ def main() -> None:
     ap.add_argument("--commonroad", type=Path, default=DEFAULT_COMMONROAD)
     ap.add_argument("--controllers", default=",".join(CONTROLLERS))
     ap.add_argument("--quick", action="store_true", help="fewer noise seeds and CommonRoad files")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="an override for every case")
     args = ap.parse_args()
     controllers = tuple(args.controllers.split(","))
-    all_cases = cases(args.commonroad, args.quick)
+    all_cases = [
+        dataclasses.replace(c, overrides=c.overrides + tuple(args.set)) for c in cases(args.commonroad, args.quick)
+    ]
     jobs = [(c, k) for c in all_cases for k in controllers]
     with ProcessPoolExecutor(max_workers=args.workers) as pool:
         outcomes = list(pool.map(run_one, jobs, chunksize=1))

@@ -6,8 +6,11 @@ car's lateral model gives the closed-loop poles; the least damped of its lasting
 The grid: speed 1-40 m/s x cornering stiffness 0.5-1.5 x nominal (the RLS tracks it, so the
 MPC's model has the same) x both costs x both steering models the MPC may carry
 (the actuator's 0.05 s lag, and the rate-limited 0.1 s one of a saturating actuator), each closed
-around the car it describes. The default settings otherwise. ``--paper`` shows the paper's cost
-(no terminal cost, constant weights, eq. 25's decay on the increments).
+around the car it describes. The default settings otherwise (``--set key=value`` changes one of
+``MPCSettings``). With the disturbance estimate on (``disturbance_time_constant_s``) its state is
+part of the loop: the estimate, and the MPC's answer to it, close the loop around the car as they
+run (:mod:`avctl.control.disturbance`). ``--paper`` shows the paper's cost (no terminal cost,
+constant weights, eq. 25's decay on the increments, no disturbance estimate).
 Last line: JSON with ``min_damping_ratio`` (the minimum over the grid; 1 where no pole is complex,
 0 where the loop is unstable), ``max_spectral_radius`` (< 1: stable), the worst point of each cost
 and model, and ``mismatch_*``: the rate-limited model around the unsaturated actuator.
@@ -20,7 +23,8 @@ import json
 
 import numpy as np
 
-from avctl.control.lpv_model import BicycleParams
+from avctl.control.disturbance import DisturbanceObserver
+from avctl.control.lpv_model import LX, BicycleParams
 from avctl.control.mpc import LateralMPC, MPCSettings
 
 CAR = BicycleParams(1575.0, 2875.0, 1.2, 1.6)
@@ -33,11 +37,22 @@ SPEEDS = (1.0, 2.0, 3.0, 5.0, 7.5, 10.0, 15.0, 20.0, 25.0, 30.0, 35.0, 40.0)
 STIFFNESS_SCALES = (0.5, 0.75, 1.0, 1.25, 1.5)
 
 
-PAPER_COST = {"terminal_cost": False, "heading_weight_speed_mps": 0.0, "q_yaw_rate": 0.0, "input_decay": True}
+PAPER_COST = {
+    "terminal_cost": False,
+    "heading_weight_speed_mps": 0.0,
+    "q_yaw_rate": 0.0,
+    "input_decay": True,
+    "disturbance_time_constant_s": 0.0,
+    "q_cross_track_rate": 0.0,
+    "beta": 3.5,
+}
+OVERRIDES: dict[str, float] = {}
+"""``--set`` values, over the defaults (and under ``--paper``)."""
 
 
 def settings(cost: str, lag: float, paper: bool) -> MPCSettings:
     return MPCSettings(
+        **{**OVERRIDES, **(PAPER_COST if paper else {})},
         cost=cost,
         steering_lag_s=lag,
         steer_max_rad=10.0,
@@ -45,20 +60,43 @@ def settings(cost: str, lag: float, paper: bool) -> MPCSettings:
         sideslip_steer_bound=False,
         sideslip_state_bound=False,
         lateral_error_max_m=1e6,
-        **(PAPER_COST if paper else {}),
     )
 
 
 def feedback_gain(mpc: LateralMPC, n: int, vx: float, cf: float, cr: float) -> np.ndarray:
-    """The unconstrained first move's gain, du_0 = -k [x; u_prev], by linearity."""
+    """The unconstrained first move's gain, du_0 = -k [x; u_prev; d], by linearity (``d``, the
+    disturbance estimate, only when the MPC has one)."""
     nc = mpc.settings.control_horizon
-    k = np.zeros(n + 1)
-    for i in range(n + 1):
-        xi = np.zeros(n + 1)
-        xi[i] = 1e-3
-        qp = mpc.build_qp(xi[:n], xi[n], vx, cf, cr, np.zeros(mpc.settings.horizon))
+    n_d = 2 if mpc.settings.disturbance_time_constant_s > 0 else 0
+    k = np.zeros(n + 1 + n_d)
+    for i in range(n + 1 + n_d):
+        z = np.zeros(n + 1 + n_d)
+        z[i] = 1e-3
+        d = z[n + 1 :] if n_d else None
+        qp = mpc.build_qp(z[:n], z[n], vx, cf, cr, np.zeros(mpc.settings.horizon), disturbance=d)
         k[i] = np.linalg.solve(qp["H"][:nc, :nc], qp["f"][:nc])[0] / 1e-3
     return k
+
+
+def loop_matrix(mpc: LateralMPC, plant: LateralMPC, vx: float, cf: float, cr: float) -> np.ndarray:
+    """The closed loop's state matrix on ``[xi; d]``: the plant ``xi+ = A_p xi + B_p du``, the MPC's
+    move, and the estimate ``d+ = d + L G_s^-1 S (xi+ - A_m xi - B_m du - G_m d)``."""
+    a_p, b_p, _, _ = plant.model(vx, cf, cr)
+    k = feedback_gain(mpc, a_p.shape[0] - 1, vx, cf, cr)
+    n = a_p.shape[0]
+    if k.size == n:
+        return a_p - b_p @ k[None, :]
+    a_m, b_m, _, _ = mpc.model(vx, cf, cr)
+    g_m = mpc.disturbance_input(vx, cf, cr)
+    rows = [LX.VY, LX.R]
+    gain = DisturbanceObserver(mpc.settings.disturbance_time_constant_s, mpc.settings.sample_time_s).gain
+    est = gain * np.linalg.solve(g_m[rows], np.eye(n)[rows])  # L G_s^-1 S
+    move = -k[None, :]  # du = move @ [xi; d]
+    state = np.hstack([np.eye(n), np.zeros((n, 2))])
+    xi_next = a_p @ state + b_p @ move
+    predicted = a_m @ state + b_m @ move + g_m @ np.hstack([np.zeros((2, n)), np.eye(2)])
+    d_next = np.hstack([np.zeros((2, n)), np.eye(2)]) + est @ (xi_next - predicted)
+    return np.vstack([xi_next, d_next])
 
 
 def closed_loop(
@@ -67,10 +105,8 @@ def closed_loop(
     """(damping ratio of the dominant complex pair, its frequency [Hz], spectral radius); the damping
     is 0 when the loop is unstable."""
     mpc = LateralMPC(CAR, settings(cost, model_lag, paper))
-    cf, cr = CF * scale, CR * scale
-    a, b, _, _ = LateralMPC(CAR, settings(cost, plant_lag, paper)).model(vx, cf, cr)
-    k = feedback_gain(mpc, 5, vx, cf, cr)
-    ev = np.linalg.eigvals(a - b @ k[None, :])
+    plant = LateralMPC(CAR, settings(cost, plant_lag, paper))
+    ev = np.linalg.eigvals(loop_matrix(mpc, plant, vx, CF * scale, CR * scale))
     radius = float(np.max(np.abs(ev)))
     # Every oscillatory mode that lasts: complex poles that lose less than half their size a step.
     pairs = ev[(ev.imag > 1e-9) & (np.abs(ev) >= SLOW_POLE)]
@@ -87,7 +123,11 @@ def closed_loop(
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--paper", action="store_true", help="the paper's cost: no terminal cost, constant weights")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="an MPCSettings value")
     args = ap.parse_args()
+    for item in args.set:
+        key, _, value = item.removeprefix("mpc.").partition("=")
+        OVERRIDES[key] = float(value)
     out: dict[str, object] = {"cost_settings": "paper" if args.paper else "default"}
     overall, radius_max = 1.0, 0.0
     cases = [(name, lag, lag) for name, lag in STEERING_MODELS.items()]

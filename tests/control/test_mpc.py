@@ -9,7 +9,14 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from avctl.control.lpv_model import BicycleParams, model_matrices
+from avctl.control.lpv_model import (
+    LX,
+    BicycleParams,
+    continuous_matrices,
+    disturbance_input,
+    model_matrices,
+    with_steering_lag,
+)
 from avctl.control.mpc import LateralMPC, MPCSettings, riccati_cost_to_go, steady_cornering
 from avctl.control.stability import kinematic_sideslip_rad, sideslip_bound_rad, sideslip_steering_bound_rad
 
@@ -29,56 +36,80 @@ def loose(**kw):
     )
 
 
-def brute_force_prediction(settings, x, u_prev, vx, r_ref, du):
-    """Outputs [e_y, e_psi, r] at stages 1..Np, and the last augmented state, by simulation."""
+def disturbance_step(settings, vx, dist):
+    """The state's change over a sample under a held ``[a_y, r_dot]``, by scipy's matrix exponential."""
+    a, b, e = continuous_matrices(vx, CF, CR, CAR.mass_kg, CAR.yaw_inertia_kgm2, CAR.lf_m, CAR.lr_m)
+    if settings.steering_lag_s:
+        a, b, e = with_steering_lag(a, b, e, settings.steering_lag_s)
+    n = a.shape[0]
+    m = np.zeros((n + 1, n + 1))
+    m[:n, :n] = a
+    m[LX.VY, n], m[LX.R, n] = dist
+    return np.append(scipy.linalg.expm(m * settings.sample_time_s)[:n, n], 0.0)
+
+
+def brute_force_prediction(settings, x, u_prev, vx, r_ref, du, dist=(0.0, 0.0)):
+    """Outputs [e_y, e_psi, r, v_y + v_x e_psi] at stages 1..Np, and the last augmented state, by
+    simulation (under a held disturbance ``dist``)."""
     a, b, e, c = model_matrices(vx, CF, CR, CAR, settings.sample_time_s, steering_lag_s=settings.steering_lag_s)
+    g = disturbance_step(settings, vx, dist)
     xi, ys = np.append(x, u_prev), []
     for j in range(settings.horizon):
         d = du[j] if j < settings.control_horizon else 0.0
-        xi = a @ xi + b[:, 0] * d + e[:, 0] * r_ref[j]
-        ys.append([*(c @ xi), xi[2]])
+        xi = a @ xi + b[:, 0] * d + e[:, 0] * r_ref[j] + g
+        ys.append([*(c @ xi), xi[LX.R], xi[LX.VY] + vx * xi[LX.PSI]])
     return np.array(ys), xi
 
 
+@pytest.mark.parametrize("dist", [(0.0, 0.0), (0.4, -0.2)])
 @pytest.mark.parametrize("lag", [0.0, 0.05])
 @pytest.mark.parametrize("terminal", [False, True])
 @pytest.mark.parametrize("cost", ["standard", "enhanced"])
-def test_unconstrained_solution_is_the_least_squares_one(cost, terminal, lag):
+def test_unconstrained_solution_is_the_least_squares_one(cost, terminal, lag, dist):
     """Against least squares on a brute-force simulation; ``lag`` 0.05 s is the default model
-    (five states: the road-wheel angle lags the command)."""
-    s = loose(cost=cost, terminal_cost=terminal, q_yaw_rate=2.0, heading_weight_speed_mps=5.0, steering_lag_s=lag)
+    (five states: the road-wheel angle lags the command); ``dist`` a held lateral and yaw
+    acceleration the MPC is told (offset-free MPC)."""
+    s = loose(
+        cost=cost, terminal_cost=terminal, q_yaw_rate=2.0, heading_weight_speed_mps=5.0, q_cross_track_rate=1.5,
+        steering_lag_s=lag,
+    )  # fmt: skip
     mpc = LateralMPC(CAR, s)
     x = np.array([0.05, 0.02, 0.01, 0.3] + ([0.004] if lag else []))
     u_prev, vx = 0.01, 15.0
     r_ref = np.full(s.horizon, 0.05)
-    step = mpc.step(x, u_prev, vx, CF, CR, r_ref)
+    step = mpc.step(x, u_prev, vx, CF, CR, r_ref, disturbance=np.array(dist))
     assert step.status.ok and not step.fallback
     # Closed form: minimise sum_j w_j ||Y_j - Yr_j||_Q^2 + sum_i w_i R du_i^2 (+ the terminal cost,
     # from scipy's Riccati solution) with Y = Y_free + Gamma dU, Gamma built column by column from the
-    # brute-force simulation; Q = (35, 3.25 (1 + (15/5)^2), 2) on (e_y, e_psi, r - r_ref).
+    # brute-force simulation; Q = (35, 3.25 (1 + (15/5)^2), 2, 1.5) on (e_y, e_psi, r - r_ref, de_y/dt).
     n_c = s.control_horizon
-    y_free, xi_free = brute_force_prediction(s, x, u_prev, vx, r_ref, np.zeros(n_c))
-    runs = [brute_force_prediction(s, x, u_prev, vx, r_ref, np.eye(n_c)[i]) for i in range(n_c)]
+    y_free, xi_free = brute_force_prediction(s, x, u_prev, vx, r_ref, np.zeros(n_c), dist)
+    runs = [brute_force_prediction(s, x, u_prev, vx, r_ref, np.eye(n_c)[i], dist) for i in range(n_c)]
     gamma = np.stack([y - y_free for y, _ in runs], axis=-1)
     theta_n = np.stack([xi - xi_free for _, xi in runs], axis=-1)
     j = np.arange(1, s.horizon + 1)
     w = s.beta**-j if cost == "enhanced" else np.ones(s.horizon)
     wu = np.full(n_c, 1 / s.beta) if cost == "enhanced" else np.ones(n_c)  # input_decay off
-    q = np.array([35.0, 3.25 * 10.0, 2.0])
+    q = np.array([35.0, 3.25 * 10.0, 2.0, 1.5])
     sq = np.sqrt(np.concatenate([w * qi for qi in q]))
-    y_err = y_free - np.column_stack([np.zeros(s.horizon), np.zeros(s.horizon), r_ref])
-    blocks = [sq[:, None] * np.concatenate([gamma[:, k, :] for k in range(3)]), np.diag(np.sqrt(s.r_steer_rate * wu))]
-    rhs = [-sq * np.concatenate([y_err[:, k] for k in range(3)]), np.zeros(n_c)]
+    zero = np.zeros(s.horizon)
+    # The heading's reference at each stage is the steady state's on the path under the path's
+    # turning and the push (a side-slipping car's heading error), from scipy's exponential.
+    a, b, e, _ = model_matrices(vx, CF, CR, CAR, s.sample_time_s, steering_lag_s=lag)
+    target = steady_cornering(a, e[:, 0] * 0.05 + disturbance_step(s, vx, dist))
+    y_err = y_free - np.column_stack([zero, np.full(s.horizon, target[LX.PSI]), r_ref, zero])
+    blocks = [sq[:, None] * np.concatenate([gamma[:, k, :] for k in range(4)]), np.diag(np.sqrt(s.r_steer_rate * wu))]
+    rhs = [-sq * np.concatenate([y_err[:, k] for k in range(4)]), np.zeros(n_c)]
     if terminal:
-        a, b, e, _ = model_matrices(vx, CF, CR, CAR, s.sample_time_s, steering_lag_s=lag)
         n = a.shape[0]
-        c_cost = np.zeros((3, n))
+        c_cost = np.zeros((4, n))
         c_cost[0, 3] = c_cost[1, 1] = c_cost[2, 2] = 1.0
+        c_cost[3, 0], c_cost[3, 1] = 1.0, vx
         p = scipy.linalg.solve_discrete_are(a, b, c_cost.T @ np.diag(q) @ c_cost + 1e-9 * np.eye(n), s.r_steer_rate)
         p *= w[0]  # terminal_weight "first-stage"
         chol = np.linalg.cholesky(p).T
         blocks.append(chol @ theta_n)
-        rhs.append(-chol @ (xi_free - steady_cornering(a, e, 0.05)))
+        rhs.append(-chol @ (xi_free - target))
     du_ls = np.linalg.lstsq(np.vstack(blocks), np.concatenate(rhs), rcond=None)[0]
     np.testing.assert_allclose(step.du_sequence, du_ls, atol=1e-7)
     assert step.slack == 0.0 or cost == "standard"
@@ -90,9 +121,11 @@ def test_riccati_cost_to_go_is_scipys_and_steady_cornering_is_a_fixed_point():
     q = np.diag([1.0, 2.0, 0.5, 30.0, 0.0, 0.0]) + 1e-9 * np.eye(6)
     expected = scipy.linalg.solve_discrete_are(a, b, q, 1.25)
     np.testing.assert_allclose(riccati_cost_to_go(a, b, q, 1.25), expected, rtol=1e-8)
-    xi = steady_cornering(a, e, 0.4)
-    np.testing.assert_allclose(a @ xi + e[:, 0] * 0.4, xi, atol=1e-12)
-    assert xi[3] == 0.0 and xi[2] == pytest.approx(0.4)  # on the path, turning with it
+    push = disturbance_input(8.0, CF, CR, CAR, 0.1, steering_lag_s=0.05) @ [0.5, -0.2]  # a crosswind
+    for drive in (e[:, 0] * 0.4, e[:, 0] * 0.4 + push):
+        xi = steady_cornering(a, drive)
+        np.testing.assert_allclose(a @ xi + drive, xi, atol=1e-12)
+        assert xi[3] == 0.0 and xi[2] == pytest.approx(0.4)  # on the path, turning with it
 
 
 def test_enhanced_weights_are_beta_to_the_minus_j():
@@ -272,7 +305,7 @@ def test_horizons_out_of_range_are_refused(field, value, message):
 
 def test_steady_cornering_is_odd_in_the_path_yaw_rate():
     a, _, e, _ = model_matrices(12.0, CF, CR, CAR, 0.1, steering_lag_s=0.05)
-    left, right = steady_cornering(a, e, 0.3), steady_cornering(a, e, -0.3)
+    left, right = steady_cornering(a, e[:, 0] * 0.3), steady_cornering(a, e[:, 0] * -0.3)
     np.testing.assert_allclose(right, -left, atol=1e-12)
     assert left[2] == pytest.approx(0.3) and right[2] == pytest.approx(-0.3)
 

@@ -13,6 +13,7 @@ import math
 
 import numpy as np
 
+from avctl.control.disturbance import DisturbanceObserver
 from avctl.control.interfaces import LateralContext
 from avctl.control.lpv_model import BicycleParams, rate_limited_lag
 from avctl.control.mpc import LateralMPC, MPCSettings, rejoin_reference
@@ -62,10 +63,14 @@ class MPCSteering:
         self.mpc = LateralMPC(bicycle, settings)
         self.name = "e-mpc" if settings.cost == "enhanced" else "mpc"
         self.ts = sample_time_s
+        tau = settings.disturbance_time_constant_s
+        self.observer = DisturbanceObserver(tau, sample_time_s) if tau > 0 else None
         self._info: dict[str, float] = {}
 
     def reset(self) -> None:
         self.mpc.reset()
+        if self.observer is not None:
+            self.observer.reset()
         self._info = {}
 
     def steer(self, ctx: LateralContext) -> float:
@@ -80,7 +85,10 @@ class MPCSteering:
             x = np.append(x, m.delta_rad)
         e_rate = vx * math.sin(ctx.heading_error_rad) + m.vy_mps * math.cos(ctx.heading_error_rad)
         y_ref = rejoin_reference(ctx.lateral_error_m, e_rate, vx, self.ts, s.horizon, s.rejoin_lateral_accel_mps2)
-        out = self.mpc.step(x, ctx.steer_prev_rad, vx, ctx.cf, ctx.cr, r_ref, y_ref, mu=ctx.mu)
+        d = None if self.observer is None else self.observer.update(x, ctx.steer_prev_rad, m.vx_mps)
+        out = self.mpc.step(x, ctx.steer_prev_rad, vx, ctx.cf, ctx.cr, r_ref, y_ref, ctx.mu, d)
+        if self.observer is not None and out.disturbance_input is not None:
+            self.observer.predicted(out.next_free, out.next_move, out.disturbance_input, ctx.steer_prev_rad)
         self._info = {
             "qp_status": int(out.status),
             "qp_fallback": out.fallback,
@@ -88,6 +96,8 @@ class MPCSteering:
             "step_time_us": out.step_time_s * 1e6,
             "qp_iterations": out.iterations,
         }
+        if d is not None:
+            self._info["disturbance_ay_mps2"], self._info["disturbance_yaw_rad_s2"] = float(d[0]), float(d[1])
         return out.steer_rad if math.isfinite(out.steer_rad) else ctx.steer_prev_rad
 
     def diagnostics(self) -> dict[str, float]:

@@ -168,6 +168,16 @@ def augment(ad, bd, ed):  # type: ignore[no-untyped-def]
     return a, b, e, c
 
 
+def continuous_model(
+    vx: float, cf: float, cr: float, car: BicycleParams, steering_lag_s: float = 0.0
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``A, B, E`` of eq. 8 for this car, with the steering lag's state when ``steering_lag_s > 0``."""
+    a, b, e = continuous_matrices(vx, cf, cr, car.mass_kg, car.yaw_inertia_kgm2, car.lf_m, car.lr_m)
+    if steering_lag_s > 0.0:
+        a, b, e = with_steering_lag(a, b, e, steering_lag_s)
+    return a, b, e
+
+
 def model_matrices(
     vx: float,
     cf: float,
@@ -181,7 +191,26 @@ def model_matrices(
 
     With ``steering_lag_s > 0`` the state carries the road-wheel angle (:func:`with_steering_lag`).
     """
-    a, b, e = continuous_matrices(vx, cf, cr, car.mass_kg, car.yaw_inertia_kgm2, car.lf_m, car.lr_m)
-    if steering_lag_s > 0.0:
-        a, b, e = with_steering_lag(a, b, e, steering_lag_s)
-    return augment(*discretise(a, b, e, ts, method == "zoh"))
+    return augment(*discretise(*continuous_model(vx, cf, cr, car, steering_lag_s), ts, method == "zoh"))
+
+
+def disturbance_input(
+    vx: float,
+    cf: float,
+    cr: float,
+    car: BicycleParams,
+    ts: float,
+    method: Literal["zoh", "euler"] = "zoh",
+    steering_lag_s: float = 0.0,
+) -> np.ndarray:
+    """How a constant lateral and yaw acceleration ``d = [a_y, r_dot]`` [m/s^2, rad/s^2], added to
+    ``v_y_dot`` and ``r_dot`` of eq. 8 and held over a sample, moves the augmented state:
+    ``xi+ = A xi + B du + E r_ref + G d`` (G: (n + 1) x 2, discretised as the model is)."""
+    a, _, _ = continuous_model(vx, cf, cr, car, steering_lag_s)
+    n = a.shape[0]
+    unit_vy, unit_r = np.zeros((n, 1)), np.zeros((n, 1))
+    unit_vy[LX.VY, 0] = unit_r[LX.R, 0] = 1.0
+    _, g_vy, g_r = discretise(a, unit_vy, unit_r, ts, method == "zoh")
+    g = np.zeros((n + 1, 2))
+    g[:n, 0], g[:n, 1] = g_vy[:, 0], g_r[:, 0]
+    return g

@@ -41,7 +41,7 @@ from numba import njit
 
 from avctl.config import check_nonnegative, check_positive
 from avctl.control.dense import inv, matmul, matvec, solve
-from avctl.control.lpv_model import LX, BicycleParams, model_matrices
+from avctl.control.lpv_model import LX, BicycleParams, disturbance_input, model_matrices
 from avctl.control.qp import QPStatus, solve_qp
 from avctl.control.stability import SteeringLimits, kinematic_sideslip_rad
 from avctl.vehicle.params import GRAVITY_MPS2
@@ -65,7 +65,7 @@ class MPCSettings:
     """Weight on the lateral error [1/m^2]. Table II, Q = diag(35, 3.25)."""
     q_heading: float = 3.25
     """Weight on the heading error [1/rad^2]. Table II."""
-    heading_weight_speed_mps: float = 4.0
+    heading_weight_speed_mps: float = 3.0
     """Schedule the heading weight with speed, ``q_heading (1 + (v_x / this)^2)`` [m/s] (ours; 0 keeps
     Table II's constant weight). The heading error is the cross-track rate over v_x
     (``de_y/dt ~ v_x e_psi``), so a constant heading weight damps the cross-track motion less and
@@ -73,10 +73,18 @@ class MPCSettings:
     q_yaw_rate: float = 0.25
     """Weight on the yaw rate's deviation from the path's, ``r - v_x kappa`` [s^2/rad^2] (ours; 0 is
     the paper's cost): damps the yaw motion the output weights leave free."""
+    q_cross_track_rate: float = 1.0
+    """Weight on the cross-track rate ``de_y/dt = v_y + v_x e_psi`` [s^2/m^2] (ours; 0 is the
+    paper's cost). Unlike a heading weight it does not fight the side slip a car has in a steady
+    bend (there the heading error is ``-beta`` but the cross-track rate is zero)."""
     r_steer_rate: float = 1.25
     """Weight on the steering increment [1/rad^2]. Table II."""
-    beta: float = 3.5
-    """Enhanced cost's decay base: stage j weighs beta^-j. Table II."""
+    beta: float = 2.0
+    """Enhanced cost's decay base: stage j weighs beta^-j. Table II has 3.5; ours is 2.0: with 3.5
+    the stage weights fall by 43 within three steps, the cost sees little beyond the steering lag
+    and the closed loop's fast mode is damped at 0.33-0.45 above 15 m/s; with 2.0 at >= 0.52 over
+    the whole grid of ``benchmarks/mpc_damping.py`` (with this cost's other weights), and the
+    paper's runs are as accurate or more (docs/robustness.md)."""
     rho: float = 15.0
     """Enhanced cost's quadratic slack weight. Table II."""
     rho_linear: float = 1000.0
@@ -120,15 +128,13 @@ class MPCSettings:
     bound above the actuator's rate turns a 0.3 m initial offset into a limit cycle."""
     steering_lag_model: Literal["auto", "exact", "rate-limited"] = "auto"
     """Which lag ``match_actuator`` puts in the model: the actuator's own time constant
-    (``exact``), or that plus half the ramp of a full, rate-limited step (``rate-limited``,
-    :func:`~avctl.control.lpv_model.rate_limited_lag`: 0.1 s for ours and the CommonRoad BMW).
-    ``auto`` takes ``rate-limited`` for the enhanced cost and ``exact`` for the standard one.
-    Measured: with the exact lag the E-MPC (damping ratio 0.17 around its own model) loses the
-    CommonRoad multibody car on the paper's lane change and runs 0.76 m off ISO 3888-1; the slower
-    model detunes it (0.54) and it holds both within 5 cm. The standard cost needs no detuning, and
-    with the slower model it inverts an actuator slower than the car's: its loop gets a real pole
-    at -0.94 (``benchmarks/mpc_damping.py``) and its command alternates step by step (the road
-    wheel by 1.5 deg at 5 Hz on the lane change)."""
+    (``exact``; ``auto`` is the same, for both costs), or that plus half the ramp of a full,
+    rate-limited step (``rate-limited``, :func:`~avctl.control.lpv_model.rate_limited_lag`: 0.1 s
+    for ours and the CommonRoad BMW). The slower model detunes the loop while the actuator
+    saturates, but in small moves it inverts an actuator slower than the car's: around the
+    unsaturated actuator its linear loop has a real pole beyond -1 at 7.5-20 m/s for both costs
+    (``mismatch_*`` in ``benchmarks/mpc_damping.py``). With the terminal cost, the exact lag holds
+    every case of ``benchmarks/bench_robustness.py``."""
     min_speed_mps: float = 1.0
     """The model is scheduled at no less than this speed (it is singular at v_x = 0) [m/s]."""
     rejoin_lateral_accel_mps2: float = 3.0
@@ -139,6 +145,10 @@ class MPCSettings:
     for the whole offset at the first step: measured, a 1.5 m offset at 25 m/s then swung the lateral
     acceleration by +-8.8 m/s^2 and spun the car). Errors of a few centimetres close within a step
     either way."""
+    disturbance_time_constant_s: float = 0.2
+    """Estimate the lateral and yaw acceleration the model does not predict, with this time
+    constant, and predict with it (offset-free MPC, :mod:`avctl.control.disturbance`) [s]; 0 is off
+    (the paper's MPC)."""
     terminal_weight: Literal["last-stage", "first-stage"] = "first-stage"
     """What the terminal cost is scaled by: the first stage's weight (beta^-1 for the enhanced
     cost), or the last one's (beta^-Np, the tail of eq. 25's decay, which is too light to matter:
@@ -178,6 +188,7 @@ class MPCSettings:
             "yaw_rate_friction_share",
             "sideslip_free_lateral_accel_mps2",
             "rejoin_lateral_accel_mps2",
+            "disturbance_time_constant_s",
         )
         if not self.r_steer_rate > 0:
             raise ValueError(f"r_steer_rate must be > 0 (the QP needs it), got {self.r_steer_rate}")
@@ -209,6 +220,12 @@ class MPCStep:
     """Predicted outputs [y, psi] over the horizon (N_p x 2)."""
     steer_bound_rad: float
     """The steering bound that applied (eq. 23 tightened by eq. 15) [rad]."""
+    next_free: np.ndarray
+    """The model's next augmented state without a move, ``A xi + E r_ref + G d``."""
+    next_move: np.ndarray
+    """The next state's response to the move, ``B`` (so ``xi+ = next_free + B du_0``)."""
+    disturbance_input: np.ndarray | None
+    """The model's ``G`` (the next state's response to the disturbance), when one was given."""
 
 
 REJOIN_HEADING_MAX_RAD = 0.5
@@ -261,13 +278,16 @@ def condense(a, b, e, n_p, n_c):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True)
-def free_response(omega, theta, lam, xi0, r_ref, c):  # type: ignore[no-untyped-def]
+def free_response(omega, theta, lam, xi0, r_ref, g_dist, c):  # type: ignore[no-untyped-def]
     """The states with no input move ``x_free`` (N_p x n), their outputs, and the outputs'
-    sensitivity to the moves ``gamma`` (N_p x outputs x N_c)."""
+    sensitivity to the moves ``gamma`` (N_p x outputs x N_c). ``g_dist`` is the state's drive per
+    step by the estimated disturbance, held over the horizon: stage j adds ``sum_{i<j} A^i g``."""
     n_p, n = omega.shape[0], omega.shape[1]
     x_free = np.empty((n_p, n))
+    drive = g_dist.copy()
     for j in range(n_p):
-        x_free[j] = matvec(omega[j], xi0) + matvec(lam[j], r_ref)
+        x_free[j] = matvec(omega[j], xi0) + matvec(lam[j], r_ref) + drive
+        drive += matvec(omega[j], g_dist)
     gamma = np.empty((n_p, c.shape[0], theta.shape[2]))
     for j in range(n_p):
         gamma[j] = matmul(c, theta[j])
@@ -356,6 +376,7 @@ def constraint_rows(x_free, theta, u_prev, n_c, n_z, enhanced, slack_max, du_max
 def build_qp_arrays(  # type: ignore[no-untyped-def]
     xi0,
     r_ref,
+    g_dist,
     y_ref,
     a,
     b,
@@ -382,7 +403,7 @@ def build_qp_arrays(  # type: ignore[no-untyped-def]
     prediction a step reports.
     """
     omega, theta, lam = condense(a, b, e, q_stack.shape[0], n_c)
-    x_free, y_free, gamma = free_response(omega, theta, lam, xi0, r_ref, c)
+    x_free, y_free, gamma = free_response(omega, theta, lam, xi0, r_ref, g_dist, c)
     n_z = n_c + (1 if enhanced else 0)
     h, f = cost_terms(y_free, y_ref, gamma, theta, x_free, q_stack, r_w, p_terminal, xi_terminal, n_z)
     if enhanced:
@@ -422,24 +443,37 @@ def riccati_cost_to_go(a, b, q, r):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True)
-def steady_cornering(a, e, r_ref):  # type: ignore[no-untyped-def]
-    """The augmented model's steady state on the path (``e_y = 0``) at a constant path yaw rate:
-    the terminal cost's target, so that it does not pull a car in a bend toward straight driving.
+def steady_cornering(a, drive):  # type: ignore[no-untyped-def]
+    """The augmented model's steady state on the path (``e_y = 0``) under a constant drive per
+    step, ``drive = E_d r_ref + G d`` (a constant path yaw rate, an estimated disturbance): the
+    terminal cost's target, so that it does not pull a car in a bend toward straight driving, nor
+    one leaning into a crosswind toward the steering that holds no wind.
 
-    Solves ``x = A_d x + B_d u + E_d r_ref`` for the states but ``e_y`` and the held input ``u``
-    (``A_d``, ``B_d``, ``E_d`` are the blocks of the augmented ``a``, ``e``).
+    Solves ``x = A_d x + B_d u + drive`` for the states but ``e_y`` and the held input ``u``
+    (``A_d``, ``B_d`` are the blocks of the augmented ``a``).
     """
     n = a.shape[0] - 1
     xi = np.zeros(n + 1)
-    if r_ref == 0.0:
+    if not np.any(drive[:n] != 0.0):
         return xi
     lhs = np.eye(n) - a[:n, :n]
     lhs[:, LX.Y] = -a[:n, n]  # e_y's column carries the unknown input instead
-    z = solve(lhs, (e[:n, 0] * r_ref).reshape(n, 1))[:, 0]
+    z = solve(lhs, drive[:n].copy().reshape(n, 1))[:, 0]
     xi[:n] = z
     xi[n] = z[LX.Y]
     xi[LX.Y] = 0.0
     return xi
+
+
+@njit(cache=True)
+def steady_states(a, e, r_ref, g_dist):  # type: ignore[no-untyped-def]
+    """:func:`steady_cornering` at each stage's path yaw rate ``r_ref[j]`` under the held
+    disturbance drive ``g_dist`` (N_p x n): the target of each stage (offset-free MPC's target
+    calculation)."""
+    out = np.empty((r_ref.shape[0], a.shape[0]))
+    for j in range(r_ref.shape[0]):
+        out[j] = steady_cornering(a, e[:, 0] * r_ref[j] + g_dist)
+    return out
 
 
 class LateralMPC:
@@ -469,13 +503,12 @@ class LateralMPC:
         if enhanced and not s.input_decay:
             w_in = np.full(n_c, w_in[0])
         self.w_out, self.w_in = w_out, w_in
-        # (Np, 3) diagonal weights on the cost's outputs [e_y, e_psi, de_y/dt].
         self.r_w = s.r_steer_rate * w_in
         self._w_terminal = float(w_out[-1] if s.terminal_weight == "last-stage" else w_out[0])
         self._steps = np.arange(1.0, n_c + 1)
-        # The cost's outputs do not depend on the schedule; a trace of identity keeps Q definite.
-        self._c_cost = self.cost_outputs(self.model(10.0, 5e4, 5e4)[3])
-        self._q_floor = 1e-9 * np.eye(self._c_cost.shape[1])
+        # A trace of identity keeps Q definite.
+        self._c_out = self.model(10.0, 5e4, 5e4)[3]
+        self._q_floor = 1e-9 * np.eye(self._c_out.shape[1])
         # Constraint layout: N_c rows on u, then the state rows (v_y and y at each stage).
         self.state_idx = np.array([LX.VY, LX.Y, LX.R], dtype=np.int64)  # eq. 24's constrained states
         n_state_rows = len(self.state_idx) * n_p
@@ -510,8 +543,10 @@ class LateralMPC:
         r_ref: np.ndarray,
         y_ref: np.ndarray | None = None,
         mu: float = 1.0,
+        disturbance: np.ndarray | None = None,
     ) -> dict[str, np.ndarray]:
-        """The QP data for one step (see :func:`avctl.control.qp.solve_qp`) and the free response."""
+        """The QP data for one step (see :func:`avctl.control.qp.solve_qp`) and the free response;
+        ``disturbance`` is an estimated ``[a_y, r_dot]`` held over the horizon (offset-free MPC)."""
         s = self.settings
         n_c = s.control_horizon
         a, b, e, c = self.model(vx, cf, cr)
@@ -533,21 +568,32 @@ class LateralMPC:
         # widens to where it is, and the rejoining reference brings it back.
         lateral_max = max(s.lateral_error_max_m, abs(float(x[LX.Y])))
         state_lim = np.array([vy_max, lateral_max, r_max])
-        c_cost = self._c_cost
+        c_cost = self.cost_outputs(self._c_out, v_sched)
         weights = self.stage_weights(vx)
         p_terminal = self.terminal_weight(a, b, c_cost, weights)
         # References of the cost's outputs: the given [e_y, e_psi] (zero: on the path) and the
         # path's yaw rate (r_ref holds it at the middle of each interval; stage j ends interval j).
-        y_ref3 = np.zeros((s.horizon, 3))
-        xi_terminal = steady_cornering(a, e, float(r_ref[-1])) if s.terminal_cost else np.zeros(a.shape[0])
+        y_ref3 = np.zeros((s.horizon, 4))
+        g_input = None if disturbance is None else self.disturbance_input(vx, cf, cr)
+        g_dist = np.zeros(a.shape[0]) if g_input is None else g_input @ disturbance
+        # Each stage's steady state on the path, under its path yaw rate and the estimated push: a
+        # car in a steady bend or crosswind holds a heading error (minus its side slip), which the
+        # heading weight is not to fight; the last one is the terminal cost's target.
+        targets = steady_states(a, e, np.asarray(r_ref, dtype=float), g_dist)
+        y_ref3[:, 1] = targets[:, LX.PSI]
+        xi_terminal = targets[-1].copy() if s.terminal_cost else np.zeros(a.shape[0])
         if y_ref is not None:
-            y_ref3[:, :2] = y_ref
+            y_ref3[:, 0] = y_ref[:, 0]
+            y_ref3[:, 1] += y_ref[:, 1]
+            y_ref3[:, 3] = v_sched * np.tan(y_ref[:, 1])
             # The terminal cost pulls toward where the reference ends, not toward the path.
             xi_terminal[LX.Y] += y_ref[-1, 0]
         y_ref3[:, 2] = r_ref
+        xi0 = np.append(np.asarray(x, dtype=float), u_prev)
         h, f, g, bu, bl, y_free, gamma = build_qp_arrays(
-            np.append(np.asarray(x, dtype=float), u_prev),
+            xi0,
             np.asarray(r_ref, dtype=float),
+            g_dist,
             y_ref3,
             a,
             b,
@@ -576,22 +622,34 @@ class LateralMPC:
             "y_free": y_free[:, :2],
             "gamma": gamma[:, :2],
             "steer_bound": ub,
+            "next_free": a @ xi0 + e[:, 0] * float(r_ref[0]) + g_dist,
+            "next_move": b[:, 0],
+            "disturbance_input": g_input,
         }
 
     @staticmethod
-    def cost_outputs(c: np.ndarray) -> np.ndarray:
-        """The outputs the cost weighs: eq. 8's ``[e_y, e_psi]`` and the yaw rate."""
-        rate = np.zeros((1, c.shape[1]))
-        rate[0, LX.R] = 1.0
-        return np.vstack([c, rate])
+    def cost_outputs(c: np.ndarray, vx: float) -> np.ndarray:
+        """The outputs the cost weighs: eq. 8's ``[e_y, e_psi]``, the yaw rate and the cross-track
+        rate ``v_y + v_x e_psi`` at speed ``vx``."""
+        rates = np.zeros((2, c.shape[1]))
+        rates[0, LX.R] = 1.0
+        rates[1, LX.VY], rates[1, LX.PSI] = 1.0, vx
+        return np.vstack([c, rates])
 
     def stage_weights(self, vx: float) -> np.ndarray:
-        """The diagonal weights on the cost's outputs ``[e_y, e_psi, r - r_ref]`` at speed ``vx``."""
+        """The diagonal weights on the cost's outputs ``[e_y, e_psi, r - r_ref, de_y/dt]`` at speed ``vx``."""
         s = self.settings
         q_heading = s.q_heading
         if s.heading_weight_speed_mps > 0:
             q_heading *= 1.0 + (max(vx, s.min_speed_mps) / s.heading_weight_speed_mps) ** 2
-        return np.array([s.q_lateral, q_heading, s.q_yaw_rate])
+        return np.array([s.q_lateral, q_heading, s.q_yaw_rate, s.q_cross_track_rate])
+
+    def disturbance_input(self, vx: float, cf: float, cr: float) -> np.ndarray:
+        """The model's ``G`` at this schedule (:func:`~avctl.control.lpv_model.disturbance_input`)."""
+        s = self.settings
+        return disturbance_input(
+            max(vx, s.min_speed_mps), cf, cr, self.car, s.sample_time_s, s.discretisation, s.steering_lag_s
+        )
 
     def terminal_weight(self, a: np.ndarray, b: np.ndarray, c_cost: np.ndarray, weights: np.ndarray) -> np.ndarray:
         """The terminal cost's matrix on the augmented state: a stage's weight times the Riccati
@@ -615,17 +673,19 @@ class LateralMPC:
         r_ref: np.ndarray,
         y_ref: np.ndarray | None = None,
         mu: float = 1.0,
+        disturbance: np.ndarray | None = None,
     ) -> MPCStep:
         """One MPC step from the Frenet-frame state ``x = [v_y, e_psi, r, e_y]`` (and the measured
         road-wheel angle as a fifth entry when the model carries the steering lag) and last input.
 
         ``r_ref`` holds the path's yaw rate ``v_x kappa`` at the N_p stations ahead [rad/s];
-        ``y_ref`` an optional output reference (N_p x 2), zero (stay on the path) by default.
+        ``y_ref`` an optional output reference (N_p x 2), zero (stay on the path) by default;
+        ``disturbance`` an estimated ``[a_y, r_dot]`` [m/s^2, rad/s^2] the model adds to eq. 8.
         """
         t0 = time.perf_counter()
         s = self.settings
         n_c = s.control_horizon
-        qp = self.build_qp(x, u_prev, vx, cf, cr, r_ref, y_ref, mu)
+        qp = self.build_qp(x, u_prev, vx, cf, cr, r_ref, y_ref, mu, disturbance)
         res = solve_qp(qp["H"], qp["f"], qp["A"], qp["bu"], qp["bl"], self.sense)
         status, fallback = res.status, not res.status.ok
         if fallback:
@@ -656,6 +716,9 @@ class LateralMPC:
             res.iterations,
             predicted,
             ub,
+            qp["next_free"],
+            qp["next_move"],
+            qp["disturbance_input"],
         )
 
     def _fallback_sequence(self, u_prev: float, bound: float) -> np.ndarray:
