@@ -145,6 +145,10 @@ class StepInfo:
     slack: float = float("nan")
     step_time_us: float = float("nan")
     qp_iterations: int = 0
+    disturbance_ay_mps2: float = float("nan")
+    """The MPC's estimate of the lateral acceleration its model misses (NaN without one) [m/s^2]."""
+    disturbance_yaw_rad_s2: float = float("nan")
+    """The same, of the yaw acceleration [rad/s^2]."""
     lead_id: int = -1
     """The road user followed (-1: none)."""
     lead_gap_m: float = float("nan")

@@ -101,5 +101,6 @@ class MPCSteering:
         return out.steer_rad if math.isfinite(out.steer_rad) else ctx.steer_prev_rad
 
     def diagnostics(self) -> dict[str, float]:
-        """The last step's QP status, fallback flag, slack, time [us] and iterations."""
+        """The last step's QP status, fallback flag, slack, time [us], iterations and disturbance
+        estimate."""
         return self._info

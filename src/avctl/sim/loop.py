@@ -78,6 +78,8 @@ def _log_row(
         "qp_fallback": info.qp_fallback,
         "slack": info.slack,
         "qp_iterations": info.qp_iterations,
+        "disturbance_ay_mps2": info.disturbance_ay_mps2,
+        "disturbance_yaw_rad_s2": info.disturbance_yaw_rad_s2,
         "mpc_step_us": info.step_time_us,
         "controller_step_us": step_us,
         "sensor_fault": info.sensor_fault,
