@@ -231,6 +231,16 @@ def test_a_collision_is_detected_and_reported(tmp_path):
     assert "collision with car 70" in r.message
 
 
+def test_a_standing_car_that_is_run_into_is_not_at_fault(tmp_path):
+    # A car reversing down the lane at 3 m/s into ours, which stops for it and stands braked.
+    reversing = car_obstacle(71, 30.0, -3.0)
+    r = run(write_scenario(tmp_path / "reverse.xml", speed=0.0, obstacles=[reversing], limit=None), "mpc")
+    assert r.status == "collision" and r.metrics["collision_obstacle_id"] == 71
+    assert r.trace.vx_mps.iloc[-1] < 0.1
+    assert r.metrics["ego_at_fault"] is False
+    assert "the car stood; it was run into" in r.message
+
+
 def test_bad_commonroad_files(tmp_path):
     bad = tmp_path / "bad.xml"
     bad.write_text("<commonRoad><nonsense/></commonRoad>")

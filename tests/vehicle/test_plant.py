@@ -180,6 +180,18 @@ def test_standstill_stays_still_and_standing_start_works(car):
     assert np.all(np.diff(speeds) > 0) and speeds[-1] > 3.0
 
 
+def test_a_brake_that_outweighs_the_drive_holds_the_car(car):
+    """Static friction: 1.5 MPa (2.8x the drive's wheel torque at a 0.3 throttle) holds a standing
+    car; a regularised brake that fades in proportion to the wheel's spin let it creep at 0.1 m/s."""
+    plant = Plant(car)
+    plant.reset(speed_mps=0.0)
+    speeds = []
+    drive(plant, 2.0, Command(throttle=0.3))  # the motor's torque built up, the car rolling
+    drive(plant, 3.0, Command(throttle=0.3, brake_mpa=1.5), each=lambda p: speeds.append(p.state[State.VX]))
+    assert speeds[-1] < 0.01 and abs(speeds[-1] - speeds[-5]) < 1e-3
+    assert np.all(np.isfinite(plant.state))
+
+
 def test_braking_to_a_stop_ends_at_rest(car):
     plant = Plant(car)
     plant.reset(speed_mps=10.0)

@@ -249,13 +249,20 @@ def production_step(state, error, v_ref, a_ref, v, grade, kp_, ki_, kd_, law, ts
     brake actuator states (the nominal car's lags, driven by the commands sent)."""
     tau_d, k_ff, a_max, d_max, j_up, j_down, emergency, band, hold, brake_max = law
     throttle, brake, u = 0.0, 0.0, 0.0
+    r = car.wheel_radius
+    omega_m = car.gear_ratio * max(v, 0.0) / r
+    drive_max = car.gear_ratio * motor_torque_limit(omega_m, car.motor_max_torque, car.motor_max_power,
+                                                    car.motor_max_speed) / r  # fmt: skip
+    brake_per_mpa = car.brake_nm_per_mpa_car / r
     holding = v_ref < STANDING_MPS and v < STOPPED_MPS
     if holding:
-        # Hold the car; start again from a clean integrator.
+        # Hold the car; start again from a clean integrator. The brake also outweighs the drive the
+        # throttle, released but lagging, still gives (else a car that has just pulled away creeps
+        # on under the holding pressure into whatever made it stop).
         state[0] = 0.0
         state[MODE] = BRAKE
         state[2] = error
-        brake = min(hold, brake_max)
+        brake = min(hold + state[THROTTLE_EST] * drive_max / brake_per_mpa, brake_max)
     else:
         u = pid_update(state, error, a_ref, kp_, ki_, kd_, tau_d, k_ff, ts, -d_max, a_max)
         force = wheel_force_demand(u, v, grade, car)
@@ -266,11 +273,6 @@ def production_step(state, error, v_ref, a_ref, v, grade, kp_, ki_, kd_, law, ts
         if mode == COAST:
             mode = DRIVE if force > threshold else (BRAKE if force < -threshold else COAST)
         state[MODE] = mode
-        r = car.wheel_radius
-        omega_m = car.gear_ratio * max(v, 0.0) / r
-        drive_max = car.gear_ratio * motor_torque_limit(omega_m, car.motor_max_torque, car.motor_max_power,
-                                                        car.motor_max_speed) / r  # fmt: skip
-        brake_per_mpa = car.brake_nm_per_mpa_car / r
         if mode == DRIVE:
             throttle = min(force / max(drive_max, 1.0), 1.0)
         elif mode == BRAKE:

@@ -116,6 +116,10 @@ SIDESLIP_MIN_SPEED_MPS = 1.0
 """Below this speed the side slip does not judge loss of control [m/s]."""
 
 
+FAULT_SPEED_MPS = 0.1
+"""Below this speed toward what it touched, the car stood: it was run into [m/s]."""
+
+
 def _failure(cfg: RunConfig, t: float, proj: Projection, truth: Measurement, fault_steps: int) -> tuple[str, str]:
     """The status that ends the run at this step, with its message, or ("", "") to go on."""
     ts = cfg.sim.sample_time_s
@@ -172,13 +176,19 @@ def _collision(scenario: Scenario, cfg: RunConfig, t: float, truth: Measurement)
     if other is not None:
         dx, dy = other[0] - truth.x_m, other[1] - truth.y_m
         lon, lat = dx * c + dy * s, -dx * s + dy * c
-    # The ego is at fault when it ran into something ahead of it (within 45 deg of its heading).
-    at_fault = bool(lon > 0 and abs(lat) < lon)
+    # The ego is at fault when it ran into something ahead of it (within 45 deg of its heading),
+    # moving toward it; a standing car (braked, < 0.1 m/s toward it) is run into, not running.
+    dist = math.hypot(lon, lat)
+    toward = (truth.vx_mps * lon + truth.vy_mps * lat) / dist if dist > 0 else truth.vx_mps
+    ahead_of_car = bool(lon > 0 and abs(lat) < lon)
+    at_fault = ahead_of_car and toward > FAULT_SPEED_MPS
     facts = {"collision_time_s": t, "collision_obstacle_id": hit.id, "collision_obstacle_type": hit.kind,
              "ego_at_fault": at_fault}  # fmt: skip
-    why = f"collision with {hit.kind} {hit.id} at t = {t:.2f} s" + (
-        " (ran into it from behind)" if at_fault else " (it was not ahead of the car)"
-    )
+    if at_fault:
+        whose = " (ran into it from behind)"
+    else:
+        whose = " (the car stood; it was run into)" if ahead_of_car else " (it was not ahead of the car)"
+    why = f"collision with {hit.kind} {hit.id} at t = {t:.2f} s" + whose
     return "collision", why, facts
 
 

@@ -28,7 +28,18 @@ def abs_factor(kappa: float, slip_start: float, slip_full: float) -> float:
 
 
 @njit(cache=True)
-def brake_torque_on_wheel(t_cmd: float, omega: float, hold_speed: float) -> float:
-    """Torque opposing wheel spin [N m]: ``t_cmd`` in full above ``hold_speed``, proportional
-    to the spin speed below it (regularised Coulomb friction: no sign chatter at rest)."""
-    return t_cmd * max(-1.0, min(1.0, omega / hold_speed))
+def brake_torque_on_wheel(t_cmd: float, omega: float, hold_speed: float, t_drive: float) -> float:
+    """Torque opposing wheel spin [N m]: ``t_cmd`` in full above ``hold_speed``; below it a
+    regularised Coulomb friction (proportional to the spin: no sign chatter at rest), plus, as
+    the wheel stops, the static friction that cancels the drive's torque ``t_drive`` (up to
+    ``t_cmd`` in all).
+
+    With ``s = omega / hold_speed`` in [-1, 1]: ``clip(t_cmd s + (1 - |s|) t_drive, +-t_cmd)``.
+    The regularised friction alone is a damper at rest: a brake that outweighs the drive 3 to 1
+    let the car creep on at 0.07 m/s, where this one holds it; its slope in ``omega`` is the same,
+    so the 1 ms step stays stable. The road's reaction is left to the regularised part: cancelling
+    it too holds the wheel rigidly and leaves the tyre's compliance undamped (the car rocked back
+    at 0.1 m/s after a stop).
+    """
+    s = max(-1.0, min(1.0, omega / hold_speed))
+    return max(-t_cmd, min(t_cmd, t_cmd * s + (1.0 - abs(s)) * t_drive))

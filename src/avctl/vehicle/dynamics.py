@@ -337,7 +337,7 @@ def forces(x, u, env, params, out):  # type: ignore[no-untyped-def]
         t_cmd = brake_mpa * friction_share * (params.brake_nm_per_mpa_front if front else params.brake_nm_per_mpa_rear)
         if params.abs_on > 0.0:
             t_cmd *= abs_factor(kappa, params.abs_slip_start, params.abs_slip_full)
-        t_brake = brake_torque_on_wheel(t_cmd, omega, params.brake_hold_speed)
+        t_brake = brake_torque_on_wheel(t_cmd, omega, params.brake_hold_speed, t_drive)
         # Tyre forces to body axes.
         fxb = fx_t * cd - fy_t * sd
         fyb = fx_t * sd + fy_t * cd
