@@ -135,6 +135,21 @@ def test_standstill_is_held_on_the_brake():
     assert brake == 0.0 and throttle > 0.0
 
 
+def test_the_hold_outweighs_a_throttle_still_lagging_off():
+    from avctl.control.pid import THROTTLE_EST
+
+    kp = kernel_params(CAR)
+    pid = production()
+    pid.step(0.0, 0.0)
+    pid.state[THROTTLE_EST] = 0.5  # the car just pulled away: its throttle is still half open
+    _, throttle, brake = pid.step(0.0, 0.0)
+    # The holding pressure plus the pressure whose torque matches that throttle's at rest (the
+    # motor's full torque through the gear, times the throttle).
+    assert throttle == 0.0
+    assert brake == pytest.approx(pid.settings.standstill_brake_mpa + 0.5 * kp.gear_ratio * kp.motor_max_torque
+                                  / kp.brake_nm_per_mpa_car, rel=1e-9)  # fmt: skip
+
+
 def test_production_mode_needs_the_nominal_car():
     with pytest.raises(ValueError, match="nominal car"):
         SpeedPID(PIDSettings(), 0.1)
