@@ -57,3 +57,13 @@ def test_a_replan_moves_the_reference_no_faster_than_the_planner_allows():
     steps = np.diff(law.v_ref[2:])
     assert np.all(steps >= -2.0 * 0.1 - 1e-9)  # ... the reference a ramp
     assert law.v_ref[-1] == pytest.approx(planner.speed(4.2, s), abs=1e-9)  # and then the plan
+
+
+@pytest.mark.parametrize("window", [1, 3, 7, 41])
+def test_the_running_max_is_scipys_maximum_filter(window):
+    from scipy.ndimage import maximum_filter1d
+
+    from avctl.control.speed_planner import running_max
+
+    x = np.random.default_rng(3).normal(size=25)
+    np.testing.assert_array_equal(running_max(x, window), maximum_filter1d(x, size=window))

@@ -28,7 +28,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
-from scipy.ndimage import maximum_filter1d
 
 from avctl.config import check_positive, check_range
 from avctl.road.scenario import Scenario
@@ -117,6 +116,14 @@ def steering_speed_limit(
     return np.where(first_bad >= ok.shape[1], V_CAP_MPS, np.maximum(v_ok, settings.min_speed_mps))
 
 
+def running_max(x: np.ndarray, window: int) -> np.ndarray:
+    """The largest value within ``window // 2`` samples either side, the ends mirrored (as
+    scipy.ndimage's ``maximum_filter1d``, whose import alone costs a start 0.1-0.3 s)."""
+    half = window // 2
+    padded = np.pad(x, half, mode="symmetric")
+    return np.lib.stride_tricks.sliding_window_view(padded, 2 * half + 1).max(axis=1)
+
+
 def curvature_speed_limit(kappa: np.ndarray, mu: np.ndarray, bank_rad: np.ndarray) -> np.ndarray:
     """Eq. 12 at each point [m/s]; ``bank_rad`` positive slopes down to the left of the car.
 
@@ -200,14 +207,14 @@ class SpeedPlanner:
         # The curvature limit uses the largest |kappa| within one station either side, so a sharp
         # bend between two stations is not missed.
         window = 2 * max(1, round(ds / path.ds)) + 1
-        kappa_abs = np.interp(self.s, path.s, maximum_filter1d(np.abs(path.curvature), size=window))
+        kappa_abs = np.interp(self.s, path.s, running_max(np.abs(path.curvature), window))
         self._kappa = kappa_abs * np.where(path.curvature_at(self.s) < 0, -1.0, 1.0)
         # The caps that do not depend on the friction: lateral acceleration, steering, signs.
         with np.errstate(divide="ignore"):
             other = np.minimum(V_CAP_MPS, np.sqrt(self.settings.lateral_accel_max_mps2 / kappa_abs))
         if steering is not None:
             dkappa = np.abs(np.gradient(path.curvature, path.s))
-            dkappa_abs = np.interp(self.s, path.s, maximum_filter1d(dkappa, size=window))
+            dkappa_abs = np.interp(self.s, path.s, running_max(dkappa, window))
             other = np.minimum(other, steering_speed_limit(kappa_abs, dkappa_abs, steering, self.settings))
         self._other_limit = other
         # A reference given along the road (speed limits, a stop at the goal) goes through the same
