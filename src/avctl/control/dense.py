@@ -3,7 +3,10 @@
 Plain loops instead of numba's ``@``, ``np.linalg.inv`` and ``np.linalg.solve``: at these sizes
 they run as fast as the BLAS and LAPACK calls, and they compile in a third of the time (numba
 builds each BLAS product's shape checks and error messages anew for every array layout: measured,
-5-7 s of a first run's 20 s of compilation).
+5-7 s of a first run's 20 s of compilation). For the same reason arrays are copied into slices
+by :func:`put` and :func:`put2`, not by slice assignment: numba compiles an array-to-slice
+assignment's broadcasting and its shape-mismatch message for each layout (measured: 3.4 s of a
+first compile for one small kernel).
 """
 
 from __future__ import annotations
@@ -73,3 +76,18 @@ def solve(a, b):  # type: ignore[no-untyped-def]
 def inv(a):  # type: ignore[no-untyped-def]
     """The inverse of square ``a``."""
     return solve(a, np.eye(a.shape[0]))
+
+
+@njit(cache=True)
+def put(dst, src, at):  # type: ignore[no-untyped-def]
+    """``dst[at : at + len(src)] = src`` for 1-D arrays."""
+    for i in range(src.shape[0]):
+        dst[at + i] = src[i]
+
+
+@njit(cache=True)
+def put2(dst, src, row, col):  # type: ignore[no-untyped-def]
+    """``dst[row : row + n, col : col + m] = src`` for a 2-D ``src`` (n x m)."""
+    for i in range(src.shape[0]):
+        for j in range(src.shape[1]):
+            dst[row + i, col + j] = src[i, j]

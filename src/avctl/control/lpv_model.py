@@ -25,7 +25,7 @@ from typing import Literal
 import numpy as np
 from numba import njit
 
-from avctl.control.dense import matmul
+from avctl.control.dense import matmul, put2
 
 
 class LX(IntEnum):
@@ -89,13 +89,13 @@ def with_steering_lag(a, b, e, tau):  # type: ignore[no-untyped-def]
     """
     n = a.shape[0]
     a5 = np.zeros((n + 1, n + 1))
-    a5[:n, :n] = a
-    a5[:n, n] = b[:, 0]
+    put2(a5, a, 0, 0)
+    put2(a5, b, 0, n)
     a5[n, n] = -1.0 / tau
     b5 = np.zeros((n + 1, 1))
     b5[n, 0] = 1.0 / tau
     e5 = np.zeros((n + 1, 1))
-    e5[:n] = e
+    put2(e5, e, 0, 0)
     return a5, b5, e5
 
 
@@ -142,9 +142,9 @@ def discretise(a, b, e, ts, zoh):  # type: ignore[no-untyped-def]
     if not zoh:
         return np.eye(n) + ts * a, ts * b, ts * e
     m = np.zeros((n + 2, n + 2))
-    m[:n, :n] = a
-    m[:n, n : n + 1] = b
-    m[:n, n + 1 : n + 2] = e
+    put2(m, a, 0, 0)
+    put2(m, b, 0, n)
+    put2(m, e, 0, n + 1)
     phi = expm_small(m * ts)
     return phi[:n, :n].copy(), phi[:n, n : n + 1].copy(), phi[:n, n + 1 : n + 2].copy()
 
@@ -154,14 +154,14 @@ def augment(ad, bd, ed):  # type: ignore[no-untyped-def]
     """Incremental form of eq. 21: ``xi = [x; u_prev]``, ``xi+ = A xi + B du + E r_ref``, ``Y = C xi``."""
     n = ad.shape[0]
     a = np.zeros((n + 1, n + 1))
-    a[:n, :n] = ad
-    a[:n, n:] = bd
+    put2(a, ad, 0, 0)
+    put2(a, bd, 0, n)
     a[n, n] = 1.0
     b = np.zeros((n + 1, 1))
-    b[:n] = bd
+    put2(b, bd, 0, 0)
     b[n, 0] = 1.0
     e = np.zeros((n + 1, 1))
-    e[:n] = ed
+    put2(e, ed, 0, 0)
     c = np.zeros((2, n + 1))
     c[0, LX.Y] = 1.0
     c[1, LX.PSI] = 1.0

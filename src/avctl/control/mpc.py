@@ -40,7 +40,7 @@ import numpy as np
 from numba import njit
 
 from avctl.config import check_nonnegative, check_positive
-from avctl.control.dense import inv, matmul, matvec, solve
+from avctl.control.dense import inv, matmul, matvec, put, put2, solve
 from avctl.control.lpv_model import LX, BicycleParams, disturbance_input, model_matrices
 from avctl.control.qp import QPStatus, solve_qp
 from avctl.control.stability import SteeringLimits, kinematic_sideslip_rad
@@ -259,21 +259,22 @@ def condense(a, b, e, n_p, n_c):  # type: ignore[no-untyped-def]
     """Stacked prediction ``xi_j = Omega_j xi_0 + Theta_j dU + Lambda_j w`` for j = 1..N_p."""
     n = a.shape[0]
     powers = np.empty((n_p + 1, n, n))
-    powers[0] = np.eye(n)
+    put2(powers[0], np.eye(n), 0, 0)
     for k in range(1, n_p + 1):
-        powers[k] = matmul(a, powers[k - 1])
-    omega = np.empty((n_p, n, n))
+        put2(powers[k], matmul(a, powers[k - 1]), 0, 0)
+    omega = powers[1:].copy()
     theta = np.zeros((n_p, n, n_c))
     lam = np.zeros((n_p, n, n_p))
     bcol = b[:, 0].copy()
     ecol = e[:, 0].copy()
     for j in range(1, n_p + 1):
-        omega[j - 1] = powers[j]
         for i in range(j):
             pk = powers[j - 1 - i]
-            if i < n_c:
-                theta[j - 1, :, i] = matvec(pk, bcol)
-            lam[j - 1, :, i] = matvec(pk, ecol)
+            pb, pe = matvec(pk, bcol), matvec(pk, ecol)
+            for r in range(n):
+                if i < n_c:
+                    theta[j - 1, r, i] = pb[r]
+                lam[j - 1, r, i] = pe[r]
     return omega, theta, lam
 
 
@@ -286,11 +287,11 @@ def free_response(omega, theta, lam, xi0, r_ref, g_dist, c):  # type: ignore[no-
     x_free = np.empty((n_p, n))
     drive = g_dist.copy()
     for j in range(n_p):
-        x_free[j] = matvec(omega[j], xi0) + matvec(lam[j], r_ref) + drive
+        put(x_free[j], matvec(omega[j], xi0) + matvec(lam[j], r_ref) + drive, 0)
         drive += matvec(omega[j], g_dist)
     gamma = np.empty((n_p, c.shape[0], theta.shape[2]))
     for j in range(n_p):
-        gamma[j] = matmul(c, theta[j])
+        put2(gamma[j], matmul(c, theta[j]), 0, 0)
     return x_free, matmul(x_free, c.T), gamma
 
 
@@ -313,8 +314,12 @@ def cost_terms(y_free, y_ref, gamma, theta, x_free, q_stack, r_w, p_terminal, xi
         h[k, k] += 2.0 * r_w[k]
     theta_n = theta[n_p - 1]
     pt = matmul(p_terminal, theta_n)
-    h[:n_c, :n_c] += 2.0 * matmul(theta_n.T, pt)
-    f[:n_c] += 2.0 * matvec(pt.T, x_free[n_p - 1] - xi_terminal)
+    h_terminal = matmul(theta_n.T, pt)
+    f_terminal = matvec(pt.T, x_free[n_p - 1] - xi_terminal)
+    for k in range(n_c):
+        f[k] += 2.0 * f_terminal[k]
+        for m in range(n_c):
+            h[k, m] += 2.0 * h_terminal[k, m]
     return h, f
 
 
@@ -329,8 +334,8 @@ def constraint_rows(x_free, theta, u_prev, n_c, n_z, enhanced, slack_max, du_max
     g = np.zeros((n_general, n_z))
     bu = np.empty(n_z + n_general)
     bl = np.empty(n_z + n_general)
-    bu[:n_c] = du_max
-    bl[:n_c] = -du_max
+    for k in range(n_c):
+        bu[k], bl[k] = du_max, -du_max
     if enhanced:
         bu[n_c] = slack_max
         bl[n_c] = 0.0
@@ -457,9 +462,10 @@ def steady_cornering(a, drive):  # type: ignore[no-untyped-def]
     if not np.any(drive[:n] != 0.0):
         return xi
     lhs = np.eye(n) - a[:n, :n]
-    lhs[:, LX.Y] = -a[:n, n]  # e_y's column carries the unknown input instead
+    for i in range(n):
+        lhs[i, LX.Y] = -a[i, n]  # e_y's column carries the unknown input instead
     z = solve(lhs, drive[:n].copy().reshape(n, 1))[:, 0]
-    xi[:n] = z
+    put(xi, z, 0)
     xi[n] = z[LX.Y]
     xi[LX.Y] = 0.0
     return xi
@@ -472,7 +478,7 @@ def steady_states(a, e, r_ref, g_dist):  # type: ignore[no-untyped-def]
     calculation)."""
     out = np.empty((r_ref.shape[0], a.shape[0]))
     for j in range(r_ref.shape[0]):
-        out[j] = steady_cornering(a, e[:, 0] * r_ref[j] + g_dist)
+        put(out[j], steady_cornering(a, e[:, 0] * r_ref[j] + g_dist), 0)
     return out
 
 

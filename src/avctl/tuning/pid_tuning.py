@@ -174,7 +174,8 @@ def swarm_outcomes(gains, v_ref, a_ref, headwind, grade, mu, v0, params, ts, h, 
     tau_d, k_ff, brake_max = law[0], law[1], law[9]
     for p in range(n_particles):
         kp_, ki_, kd_ = gains[p, 0], gains[p, 1], gains[p, 2]
-        state[:] = 0.0
+        for i in range(state.shape[0]):
+            state[i] = 0.0
         v, thr, brk, energy, dist = v0, 0.0, 0.0, 0.0, 0.0
         sq, jerk_sq, a_prev, last_pedal, reversals = 0.0, 0.0, 0.0, 0.0, 0
         for k in range(n_steps):
