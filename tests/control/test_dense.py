@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from avctl.control.dense import inv, matmul, matvec, solve
+from avctl.control.dense import inv, matmul, matvec, put, put2, solve, symmetric_part, transpose
 
 
 @pytest.mark.parametrize("seed", range(5))
@@ -26,3 +26,19 @@ def test_solve_pivots_past_a_zero_on_the_diagonal():
     m = np.array([[0.0, 2.0, 1.0], [1.0, 1.0, 0.0], [3.0, 0.0, 1.0]])
     rhs = np.array([[1.0], [2.0], [3.0]])
     np.testing.assert_allclose(solve(m, rhs), np.linalg.solve(m, rhs), rtol=1e-12)
+
+
+def test_copies_into_slices_and_transposes_are_numpys():
+    rng = np.random.default_rng(7)
+    a, v = rng.normal(size=(3, 4)), rng.normal(size=3)
+    dst, want = np.zeros((6, 7)), np.zeros((6, 7))
+    put2(dst, a, 2, 1)
+    want[2:5, 1:5] = a
+    np.testing.assert_array_equal(dst, want)
+    row, want_row = np.zeros(8), np.zeros(8)
+    put(row, v, 4)
+    want_row[4:7] = v
+    np.testing.assert_array_equal(row, want_row)
+    np.testing.assert_array_equal(transpose(a), a.T)
+    m = rng.normal(size=(5, 5))
+    np.testing.assert_array_equal(symmetric_part(m), 0.5 * (m + m.T))

@@ -91,3 +91,25 @@ def put2(dst, src, row, col):  # type: ignore[no-untyped-def]
     for i in range(src.shape[0]):
         for j in range(src.shape[1]):
             dst[row + i, col + j] = src[i, j]
+
+
+@njit(cache=True)
+def transpose(a):  # type: ignore[no-untyped-def]
+    """``a.T`` as a new C-ordered array (a transposed view would compile every kernel it meets
+    once more, for its layout)."""
+    out = np.empty((a.shape[1], a.shape[0]))
+    for i in range(a.shape[0]):
+        for j in range(a.shape[1]):
+            out[j, i] = a[i, j]
+    return out
+
+
+@njit(cache=True)
+def symmetric_part(a):  # type: ignore[no-untyped-def]
+    """``0.5 (a + a.T)`` of a square ``a``."""
+    n = a.shape[0]
+    out = np.empty((n, n))
+    for i in range(n):
+        for j in range(n):
+            out[i, j] = 0.5 * (a[i, j] + a[j, i])
+    return out

@@ -40,7 +40,7 @@ import numpy as np
 from numba import njit
 
 from avctl.config import check_nonnegative, check_positive
-from avctl.control.dense import inv, matmul, matvec, put, put2, solve
+from avctl.control.dense import inv, matmul, matvec, put, put2, solve, symmetric_part, transpose
 from avctl.control.lpv_model import LX, BicycleParams, disturbance_input, model_matrices
 from avctl.control.qp import QPStatus, solve_qp
 from avctl.control.stability import SteeringLimits, kinematic_sideslip_rad
@@ -292,7 +292,7 @@ def free_response(omega, theta, lam, xi0, r_ref, g_dist, c):  # type: ignore[no-
     gamma = np.empty((n_p, c.shape[0], theta.shape[2]))
     for j in range(n_p):
         put2(gamma[j], matmul(c, theta[j]), 0, 0)
-    return x_free, matmul(x_free, c.T), gamma
+    return x_free, matmul(x_free, transpose(c)), gamma
 
 
 @njit(cache=True)
@@ -314,8 +314,8 @@ def cost_terms(y_free, y_ref, gamma, theta, x_free, q_stack, r_w, p_terminal, xi
         h[k, k] += 2.0 * r_w[k]
     theta_n = theta[n_p - 1]
     pt = matmul(p_terminal, theta_n)
-    h_terminal = matmul(theta_n.T, pt)
-    f_terminal = matvec(pt.T, x_free[n_p - 1] - xi_terminal)
+    h_terminal = matmul(transpose(theta_n), pt)
+    f_terminal = matvec(transpose(pt), x_free[n_p - 1] - xi_terminal)
     for k in range(n_c):
         f[k] += 2.0 * f_terminal[k]
         for m in range(n_c):
@@ -431,17 +431,32 @@ def riccati_cost_to_go(a, b, q, r):  # type: ignore[no-untyped-def]
     """
     n = a.shape[0]
     ak = a.copy()
-    gk = matmul(b, b.T) / r
+    # Loops, not array expressions and transposed views: each of those compiles anew (issue 19).
+    gk = matmul(b, transpose(b))
+    for i in range(n):
+        for j in range(n):
+            gk[i, j] /= r
     hk = q.copy()
-    eye = np.eye(n)
     for _ in range(60):
-        w = inv(eye + matmul(gk, hk))
+        ig = matmul(gk, hk)
+        for i in range(n):
+            ig[i, i] += 1.0
+        w = inv(ig)
         aw = matmul(ak, w)
+        akt = transpose(ak)
         a_next = matmul(aw, ak)
-        g_next = gk + matmul(matmul(aw, gk), ak.T)
-        h_next = hk + matmul(matmul(matmul(ak.T, hk), w), ak)
-        done = np.max(np.abs(h_next - hk)) <= 1e-12 * max(np.max(np.abs(h_next)), 1e-300)
-        ak, gk, hk = a_next, 0.5 * (g_next + g_next.T), 0.5 * (h_next + h_next.T)
+        g_grow = matmul(matmul(aw, gk), akt)
+        h_grow = matmul(matmul(matmul(akt, hk), w), ak)
+        change, size = 0.0, 0.0
+        g_next, h_next = np.empty((n, n)), np.empty((n, n))
+        for i in range(n):
+            for j in range(n):
+                g_next[i, j] = gk[i, j] + g_grow[i, j]
+                h_next[i, j] = hk[i, j] + h_grow[i, j]
+                change = max(change, abs(h_next[i, j] - hk[i, j]))
+                size = max(size, abs(h_next[i, j]))
+        done = change <= 1e-12 * max(size, 1e-300)
+        ak, gk, hk = a_next, symmetric_part(g_next), symmetric_part(h_next)
         if done:
             break
     return hk
