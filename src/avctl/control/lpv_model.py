@@ -137,16 +137,38 @@ def expm_small(m):  # type: ignore[no-untyped-def]
 
 @njit(cache=True)
 def discretise(a, b, e, ts, zoh):  # type: ignore[no-untyped-def]
-    """Discrete ``(Ad, Bd, Ed)`` over ``ts`` [s]: inputs held (``zoh``) or by forward Euler."""
-    n = a.shape[0]
+    """Discrete ``(Ad, Bd, Ed)`` over ``ts`` [s]: inputs held (``zoh``) or by forward Euler. ``b``
+    and ``e`` may have several columns each."""
+    n, nb, ne = a.shape[0], b.shape[1], e.shape[1]
     if not zoh:
         return np.eye(n) + ts * a, ts * b, ts * e
-    m = np.zeros((n + 2, n + 2))
+    m = np.zeros((n + nb + ne, n + nb + ne))
     put2(m, a, 0, 0)
     put2(m, b, 0, n)
-    put2(m, e, 0, n + 1)
+    put2(m, e, 0, n + nb)
     phi = expm_small(m * ts)
-    return phi[:n, :n].copy(), phi[:n, n : n + 1].copy(), phi[:n, n + 1 : n + 2].copy()
+    return phi[:n, :n].copy(), phi[:n, n : n + nb].copy(), phi[:n, n + nb : n + nb + ne].copy()
+
+
+@njit(cache=True)
+def scheduled_model(vx, cf, cr, m, iz, lf, lr, ts, zoh, lag):  # type: ignore[no-untyped-def]
+    """The augmented discrete model ``(A, B, E, C)`` and the disturbance input ``G`` at one
+    scheduling point (:func:`model_matrices`, :func:`disturbance_input`), in one compiled call and
+    one matrix exponential: the input's column and the disturbance's two are held together."""
+    a, b, e = continuous_matrices(vx, cf, cr, m, iz, lf, lr)
+    if lag > 0.0:
+        a, b, e = with_steering_lag(a, b, e, lag)
+    n = a.shape[0]
+    held = np.zeros((n, 3))  # [B, a unit v_y_dot, a unit r_dot]
+    for i in range(n):
+        held[i, 0] = b[i, 0]
+    held[LX.VY, 1] = 1.0
+    held[LX.R, 2] = 1.0
+    ad, held_d, ed = discretise(a, held, e, ts, zoh)
+    a_aug, b_aug, e_aug, c = augment(ad, held_d[:, :1].copy(), ed)
+    g = np.zeros((n + 1, 2))
+    put2(g, held_d[:, 1:].copy(), 0, 0)
+    return a_aug, b_aug, e_aug, c, g
 
 
 @njit(cache=True)
@@ -168,16 +190,6 @@ def augment(ad, bd, ed):  # type: ignore[no-untyped-def]
     return a, b, e, c
 
 
-def continuous_model(
-    vx: float, cf: float, cr: float, car: BicycleParams, steering_lag_s: float = 0.0
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``A, B, E`` of eq. 8 for this car, with the steering lag's state when ``steering_lag_s > 0``."""
-    a, b, e = continuous_matrices(vx, cf, cr, car.mass_kg, car.yaw_inertia_kgm2, car.lf_m, car.lr_m)
-    if steering_lag_s > 0.0:
-        a, b, e = with_steering_lag(a, b, e, steering_lag_s)
-    return a, b, e
-
-
 def model_matrices(
     vx: float,
     cf: float,
@@ -191,7 +203,15 @@ def model_matrices(
 
     With ``steering_lag_s > 0`` the state carries the road-wheel angle (:func:`with_steering_lag`).
     """
-    return augment(*discretise(*continuous_model(vx, cf, cr, car, steering_lag_s), ts, method == "zoh"))
+    return _scheduled(vx, cf, cr, car, ts, method, steering_lag_s)[:4]
+
+
+def _scheduled(
+    vx: float, cf: float, cr: float, car: BicycleParams, ts: float, method: str, steering_lag_s: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    return scheduled_model(
+        vx, cf, cr, car.mass_kg, car.yaw_inertia_kgm2, car.lf_m, car.lr_m, ts, method == "zoh", steering_lag_s
+    )
 
 
 def disturbance_input(
@@ -206,11 +226,4 @@ def disturbance_input(
     """How a constant lateral and yaw acceleration ``d = [a_y, r_dot]`` [m/s^2, rad/s^2], added to
     ``v_y_dot`` and ``r_dot`` of eq. 8 and held over a sample, moves the augmented state:
     ``xi+ = A xi + B du + E r_ref + G d`` (G: (n + 1) x 2, discretised as the model is)."""
-    a, _, _ = continuous_model(vx, cf, cr, car, steering_lag_s)
-    n = a.shape[0]
-    unit_vy, unit_r = np.zeros((n, 1)), np.zeros((n, 1))
-    unit_vy[LX.VY, 0] = unit_r[LX.R, 0] = 1.0
-    _, g_vy, g_r = discretise(a, unit_vy, unit_r, ts, method == "zoh")
-    g = np.zeros((n + 1, 2))
-    g[:n, 0], g[:n, 1] = g_vy[:, 0], g_r[:, 0]
-    return g
+    return _scheduled(vx, cf, cr, car, ts, method, steering_lag_s)[4]

@@ -41,7 +41,7 @@ from numba import njit
 
 from avctl.config import check_nonnegative, check_positive
 from avctl.control.dense import inv, matmul, matvec, put, put2, solve, symmetric_part, transpose
-from avctl.control.lpv_model import LX, BicycleParams, disturbance_input, model_matrices
+from avctl.control.lpv_model import LX, BicycleParams, scheduled_model
 from avctl.control.qp import QPStatus, solve_qp
 from avctl.control.stability import SteeringLimits, kinematic_sideslip_rad
 from avctl.vehicle.params import GRAVITY_MPS2
@@ -527,9 +527,9 @@ class LateralMPC:
         self.r_w = s.r_steer_rate * w_in
         self._w_terminal = float(w_out[-1] if s.terminal_weight == "last-stage" else w_out[0])
         self._steps = np.arange(1.0, n_c + 1)
-        # A trace of identity keeps Q definite.
-        self._c_out = self.model(10.0, 5e4, 5e4)[3]
-        self._q_floor = 1e-9 * np.eye(self._c_out.shape[1])
+        # The cost's outputs at v_x = 0 (build_qp puts the speed in); a trace of identity keeps Q definite.
+        self._c_cost = self.cost_outputs(self.model(10.0, 5e4, 5e4)[3], 0.0)
+        self._q_floor = 1e-9 * np.eye(self._c_cost.shape[1])
         # Constraint layout: N_c rows on u, then the state rows (v_y and y at each stage).
         self.state_idx = np.array([LX.VY, LX.Y, LX.R], dtype=np.int64)  # eq. 24's constrained states
         n_state_rows = len(self.state_idx) * n_p
@@ -549,10 +549,15 @@ class LateralMPC:
 
     def model(self, vx: float, cf: float, cr: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """The augmented discrete model (A, B, E, C) at this speed and these stiffnesses."""
-        s = self.settings
-        return model_matrices(
-            max(vx, s.min_speed_mps), cf, cr, self.car, s.sample_time_s, s.discretisation, s.steering_lag_s
-        )
+        return self.scheduled(vx, cf, cr)[:4]  # type: ignore[return-value]
+
+    def scheduled(self, vx: float, cf: float, cr: float) -> tuple[np.ndarray, ...]:
+        """``(A, B, E, C, G)``: the model and the disturbance input (:func:`scheduled_model`)."""
+        s, car = self.settings, self.car
+        return scheduled_model(
+            max(vx, s.min_speed_mps), cf, cr, car.mass_kg, car.yaw_inertia_kgm2, car.lf_m, car.lr_m,
+            s.sample_time_s, s.discretisation == "zoh", s.steering_lag_s,
+        )  # fmt: skip
 
     def build_qp(
         self,
@@ -570,7 +575,7 @@ class LateralMPC:
         ``disturbance`` is an estimated ``[a_y, r_dot]`` held over the horizon (offset-free MPC)."""
         s = self.settings
         n_c = s.control_horizon
-        a, b, e, c = self.model(vx, cf, cr)
+        a, b, e, _, g_all = self.scheduled(vx, cf, cr)
         # Input bound (eq. 23 with eq. 15), relaxed along the horizon when u_prev is already outside
         # it (the bound shrank with speed): du_max per step brings it back, so the QP stays feasible.
         ub = self.steer_bound(vx)
@@ -589,13 +594,14 @@ class LateralMPC:
         # widens to where it is, and the rejoining reference brings it back.
         lateral_max = max(s.lateral_error_max_m, abs(float(x[LX.Y])))
         state_lim = np.array([vy_max, lateral_max, r_max])
-        c_cost = self.cost_outputs(self._c_out, v_sched)
+        c_cost = self._c_cost.copy()
+        c_cost[3, LX.PSI] = v_sched  # the cross-track rate's v_x e_psi
         weights = self.stage_weights(vx)
         p_terminal = self.terminal_weight(a, b, c_cost, weights)
         # References of the cost's outputs: the given [e_y, e_psi] (zero: on the path) and the
         # path's yaw rate (r_ref holds it at the middle of each interval; stage j ends interval j).
         y_ref3 = np.zeros((s.horizon, 4))
-        g_input = None if disturbance is None else self.disturbance_input(vx, cf, cr)
+        g_input = None if disturbance is None else g_all
         g_dist = np.zeros(a.shape[0]) if g_input is None else g_input @ disturbance
         # Each stage's steady state on the path, under its path yaw rate and the estimated push: a
         # car in a steady bend or crosswind holds a heading error (minus its side slip), which the
@@ -610,7 +616,8 @@ class LateralMPC:
             # The terminal cost pulls toward where the reference ends, not toward the path.
             xi_terminal[LX.Y] += y_ref[-1, 0]
         y_ref3[:, 2] = r_ref
-        xi0 = np.append(np.asarray(x, dtype=float), u_prev)
+        xi0 = np.empty(len(x) + 1)
+        xi0[:-1], xi0[-1] = x, u_prev
         h, f, g, bu, bl, y_free, gamma = build_qp_arrays(
             xi0,
             np.asarray(r_ref, dtype=float),
@@ -621,7 +628,7 @@ class LateralMPC:
             e,
             c_cost,
             n_c,
-            np.outer(self.w_out, weights),
+            self.w_out[:, None] * weights,
             self.r_w,
             s.cost == "enhanced",
             s.rho,
@@ -667,10 +674,7 @@ class LateralMPC:
 
     def disturbance_input(self, vx: float, cf: float, cr: float) -> np.ndarray:
         """The model's ``G`` at this schedule (:func:`~avctl.control.lpv_model.disturbance_input`)."""
-        s = self.settings
-        return disturbance_input(
-            max(vx, s.min_speed_mps), cf, cr, self.car, s.sample_time_s, s.discretisation, s.steering_lag_s
-        )
+        return self.scheduled(vx, cf, cr)[4]
 
     def terminal_weight(self, a: np.ndarray, b: np.ndarray, c_cost: np.ndarray, weights: np.ndarray) -> np.ndarray:
         """The terminal cost's matrix on the augmented state: a stage's weight times the Riccati
