@@ -181,3 +181,10 @@ def test_the_cap_to_arrive_on_time_is_exact_over_the_planned_profile():
     assert planner.cap_to_arrive(0.0, 200.0, 25.0) == math.inf
     assert planner.cap_to_arrive(0.0, 200.0, 35.0) == pytest.approx(100.0 / 15.0, rel=0.01)
     assert planner.cap_to_arrive(0.0, 200.0, 60.0) == pytest.approx(200.0 / 60.0, rel=0.01)
+
+
+def test_the_planners_scalar_lookup_is_numpys_interp():
+    planner = SpeedPlanner(load_scenario("paper-general"))
+    rng = np.random.default_rng(2)
+    for s in np.concatenate([[-3.0, 0.0, planner.s[-1], planner.s[-1] + 5.0], rng.uniform(0, planner.s[-1], 200)]):
+        assert planner.limit(float(s)) == pytest.approx(np.interp(s, planner.s, planner.v_limit), rel=1e-12, abs=1e-12)

@@ -32,7 +32,7 @@ MIN_SPEED_MPS = 2.0
 """Below this the model is scheduled at its floor and its prediction means little: the estimate
 decays instead."""
 
-_ROWS = [LX.VY, LX.R]
+VY, R = int(LX.VY), int(LX.R)
 
 
 class DisturbanceObserver:
@@ -53,11 +53,18 @@ class DisturbanceObserver:
             self.d *= 1.0 - self.gain
             return self.d
         free, move, g, u_prev = self._last
-        predicted = free + move * (u_applied - u_prev)
-        innovation = x[_ROWS] - predicted[_ROWS]
-        self.d = self.d + self.gain * np.linalg.solve(g[_ROWS], innovation)
-        self.d[0] = min(max(self.d[0], -LATERAL_ACCEL_MAX_MPS2), LATERAL_ACCEL_MAX_MPS2)
-        self.d[1] = min(max(self.d[1], -YAW_ACCEL_MAX_RAD_S2), YAW_ACCEL_MAX_RAD_S2)
+        du = u_applied - u_prev
+        miss_vy = float(x[VY] - (free[VY] + move[VY] * du))
+        miss_r = float(x[R] - (free[R] + move[R] * du))
+        # G_s^-1 (miss) for the 2 x 2 G_s = [[g00, g01], [g10, g11]] (rows v_y, r), by Cramer's rule.
+        g00, g01, g10, g11 = g[VY, 0], g[VY, 1], g[R, 0], g[R, 1]
+        det = g00 * g11 - g01 * g10
+        d_ay = self.d[0] + self.gain * (g11 * miss_vy - g01 * miss_r) / det
+        d_yaw = self.d[1] + self.gain * (g00 * miss_r - g10 * miss_vy) / det
+        self.d = np.array([
+            min(max(d_ay, -LATERAL_ACCEL_MAX_MPS2), LATERAL_ACCEL_MAX_MPS2),
+            min(max(d_yaw, -YAW_ACCEL_MAX_RAD_S2), YAW_ACCEL_MAX_RAD_S2),
+        ])  # fmt: skip
         return self.d
 
     def predicted(self, next_free: np.ndarray, next_move: np.ndarray, g: np.ndarray, u_prev: float) -> None:

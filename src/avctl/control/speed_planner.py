@@ -204,6 +204,7 @@ class SpeedPlanner:
         self.scenario = scenario
         path = scenario.path
         self.s = np.linspace(0.0, path.length_m, max(2, int(path.length_m / ds) + 1))
+        self._per_m = (self.s.size - 1) / self.s[-1] if self.s[-1] > 0 else 0.0  # stations per metre
         # The curvature limit uses the largest |kappa| within one station either side, so a sharp
         # bend between two stations is not missed.
         window = 2 * max(1, round(ds / path.ds)) + 1
@@ -246,7 +247,21 @@ class SpeedPlanner:
 
     def limit(self, s: float) -> float:
         """The planner's cap at arc length ``s`` [m/s]."""
-        return float(np.interp(s, self.s, self.v_limit))
+        return self._at(s, self.v_limit)
+
+    def _at(self, s: float, values: np.ndarray) -> float:
+        """``np.interp(s, self.s, values)`` for one ``s`` on the planner's even grid, by its index
+        (np.interp's own overhead is most of a scalar lookup: three of them a call of
+        :meth:`speed`, three calls a step)."""
+        x = s * self._per_m
+        last = values.shape[0] - 1
+        if not x > 0.0:
+            return float(values[0])
+        if x >= last:
+            return float(values[last])
+        k = int(x)
+        lo = values[k]
+        return float(lo + (x - k) * (values[k + 1] - lo))
 
     def cap_to_arrive(self, s0: float, s1: float, duration_s: float) -> float:
         """The speed cap ``c`` with which driving the plan ``min(v_limit, c)`` from ``s0`` to
@@ -281,8 +296,8 @@ class SpeedPlanner:
         if not self.settings.enabled:
             return v
         if self._reference is not None:  # along s: with the slowing from a start above it
-            v = float(np.interp(s, self.s, self._reference))
+            v = self._at(s, self._reference)
         ahead = s + self.settings.preview_s * v
         i0, i1 = np.searchsorted(self.s, [s, ahead])
-        road = min(np.interp(ahead, self.s, self.v_road), float(np.min(self.v_road[i0 : i1 + 1], initial=np.inf)))
+        road = min(self._at(ahead, self.v_road), float(np.min(self.v_road[i0 : i1 + 1], initial=np.inf)))
         return min(v, self.limit(s), road)
