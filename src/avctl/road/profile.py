@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import bisect
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -31,6 +33,9 @@ class Profile:
             raise ScenarioError(f"{self.name}: knots must increase strictly (knot {i + 1} = {knots[i + 1]:g})")
         object.__setattr__(self, "knots", knots)
         object.__setattr__(self, "values", values)
+        # Python floats for the scalar lookups of the loop (np.interp's overhead is most of one).
+        object.__setattr__(self, "_knot_list", knots.tolist())
+        object.__setattr__(self, "_value_list", values.tolist())
 
     @staticmethod
     def constant(value: float, name: str = "profile") -> Profile:
@@ -39,4 +44,19 @@ class Profile:
     def __call__(self, q: np.ndarray | float) -> np.ndarray:
         if self.knots.size == 1:
             return np.full(np.shape(q), self.values[0]) if np.ndim(q) else self.values[0]
+        if isinstance(q, float) and math.isfinite(q):
+            return self._scalar(q)  # type: ignore[return-value]
         return np.interp(q, self.knots, self.values)
+
+    def _scalar(self, q: float) -> float:
+        """``np.interp`` at one point, by the same formula."""
+        knots, values = self._knot_list, self._value_list
+        j = bisect.bisect_right(knots, q) - 1
+        if j < 0:
+            return values[0]
+        if j >= len(knots) - 1:
+            return values[-1]
+        if q == knots[j]:
+            return values[j]
+        slope = (values[j + 1] - values[j]) / (knots[j + 1] - knots[j])
+        return slope * (q - knots[j]) + values[j]
