@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import bisect
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -18,6 +18,8 @@ class Profile:
     knots: np.ndarray
     values: np.ndarray
     name: str = "profile"
+    _knot_list: list[float] = field(init=False, repr=False)
+    _value_list: list[float] = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         knots = np.atleast_1d(np.asarray(self.knots, dtype=float))
