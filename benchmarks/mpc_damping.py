@@ -13,7 +13,9 @@ run (:mod:`avctl.control.disturbance`). ``--paper`` shows the paper's cost (no t
 constant weights, eq. 25's decay on the increments, no disturbance estimate).
 Last line: JSON with ``min_damping_ratio`` (the minimum over the grid; 1 where no pole is complex,
 0 where the loop is unstable), ``max_spectral_radius`` (< 1: stable), the worst point of each cost
-and model, and ``mismatch_*``: the rate-limited model around the unsaturated actuator.
+and model, ``mismatch_*``: the rate-limited model around the unsaturated actuator, and
+``tyre_mismatch_spectral_radius``: the largest over speeds and both costs with the car's tyres
+0.6-1.6 x the model's (what the disturbance estimate's time constant is chosen by).
 """
 
 from __future__ import annotations
@@ -35,6 +37,8 @@ SLOW_POLE = 0.5
 """Complex poles at least this large (in the z-plane) count; faster ones halve within a step."""
 SPEEDS = (1.0, 2.0, 3.0, 5.0, 7.5, 10.0, 15.0, 20.0, 25.0, 30.0, 35.0, 40.0)
 STIFFNESS_SCALES = (0.5, 0.75, 1.0, 1.25, 1.5)
+TYRE_MISMATCH = (0.6, 0.8, 1.25, 1.6)
+"""The car's tyres against the model's, for ``tyre_mismatch_spectral_radius`` (< 1: stable)."""
 
 
 PAPER_COST = {
@@ -78,10 +82,13 @@ def feedback_gain(mpc: LateralMPC, n: int, vx: float, cf: float, cr: float) -> n
     return k
 
 
-def loop_matrix(mpc: LateralMPC, plant: LateralMPC, vx: float, cf: float, cr: float) -> np.ndarray:
-    """The closed loop's state matrix on ``[xi; d]``: the plant ``xi+ = A_p xi + B_p du``, the MPC's
-    move, and the estimate ``d+ = d + L G_s^-1 S (xi+ - A_m xi - B_m du - G_m d)``."""
-    a_p, b_p, _, _ = plant.model(vx, cf, cr)
+def loop_matrix(
+    mpc: LateralMPC, plant: LateralMPC, vx: float, cf: float, cr: float, plant_scale: float = 1.0
+) -> np.ndarray:
+    """The closed loop's state matrix on ``[xi; d]``: the plant ``xi+ = A_p xi + B_p du`` (its tyres
+    ``plant_scale`` x the model's), the MPC's move, and the estimate
+    ``d+ = d + L G_s^-1 S (xi+ - A_m xi - B_m du - G_m d)``."""
+    a_p, b_p, _, _ = plant.model(vx, cf * plant_scale, cr * plant_scale)
     k = feedback_gain(mpc, a_p.shape[0] - 1, vx, cf, cr)
     n = a_p.shape[0]
     if k.size == n:
@@ -148,6 +155,16 @@ def main() -> None:
             out[f"{key}_spectral_radius"] = round(radius_case, 4)
             if name != "mismatch":
                 overall, radius_max = min(overall, worst[0]), max(radius_max, radius_case)
+    # Robust stability: the car's tyres 0.6-1.6 x what the model (the RLS) has, the estimate in the
+    # loop reading the difference as a push (what sets the estimate's time constant).
+    radius_mismatch = 0.0
+    for cost in ("enhanced", "standard"):
+        mpc = LateralMPC(CAR, settings(cost, PLANT_LAG_S, args.paper))
+        for vx in SPEEDS:
+            for scale in TYRE_MISMATCH:
+                ev = np.linalg.eigvals(loop_matrix(mpc, mpc, vx, CF, CR, scale))
+                radius_mismatch = max(radius_mismatch, float(np.max(np.abs(ev))))
+    out["tyre_mismatch_spectral_radius"] = round(radius_mismatch, 4)
     out["min_damping_ratio"] = round(overall, 4)
     out["max_spectral_radius"] = round(radius_max, 5)
     out["grid_points"] = len(SPEEDS) * len(STIFFNESS_SCALES) * 4

@@ -82,9 +82,9 @@ def test_a_qp_that_fails_for_a_second_falls_back_and_recovers(monkeypatch):
     assert r.status == "ok"
     assert r.metrics["qp_failures"] == 10
     assert r.trace.qp_fallback.sum() == 10
-    # A second of fallbacks mid-manoeuvre costs tracking (0.0087 m without them); measured 0.059 m,
-    # held within the golden band (tests/golden.py's 25 %).
-    assert r.metrics["lateral_max_abs_m"] == pytest.approx(0.0593, rel=0.25)
+    # A second of fallbacks mid-manoeuvre costs tracking (0.0099 m without them); measured 0.042 m
+    # (0.059 m before the disturbance estimate), held within the golden band (tests/golden.py's 25 %).
+    assert r.metrics["lateral_max_abs_m"] == pytest.approx(0.0420, rel=0.25)
 
 
 def test_a_car_that_cannot_hold_the_road_is_a_status_not_a_crash(tmp_path):

@@ -145,10 +145,14 @@ class MPCSettings:
     for the whole offset at the first step: measured, a 1.5 m offset at 25 m/s then swung the lateral
     acceleration by +-8.8 m/s^2 and spun the car). Errors of a few centimetres close within a step
     either way."""
-    disturbance_time_constant_s: float = 0.2
+    disturbance_time_constant_s: float = 0.8
     """Estimate the lateral and yaw acceleration the model does not predict, with this time
     constant, and predict with it (offset-free MPC, :mod:`avctl.control.disturbance`) [s]; 0 is off
-    (the paper's MPC)."""
+    (the paper's MPC). Measured: 0.2 s is the most accurate on our plant (general run 4.6 cm) but
+    on the commonroad-mb plant it falls into a 1.25 Hz limit cycle (DEU_A9 0.53 m, the lane change
+    on mu 0.5 0.26 m), and around tyres 0.6-1.6 x the model's its linear loop is unstable at
+    35 m/s (spectral radius 1.04); 0.35-0.6 s still leave DEU_A9 or an ISO 3888-1 cone on that
+    plant; 0.8 s holds every case on both plants (radius at most 0.892 with that mismatch)."""
     terminal_weight: Literal["last-stage", "first-stage"] = "first-stage"
     """What the terminal cost is scaled by: the first stage's weight (beta^-1 for the enhanced
     cost), or the last one's (beta^-Np, the tail of eq. 25's decay, which is too light to matter:
