@@ -13,7 +13,7 @@ from avctl.control.lpv_model import (
     LX,
     BicycleParams,
     continuous_matrices,
-    disturbance_input,
+    model_and_disturbance,
     model_matrices,
     with_steering_lag,
 )
@@ -121,7 +121,7 @@ def test_riccati_cost_to_go_is_scipys_and_steady_cornering_is_a_fixed_point():
     q = np.diag([1.0, 2.0, 0.5, 30.0, 0.0, 0.0]) + 1e-9 * np.eye(6)
     expected = scipy.linalg.solve_discrete_are(a, b, q, 1.25)
     np.testing.assert_allclose(riccati_cost_to_go(a, b, q, 1.25), expected, rtol=1e-8)
-    push = disturbance_input(8.0, CF, CR, CAR, 0.1, steering_lag_s=0.05) @ [0.5, -0.2]  # a crosswind
+    push = model_and_disturbance(8.0, CF, CR, CAR, 0.1, steering_lag_s=0.05)[4] @ [0.5, -0.2]  # a crosswind
     for drive in (e[:, 0] * 0.4, e[:, 0] * 0.4 + push):
         xi = steady_cornering(a, drive)
         np.testing.assert_allclose(a @ xi + drive, xi, atol=1e-12)

@@ -153,7 +153,7 @@ def discretise(a, b, e, ts, zoh):  # type: ignore[no-untyped-def]
 @njit(cache=True)
 def scheduled_model(vx, cf, cr, m, iz, lf, lr, ts, zoh, lag):  # type: ignore[no-untyped-def]
     """The augmented discrete model ``(A, B, E, C)`` and the disturbance input ``G`` at one
-    scheduling point (:func:`model_matrices`, :func:`disturbance_input`), in one compiled call and
+    scheduling point (:func:`model_and_disturbance`), in one compiled call and
     one matrix exponential: the input's column and the disturbance's two are held together."""
     a, b, e = continuous_matrices(vx, cf, cr, m, iz, lf, lr)
     if lag > 0.0:
@@ -203,18 +203,10 @@ def model_matrices(
 
     With ``steering_lag_s > 0`` the state carries the road-wheel angle (:func:`with_steering_lag`).
     """
-    return _scheduled(vx, cf, cr, car, ts, method, steering_lag_s)[:4]
+    return model_and_disturbance(vx, cf, cr, car, ts, method, steering_lag_s)[:4]
 
 
-def _scheduled(
-    vx: float, cf: float, cr: float, car: BicycleParams, ts: float, method: str, steering_lag_s: float
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    return scheduled_model(
-        vx, cf, cr, car.mass_kg, car.yaw_inertia_kgm2, car.lf_m, car.lr_m, ts, method == "zoh", steering_lag_s
-    )
-
-
-def disturbance_input(
+def model_and_disturbance(
     vx: float,
     cf: float,
     cr: float,
@@ -222,8 +214,11 @@ def disturbance_input(
     ts: float,
     method: Literal["zoh", "euler"] = "zoh",
     steering_lag_s: float = 0.0,
-) -> np.ndarray:
-    """How a constant lateral and yaw acceleration ``d = [a_y, r_dot]`` [m/s^2, rad/s^2], added to
-    ``v_y_dot`` and ``r_dot`` of eq. 8 and held over a sample, moves the augmented state:
-    ``xi+ = A xi + B du + E r_ref + G d`` (G: (n + 1) x 2, discretised as the model is)."""
-    return _scheduled(vx, cf, cr, car, ts, method, steering_lag_s)[4]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`model_matrices` and ``G``: how a constant lateral and yaw acceleration
+    ``d = [a_y, r_dot]`` [m/s^2, rad/s^2], added to ``v_y_dot`` and ``r_dot`` of eq. 8 and held over
+    a sample, moves the augmented state, ``xi+ = A xi + B du + E r_ref + G d`` (G: (n + 1) x 2,
+    discretised as the model is; :func:`scheduled_model`)."""
+    return scheduled_model(
+        vx, cf, cr, car.mass_kg, car.yaw_inertia_kgm2, car.lf_m, car.lr_m, ts, method == "zoh", steering_lag_s
+    )

@@ -41,7 +41,7 @@ from numba import njit
 
 from avctl.config import check_nonnegative, check_positive
 from avctl.control.dense import inv, matmul, matvec, put, put2, solve, symmetric_part, transpose
-from avctl.control.lpv_model import LX, BicycleParams, scheduled_model
+from avctl.control.lpv_model import LX, BicycleParams, model_and_disturbance
 from avctl.control.qp import QPStatus, solve_qp
 from avctl.control.stability import SteeringLimits, kinematic_sideslip_rad
 from avctl.vehicle.params import GRAVITY_MPS2
@@ -151,8 +151,9 @@ class MPCSettings:
     (the paper's MPC). Measured: 0.2 s is the most accurate on our plant (general run 4.6 cm) but
     on the commonroad-mb plant it falls into a 1.25 Hz limit cycle (DEU_A9 0.53 m, the lane change
     on mu 0.5 0.26 m), and around tyres 0.6-1.6 x the model's its linear loop is unstable at
-    35 m/s (spectral radius 1.04); 0.35-0.6 s still leave DEU_A9 or an ISO 3888-1 cone on that
-    plant; 0.8 s holds every case on both plants (radius at most 0.892 with that mismatch)."""
+    35 m/s (``tyre_mismatch_spectral_radius`` of ``benchmarks/mpc_damping.py``: 1.34); 0.35-0.6 s
+    still leave DEU_A9 or an ISO 3888-1 cone on that plant; 0.8 s holds every case on both plants
+    (0.94 with that mismatch)."""
     terminal_weight: Literal["last-stage", "first-stage"] = "first-stage"
     """What the terminal cost is scaled by: the first stage's weight (beta^-1 for the enhanced
     cost), or the last one's (beta^-Np, the tail of eq. 25's decay, which is too light to matter:
@@ -556,12 +557,12 @@ class LateralMPC:
         return self.scheduled(vx, cf, cr)[:4]  # type: ignore[return-value]
 
     def scheduled(self, vx: float, cf: float, cr: float) -> tuple[np.ndarray, ...]:
-        """``(A, B, E, C, G)``: the model and the disturbance input (:func:`scheduled_model`)."""
-        s, car = self.settings, self.car
-        return scheduled_model(
-            max(vx, s.min_speed_mps), cf, cr, car.mass_kg, car.yaw_inertia_kgm2, car.lf_m, car.lr_m,
-            s.sample_time_s, s.discretisation == "zoh", s.steering_lag_s,
-        )  # fmt: skip
+        """``(A, B, E, C, G)``: the model and the disturbance input at this schedule
+        (:func:`~avctl.control.lpv_model.model_and_disturbance`)."""
+        s = self.settings
+        return model_and_disturbance(
+            max(vx, s.min_speed_mps), cf, cr, self.car, s.sample_time_s, s.discretisation, s.steering_lag_s
+        )
 
     def build_qp(
         self,
@@ -677,7 +678,7 @@ class LateralMPC:
         return np.array([s.q_lateral, q_heading, s.q_yaw_rate, s.q_cross_track_rate])
 
     def disturbance_input(self, vx: float, cf: float, cr: float) -> np.ndarray:
-        """The model's ``G`` at this schedule (:func:`~avctl.control.lpv_model.disturbance_input`)."""
+        """The model's ``G`` at this schedule (:meth:`scheduled`)."""
         return self.scheduled(vx, cf, cr)[4]
 
     def terminal_weight(self, a: np.ndarray, b: np.ndarray, c_cost: np.ndarray, weights: np.ndarray) -> np.ndarray:
