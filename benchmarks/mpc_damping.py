@@ -93,8 +93,7 @@ def loop_matrix(
     n = a_p.shape[0]
     if k.size == n:
         return a_p - b_p @ k[None, :]
-    a_m, b_m, _, _ = mpc.model(vx, cf, cr)
-    g_m = mpc.disturbance_input(vx, cf, cr)
+    a_m, b_m, _, _, g_m = mpc.scheduled(vx, cf, cr)
     rows = [LX.VY, LX.R]
     gain = DisturbanceObserver(mpc.settings.disturbance_time_constant_s, mpc.settings.sample_time_s).gain
     est = gain * np.linalg.solve(g_m[rows], np.eye(n)[rows])  # L G_s^-1 S

@@ -19,8 +19,7 @@ def drive(push, observe: bool, seconds: float = 6.0):
     s = MPCSettings(steering_lag_s=0.05, disturbance_time_constant_s=0.2 if observe else 0.0)
     mpc = LateralMPC(CAR, s)
     obs = DisturbanceObserver(0.2, s.sample_time_s) if observe else None
-    a, b, _, _ = mpc.model(VX, CF, CR)
-    g = mpc.disturbance_input(VX, CF, CR)
+    a, b, _, _, g = mpc.scheduled(VX, CF, CR)
     xi = np.zeros(6)
     r_ref = np.zeros(s.horizon)
     for _ in range(int(seconds / s.sample_time_s)):

@@ -11,7 +11,7 @@ from avctl.control.lpv_model import (
     BicycleParams,
     continuous_matrices,
     discretise,
-    expm_small,
+    expm_held,
     model_matrices,
     rate_limited_lag,
 )
@@ -60,11 +60,16 @@ def test_zoh_is_the_exponential_of_the_augmented_matrix():
     np.testing.assert_allclose(ed, ref[:4, 5:6], rtol=1e-12, atol=1e-14)
 
 
-def test_expm_small_matches_scipy_on_stiff_matrices():
+def test_expm_held_matches_scipy_on_stiff_matrices():
     rng = np.random.default_rng(1)
     for scale in (0.01, 1.0, 30.0):
-        m = rng.normal(size=(6, 6)) * scale
-        np.testing.assert_allclose(expm_small(m), expm(m), rtol=1e-10, atol=1e-12 * np.abs(expm(m)).max())
+        a, w = rng.normal(size=(6, 6)) * scale, rng.normal(size=(6, 3)) * scale
+        m = np.zeros((9, 9))
+        m[:6, :6], m[:6, 6:] = a, w
+        ref = expm(m)
+        phi, gam = expm_held(a, w)
+        np.testing.assert_allclose(phi, ref[:6, :6], rtol=1e-10, atol=1e-12 * np.abs(ref).max())
+        np.testing.assert_allclose(gam, ref[:6, 6:], rtol=1e-10, atol=1e-12 * np.abs(ref).max())
 
 
 def test_euler_is_unstable_at_low_speed_while_zoh_is_not():

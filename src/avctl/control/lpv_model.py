@@ -25,7 +25,7 @@ from typing import Literal
 import numpy as np
 from numba import njit
 
-from avctl.control.dense import matmul, put2
+from avctl.control.dense import put2
 
 
 class LX(IntEnum):
@@ -116,23 +116,60 @@ def rate_limited_lag(tau_s: float, rate_max_rad_s: float, step_max_rad: float, t
 
 
 @njit(cache=True)
-def expm_small(m):  # type: ignore[no-untyped-def]
-    """Matrix exponential of a small dense matrix: scaling and squaring with a 12-term Taylor
-    series (scaled norm <= 0.5, truncation error < 1e-13 relative); tested against scipy's."""
-    n = m.shape[0]
+def expm_held(a, w):  # type: ignore[no-untyped-def]
+    """The exponential of ``[[a, w], [0, 0]]`` (``a`` n x n, ``w`` n x k) by its blocks,
+    ``(e^a, sum_k a^(k-1) w / k!)``: over a sample ``ts`` with ``a, w`` scaled by it, the
+    discrete model of inputs held over the sample. Scaling and squaring with a 12-term Taylor
+    series (scaled norm <= 0.5, truncation error < 1e-13 relative), on the top rows only: the
+    bottom rows stay ``[0, I]``. Tested against scipy's."""
+    n, k = a.shape[0], w.shape[1]
     norm = 0.0
     for i in range(n):
-        norm = max(norm, np.sum(np.abs(m[i])))
+        row = 0.0
+        for j in range(n):
+            row += abs(a[i, j])
+        for j in range(k):
+            row += abs(w[i, j])
+        norm = max(norm, row)
     squarings = max(0, int(math.ceil(math.log2(norm / 0.5)))) if norm > 0.5 else 0
-    ms = m / 2.0**squarings
-    result = np.eye(n)
-    term = np.eye(n)
-    for k in range(1, 13):
-        term = matmul(term, ms) / k
-        result += term
-    for _ in range(squarings):
-        result = matmul(result, result)
-    return result
+    scale = 1.0 / 2.0**squarings
+    phi, gam = np.eye(n), np.zeros((n, k))
+    term_a, term_w = np.eye(n), np.zeros((n, k))  # the top rows of M^j / j!
+    next_a, next_w = np.empty((n, n)), np.empty((n, k))
+    for order in range(1, 13):
+        for i in range(n):
+            for j in range(n):
+                s = 0.0
+                for m in range(n):
+                    s += term_a[i, m] * a[m, j]
+                next_a[i, j] = s * scale / order
+            for j in range(k):
+                s = 0.0
+                for m in range(n):
+                    s += term_a[i, m] * w[m, j]
+                next_w[i, j] = s * scale / order
+        term_a, next_a = next_a, term_a
+        term_w, next_w = next_w, term_w
+        for i in range(n):
+            for j in range(n):
+                phi[i, j] += term_a[i, j]
+            for j in range(k):
+                gam[i, j] += term_w[i, j]
+    for _ in range(squarings):  # [[F, G], [0, I]]^2 = [[F F, F G + G], [0, I]]
+        for i in range(n):
+            for j in range(n):
+                s = 0.0
+                for m in range(n):
+                    s += phi[i, m] * phi[m, j]
+                next_a[i, j] = s
+            for j in range(k):
+                s = 0.0
+                for m in range(n):
+                    s += phi[i, m] * gam[m, j]
+                next_w[i, j] = s + gam[i, j]
+        phi, next_a = next_a, phi
+        gam, next_w = next_w, gam
+    return phi, gam
 
 
 @njit(cache=True)
@@ -140,14 +177,20 @@ def discretise(a, b, e, ts, zoh):  # type: ignore[no-untyped-def]
     """Discrete ``(Ad, Bd, Ed)`` over ``ts`` [s]: inputs held (``zoh``) or by forward Euler. ``b``
     and ``e`` may have several columns each."""
     n, nb, ne = a.shape[0], b.shape[1], e.shape[1]
+    a_ts, w_ts = np.empty((n, n)), np.empty((n, nb + ne))
+    for i in range(n):
+        for j in range(n):
+            a_ts[i, j] = a[i, j] * ts
+        for j in range(nb):
+            w_ts[i, j] = b[i, j] * ts
+        for j in range(ne):
+            w_ts[i, nb + j] = e[i, j] * ts
     if not zoh:
-        return np.eye(n) + ts * a, ts * b, ts * e
-    m = np.zeros((n + nb + ne, n + nb + ne))
-    put2(m, a, 0, 0)
-    put2(m, b, 0, n)
-    put2(m, e, 0, n + nb)
-    phi = expm_small(m * ts)
-    return phi[:n, :n].copy(), phi[:n, n : n + nb].copy(), phi[:n, n + nb : n + nb + ne].copy()
+        for i in range(n):
+            a_ts[i, i] += 1.0
+        return a_ts, w_ts[:, :nb].copy(), w_ts[:, nb:].copy()
+    phi, gam = expm_held(a_ts, w_ts)
+    return phi, gam[:, :nb].copy(), gam[:, nb:].copy()
 
 
 @njit(cache=True)

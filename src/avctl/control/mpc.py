@@ -40,13 +40,15 @@ import numpy as np
 from numba import njit
 
 from avctl.config import check_nonnegative, check_positive
-from avctl.control.dense import inv, matmul, matvec, put, put2, solve, symmetric_part, transpose
-from avctl.control.lpv_model import LX, BicycleParams, model_and_disturbance
+from avctl.control.dense import matmul, matvec, solve, transpose
+from avctl.control.lpv_model import LX, BicycleParams, model_and_disturbance, scheduled_model
 from avctl.control.qp import QPStatus, solve_qp
 from avctl.control.stability import SteeringLimits, kinematic_sideslip_rad
 from avctl.vehicle.params import GRAVITY_MPS2
 
 INF = 1e30
+Q_FLOOR = 1e-9
+"""A trace of identity in the terminal cost's Q keeps it definite."""
 
 
 @dataclass(frozen=True)
@@ -260,44 +262,58 @@ def rejoin_reference(e_y: float, e_rate: float, vx: float, ts: float, n_p: int, 
 
 
 @njit(cache=True)
-def condense(a, b, e, n_p, n_c):  # type: ignore[no-untyped-def]
-    """Stacked prediction ``xi_j = Omega_j xi_0 + Theta_j dU + Lambda_j w`` for j = 1..N_p."""
+def input_response(a, b, n_p, n_c):  # type: ignore[no-untyped-def]
+    """``Theta`` (N_p x n x N_c): the stacked states' response to the moves,
+    ``xi_j = ... + sum_{i < min(j, N_c)} A^(j-1-i) B du_i`` for j = 1..N_p."""
     n = a.shape[0]
-    powers = np.empty((n_p + 1, n, n))
-    put2(powers[0], np.eye(n), 0, 0)
-    for k in range(1, n_p + 1):
-        put2(powers[k], matmul(a, powers[k - 1]), 0, 0)
-    omega = powers[1:].copy()
+    powers_b = np.empty((n_p, n))  # A^k B, k = 0..N_p-1
+    for r in range(n):
+        powers_b[0, r] = b[r, 0]
+    for k in range(1, n_p):
+        for r in range(n):
+            s = 0.0
+            for m in range(n):
+                s += a[r, m] * powers_b[k - 1, m]
+            powers_b[k, r] = s
     theta = np.zeros((n_p, n, n_c))
-    lam = np.zeros((n_p, n, n_p))
-    bcol = b[:, 0].copy()
-    ecol = e[:, 0].copy()
-    for j in range(1, n_p + 1):
-        for i in range(j):
-            pk = powers[j - 1 - i]
-            pb, pe = matvec(pk, bcol), matvec(pk, ecol)
+    for j in range(n_p):
+        for i in range(min(j + 1, n_c)):
             for r in range(n):
-                if i < n_c:
-                    theta[j - 1, r, i] = pb[r]
-                lam[j - 1, r, i] = pe[r]
-    return omega, theta, lam
+                theta[j, r, i] = powers_b[j - i, r]
+    return theta
 
 
 @njit(cache=True)
-def free_response(omega, theta, lam, xi0, r_ref, g_dist, c):  # type: ignore[no-untyped-def]
-    """The states with no input move ``x_free`` (N_p x n), their outputs, and the outputs'
-    sensitivity to the moves ``gamma`` (N_p x outputs x N_c). ``g_dist`` is the state's drive per
-    step by the estimated disturbance, held over the horizon: stage j adds ``sum_{i<j} A^i g``."""
-    n_p, n = omega.shape[0], omega.shape[1]
-    x_free = np.empty((n_p, n))
-    drive = g_dist.copy()
+def free_states(a, e, xi0, r_ref, g_dist):  # type: ignore[no-untyped-def]
+    """The states with no move (N_p x n): ``xi_(j+1) = A xi_j + E r_ref_j + G d`` from ``xi0``, the
+    estimated disturbance's drive ``G d`` held over the horizon."""
+    n_p, n = r_ref.shape[0], a.shape[0]
+    x = np.empty((n_p, n))
     for j in range(n_p):
-        put(x_free[j], matvec(omega[j], xi0) + matvec(lam[j], r_ref) + drive, 0)
-        drive += matvec(omega[j], g_dist)
-    gamma = np.empty((n_p, c.shape[0], theta.shape[2]))
+        for r in range(n):
+            s = e[r, 0] * r_ref[j] + g_dist[r]
+            for m in range(n):
+                s += a[r, m] * (xi0[m] if j == 0 else x[j - 1, m])
+            x[j, r] = s
+    return x
+
+
+@njit(cache=True)
+def outputs_of(c, x_free, theta):  # type: ignore[no-untyped-def]
+    """The cost's outputs with no move (N_p x outputs) and their response to the moves ``gamma``
+    (N_p x outputs x N_c)."""
+    n_p, n, n_c = theta.shape
+    n_out = c.shape[0]
+    y_free = np.zeros((n_p, n_out))
+    gamma = np.zeros((n_p, n_out, n_c))
     for j in range(n_p):
-        put2(gamma[j], matmul(c, theta[j]), 0, 0)
-    return x_free, matmul(x_free, transpose(c)), gamma
+        for o in range(n_out):
+            for r in range(n):
+                if c[o, r] != 0.0:
+                    y_free[j, o] += c[o, r] * x_free[j, r]
+                    for k in range(n_c):
+                        gamma[j, o, k] += c[o, r] * theta[j, r, k]
+    return y_free, gamma
 
 
 @njit(cache=True)
@@ -383,123 +399,241 @@ def constraint_rows(x_free, theta, u_prev, n_c, n_z, enhanced, slack_max, du_max
 
 
 @njit(cache=True)
-def build_qp_arrays(  # type: ignore[no-untyped-def]
-    xi0,
-    r_ref,
-    g_dist,
-    y_ref,
-    a,
-    b,
-    e,
-    c,
-    n_c,
-    q_stack,
-    r_w,
-    enhanced,
-    rho,
-    rho_lin,
-    slack_max,
-    du_max,
-    u_lim,
-    state_idx,
-    state_lim,
-    p_terminal,
-    xi_terminal,
-):
-    """Condense the augmented model over the horizon and fill the QP (H, f, G, bu, bl).
-
-    Variables ``z = [dU; eps]`` (eps only when ``enhanced``, weighed by ``rho`` eps^2 +
-    ``rho_lin`` eps). Returns also the free output response and the output sensitivity, for the
-    prediction a step reports.
-    """
-    omega, theta, lam = condense(a, b, e, q_stack.shape[0], n_c)
-    x_free, y_free, gamma = free_response(omega, theta, lam, xi0, r_ref, g_dist, c)
-    n_z = n_c + (1 if enhanced else 0)
-    h, f = cost_terms(y_free, y_ref, gamma, theta, x_free, q_stack, r_w, p_terminal, xi_terminal, n_z)
-    if enhanced:
-        h[n_c, n_c] = 2.0 * rho
-        f[n_c] = rho_lin
-    u_prev = xi0[a.shape[0] - 1]
-    g, bu, bl = constraint_rows(
-        x_free, theta, u_prev, n_c, n_z, enhanced, slack_max, du_max, u_lim, state_idx, state_lim
-    )
-    return h, f, g, bu, bl, y_free, gamma
-
-
-@njit(cache=True)
 def riccati_cost_to_go(a, b, q, r):  # type: ignore[no-untyped-def]
     """The stabilising solution P of ``P = Q + A'PA - A'PB (R + B'PB)^-1 B'PA`` (scalar input).
 
     By the structure-preserving doubling algorithm (Chu et al. 2004): ``A_k``, ``G_k = B R^-1 B'``
-    and ``H_k -> P`` double the horizon they sum over at each iteration, so 30 iterations cover
-    2^30 steps; it stops once ``H`` has converged to 1e-12 relative.
+    and ``H_k -> P`` double the horizon they sum over at each iteration,
+    ``A+ = A W A``, ``G+ = G + A W G A'``, ``H+ = H + A' H W A`` with ``W = (I + G H)^-1``.
+    The doubling converges quadratically: once an iteration adds less than 1e-6 of ``H``, what
+    the next would add is of order 1e-12 of it, and the loop stops there.
     """
     n = a.shape[0]
     ak = a.copy()
-    # Loops, not array expressions and transposed views: each of those compiles anew (issue 19).
-    gk = matmul(b, transpose(b))
+    gk = np.empty((n, n))
     for i in range(n):
         for j in range(n):
-            gk[i, j] /= r
+            gk[i, j] = b[i, 0] * b[j, 0] / r
     hk = q.copy()
+    ig = np.empty((n, n))
+    rhs = np.empty((n, 2 * n))
     for _ in range(60):
-        ig = matmul(gk, hk)
-        for i in range(n):
-            ig[i, i] += 1.0
-        w = inv(ig)
-        aw = matmul(ak, w)
-        akt = transpose(ak)
-        a_next = matmul(aw, ak)
-        g_grow = matmul(matmul(aw, gk), akt)
-        h_grow = matmul(matmul(matmul(akt, hk), w), ak)
-        change, size = 0.0, 0.0
-        g_next, h_next = np.empty((n, n)), np.empty((n, n))
+        # [W A, W G] from one factorisation of I + G H.
         for i in range(n):
             for j in range(n):
-                g_next[i, j] = gk[i, j] + g_grow[i, j]
-                h_next[i, j] = hk[i, j] + h_grow[i, j]
-                change = max(change, abs(h_next[i, j] - hk[i, j]))
-                size = max(size, abs(h_next[i, j]))
-        done = change <= 1e-12 * max(size, 1e-300)
-        ak, gk, hk = a_next, symmetric_part(g_next), symmetric_part(h_next)
-        if done:
+                s = 1.0 if i == j else 0.0
+                for k in range(n):
+                    s += gk[i, k] * hk[k, j]
+                ig[i, j] = s
+                rhs[i, j] = ak[i, j]
+                rhs[i, n + j] = gk[i, j]
+        wx = solve(ig, rhs)
+        a_next = np.zeros((n, n))
+        hw = np.zeros((n, n))  # H W A
+        awg = np.zeros((n, n))  # A W G
+        for i in range(n):
+            for k in range(n):
+                aik, hik = ak[i, k], hk[i, k]
+                for j in range(n):
+                    a_next[i, j] += aik * wx[k, j]
+                    hw[i, j] += hik * wx[k, j]
+                    awg[i, j] += aik * wx[k, n + j]
+        change, size = 0.0, 0.0
+        for i in range(n):
+            for j in range(i, n):
+                h_grow, g_grow = 0.0, 0.0
+                for k in range(n):
+                    h_grow += ak[k, i] * hw[k, j]  # (A' H W A)_ij
+                    g_grow += awg[i, k] * ak[j, k]  # (A W G A')_ij
+                h_new = hk[i, j] + h_grow
+                change = max(change, abs(h_grow))
+                size = max(size, abs(h_new))
+                hk[i, j] = hk[j, i] = h_new
+                gk[i, j] = gk[j, i] = gk[i, j] + g_grow
+        ak = a_next
+        if change <= 1e-6 * max(size, 1e-300):
             break
     return hk
 
 
 @njit(cache=True)
-def steady_cornering(a, drive):  # type: ignore[no-untyped-def]
-    """The augmented model's steady state on the path (``e_y = 0``) under a constant drive per
-    step, ``drive = E_d r_ref + G d`` (a constant path yaw rate, an estimated disturbance): the
-    terminal cost's target, so that it does not pull a car in a bend toward straight driving, nor
-    one leaning into a crosswind toward the steering that holds no wind.
-
-    Solves ``x = A_d x + B_d u + drive`` for the states but ``e_y`` and the held input ``u``
-    (``A_d``, ``B_d`` are the blocks of the augmented ``a``).
-    """
-    n = a.shape[0] - 1
-    xi = np.zeros(n + 1)
-    if not np.any(drive[:n] != 0.0):
-        return xi
-    lhs = np.eye(n) - a[:n, :n]
+def steady_responses(a, drives):  # type: ignore[no-untyped-def]
+    """The augmented model's steady states on the path (``e_y = 0``) under constant drives per
+    step (the columns of ``drives``, (n + 1) x k), one row each: solves ``x = A_d x + B_d u + drive``
+    for the states but ``e_y`` and the held input ``u`` (``A_d``, ``B_d`` the blocks of ``a``)."""
+    n, k = a.shape[0] - 1, drives.shape[1]
+    lhs = np.empty((n, n))
+    rhs = np.empty((n, k))
     for i in range(n):
+        for j in range(n):
+            lhs[i, j] = (1.0 if i == j else 0.0) - a[i, j]
         lhs[i, LX.Y] = -a[i, n]  # e_y's column carries the unknown input instead
-    z = solve(lhs, drive[:n].copy().reshape(n, 1))[:, 0]
-    put(xi, z, 0)
-    xi[n] = z[LX.Y]
-    xi[LX.Y] = 0.0
-    return xi
+        for col in range(k):
+            rhs[i, col] = drives[i, col]
+    z = solve(lhs, rhs)
+    out = np.zeros((k, n + 1))
+    for col in range(k):
+        for i in range(n):
+            out[col, i] = z[i, col]
+        out[col, n] = z[LX.Y, col]
+        out[col, LX.Y] = 0.0
+    return out
+
+
+@njit(cache=True)
+def steady_cornering(a, drive):  # type: ignore[no-untyped-def]
+    """The augmented model's steady state on the path under one constant drive per step,
+    ``drive = E_d r_ref + G d`` (a constant path yaw rate, an estimated disturbance): the target
+    that keeps the cost from pulling a car in a bend toward straight driving, or one leaning into
+    a crosswind toward the steering that holds no wind (:func:`steady_responses`)."""
+    drives = np.empty((drive.shape[0], 1))
+    for i in range(drive.shape[0]):
+        drives[i, 0] = drive[i]
+    return steady_responses(a, drives)[0]
 
 
 @njit(cache=True)
 def steady_states(a, e, r_ref, g_dist):  # type: ignore[no-untyped-def]
     """:func:`steady_cornering` at each stage's path yaw rate ``r_ref[j]`` under the held
     disturbance drive ``g_dist`` (N_p x n): the target of each stage (offset-free MPC's target
-    calculation)."""
-    out = np.empty((r_ref.shape[0], a.shape[0]))
+    calculation). The steady state is linear in the drive: two solves serve every stage."""
+    n = a.shape[0]
+    drives = np.empty((n, 2))
+    for i in range(n):
+        drives[i, 0] = e[i, 0]
+        drives[i, 1] = g_dist[i]
+    per_yaw_rate, pushed = steady_responses(a, drives)
+    out = np.empty((r_ref.shape[0], n))
     for j in range(r_ref.shape[0]):
-        put(out[j], steady_cornering(a, e[:, 0] * r_ref[j] + g_dist), 0)
+        for i in range(n):
+            out[j, i] = r_ref[j] * per_yaw_rate[i] + pushed[i]
     return out
+
+
+@njit(cache=True)
+def cost_output_matrix(n, vx):  # type: ignore[no-untyped-def]
+    """The outputs the cost weighs, rows of the augmented state (n): eq. 8's ``[e_y, e_psi]``, the
+    yaw rate and the cross-track rate ``v_y + v_x e_psi`` at speed ``vx``."""
+    c = np.zeros((4, n))
+    c[0, LX.Y] = 1.0
+    c[1, LX.PSI] = 1.0
+    c[2, LX.R] = 1.0
+    c[3, LX.VY] = 1.0
+    c[3, LX.PSI] = vx
+    return c
+
+
+@njit(cache=True)
+def output_weight_matrix(c, weights, floor):  # type: ignore[no-untyped-def]
+    """``Q = C' diag(weights) C + floor I`` on the state (the floor keeps it definite)."""
+    n = c.shape[1]
+    q = np.zeros((n, n))
+    for o in range(c.shape[0]):
+        for i in range(n):
+            for k in range(n):
+                q[i, k] += c[o, i] * weights[o] * c[o, k]
+    for i in range(n):
+        q[i, i] += floor
+    return q
+
+
+@njit(cache=True)
+def assemble_qp(  # type: ignore[no-untyped-def]
+    x,
+    u_prev,
+    r_ref,
+    dist,
+    y_ref,
+    v_sched,
+    cf,
+    cr,
+    car,
+    ts,
+    zoh,
+    lag,
+    weights,
+    w_out,
+    r_w,
+    terminal_scale,
+    r_steer,
+    enhanced,
+    rho,
+    rho_lin,
+    slack_max,
+    du_max,
+    steer_bound,
+    state_idx,
+    state_lim,
+):
+    """One step's QP (H, f, G, bu, bl) in one compiled call: the augmented model at the schedule
+    ``(v_sched, cf, cr)`` (:func:`~avctl.control.lpv_model.scheduled_model`, ``car`` = mass, yaw
+    inertia, l_f, l_r), the targets, the terminal weight, the condensing and the rows.
+
+    Variables ``z = [dU; eps]`` (eps only when ``enhanced``, weighed by ``rho`` eps^2 +
+    ``rho_lin`` eps). ``dist`` is the estimated ``[a_y, r_dot]`` (zeros: none); ``y_ref`` an
+    ``[e_y, e_psi]`` reference per stage (no rows: stay on the path); ``weights`` the stage
+    weights of the cost's outputs, ``w_out`` their decay per stage; ``terminal_scale`` times the
+    Riccati cost-to-go weighs the last state (0: no terminal cost). Returns also the free outputs
+    and their sensitivity to the moves (for the prediction a step reports), and for the
+    disturbance estimate the columns ``[A xi + E r_ref_0 + G d, B, G]`` of the next state.
+    """
+    a, b, e, _, g_all = scheduled_model(v_sched, cf, cr, car[0], car[1], car[2], car[3], ts, zoh, lag)
+    n, n_p, n_c = a.shape[0], r_ref.shape[0], r_w.shape[0]
+    xi0 = np.empty(n)
+    for i in range(n - 1):
+        xi0[i] = x[i]
+    xi0[n - 1] = u_prev
+    # Input bound (eq. 23 with eq. 15), relaxed along the horizon when u_prev is already outside
+    # it (the bound shrank with speed): du_max per step brings it back, so the QP stays feasible.
+    u_lim = np.empty(n_c)
+    for k in range(n_c):
+        u_lim[k] = max(steer_bound, abs(u_prev) - du_max * (k + 1))
+    g_dist = matvec(g_all, dist)
+    c = cost_output_matrix(n, v_sched)
+    # Each stage's steady state on the path, under its path yaw rate and the estimated push: a car
+    # in a steady bend or crosswind holds a heading error (minus its side slip), which the heading
+    # weight is not to fight; the last one is the terminal cost's target.
+    targets = steady_states(a, e, r_ref, g_dist)
+    y_ref_all = np.zeros((n_p, 4))
+    for j in range(n_p):
+        y_ref_all[j, 1] = targets[j, LX.PSI]
+        y_ref_all[j, 2] = r_ref[j]  # the path's yaw rate at the middle of interval j (stage j + 1 ends it)
+    xi_terminal = targets[n_p - 1].copy()
+    if y_ref.shape[0] > 0:
+        for j in range(n_p):
+            y_ref_all[j, 0] = y_ref[j, 0]
+            y_ref_all[j, 1] += y_ref[j, 1]
+            y_ref_all[j, 3] = v_sched * math.tan(y_ref[j, 1])
+        xi_terminal[LX.Y] += y_ref[n_p - 1, 0]  # the terminal cost pulls toward where the reference ends
+    p_terminal = np.zeros((n, n))
+    if terminal_scale > 0.0:
+        p_terminal = riccati_cost_to_go(a, b, output_weight_matrix(c, weights, Q_FLOOR), r_steer)
+        for i in range(n):
+            for k in range(n):
+                p_terminal[i, k] *= terminal_scale
+    theta = input_response(a, b, n_p, n_c)
+    x_free = free_states(a, e, xi0, r_ref, g_dist)
+    y_free, gamma = outputs_of(c, x_free, theta)
+    q_stack = np.empty((n_p, 4))
+    for j in range(n_p):
+        for o in range(4):
+            q_stack[j, o] = w_out[j] * weights[o]
+    n_z = n_c + (1 if enhanced else 0)
+    h, f = cost_terms(y_free, y_ref_all, gamma, theta, x_free, q_stack, r_w, p_terminal, xi_terminal, n_z)
+    if enhanced:
+        h[n_c, n_c] = 2.0 * rho
+        f[n_c] = rho_lin
+    g, bu, bl = constraint_rows(
+        x_free, theta, u_prev, n_c, n_z, enhanced, slack_max, du_max, u_lim, state_idx, state_lim
+    )
+    next_state = np.empty((n, 4))
+    ax = matvec(a, xi0)
+    for r in range(n):
+        next_state[r, 0] = ax[r] + e[r, 0] * r_ref[0] + g_dist[r]
+        next_state[r, 1] = b[r, 0]
+        next_state[r, 2] = g_all[r, 0]
+        next_state[r, 3] = g_all[r, 1]
+    return h, f, g, bu, bl, y_free, gamma, next_state
 
 
 class LateralMPC:
@@ -530,11 +664,11 @@ class LateralMPC:
             w_in = np.full(n_c, w_in[0])
         self.w_out, self.w_in = w_out, w_in
         self.r_w = s.r_steer_rate * w_in
-        self._w_terminal = float(w_out[-1] if s.terminal_weight == "last-stage" else w_out[0])
-        self._steps = np.arange(1.0, n_c + 1)
-        # The cost's outputs at v_x = 0 (build_qp puts the speed in); a trace of identity keeps Q definite.
-        self._c_cost = self.cost_outputs(self.model(10.0, 5e4, 5e4)[3], 0.0)
-        self._q_floor = 1e-9 * np.eye(self._c_cost.shape[1])
+        w_terminal = float(w_out[-1] if s.terminal_weight == "last-stage" else w_out[0])
+        self._terminal_scale = w_terminal if s.terminal_cost else 0.0
+        self._car = np.array([car.mass_kg, car.yaw_inertia_kgm2, car.lf_m, car.lr_m])
+        self._no_reference = np.zeros((0, 2))
+        self._no_disturbance = np.zeros(2)
         # Constraint layout: N_c rows on u, then the state rows (v_y and y at each stage).
         self.state_idx = np.array([LX.VY, LX.Y, LX.R], dtype=np.int64)  # eq. 24's constrained states
         n_state_rows = len(self.state_idx) * n_p
@@ -579,16 +713,11 @@ class LateralMPC:
         """The QP data for one step (see :func:`avctl.control.qp.solve_qp`) and the free response;
         ``disturbance`` is an estimated ``[a_y, r_dot]`` held over the horizon (offset-free MPC)."""
         s = self.settings
-        n_c = s.control_horizon
-        a, b, e, _, g_all = self.scheduled(vx, cf, cr)
-        # Input bound (eq. 23 with eq. 15), relaxed along the horizon when u_prev is already outside
-        # it (the bound shrank with speed): du_max per step brings it back, so the QP stays feasible.
-        ub = self.steer_bound(vx)
-        u_lim = np.maximum(ub, abs(u_prev) - s.steer_step_max_rad * self._steps)
+        car = self.car
         v_sched = max(vx, s.min_speed_mps)
+        ub = self.steer_bound(vx)
         # Eq. 13 on the model's v_y: the kinematic side slip of the steering bound (eq. 14), which
         # is beta_max where eq. 15 sets the bound, and the slip of a tight turn at low speed.
-        car = self.car
         beta_max = kinematic_sideslip_rad(ub, car.lf_m, car.lr_m)
         vy_max = v_sched * math.tan(beta_max) if s.sideslip_state_bound else INF
         # Friction bound on the yaw rate, r <= share mu g / v_x (steady cornering at the friction
@@ -598,53 +727,32 @@ class LateralMPC:
         # (measured: 1.5 m off at 25 m/s, the soft bound swung the car into a spin); the bound
         # widens to where it is, and the rejoining reference brings it back.
         lateral_max = max(s.lateral_error_max_m, abs(float(x[LX.Y])))
-        state_lim = np.array([vy_max, lateral_max, r_max])
-        c_cost = self._c_cost.copy()
-        c_cost[3, LX.PSI] = v_sched  # the cross-track rate's v_x e_psi
-        weights = self.stage_weights(vx)
-        p_terminal = self.terminal_weight(a, b, c_cost, weights)
-        # References of the cost's outputs: the given [e_y, e_psi] (zero: on the path) and the
-        # path's yaw rate (r_ref holds it at the middle of each interval; stage j ends interval j).
-        y_ref3 = np.zeros((s.horizon, 4))
-        g_input = None if disturbance is None else g_all
-        g_dist = np.zeros(a.shape[0]) if g_input is None else g_input @ disturbance
-        # Each stage's steady state on the path, under its path yaw rate and the estimated push: a
-        # car in a steady bend or crosswind holds a heading error (minus its side slip), which the
-        # heading weight is not to fight; the last one is the terminal cost's target.
-        targets = steady_states(a, e, np.asarray(r_ref, dtype=float), g_dist)
-        y_ref3[:, 1] = targets[:, LX.PSI]
-        xi_terminal = targets[-1].copy() if s.terminal_cost else np.zeros(a.shape[0])
-        if y_ref is not None:
-            y_ref3[:, 0] = y_ref[:, 0]
-            y_ref3[:, 1] += y_ref[:, 1]
-            y_ref3[:, 3] = v_sched * np.tan(y_ref[:, 1])
-            # The terminal cost pulls toward where the reference ends, not toward the path.
-            xi_terminal[LX.Y] += y_ref[-1, 0]
-        y_ref3[:, 2] = r_ref
-        xi0 = np.empty(len(x) + 1)
-        xi0[:-1], xi0[-1] = x, u_prev
-        h, f, g, bu, bl, y_free, gamma = build_qp_arrays(
-            xi0,
+        h, f, g, bu, bl, y_free, gamma, next_state = assemble_qp(
+            np.asarray(x, dtype=float),
+            float(u_prev),
             np.asarray(r_ref, dtype=float),
-            g_dist,
-            y_ref3,
-            a,
-            b,
-            e,
-            c_cost,
-            n_c,
-            self.w_out[:, None] * weights,
+            self._no_disturbance if disturbance is None else np.asarray(disturbance, dtype=float),
+            self._no_reference if y_ref is None else np.asarray(y_ref, dtype=float),
+            float(v_sched),
+            float(cf),
+            float(cr),
+            self._car,
+            s.sample_time_s,
+            s.discretisation == "zoh",
+            s.steering_lag_s,
+            self.stage_weights(vx),
+            self.w_out,
             self.r_w,
+            self._terminal_scale,
+            s.r_steer_rate,
             s.cost == "enhanced",
             s.rho,
             s.rho_linear,
             s.slack_max,
             s.steer_step_max_rad,
-            u_lim,
+            ub,
             self.state_idx,
-            state_lim,
-            p_terminal,
-            xi_terminal,
+            np.array([vy_max, lateral_max, r_max]),
         )
         return {
             "H": h,
@@ -655,19 +763,10 @@ class LateralMPC:
             "y_free": y_free[:, :2],
             "gamma": gamma[:, :2],
             "steer_bound": ub,
-            "next_free": a @ xi0 + e[:, 0] * float(r_ref[0]) + g_dist,
-            "next_move": b[:, 0],
-            "disturbance_input": g_input,
+            "next_free": next_state[:, 0],
+            "next_move": next_state[:, 1],
+            "disturbance_input": None if disturbance is None else next_state[:, 2:],
         }
-
-    @staticmethod
-    def cost_outputs(c: np.ndarray, vx: float) -> np.ndarray:
-        """The outputs the cost weighs: eq. 8's ``[e_y, e_psi]``, the yaw rate and the cross-track
-        rate ``v_y + v_x e_psi`` at speed ``vx``."""
-        rates = np.zeros((2, c.shape[1]))
-        rates[0, LX.R] = 1.0
-        rates[1, LX.VY], rates[1, LX.PSI] = 1.0, vx
-        return np.vstack([c, rates])
 
     def stage_weights(self, vx: float) -> np.ndarray:
         """The diagonal weights on the cost's outputs ``[e_y, e_psi, r - r_ref, de_y/dt]`` at speed ``vx``."""
@@ -676,20 +775,6 @@ class LateralMPC:
         if s.heading_weight_speed_mps > 0:
             q_heading *= 1.0 + (max(vx, s.min_speed_mps) / s.heading_weight_speed_mps) ** 2
         return np.array([s.q_lateral, q_heading, s.q_yaw_rate, s.q_cross_track_rate])
-
-    def disturbance_input(self, vx: float, cf: float, cr: float) -> np.ndarray:
-        """The model's ``G`` at this schedule (:meth:`scheduled`)."""
-        return self.scheduled(vx, cf, cr)[4]
-
-    def terminal_weight(self, a: np.ndarray, b: np.ndarray, c_cost: np.ndarray, weights: np.ndarray) -> np.ndarray:
-        """The terminal cost's matrix on the augmented state: a stage's weight times the Riccati
-        cost-to-go of the model with the stage weights Q (``weights``, on the cost's outputs) and R."""
-        s = self.settings
-        n = a.shape[0]
-        if not s.terminal_cost:
-            return np.zeros((n, n))
-        q = (c_cost.T * weights) @ c_cost + self._q_floor
-        return self._w_terminal * riccati_cost_to_go(a, b, q, s.r_steer_rate)
 
     # ---- the step ------------------------------------------------------------------------------
 

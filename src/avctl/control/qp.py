@@ -6,6 +6,7 @@ The first ``len(bu) - A.shape[0]`` entries of the bounds are simple bounds on th
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 from enum import IntEnum
@@ -39,6 +40,9 @@ class QPResult:
     solve_time_s: float
 
 
+_STATUS = {status.value: status for status in QPStatus}
+
+
 def solve_qp(
     h: np.ndarray, f: np.ndarray, a: np.ndarray, bu: np.ndarray, bl: np.ndarray, sense: np.ndarray
 ) -> QPResult:
@@ -46,11 +50,10 @@ def solve_qp(
     t0 = time.perf_counter()
     try:
         x, _, flag, info = daqp.solve(h, f, a, bu, bl, sense)
-        status = QPStatus(flag) if flag in QPStatus._value2member_map_ else QPStatus.OTHER
-        iters = int(info.get("iterations", 0))
     except Exception:  # a malformed problem from upstream is still not a crash of the run
-        x, status, iters = np.zeros(h.shape[0]), QPStatus.OTHER, 0
-    x = np.asarray(x, dtype=float)
-    if status.ok and not np.all(np.isfinite(x)):
+        return QPResult(np.zeros(h.shape[0]), QPStatus.OTHER, 0, time.perf_counter() - t0)
+    status = _STATUS.get(flag, QPStatus.OTHER)
+    # x'x is finite exactly when every entry is (short of 1e154, no step's answer).
+    if status.value > 0 and not math.isfinite(x @ x):
         status = QPStatus.OTHER
-    return QPResult(x, status, iters, time.perf_counter() - t0)
+    return QPResult(x, status, int(info["iterations"]), time.perf_counter() - t0)
