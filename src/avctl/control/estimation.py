@@ -97,18 +97,18 @@ class StiffnessRLS:
         s = self.settings
         if not s.enabled:
             return self.cf, self.cr
-        z = np.abs([fy_front_axle_n, fy_rear_axle_n]) / 2.0
-        phi = np.abs([alpha_front_rad, alpha_rear_rad])
-        for i in range(2):
-            if not (np.isfinite(z[i]) and np.isfinite(phi[i])) or not s.slip_dead_zone_rad <= phi[i] <= s.slip_max_rad:
+        lam = s.forgetting_factor
+        for i, (force, alpha) in enumerate(((fy_front_axle_n, alpha_front_rad), (fy_rear_axle_n, alpha_rear_rad))):
+            z, phi = abs(float(force)) / 2.0, abs(float(alpha))  # per tyre; Python floats (a step's cost)
+            if not (math.isfinite(z) and math.isfinite(phi)) or not s.slip_dead_zone_rad <= phi <= s.slip_max_rad:
                 continue
-            if 2.0 * z[i] > s.grip_share_max * grip_n[i]:
+            if 2.0 * z > s.grip_share_max * grip_n[i]:
                 continue
-            lam = s.forgetting_factor
-            k = self.p[i] * phi[i] / (lam + phi[i] * self.p[i] * phi[i])
-            self.theta[i] += k * (z[i] - phi[i] * self.theta[i])
-            self.p[i] = min((self.p[i] - k * phi[i] * self.p[i]) / lam, s.initial_covariance)
-            self.theta[i] = min(max(self.theta[i], s.stiffness_min_n_rad), s.stiffness_max_n_rad)
+            p, theta = float(self.p[i]), float(self.theta[i])
+            k = p * phi / (lam + phi * p * phi)
+            theta += k * (z - phi * theta)
+            self.p[i] = min((p - k * phi * p) / lam, s.initial_covariance)
+            self.theta[i] = min(max(theta, s.stiffness_min_n_rad), s.stiffness_max_n_rad)
             self.updates[i] += 1
         return self.cf, self.cr
 
@@ -167,6 +167,19 @@ def mu_explaining(force, alpha, fz_left, fz_right, mu_hi, params):  # type: igno
         else:
             hi = mid
     return 0.5 * (lo + hi)
+
+
+@njit(cache=True)
+def axle_friction_observation(force, alpha, fz_left, fz_right, mu_hi, sensitivity_min, params):  # type: ignore[no-untyped-def]
+    """The lateral mu that explains an axle's ``force`` at the nominal tyre's slip ``alpha``
+    (:func:`mu_explaining`), or -1 where the force says too little of the peak: where 30 % less
+    friction would lower it by less than ``sensitivity_min`` of itself (the linear range). One
+    compiled call per axle: each call from Python costs more than the tyre model it runs."""
+    full = axle_lateral_force(alpha, fz_left, fz_right, mu_hi, params)
+    less = axle_lateral_force(alpha, fz_left, fz_right, 0.7 * mu_hi, params)
+    if full - less < sensitivity_min * full:
+        return -1.0
+    return mu_explaining(force, alpha, fz_left, fz_right, mu_hi, params)
 
 
 class FrictionEstimator:
@@ -252,11 +265,9 @@ class FrictionEstimator:
                 floor = max(floor, math.hypot(f, fx) / fz)
                 mu_y_hi = math.sqrt(self.assumed**2 - ux**2)  # lateral peak on the assumed road
                 a_eq = abs(a) * c / c_nominal  # the nominal tyre's slip that gives the same linear force
-                full = axle_lateral_force(a_eq, fz_l, fz_r, mu_y_hi, self.kernel)
-                less = axle_lateral_force(a_eq, fz_l, fz_r, 0.7 * mu_y_hi, self.kernel)
-                if full - less < s.sensitivity_min * full:
+                mu_y = axle_friction_observation(f, a_eq, fz_l, fz_r, mu_y_hi, s.sensitivity_min, self.kernel)
+                if mu_y < 0.0:
                     continue
-                mu_y = mu_explaining(f, a_eq, fz_l, fz_r, mu_y_hi, self.kernel)
                 mu_obs = math.hypot(mu_y, ux)
                 self.mu += s.gain * (mu_obs - self.mu)
                 self.observations += 1

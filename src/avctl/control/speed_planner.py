@@ -22,6 +22,7 @@ A forward pass then limits acceleration and a backward pass deceleration, so the
 
 from __future__ import annotations
 
+import bisect
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -204,6 +205,7 @@ class SpeedPlanner:
         self.scenario = scenario
         path = scenario.path
         self.s = np.linspace(0.0, path.length_m, max(2, int(path.length_m / ds) + 1))
+        self._s_list = self.s.tolist()
         self._per_m = (self.s.size - 1) / self.s[-1] if self.s[-1] > 0 else 0.0  # stations per metre
         # The curvature limit uses the largest |kappa| within one station either side, so a sharp
         # bend between two stations is not missed.
@@ -298,6 +300,7 @@ class SpeedPlanner:
         if self._reference is not None:  # along s: with the slowing from a start above it
             v = self._at(s, self._reference)
         ahead = s + self.settings.preview_s * v
-        i0, i1 = np.searchsorted(self.s, [s, ahead])
-        road = min(self._at(ahead, self.v_road), float(np.min(self.v_road[i0 : i1 + 1], initial=np.inf)))
+        # np.searchsorted's left side, by bisection on a list (a scalar lookup's numpy overhead).
+        window = self.v_road[bisect.bisect_left(self._s_list, s) : bisect.bisect_left(self._s_list, ahead) + 1]
+        road = min(self._at(ahead, self.v_road), float(window.min()) if window.size else math.inf)
         return min(v, self.limit(s), road)

@@ -135,9 +135,7 @@ class Path:
 
     def curvature_at(self, s: np.ndarray | float) -> np.ndarray:
         """Signed curvature [1/m] at arc length ``s``; zero beyond the ends."""
-        s = np.asarray(s, dtype=float)
-        k = np.interp(np.clip(s, 0.0, self.length_m), self.s, self.curvature)
-        return np.where((s < 0.0) | (s > self.length_m), 0.0, k)
+        return np.interp(s, self.s, self.curvature, left=0.0, right=0.0)  # the grid spans [0, length] exactly
 
     def tighter_than(self, radius_m: float, min_length_m: float = 0.5) -> list[tuple[float, float, float]]:
         """Stretches where the path turns tighter than ``radius_m`` (no car with that turning radius

@@ -44,10 +44,14 @@ class Profile:
         return Profile(np.array([0.0]), np.array([float(value)]), name)
 
     def __call__(self, q: np.ndarray | float) -> np.ndarray:
-        if self.knots.size == 1:
+        constant = len(self._knot_list) == 1
+        if isinstance(q, float):  # the loop's case, first
+            if constant:
+                return self.values[0]
+            if math.isfinite(q):
+                return self._scalar(q)  # type: ignore[return-value]
+        if constant:
             return np.full(np.shape(q), self.values[0]) if np.ndim(q) else self.values[0]
-        if isinstance(q, float) and math.isfinite(q):
-            return self._scalar(q)  # type: ignore[return-value]
         return np.interp(q, self.knots, self.values)
 
     def _scalar(self, q: float) -> float:

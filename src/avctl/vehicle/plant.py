@@ -170,10 +170,6 @@ class PlantSettings:
         }
 
 
-def _as_floats(**values: float) -> Measurement:
-    return Measurement(**{k: float(v) for k, v in values.items()})
-
-
 class PlantInterface(Protocol):
     """What the loop needs of a plant (ours, or CommonRoad's through ``avctl.vehicle.commonroad``)."""
 
@@ -323,11 +319,10 @@ class Plant:
         return self._truth
 
     def _measure_truth(self) -> Measurement:
-        x = self.state
-        out = self.outputs()
-        t_m = out[Out.MOTOR_TORQUE]
-        return _as_floats(
-            t=self.t,
+        x = self.state.tolist()  # Python floats: a numpy scalar per field costs more than the rest
+        out = self.outputs().tolist()
+        return Measurement(
+            t=float(self.t),
             x_m=x[State.X],
             y_m=x[State.Y],
             psi_rad=x[State.PSI],
@@ -341,7 +336,7 @@ class Plant:
             fy_rear_n=out[Out.FY_FL + 2] + out[Out.FY_FL + 3],
             alpha_front_rad=0.5 * (out[Out.ALPHA_FL] + out[Out.ALPHA_FL + 1]),
             alpha_rear_rad=0.5 * (out[Out.ALPHA_FL + 2] + out[Out.ALPHA_FL + 3]),
-            motor_torque_nm=t_m,
+            motor_torque_nm=out[Out.MOTOR_TORQUE],
             battery_current_a=out[Out.BATTERY_POWER] / self.params.battery_voltage_v,
         )
 
