@@ -573,8 +573,9 @@ def assemble_qp(  # type: ignore[no-untyped-def]
     ``rho_lin`` eps). ``dist`` is the estimated ``[a_y, r_dot]`` (zeros: none); ``y_ref`` an
     ``[e_y, e_psi]`` reference per stage (no rows: stay on the path); ``weights`` the stage
     weights of the cost's outputs, ``w_out`` their decay per stage; ``terminal_scale`` times the
-    Riccati cost-to-go weighs the last state (0: no terminal cost). Returns also the free outputs
-    and their sensitivity to the moves (for the prediction a step reports), and for the
+    Riccati cost-to-go weighs the last state (0: no terminal cost). Returns also the free
+    ``[e_y, e_psi]`` (N_p x 2) and their response to the moves (2 N_p x N_c, stage-major) for
+    the prediction a step reports, and for the
     disturbance estimate the columns ``[A xi + E r_ref_0 + G d, B, G]`` of the next state.
     """
     a, b, e, _, g_all = scheduled_model(v_sched, cf, cr, car[0], car[1], car[2], car[3], ts, zoh, lag)
@@ -626,6 +627,14 @@ def assemble_qp(  # type: ignore[no-untyped-def]
     g, bu, bl = constraint_rows(
         x_free, theta, u_prev, n_c, n_z, enhanced, slack_max, du_max, u_lim, state_idx, state_lim
     )
+    # The reported prediction's pieces, [e_y, e_psi] per stage: free, and per move (2 N_p x N_c).
+    y_track = np.empty((n_p, 2))
+    gamma_track = np.empty((2 * n_p, n_c))
+    for j in range(n_p):
+        for o in range(2):
+            y_track[j, o] = y_free[j, o]
+            for k in range(n_c):
+                gamma_track[2 * j + o, k] = gamma[j, o, k]
     next_state = np.empty((n, 4))
     ax = matvec(a, xi0)
     for r in range(n):
@@ -633,7 +642,7 @@ def assemble_qp(  # type: ignore[no-untyped-def]
         next_state[r, 1] = b[r, 0]
         next_state[r, 2] = g_all[r, 0]
         next_state[r, 3] = g_all[r, 1]
-    return h, f, g, bu, bl, y_free, gamma, next_state
+    return h, f, g, bu, bl, y_track, gamma_track, next_state
 
 
 class LateralMPC:
@@ -710,8 +719,10 @@ class LateralMPC:
         mu: float = 1.0,
         disturbance: np.ndarray | None = None,
     ) -> dict[str, np.ndarray]:
-        """The QP data for one step (see :func:`avctl.control.qp.solve_qp`) and the free response;
-        ``disturbance`` is an estimated ``[a_y, r_dot]`` held over the horizon (offset-free MPC)."""
+        """The QP data for one step (``H, f, A, bu, bl``: see :func:`avctl.control.qp.solve_qp`), the
+        free ``[e_y, e_psi]`` (``y_free``, N_p x 2) and their response to the moves (``gamma``,
+        2 N_p x N_c, stage-major); ``disturbance`` is an estimated ``[a_y, r_dot]`` held over the
+        horizon (offset-free MPC)."""
         s = self.settings
         car = self.car
         v_sched = max(vx, s.min_speed_mps)
@@ -727,7 +738,7 @@ class LateralMPC:
         # (measured: 1.5 m off at 25 m/s, the soft bound swung the car into a spin); the bound
         # widens to where it is, and the rejoining reference brings it back.
         lateral_max = max(s.lateral_error_max_m, abs(float(x[LX.Y])))
-        h, f, g, bu, bl, y_free, gamma, next_state = assemble_qp(
+        h, f, g, bu, bl, y_track, gamma_track, next_state = assemble_qp(
             np.asarray(x, dtype=float),
             float(u_prev),
             np.asarray(r_ref, dtype=float),
@@ -760,8 +771,8 @@ class LateralMPC:
             "A": g,
             "bu": bu,
             "bl": bl,
-            "y_free": y_free[:, :2],
-            "gamma": gamma[:, :2],
+            "y_free": y_track,
+            "gamma": gamma_track,
             "steer_bound": ub,
             "next_free": next_state[:, 0],
             "next_move": next_state[:, 1],
@@ -819,7 +830,7 @@ class LateralMPC:
             du = self._fallback_sequence(u_prev, ub)
             slack = float("nan")
         steer = float(u_prev + du[0])
-        predicted = qp["y_free"] + qp["gamma"] @ du
+        predicted = qp["y_free"] + (qp["gamma"] @ du).reshape(-1, 2)
         return MPCStep(
             steer,
             du,

@@ -8,8 +8,8 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
 from enum import IntEnum
+from typing import NamedTuple
 
 import daqp
 import numpy as np
@@ -32,8 +32,9 @@ class QPStatus(IntEnum):
         return self.value > 0
 
 
-@dataclass(frozen=True)
-class QPResult:
+class QPResult(NamedTuple):
+    """A solve's outcome (a named tuple: built once a step, it costs less than a dataclass)."""
+
     x: np.ndarray
     status: QPStatus
     iterations: int
