@@ -161,3 +161,22 @@ def test_tune_pid_on_several_scenarios_at_once(tmp_path, capsys):
     assert total[0] == pytest.approx(summary["tuning_model_cost"]) and total[0] < total[1]
     assert main(["tune-pid", "straight", "s-bend", "--pareto", "--out", str(tmp_path / "p")]) == 2
     assert "--pareto takes one scenario" in capsys.readouterr().err
+
+
+def test_the_console_script_flushes_writes_and_exits_with_mains_code(tmp_path):
+    """``avctl`` leaves without the interpreter's teardown: its output, files and exit code must
+    survive that, through a pipe (block-buffered) as well."""
+    import os
+    import subprocess
+    import sys
+
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONUNBUFFERED"}  # stdout block-buffered
+    out = tmp_path / "r"
+    good = [sys.executable, "-m", "avctl.cli", "run", "straight", "--set", "scenario.duration_s=2.0"]
+    done = subprocess.run([*good, "--out", str(out)], capture_output=True, text=True, env=env)
+    assert done.returncode == 0, done.stderr
+    assert "speed MSE" in done.stdout and done.stdout.rstrip().endswith("figures)")
+    assert json.loads((out / "metrics.json").read_text())["status"] == "ok"
+    assert (out / "speed.png").read_bytes().startswith(b"\x89PNG") and (out / "trace.parquet").stat().st_size > 0
+    bad = subprocess.run([*good, "--set", "vehicle.mass_kg=-1"], capture_output=True, text=True, env=env)
+    assert bad.returncode == 2 and bad.stderr.startswith("avctl: error:") and "mass" in bad.stderr

@@ -8,12 +8,14 @@ an unexpected exception is a bug: it says so, where to report it, and exits with
 from __future__ import annotations
 
 import argparse
+import atexit
 import contextlib
 import gc
 import json
 import logging
 import os
 import sys
+import threading
 import traceback
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -257,6 +259,16 @@ COMMANDS = {
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run one command line; returns its exit code."""
+    try:
+        return _dispatch(argv)
+    finally:
+        # Free the collision checker's compiled objects before the interpreter's teardown, which
+        # otherwise reports each one still alive on stderr (commonroad-drivability-checker).
+        gc.collect()
+
+
+def _dispatch(argv: list[str] | None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
@@ -272,11 +284,27 @@ def main(argv: list[str] | None = None) -> int:
             traceback.print_exc()
         print(f"avctl: internal error: {type(exc).__name__}: {exc} ({BUG_REPORT})", file=sys.stderr)
         return 1
-    finally:
-        # Free the collision checker's compiled objects before the interpreter's teardown, which
-        # otherwise reports each one still alive on stderr (commonroad-drivability-checker).
-        gc.collect()
+
+
+def entry() -> None:  # pragma: no cover - a process's end; tests/test_cli.py runs it in one
+    """The console script: :func:`main`, then out without the interpreter's teardown.
+
+    Freeing numba's, matplotlib's and pandas' objects one by one takes 0.4 s, and collecting them
+    first (as :func:`main` does) 0.15 s more: a fifth of a warm ``avctl run``. The OS takes the
+    memory back at once. Exit handlers still run and the streams are flushed (every file avctl
+    writes is closed by then); with someone else's thread still running, the interpreter ends as
+    usual, so that it can wait for it.
+    """
+    code = _dispatch(None)
+    others = [t for t in threading.enumerate() if t is not threading.main_thread() and not t.daemon]
+    if others:
+        gc.collect()  # see main
+        sys.exit(code)
+    atexit._run_exitfuncs()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
 
 
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    entry()
