@@ -286,3 +286,13 @@ def test_a_scenario_glob_is_an_axis_and_the_report_shows_each(tmp_path):
     with pytest.raises(ConfigError, match="no file matches"):
         spec.write_text('[campaign]\nname = "g"\nscenario = "nowhere/*.xml"\n')
         load_campaign(spec)
+
+
+def test_a_local_campaign_first_fills_the_kernel_cache_with_its_first_run(tmp_path, monkeypatch):
+    import avctl.sim.warmup as warmup
+
+    calls = []
+    monkeypatch.setattr(warmup, "compile_first_run", lambda name, cfg: calls.append((name, cfg.run.controller)))
+    spec = load_campaign(spec_file(tmp_path, samples=1))
+    run_campaign(spec, tmp_path / "out", workers=1, progress=False)
+    assert calls == [("paper-lane-change", "e-mpc")]  # once, before the workers, with the first run's settings

@@ -20,12 +20,15 @@ from collections.abc import Callable, Iterable
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import pandas as pd
 
 from avctl.campaign.spec import CampaignSpec, RunSpec, load_campaign
 from avctl.errors import AvctlError, ConfigError
+
+if TYPE_CHECKING:
+    from avctl.sim.run_config import RunConfig
 
 MAX_ATTEMPTS = 3
 TIMING_COLUMNS = (
@@ -249,7 +252,11 @@ def run_campaign(
     done = store.done_ids()
     pending = [r for r in runs if r.run_id not in done]
     if pending:
-        _check_first_run(pending[0])
+        name, first = _check_first_run(pending[0])
+        if scheduler is None:  # the workers share this machine's kernel cache: fill it on two cores
+            from avctl.sim.warmup import compile_first_run
+
+            compile_first_run(name, first)
     (out / "spec.json").write_text(json.dumps({"source": spec.source, "name": spec.name, "runs": len(runs)}))
     trace_dir = str(out / "runs") if spec.traces else None
     counts = {"done": len(done), "failed": 0}
@@ -290,13 +297,15 @@ def run_campaign(
     return store.frame()
 
 
-def _check_first_run(spec: RunSpec) -> None:
-    """Resolve the first run's configuration and scenario, so a bad spec fails before any worker."""
+def _check_first_run(spec: RunSpec) -> tuple[str, RunConfig]:
+    """Resolve the first run's configuration and scenario, so a bad spec fails before any worker;
+    returns the scenario's name and the configuration."""
     from avctl.sim.loop import scenario_for
     from avctl.sim.run_config import load_run_config
 
-    name = spec.scenario
-    scenario_for(name, load_run_config(spec.config, list(spec.overrides), name, spec.controller, spec.seed))
+    cfg = load_run_config(spec.config, list(spec.overrides), spec.scenario, spec.controller, spec.seed)
+    scenario_for(spec.scenario, cfg)
+    return spec.scenario, cfg
 
 
 def comparable(df: pd.DataFrame) -> pd.DataFrame:
