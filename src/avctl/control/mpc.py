@@ -34,7 +34,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
-from typing import Literal
+from typing import Literal, NamedTuple
 
 import numpy as np
 from numba import njit
@@ -205,9 +205,9 @@ class MPCSettings:
             raise ValueError(f"horizon must be <= 100 steps, got {self.horizon}")
 
 
-@dataclass(frozen=True)
-class MPCStep:
-    """One controller step's outcome."""
+class MPCStep(NamedTuple):
+    """One controller step's outcome (a named tuple: built every step, it costs less than a
+    dataclass)."""
 
     steer_rad: float
     """Road-wheel angle to apply, u_prev + du_0 [rad]."""
