@@ -172,8 +172,8 @@ def _run_one(cfg: RunConfig, scenario: str, out: Path, figures: bool) -> RunResu
     from avctl.sim.loop import scenario_for, simulate
     from avctl.sim.warmup import compile_first_run
 
+    compile_first_run(scenario, cfg)  # a first run's kernels, on two cores (not in the run's log)
     with run_log(out):
-        compile_first_run(scenario, cfg)  # a first run's kernels, on two cores
         result = simulate(scenario_for(scenario, cfg), cfg)
         result.save(out)  # the trace first: a failed figure must not lose it
         write_solution(result, out / "solution.xml")

@@ -76,3 +76,26 @@ def test_a_first_run_split_over_two_processes_computes_what_one_does(tmp_path): 
     cold, here = (json.loads((tmp_path / d / "metrics.json").read_text()) for d in ("cold", "here"))
     timing = {"wall_time_s", "real_time_factor", "mpc_step_median_us", "mpc_step_p99_us", "controller_step_mean_us"}
     assert {k: v for k, v in cold.items() if k not in timing} == {k: v for k, v in here.items() if k not in timing}
+
+
+@linux
+def test_the_childs_brief_run_says_nothing_to_the_user(tmp_path):  # type: ignore[no-untyped-def]
+    """The child's run is not the user's: its messages reach neither the console nor the run's log
+    (in a process of its own: pytest would capture the child's messages itself)."""
+    code = f"""
+import logging, warnings
+import avctl.sim.warmup as w
+from avctl.cli import main
+brief = w._simulate_briefly
+def chatty(scenario, cfg):
+    logging.getLogger("avctl").warning("the child's brief run")
+    warnings.warn("the child's brief run")
+    brief(scenario, cfg)
+w._pays, w._simulate_briefly = (lambda cfg: True), chatty
+args = ["run", "straight", "--set", "scenario.duration_s=1.0", "--no-figures"]
+raise SystemExit(main([*args, "--out", {str(tmp_path)!r}]))
+"""
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    assert "brief run" not in done.stdout + done.stderr
+    assert "brief run" not in (tmp_path / "run.log").read_text()

@@ -13,8 +13,10 @@ only when it is compiled.
 from __future__ import annotations
 
 import dataclasses
+import logging
 import os
 import sys
+import warnings
 
 import numpy as np
 
@@ -51,6 +53,9 @@ def compile_first_run(scenario: str, cfg: RunConfig) -> bool:
     if pid == 0:  # the child: compile, then leave at once (no exit handlers)
         code = 1
         try:
+            # Its brief run is not the user's: none of its messages go to the run's log or the console.
+            logging.disable(logging.CRITICAL)
+            warnings.simplefilter("ignore")
             scheduled_model(10.0, 5e4, 5e4, 1500.0, 2500.0, 1.2, 1.5, 0.05, True, 0.05)
             _simulate_briefly(scenario, cfg)
             code = 0
