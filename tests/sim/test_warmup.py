@@ -66,12 +66,34 @@ def test_the_parts_compile_at_the_assemblys_argument_types(tmp_path):  # type: i
 @linux
 @pytest.mark.slow
 def test_a_first_run_split_over_two_processes_computes_what_one_does(tmp_path):  # type: ignore[no-untyped-def]
-    args = ["run", "straight", "--set", "scenario.duration_s=2.0", "--no-figures"]
+    """On an empty cache: after the split nothing compiles during the run (the friction estimate's
+    kernel, which runs only once the tyres slide, included), and the run's results are those of a
+    run in one process."""
+    args = ["run", "paper-lane-change", "--set", "scenario.duration_s=3.0", "--no-figures"]
+    code = f"""
+import sys
+from numba.core import event
+import avctl.sim.warmup as w
+from avctl.cli import main
+split, late = w.compile_first_run, []
+def watched(*a):
+    done = split(*a)
+    class Late(event.Listener):
+        def on_start(self, e):
+            late.append(e.data["dispatcher"].py_func.__qualname__)
+        def on_end(self, e):
+            pass
+    event.register("numba:compile", Late())
+    return done
+w.compile_first_run = watched
+code = main({[*args, "--out", str(tmp_path / "cold")]!r})
+print("compiled during the run:", sorted(set(late)))
+raise SystemExit(code)
+"""
     env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")}  # empty: everything compiles
-    done = subprocess.run([sys.executable, "-m", "avctl.cli", *args, "--out", str(tmp_path / "cold")], env=env)
-    assert done.returncode == 0
-    cached = {p.name.split(".")[0] for p in (tmp_path / "cache").rglob("*.nbi")}
-    assert {"mpc", "lpv_model", "dynamics", "pid"} <= cached  # the parent's and the child's kernels
+    done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    assert "compiled during the run: []" in done.stdout
     assert main([*args, "--out", str(tmp_path / "here")]) == 0
     cold, here = (json.loads((tmp_path / d / "metrics.json").read_text()) for d in ("cold", "here"))
     timing = {"wall_time_s", "real_time_factor", "mpc_step_median_us", "mpc_step_p99_us", "controller_step_mean_us"}

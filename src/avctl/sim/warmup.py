@@ -20,6 +20,7 @@ import warnings
 
 import numpy as np
 
+from avctl.control.estimation import axle_friction_observation
 from avctl.control.lpv_model import BicycleParams, scheduled_model
 from avctl.control.mpc import (
     LateralMPC,
@@ -31,6 +32,7 @@ from avctl.control.mpc import (
     steady_states,
 )
 from avctl.sim.run_config import RunConfig
+from avctl.vehicle.dynamics import kernel_params
 
 MPC_LAWS = ("e-mpc", "mpc")
 CHILD_LAW = "pure-pursuit"
@@ -57,6 +59,8 @@ def compile_first_run(scenario: str, cfg: RunConfig) -> bool:
             logging.disable(logging.CRITICAL)
             warnings.simplefilter("ignore")
             scheduled_model(10.0, 5e4, 5e4, 1500.0, 2500.0, 1.2, 1.5, 0.05, True, 0.05)
+            # The friction estimate's kernel runs once the tyres slide: later than a brief run.
+            axle_friction_observation(3000.0, 0.05, 4000.0, 4000.0, 1.0, 0.05, kernel_params(cfg.nominal.vehicle))
             _simulate_briefly(scenario, cfg)
             code = 0
         finally:
