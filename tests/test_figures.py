@@ -3,6 +3,7 @@ of it even when the drawing child fails."""
 
 from __future__ import annotations
 
+import os
 import sys
 
 import pytest
@@ -23,9 +24,9 @@ def _pngs(directory):  # type: ignore[no-untyped-def]
 
 
 def test_two_processes_draw_what_one_does(result, tmp_path, monkeypatch):  # type: ignore[no-untyped-def]
-    monkeypatch.setattr(figures.os, "sched_getaffinity", lambda _pid: {0, 1})
+    monkeypatch.setattr(os, "sched_getaffinity", lambda _pid: {0, 1})
     figures.save_figures([result], tmp_path / "two")
-    monkeypatch.setattr(figures.os, "sched_getaffinity", lambda _pid: {0})  # one core: no child
+    monkeypatch.setattr(os, "sched_getaffinity", lambda _pid: {0})  # one core: no child
     figures.save_figures([result], tmp_path / "one")
     two, one = _pngs(tmp_path / "two"), _pngs(tmp_path / "one")
     assert sorted(two) == sorted(f"{name}.png" for name in figures.FIGURES)
@@ -33,9 +34,9 @@ def test_two_processes_draw_what_one_does(result, tmp_path, monkeypatch):  # typ
 
 
 def test_a_failed_drawing_child_costs_no_figure(result, tmp_path, monkeypatch):  # type: ignore[no-untyped-def]
-    monkeypatch.setattr(figures.os, "sched_getaffinity", lambda _pid: {0, 1})
-    monkeypatch.setattr(figures.os, "fork", lambda: 4_242_424)  # a "child" that draws nothing...
-    monkeypatch.setattr(figures.os, "waitpid", lambda pid, _flags: (pid, 1 << 8))  # ... and exits with 1
+    monkeypatch.setattr(os, "sched_getaffinity", lambda _pid: {0, 1})
+    monkeypatch.setattr(os, "fork", lambda: 4_242_424)  # a "child" that draws nothing...
+    monkeypatch.setattr(os, "waitpid", lambda pid, _flags: (pid, 1 << 8))  # ... and exits with 1
     paths = figures.save_figures([result], tmp_path)
     assert [p.name for p in paths] == [f"{name}.png" for name in figures.FIGURES]
     assert all(p.read_bytes().startswith(b"\x89PNG") for p in paths)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from avctl.control.dense import inv, matmul, matvec, put, put2, solve, symmetric_part, transpose
+from avctl.control.dense import matmul, matvec, put, put2, solve, transpose
 
 
 @pytest.mark.parametrize("seed", range(5))
@@ -18,7 +18,6 @@ def test_products_and_solves_match_numpy(seed):
     m = rng.normal(size=(6, 6))
     rhs = rng.normal(size=(6, 3))
     np.testing.assert_allclose(solve(m, rhs), np.linalg.solve(m, rhs), rtol=1e-9, atol=1e-11)
-    np.testing.assert_allclose(inv(m) @ m, np.eye(6), atol=1e-10)
 
 
 def test_solve_pivots_past_a_zero_on_the_diagonal():
@@ -40,5 +39,3 @@ def test_copies_into_slices_and_transposes_are_numpys():
     want_row[4:7] = v
     np.testing.assert_array_equal(row, want_row)
     np.testing.assert_array_equal(transpose(a), a.T)
-    m = rng.normal(size=(5, 5))
-    np.testing.assert_array_equal(symmetric_part(m), 0.5 * (m + m.T))

@@ -20,12 +20,12 @@ linux = pytest.mark.skipif(sys.platform != "linux", reason="the split forks: Lin
 
 def test_no_split_where_it_does_not_pay(monkeypatch):  # type: ignore[no-untyped-def]
     monkeypatch.setattr(warmup, "_cached", lambda _d: False)
-    monkeypatch.setattr(warmup.os, "sched_getaffinity", lambda _pid: {0, 1})
+    monkeypatch.setattr(os, "sched_getaffinity", lambda _pid: {0, 1})
     assert warmup._pays(load_run_config(controller="e-mpc")) == (sys.platform == "linux")
     assert not warmup._pays(load_run_config(controller="pure-pursuit"))  # no MPC to compile
-    monkeypatch.setattr(warmup.os, "sched_getaffinity", lambda _pid: {0})
+    monkeypatch.setattr(os, "sched_getaffinity", lambda _pid: {0})
     assert not warmup._pays(load_run_config(controller="e-mpc"))  # one core
-    monkeypatch.setattr(warmup.os, "sched_getaffinity", lambda _pid: {0, 1})
+    monkeypatch.setattr(os, "sched_getaffinity", lambda _pid: {0, 1})
     monkeypatch.setattr(warmup, "_cached", lambda _d: True)
     assert not warmup._pays(load_run_config(controller="mpc"))  # compiled already
 
@@ -39,9 +39,9 @@ def test_the_cache_check_reads_numbas_index():  # type: ignore[no-untyped-def]
 @linux
 def test_a_failed_child_leaves_the_run_intact(tmp_path, monkeypatch):  # type: ignore[no-untyped-def]
     monkeypatch.setattr(warmup, "_pays", lambda _cfg: True)
-    monkeypatch.setattr(warmup.os, "fork", lambda: 4_242_424)  # a "child" that compiles nothing...
+    monkeypatch.setattr(os, "fork", lambda: 4_242_424)  # a "child" that compiles nothing...
     waited = []
-    monkeypatch.setattr(warmup.os, "waitpid", lambda pid, _f: waited.append(pid) or (pid, 1 << 8))  # ... and fails
+    monkeypatch.setattr(os, "waitpid", lambda pid, _f: waited.append(pid) or (pid, 1 << 8))  # ... and fails
     out = tmp_path / "r"
     assert main(["run", "straight", "--set", "scenario.duration_s=1.0", "--out", str(out), "--no-figures"]) == 0
     assert waited == [4_242_424]

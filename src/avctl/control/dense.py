@@ -73,12 +73,6 @@ def solve(a, b):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True)
-def inv(a):  # type: ignore[no-untyped-def]
-    """The inverse of square ``a``."""
-    return solve(a, np.eye(a.shape[0]))
-
-
-@njit(cache=True)
 def put(dst, src, at):  # type: ignore[no-untyped-def]
     """``dst[at : at + len(src)] = src`` for 1-D arrays."""
     for i in range(src.shape[0]):
@@ -101,15 +95,4 @@ def transpose(a):  # type: ignore[no-untyped-def]
     for i in range(a.shape[0]):
         for j in range(a.shape[1]):
             out[j, i] = a[i, j]
-    return out
-
-
-@njit(cache=True)
-def symmetric_part(a):  # type: ignore[no-untyped-def]
-    """``0.5 (a + a.T)`` of a square ``a``."""
-    n = a.shape[0]
-    out = np.empty((n, n))
-    for i in range(n):
-        for j in range(n):
-            out[i, j] = 0.5 * (a[i, j] + a[j, i])
     return out

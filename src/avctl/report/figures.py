@@ -5,8 +5,6 @@ Every function returns a matplotlib Figure and never shows it; ``save_figures`` 
 
 from __future__ import annotations
 
-import os
-import sys
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, Protocol
@@ -14,6 +12,7 @@ from typing import Any, Protocol
 import numpy as np
 from matplotlib.figure import Figure
 
+from avctl.forking import child_succeeded, fork_child
 from avctl.report.canvas import RUN_MARGINS_IN, subplots
 
 
@@ -195,37 +194,17 @@ def save_figures(results: Sequence[RunResult], directory: str | Path, dpi: int =
     d = Path(directory)
     d.mkdir(parents=True, exist_ok=True)
     names = list(FIGURES)
-    child = _fork_drawing(names[1::2], results, d, dpi)
+    child = fork_child(lambda: _draw_all(names[1::2], results, d, dpi)) if len(names) > 1 else None
     try:
-        for name in names if child is None else names[::2]:
-            _draw(name, results, d, dpi)
+        _draw_all(names if child is None else names[::2], results, d, dpi)
     finally:
-        child_failed = child is not None and os.waitstatus_to_exitcode(os.waitpid(child, 0)[1]) != 0
-    for name in names[1::2] if child_failed else ():
-        _draw(name, results, d, dpi)
+        child_failed = child is not None and not child_succeeded(child)
+    if child_failed:
+        _draw_all(names[1::2], results, d, dpi)
     return [d / f"{name}.png" for name in names]
 
 
-def _draw(name: str, results: Sequence[RunResult], directory: Path, dpi: int) -> None:
-    # zlib level 1: a third of the default's (6) encoding time, for files ~1.5x the size.
-    FIGURES[name](results).savefig(directory / f"{name}.png", dpi=dpi, pil_kwargs={"compress_level": 1})
-
-
-def _fork_drawing(names: list[str], results: Sequence[RunResult], directory: Path, dpi: int) -> int | None:
-    """Draw ``names`` in a forked child and return its pid; None where a fork does not pay (one
-    core) or is not known safe (only Linux: macOS's system libraries do not survive a fork)."""
-    if not names or sys.platform != "linux" or len(os.sched_getaffinity(0)) < 2:
-        return None
-    try:
-        pid = os.fork()
-    except OSError:
-        return None
-    if pid == 0:  # the child: draw, then leave at once (no exit handlers, no flushing the parent's buffers)
-        code = 1
-        try:
-            for name in names:
-                _draw(name, results, directory, dpi)
-            code = 0
-        finally:
-            os._exit(code)
-    return pid
+def _draw_all(names: list[str], results: Sequence[RunResult], directory: Path, dpi: int) -> None:
+    for name in names:
+        # zlib level 1: a third of the default's (6) encoding time, for files ~1.5x the size.
+        FIGURES[name](results).savefig(directory / f"{name}.png", dpi=dpi, pil_kwargs={"compress_level": 1})

@@ -14,8 +14,6 @@ from __future__ import annotations
 
 import dataclasses
 import logging
-import os
-import sys
 import warnings
 
 import numpy as np
@@ -31,6 +29,7 @@ from avctl.control.mpc import (
     riccati_cost_to_go,
     steady_states,
 )
+from avctl.forking import child_succeeded, fork_child, fork_pays
 from avctl.sim.run_config import RunConfig
 from avctl.vehicle.dynamics import kernel_params
 
@@ -48,29 +47,26 @@ def compile_first_run(scenario: str, cfg: RunConfig) -> bool:
     kernels to be compiled by the run, as without this."""
     if not _pays(cfg):
         return False
-    try:
-        pid = os.fork()
-    except OSError:
+    child = fork_child(lambda: _compile_the_rest(scenario, cfg))
+    if child is None:
         return False
-    if pid == 0:  # the child: compile, then leave at once (no exit handlers)
-        code = 1
-        try:
-            # Its brief run is not the user's: none of its messages go to the run's log or the console.
-            logging.disable(logging.CRITICAL)
-            warnings.simplefilter("ignore")
-            scheduled_model(10.0, 5e4, 5e4, 1500.0, 2500.0, 1.2, 1.5, 0.05, True, 0.05)
-            # The friction estimate's kernel runs once the tyres slide: later than a brief run.
-            axle_friction_observation(3000.0, 0.05, 4000.0, 4000.0, 1.0, 0.05, kernel_params(cfg.nominal.vehicle))
-            _simulate_briefly(scenario, cfg)
-            code = 0
-        finally:
-            os._exit(code)
     try:
         compile_mpc_parts()  # meanwhile the child compiles the model, which the QP's assembly calls
         compile_mpc()
     finally:
-        os.waitpid(pid, 0)
+        child_succeeded(child)  # a failed child leaves its kernels to the run
     return True
+
+
+def _compile_the_rest(scenario: str, cfg: RunConfig) -> None:
+    """The child's part: the MPC's model, then everything else a run compiles."""
+    # Its brief run is not the user's: none of its messages go to the run's log or the console.
+    logging.disable(logging.CRITICAL)
+    warnings.simplefilter("ignore")
+    scheduled_model(10.0, 5e4, 5e4, 1500.0, 2500.0, 1.2, 1.5, 0.05, True, 0.05)
+    # The friction estimate's kernel runs once the tyres slide: later than a brief run.
+    axle_friction_observation(3000.0, 0.05, 4000.0, 4000.0, 1.0, 0.05, kernel_params(cfg.nominal.vehicle))
+    _simulate_briefly(scenario, cfg)
 
 
 def compile_mpc() -> None:
@@ -96,9 +92,7 @@ def compile_mpc_parts() -> None:
 
 
 def _pays(cfg: RunConfig) -> bool:
-    if cfg.run.controller not in MPC_LAWS or sys.platform != "linux" or len(os.sched_getaffinity(0)) < 2:
-        return False
-    return not _cached(assemble_qp)
+    return cfg.run.controller in MPC_LAWS and fork_pays() and not _cached(assemble_qp)
 
 
 def _cached(dispatcher: object) -> bool:
