@@ -6,8 +6,11 @@ Usage: ``python benchmarks/bench_commonroad.py [FOLDER] [--controller e-mpc] [--
 |cross-track error| after the first 3 s, or after the initial offset has halved, whichever is
 later (runs that ended before then have none and are left out of its median and p90); the
 start offset is the distance between the planning problem's position and the trace's first one;
-``solutions_feasible`` counts the written solutions CommonRoad's feasibility checker accepts. Last
-line: JSON.
+``solutions_valid`` counts the solutions CommonRoad's own checker accepts (``valid_solution``, the
+benchmark's acceptance test, as ``avctl run`` records it in ``metrics.json``) and
+``invalid_reasons`` histograms the checker's reasons for the others (its exception class, or
+``Infeasible`` for a step its vehicle model cannot drive). A file with several planning problems
+counts once, by its summary. Last line: JSON.
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ import math
 import os
 import sys
 import tempfile
+from collections import Counter
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
@@ -45,41 +49,29 @@ def run_file(job: tuple[str, str, str]) -> dict:
     if code != 0 or not (out / "metrics.json").is_file():
         return row
     metrics = json.loads((out / "metrics.json").read_text())
-    trace = pd.read_parquet(out / "trace.parquet")
+    several = "planning_problems" in metrics
+    first = out / f"problem-{metrics['planning_problems'][0]['planning_problem_id']}" if several else out
+    detail = json.loads((first / "metrics.json").read_text())
+    trace = pd.read_parquet(first / "trace.parquet")
     from avctl.road.commonroad_scenario import _open, _start_state
 
     _, problems = _open(Path(file))
     start = _start_state(Path(file), problems.planning_problem_dict[min(problems.planning_problem_dict)].initial_state)
+    reached = [p["goal_reached"] for p in metrics["planning_problems"]] if several else None
     row.update(
         status=metrics["status"],
-        message=metrics.get("message", ""),
-        goal_reached=metrics.get("goal_reached"),
-        ego_at_fault=metrics.get("ego_at_fault"),
-        collision_with=metrics.get("collision_obstacle_type"),
+        message=detail.get("message", ""),
+        goal_reached=all(reached) if reached is not None else metrics.get("goal_reached"),
+        ego_at_fault=detail.get("ego_at_fault"),
+        collision_with=detail.get("collision_obstacle_type"),
         after_settle_m=after_settle(trace.t_s.to_numpy(), trace.lateral_error_m.to_numpy()),
         start_offset_m=math.hypot(trace.x_m.iloc[0] - start.x_m, trace.y_m.iloc[0] - start.y_m),
-        tighter_m=metrics.get("path_tighter_than_car_m", 0.0),
+        tighter_m=detail.get("path_tighter_than_car_m", 0.0),
         max_speed_mps=float(trace.vx_mps.max()),
-        solution_feasible=solution_feasible(Path(file), out / "solution.xml"),
+        solution_valid=metrics.get("solution_valid"),
+        invalid_reason=metrics.get("solution_invalid_reason", ""),
     )
     return row
-
-
-def solution_feasible(file: Path, solution_xml: Path) -> bool:
-    """Whether CommonRoad's feasibility checker (commonroad-drivability-checker) finds the written
-    solution's every step within its vehicle model's dynamics."""
-    from commonroad.common.solution import CommonRoadSolutionReader
-    from commonroad_dc.feasibility.solution_checker import SolutionCheckerException
-    from commonroad_dc.feasibility.solution_checker import solution_feasible as check
-
-    from avctl.road.commonroad_scenario import _open
-
-    scenario, problems = _open(file)
-    solution = CommonRoadSolutionReader.open(str(solution_xml))
-    try:
-        return all(ok for ok, *_ in check(solution, scenario.dt, problems).values())
-    except SolutionCheckerException:
-        return False
 
 
 def main() -> None:
@@ -96,16 +88,17 @@ def main() -> None:
         if r["exit"] != 0:
             print(f"{r['file']}: exit {r['exit']}: {r['stderr']}", file=sys.stderr)
     if args.markdown:
-        print("| scenario | status | goal | after settle [m] | note |")
-        print("|---|---|---|---|---|")
+        print("| scenario | status | goal | valid solution | after settle [m] | note |")
+        print("|---|---|---|---|---|---|")
         for r in rows:
             if r["exit"] != 0:
-                print(f"| {r['file']} | exit {r['exit']} | | | {r['stderr'][:60]} |")
+                print(f"| {r['file']} | exit {r['exit']} | | | | {r['stderr'][:60]} |")
                 continue
             goal = {True: "reached", False: "missed", None: "-"}[r["goal_reached"]]
             note = r["message"] if r["status"] != "ok" else ""
             settle = f"{r['after_settle_m']:.3f}" if math.isfinite(r["after_settle_m"]) else "(ended before)"
-            print(f"| {r['file']} | {r['status']} | {goal} | {settle} | {note} |")
+            valid = "yes" if r["solution_valid"] else f"no ({r['invalid_reason'].split(':')[0]})"
+            print(f"| {r['file']} | {r['status']} | {goal} | {valid} | {settle} | {note} |")
     done = [r for r in rows if r["exit"] == 0]
     settle = np.array([r["after_settle_m"] for r in done if np.isfinite(r["after_settle_m"])])
     collisions = [r for r in done if r["status"] == "collision"]
@@ -124,7 +117,10 @@ def main() -> None:
                 "median_after_settle_m": float(np.median(settle)) if settle.size else math.nan,
                 "p90_after_settle_m": float(np.percentile(settle, 90)) if settle.size else math.nan,
                 "start_offset_max_m": max((r["start_offset_m"] for r in done), default=math.nan),
-                "solutions_feasible": sum(bool(r["solution_feasible"]) for r in done),
+                "solutions_valid": sum(bool(r["solution_valid"]) for r in done),
+                "invalid_reasons": dict(
+                    Counter(r["invalid_reason"].split(":")[0] for r in done if r["solution_valid"] is False)
+                ),
                 "statuses": {r["file"]: r.get("status", f"exit {r['exit']}") for r in rows},
             }
         )

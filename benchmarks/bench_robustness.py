@@ -35,6 +35,9 @@ from pathlib import Path
 import numpy as np
 
 CONTROLLERS = ("e-mpc", "mpc", "lqr", "stanley", "pure-pursuit")
+DONE = ("ok", "road-end")
+"""Statuses of a run that drove its road to its end (a CommonRoad road ends where its map does:
+the car stops before it, ``road-end`` when a goal was not on its way)."""
 DEFAULT_COMMONROAD = Path(__file__).resolve().parents[2] / "shared" / "data" / "commonroad"
 
 
@@ -96,7 +99,7 @@ def cases(commonroad: Path | None, quick: bool = False) -> list[Case]:
         files = sorted(commonroad.glob("*.xml"))
         # Their roads, starts and speeds; their traffic is bench_commonroad.py's concern: recorded
         # road users do not react to a car that drives differently from the recorded one.
-        no_traffic = ("follow.enabled=false", "sim.judge_collisions=false")
+        no_traffic = ("follow.enabled=false", "sim.judge_collisions=false", "sim.end_at_goal=false")
         out += [Case(f.stem, str(f), no_traffic) for f in (files[:3] if quick else files)]
     return out
 
@@ -136,7 +139,7 @@ def run_one(job: tuple[Case, str]) -> Outcome:
 
 
 def cell(o: Outcome) -> str:
-    if o.status != "ok":
+    if o.status not in DONE:
         text = o.status
     else:
         text = f"{o.after_settle_m:.2g}" if math.isfinite(o.after_settle_m) else f"({o.max_abs_m:.2g}, ended early)"
@@ -165,11 +168,11 @@ def summary(all_cases: list[Case], outcomes: list[Outcome], controllers: tuple[s
             if o.controller == c
             and o.case not in iso
             and o.case not in excepted
-            and o.status == "ok"
+            and o.status in DONE
             and math.isfinite(o.after_settle_m)
         ]
         worst[c] = float(max(vals)) if vals else math.nan
-    failed = [f"{o.case}/{o.controller}" for o in outcomes if o.status not in ("ok",)]
+    failed = [f"{o.case}/{o.controller}" for o in outcomes if o.status not in DONE]
     return {
         "cases": len(all_cases),
         "runs": len(outcomes),
@@ -197,7 +200,7 @@ def main() -> None:
     with ProcessPoolExecutor(max_workers=args.workers) as pool:
         outcomes = list(pool.map(run_one, jobs, chunksize=1))
     for o in outcomes:
-        if o.status != "ok":
+        if o.status not in DONE:
             print(f"{o.case}/{o.controller}: {o.status}: {o.message}", file=sys.stderr)
     if args.markdown:
         print(markdown(outcomes, controllers))

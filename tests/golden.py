@@ -64,7 +64,7 @@ def _robust(label: str, scenario: str, *overrides: str) -> dict[str, Case]:
     return {f"robust: {label} / {c}": Case(scenario, c, overrides, metrics, robustness=True) for c in ("e-mpc", "mpc")}
 
 
-NO_TRAFFIC = ("follow.enabled=false", "sim.judge_collisions=false")
+NO_TRAFFIC = ("follow.enabled=false", "sim.judge_collisions=false", "sim.end_at_goal=false")
 OFFSET = ("scenario.lateral_offset_m=1.0",)
 CASES: dict[str, Case] = {
     "lane change / e-mpc": Case("paper-lane-change", "e-mpc"),

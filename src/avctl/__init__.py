@@ -36,6 +36,7 @@ if TYPE_CHECKING:
         run_campaign,
         scenarios,
         simulate,
+        solve,
         tune_pid,
     )
 
@@ -60,6 +61,7 @@ __all__ = [
     "run_campaign",
     "scenarios",
     "simulate",
+    "solve",
     "tune_pid",
 ]
 

@@ -54,6 +54,7 @@ __all__ = [
     "run_campaign",
     "scenarios",
     "simulate",
+    "solve",
     "tune_pid",
 ]
 
@@ -135,18 +136,24 @@ def load_scenario(source: str | Path, config: RunConfig | None = None) -> Scenar
     return scenario_for(str(source), config if config is not None else load_config(scenario=str(source)))
 
 
+def _config_for(name: str, config: RunConfig | None, overrides: Iterable[str]) -> RunConfig:
+    """``config`` (default: `load_config` for the scenario ``name``) with ``overrides`` applied."""
+    overrides = list(overrides)
+    if config is None:
+        return load_config(overrides=overrides, scenario=name)
+    if overrides:
+        from avctl.config import apply_overrides
+        from avctl.sim.run_config import build_config
+
+        return build_config(apply_overrides(config.to_dict(), overrides), "the configuration + overrides")
+    return config
+
+
 def _scenario_and_config(
     scenario: str | Path | Scenario, config: RunConfig | None, overrides: Iterable[str]
 ) -> tuple[Scenario, RunConfig]:
     name = scenario.name if isinstance(scenario, Scenario) else str(scenario)
-    overrides = list(overrides)
-    if config is None:
-        config = load_config(overrides=overrides, scenario=name)
-    elif overrides:
-        from avctl.config import apply_overrides
-        from avctl.sim.run_config import build_config
-
-        config = build_config(apply_overrides(config.to_dict(), overrides), "the configuration + overrides")
+    config = _config_for(name, config, overrides)
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(name, config)
     return sc, config
 
@@ -190,6 +197,51 @@ def simulate(
 
     sc, cfg = _scenario_and_config(scenario, config, overrides)
     return run_loop(sc, cfg, controller)
+
+
+def solve(
+    file: str | Path,
+    config: RunConfig | None = None,
+    *,
+    controller: Any = None,
+    overrides: Iterable[str] = (),
+) -> list[RunResult]:
+    """Drive every planning problem of a CommonRoad file, one run each, in the order of their ids
+    (``scenario.planning_problem`` picks one): the cars of the runs before are road users of the
+    runs after (recorded: they do not give way), so that the egos do not collide with each other.
+    `write_solution` writes them as one solution file, `judge_solution` judges it as CommonRoad's
+    benchmark does.
+
+    Examples
+    --------
+    >>> import avctl, pathlib
+    >>> here = pathlib.Path(avctl.__file__).resolve().parents[3]
+    >>> xml = here.parent / "shared/data/commonroad/DEU_Moabit-4_1_T-1.xml"
+    >>> results = avctl.solve(xml) if xml.exists() else []
+    >>> [(r.status, r.metrics["goal_reached"]) for r in results][:1] in ([], [("ok", True)])
+    True
+    """
+    from dataclasses import replace
+
+    from avctl.report.commonroad_output import ego_obstacle
+    from avctl.road.commonroad_scenario import planning_problem_ids
+    from avctl.sim.loop import scenario_for
+
+    cfg = _config_for(str(file), config, overrides)
+    ids = [cfg.scenario.planning_problem] if cfg.scenario.planning_problem is not None else planning_problem_ids(file)
+    results: list[RunResult] = []
+    egos: list[Any] = []
+    for pid in ids:
+        one = replace(cfg, scenario=replace(cfg.scenario, planning_problem=pid))
+        result = simulate(scenario_for(str(file), one, tuple(egos)), one, controller=controller)
+        result.metrics["planning_problem_id"] = pid
+        results.append(result)
+        egos.append(ego_obstacle(result, EGO_OBSTACLE_ID + len(egos)))
+    return results
+
+
+EGO_OBSTACLE_ID = 900_000_000
+"""Obstacle ids of the egos of a file's other planning problems (clear of the file's own)."""
 
 
 def compare(

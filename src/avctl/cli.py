@@ -13,10 +13,12 @@ import contextlib
 import gc
 import json
 import logging
+import math
 import os
 import sys
 import threading
 import traceback
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -166,21 +168,106 @@ def _config(args: argparse.Namespace, controller: str | None) -> RunConfig:
     return load_run_config(args.config, _overrides(args), args.scenario, controller, args.seed)
 
 
-def _run_one(cfg: RunConfig, scenario: str, out: Path, figures: bool) -> RunResult:
-    from avctl.report.commonroad_output import scenario_figure, write_solution
-    from avctl.report.figures import save_figures
+def _run_one(cfg: RunConfig, scenario: str, out: Path, figures: bool, animate: bool = False) -> list[RunResult]:
+    """Run a scenario, every planning problem of a CommonRoad file in turn (``problem-ID/`` each
+    when it has several), into ``out``. Each run's data (metrics, trace, configuration) is written
+    first; then the optional outputs (the solution and CommonRoad's verdict on it, the figures,
+    the animation), each on its own: one that fails is a warning, recorded in ``outputs_failed``."""
+    from avctl.api import solve
     from avctl.sim.loop import scenario_for, simulate
     from avctl.sim.warmup import compile_first_run
 
     compile_first_run(scenario, cfg)  # a first run's kernels, on two cores (not in the run's log)
     with run_log(out):
-        result = simulate(scenario_for(scenario, cfg), cfg)
-        result.save(out)  # the trace first: a failed figure must not lose it
-        write_solution(result, out / "solution.xml")
-        if figures:
-            save_figures([result], out)
-            scenario_figure(result, out / "scenario.png")
-    return result
+        if _is_commonroad(scenario):
+            results = solve(scenario, cfg)
+        else:
+            results = [simulate(scenario_for(scenario, cfg), cfg)]
+        dirs = [out] if len(results) == 1 else [out / f"problem-{r.metrics['planning_problem_id']}" for r in results]
+        for result, d in zip(results, dirs, strict=True):
+            result.save(d)  # the data first: a failed figure must not lose it
+        if _is_commonroad(scenario):
+            _solution_and_verdict(results, dirs, out)
+        for result, d in zip(results, dirs, strict=True):
+            _optional_outputs(result, d, figures, animate)
+        if len(results) > 1:
+            _write_summary(results, dirs, out)
+    return results
+
+
+def _is_commonroad(scenario: str) -> bool:
+    return scenario.endswith((".xml", ".pb"))
+
+
+def _optional(result: RunResult, directory: Path, output: str, make: Callable[[], object]) -> None:
+    """Make one optional output; a failure is one warning line (on stderr and in run.log) and an
+    ``outputs_failed`` entry in the run's metrics.json, never the run's end."""
+    try:
+        make()
+    except Exception as exc:  # noqa: BLE001 - an optional output must not fail a run
+        why = f"{type(exc).__name__}: {' '.join(str(exc).split())}"[:300]
+        logging.getLogger("avctl").warning("%s not written: %s", output, why)
+        print(f"avctl: warning: {output} not written ({why})", file=sys.stderr)
+        result.metrics.setdefault("outputs_failed", {})[output] = why
+        result.write_metrics(directory)
+
+
+def _solution_and_verdict(results: list[RunResult], dirs: list[Path], out: Path) -> None:
+    """``solution.xml`` (every planning problem) and CommonRoad's verdict on it in each run's metrics."""
+    from avctl.report.commonroad_output import judge_solution, write_solution
+
+    def verdict() -> None:
+        valid, why = judge_solution(results[0], out / "solution.xml")
+        for result, d in zip(results, dirs, strict=True):
+            result.metrics.update(solution_valid=valid, solution_invalid_reason=why)
+            result.write_metrics(d)
+
+    written: list[object] = []
+    path = out / "solution.xml"
+    _optional(results[0], dirs[0], "solution.xml", lambda: written.append(write_solution(results, path)))
+    if written:
+        _optional(results[0], dirs[0], "solution verdict", verdict)
+
+
+def _optional_outputs(result: RunResult, d: Path, figures: bool, animate: bool) -> None:
+    from avctl.report.commonroad_output import scenario_figure
+    from avctl.report.figures import save_figures
+
+    if figures:
+        _optional(result, d, "figures", lambda: save_figures([result], d))
+        _optional(result, d, "scenario.png", lambda: scenario_figure(result, d / "scenario.png"))
+    if animate:
+        from avctl.report.animation import animate as make_gif
+
+        _optional(result, d, "run.gif", lambda: make_gif(result, d / "run.gif"))
+
+
+def _write_summary(results: list[RunResult], dirs: list[Path], out: Path) -> None:
+    """``out/metrics.json`` of a file with several planning problems: each one's outcome."""
+    first = results[0].metrics
+    summary: dict[str, object] = {
+        "scenario": results[0].scenario.rpartition(" #")[0],
+        "controller": results[0].controller,
+        "status": next((r.status for r in results if r.status != "ok"), "ok"),
+        "planning_problems": [
+            {
+                "planning_problem_id": r.metrics["planning_problem_id"],
+                "directory": d.name,
+                "status": r.status,
+                "message": r.message,
+                "goal_reached": r.metrics.get("goal_reached"),
+                "time_to_goal_s": _finite_or_none(r.metrics.get("time_to_goal_s")),
+            }
+            for r, d in zip(results, dirs, strict=True)
+        ],
+        "goals_reached": sum(bool(r.metrics.get("goal_reached")) for r in results),
+        **{k: first[k] for k in ("solution_valid", "solution_invalid_reason") if k in first},
+    }
+    (out / "metrics.json").write_text(json.dumps(summary, indent=2) + "\n")
+
+
+def _finite_or_none(v: object) -> object:
+    return v if not isinstance(v, float) or math.isfinite(v) else None
 
 
 def cmd_run(args: argparse.Namespace) -> int:
@@ -189,15 +276,26 @@ def cmd_run(args: argparse.Namespace) -> int:
     # Named after what runs: the resolved configuration's controller and plant, however set.
     cfg = _config(args, args.controller)
     out = _out_dir(args, _label(cfg.run.controller), cfg.run.plant)
-    result = _run_one(cfg, args.scenario, out, not args.no_figures)
-    if args.animate:
-        from avctl.report.animation import animate
-
-        animate(result, out / "run.gif")
-    print_table([result])
-    print(f"status: {result.status}{' (' + result.message + ')' if result.message else ''}")
-    print(f"wrote {out}/ (metrics.json, trace.parquet, config.toml{', figures' if not args.no_figures else ''})")
+    results = _run_one(cfg, args.scenario, out, not args.no_figures, args.animate)
+    print_table(results, labels=[_problem_label(r) for r in results] if len(results) > 1 else None)
+    for r in results:
+        who = f"{_problem_label(r)}: " if len(results) > 1 else ""
+        print(f"{who}status: {r.status}{' (' + r.message + ')' if r.message else ''}")
+    verdict = results[0].metrics.get("solution_valid")
+    if verdict is not None:
+        why = results[0].metrics.get("solution_invalid_reason", "")
+        print("solution: valid (CommonRoad's solution checker accepts it)" if verdict else f"solution: invalid ({why})")
+    what = "metrics.json, trace.parquet, config.toml" + (", figures" if not args.no_figures else "")
+    if len(results) > 1:
+        what = f"problem-ID/ for each of {len(results)} planning problems ({what}), solution.xml, metrics.json"
+    elif _is_commonroad(args.scenario):
+        what += ", solution.xml"
+    print(f"wrote {out}/ ({what})")
     return 0
+
+
+def _problem_label(result: RunResult) -> str:
+    return f"problem {result.metrics.get('planning_problem_id')}"
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
@@ -215,7 +313,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
             else "--controllers: give at least one"
         )
     out = _out_dir(args, "compare")
-    results = [_run_one(_config(args, c), args.scenario, out / _label(c), figures=False) for c in controllers]
+    results = [r for c in controllers for r in _run_one(_config(args, c), args.scenario, out / _label(c), False)]
     save_figures(results, out)
     (out / "compare.md").write_text(markdown_table(results) + "\n")
     print_table(results)

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import warnings
-
 import numpy as np
 import pytest
 
@@ -13,96 +11,7 @@ pytest.importorskip("commonroad_route_planner")
 from avctl.errors import ScenarioError  # noqa: E402
 from avctl.road.library import load_scenario  # noqa: E402
 from avctl.sim.loop import run  # noqa: E402
-
-
-def lanelet(centre, width, lid, **kw):
-    from commonroad.scenario.lanelet import Lanelet
-
-    d = np.gradient(centre, axis=0)
-    n = np.stack([-d[:, 1], d[:, 0]], 1)
-    n /= np.linalg.norm(n, axis=1)[:, None]
-    return Lanelet(centre + n * width / 2, centre, centre - n * width / 2, lid, **kw)
-
-
-def car_obstacle(oid, x0, speed, dt=0.1, steps=300, static=False, brake_at_s=None, decel=0.0):
-    """A car 4.5 x 1.8 m on the lane centre (y = 0) at x0, driving at ``speed`` (or parked), braking
-    to a stop at ``decel`` [m/s^2] from ``brake_at_s`` on."""
-    from commonroad.geometry.shape import Rectangle
-    from commonroad.prediction.prediction import TrajectoryPrediction
-    from commonroad.scenario.obstacle import DynamicObstacle, ObstacleType, StaticObstacle
-    from commonroad.scenario.state import InitialState, KSState
-    from commonroad.scenario.trajectory import Trajectory
-
-    shape = Rectangle(4.5, 1.8)
-    init = InitialState(time_step=0, position=np.array([x0, 0.0]), orientation=0.0, velocity=speed, yaw_rate=0.0,
-                        slip_angle=0.0)  # fmt: skip
-    if static:
-        return StaticObstacle(oid, ObstacleType.PARKED_VEHICLE, shape, init)
-    x, v, xs, vs = x0, speed, [], []
-    for k in range(steps):
-        xs.append(x)
-        vs.append(v)
-        v_next = max(v - decel * dt, 0.0) if brake_at_s is not None and k * dt >= brake_at_s else v
-        x, v = x + 0.5 * (v + v_next) * dt, v_next
-    states = [
-        KSState(time_step=k, position=np.array([xs[k], 0.0]), orientation=0.0, velocity=vs[k], steering_angle=0.0)
-        for k in range(1, steps)
-    ]
-    return DynamicObstacle(oid, ObstacleType.CAR, shape, init, TrajectoryPrediction(Trajectory(1, states), shape))
-
-
-def write_scenario(
-    path,
-    start=(2.0, 0.3),
-    speed=16.0,
-    limit="13.9",
-    obstacles=(),
-    goal_box=None,
-    goal_steps=(0, 200),
-    heading=0.02,
-    goal_heading=None,
-):
-    from commonroad.common.file_writer import CommonRoadFileWriter, OverwriteExistingFile
-    from commonroad.common.util import FileFormat, Interval
-    from commonroad.geometry.shape import Rectangle
-    from commonroad.planning.goal import GoalRegion
-    from commonroad.planning.planning_problem import PlanningProblem, PlanningProblemSet
-    from commonroad.scenario.scenario import Scenario, ScenarioID
-    from commonroad.scenario.state import CustomState, InitialState
-    from commonroad.scenario.traffic_sign import TrafficSign, TrafficSignElement, TrafficSignIDGermany
-
-    x = np.linspace(0, 200, 101)
-    straight = np.stack([x, 0 * x], 1)
-    a = np.linspace(0, np.pi / 3, 31)
-    bend = np.stack([200 + 80 * np.sin(a), 80 - 80 * np.cos(a)], 1)  # R = 80 m to the left
-    sc = Scenario(dt=0.1, scenario_id=ScenarioID(map_name="Avctl", map_id=1))
-    sc.lanelet_network.add_lanelet(lanelet(straight, 3.5, 1, successor=[2]))
-    sc.lanelet_network.add_lanelet(lanelet(bend, 3.5, 2, predecessor=[1]))
-    if limit is not None:
-        sign = TrafficSign(
-            10, [TrafficSignElement(TrafficSignIDGermany.MAX_SPEED, [limit])], {2}, np.array([200.0, -2])
-        )
-        sc.lanelet_network.add_traffic_sign(sign, {2})
-    for o in obstacles:
-        sc.add_objects(o)
-    init = InitialState(
-        time_step=0, position=np.array(start), orientation=heading, velocity=speed, yaw_rate=0.0, slip_angle=0.0
-    )
-    goal_state = CustomState(time_step=Interval(*goal_steps))
-    if goal_box is not None:
-        box = Rectangle(6.0, 3.5, np.array(goal_box), goal_heading or 0.0)
-        goal_state = CustomState(time_step=Interval(*goal_steps), position=box)
-        if goal_heading is not None:
-            from commonroad.common.util import AngleInterval
-
-            goal_state.orientation = AngleInterval(goal_heading - 0.3, goal_heading + 0.3)
-    problems = PlanningProblemSet([PlanningProblem(1, init, GoalRegion([goal_state]))])
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # "no lanelet type": the default is fine here
-        CommonRoadFileWriter(
-            sc, problems, "avctl", "tests", "synthetic", set(), file_format=FileFormat.XML
-        ).write_to_file(str(path), OverwriteExistingFile.ALWAYS)
-    return str(path)
+from tests.commonroad_files import car_obstacle, write_scenario  # noqa: E402
 
 
 def test_route_speed_and_start_come_from_the_file(tmp_path):
@@ -159,8 +68,11 @@ def test_the_speed_to_a_timed_goal_allows_for_the_launch_from_a_standing_start(t
 
 def test_a_goal_off_every_lanelet_is_driven_to_unless_it_faces_back(tmp_path):
     # A bay 12 m left of the straight lane, at x = 120 m, facing the lane's way: the path leaves
-    # the route 24 m before it and meets it at its orientation.
-    file = write_scenario(tmp_path / "bay.xml", speed=8.0, goal_box=(120.0, 12.0), goal_heading=0.0)
+    # the route 24 m before it and meets it at its orientation. Within 40 s: the S-curve into the
+    # bay is driven at 3 m/s, the speed at which the CommonRoad car's steering rate (0.4 rad/s)
+    # follows its curvature.
+    file = write_scenario(tmp_path / "bay.xml", speed=8.0, goal_box=(120.0, 12.0), goal_heading=0.0,
+                          goal_steps=(0, 400))  # fmt: skip
     sc = load_scenario(file)
     assert abs(sc.path.project(120.0, 12.0).lateral_error_m) < 0.05
     assert abs(sc.path.project(80.0, 0.0).lateral_error_m) < 0.05  # on the lane until it leaves
@@ -187,9 +99,13 @@ def test_a_start_off_every_lanelet_joins_the_road(tmp_path):
     assert late.y_m.abs().max() < 0.1  # on the lane centre
 
 
+ON = ["sim.end_at_goal=false"]
+"""The following tests' runs drive on past their goal (a time interval from step 0, reached at once)."""
+
+
 def test_a_parked_car_ahead_is_stopped_behind_at_the_standstill_distance(tmp_path):
     parked = car_obstacle(50, 80.0, 0.0, static=True)
-    r = run(write_scenario(tmp_path / "parked.xml", speed=12.0, obstacles=[parked], limit=None), "mpc")
+    r = run(write_scenario(tmp_path / "parked.xml", speed=12.0, obstacles=[parked], limit=None), "mpc", None, ON)
     assert r.status == "ok" and "stood still behind road user 50" in r.message
     gap = 80.0 - 2.25 - (r.trace.x_m.iloc[-1] + 1.2 + 0.9)  # the parked car's rear to our front end
     assert gap == pytest.approx(2.0, abs=0.3)
@@ -198,7 +114,7 @@ def test_a_parked_car_ahead_is_stopped_behind_at_the_standstill_distance(tmp_pat
 
 def test_a_slower_car_ahead_is_followed_at_the_time_gap(tmp_path):
     lead = car_obstacle(60, 40.0, 8.0)
-    r = run(write_scenario(tmp_path / "follow.xml", speed=14.0, obstacles=[lead], limit=None), "mpc")
+    r = run(write_scenario(tmp_path / "follow.xml", speed=14.0, obstacles=[lead], limit=None), "mpc", None, ON)
     assert r.status == "ok", r.message
     late = r.trace[(r.trace.t_s > 12.0) & (r.trace.lead_id == 60)]
     assert len(late) > 50
@@ -212,7 +128,7 @@ def test_a_lead_braking_hard_is_stopped_behind(tmp_path):
     # 25 m ahead at 20 m/s, then braking at 9 m/s^2 to a stop: more than the 2.5 m/s^2 the
     # following policy plans with, so only its stopping bound and the emergency brake save it.
     lead = car_obstacle(80, 2.0 + 2.5 + 2.25 + 25.0, 20.0, brake_at_s=3.0, decel=9.0)
-    r = run(write_scenario(tmp_path / "brake.xml", speed=20.0, obstacles=[lead], limit=None), "mpc")
+    r = run(write_scenario(tmp_path / "brake.xml", speed=20.0, obstacles=[lead], limit=None), "mpc", None, ON)
     assert r.status == "ok", r.message
     assert 1.0 < r.metrics["min_gap_m"] < 2.5 and r.trace.vx_mps.iloc[-1] < 0.1
 
@@ -223,7 +139,7 @@ def test_a_collision_is_detected_and_reported(tmp_path):
     r = run(
         write_scenario(tmp_path / "crash.xml", speed=14.0, obstacles=[lead], limit=None),
         "mpc",
-        overrides=["follow.enabled=false"],
+        overrides=["follow.enabled=false", *ON],
     )
     assert r.status == "collision"
     assert r.metrics["collision_obstacle_id"] == 70 and r.metrics["collision_obstacle_type"] == "car"
@@ -234,7 +150,7 @@ def test_a_collision_is_detected_and_reported(tmp_path):
 def test_a_standing_car_that_is_run_into_is_not_at_fault(tmp_path):
     # A car reversing down the lane at 3 m/s into ours, which stops for it and stands braked.
     reversing = car_obstacle(71, 30.0, -3.0)
-    r = run(write_scenario(tmp_path / "reverse.xml", speed=0.0, obstacles=[reversing], limit=None), "mpc")
+    r = run(write_scenario(tmp_path / "reverse.xml", speed=0.0, obstacles=[reversing], limit=None), "mpc", None, ON)
     assert r.status == "collision" and r.metrics["collision_obstacle_id"] == 71
     assert r.trace.vx_mps.iloc[-1] < 0.1
     assert r.metrics["ego_at_fault"] is False
@@ -262,11 +178,11 @@ def test_the_cli_writes_a_solution_commonroad_reads_back_and_a_picture(tmp_path)
     assert code == 0
     solution = CommonRoadSolutionReader.open(str(out / "solution.xml"))
     (pps,) = solution.planning_problem_solutions
-    assert pps.planning_problem_id == 1 and pps.vehicle_model == VehicleModel.KS
+    assert pps.planning_problem_id == 1 and pps.vehicle_model == VehicleModel.ST
     states = pps.trajectory.state_list
     assert states[0].time_step == 0 and states[0].position[0] == pytest.approx(2.0)
     assert states[-1].position[0] > 145.0  # it drove to the goal
-    # CommonRoad's feasibility checker finds every step within its KS model's dynamics.
+    # CommonRoad's feasibility checker finds every step within its ST model's dynamics.
     from commonroad.common.file_reader import CommonRoadFileReader
     from commonroad_dc.feasibility.solution_checker import solution_feasible
 

@@ -221,3 +221,33 @@ def test_a_sensor_gap_of_exactly_the_limit_is_bridged(monkeypatch, gap_steps, st
     r = run("paper-lane-change", "e-mpc", overrides=["sim.sensor_fault_max_s=0.3"])
     assert r.status == status
     assert r.metrics["sensor_faults"] == (gap_steps if status == "ok" else 4)
+
+
+def test_the_goal_is_judged_on_the_scenario_s_own_steps_on_the_solution_s_states():
+    """A scenario step of 0.04 s under the controller's 0.1 s: the goal is asked at every one of
+    its steps, of the state the solution file holds there (the trace linearly interpolated), and
+    the run ends at the first control step past the first step that reaches it."""
+    from avctl.road.traffic import Goal
+
+    asked: list[tuple[int, float, float, float, float]] = []
+
+    def reached(k, x, y, psi, v):
+        asked.append((k, x, y, psi, v))
+        return x >= 40.0
+
+    base = load_scenario("straight", None)
+    goal = Goal(reached, has_position=True, dt_s=0.04)
+    r = simulate(dataclasses.replace(base, goal=goal), load_run_config(scenario_name="straight"))
+    steps = [a[0] for a in asked]
+    assert steps == list(range(len(steps)))  # each step once, in order, none skipped
+    tr = r.trace
+    for k, x, y, psi, v in asked[::7]:
+        t = 0.04 * k
+        assert x == np.interp(t, tr.t_s, tr.x_m) and y == np.interp(t, tr.t_s, tr.y_m)
+        assert psi == np.interp(t, tr.t_s, tr.psi_rad)
+        assert v == np.interp(t, tr.t_s, np.hypot(tr.vx_mps, tr.vy_mps))
+    first = steps[-1]
+    assert asked[-1][1] >= 40.0 and asked[-2][1] < 40.0
+    assert r.metrics["goal_reached"] is True and r.metrics["time_to_goal_s"] == pytest.approx(0.04 * first)
+    assert tr.t_s.iloc[-1] == pytest.approx(0.1 * np.ceil(0.4 * first - 1e-9))  # the next control step
+    assert r.message == f"reached the goal at t = {0.04 * first:.2f} s"

@@ -192,6 +192,7 @@ def coordinated(
         cfg.pid.preview_s(car),
         cfg.pid.emergency_decel_mps2,
         cfg.pid.ff_filter_s,
+        None if scenario.road_end_s is None else scenario.road_end_s - front - cfg.sim.road_end_margin_m,
     )
     observer = Observer(
         PoseFilter.from_sensors(ts, cfg.plant),

@@ -3,7 +3,8 @@
 The reference is the speed planner's (eq. 12 with acceleration limits, on the nominal car and the
 planning friction), capped so that a goal with a time window is not reached early (that cap falls
 no faster than the planner's deceleration), and by the
-following policy behind the road user ahead. Its feed-forward acceleration is the planner's,
+following policy behind the road user ahead, and so that the car stands before the end of the
+mapped road. Its feed-forward acceleration is the planner's,
 previewed by the pedal lag, or, when a cap governs, the cap's own rate of fall; first-order
 filtered (``pid.feedforward_filter_s``). A
 :class:`~avctl.control.interfaces.LongitudinalLaw` (the PID of eq. 16 by default) turns it into
@@ -40,8 +41,12 @@ class SpeedControl:
         preview_s: float,
         emergency_decel_mps2: float,
         feedforward_filter_s: float = 0.0,
+        stop_s: float | None = None,
     ) -> None:
+        """``stop_s``: where the car must stand at the latest (its reference point's station before
+        the end of the mapped road) [m], or None."""
         self.scenario, self.planner, self.follower, self.law = scenario, planner, follower, law
+        self.stop_s = stop_s
         self.ts, self.preview_s, self.emergency_decel = sample_time_s, preview_s, emergency_decel_mps2
         self._ff_share = lag_share(sample_time_s, feedforward_filter_s)  # the feed-forward's filter
         self.mu_assumed = planner.mu
@@ -102,6 +107,12 @@ class SpeedControl:
                 last = v if self._goal_cap is None else self._goal_cap
                 self._goal_cap = max(on_time, last - self.planner.settings.decel_max_mps2 * self.ts)
                 v_ref = min(v_ref, self._goal_cap)
+        if self.stop_s is not None:
+            # The end of the mapped road: stopped before it at the planned deceleration, read a
+            # pedal lag ahead (a car that starts too close to stop so is braked harder: the cap's
+            # own rate of fall, below).
+            room = max(self.stop_s - s - v * self.preview_s, 0.0)
+            v_ref = min(v_ref, math.sqrt(2.0 * self.planner.settings.decel_max_mps2 * room))
         lead = self.follower.lead(t, s, m.vx_mps)
         if lead is not None:
             v_ref = min(v_ref, self.follower.speed(lead, m.vx_mps, self.ts))

@@ -3,10 +3,12 @@
 * ``scenario.png``: commonroad-io's renderer draws the lanelets, the other road users at the
   start and the goal region; over it, the ego's path (coloured by time), its footprint each
   second, and the other road users' footprints at a few instants.
-* ``solution.xml``: the driven trajectory as a CommonRoad solution (commonroad-io's
-  ``CommonRoadSolutionWriter``), resampled at the file's time step, as states of the kinematic
-  single-track model (KS) of the CommonRoad car the plant drives (the BMW 320i for our own plant,
-  whose car CommonRoad does not list), so that CommonRoad's tools can read and check it.
+* ``solution.xml``: the driven trajectories of the file's planning problems as one CommonRoad
+  solution (commonroad-io's ``CommonRoadSolutionWriter``), resampled at the file's time step, as
+  states of the single-track model (ST) of the CommonRoad car the plant drives (the BMW 320i for
+  our own plant, whose car CommonRoad does not list; the controller steers within its limits), so
+  that CommonRoad's tools can read and check it; :func:`judge_solution` asks CommonRoad's own
+  checker whether it is valid.
 """
 
 from __future__ import annotations
@@ -77,11 +79,32 @@ def _box(ax: Any, x: float, y: float, psi: float, length: float, width: float, c
     ax.plot(outline[:, 0], outline[:, 1], color=color, alpha=alpha, lw=1.0, zorder=25)
 
 
-def write_solution(result: RunResult, path: Path) -> Path | None:
-    """Write the run's trajectory as a CommonRoad solution (see the module doc); None when the run
-    was not of a CommonRoad file."""
-    source = _source(result)
-    if source is None:
+def solution_states(result: RunResult) -> list[Any]:
+    """The run's trajectory on the scenario's own time steps, from run time 0 to its end: the
+    trace linearly interpolated (the states the goal was judged on, :class:`avctl.sim.loop.Referee`),
+    as :func:`~avctl.road.commonroad_scenario.solution_state` writes them."""
+    from avctl.road.commonroad_scenario import solution_state
+
+    cr, problems, pid = _source(result)
+    dt = float(cr.dt)
+    step0 = int(getattr(problems.find_planning_problem_by_id(pid).initial_state, "time_step", 0) or 0)
+    tr = result.trace
+    steps = np.arange(0, int(math.floor(tr.t_s.iloc[-1] / dt + 1e-9)) + 1)
+    t = steps * dt
+    x, y = np.interp(t, tr.t_s, tr.x_m), np.interp(t, tr.t_s, tr.y_m)
+    psi = np.interp(t, tr.t_s, tr.psi_rad)
+    v = np.interp(t, tr.t_s, np.hypot(tr.vx_mps, tr.vy_mps))
+    delta = np.interp(t, tr.t_s, tr.delta_rad)
+    r = np.interp(t, tr.t_s, tr.r_rad_s)
+    slip = np.interp(t, tr.t_s, np.arctan2(tr.vy_mps, tr.vx_mps))
+    return [solution_state(step0 + int(k), *(float(c[k]) for c in (x, y, psi, v, delta, r, slip))) for k in steps]
+
+
+def write_solution(results: RunResult | list[RunResult], path: Path) -> Path | None:
+    """Write the runs' trajectories (one a planning problem of one CommonRoad file) as one
+    CommonRoad solution (see the module doc); None when the runs were not of a CommonRoad file."""
+    results = results if isinstance(results, list) else [results]
+    if not results or _source(results[0]) is None:
         return None
     from commonroad.common.solution import (
         CommonRoadSolutionWriter,
@@ -91,41 +114,73 @@ def write_solution(result: RunResult, path: Path) -> Path | None:
         VehicleModel,
         VehicleType,
     )
-    from commonroad.scenario.state import KSState
     from commonroad.scenario.trajectory import Trajectory
 
-    cr, _, pid = source
-    tr = result.trace
-    dt = float(cr.dt)
-    steps = np.arange(0, int(math.floor(tr.t_s.iloc[-1] / dt + 1e-9)) + 1)
-    t = steps * dt
-    x, y = np.interp(t, tr.t_s, tr.x_m), np.interp(t, tr.t_s, tr.y_m)
-    psi = np.interp(t, tr.t_s, tr.psi_rad)
-    v = np.interp(t, tr.t_s, np.hypot(tr.vx_mps, tr.vy_mps))
-    delta = np.interp(t, tr.t_s, tr.delta_rad)
-    states = [
-        KSState(
-            position=np.array([x[k], y[k]]),
-            steering_angle=float(delta[k]),
-            velocity=float(v[k]),
-            orientation=float(psi[k]),
-            time_step=int(k),
-        )  # fmt: skip
-        for k in steps
-    ]
-    plant = result.config["run"]["plant"]
-    vehicle = VEHICLE_TYPES[result.config["plant"]["commonroad_vehicle"]] if plant != "avctl" else "BMW_320i"
-    solution = Solution(
-        cr.scenario_id,
-        [
+    solutions = []
+    for result in results:
+        states = solution_states(result)
+        plant = result.config["run"]["plant"]
+        vehicle = VEHICLE_TYPES[result.config["plant"]["commonroad_vehicle"]] if plant != "avctl" else "BMW_320i"
+        solutions.append(
             PlanningProblemSolution(
-                planning_problem_id=pid,
-                vehicle_model=VehicleModel.KS,
+                planning_problem_id=_source(result)[2],
+                vehicle_model=VehicleModel.ST,
                 vehicle_type=VehicleType[vehicle],
                 cost_function=CostFunction.JB1,
-                trajectory=Trajectory(0, states),
+                trajectory=Trajectory(states[0].time_step, states),
             )
-        ],
-    )
+        )
+    solution = Solution(_source(results[0])[0].scenario_id, solutions)
     CommonRoadSolutionWriter(solution).write_to_file(output_path=str(path.parent), filename=path.name, overwrite=True)
     return path
+
+
+def judge_solution(result: RunResult, solution_xml: Path) -> tuple[bool, str]:
+    """CommonRoad's own verdict on a written solution (``valid_solution`` of
+    commonroad-drivability-checker, the benchmark's acceptance test: every planning problem solved,
+    each goal reached, the start at the initial state, no collision with a road user or the road
+    boundary, every step feasible for the solution's vehicle model), against the scenario the run
+    read: (valid, the reason it is not: the checker's exception class and message, or the first
+    infeasible step)."""
+    from commonroad.common.solution import CommonRoadSolutionReader
+    from commonroad_dc.feasibility.solution_checker import SolutionCheckerException, valid_solution
+
+    cr, problems, _ = _source(result)
+    solution = CommonRoadSolutionReader.open(str(solution_xml))
+    try:
+        valid, checked = valid_solution(cr, problems, solution)
+    except SolutionCheckerException as exc:
+        cause = f" ({type(exc.__cause__).__name__})" if exc.__cause__ is not None else ""
+        return False, f"{type(exc).__name__}: {' '.join(str(exc).split())}{cause}"
+    if valid:
+        return True, ""
+    for pid, (feasible, inputs, _) in checked.items():
+        if not feasible:
+            step = len(inputs.state_list) if inputs is not None else 0
+            return False, f"Infeasible: planning problem {pid} is not feasible for its vehicle model at step {step}"
+    return False, "Invalid: the checker gave no reason"
+
+
+def ego_obstacle(result: RunResult, obstacle_id: int) -> Any:
+    """A run's car as a CommonRoad dynamic obstacle (its footprint along its solution's states), for
+    the runs of the same file's other planning problems to meet."""
+    from commonroad.geometry.shape import Rectangle
+    from commonroad.prediction.prediction import TrajectoryPrediction
+    from commonroad.scenario.obstacle import DynamicObstacle, ObstacleType
+    from commonroad.scenario.state import InitialState, KSState
+    from commonroad.scenario.trajectory import Trajectory
+
+    car = result.config["vehicle"]
+    ahead = car["cg_to_front_axle_m"] + car["front_overhang_m"] - 0.5 * car["length_m"]
+    states = []
+    for st in solution_states(result):
+        c, s = math.cos(st.orientation), math.sin(st.orientation)
+        centre = st.position + ahead * np.array([c, s])
+        states.append(KSState(time_step=st.time_step, position=centre, orientation=st.orientation,
+                              velocity=st.velocity, steering_angle=st.steering_angle))  # fmt: skip
+    shape = Rectangle(car["length_m"], car["width_m"])
+    first = states[0]
+    init = InitialState(time_step=first.time_step, position=first.position, orientation=first.orientation,
+                        velocity=first.velocity, yaw_rate=0.0, slip_angle=0.0)  # fmt: skip
+    prediction = TrajectoryPrediction(Trajectory(first.time_step + 1, states[1:]), shape) if len(states) > 1 else None
+    return DynamicObstacle(obstacle_id, ObstacleType.CAR, shape, init, prediction)

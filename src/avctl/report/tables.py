@@ -46,11 +46,13 @@ def fmt(v: object) -> str:
     return str(v)
 
 
-def rows(results: Sequence[RunResult]) -> tuple[list[str], list[list[str]]]:
-    """Header and rows: one row a metric, one column a run, then the paper's numbers."""
+def rows(results: Sequence[RunResult], labels: Sequence[str] | None = None) -> tuple[list[str], list[list[str]]]:
+    """Header and rows: one row a metric, one column a run (headed by ``labels``, default its
+    controller), then the paper's numbers."""
     sc = results[0].extras.get("scenario")
     paper = (sc.paper_metrics if sc is not None else None) or {}
-    header = ["metric"] + [f"{r.controller} (ours)" for r in results] + [f"{c} (paper)" for c in paper]
+    labels = labels or [f"{r.controller} (ours)" for r in results]
+    header = ["metric", *labels] + [f"{c} (paper)" for c in paper]
     body = []
     for key, label in TABLE_METRICS:
         values = [r.metrics.get(key) for r in results]
@@ -61,8 +63,10 @@ def rows(results: Sequence[RunResult]) -> tuple[list[str], list[list[str]]]:
     return header, body
 
 
-def print_table(results: Sequence[RunResult], console: Console | None = None) -> None:
-    header, body = rows(results)
+def print_table(
+    results: Sequence[RunResult], console: Console | None = None, labels: Sequence[str] | None = None
+) -> None:
+    header, body = rows(results, labels)
     table = Table(title=results[0].title, show_lines=False)
     for i, h in enumerate(header):
         table.add_column(h, justify="left" if i == 0 else "right")

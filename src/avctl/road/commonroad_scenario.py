@@ -355,16 +355,31 @@ def _speed_limit(network: Any, lanelet: Any) -> float:
     return min(defaults) if defaults else math.inf
 
 
-def _goal(goal_region: Any, dt: float) -> Goal:
-    """The planning problem's goal as a :class:`~avctl.road.traffic.Goal` (its own test)."""
-    from commonroad.scenario.state import CustomState
+def solution_state(
+    k: int, x: float, y: float, psi: float, v: float, steering_rad: float = 0.0, yaw_rate: float = 0.0,
+    slip: float = 0.0,
+) -> Any:  # fmt: skip
+    """The car's state at the scenario's time step ``k`` as the solution writes it and the goal
+    judges it: a state of CommonRoad's single-track model (ST, the dynamic bicycle: its reference
+    point the centre of gravity), position [m], heading [rad], speed [m/s], road-wheel angle
+    [rad], yaw rate [rad/s] and side slip [rad]. A dynamic car's states are not those of the
+    kinematic model (KS): its side slip and a start's yaw rate and slip angle have no kinematic
+    explanation, and CommonRoad's checker finds them infeasible by more than its 2 cm."""
+    from commonroad.scenario.state import STState
 
-    def reached(t: float, x: float, y: float, psi: float, v: float) -> bool:
-        state = CustomState(
-            position=np.array([x, y]), orientation=math.remainder(psi, 2 * math.pi), velocity=v, time_step=round(t / dt)
-        )
+    return STState(
+        position=np.array([x, y]), steering_angle=steering_rad, velocity=v, orientation=psi, yaw_rate=yaw_rate,
+        slip_angle=slip, time_step=int(k),
+    )  # fmt: skip
+
+
+def _goal(goal_region: Any, dt: float, step0: int) -> Goal:
+    """The planning problem's goal as a :class:`~avctl.road.traffic.Goal`: its own test, of the
+    state :func:`solution_state` writes, at the file's time steps (``step0`` at run time 0)."""
+
+    def reached(k: int, x: float, y: float, psi: float, v: float) -> bool:
         try:
-            return bool(goal_region.is_reached(state))
+            return bool(goal_region.is_reached(solution_state(k, x, y, psi, v)))
         except (AttributeError, ValueError):
             return False
 
@@ -372,7 +387,7 @@ def _goal(goal_region: Any, dt: float) -> Goal:
     for s in goal_region.state_list:
         ts = getattr(s, "time_step", None)
         if ts is not None:
-            lo, hi = min(lo, ts.start * dt), max(hi, ts.end * dt)
+            lo, hi = min(lo, (ts.start - step0) * dt), max(hi, (ts.end - step0) * dt)
         vel = getattr(s, "velocity", None)
         if vel is not None and hasattr(vel, "start"):
             speeds = (float(vel.start), float(vel.end))
@@ -390,7 +405,7 @@ def _goal(goal_region: Any, dt: float) -> Goal:
     if centre:
         parts.append(f"region near ({centre[0]:.1f}, {centre[1]:.1f})")
     has_position = any(getattr(s, "position", None) is not None for s in goal_region.state_list)
-    return Goal(reached, (lo, hi), centre, ", ".join(parts), speeds, has_position=has_position)
+    return Goal(reached, (lo, hi), centre, ", ".join(parts), speeds, has_position=has_position, dt_s=dt, step0=step0)
 
 
 def _region_entry_s(goal_region: Any, path: Path, step_m: float = 0.5) -> float | None:
@@ -447,11 +462,12 @@ def _is_the_ego(obstacle: Any, start: StartState) -> bool:
     return math.hypot(x - start.x_m, y - start.y_m) < 0.5 and same_heading
 
 
-def _traffic(cr: Any, start: StartState) -> Traffic:
-    """Every dynamic and static obstacle (but the ego's own recording), with the drivability
-    checker's collision test."""
+def _traffic(cr: Any, start: StartState, step0: int, others: tuple[Any, ...] = ()) -> Traffic:
+    """Every dynamic and static obstacle (but the ego's own recording) and ``others`` (dynamic
+    obstacles of the same file's other planning problems' solutions), with the drivability
+    checker's collision test; times relative to the scenario's step ``step0``."""
     users, shapes = [], []
-    for obstacle in [*cr.dynamic_obstacles, *cr.static_obstacles]:
+    for obstacle in [*cr.dynamic_obstacles, *others, *cr.static_obstacles]:
         if _is_the_ego(obstacle, start):
             LOG.info("obstacle %s starts where the car does: taken for the ego's own recording", obstacle.obstacle_id)
             continue
@@ -471,7 +487,7 @@ def _traffic(cr: Any, start: StartState) -> Traffic:
                 obstacle.obstacle_type.value,
                 length,
                 width,
-                np.array([0.0 if static else _exact(s.time_step) * cr.dt for s in kept]),
+                np.array([0.0 if static else (_exact(s.time_step) - step0) * cr.dt for s in kept]),
                 np.array([_xy(s.position)[0] for s in kept]),
                 np.array([_xy(s.position)[1] for s in kept]),
                 np.array([_exact(getattr(s, "orientation", None)) for s in kept]),
@@ -479,7 +495,7 @@ def _traffic(cr: Any, start: StartState) -> Traffic:
             )
         )
         shapes.append(obstacle)
-    return Traffic(tuple(users), _collision_test(shapes, users, cr.dt) if users else None)
+    return Traffic(tuple(users), _collision_test(shapes, users, cr.dt, step0) if users else None)
 
 
 _CHECKER_OBJECTS: list[list[Any]] = []
@@ -500,7 +516,7 @@ def _release_at_exit(objects: list[Any]) -> None:
     _CHECKER_OBJECTS.append(objects)
 
 
-def _collision_test(obstacles: list[Any], users: list[RoadUser], dt: float):  # type: ignore[no-untyped-def]
+def _collision_test(obstacles: list[Any], users: list[RoadUser], dt: float, step0: int):  # type: ignore[no-untyped-def]
     """``collision(t, x, y, psi, length, width)`` with commonroad-drivability-checker, or None
     without it (the run then judges no collisions and says so)."""
     try:
@@ -514,7 +530,7 @@ def _collision_test(obstacles: list[Any], users: list[RoadUser], dt: float):  # 
 
     def collision(t: float, x: float, y: float, psi: float, length: float, width: float) -> RoadUser | None:
         ego = pycrcc.RectOBB(0.5 * length, 0.5 * width, psi, x, y)
-        k = round(t / dt)
+        k = step0 + round(t / dt)
         for user, obj in zip(users, objects, strict=True):
             if isinstance(obj, pycrcc.TimeVariantCollisionObject):
                 if not obj.time_start_idx() <= k <= obj.time_end_idx():
@@ -605,20 +621,40 @@ def _reference_speed(
     return Profile(np.array(knots), np.array(values), "speed"), why
 
 
-def load_commonroad(file: str | FsPath, turning_radius_m: float = 4.2, speed_kph: float | None = None) -> Scenario:
-    """A :class:`~avctl.road.scenario.Scenario` from a CommonRoad file (see the module doc);
-    ``turning_radius_m`` is the controller's car's (the smoothing's target) [m], ``speed_kph``
-    overrides the reference speed."""
+def planning_problem_ids(file: str | FsPath) -> list[int]:
+    """The ids of a CommonRoad file's planning problems, in order (each is one run)."""
+    _, problems = _open(FsPath(file))
+    return sorted(problems.planning_problem_dict)
+
+
+def load_commonroad(
+    file: str | FsPath,
+    turning_radius_m: float = 4.2,
+    speed_kph: float | None = None,
+    problem_id: int | None = None,
+    others: tuple[Any, ...] = (),
+) -> Scenario:
+    """A :class:`~avctl.road.scenario.Scenario` from a CommonRoad file (see the module doc) for one
+    of its planning problems (``problem_id``; default the first); ``turning_radius_m`` is the
+    controller's car's (the smoothing's target) [m], ``speed_kph`` overrides the reference speed,
+    ``others`` are dynamic obstacles beside the file's own (the solutions of its other planning
+    problems, driven before this one)."""
     file = FsPath(file)
     cr, problems = _open(file)
     if not problems.planning_problem_dict:
         raise ScenarioError(f"{file}: no planning problem (where does the car start?)")
-    problem = problems.planning_problem_dict[min(problems.planning_problem_dict)]
+    if problem_id is None:
+        problem_id = min(problems.planning_problem_dict)
+    if problem_id not in problems.planning_problem_dict:
+        ids = ", ".join(map(str, sorted(problems.planning_problem_dict)))
+        raise ScenarioError(f"{file}: no planning problem {problem_id} (it has: {ids})")
+    problem = problems.planning_problem_dict[problem_id]
     start = _start_state(file, problem.initial_state)
+    step0 = int(_exact(getattr(problem.initial_state, "time_step", 0)))
     network = cr.lanelet_network
     route = _route(network, _routing_problem(network, problem, start, file), start, file)
     ref_xy = np.asarray(route.reference_path, dtype=float)
-    goal = _goal(problem.goal, float(cr.dt))
+    goal = _goal(problem.goal, float(cr.dt), step0)
     points, s_on_route = _path_points(ref_xy, start)
     if goal.centre_xy is not None and _off_the_road(network, points, goal.centre_xy):
         heading = _goal_heading(problem.goal)
@@ -636,11 +672,14 @@ def load_commonroad(file: str | FsPath, turning_radius_m: float = 4.2, speed_kph
     duration = 1.3 * path.length_m / v_min + 10.0
     if math.isfinite(goal.time_s[1]):
         duration = max(duration, goal.time_s[1] + 5.0)
-    traffic = _traffic(cr, start)
+    traffic = _traffic(cr, start, step0, others)
+    several = len(problems.planning_problem_dict) > 1
     return Scenario(
-        name=str(cr.scenario_id),
+        name=str(cr.scenario_id) + (f" #{problem_id}" if several else ""),
         description=(
-            f"CommonRoad {file.name}: lanelets {list(route.lanelet_ids)}, {len(traffic)} other road users, "
+            f"CommonRoad {file.name}"
+            + (f", planning problem {problem_id}" if several else "")
+            + f": lanelets {list(route.lanelet_ids)}, {len(traffic)} other road users, "
             f"speed from {why}; goal {goal.description}"
         ),
         path=path,
@@ -651,9 +690,10 @@ def load_commonroad(file: str | FsPath, turning_radius_m: float = 4.2, speed_kph
         start=start,
         traffic=traffic,
         goal=goal,
+        road_end_s=path.length_m,
         options_used=("speed_kph",),
         source=(cr, problems, problem.planning_problem_id),
     )
 
 
-__all__ = ["load_commonroad", "LOG"]
+__all__ = ["load_commonroad", "planning_problem_ids", "solution_state", "LOG"]

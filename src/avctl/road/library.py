@@ -11,7 +11,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path as FsPath
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 import pandas as pd
@@ -433,12 +433,17 @@ DESCRIPTIONS = {
 
 
 def load_scenario(
-    name_or_file: str, opts: ScenarioOptions | None = None, car: CarShape | None = None, turning_radius_m: float = 4.2
+    name_or_file: str,
+    opts: ScenarioOptions | None = None,
+    car: CarShape | None = None,
+    turning_radius_m: float = 4.2,
+    others: tuple[Any, ...] = (),
 ) -> Scenario:
     """A built-in scenario by name or a scenario TOML or CommonRoad file by path, with ``opts``
     applied; ``car``: the outline of the car under test (ISO 3888's gates and line are laid for
     it; the paper's sedan by default); ``turning_radius_m``: the controller's car's, which a
-    CommonRoad route is smoothed to."""
+    CommonRoad route is smoothed to; ``others``: more road users of a CommonRoad file (dynamic
+    obstacles: its other planning problems' cars)."""
     opts = opts or ScenarioOptions()
     car = car or CarShape.of(load_vehicle())
     if name_or_file in BUILTINS:
@@ -448,7 +453,7 @@ def load_scenario(
     elif name_or_file.endswith((".xml", ".pb")):
         from avctl.road.commonroad_scenario import load_commonroad
 
-        scenario = load_commonroad(name_or_file, turning_radius_m, opts.speed_kph)
+        scenario = load_commonroad(name_or_file, turning_radius_m, opts.speed_kph, opts.planning_problem, others)
     else:
         raise ScenarioError(
             f"unknown scenario {name_or_file!r}: give a built-in name ({', '.join(BUILTINS)}), a .toml file or a "

@@ -75,6 +75,9 @@ class ScenarioOptions:
     """Radius of the `circle`, `junction-turn` and `s-bend` scenarios [m]."""
     lateral_offset_m: float | None = None
     """Start this far left of the path (negative: right), overriding the scenario's own [m]."""
+    planning_problem: int | None = None
+    """The planning problem of a CommonRoad file to drive (its id); None: each in turn (``avctl
+    run``), or the first (``simulate``)."""
 
     def __post_init__(self) -> None:
         if self.speed_kph is not None:
@@ -140,6 +143,9 @@ class Scenario:
     """The other road users."""
     goal: Goal | None = None
     """What the run must reach, and by when."""
+    road_end_s: float | None = None
+    """Where along the path the mapped road ends (a CommonRoad route's end) [m]: the car stops
+    with its front before it. None: the path's end is only where the run ends."""
     source: Any = None
     """What the scenario was read from, for writers that need it (a CommonRoad file's
     ``(scenario, planning problem set, planning problem id)``)."""
@@ -195,7 +201,7 @@ class Scenario:
             value = getattr(opts, f.name)
             if value is None or (f.name == "wind_scale" and value == 1.0):
                 continue
-            if f.name in ("mu", "wind_scale", "duration_s", "lateral_offset_m"):
+            if f.name in ("mu", "wind_scale", "duration_s", "lateral_offset_m", "planning_problem"):
                 continue  # every scenario takes these
             if f.name not in self.options_used:
                 raise ConfigError(

@@ -81,19 +81,39 @@ def footprint(x: float, y: float, psi: float, length: float, width: float) -> np
 
 @dataclass(frozen=True)
 class Goal:
-    """What the run is asked to reach, and by when."""
+    """What the run is asked to reach, and by when.
 
-    reached: Callable[[float, float, float, float, float], bool]
-    """``reached(t, x, y, psi, v)``: the goal's own test (position, time, speed, orientation)."""
+    The goal is judged on the scenario's own clock: at its time steps ``k`` (run time
+    ``(k - step0) dt_s``), as CommonRoad's solution checker judges a solution resampled on them.
+    """
+
+    reached: Callable[[int, float, float, float, float], bool]
+    """``reached(k, x, y, psi, v)``: the goal's own test (position, time, speed, orientation) of
+    the car's state at the scenario's time step ``k`` (position [m], heading [rad], speed [m/s])."""
     time_s: tuple[float, float] = (0.0, math.inf)
-    """The time interval in which it must be reached [s]."""
+    """The time interval in which it must be reached, in run time [s]."""
     centre_xy: tuple[float, float] | None = None
     """A point of the goal region, for the speed that reaches it in time [m]."""
     description: str = ""
     speed_mps: tuple[float, float] | None = None
     """The goal's speed interval [m/s], if it has one."""
     has_position: bool = True
-    """False for a goal of time alone (to be on the road then): the run goes on past it."""
+    """False for a goal of time alone (to be on the road then)."""
     s_m: float | None = None
     """Where along the reference path the goal region lies, when it lies on it [m]."""
+    dt_s: float = 0.1
+    """The scenario's time step [s]."""
+    step0: int = 0
+    """The scenario's time step at run time 0 (the planning problem's initial time step)."""
     extra: dict = field(default_factory=dict)
+
+    def steps_between(self, t0: float, t1: float) -> range:
+        """The scenario's time steps ``k`` whose run times lie in ``(t0, t1]`` [s] (``t0 < 0``:
+        from run time 0 on)."""
+        first = 0 if t0 < 0 else math.floor(t0 / self.dt_s + 1e-9) + 1
+        last = math.floor(t1 / self.dt_s + 1e-9)
+        return range(self.step0 + first, self.step0 + last + 1)
+
+    def time_of(self, k: int) -> float:
+        """The run time of the scenario's time step ``k`` [s]."""
+        return (k - self.step0) * self.dt_s

@@ -23,6 +23,7 @@ from avctl.errors import DivergenceError
 from avctl.road.library import CarShape, load_scenario
 from avctl.road.path import Projection
 from avctl.road.scenario import Scenario
+from avctl.road.traffic import Goal
 from avctl.sim.metrics import compute_metrics
 from avctl.sim.result import RunResult
 from avctl.sim.run_config import RunConfig, load_run_config
@@ -192,10 +193,22 @@ def _collision(scenario: Scenario, cfg: RunConfig, t: float, truth: Measurement)
     return "collision", why, facts
 
 
+ROAD_END_STANDING_M = 2.0
+"""A car standing within this of its stop before the end of the mapped road has stopped there [m]."""
+
+
 @dataclass
 class Referee:
-    """What ends a run, step by step: a failure (``_failure``), a collision, the goal, the path's
-    end, standing still. It keeps what it needs across steps, and the facts the metrics report."""
+    """What ends a run, step by step: a failure (``_failure``), a collision, the goal, the end of
+    the path or of the mapped road, standing still. It keeps what it needs across steps, and the
+    facts the metrics report.
+
+    The goal is judged on the scenario's own time steps, on the state the solution file holds
+    there: the trace linearly interpolated between the two control steps around it (as
+    :func:`avctl.report.commonroad_output.write_solution` resamples it). With ``sim.end_at_goal``
+    the run ends at the first control step at or after the first goal step, and after one step
+    of the scenario at least, so that the solution is a trajectory (CommonRoad's checker rejects
+    a single state)."""
 
     scenario: Scenario
     cfg: RunConfig
@@ -203,6 +216,8 @@ class Referee:
     standing_s: float = 0.0
     goal_time: float = math.nan
     facts: dict[str, Any] = field(default_factory=dict)
+    last: tuple[float, float, float, float, float] | None = None
+    """The last control step's (t, x, y, psi, speed), for the goal steps between two of them."""
 
     def verdict(self, t: float, proj: Projection, truth: Measurement, info: StepInfo) -> tuple[str, str] | None:
         """(status, message) when the run ends at this step, else None."""
@@ -213,27 +228,70 @@ class Referee:
         if failed:
             return failed, why
         goal = self.scenario.goal
-        if goal is not None and math.isnan(self.goal_time):
-            if goal.reached(t, truth.x_m, truth.y_m, truth.psi_rad, truth.vx_mps):
-                self.goal_time = t
-                if goal.has_position:  # a goal of time alone is judged, and the run goes on
-                    return "ok", f"reached the goal at t = {t:.2f} s"
-        if proj.s_m >= self.scenario.path.length_m - 0.05:
+        if goal is not None:
+            if math.isnan(self.goal_time):
+                self._judge_goal(goal, t, truth)
+            if self.cfg.sim.end_at_goal and t >= max(self.goal_time, goal.dt_s) - 1e-9:
+                return "ok", f"reached the goal at t = {self.goal_time:.2f} s"
+            if self.cfg.sim.end_at_goal and math.isnan(self.goal_time) and t > goal.time_s[1] + 1e-9:
+                return "ok", f"the goal's time window closed at t = {goal.time_s[1]:.2f} s"
+        end = self._road_end(t, proj, truth)
+        if end is not None:
+            return end
+        if self.scenario.road_end_s is None and proj.s_m >= self.scenario.path.length_m - 0.05:
             return "ok", f"reached the end of the path at t = {t:.2f} s"
         ts = self.cfg.sim.sample_time_s
         still = abs(truth.vx_mps) < 0.05 and info.v_ref_mps < 0.05
         self.standing_s = self.standing_s + ts if still else 0.0
-        if self.standing_s >= self.cfg.sim.standstill_end_s:
+        if self.standing_s >= self.cfg.sim.standstill_end_s and not self._waiting(t):
             held = f"behind road user {info.lead_id}" if info.lead_id >= 0 else "where its reference stops"
             return "ok", f"stood still {held} for {self.standing_s:.0f} s at t = {t:.2f} s"
         return None
+
+    def _judge_goal(self, goal: Goal, t: float, truth: Measurement) -> None:
+        """Test the goal at the scenario's time steps since the last control step."""
+        now = (t, truth.x_m, truth.y_m, truth.psi_rad, math.hypot(truth.vx_mps, truth.vy_mps))
+        before, self.last = self.last, now
+        for k in goal.steps_between(-1.0 if before is None else before[0], t):
+            tk = goal.time_of(k)
+            state: tuple[float, ...] = now[1:]
+            if before is not None:  # np.interp between the two rows: the solution writer's own numbers
+                pairs = zip(before[1:], now[1:], strict=True)
+                state = tuple(float(np.interp(tk, (before[0], t), (a, b))) for a, b in pairs)
+            if goal.reached(k, *state):
+                self.goal_time = tk
+                return
+
+    def _road_end(self, t: float, proj: Projection, truth: Measurement) -> tuple[str, str] | None:
+        """The end of the run once the car stands at its stop before the end of the mapped road
+        (unless it waits there for a goal of time alone still ahead), or has driven past it: status
+        ``road-end`` when it has a goal it has not reached, else ``ok``."""
+        road_end = self.scenario.road_end_s
+        if road_end is None:
+            return None
+        car = self.cfg.vehicle
+        front = proj.s_m + car.cg_to_front_axle_m + car.front_overhang_m
+        goal = self.scenario.goal
+        status = "road-end" if goal is not None and math.isnan(self.goal_time) else "ok"
+        if front > road_end:
+            return status, f"drove past the end of the mapped road at t = {t:.2f} s"
+        stop = road_end - self.cfg.sim.road_end_margin_m
+        if abs(truth.vx_mps) < 0.05 and front > stop - ROAD_END_STANDING_M and not self._waiting(t):
+            return status, f"stopped before the end of the mapped road at t = {t:.2f} s"
+        return None
+
+    def _waiting(self, t: float) -> bool:
+        """Whether a standing car waits for its goal: one of time alone (to be on the road then)
+        whose interval is still ahead."""
+        goal = self.scenario.goal
+        return goal is not None and not goal.has_position and math.isnan(self.goal_time) and t < goal.time_s[1]
 
     def goal_metrics(self, status: str, message: str, t_end: float) -> tuple[dict[str, Any], str]:
         """``goal_reached`` and ``time_to_goal_s`` where there is a goal, and the final message."""
         if self.scenario.goal is None:
             return {}, message or f"ran to the scenario's end at t = {t_end:.2f} s"
         reached = math.isfinite(self.goal_time)
-        if not reached and status == "ok":
+        if not reached and status in ("ok", "road-end"):
             message = (message or f"the time limit at t = {t_end:.2f} s") + ", goal not reached"
         return {"goal_reached": reached, "time_to_goal_s": self.goal_time}, message
 
@@ -283,7 +341,7 @@ def simulate(scenario: Scenario, cfg: RunConfig, controller: Any = None) -> RunR
     trace = pd.DataFrame(rows)
     metrics = {**compute_metrics(trace, scenario, cfg.vehicle, ts), **referee.facts}
     metrics["sim_time_s"] = advanced * ts  # a run that ends at a step has not simulated past it
-    goal, message = referee.goal_metrics(status, message, float(trace.t_s.iloc[-1]))
+    goal, message = referee.goal_metrics(status, message, metrics["sim_time_s"])
     metrics.update(goal)
     metrics["wall_time_s"] = wall
     timed_s = (advanced - 1) * ts  # the steps after the first
@@ -307,9 +365,10 @@ def run(
     return simulate(scenario_for(scenario_name, cfg), cfg)
 
 
-def scenario_for(name_or_file: str, cfg: RunConfig) -> Scenario:
+def scenario_for(name_or_file: str, cfg: RunConfig, others: tuple[Any, ...] = ()) -> Scenario:
     """The scenario a configuration runs: the cone gates from the plant car's width, a CommonRoad
-    route smoothed to the controller's car's turning radius."""
+    route smoothed to the controller's car's turning radius (``others``: more road users of a
+    CommonRoad file, see :func:`avctl.road.library.load_scenario`)."""
     car = cfg.nominal.vehicle
     turning_radius = car.wheelbase_m / math.tan(car.steer_max_rad)
-    return load_scenario(name_or_file, cfg.scenario, CarShape.of(cfg.vehicle), turning_radius)
+    return load_scenario(name_or_file, cfg.scenario, CarShape.of(cfg.vehicle), turning_radius, others)

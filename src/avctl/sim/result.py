@@ -13,9 +13,11 @@ import pandas as pd
 
 from avctl.config import dumps_toml, read_toml
 
-STATUSES = ("ok", "diverged", "off-path", "lost-control", "sensor-fault")
-"""``ok``: ran to the end (of its time or its path), possibly through recovered QP failures or short
-sensor faults (counted in the metrics); the others end the run early, at the time in the message."""
+STATUSES = ("ok", "diverged", "off-path", "lost-control", "sensor-fault", "collision", "road-end")
+"""``ok``: ran to the end (of its time or its path, or to its goal), possibly through recovered QP
+failures or short sensor faults (counted in the metrics); ``road-end``: stopped before the end of
+the mapped road without reaching its goal; the others end the run early, at the time in the
+message."""
 
 
 def _json_safe(v: Any) -> Any:
@@ -62,6 +64,13 @@ class RunResult:
 
     def save(self, directory: str | Path) -> Path:
         """Write metrics.json, trace.parquet and config.toml into ``directory`` (created)."""
+        d = self.write_metrics(directory)
+        self.trace.to_parquet(d / "trace.parquet", index=False)
+        (d / "config.toml").write_text(dumps_toml(self.config))
+        return d
+
+    def write_metrics(self, directory: str | Path) -> Path:
+        """Write (or rewrite) metrics.json into ``directory`` (created)."""
         d = Path(directory)
         d.mkdir(parents=True, exist_ok=True)
         payload = {
@@ -72,8 +81,6 @@ class RunResult:
             **{k: _json_safe(v) for k, v in self.metrics.items()},
         }
         (d / "metrics.json").write_text(json.dumps(payload, indent=2) + "\n")
-        self.trace.to_parquet(d / "trace.parquet", index=False)
-        (d / "config.toml").write_text(dumps_toml(self.config))
         return d
 
     @staticmethod

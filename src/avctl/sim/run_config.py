@@ -97,10 +97,18 @@ class SimSettings:
     sensor_fault_max_s: float = 1.0
     """Non-finite measurements for longer than this end the run with status ``sensor-fault``; until
     then the controller holds its last command [s]."""
+    end_at_goal: bool = True
+    """End the run at the first time step of the scenario at which its goal holds (as CommonRoad
+    judges a solution: driving on past it only risks leaving the map); off drives on to the end of
+    the path (to judge tracking along the whole road)."""
+    road_end_margin_m: float = 1.0
+    """The car's front stops this far before the end of the mapped road (a CommonRoad route's end;
+    the run then ends with status ``road-end``) [m]."""
 
     def __post_init__(self) -> None:
         check_positive(self, "sample_time_s", "off_path_m", "lost_control_sideslip_deg")
         check_range(self, "sample_time_s", 0.001, 1.0)
+        check_range(self, "road_end_margin_m", 0.0, 50.0)
 
 
 @dataclass(frozen=True)
@@ -172,8 +180,10 @@ def pid_preset_path(scenario_name: str) -> Path | None:
     return path if path.is_file() else None
 
 
-def build_config(data: dict[str, Any], where: str) -> RunConfig:
-    """A :class:`RunConfig` from nested tables; ``where`` names the source in errors."""
+def build_config(data: dict[str, Any], where: str, scenario_name: str | None = None) -> RunConfig:
+    """A :class:`RunConfig` from nested tables; ``where`` names the source in errors; for a
+    CommonRoad file (``scenario_name``), the controllers' car steers within the limits of the car
+    its solution is written for (:func:`_nominal`)."""
     unknown = sorted(set(data) - set(SECTIONS) - {"vehicle", "nominal"})
     if unknown:
         raise ConfigError(f"{where}: unknown section [{unknown[0]}] (known: vehicle, nominal, {', '.join(SECTIONS)})")
@@ -188,7 +198,8 @@ def build_config(data: dict[str, Any], where: str) -> RunConfig:
     base, own, preset = _vehicle_table(data, "vehicle", "paper_sedan", where)
     kwargs["vehicle"] = from_dict(VehicleParams, {**base, **own}, f"{where}: [vehicle]")
     kwargs["vehicle_preset"] = preset
-    kwargs["nominal"] = _nominal(data, preset, kwargs["run"], kwargs["plant"], where)
+    commonroad = scenario_name is not None and scenario_name.endswith((".xml", ".pb"))
+    kwargs["nominal"] = _nominal(data, preset, kwargs["run"], kwargs["plant"], where, commonroad)
     return RunConfig(**kwargs)
 
 
@@ -211,16 +222,22 @@ def _vehicle_table(
 
 
 def _nominal(
-    data: dict[str, Any], plant_preset: str, run: RunSettings, plant: PlantSettings, where: str
+    data: dict[str, Any], plant_preset: str, run: RunSettings, plant: PlantSettings, where: str, commonroad: bool
 ) -> NominalModel:
     """The controllers' car: ``[nominal]``'s fields over its preset. The preset defaults to the
     plant's; on a CommonRoad plant, to that preset with the CommonRoad car's data sheet (mass,
-    inertia, geometry, steering limits). Never the plant's own ``[vehicle]`` overrides."""
+    inertia, geometry, steering limits). Never the plant's own ``[vehicle]`` overrides. On a
+    CommonRoad file (``commonroad``), the steering stays within the limits of the CommonRoad car
+    the solution is written for (``plant.commonroad_vehicle``: its checker rejects a trajectory
+    that steers faster, 0.4 rad/s for each of theirs), unless ``[nominal]`` sets them."""
     base, own, preset = _vehicle_table(data, "nominal", plant_preset, where, extra=("mu",))
-    if run.plant != "avctl" and "preset" not in data.get("nominal", {}):
+    data_sheet = run.plant != "avctl" and "preset" not in data.get("nominal", {})
+    if data_sheet or commonroad:
         from avctl.vehicle.commonroad import controller_view
 
-        base = to_dict(controller_view(from_dict(VehicleParams, base, where), plant.commonroad_vehicle))
+        view = to_dict(controller_view(from_dict(VehicleParams, base, where), plant.commonroad_vehicle))
+        steering = {k: view[k] for k in ("steer_max_rad", "steer_rate_max_rad_s")}
+        base = view if data_sheet else {**base, **steering}
     car = from_dict(VehicleParams, {**base, **own}, f"{where}: [nominal]")
     mu = data.get("nominal", {}).get("mu", NominalModel.mu)
     return from_dict(NominalModel, {"preset": preset, "mu": mu}, f"{where}: [nominal]", NominalModel(vehicle=car))
@@ -255,4 +272,4 @@ def load_run_config(
         if preset is not None:
             data = merge(read_toml(preset), data)
             sources.insert(0, preset.name)
-    return build_config(data, " + ".join(sources) or "defaults")
+    return build_config(data, " + ".join(sources) or "defaults", scenario_name)

@@ -1,0 +1,164 @@
+"""CommonRoad files for tests, written with commonroad-io's own writer (import only where
+commonroad-io is installed: the test modules skip without it).
+
+* :func:`write_scenario`: one lane, 200 m straight then an 80 m radius bend to the left, a
+  MAX_SPEED sign on the bend; one planning problem.
+* :func:`write_road`: a straight road of parallel lanes (adjacent, same direction), any time step,
+  any number of planning problems.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+
+
+def lanelet(centre, width, lid, **kw):
+    from commonroad.scenario.lanelet import Lanelet
+
+    d = np.gradient(centre, axis=0)
+    n = np.stack([-d[:, 1], d[:, 0]], 1)
+    n /= np.linalg.norm(n, axis=1)[:, None]
+    return Lanelet(centre + n * width / 2, centre, centre - n * width / 2, lid, **kw)
+
+
+def car_obstacle(oid, x0, speed, dt=0.1, steps=300, static=False, brake_at_s=None, decel=0.0, y=0.0):
+    """A car 4.5 x 1.8 m on the line y = ``y`` at x0, driving at ``speed`` along +x (or parked),
+    braking to a stop at ``decel`` [m/s^2] from ``brake_at_s`` on; its states every ``dt``."""
+    from commonroad.geometry.shape import Rectangle
+    from commonroad.prediction.prediction import TrajectoryPrediction
+    from commonroad.scenario.obstacle import DynamicObstacle, ObstacleType, StaticObstacle
+    from commonroad.scenario.state import InitialState, KSState
+    from commonroad.scenario.trajectory import Trajectory
+
+    shape = Rectangle(4.5, 1.8)
+    init = InitialState(time_step=0, position=np.array([x0, y]), orientation=0.0, velocity=speed, yaw_rate=0.0,
+                        slip_angle=0.0)  # fmt: skip
+    if static:
+        return StaticObstacle(oid, ObstacleType.PARKED_VEHICLE, shape, init)
+    x, v, xs, vs = x0, speed, [], []
+    for k in range(steps):
+        xs.append(x)
+        vs.append(v)
+        v_next = max(v - decel * dt, 0.0) if brake_at_s is not None and k * dt >= brake_at_s else v
+        x, v = x + 0.5 * (v + v_next) * dt, v_next
+    states = [
+        KSState(time_step=k, position=np.array([xs[k], y]), orientation=0.0, velocity=vs[k], steering_angle=0.0)
+        for k in range(1, steps)
+    ]
+    return DynamicObstacle(oid, ObstacleType.CAR, shape, init, TrajectoryPrediction(Trajectory(1, states), shape))
+
+
+def _write(path, sc, problems) -> str:
+    from commonroad.common.file_writer import CommonRoadFileWriter, OverwriteExistingFile
+    from commonroad.common.util import FileFormat
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # "no lanelet type": the default is fine here
+        CommonRoadFileWriter(
+            sc, problems, "avctl", "tests", "synthetic", set(), file_format=FileFormat.XML
+        ).write_to_file(str(path), OverwriteExistingFile.ALWAYS)
+    return str(path)
+
+
+def _goal_state(goal_steps, goal_box=None, goal_heading=None, box_size=(6.0, 3.5)):
+    from commonroad.common.util import AngleInterval, Interval
+    from commonroad.geometry.shape import Rectangle
+    from commonroad.scenario.state import CustomState
+
+    state = CustomState(time_step=Interval(*goal_steps))
+    if goal_box is not None:
+        state = CustomState(
+            time_step=Interval(*goal_steps), position=Rectangle(*box_size, np.array(goal_box), goal_heading or 0.0)
+        )
+        if goal_heading is not None:
+            state.orientation = AngleInterval(goal_heading - 0.3, goal_heading + 0.3)
+    return state
+
+
+def write_scenario(
+    path,
+    start=(2.0, 0.3),
+    speed=16.0,
+    limit="13.9",
+    obstacles=(),
+    goal_box=None,
+    goal_steps=(0, 200),
+    heading=0.02,
+    goal_heading=None,
+):
+    from commonroad.planning.goal import GoalRegion
+    from commonroad.planning.planning_problem import PlanningProblem, PlanningProblemSet
+    from commonroad.scenario.scenario import Scenario, ScenarioID
+    from commonroad.scenario.state import InitialState
+    from commonroad.scenario.traffic_sign import TrafficSign, TrafficSignElement, TrafficSignIDGermany
+
+    x = np.linspace(0, 200, 101)
+    straight = np.stack([x, 0 * x], 1)
+    a = np.linspace(0, np.pi / 3, 31)
+    bend = np.stack([200 + 80 * np.sin(a), 80 - 80 * np.cos(a)], 1)  # R = 80 m to the left
+    sc = Scenario(dt=0.1, scenario_id=ScenarioID(map_name="Avctl", map_id=1))
+    sc.lanelet_network.add_lanelet(lanelet(straight, 3.5, 1, successor=[2]))
+    sc.lanelet_network.add_lanelet(lanelet(bend, 3.5, 2, predecessor=[1]))
+    if limit is not None:
+        sign = TrafficSign(
+            10, [TrafficSignElement(TrafficSignIDGermany.MAX_SPEED, [limit])], {2}, np.array([200.0, -2])
+        )
+        sc.lanelet_network.add_traffic_sign(sign, {2})
+    for o in obstacles:
+        sc.add_objects(o)
+    init = InitialState(
+        time_step=0, position=np.array(start), orientation=heading, velocity=speed, yaw_rate=0.0, slip_angle=0.0
+    )
+    goal = _goal_state(goal_steps, goal_box, goal_heading)
+    return _write(path, sc, PlanningProblemSet([PlanningProblem(1, init, GoalRegion([goal]))]))
+
+
+@dataclass(frozen=True)
+class Problem:
+    """A planning problem on :func:`write_road`: the start (x, lane index, speed) and the goal
+    (time steps, and a 10 m box at ``goal_x`` centred in ``goal_lane`` or ``goal_y`` from lane 0's
+    centre, when given, facing ``goal_heading`` +- 0.3 rad when given)."""
+
+    x: float = 5.0
+    lane: int = 0
+    speed: float = 15.0
+    goal_steps: tuple[int, int] = (0, 100)
+    goal_x: float | None = None
+    goal_lane: int | None = None
+    goal_y: float | None = None
+    goal_heading: float | None = None
+    problem_id: int = 1
+
+
+def write_road(path, lanes=1, length=300.0, dt=0.1, obstacles=(), problems=(Problem(),), width=3.5):
+    """A straight road along +x of ``lanes`` parallel lanes ``width`` apart (lane 0 centred on
+    y = 0, the others to its left, each the adjacent of the next, all driven the same way)."""
+    from commonroad.planning.goal import GoalRegion
+    from commonroad.planning.planning_problem import PlanningProblem, PlanningProblemSet
+    from commonroad.scenario.scenario import Scenario, ScenarioID
+    from commonroad.scenario.state import InitialState
+
+    x = np.linspace(0.0, length, max(3, int(length / 2.0) + 1))
+    sc = Scenario(dt=dt, scenario_id=ScenarioID(map_name="AvctlRoad", map_id=lanes))
+    for i in range(lanes):
+        neighbours = {}
+        if i > 0:
+            neighbours.update(adjacent_right=100 + i - 1, adjacent_right_same_direction=True)
+        if i < lanes - 1:
+            neighbours.update(adjacent_left=100 + i + 1, adjacent_left_same_direction=True)
+        centre = np.stack([x, np.full_like(x, i * width)], 1)
+        sc.lanelet_network.add_lanelet(lanelet(centre, width, 100 + i, **neighbours))
+    for o in obstacles:
+        sc.add_objects(o)
+    pps = []
+    for p in problems:
+        init = InitialState(time_step=0, position=np.array([p.x, p.lane * width]), orientation=0.0, velocity=p.speed,
+                            yaw_rate=0.0, slip_angle=0.0)  # fmt: skip
+        y = (p.lane if p.goal_lane is None else p.goal_lane) * width if p.goal_y is None else p.goal_y
+        box = None if p.goal_x is None else (p.goal_x, y)
+        goal = _goal_state(p.goal_steps, box, p.goal_heading, box_size=(10.0, width))
+        pps.append(PlanningProblem(p.problem_id, init, GoalRegion([goal])))
+    return _write(path, sc, PlanningProblemSet(pps))

@@ -1,0 +1,125 @@
+"""Solutions as CommonRoad judges them: ``avctl run FILE.xml`` writes ``solution.xml`` and records
+the verdict of CommonRoad's own checker (``valid_solution``) in ``metrics.json``. The goal is judged
+on the scenario's own time steps and ends the run; the car stops before the end of the mapped road;
+every planning problem of a file is solved (skipped without the CommonRoad extra)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+pytest.importorskip("commonroad_dc")
+pytest.importorskip("triangle")
+
+from avctl.cli import main  # noqa: E402
+from avctl.sim.run_config import load_run_config  # noqa: E402
+from tests.commonroad_files import Problem, car_obstacle, write_road  # noqa: E402
+
+
+def _run(tmp_path, file, *args):
+    out = tmp_path / "out"
+    assert main(["run", str(file), "--out", str(out), "--no-figures", *args]) == 0
+    return out, json.loads((out / "metrics.json").read_text())
+
+
+def _solution(out):
+    from commonroad.common.solution import CommonRoadSolutionReader
+
+    return CommonRoadSolutionReader.open(str(out / "solution.xml"))
+
+
+def test_a_goal_of_time_alone_ends_the_run_at_its_step_and_is_valid(tmp_path):
+    # "Drive safely until step 30": the run ends there, not at the end of the road.
+    file = write_road(tmp_path / "time.xml", length=300.0, problems=[Problem(speed=15.0, goal_steps=(30, 30))])
+    out, m = _run(tmp_path, file)
+    assert m["status"] == "ok" and m["goal_reached"] is True and m["time_to_goal_s"] == pytest.approx(3.0)
+    assert m["sim_time_s"] == pytest.approx(3.0) and "reached the goal at t = 3.00 s" in m["message"]
+    (pps,) = _solution(out).planning_problem_solutions
+    assert [s.time_step for s in pps.trajectory.state_list] == list(range(31))
+    assert m["solution_valid"] is True and m["solution_invalid_reason"] == ""
+
+
+def test_a_goal_on_a_0_2_s_grid_is_judged_on_that_grid(tmp_path):
+    # A 0.2 s scenario step: the goal (a box 80 m ahead, steps 20-40: 4-8 s) holds on the file's
+    # own steps, and the solution has one state per 0.2 s.
+    problem = Problem(speed=14.0, goal_steps=(20, 40), goal_x=85.0)
+    out, m = _run(tmp_path, write_road(tmp_path / "grid.xml", dt=0.2, problems=[problem]))
+    assert m["goal_reached"] is True
+    k = m["time_to_goal_s"] / 0.2
+    assert k == pytest.approx(round(k), abs=1e-9) and 20 <= round(k) <= 40
+    (pps,) = _solution(out).planning_problem_solutions
+    steps = [s.time_step for s in pps.trajectory.state_list]
+    assert steps == list(range(len(steps))) and steps[-1] >= round(k)
+    assert m["solution_valid"] is True, m["solution_invalid_reason"]
+
+
+def test_every_planning_problem_is_solved_and_the_later_cars_meet_the_earlier(tmp_path):
+    # Two cars in one lane: problem 2 starts 30 m behind problem 1 and faster; it meets problem 1's
+    # car as a road user, follows it, and one solution file holds both.
+    problems = [
+        Problem(x=40.0, speed=8.0, goal_steps=(60, 60), problem_id=1),
+        Problem(x=10.0, speed=14.0, goal_steps=(60, 60), problem_id=2),
+    ]
+    out, m = _run(tmp_path, write_road(tmp_path / "two.xml", length=400.0, problems=problems))
+    assert [p["planning_problem_id"] for p in m["planning_problems"]] == [1, 2]
+    assert [p["status"] for p in m["planning_problems"]] == ["ok", "ok"] and m["goals_reached"] == 2
+    second = json.loads((out / "problem-2" / "metrics.json").read_text())
+    assert second["planning_problem_id"] == 2 and second["min_gap_m"] < 20.0  # it followed the first
+    assert sorted(s.planning_problem_id for s in _solution(out).planning_problem_solutions) == [1, 2]
+    assert m["solution_valid"] is True, m["solution_invalid_reason"]
+    for pid in (1, 2):
+        assert (out / f"problem-{pid}" / "trace.parquet").is_file()
+
+
+def test_the_car_stops_before_the_end_of_the_mapped_road(tmp_path):
+    import pandas as pd
+
+    # A 120 m road at 15 m/s and a goal of time alone at 20 s: the car stops with its front before
+    # the road's end and waits there for its time (standing on the road is what the goal asks).
+    file = write_road(tmp_path / "short.xml", length=120.0, problems=[Problem(speed=15.0, goal_steps=(200, 200))])
+    out, m = _run(tmp_path, file)
+    trace = pd.read_parquet(out / "trace.parquet")
+    front = trace.x_m + 1.2 + 0.9  # the paper sedan's bumper ahead of its CG
+    assert front.max() < 120.0 - 0.5 and trace.vx_mps.iloc[-1] < 0.05
+    assert m["goal_reached"] is True and m["time_to_goal_s"] == pytest.approx(20.0)
+    assert m["solution_valid"] is True, m["solution_invalid_reason"]
+    # A goal that closes before the car can get there: the run ends when it has closed, and says so.
+    late = write_road(tmp_path / "late.xml", length=120.0, problems=[Problem(speed=15.0, goal_steps=(0, 20),
+                                                                             goal_x=100.0)])  # fmt: skip
+    _, m = _run(tmp_path, late)
+    assert m["goal_reached"] is False and m["sim_time_s"] == pytest.approx(2.1)
+    assert m["message"] == "the goal's time window closed at t = 2.00 s, goal not reached"
+    # A goal the route does not reach (a bay beside the road that faces back: no forward drive
+    # takes it): the car drives to the road's end, stops there, and the status says so.
+    bay = Problem(speed=15.0, goal_steps=(0, 400), goal_x=60.0, goal_y=12.0, goal_heading=np.pi)
+    out, m = _run(tmp_path, write_road(tmp_path / "bay.xml", length=120.0, problems=[bay]))
+    assert m["status"] == "road-end" and "stopped before the end of the mapped road" in m["message"]
+    assert m["goal_reached"] is False and m["solution_valid"] is False
+    assert m["solution_invalid_reason"].startswith("GoalNotReachedException")
+    assert (pd.read_parquet(out / "trace.parquet").x_m + 2.1).max() < 120.0 - 0.5
+
+
+def test_a_collision_makes_the_solution_invalid_with_the_checker_s_reason(tmp_path):
+    # Following off: the car drives into the slower one ahead.
+    file = write_road(tmp_path / "crash.xml", obstacles=[car_obstacle(70, 30.0, 3.0)],
+                      problems=[Problem(speed=14.0, goal_steps=(100, 100))])  # fmt: skip
+    _, m = _run(tmp_path, file, "--set", "follow.enabled=false")
+    assert m["status"] == "collision" and m["solution_valid"] is False
+    assert m["solution_invalid_reason"].startswith("GoalNotReachedException")  # it ended at the collision
+    # Driven on through it (collisions not judged by the run), the checker finds the collision.
+    _, m = _run(tmp_path, file, "--set", "follow.enabled=false", "--set", "sim.judge_collisions=false")
+    assert m["goal_reached"] is True and m["solution_valid"] is False
+    assert m["solution_invalid_reason"].startswith("CollisionException")
+
+
+def test_on_a_commonroad_file_the_controller_steers_within_the_commonroad_car_s_rate(tmp_path):
+    file = write_road(tmp_path / "road.xml")
+    assert load_run_config(scenario_name=file).nominal.vehicle.steer_rate_max_rad_s == pytest.approx(0.4)
+    assert load_run_config(scenario_name="straight").nominal.vehicle.steer_rate_max_rad_s == pytest.approx(1.0)
+    own = load_run_config(overrides=["nominal.steer_rate_max_rad_s=0.3"], scenario_name=file)
+    assert own.nominal.vehicle.steer_rate_max_rad_s == pytest.approx(0.3)  # the user's wins
+    # The plant's own actuator is the truth's: unchanged.
+    assert load_run_config(scenario_name=file).vehicle.steer_rate_max_rad_s == pytest.approx(1.0)
+    assert np.isfinite(load_run_config(scenario_name=file).nominal.vehicle.steer_max_rad)
