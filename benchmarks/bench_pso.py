@@ -19,7 +19,7 @@ import numpy as np
 
 from avctl.control.factory import nominal_planner
 from avctl.road.library import load_scenario
-from avctl.sim.run_config import load_run_config
+from avctl.settings.run import load_run_config
 from avctl.tuning.pid_tuning import SpeedObjective, TuningSettings, speed_profile
 from avctl.tuning.pso import PSOSettings, minimize
 

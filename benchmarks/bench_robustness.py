@@ -98,8 +98,9 @@ def cases(commonroad: Path | None, quick: bool = False) -> list[Case]:
     if commonroad is not None and commonroad.is_dir():
         files = sorted(commonroad.glob("*.xml"))
         # Their roads, starts and speeds; their traffic is bench_commonroad.py's concern: recorded
-        # road users do not react to a car that drives differently from the recorded one.
-        no_traffic = ("follow.enabled=false", "sim.judge_collisions=false", "sim.end_at_goal=false")
+        # road users do not react to a car that drives differently from the recorded one. The map's
+        # route tracked as it is (the lane planner): the controller's test, not the planner's.
+        no_traffic = ("follow.enabled=false", "sim.judge_collisions=false", "sim.end_at_goal=false", "run.planner=lane")
         out += [Case(f.stem, str(f), no_traffic) for f in (files[:3] if quick else files)]
     return out
 

@@ -64,7 +64,8 @@ def _robust(label: str, scenario: str, *overrides: str) -> dict[str, Case]:
     return {f"robust: {label} / {c}": Case(scenario, c, overrides, metrics, robustness=True) for c in ("e-mpc", "mpc")}
 
 
-NO_TRAFFIC = ("follow.enabled=false", "sim.judge_collisions=false", "sim.end_at_goal=false")
+NO_TRAFFIC = ("follow.enabled=false", "sim.judge_collisions=false", "sim.end_at_goal=false", "run.planner=lane")
+"""The map's route tracked as it is: the controller's test, not the planner's."""
 OFFSET = ("scenario.lateral_offset_m=1.0",)
 CASES: dict[str, Case] = {
     "lane change / e-mpc": Case("paper-lane-change", "e-mpc"),

@@ -117,7 +117,7 @@ def test_a_plugin_by_module_and_by_entry_point(tmp_path, monkeypatch):
 
     from importlib.metadata import EntryPoint
 
-    import avctl.control.plugins as plugins
+    import avctl.plugins as plugins
 
     ep = EntryPoint("p-law", "my_laws:ProportionalSteering", plugins.ENTRY_POINT_GROUP)
     monkeypatch.setattr(plugins, "entry_points", lambda group: [ep] if group == plugins.ENTRY_POINT_GROUP else [])
@@ -303,7 +303,7 @@ def test_an_installed_packages_entry_point_is_found_by_name(tmp_path, monkeypatc
     (info / "METADATA").write_text("Metadata-Version: 2.1\nName: their-laws\nVersion: 0.1\n")
     (info / "entry_points.txt").write_text("[avctl.controllers]\ntheir-p = their_laws:ProportionalSteering\n")
     monkeypatch.syspath_prepend(str(tmp_path))
-    from avctl.control.plugins import plugin_names
+    from avctl.plugins import plugin_names
 
     assert "their-p" in plugin_names()
     out = tmp_path / "r"

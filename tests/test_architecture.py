@@ -74,3 +74,44 @@ def test_no_module_imports_one_that_imports_it_back():
     graph = import_graph()
     assert "avctl.control.coordinator" in graph and graph["avctl.sim.loop"]  # the walk saw the package
     assert cycles(graph) == []
+
+
+def reachable(graph: dict[str, set[str]], start: str) -> set[str]:
+    """Every module ``start`` imports, directly or through others."""
+    seen: set[str] = set()
+    todo = [start]
+    while todo:
+        for nxt in graph[todo.pop()] - seen:
+            seen.add(nxt)
+            todo.append(nxt)
+    return seen
+
+
+LAYERS = {
+    # package: the packages it must never reach, at any depth
+    "avctl.settings": ("avctl.control", "avctl.planning", "avctl.sim", "avctl.traffic", "avctl.report"),
+    "avctl.planning": ("avctl.control", "avctl.sim", "avctl.report", "avctl.campaign", "avctl.tuning"),
+    "avctl.control": ("avctl.sim", "avctl.report", "avctl.campaign", "avctl.tuning"),
+    "avctl.road": ("avctl.control", "avctl.planning", "avctl.sim", "avctl.report"),
+    "avctl.vehicle": ("avctl.control", "avctl.planning", "avctl.sim", "avctl.report", "avctl.road"),
+}
+"""The layers: the schema below everything that reads it, roads and vehicles below planning,
+planning below control, control below the loop (DESIGN.md)."""
+
+
+def test_the_layers_hold():
+    graph = import_graph()
+    broken = []
+    for package, forbidden in LAYERS.items():
+        members = [m for m in graph if m == package or m.startswith(package + ".")]
+        assert members, package
+        for m in members:
+            for target in sorted(reachable(graph, m)):
+                if any(target == f or target.startswith(f + ".") for f in forbidden):
+                    broken.append(f"{m} -> {target}")
+    assert broken == []
+
+
+def test_the_layer_check_sees_an_import_through_another_module():
+    graph = {"a.x": {"b.y"}, "b.y": {"c.z"}, "c.z": set()}
+    assert reachable(graph, "a.x") == {"b.y", "c.z"}

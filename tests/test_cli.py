@@ -114,7 +114,7 @@ def test_tune_pid_with_pareto_front_end_to_end(tmp_path, capsys):
     import numpy as np
     import pandas as pd
 
-    from avctl.sim.run_config import load_run_config
+    from avctl.settings.run import load_run_config
 
     out = tmp_path / "tune"
     assert main(["tune-pid", "straight", "--pareto", "--out", str(out)]) == 0
@@ -136,8 +136,8 @@ def test_tune_pid_with_pareto_front_end_to_end(tmp_path, capsys):
 def test_tune_pid_on_several_scenarios_at_once(tmp_path, capsys):
     import numpy as np
 
+    from avctl.settings.run import load_run_config
     from avctl.sim.loop import scenario_for
-    from avctl.sim.run_config import load_run_config
     from avctl.tuning.command import _objective
     from avctl.tuning.pid_tuning import SummedObjective
 

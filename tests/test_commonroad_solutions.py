@@ -14,7 +14,6 @@ pytest.importorskip("commonroad_dc")
 pytest.importorskip("triangle")
 
 from avctl.cli import main  # noqa: E402
-from avctl.sim.run_config import load_run_config  # noqa: E402
 from tests.commonroad_files import Problem, car_obstacle, write_road  # noqa: E402
 
 
@@ -102,24 +101,14 @@ def test_the_car_stops_before_the_end_of_the_mapped_road(tmp_path):
 
 
 def test_a_collision_makes_the_solution_invalid_with_the_checker_s_reason(tmp_path):
-    # Following off: the car drives into the slower one ahead.
+    # Following off, no planner but the lane's: the car drives into the slower one ahead.
     file = write_road(tmp_path / "crash.xml", obstacles=[car_obstacle(70, 30.0, 3.0)],
                       problems=[Problem(speed=14.0, goal_steps=(100, 100))])  # fmt: skip
-    _, m = _run(tmp_path, file, "--set", "follow.enabled=false")
+    _, m = _run(tmp_path, file, "--planner", "lane", "--set", "follow.enabled=false")
     assert m["status"] == "collision" and m["solution_valid"] is False
     assert m["solution_invalid_reason"].startswith("GoalNotReachedException")  # it ended at the collision
     # Driven on through it (collisions not judged by the run), the checker finds the collision.
-    _, m = _run(tmp_path, file, "--set", "follow.enabled=false", "--set", "sim.judge_collisions=false")
+    _, m = _run(tmp_path, file, "--planner", "lane", "--set", "follow.enabled=false", "--set",
+                "sim.judge_collisions=false")  # fmt: skip
     assert m["goal_reached"] is True and m["solution_valid"] is False
     assert m["solution_invalid_reason"].startswith("CollisionException")
-
-
-def test_on_a_commonroad_file_the_controller_steers_within_the_commonroad_car_s_rate(tmp_path):
-    file = write_road(tmp_path / "road.xml")
-    assert load_run_config(scenario_name=file).nominal.vehicle.steer_rate_max_rad_s == pytest.approx(0.4)
-    assert load_run_config(scenario_name="straight").nominal.vehicle.steer_rate_max_rad_s == pytest.approx(1.0)
-    own = load_run_config(overrides=["nominal.steer_rate_max_rad_s=0.3"], scenario_name=file)
-    assert own.nominal.vehicle.steer_rate_max_rad_s == pytest.approx(0.3)  # the user's wins
-    # The plant's own actuator is the truth's: unchanged.
-    assert load_run_config(scenario_name=file).vehicle.steer_rate_max_rad_s == pytest.approx(1.0)
-    assert np.isfinite(load_run_config(scenario_name=file).nominal.vehicle.steer_max_rad)

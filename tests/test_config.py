@@ -84,7 +84,7 @@ def test_unknown_preset():
 def test_the_plant_truth_is_not_told_to_the_controllers(tmp_path):
     from avctl.control.factory import build_controller
     from avctl.road.library import load_scenario
-    from avctl.sim.run_config import load_run_config
+    from avctl.settings.run import load_run_config
 
     cfg = load_run_config(None, ["vehicle.mass_kg=2048", "scenario.mu=0.5"], "paper-lane-change")
     assert cfg.vehicle.mass_kg == 2048.0  # the plant's car

@@ -20,7 +20,7 @@ from avctl.config import dumps_toml, read_toml
 from avctl.errors import AvctlError
 from avctl.road.library import load_scenario
 from avctl.road.path import Path as RoadPath
-from avctl.sim.run_config import load_run_config
+from avctl.settings.run import load_run_config
 from avctl.vehicle.params import load_vehicle, preset_path
 
 FAST = settings(max_examples=50, deadline=5000, suppress_health_check=[HealthCheck.too_slow])

@@ -31,8 +31,8 @@ from avctl.control.interfaces import (
     StepInfo,
 )
 from avctl.road.scenario import Scenario
+from avctl.settings.run import CONTROLLERS, RunConfig
 from avctl.sim.result import RunResult
-from avctl.sim.run_config import CONTROLLERS, RunConfig
 
 __all__ = [
     "CONTROLLERS",
@@ -113,7 +113,7 @@ def load_config(
     >>> cfg.vehicle.mass_kg, cfg.nominal.vehicle.mass_kg  # the plant's car, the controller's
     (1700.0, 1575.0)
     """
-    from avctl.sim.run_config import load_run_config
+    from avctl.settings.run import load_run_config
 
     return load_run_config(file, list(overrides), scenario, controller, seed)
 
@@ -143,7 +143,7 @@ def _config_for(name: str, config: RunConfig | None, overrides: Iterable[str]) -
         return load_config(overrides=overrides, scenario=name)
     if overrides:
         from avctl.config import apply_overrides
-        from avctl.sim.run_config import build_config
+        from avctl.settings.run import build_config
 
         return build_config(apply_overrides(config.to_dict(), overrides), "the configuration + overrides")
     return config

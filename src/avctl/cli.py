@@ -25,8 +25,8 @@ from typing import TYPE_CHECKING
 from avctl.errors import AvctlError
 
 if TYPE_CHECKING:
+    from avctl.settings.run import RunConfig
     from avctl.sim.result import RunResult
-    from avctl.sim.run_config import RunConfig
 
 BUG_REPORT = "this is a bug in avctl; please report it with the command line on the project's issue tracker"
 
@@ -62,6 +62,7 @@ def build_parser() -> argparse.ArgumentParser:
         "MODULE:CLASS or an avctl.controllers entry point",
     )
     _plant_option(run)
+    _planner_option(run)
     run.add_argument("--out", help="output directory (default runs/SCENARIO-CONTROLLER[-PLANT])")
     run.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     run.add_argument("--animate", action="store_true", help="also write run.gif, an animated top view")
@@ -71,6 +72,7 @@ def build_parser() -> argparse.ArgumentParser:
     cmp_.add_argument("scenario")
     cmp_.add_argument("--controllers", default="e-mpc,mpc", help="comma-separated, e.g. e-mpc,mpc,lqr,my_law.py:MyLaw")
     _plant_option(cmp_)
+    _planner_option(cmp_)
     cmp_.add_argument("--out", help="output directory (default runs/SCENARIO-compare[-PLANT])")
     _common(cmp_)
 
@@ -97,6 +99,17 @@ def build_parser() -> argparse.ArgumentParser:
     rep = sub.add_parser("report", help="write a self-contained HTML report for a run, comparison or campaign")
     rep.add_argument("directory")
     return parser
+
+
+def _planner_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--planner",
+        default=None,
+        help="lane (the route's lane, the default for built-in scenarios), frenet (sampling in the "
+        "route's Frenet frame: lane changes, passing, goal windows; the default for CommonRoad files), "
+        "reactive (CommonRoad's reactive planner: pip install 'avctl[reactive]'), or your own: "
+        "FILE.py:CLASS, MODULE:CLASS or an avctl.planners entry point",
+    )
 
 
 def _plant_option(p: argparse.ArgumentParser) -> None:
@@ -137,6 +150,8 @@ def _overrides(args: argparse.Namespace) -> list[str]:
     extra = list(args.overrides)
     if getattr(args, "plant", None):
         extra.append(f"run.plant={args.plant}")
+    if getattr(args, "planner", None):
+        extra.append(f"run.planner={args.planner}")
     return extra
 
 
@@ -163,7 +178,7 @@ def run_log(out: Path):  # type: ignore[no-untyped-def]
 
 def _config(args: argparse.Namespace, controller: str | None) -> RunConfig:
     """The run's resolved configuration: the file, the overrides, the controller and the seed."""
-    from avctl.sim.run_config import load_run_config
+    from avctl.settings.run import load_run_config
 
     return load_run_config(args.config, _overrides(args), args.scenario, controller, args.seed)
 
@@ -299,10 +314,10 @@ def _problem_label(result: RunResult) -> str:
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
-    from avctl.control.plugins import is_plugin_spec
+    from avctl.plugins import is_plugin_spec
     from avctl.report.figures import save_figures
     from avctl.report.tables import markdown_table, print_table
-    from avctl.sim.run_config import CONTROLLERS
+    from avctl.settings.run import CONTROLLERS
 
     controllers = [c.strip() for c in args.controllers.split(",") if c.strip()]
     bad = [c for c in controllers if c not in CONTROLLERS and not is_plugin_spec(c)]

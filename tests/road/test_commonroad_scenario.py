@@ -68,11 +68,8 @@ def test_the_speed_to_a_timed_goal_allows_for_the_launch_from_a_standing_start(t
 
 def test_a_goal_off_every_lanelet_is_driven_to_unless_it_faces_back(tmp_path):
     # A bay 12 m left of the straight lane, at x = 120 m, facing the lane's way: the path leaves
-    # the route 24 m before it and meets it at its orientation. Within 40 s: the S-curve into the
-    # bay is driven at 3 m/s, the speed at which the CommonRoad car's steering rate (0.4 rad/s)
-    # follows its curvature.
-    file = write_scenario(tmp_path / "bay.xml", speed=8.0, goal_box=(120.0, 12.0), goal_heading=0.0,
-                          goal_steps=(0, 400))  # fmt: skip
+    # the route 24 m before it and meets it at its orientation.
+    file = write_scenario(tmp_path / "bay.xml", speed=8.0, goal_box=(120.0, 12.0), goal_heading=0.0)
     sc = load_scenario(file)
     assert abs(sc.path.project(120.0, 12.0).lateral_error_m) < 0.05
     assert abs(sc.path.project(80.0, 0.0).lateral_error_m) < 0.05  # on the lane until it leaves
@@ -95,51 +92,64 @@ def test_a_start_off_every_lanelet_joins_the_road(tmp_path):
     assert r.status == "ok", r.message
     assert r.metrics["goal_reached"] is True
     assert r.trace.y_m.iloc[0] == pytest.approx(-6.0)
-    late = r.trace[r.trace.x_m > 60.0]
-    assert late.y_m.abs().max() < 0.1  # on the lane centre
+    # On the lane centre: the planner's join, a quintic over up to 5 s of the speed, takes longer
+    # than the route's own joining curve.
+    late = r.trace[r.trace.x_m > 90.0]
+    assert late.y_m.abs().max() < 0.1
 
 
 ON = ["sim.end_at_goal=false"]
 """The following tests' runs drive on past their goal (a time interval from step 0, reached at once)."""
+BOTH = pytest.mark.parametrize("planner", ["lane", "frenet"])
+"""The lane's following policy and the sampling planner's gap cost keep the same gaps."""
 
 
-def test_a_parked_car_ahead_is_stopped_behind_at_the_standstill_distance(tmp_path):
+@BOTH
+def test_a_parked_car_ahead_is_stopped_behind_at_the_standstill_distance(tmp_path, planner):
     parked = car_obstacle(50, 80.0, 0.0, static=True)
-    r = run(write_scenario(tmp_path / "parked.xml", speed=12.0, obstacles=[parked], limit=None), "mpc", None, ON)
+    on = [*ON, f"run.planner={planner}"]
+    r = run(write_scenario(tmp_path / "parked.xml", speed=12.0, obstacles=[parked], limit=None), "mpc", None, on)
     assert r.status == "ok" and "stood still behind road user 50" in r.message
     gap = 80.0 - 2.25 - (r.trace.x_m.iloc[-1] + 1.2 + 0.9)  # the parked car's rear to our front end
     assert gap == pytest.approx(2.0, abs=0.3)
     assert r.metrics["min_gap_m"] == pytest.approx(gap, abs=0.3)
 
 
-def test_a_slower_car_ahead_is_followed_at_the_time_gap(tmp_path):
+@BOTH
+def test_a_slower_car_ahead_is_followed_at_the_time_gap(tmp_path, planner):
     lead = car_obstacle(60, 40.0, 8.0)
-    r = run(write_scenario(tmp_path / "follow.xml", speed=14.0, obstacles=[lead], limit=None), "mpc", None, ON)
+    on = [*ON, f"run.planner={planner}"]
+    r = run(write_scenario(tmp_path / "follow.xml", speed=14.0, obstacles=[lead], limit=None), "mpc", None, on)
     assert r.status == "ok", r.message
     late = r.trace[(r.trace.t_s > 12.0) & (r.trace.lead_id == 60)]
     assert len(late) > 50
     assert late.vx_mps.mean() == pytest.approx(8.0, rel=0.03)
     headway = (late.lead_gap_m - 2.0) / late.vx_mps  # the time gap beyond the standstill distance
-    assert headway.mean() == pytest.approx(1.8, rel=0.1)
+    if planner == "lane":  # the following policy keeps follow.time_gap_s
+        assert headway.mean() == pytest.approx(1.8, rel=0.1)
+    else:  # a soft cost against the desired speed (planning.weight_gap): a little closer
+        assert 1.4 < headway.mean() < 1.9
     assert r.metrics["min_time_headway_s"] > 1.2
 
 
-def test_a_lead_braking_hard_is_stopped_behind(tmp_path):
+@BOTH
+def test_a_lead_braking_hard_is_stopped_behind(tmp_path, planner):
     # 25 m ahead at 20 m/s, then braking at 9 m/s^2 to a stop: more than the 2.5 m/s^2 the
     # following policy plans with, so only its stopping bound and the emergency brake save it.
     lead = car_obstacle(80, 2.0 + 2.5 + 2.25 + 25.0, 20.0, brake_at_s=3.0, decel=9.0)
-    r = run(write_scenario(tmp_path / "brake.xml", speed=20.0, obstacles=[lead], limit=None), "mpc", None, ON)
+    on = [*ON, f"run.planner={planner}"]
+    r = run(write_scenario(tmp_path / "brake.xml", speed=20.0, obstacles=[lead], limit=None), "mpc", None, on)
     assert r.status == "ok", r.message
     assert 1.0 < r.metrics["min_gap_m"] < 2.5 and r.trace.vx_mps.iloc[-1] < 0.1
 
 
 def test_a_collision_is_detected_and_reported(tmp_path):
-    # Following switched off: the car drives into the slower one ahead.
+    # Following switched off, no planner but the lane's: the car drives into the slower one ahead.
     lead = car_obstacle(70, 30.0, 3.0)
     r = run(
         write_scenario(tmp_path / "crash.xml", speed=14.0, obstacles=[lead], limit=None),
         "mpc",
-        overrides=["follow.enabled=false", *ON],
+        overrides=["follow.enabled=false", "run.planner=lane", *ON],
     )
     assert r.status == "collision"
     assert r.metrics["collision_obstacle_id"] == 70 and r.metrics["collision_obstacle_type"] == "car"

@@ -10,9 +10,9 @@ import pytest
 
 from avctl.errors import DivergenceError
 from avctl.road.library import load_scenario
+from avctl.settings.run import load_run_config
 from avctl.sim.loop import run, simulate
 from avctl.sim.result import RunResult
-from avctl.sim.run_config import load_run_config
 from avctl.vehicle.plant import Plant
 
 
@@ -32,7 +32,8 @@ def test_lane_change_runs_clean(lane_change):
 def test_lane_change_trace_is_complete(lane_change):
     tr = lane_change.trace
     assert len(tr) >= 85
-    assert tr.isna().sum().drop(["slack", "lead_gap_m", "lead_speed_mps"]).max() == 0  # no lead here
+    assert tr.isna().sum().drop(["slack", "lead_gap_m", "lead_speed_mps", "plan_us"]).max() == 0  # no lead here
+    assert tr.plan_us.notna().sum() == lane_change.metrics["plans"]  # NaN between plans
     # The RLS moved off its initial guess during the manoeuvre and stayed within 25 % of the truth.
     assert tr.cf_hat_n_rad.iloc[-1] != tr.cf_hat_n_rad.iloc[0]
     assert np.all(np.abs(tr.cf_hat_n_rad / tr.cf_true_n_rad - 1) < 0.25)
@@ -113,7 +114,7 @@ def test_tuned_gains_file_is_a_run_config(tmp_path):
 
 
 def test_authors_code_mpc_preset_loads():
-    from avctl.sim.run_config import pid_preset_path
+    from avctl.settings.run import pid_preset_path
 
     preset = pid_preset_path("paper-lane-change").parent / "mpc_authors_code.toml"
     cfg = load_run_config(preset, scenario_name="paper-lane-change")
@@ -131,7 +132,7 @@ def test_general_trajectory_solves_every_qp():
 def test_shipped_robustness_campaign_end_to_end(tmp_path):
     from avctl.campaign.runner import run_campaign
     from avctl.campaign.spec import load_campaign
-    from avctl.sim.run_config import pid_preset_path
+    from avctl.settings.run import pid_preset_path
 
     spec = load_campaign(
         pid_preset_path("paper-lane-change").parent.parent / "campaigns" / "lane_change_robustness.toml"

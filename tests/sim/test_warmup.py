@@ -13,7 +13,7 @@ import pytest
 import avctl.control.mpc as mpc
 import avctl.sim.warmup as warmup
 from avctl.cli import main
-from avctl.sim.run_config import load_run_config
+from avctl.settings.run import load_run_config
 
 linux = pytest.mark.skipif(sys.platform != "linux", reason="the split forks: Linux only")
 

@@ -28,7 +28,7 @@ from avctl.campaign.spec import CampaignSpec, RunSpec, load_campaign
 from avctl.errors import AvctlError, ConfigError
 
 if TYPE_CHECKING:
-    from avctl.sim.run_config import RunConfig
+    from avctl.settings.run import RunConfig
 
 MAX_ATTEMPTS = 3
 TIMING_COLUMNS = (
@@ -37,6 +37,8 @@ TIMING_COLUMNS = (
     "mpc_step_median_us",
     "mpc_step_p99_us",
     "controller_step_mean_us",
+    "plan_median_ms",
+    "plan_p99_ms",
     "worker_wall_s",
     "worker_pid",
     "attempts",
@@ -300,8 +302,8 @@ def run_campaign(
 def _check_first_run(spec: RunSpec) -> tuple[str, RunConfig]:
     """Resolve the first run's configuration and scenario, so a bad spec fails before any worker;
     returns the scenario's name and the configuration."""
+    from avctl.settings.run import load_run_config
     from avctl.sim.loop import scenario_for
-    from avctl.sim.run_config import load_run_config
 
     cfg = load_run_config(spec.config, list(spec.overrides), spec.scenario, spec.controller, spec.seed)
     scenario_for(spec.scenario, cfg)

@@ -16,54 +16,11 @@ coordinator applies the same angle and rate limits as the MPC's and runs the sam
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 
-from avctl.config import check_nonnegative, check_positive
 from avctl.control.interfaces import LateralContext
-
-
-@dataclass(frozen=True)
-class BaselineSettings:
-    """Settings of the classical steering laws.
-
-    Tuned once by ``benchmarks/tune_baselines.py`` (a coarse grid per law, scored on the paper's
-    lane change and Falcone's double lane change), then fixed. The pure-pursuit minimum look-ahead
-    tied on those runs (their speeds make the time term dominate); 3 m is our pick. The LQR's
-    heading weight was still improving slowly at the grid's edge (100) where we stopped.
-    """
-
-    pure_pursuit_lookahead_min_m: float = 3.0
-    """Shortest look-ahead distance [m]."""
-    pure_pursuit_lookahead_time_s: float = 0.45
-    """Look-ahead distance per unit speed [s]."""
-    stanley_gain: float = 4.0
-    """Cross-track gain k [1/s]."""
-    stanley_softening_mps: float = 5.0
-    """Softening speed in the denominator [m/s]."""
-    lqr_q_lateral: float = 5.0
-    """Weight on the lateral error [1/m^2]."""
-    lqr_q_lateral_rate: float = 0.1
-    """Weight on its rate [s^2/m^2]."""
-    lqr_q_heading: float = 100.0
-    """Weight on the heading error [1/rad^2]."""
-    lqr_q_heading_rate: float = 0.1
-    """Weight on its rate [s^2/rad^2]."""
-    lqr_r: float = 1.0
-    """Weight on the steering angle [1/rad^2]."""
-
-    def __post_init__(self) -> None:
-        check_positive(self, "pure_pursuit_lookahead_min_m", "stanley_softening_mps", "lqr_r")
-        check_nonnegative(
-            self,
-            "pure_pursuit_lookahead_time_s",
-            "stanley_gain",
-            "lqr_q_lateral",
-            "lqr_q_lateral_rate",
-            "lqr_q_heading",
-            "lqr_q_heading_rate",
-        )
+from avctl.settings.control import BaselineSettings
 
 
 class PurePursuit:

@@ -7,6 +7,10 @@ pedals, re-planning when the friction estimate moves; the lateral law steers, an
 held within the side-slip-tightened steering bound (eq. 15) and the actuator's rate. When not even
 the motion sensors are usable, the last command is held. The parts are built by
 :func:`avctl.control.factory.build_controller`.
+
+It tracks the latest plan (:meth:`CoordinatedController.follow`): its path is the one projected
+on and previewed by the lateral law; a timed plan's speed in time is the one the pedals follow.
+Until a plan arrives, and with the ``lane`` planner, the path is the scenario's.
 """
 
 from __future__ import annotations
@@ -17,6 +21,7 @@ from avctl.control.interfaces import LateralContext, LateralLaw, StepInfo
 from avctl.control.longitudinal import SpeedControl
 from avctl.control.observer import Observer
 from avctl.control.stability import SteeringLimits, kinematic_sideslip_rad
+from avctl.planning.interfaces import Plan
 from avctl.road.path import Path
 from avctl.vehicle.plant import Command, Measurement
 
@@ -51,10 +56,20 @@ class CoordinatedController:
         self.observer.reset()
         self.longitudinal.reset()
         self.lateral.reset()
+        self.plan: Plan | None = None
         self.s_guess: float | None = None
         self.u_prev = 0.0
         self.last = StepInfo()
         self.last_command = Command()
+
+    def follow(self, plan: Plan) -> None:
+        """Track ``plan`` from now on: its path, and its speed in time when it is timed."""
+        if plan is self.plan:
+            return
+        if plan.path is not self.path:
+            self.path, self.s_guess = plan.path, None
+        self.plan = plan
+        self.longitudinal.follow(plan)
 
     def step(self, measurement: Measurement, t: float) -> Command:
         est = self.observer.update(measurement)
@@ -77,7 +92,8 @@ class CoordinatedController:
             cr_hat=est.cr,
         )
         self.longitudinal.plan_with(est.mu)
-        throttle, brake = self.longitudinal.step(m, t, proj.s_m, info)
+        s_route = proj.s_m if self.plan is None else self.plan.route_station(proj.s_m)
+        throttle, brake = self.longitudinal.step(m, t, s_route, info)
         merge_diagnostics(info, self.longitudinal.law)
 
         bound = self.limits.bound(m.vx_mps)

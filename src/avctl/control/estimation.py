@@ -13,53 +13,15 @@ and bounds on the estimate.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
 
-from avctl.config import check_positive, check_range
+from avctl.settings.control import FrictionSettings, RLSSettings
 from avctl.vehicle.dynamics import kernel_params
 from avctl.vehicle.params import VehicleParams
 from avctl.vehicle.plant import Measurement
 from avctl.vehicle.tire import combined_forces, nominal_cornering_stiffness
-
-
-@dataclass(frozen=True)
-class RLSSettings:
-    """Settings of the cornering-stiffness estimator."""
-
-    enabled: bool = True
-    """Estimate online; off keeps the initial stiffnesses."""
-    forgetting_factor: float = 0.98
-    """Forgetting factor per update (at the 10 Hz control rate: a ~5 s memory). [code]'s
-    1 - 3e-4 per update would remember ~5 minutes at 10 Hz and could not follow a change within
-    the paper's 8.6 s run."""
-    initial_covariance: float = 1.0e4
-    """Initial (and largest) covariance P0 of each scalar filter [1/rad^2]. [code]."""
-    slip_dead_zone_rad: float = 0.005
-    """No update while |alpha| is below this [rad]."""
-    slip_max_rad: float = 0.05
-    """No update while |alpha| is above this (saturated tyre) [rad]."""
-    stiffness_min_n_rad: float = 10000.0
-    """Lower bound of the estimate, per tyre [N/rad]."""
-    stiffness_max_n_rad: float = 300000.0
-    """Upper bound of the estimate, per tyre [N/rad]."""
-    initial_scale: float = 1.0
-    """Initial guess as a multiple of the car's nominal stiffness (campaigns sweep it)."""
-    grip_share_max: float = 0.5
-    """No update while an axle uses more than this share of its grip, ``|F_y| > share mu F_z``
-    (with the estimated or assumed mu; ours): there the secant falls with the slip and is no
-    cornering stiffness. Measured: without it, an oscillation under sensor noise drives the slips
-    up, the estimate follows the falling secant down (c_r 63k -> 46k N/rad) and the loop feeds on it."""
-
-    def __post_init__(self) -> None:
-        check_range(self, "forgetting_factor", 0.5, 1.0)
-        check_positive(self, "initial_covariance", "slip_max_rad", "stiffness_min_n_rad", "initial_scale")
-        check_range(self, "grip_share_max", 0.0, 1.0, lo_open=True)
-        check_range(self, "slip_dead_zone_rad", 0.0, self.slip_max_rad)
-        if not self.stiffness_max_n_rad > self.stiffness_min_n_rad:
-            raise ValueError("stiffness_max_n_rad must exceed stiffness_min_n_rad")
 
 
 class StiffnessRLS:
@@ -111,39 +73,6 @@ class StiffnessRLS:
             self.theta[i] = min(max(theta, s.stiffness_min_n_rad), s.stiffness_max_n_rad)
             self.updates[i] += 1
         return self.cf, self.cr
-
-
-@dataclass(frozen=True)
-class FrictionSettings:
-    """Settings of the road-friction estimator (ours; the paper assumes a known road)."""
-
-    enabled: bool = True
-    """Estimate the road's mu online; off keeps the assumed ``nominal.mu``."""
-    sensitivity_min: float = 0.05
-    """An observation counts only where the nominal tyre's axle force at the measured slip would
-    fall by at least this share if the road had 30 % less friction than assumed: in the linear
-    range the force says nothing about the peak [-]."""
-    slip_min_rad: float = 0.01
-    """Slip angles below this carry no usable evidence (noise) [rad]."""
-    gain: float = 0.3
-    """Share of the gap to each observation the estimate moves by [-]."""
-    recovery_time_s: float = 20.0
-    """Without evidence the estimate returns to the assumed mu with this time constant [s]: a road
-    that stops showing its limit may have become drier, and only the limit itself can say."""
-    mu_min: float = 0.1
-    """Lower bound of the estimate [-]."""
-    plan_margin: float = 0.15
-    """The planner and the MPC take the estimate only once it is this share below the assumed mu
-    [-]: the tyre model's own error (measured: the estimate dips 9 % below the truth on the dry
-    general run) must not slow a car on a road that is as assumed."""
-    longitudinal_accel_max_mps2: float = 4.0
-    """Only while |a_x| is below this [m/s^2]: in harder braking the ABS and the brake split make
-    the longitudinal share of each axle's grip too uncertain to separate from the road's."""
-
-    def __post_init__(self) -> None:
-        check_range(self, "sensitivity_min", 0.0, 1.0)
-        check_range(self, "plan_margin", 0.0, 0.9)
-        check_positive(self, "slip_min_rad", "gain", "recovery_time_s", "mu_min", "longitudinal_accel_max_mps2")
 
 
 @njit(cache=True)

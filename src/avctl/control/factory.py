@@ -1,17 +1,19 @@
-"""One factory builds the controller a run asks for, from its configuration.
+"""The factory: the controller and the planner a run asks for, from its configuration.
 
 Everything is designed on the nominal car and the assumed friction (``[nominal]``), never on the
 plant's truth. ``run.controller`` (or ``simulate(controller=...)``) names the steering law: a
 built-in (``e-mpc``, ``mpc``, ``pure-pursuit``, ``stanley``, ``lqr``) or a plugin
-(`avctl.control.plugins`). A plugin, or an object passed from Python, may be a
+(`avctl.plugins`). A plugin, or an object passed from Python, may be a
 `LateralLaw` (steering inside the coordinated controller), a
 `LongitudinalLaw` (pedals, with the E-MPC steering), or a whole
-`Controller`.
+`Controller`. ``run.planner`` names the planner (:func:`build_planner`): ``lane``, ``frenet``,
+``reactive`` or a plugin `~avctl.planning.interfaces.Planner`.
 """
 
 from __future__ import annotations
 
 import inspect
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
@@ -25,17 +27,20 @@ from avctl.control.lateral import MPCSteering, mpc_settings_for, steering_limits
 from avctl.control.longitudinal import SpeedControl
 from avctl.control.observer import Observer
 from avctl.control.pid import SpeedPID
-from avctl.control.plugins import load_plugin
 from avctl.control.pose_filter import PoseFilter
 from avctl.control.speed_planner import SpeedPlanner, SteeringDemand
 from avctl.control.stability import SteeringLimits, understeer_gradient
 from avctl.errors import ConfigError
+from avctl.planning.frenet import CarModel, FrenetPlanner, RoadSpeed
+from avctl.planning.interfaces import Planner, PlannerSetup
+from avctl.planning.lane import LanePlanner
+from avctl.plugins import load_plugin
 from avctl.road.scenario import Scenario
 from avctl.vehicle.params import VehicleParams
 from avctl.vehicle.tire import nominal_cornering_stiffness
 
 if TYPE_CHECKING:
-    from avctl.sim.run_config import RunConfig
+    from avctl.settings.run import RunConfig
 
 
 @dataclass(frozen=True)
@@ -103,7 +108,7 @@ def controller_name(obj: object) -> str:
     return name if isinstance(name, str) and name else type(obj).__name__
 
 
-def _instantiate(cls: type, setup: ControllerSetup, spec: str) -> object:
+def _instantiate(cls: type, setup: object, spec: str, kind: str = "controller") -> object:
     """``cls(setup)`` when its constructor takes a required argument, else ``cls()``."""
     try:
         params = inspect.signature(cls).parameters.values()
@@ -115,7 +120,7 @@ def _instantiate(cls: type, setup: ControllerSetup, spec: str) -> object:
     except ConfigError:
         raise
     except Exception as exc:  # the user's constructor: say whose it is
-        raise ConfigError(f"controller {spec}: building it failed: {type(exc).__name__}: {exc}") from exc
+        raise ConfigError(f"{kind} {spec}: building it failed: {type(exc).__name__}: {exc}") from exc
 
 
 def _resolve(spec: Any, setup: ControllerSetup) -> object:
@@ -201,3 +206,70 @@ def coordinated(
         ts,
     )
     return CoordinatedController(scenario.path, observer, speed, lateral, configured_limits(cfg), name)
+
+
+def default_planner(scenario: Scenario) -> str:
+    """The planner a run without ``run.planner`` gets: ``frenet`` on a CommonRoad file (its lanes,
+    traffic and goal), ``lane`` elsewhere."""
+    return "frenet" if scenario.source is not None else "lane"
+
+
+def build_planner(scenario: Scenario, cfg: RunConfig, planner: Any = None) -> Planner:
+    """The planner of a run: ``planner`` (a name, a plugin spec, a class or an object), or
+    ``cfg.run.planner`` (unset: :func:`default_planner`)."""
+    spec = planner if planner is not None else (cfg.run.planner or default_planner(scenario))
+    if isinstance(spec, str) and spec in PLANNERS:
+        return PLANNERS[spec](scenario, cfg)
+    setup = PlannerSetup(scenario, cfg, cfg.nominal.vehicle, cfg.sim.sample_time_s)
+    obj = load_plugin(spec, "planner") if isinstance(spec, str) else spec
+    if isinstance(obj, type):
+        obj = _instantiate(obj, setup, spec if isinstance(spec, str) else obj.__name__, "planner")
+    if not callable(getattr(obj, "plan", None)):
+        raise ConfigError(f"planner {controller_name(obj)}: has no plan(observation) method")
+    if not callable(getattr(obj, "reset", None)):
+        obj = _Resettable(obj)
+    return obj
+
+
+def _lane(scenario: Scenario, cfg: RunConfig) -> Planner:
+    return LanePlanner(scenario, cfg.planning.horizon_s, cfg.planning.step_s)
+
+
+def car_model(scenario: Scenario, cfg: RunConfig) -> CarModel:
+    """What the sampling planner knows of the car: the nominal car's steering, the friction the
+    controller assumes, and the footprint to keep clear: the nominal car's, and on a CommonRoad
+    file also the rectangle CommonRoad's checker collides for the car its solution names (centred
+    on the reference point the solution writes)."""
+    car = cfg.nominal.vehicle
+    front = car.cg_to_front_axle_m + car.front_overhang_m
+    rear, half_width = car.length_m - front, 0.5 * car.width_m
+    if scenario.source is not None:
+        from avctl.vehicle.commonroad import outline
+
+        length, width = outline(cfg.plant.commonroad_vehicle)
+        front, rear, half_width = max(front, 0.5 * length), max(rear, 0.5 * length), max(half_width, 0.5 * width)
+    lock = math.tan(car.steer_max_rad) / car.wheelbase_m
+    return CarModel(car.wheelbase_m, lock, car.steer_rate_max_rad_s / car.wheelbase_m, front, rear, half_width,
+                    cfg.nominal.mu, car.throttle_time_constant_s)  # fmt: skip
+
+
+def _frenet(scenario: Scenario, cfg: RunConfig) -> Planner:
+    speeds = nominal_planner(scenario, cfg)
+    road = RoadSpeed(speeds.s, speeds.v_corner, speeds.v_limit)
+    gap = (cfg.follow.standstill_m, cfg.follow.time_gap_s)
+    car = car_model(scenario, cfg)
+    return FrenetPlanner(scenario, cfg.planning, car, road, gap, cfg.sim.end_at_goal, cfg.sim.road_end_margin_m)
+
+
+def _reactive(scenario: Scenario, cfg: RunConfig) -> Planner:
+    from avctl.planning.reactive import ReactivePeer
+
+    return ReactivePeer(PlannerSetup(scenario, cfg, cfg.nominal.vehicle, cfg.sim.sample_time_s))
+
+
+PLANNERS: dict[str, Callable[[Scenario, RunConfig], Planner]] = {
+    "lane": _lane,
+    "frenet": _frenet,
+    "reactive": _reactive,
+}
+"""The built-in planners by name (``reactive`` needs its extra: ``pip install 'avctl[reactive]'``)."""

@@ -30,9 +30,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from avctl.config import check_positive
 from avctl.road.path import Path
 from avctl.road.traffic import RoadUser, Traffic
+from avctl.settings.control import FollowSettings
 
 STANDING_LEAD_MPS = 0.5
 """A lead slower than this is treated as standing [m/s]."""
@@ -49,43 +49,6 @@ VEHICLE_PREVIEW_S = 1.0
 pulls into the car's way, not the whole of a pedestrian's preview (see :meth:`Follower._crossing`)."""
 FINAL_APPROACH_DECEL_MPS2 = 0.5
 """Deceleration of the last metres up to a standing lead [m/s^2] (a gentle stop)."""
-
-
-@dataclass(frozen=True)
-class FollowSettings:
-    """Settings of the following policy."""
-
-    enabled: bool = True
-    """Follow the road user ahead (when the scenario has other road users)."""
-    time_gap_s: float = 1.8
-    """Time gap T kept to the lead [s] (the two-second rule, less a little, as ACC systems offer)."""
-    standstill_m: float = 2.0
-    """Gap d_0 kept behind a standing lead [m]."""
-    gap_time_constant_s: float = 2.0
-    """Time tau in which a gap error is closed [s]."""
-    comfort_decel_mps2: float = 2.5
-    """Deceleration b the stopping bound plans with [m/s^2]."""
-    gap_recovery_decel_mps2: float = 1.0
-    """Fastest fall of the followed speed that the gap's correction alone asks for [m/s^2]."""
-    corridor_margin_m: float = 0.3
-    """A road user counts as in the car's way when its footprint comes within half the car's
-    width plus this of the path [m]."""
-    lookahead_m: float = 150.0
-    """Road users farther along the path than this are ignored [m]."""
-    preview_s: float = 3.0
-    """A pedestrian's or cyclist's trajectory is read this far ahead for a crossing [s]."""
-
-    def __post_init__(self) -> None:
-        check_positive(
-            self,
-            "time_gap_s",
-            "standstill_m",
-            "gap_time_constant_s",
-            "comfort_decel_mps2",
-            "gap_recovery_decel_mps2",
-            "lookahead_m",
-            "preview_s",
-        )
 
 
 @dataclass(frozen=True)

@@ -9,6 +9,11 @@ previewed by the pedal lag, or, when a cap governs, the cap's own rate of fall; 
 filtered (``pid.feedforward_filter_s``). A
 :class:`~avctl.control.interfaces.LongitudinalLaw` (the PID of eq. 16 by default) turns it into
 throttle and brake.
+
+Following a timed plan (:meth:`SpeedControl.follow`), the reference is the plan's speed in time
+and its feed-forward the plan's acceleration a pedal lag ahead: the planner has already done the
+following, the goal's timing and the stops; only the stop before the end of the mapped road still
+caps it (a plan that has run out must not overrun the map).
 """
 
 from __future__ import annotations
@@ -19,6 +24,7 @@ from avctl.control.following import Follower
 from avctl.control.interfaces import LongitudinalContext, LongitudinalLaw, StepInfo
 from avctl.control.pid import lag_share
 from avctl.control.speed_planner import SpeedPlanner
+from avctl.planning.interfaces import Plan
 from avctl.road.scenario import Scenario
 from avctl.vehicle.plant import Measurement
 
@@ -55,6 +61,7 @@ class SpeedControl:
     def reset(self) -> None:
         self.law.reset()
         self.follower.reset()
+        self.plan: Plan | None = None
         if self.planner.mu != self.mu_assumed:
             self.planner.replan(self.mu_assumed)
         self._v_ref_prev: float | None = None
@@ -62,6 +69,10 @@ class SpeedControl:
         self._v_plan_prev: float | None = None
         self._replanned = False
         self._a_ff: float | None = None
+
+    def follow(self, plan: Plan) -> None:
+        """Follow ``plan``'s speed in time when it is timed (else the speed policy above)."""
+        self.plan = plan if plan.timed else None
 
     def plan_with(self, mu: float) -> None:
         """Re-plan when the planning friction has moved by ``REPLAN_MU_CHANGE`` since the last plan."""
@@ -86,6 +97,11 @@ class SpeedControl:
         capped so that a goal on the path with a time window is not reached early (never a reason to
         go faster than planned), and by the following policy behind the road user ahead."""
         v = max(m.vx_mps, 0.0)
+        lead = self.follower.lead(t, s, m.vx_mps)
+        if lead is not None:  # logged under any plan; a timed plan has already made room for it
+            info.lead_id, info.lead_gap_m, info.lead_speed_mps = lead.user.id, lead.gap_m, lead.speed_mps
+        if self.plan is not None:
+            return self._planned(t, s, v)
         v_plan = self.planner.speed(t, s)
         if self._replanned and self._v_plan_prev is not None:
             # A re-plan (a new friction estimate) moves the whole profile at once: the reference
@@ -107,16 +123,11 @@ class SpeedControl:
                 last = v if self._goal_cap is None else self._goal_cap
                 self._goal_cap = max(on_time, last - self.planner.settings.decel_max_mps2 * self.ts)
                 v_ref = min(v_ref, self._goal_cap)
-        if self.stop_s is not None:
-            # The end of the mapped road: stopped before it at the planned deceleration, read a
-            # pedal lag ahead (a car that starts too close to stop so is braked harder: the cap's
-            # own rate of fall, below).
-            room = max(self.stop_s - s - v * self.preview_s, 0.0)
-            v_ref = min(v_ref, math.sqrt(2.0 * self.planner.settings.decel_max_mps2 * room))
-        lead = self.follower.lead(t, s, m.vx_mps)
+        # The end of the mapped road: stopped before it (a car that starts too close to stop so is
+        # braked harder: the cap's own rate of fall, below).
+        v_ref = min(v_ref, self._stop_cap(s, v))
         if lead is not None:
             v_ref = min(v_ref, self.follower.speed(lead, m.vx_mps, self.ts))
-            info.lead_id, info.lead_gap_m, info.lead_speed_mps = lead.user.id, lead.gap_m, lead.speed_mps
         v_prev, self._v_ref_prev = self._v_ref_prev, v_ref
         if v_ref < v_plan:
             # A cap governs: its own rate of fall, from the last step (a cap that starts now is a
@@ -128,3 +139,21 @@ class SpeedControl:
         v_ahead = v_plan if ahead == 0.0 else self.planner.speed(t + ahead, s + v * ahead)
         v_after = self.planner.speed(t + ahead + self.ts, s + v * (ahead + self.ts))
         return v_ref, (v_after - v_ahead) / self.ts
+
+    def _stop_cap(self, s: float, v: float) -> float:
+        """The speed from which the car still stands before the end of the mapped road, braking at
+        the planner's deceleration, read a pedal lag ahead [m/s] (inf without one)."""
+        if self.stop_s is None:
+            return math.inf
+        room = max(self.stop_s - s - v * self.preview_s, 0.0)
+        return math.sqrt(2.0 * self.planner.settings.decel_max_mps2 * room)
+
+    def _planned(self, t: float, s: float, v: float) -> tuple[float, float]:
+        """A timed plan's speed at ``t`` and its acceleration a pedal lag ahead. The end of the
+        mapped road is the plan's business: a timed plan knows where the run ends (measured: capped
+        here as well, the car braked for the road's end beyond a goal that would end the run first,
+        and a car from behind ran into it); the referee ends a run that drives past it."""
+        plan = self.plan
+        assert plan is not None
+        self._v_ref_prev = plan.speed_at(t)
+        return self._v_ref_prev, plan.accel_at(t + self.preview_s)

@@ -33,176 +33,21 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
-from typing import Literal, NamedTuple
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
 
-from avctl.config import check_nonnegative, check_positive
 from avctl.control.dense import matmul, matvec, solve, transpose
 from avctl.control.lpv_model import LX, BicycleParams, model_and_disturbance, scheduled_model
 from avctl.control.qp import QPStatus, solve_qp
 from avctl.control.stability import SteeringLimits, kinematic_sideslip_rad
+from avctl.settings.control import MPCSettings
 from avctl.vehicle.params import GRAVITY_MPS2
 
 INF = 1e30
 Q_FLOOR = 1e-9
 """A trace of identity in the terminal cost's Q keeps it definite."""
-
-
-@dataclass(frozen=True)
-class MPCSettings:
-    """LPV-MPC settings; defaults are Table II (see ``data/controllers`` for the [code] preset)."""
-
-    cost: Literal["standard", "enhanced"] = "enhanced"
-    """Eq. 20 (``standard``, the paper's "MPC") or eq. 25 (``enhanced``, the paper's "E-MPC")."""
-    horizon: int = 9
-    """Prediction horizon N_p [steps]. Table II."""
-    control_horizon: int = 9
-    """Control horizon N_c [steps]; the paper does not give it, we take N_p."""
-    sample_time_s: float = 0.1
-    """Controller sample time T_s [s]. Table II."""
-    q_lateral: float = 35.0
-    """Weight on the lateral error [1/m^2]. Table II, Q = diag(35, 3.25)."""
-    q_heading: float = 3.25
-    """Weight on the heading error [1/rad^2]. Table II."""
-    heading_weight_speed_mps: float = 3.0
-    """Schedule the heading weight with speed, ``q_heading (1 + (v_x / this)^2)`` [m/s] (ours; 0 keeps
-    Table II's constant weight). The heading error is the cross-track rate over v_x
-    (``de_y/dt ~ v_x e_psi``), so a constant heading weight damps the cross-track motion less and
-    less as the speed grows; the scheduled one keeps a cross-track-rate weight at every speed."""
-    q_yaw_rate: float = 0.25
-    """Weight on the yaw rate's deviation from the path's, ``r - v_x kappa`` [s^2/rad^2] (ours; 0 is
-    the paper's cost): damps the yaw motion the output weights leave free."""
-    q_cross_track_rate: float = 1.0
-    """Weight on the cross-track rate ``de_y/dt = v_y + v_x e_psi`` [s^2/m^2] (ours; 0 is the
-    paper's cost). Unlike a heading weight it does not fight the side slip a car has in a steady
-    bend (there the heading error is ``-beta`` but the cross-track rate is zero)."""
-    r_steer_rate: float = 1.25
-    """Weight on the steering increment [1/rad^2]. Table II."""
-    beta: float = 2.0
-    """Enhanced cost's decay base: stage j weighs beta^-j. Table II has 3.5; ours is 2.0: with 3.5
-    the stage weights fall by 43 within three steps, the cost sees little beyond the steering lag
-    and the closed loop's fast mode is damped at 0.33-0.45 above 15 m/s; with 2.0 at >= 0.52 over
-    the whole grid of ``benchmarks/mpc_damping.py`` (with this cost's other weights), and the
-    paper's runs are as accurate or more (docs/robustness.md)."""
-    rho: float = 15.0
-    """Enhanced cost's quadratic slack weight. Table II."""
-    rho_linear: float = 1000.0
-    """Enhanced cost's linear slack weight (exact penalty; ours, see the module doc)."""
-    slack_max: float = 0.5
-    """Upper bound of the slack eps, as a share of each softened bound (Table II's epsilon; ours:
-    the rows are scaled by their bounds, so that one slack means the same for the side-slip
-    velocity, the lateral error and the yaw rate)."""
-    steer_max_rad: float = math.pi / 6
-    """|u| bound of eq. 23 [rad]. Table II."""
-    steer_step_max_rad: float = math.pi / 12
-    """|du| bound of eq. 22, per step [rad]. Table II."""
-    sideslip_steer_bound: bool = True
-    """Tighten the steering bound by eq. 15 at the current speed (where it applies: see
-    ``sideslip_free_lateral_accel_mps2``)."""
-    sideslip_free_lateral_accel_mps2: float = 4.0
-    """Eq. 15 applies only where the steering it allows would turn the car harder than this
-    [m/s^2]; below that speed (about 7 m/s) the bound rises to the steering that turns the car at
-    this lateral acceleration, up to the car's lock (:mod:`avctl.control.stability`). 0 applies
-    eq. 15 at every speed (the paper). Ours: 4 m/s^2 is brisk urban cornering, well inside a dry
-    road's grip; at the paper's speeds it changes nothing."""
-    lateral_error_max_m: float = 1.0
-    """State constraint on the lateral error [m] (eq. 24; the paper gives no limits)."""
-    sideslip_state_bound: bool = True
-    """State constraint |v_y| <= v_x tan(beta_max) (eq. 13 on the model's state)."""
-    yaw_rate_friction_share: float = 0.0
-    """State constraint |r| <= share mu g / v_x (0 disables). The paper gives no limits for eq. 24;
-    this one keeps the plan within the tyres' grip (as in envelope control, Beal and Gerdes 2013):
-    measured on ``s_bend_wet.toml`` (0.3 m initial offset, mu 0.6): the E-MPC with the exact
-    steering lag loses control without it and holds with 0.9; with its default (rate-limited)
-    steering model it holds without it."""
-    discretisation: Literal["zoh", "euler"] = "zoh"
-    """Exact zero-order hold, or the paper's forward Euler."""
-    steering_lag_s: float = 0.0
-    """Steering actuator lag in the prediction model [s]; 0 is the paper's model (the command is
-    applied at once). With ``match_actuator`` the coordinator sets it (``steering_lag_model``)."""
-    match_actuator: bool = True
-    """Make the MPC know the car's steering actuator (ours): its rate limit caps
-    ``steer_step_max_rad`` and its lag enters the model (``with_steering_lag``). Measured: with the
-    paper's instant-steering model both costs go unstable on a 0.05 s, 1 rad/s actuator, and a du
-    bound above the actuator's rate turns a 0.3 m initial offset into a limit cycle."""
-    steering_lag_model: Literal["auto", "exact", "rate-limited"] = "auto"
-    """Which lag ``match_actuator`` puts in the model: the actuator's own time constant
-    (``exact``; ``auto`` is the same, for both costs), or that plus half the ramp of a full,
-    rate-limited step (``rate-limited``, :func:`~avctl.control.lpv_model.rate_limited_lag`: 0.1 s
-    for ours and the CommonRoad BMW). The slower model detunes the loop while the actuator
-    saturates, but in small moves it inverts an actuator slower than the car's: around the
-    unsaturated actuator its linear loop has a real pole beyond -1 at 7.5-20 m/s for both costs
-    (``mismatch_*`` in ``benchmarks/mpc_damping.py``). With the terminal cost, the exact lag holds
-    every case of ``benchmarks/bench_robustness.py``."""
-    min_speed_mps: float = 1.0
-    """The model is scheduled at no less than this speed (it is singular at v_x = 0) [m/s]."""
-    rejoin_lateral_accel_mps2: float = 3.0
-    """A lateral error is closed along a reference whose lateral speed changes by no more than
-    this and reaches no more than ``sqrt(a |e_y|)`` (so that it can stop within ``a``), heading no
-    more than ``REJOIN_HEADING_MAX_RAD`` across the path [m/s^2] (:func:`rejoin_reference`; the
-    lateral bound of eq. 24 widens to a car already beyond it; ours; 0 is the paper's zero reference, which asks
-    for the whole offset at the first step: measured, a 1.5 m offset at 25 m/s then swung the lateral
-    acceleration by +-8.8 m/s^2 and spun the car). Errors of a few centimetres close within a step
-    either way."""
-    disturbance_time_constant_s: float = 0.8
-    """Estimate the lateral and yaw acceleration the model does not predict, with this time
-    constant, and predict with it (offset-free MPC, :mod:`avctl.control.disturbance`) [s]; 0 is off
-    (the paper's MPC). Measured: 0.2 s is the most accurate on our plant (general run 4.6 cm) but
-    on the commonroad-mb plant it falls into a 1.25 Hz limit cycle (DEU_A9 0.53 m, the lane change
-    on mu 0.5 0.26 m), and around tyres 0.6-1.6 x the model's its linear loop is unstable at
-    35 m/s (``tyre_mismatch_spectral_radius`` of ``benchmarks/mpc_damping.py``: 1.34); 0.35-0.6 s
-    still leave DEU_A9 or an ISO 3888-1 cone on that plant; 0.8 s holds every case on both plants
-    (0.94 with that mismatch)."""
-    terminal_weight: Literal["last-stage", "first-stage"] = "first-stage"
-    """What the terminal cost is scaled by: the first stage's weight (beta^-1 for the enhanced
-    cost), or the last one's (beta^-Np, the tail of eq. 25's decay, which is too light to matter:
-    measured, it leaves the E-MPC's closed-loop poles where they were)."""
-    input_decay: bool = False
-    """Enhanced cost: decay the increments' weights as the outputs' (eq. 25, on); off weighs every
-    increment as the first (ours). With eq. 25's decay the later increments cost next to nothing,
-    so they alone meet the terminal cost and the first move stays the greedy one-step answer:
-    measured, the closed loop then keeps its 0.1 damping with or without a terminal cost."""
-    terminal_cost: bool = True
-    """Weigh the last predicted state by the infinite-horizon cost-to-go ``P`` of the model at the
-    current schedule (the stabilising Riccati solution with the same Q and R), scaled by the last
-    stage's weight (beta^-Np for the enhanced cost). Ours, not the paper's: with it the horizon's
-    end no longer cuts the future off, so the loop is stable by construction at every speed,
-    stiffness and steering model (``benchmarks/mpc_damping.py``)."""
-
-    def __post_init__(self) -> None:
-        check_positive(
-            self,
-            "horizon",
-            "control_horizon",
-            "sample_time_s",
-            "steer_max_rad",
-            "steer_step_max_rad",
-            "beta",
-            "min_speed_mps",
-            "lateral_error_max_m",
-        )
-        check_nonnegative(
-            self,
-            "q_lateral",
-            "q_heading",
-            "rho",
-            "rho_linear",
-            "slack_max",
-            "steering_lag_s",
-            "yaw_rate_friction_share",
-            "sideslip_free_lateral_accel_mps2",
-            "rejoin_lateral_accel_mps2",
-            "disturbance_time_constant_s",
-        )
-        if not self.r_steer_rate > 0:
-            raise ValueError(f"r_steer_rate must be > 0 (the QP needs it), got {self.r_steer_rate}")
-        if self.control_horizon > self.horizon:
-            raise ValueError(f"control_horizon ({self.control_horizon}) must not exceed horizon ({self.horizon})")
-        if self.horizon > 100:
-            raise ValueError(f"horizon must be <= 100 steps, got {self.horizon}")
 
 
 class MPCStep(NamedTuple):

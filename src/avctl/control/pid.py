@@ -40,13 +40,12 @@ closed loop through :class:`SpeedPID` and by the swarm tuner's batch simulation 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-from typing import TYPE_CHECKING, Literal
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numba import njit
 
-from avctl.config import check_nonnegative, check_positive
+from avctl.settings.control import PIDSettings
 from avctl.vehicle.dynamics import KernelParams, kernel_params
 from avctl.vehicle.params import GRAVITY_MPS2, VehicleParams
 from avctl.vehicle.powertrain import motor_torque_limit
@@ -64,124 +63,6 @@ STANDING_MPS = 0.05
 """A reference below this speed asks the car to stand [m/s]."""
 STOPPED_MPS = 0.3
 """Below this speed, with a standing reference, the brake holds the car [m/s]."""
-
-
-@dataclass(frozen=True)
-class PIDSettings:
-    """Speed PID gains and the pedal logic.
-
-    The gains' units follow the mode: in ``production`` the output is an acceleration [m/s^2], so
-    Kp is in 1/s, Ki in 1/s^2, Kd dimensionless; in ``paper`` it is the signed pedal (throttle
-    share above zero, minus the brake pressure in MPa below), Kp in 1/(m/s) and so on. The paper
-    mode's gains for the paper's runs ship in ``data/controllers`` and load only in that mode.
-    """
-
-    mode: Literal["production", "paper"] = "production"
-    """``production``: feed-forward, acceleration and jerk limits, nominal-model pedal map with a
-    coasting band and hysteresis, standstill hold. ``paper``: eq. 16 straight to the pedals."""
-    kp: float = 2.419703
-    """Proportional gain (units: see above). Production default: improved PSO on the comfort
-    objective over both paper runs' profiles at once, seed 0, with the feed-forward filter:
-    ``avctl tune-pid paper-lane-change paper-general --seed 0``."""
-    ki: float = 0.05
-    """Integral gain; the production search keeps it >= 0.05 1/s^2 so that a grade or a heavier car
-    than the nominal leaves no steady speed error (the two paper runs alone would drop it)."""
-    kd: float = 0.936766
-    """Derivative gain."""
-    derivative_filter_s: float = 0.1
-    """Time constant of the derivative's first-order filter [s]. Assumed."""
-    feedforward_gain: float | None = None
-    """Gain on the planner's acceleration; unset means 1 in production (the acceleration itself)
-    and 0 in paper mode (the paper's setup, where it would be in pedal per m/s^2)."""
-    feedforward_preview_s: float | None = None
-    """How far ahead the feed-forward reads the planned acceleration [s]: unset means the nominal
-    car's throttle lag in production (the pedal's delay, compensated), 0 in paper mode."""
-    feedforward_filter_s: float = 0.3
-    """Production: time constant of a first-order filter on the feed-forward acceleration [s]
-    (0: none). The planned acceleration steps between the passes' limits, and read through the
-    preview of a capped profile it jumps; filtered, the lane change's speed MSE falls from 0.0198
-    to 0.0143 and the general run's pedal reversals from 26 to 20 (measured 0.2-0.4 s alike)."""
-    brake_max_mpa: float = 5.0
-    """Brake pressure at the negative saturation [MPa]. [code]."""
-    accel_max_mps2: float = 3.0
-    """Production: largest acceleration demand [m/s^2]."""
-    decel_max_mps2: float = 10.0
-    """Production: largest deceleration demand [m/s^2]: a full stop on a dry road, ABS holding the
-    tyres at their peak (at 8 m/s^2 the car rear-ends a braking lead the paper's PID stops behind)."""
-    jerk_max_mps3: float = 3.0
-    """Production: largest rate of rise of the wheel force a pedal command leads to, over the mass
-    [m/s^3] (applying the throttle, releasing the brake). At 2 m/s^3 the lane change's speed MSE
-    is twice the paper's."""
-    brake_jerk_max_mps3: float = 3.0
-    """Production: the same for a falling wheel force (releasing the throttle, applying the brake)."""
-    emergency_decel_mps2: float = 5.0
-    """Production: a demand for more deceleration than this applies the brake without jerk limit
-    [m/s^2]."""
-    coast_band_mps2: float = 0.3
-    """Production: half-width of the coasting band, as an acceleration [m/s^2]."""
-    standstill_brake_mpa: float = 1.0
-    """Production: brake pressure holding the car at a standstill [MPa] (holds it on a 30 % grade)."""
-
-    def __post_init__(self) -> None:
-        if self.mode not in ("production", "paper"):
-            raise ValueError(f"mode must be 'production' or 'paper', got {self.mode!r}")
-        check_nonnegative(
-            self,
-            "kp",
-            "ki",
-            "kd",
-            "derivative_filter_s",
-            "coast_band_mps2",
-            "standstill_brake_mpa",
-            "feedforward_filter_s",
-        )
-        for name in ("feedforward_gain", "feedforward_preview_s"):
-            if getattr(self, name) is not None:
-                check_nonnegative(self, name)
-        check_positive(
-            self,
-            "brake_max_mpa",
-            "accel_max_mps2",
-            "decel_max_mps2",
-            "jerk_max_mps3",
-            "brake_jerk_max_mps3",
-            "emergency_decel_mps2",
-        )
-
-    @property
-    def ff_gain(self) -> float:
-        """The feed-forward gain in effect."""
-        if self.feedforward_gain is not None:
-            return self.feedforward_gain
-        return 1.0 if self.mode == "production" else 0.0
-
-    @property
-    def ff_filter_s(self) -> float:
-        """The feed-forward filter's time constant in effect [s] (none in paper mode)."""
-        return self.feedforward_filter_s if self.mode == "production" else 0.0
-
-    def preview_s(self, car: VehicleParams) -> float:
-        """The feed-forward's preview in effect [s], for the nominal ``car``."""
-        if self.feedforward_preview_s is not None:
-            return self.feedforward_preview_s
-        return car.throttle_time_constant_s if self.mode == "production" else 0.0
-
-    def law(self) -> np.ndarray:
-        """The production law's numbers, in :func:`production_step`'s order."""
-        return np.array(
-            [
-                self.derivative_filter_s,
-                self.ff_gain,
-                self.accel_max_mps2,
-                self.decel_max_mps2,
-                self.jerk_max_mps3,
-                self.brake_jerk_max_mps3,
-                self.emergency_decel_mps2,
-                self.coast_band_mps2,
-                self.standstill_brake_mpa,
-                self.brake_max_mpa,
-            ]
-        )
 
 
 @njit(cache=True)

@@ -30,55 +30,12 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from avctl.config import check_positive, check_range
 from avctl.road.scenario import Scenario
+from avctl.settings.control import PlannerSettings
 from avctl.vehicle.params import GRAVITY_MPS2
 
 V_CAP_MPS = 70.0
 """Speed limit used where eq. 12 gives none (straight road, or a bank steeper than friction) [m/s]."""
-
-
-@dataclass(frozen=True)
-class PlannerSettings:
-    """Speed planner settings."""
-
-    enabled: bool = True
-    """Apply the curvature limit; off leaves the scenario's reference as it is."""
-    friction_utilisation: float = 0.75
-    """Share of the assumed mu (``nominal.mu``) that eq. 12 may use [-]. 1 is eq. 12 at the friction
-    limit, which leaves the tyres no reserve for steering corrections or braking in the bend
-    (measured: the general run leaves the road at 1.0 and at 0.9 of mu 0.95); 0.75 of the assumed
-    dry road is the 0.76 g the planner has used since it planned at 0.8 of the scenario's 0.95."""
-    accel_max_mps2: float = 1.5
-    """Longitudinal acceleration allowed by the forward pass [m/s^2]; a comfort value (ours)."""
-    decel_max_mps2: float = 2.0
-    """Deceleration allowed by the backward pass [m/s^2]; a comfort value (ours). Measured on the
-    general run: 3.0 needs brake steps the 0.45 s brake lag turns into a 2x larger speed MSE."""
-    preview_s: float = 1.0
-    """The cap is read this far ahead of the car (at its speed), so that the pedal lags (0.75 s and
-    0.45 s) have the speed down when the bend arrives [s]."""
-    lateral_accel_max_mps2: float = 7.5
-    """Cap on the planned lateral acceleration ``v^2 |kappa|`` [m/s^2] (ours), whatever the assumed
-    friction: 7.5 m/s^2 is the edge of a sporty driver's envelope, just above what eq. 12 plans on
-    the assumed dry road (0.75 g), so the paper's runs keep their speeds. Lower it for comfort
-    (4 m/s^2 is brisk urban driving): on the general run 6 m/s^2 tracks 14x tighter (0.016 m)
-    and follows the paper's speed reference 50 % worse (speed MSE 0.023)."""
-    steer_utilisation: float = 0.85
-    """Share of the steering bound the steady-state steering of a bend may use [-]; the rest is
-    for corrections (ours)."""
-    steer_rate_utilisation: float = 0.7
-    """Share of the actuator's steering rate that following the path's changing curvature may
-    use [-] (ours)."""
-    min_speed_mps: float = 1.0
-    """The caps never plan below this speed [m/s]; where even this needs more than the car can
-    steer, the path is beyond the car (see :func:`avctl.road.path.Path.tighter_than`)."""
-
-    def __post_init__(self) -> None:
-        check_range(self, "friction_utilisation", 0.0, 1.0, lo_open=True)
-        check_positive(self, "accel_max_mps2", "decel_max_mps2", "lateral_accel_max_mps2", "min_speed_mps")
-        check_range(self, "preview_s", 0.0, 10.0)
-        check_range(self, "steer_utilisation", 0.0, 1.0, lo_open=True)
-        check_range(self, "steer_rate_utilisation", 0.0, 1.0, lo_open=True)
 
 
 @dataclass(frozen=True)
@@ -243,6 +200,9 @@ class SpeedPlanner:
         limit = np.minimum(curvature_speed_limit(self._kappa, mu_used, self._bank), self._other_limit)
         passes = (self.settings.accel_max_mps2, self.settings.decel_max_mps2, self._kappa, mu_used * GRAVITY_MPS2)
         self.v_road = limit_accelerations(self.s, limit, *passes)
+        # The same braked into before each bend, but left at whatever acceleration the friction
+        # circle allows: the cap a planner that samples its own accelerations checks against.
+        self.v_corner = limit_accelerations(self.s, limit, math.inf, *passes[1:])
         self.v_limit = self.v_road
         if self._reference is not None:
             self.v_limit = limit_accelerations(self.s, np.minimum(self.v_road, self._reference), *passes)

@@ -48,6 +48,7 @@ from typing import Any
 import numpy as np
 
 from avctl.errors import ConfigError, ScenarioError
+from avctl.road.lanes import DEFAULT_LANE_WIDTH_M, LaneMap
 from avctl.road.path import Path
 from avctl.road.profile import Profile
 from avctl.road.scenario import KPH, Scenario, StartState
@@ -84,6 +85,8 @@ GOAL_PAST_M = 10.0
 """The path runs on this far past such a goal's centre, along its orientation [m]."""
 GOAL_ON_PATH_M = 3.5
 """A goal region whose centre lies within this of the path is on the route (a lane's width) [m]."""
+ONWARD_M = 50.0
+"""The route runs on along the map past its last lanelet this far, where the map goes on [m]."""
 ROUTE_HEADING_MAX_RAD = math.pi / 4
 """A candidate route whose direction where the car meets it differs more runs across the car."""
 ROUTE_DECEL_MPS2 = 3.0
@@ -313,6 +316,41 @@ def _to_goal(
     return np.vstack([kept, _hermite(p0, t0, centre, t1), past])
 
 
+def _turn(lanelet: Any, heading: float) -> float:
+    """How far a lanelet's first 10 m turn from ``heading`` [rad]."""
+    c = np.asarray(lanelet.center_vertices, dtype=float)
+    ahead = c[min(len(c) - 1, int(np.searchsorted(_arc_lengths(c), 10.0)))]
+    return abs(math.remainder(math.atan2(*(ahead - c[0])[::-1]) - heading, 2 * math.pi))
+
+
+def _onward(network: Any, ref_xy: np.ndarray, route_ids: list[int]) -> tuple[np.ndarray, list[int]]:
+    """The route's centre line and lanelets run on along the map's successors, each the one that
+    turns least, for ``ONWARD_M`` or to the end of the map: the road does not end where the route
+    planner's route does (measured: on USA_Peach the route stops 5 m into a goal region that runs
+    on for 60 m, and the car, braking for a road end that is not there, missed the goal's step)."""
+    ids, points = list(route_ids), [ref_xy]
+    end = ref_xy[-1]
+    heading = math.atan2(*(ref_xy[-1] - ref_xy[-2])[::-1])
+    lanelet = network.find_lanelet_by_id(ids[-1])
+    added = 0.0
+    while added < ONWARD_M and lanelet is not None and lanelet.successor:
+        options = [network.find_lanelet_by_id(i) for i in lanelet.successor]
+        options = [o for o in options if o is not None and o.lanelet_id not in ids]
+        if not options:
+            break
+
+        turns = [_turn(o, heading) for o in options]
+        lanelet = options[int(np.argmin(turns))]
+        c = np.asarray(lanelet.center_vertices, dtype=float)
+        if math.hypot(*(c[0] - end)) > 1.0 or len(c) < 2:  # not joined where the route ends
+            break
+        points.append(c[1:])
+        ids.append(int(lanelet.lanelet_id))
+        added += float(_arc_lengths(c)[-1])
+        end, heading = c[-1], math.atan2(*(c[-1] - c[-2])[::-1])
+    return np.vstack(points), ids
+
+
 def _path_points(ref_xy: np.ndarray, start: StartState) -> tuple[np.ndarray, float]:
     """The reference path's points, and where along them the car is on its route [m]: the route's
     centre line from ``BEHIND_START_M`` behind the car's nearest point on it. A car more than
@@ -355,6 +393,103 @@ def _speed_limit(network: Any, lanelet: Any) -> float:
     return min(defaults) if defaults else math.inf
 
 
+LANE_STEP_M = 1.0
+"""Station spacing of a file's lane map [m]."""
+NEIGHBOURS_MAX = 3
+"""Same-direction neighbours walked on each side of a route lanelet."""
+
+
+def _offsets(path: Path, vertices: np.ndarray, s_guess: float, window_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """(stations, signed offsets) of polyline ``vertices`` on ``path``, sorted by station, searched
+    within ``window_m`` of ``s_guess``."""
+    s, d = np.empty(len(vertices)), np.empty(len(vertices))
+    for i, (x, y) in enumerate(vertices):
+        p = path.project(float(x), float(y), s_guess=s_guess, back_m=window_m, ahead_m=window_m)
+        s[i], d[i] = p.s_m, p.lateral_error_m
+    order = np.argsort(s)
+    return s[order], d[order]
+
+
+def _neighbours(network: Any, lanelet: Any, side: str) -> list[Any]:
+    """The lanelets beside ``lanelet`` on ``side`` ("left" or "right") that run its way, nearest first."""
+    out, current = [], lanelet
+    for _ in range(NEIGHBOURS_MAX):
+        nxt = getattr(current, f"adj_{side}")
+        if nxt is None or not getattr(current, f"adj_{side}_same_direction"):
+            break
+        current = network.find_lanelet_by_id(nxt)
+        if current is None or current in out or current is lanelet:
+            break
+        out.append(current)
+    return out
+
+
+def _lane_map(network: Any, route_ids: list[int], path: Path) -> LaneMap:
+    """The file's lanes along ``path`` (:class:`~avctl.road.lanes.LaneMap`): at each station the
+    route's lanelet that runs under the path, its neighbours that run the same way (their centres
+    and outer boundaries, projected on the path), the corridor never narrower than a lane around
+    the path itself (a start that joins the route, a goal off the lanelets)."""
+    stations = np.arange(0.0, path.length_m + LANE_STEP_M, LANE_STEP_M)
+    half = 0.5 * DEFAULT_LANE_WIDTH_M
+    geometry: dict[int, Any] = {}
+
+    def lanelet_offsets(lanelet: Any, s_guess: float, window: float) -> Any:
+        if lanelet.lanelet_id not in geometry:
+            geometry[lanelet.lanelet_id] = tuple(
+                _offsets(path, np.asarray(v, dtype=float), s_guess, window)
+                for v in (lanelet.center_vertices, lanelet.left_vertices, lanelet.right_vertices)
+            )
+        return geometry[lanelet.lanelet_id]
+
+    Offsets = tuple[tuple[np.ndarray, np.ndarray], ...]  # centre, left and right boundaries
+    routes: list[tuple[Offsets, list[Offsets], list[Offsets]]] = []
+    s_guess = 0.0
+    for lid in route_ids:
+        lanelet = network.find_lanelet_by_id(lid)
+        if lanelet is None:
+            continue
+        first = np.asarray(lanelet.center_vertices, dtype=float)
+        length = float(np.sum(np.hypot(*np.diff(first, axis=0).T)))
+        start = path.project(
+            float(first[0, 0]), float(first[0, 1]), s_guess=s_guess, back_m=20.0, ahead_m=length + 50.0
+        )
+        window, mid = length + 20.0, start.s_m + 0.5 * length
+        lefts = [lanelet_offsets(n, mid, window) for n in _neighbours(network, lanelet, "left")]
+        rights = [lanelet_offsets(n, mid, window) for n in _neighbours(network, lanelet, "right")]
+        routes.append((lanelet_offsets(lanelet, mid, window), lefts, rights))
+        s_guess = start.s_m + length
+    n_right = max((len(r[2]) for r in routes), default=0)
+    n_left = max((len(r[1]) for r in routes), default=0)
+    centres = np.full((n_right + 1 + n_left, stations.size), np.nan)
+    left, right = np.full(stations.size, half), np.full(stations.size, -half)
+    centres[n_right] = 0.0
+    for j, s in enumerate(stations):
+        best: tuple[float, Offsets, list[Offsets], list[Offsets]] | None = None
+        for own, lefts, rights in routes:
+            cs, cd = own[0]
+            if cs[0] - 0.5 <= s <= cs[-1] + 0.5:
+                d = abs(float(np.interp(s, cs, cd)))
+                if best is None or d < best[0]:
+                    best = (d, own, lefts, rights)
+        if best is None:
+            continue
+        _, own, lefts, rights = best
+        (cs, cd), (ls, ld), (rs, rd) = own
+        centres[n_right, j] = float(np.interp(s, cs, cd))
+        left[j], right[j] = max(float(np.interp(s, ls, ld)), half), min(float(np.interp(s, rs, rd)), -half)
+        for sign, chain in ((1, lefts), (-1, rights)):
+            for k, (centre, lb, rb) in enumerate(chain):
+                ns, nd = centre
+                if not ns[0] - 0.5 <= s <= ns[-1] + 0.5:
+                    break
+                centres[n_right + sign * (k + 1), j] = float(np.interp(s, ns, nd))
+                if sign > 0:
+                    left[j] = max(left[j], float(np.interp(s, *lb)))
+                else:
+                    right[j] = min(right[j], float(np.interp(s, *rb)))
+    return LaneMap(stations, left, right, centres, n_right)
+
+
 def solution_state(
     k: int, x: float, y: float, psi: float, v: float, steering_rad: float = 0.0, yaw_rate: float = 0.0,
     slip: float = 0.0,
@@ -373,11 +508,35 @@ def solution_state(
     )  # fmt: skip
 
 
+def _outer_bounds(goal_state: Any) -> tuple[float, float, float, float, float, float]:
+    """(first step, last step, x min, x max, y min, y max) outside of which a goal state cannot be
+    reached (infinite where it sets no bound)."""
+    ts = getattr(goal_state, "time_step", None)
+    t0, t1 = (float(ts.start), float(ts.end)) if ts is not None and hasattr(ts, "start") else (-math.inf, math.inf)
+    box = (-math.inf, math.inf, -math.inf, math.inf)
+    position = getattr(goal_state, "position", None)
+    if position is not None:
+        try:
+            shapes = getattr(position, "shapes", [position])
+            corners = np.vstack([np.asarray(sh.shapely_object.bounds, dtype=float).reshape(2, 2) for sh in shapes])
+            (x0, y0), (x1, y1) = corners.min(axis=0) - 1e-6, corners.max(axis=0) + 1e-6
+            box = (float(x0), float(x1), float(y0), float(y1))
+        except (AttributeError, ValueError, TypeError):
+            pass  # a shape without a bound: its own test decides
+    return (t0, t1, *box)
+
+
 def _goal(goal_region: Any, dt: float, step0: int) -> Goal:
     """The planning problem's goal as a :class:`~avctl.road.traffic.Goal`: its own test, of the
     state :func:`solution_state` writes, at the file's time steps (``step0`` at run time 0)."""
 
+    # What no state outside of can reach a goal state: its time steps, its region's bounding box
+    # (commonroad-io's own test deep-copies the goal at each call: 1 ms, a step's whole budget).
+    bounds = [_outer_bounds(st) for st in goal_region.state_list]
+
     def reached(k: int, x: float, y: float, psi: float, v: float) -> bool:
+        if not any(t0 <= k <= t1 and x0 <= x <= x1 and y0 <= y <= y1 for t0, t1, x0, x1, y0, y1 in bounds):
+            return False
         try:
             return bool(goal_region.is_reached(solution_state(k, x, y, psi, v)))
         except (AttributeError, ValueError):
@@ -558,9 +717,39 @@ def _cruise_to_arrive(distance_m: float, time_s: float, v0: float, accel: float)
     return v0 + accel * time_s - math.sqrt(disc)
 
 
+NO_LIMIT_MPS = 100.0
+"""The speed limit profile's value where the map posts none [m/s]."""
+
+
+def _lanelet_limits(network: Any, route_ids: list[int], path: Path) -> list[tuple[float, float]]:
+    """(where along the path each route lanelet begins [m], its speed limit [m/s], inf for none)."""
+    out: list[tuple[float, float]] = []
+    for lid in route_ids:
+        lanelet = network.find_lanelet_by_id(lid)
+        first = np.asarray(lanelet.center_vertices, dtype=float)[0]
+        s_at = max(path.project(float(first[0]), float(first[1])).s_m, (out[-1][0] if out else 0.0) + 0.02)
+        if s_at >= path.length_m:
+            break
+        out.append((s_at, _speed_limit(network, lanelet)))
+    return out
+
+
+def _limits(network: Any, route_ids: list[int], path: Path) -> Profile | None:
+    """The posted speed limit along the path (``NO_LIMIT_MPS`` where none), or None when the map
+    posts none anywhere on the route."""
+    pieces = [(s_at, min(limit, NO_LIMIT_MPS)) for s_at, limit in _lanelet_limits(network, route_ids, path)]
+    if not pieces or all(limit >= NO_LIMIT_MPS for _, limit in pieces):
+        return None
+    knots, values = [0.0], [pieces[0][1]]
+    for s_at, limit in pieces[1:]:
+        knots += [s_at - 0.01, s_at]
+        values += [values[-1], limit]
+    return Profile(np.array(knots), np.array(values), "speed limit")
+
+
 def _reference_speed(
     network: Any,
-    route: Any,
+    route_ids: list[int],
     path: Path,
     start: StartState,
     goal: Goal,
@@ -601,13 +790,7 @@ def _reference_speed(
             target = at_goal
     # Each route lanelet's limit, from where it begins along the path.
     knots, values = [0.0], [target]
-    for lid in route.lanelet_ids:
-        lanelet = network.find_lanelet_by_id(lid)
-        limit = _speed_limit(network, lanelet)
-        first = np.asarray(lanelet.center_vertices, dtype=float)[0]
-        s_at = max(path.project(float(first[0]), float(first[1])).s_m, knots[-1] + 0.02)
-        if s_at >= path.length_m:
-            break
+    for s_at, limit in _lanelet_limits(network, route_ids, path):
         knots += [s_at - 0.01, s_at]
         values += [values[-1], min(target, limit)]
     # The goal's speed holds from where the path enters its region (the centre's s when unknown).
@@ -653,7 +836,7 @@ def load_commonroad(
     step0 = int(_exact(getattr(problem.initial_state, "time_step", 0)))
     network = cr.lanelet_network
     route = _route(network, _routing_problem(network, problem, start, file), start, file)
-    ref_xy = np.asarray(route.reference_path, dtype=float)
+    ref_xy, route_ids = _onward(network, np.asarray(route.reference_path, dtype=float), list(route.lanelet_ids))
     goal = _goal(problem.goal, float(cr.dt), step0)
     points, s_on_route = _path_points(ref_xy, start)
     if goal.centre_xy is not None and _off_the_road(network, points, goal.centre_xy):
@@ -663,11 +846,12 @@ def load_commonroad(
             LOG.info("the goal lies off every lanelet: the path leaves the route for it")
             points = leg
     path = _smoothed_path(points, turning_radius_m, file)
-    speed, why = _reference_speed(network, route, path, start, goal, speed_kph, _region_entry_s(problem.goal, path))
+    entry = _region_entry_s(problem.goal, path)
+    speed, why = _reference_speed(network, route_ids, path, start, goal, speed_kph, entry)
     if goal.centre_xy is not None:
         on_path = path.project(*goal.centre_xy)
         if abs(on_path.lateral_error_m) < GOAL_ON_PATH_M:
-            goal = dataclasses.replace(goal, s_m=on_path.s_m)
+            goal = dataclasses.replace(goal, s_m=on_path.s_m, entry_s_m=entry)
     v_min = max(float(np.min(speed.values)), 1.0)
     duration = 1.3 * path.length_m / v_min + 10.0
     if math.isfinite(goal.time_s[1]):
@@ -679,7 +863,7 @@ def load_commonroad(
         description=(
             f"CommonRoad {file.name}"
             + (f", planning problem {problem_id}" if several else "")
-            + f": lanelets {list(route.lanelet_ids)}, {len(traffic)} other road users, "
+            + f": lanelets {route_ids}, {len(traffic)} other road users, "
             f"speed from {why}; goal {goal.description}"
         ),
         path=path,
@@ -691,6 +875,8 @@ def load_commonroad(
         traffic=traffic,
         goal=goal,
         road_end_s=path.length_m,
+        lanes=_lane_map(network, route_ids, path),
+        speed_limit_mps=_limits(network, route_ids, path),
         options_used=("speed_kph",),
         source=(cr, problems, problem.planning_problem_id),
     )

@@ -117,6 +117,28 @@ class Path:
         self.ds = self.s[1] - self.s[0]
         self.points = (x, y)
 
+    @classmethod
+    def from_samples(
+        cls, s: np.ndarray, x: np.ndarray, y: np.ndarray, heading: np.ndarray, curvature: np.ndarray, ds: float = 0.05
+    ) -> Path:
+        """A path from samples of a curve already known along its arc length ``s`` (increasing,
+        from 0) [m]: positions, continuous heading [rad] and curvature [1/m], re-sampled on the
+        uniform table by linear interpolation (a planner's trajectory, whose geometry it computed:
+        no spline fit, a few microseconds)."""
+        s = np.asarray(s, dtype=float)
+        if s.size < 2 or not np.all(np.diff(s) > 0):
+            raise ScenarioError(f"path: {s.size} samples, arc length not increasing")
+        path = cls.__new__(cls)
+        path.length_m = float(s[-1] - s[0])
+        n = max(3, math.ceil(path.length_m / ds) + 1)
+        path.s = np.linspace(0.0, path.length_m, n)
+        q = s[0] + path.s
+        path.x, path.y = np.interp(q, s, x), np.interp(q, s, y)
+        path.heading, path.curvature = np.interp(q, s, heading), np.interp(q, s, curvature)
+        path.ds = path.s[1] - path.s[0]
+        path.points = (np.asarray(x, dtype=float), np.asarray(y, dtype=float))
+        return path
+
     # ---- queries -----------------------------------------------------------------------------
 
     def position(self, s: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
@@ -174,6 +196,26 @@ class Path:
         s, lateral, h = _project(self.s, self.x, self.y, self.heading, lo, hi, float(x), float(y))
         heading_error = 0.0 if psi is None else float(wrap_angle(psi - h))
         return Projection(s, lateral, heading_error)
+
+
+def project_many(path: Path, xs: np.ndarray, ys: np.ndarray, s_guess: float, back_m: float, ahead_m: float
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
+    """:meth:`Path.project` of many points at once, each searched within ``[s_guess - back_m,
+    s_guess + ahead_m]``: (stations, signed offsets, path headings) [m, m, rad]."""
+    lo = max(0, int((s_guess - back_m) / path.ds))
+    hi = min(path.s.size, int((s_guess + ahead_m) / path.ds) + 2)
+    if hi - lo < 2:
+        lo, hi = max(0, path.s.size - 2), path.s.size
+    return _project_many(path.s, path.x, path.y, path.heading, lo, hi, np.asarray(xs, float), np.asarray(ys, float))
+
+
+@njit(cache=True)
+def _project_many(table_s, xs, ys, hs, lo, hi, px, py):  # type: ignore[no-untyped-def]
+    n = px.shape[0]
+    s, d, h = np.empty(n), np.empty(n), np.empty(n)
+    for i in range(n):
+        s[i], d[i], h[i] = _project(table_s, xs, ys, hs, lo, hi, px[i], py[i])
+    return s, d, h
 
 
 def from_curvature(segments: list[tuple[float, float, float]], step_m: float = 0.25) -> Path:

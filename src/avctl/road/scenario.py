@@ -47,6 +47,7 @@ import numpy as np
 
 from avctl.config import check_positive, check_range, from_dict, read_toml
 from avctl.errors import ConfigError, ScenarioError
+from avctl.road.lanes import LaneMap
 from avctl.road.path import Path
 from avctl.road.profile import Profile
 from avctl.road.traffic import Goal, Traffic
@@ -146,6 +147,11 @@ class Scenario:
     road_end_s: float | None = None
     """Where along the path the mapped road ends (a CommonRoad route's end) [m]: the car stops
     with its front before it. None: the path's end is only where the run ends."""
+    lanes: LaneMap | None = None
+    """The lanes along the path, for a planner (a CommonRoad file's lanelets); None: one lane
+    around the path."""
+    speed_limit_mps: Profile | None = None
+    """The posted speed limit along the path [m/s] (inf where none), when the map gives one."""
     source: Any = None
     """What the scenario was read from, for writers that need it (a CommonRoad file's
     ``(scenario, planning problem set, planning problem id)``)."""

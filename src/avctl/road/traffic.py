@@ -101,6 +101,8 @@ class Goal:
     """False for a goal of time alone (to be on the road then)."""
     s_m: float | None = None
     """Where along the reference path the goal region lies, when it lies on it [m]."""
+    entry_s_m: float | None = None
+    """Where along the reference path it enters the goal region, when it does [m]."""
     dt_s: float = 0.1
     """The scenario's time step [s]."""
     step0: int = 0

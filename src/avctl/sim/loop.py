@@ -16,17 +16,19 @@ from typing import Any, Literal
 import numpy as np
 import pandas as pd
 
-from avctl.control.factory import build_controller
+from avctl.control.factory import build_controller, build_planner
 from avctl.control.interfaces import Controller, StepInfo
 from avctl.control.stability import kinematic_sideslip_rad
 from avctl.errors import DivergenceError
+from avctl.planning.prediction import RecordedFutures
 from avctl.road.library import CarShape, load_scenario
 from avctl.road.path import Projection
 from avctl.road.scenario import Scenario
 from avctl.road.traffic import Goal
+from avctl.settings.run import RunConfig, load_run_config
 from avctl.sim.metrics import compute_metrics
+from avctl.sim.replanning import Replanner
 from avctl.sim.result import RunResult
-from avctl.sim.run_config import RunConfig, load_run_config
 from avctl.vehicle.commonroad import CommonRoadPlant
 from avctl.vehicle.plant import Command, Measurement, Plant, PlantInterface
 
@@ -296,18 +298,29 @@ class Referee:
         return {"goal_reached": reached, "time_to_goal_s": self.goal_time}, message
 
 
-def simulate(scenario: Scenario, cfg: RunConfig, controller: Any = None) -> RunResult:
+def simulate(scenario: Scenario, cfg: RunConfig, controller: Any = None, planner: Any = None) -> RunResult:
     """Run a controller on the plant through the scenario: ``controller`` (a name, a plugin spec,
     a law or controller class or object; see :func:`avctl.control.factory.build_controller`), or
-    the configuration's ``run.controller``."""
+    the configuration's ``run.controller``; ``planner`` likewise (see
+    :func:`avctl.control.factory.build_planner`), or ``run.planner``.
+
+    The planner plans every ``planning.replan_s`` (:class:`avctl.sim.replanning.Replanner`); a
+    controller with ``follow(plan)`` tracks the latest plan, and the errors in the trace are
+    against the path it tracks (``route_lateral_m``: the offset from the route's centre line)."""
     plant = make_plant(cfg, np.random.default_rng(cfg.run.seed))
     _place(plant, scenario)
     ctl: Controller = build_controller(scenario, cfg, controller)
+    follow = getattr(ctl, "follow", None)
     ts = cfg.sim.sample_time_s
+    replanner = Replanner(
+        build_planner(scenario, cfg, planner), scenario, RecordedFutures(scenario.traffic),
+        max(1, round(cfg.planning.replan_s / ts)), cfg.planning.budget_s, cfg.planning.horizon_s, cfg.planning.step_s,
+    )  # fmt: skip
     referee = Referee(scenario, cfg)
     rows: list[dict[str, float]] = []
     status, message = "ok", ""
     s_true: float | None = None
+    tracked, s_tracked = scenario.path, None
     # The wall clock starts after the first step, which loads (on a new machine, compiles) the
     # numba kernels: the real-time factor measures the run, not the compiler.
     wall0 = math.nan
@@ -318,15 +331,29 @@ def simulate(scenario: Scenario, cfg: RunConfig, controller: Any = None) -> RunR
         t = k * ts
         meas = plant.measure()
         truth = plant.true_measurement()  # what the logs and metrics see, whatever the sensors say
+        plan = replanner.at(k, t, meas)
+        if plan is not None and follow is not None:
+            follow(plan)
+            if plan.path is not tracked:
+                tracked, s_tracked = plan.path, None
         t0 = time.perf_counter()
         cmd = ctl.step(meas, t)
         step_us = (time.perf_counter() - t0) * 1e6
         info = getattr(ctl, "last", None) or NO_INFO
-        # The truth's own projection (the controller's sees the noisy measurement).
-        proj = scenario.path.project(truth.x_m, truth.y_m, truth.psi_rad, s_guess=s_true)
-        s_true = proj.s_m
-        env = scenario.environment(t, proj.s_m)
-        rows.append(_log_row(t, truth, cmd, info, proj, plant, scenario, env.mu, step_us))
+        # The truth's own projections (the controller's sees the noisy measurement): on the route
+        # (its station: the road and air there) and on the path the controller tracks (the errors).
+        route = scenario.path.project(truth.x_m, truth.y_m, truth.psi_rad, s_guess=s_true)
+        s_true = route.s_m
+        proj = route
+        if tracked is not scenario.path:
+            on = tracked.project(truth.x_m, truth.y_m, truth.psi_rad, s_guess=s_tracked)
+            s_tracked = on.s_m
+            proj = Projection(route.s_m, on.lateral_error_m, on.heading_error_rad)
+        env = scenario.environment(t, route.s_m)
+        row = _log_row(t, truth, cmd, info, proj, plant, scenario, env.mu, step_us)
+        row["route_lateral_m"] = route.lateral_error_m
+        row["plan_us"] = 1e3 * replanner.times_ms[-1] if plan is not None else math.nan
+        rows.append(row)
         end = referee.verdict(t, proj, truth, info)
         if end is not None:
             status, message = end
@@ -339,7 +366,7 @@ def simulate(scenario: Scenario, cfg: RunConfig, controller: Any = None) -> RunR
         advanced += 1
     wall = time.perf_counter() - wall0 if math.isfinite(wall0) else math.nan
     trace = pd.DataFrame(rows)
-    metrics = {**compute_metrics(trace, scenario, cfg.vehicle, ts), **referee.facts}
+    metrics = {**compute_metrics(trace, scenario, cfg.vehicle, ts), **referee.facts, **replanner.metrics()}
     metrics["sim_time_s"] = advanced * ts  # a run that ends at a step has not simulated past it
     goal, message = referee.goal_metrics(status, message, metrics["sim_time_s"])
     metrics.update(goal)
@@ -349,7 +376,7 @@ def simulate(scenario: Scenario, cfg: RunConfig, controller: Any = None) -> RunR
     name = getattr(ctl, "name", None) or type(ctl).__name__
     return RunResult(
         scenario.name, name, status, trace, {"status": status, **metrics}, cfg.to_dict(), message,
-        extras={"scenario": scenario},
+        extras={"scenario": scenario, "plans": replanner.records},
     )  # fmt: skip
 
 

@@ -30,7 +30,7 @@ from avctl.control.mpc import (
     steady_states,
 )
 from avctl.forking import child_succeeded, fork_child, fork_pays
-from avctl.sim.run_config import RunConfig
+from avctl.settings.run import RunConfig
 from avctl.vehicle.dynamics import kernel_params
 
 MPC_LAWS = ("e-mpc", "mpc")

@@ -15,8 +15,8 @@ from avctl.config import dumps_toml
 from avctl.control.factory import nominal_planner
 from avctl.errors import ConfigError
 from avctl.road.scenario import Scenario
+from avctl.settings.run import RunConfig, load_run_config
 from avctl.sim.loop import scenario_for, simulate
-from avctl.sim.run_config import RunConfig, load_run_config
 from avctl.tuning.pid_tuning import (
     DISTANCE_M,
     ENERGY_WH,

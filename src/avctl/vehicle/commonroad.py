@@ -168,6 +168,13 @@ def _std_tyres(x: np.ndarray, accel: float, p: Any) -> tuple[float, float, float
     return _lateral(s_f, alpha_f, 0.0, f_zf, p.tire), _lateral(s_r, alpha_r, 0.0, f_zr, p.tire), -alpha_f, -alpha_r
 
 
+def outline(vehicle_id: int = 2) -> tuple[float, float]:
+    """The length and width of CommonRoad's car ``vehicle_id`` [m] (the rectangle its solution
+    checker collides, centred on the solution's reference point)."""
+    p, _, _ = _load("std", vehicle_id)
+    return float(p.l), float(p.w)
+
+
 def controller_view(car: VehicleParams, vehicle_id: int = 2) -> VehicleParams:
     """Our vehicle parameters with the CommonRoad car's mass, inertia, geometry and steering limits:
     what the controllers know of the car they drive (its data sheet)."""

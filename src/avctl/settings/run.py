@@ -2,7 +2,7 @@
 
 Sections (each a table in a ``--config`` file, each key settable by ``--set section.key=value``)::
 
-    [run]      controller, seed
+    [run]      controller, planner, seed
     [vehicle]  the plant's car: preset = "paper_sedan", then any VehicleParams field to override it
     [nominal]  the controllers' car: preset (default: the [vehicle] preset, or the CommonRoad car's
                data sheet on a CommonRoad plant), any VehicleParams field, and mu, the friction the
@@ -14,7 +14,8 @@ Sections (each a table in a ``--config`` file, each key settable by ``--set sect
     [rls]      RLSSettings
     [friction] FrictionSettings: the online road-friction estimate
     [follow]   FollowSettings: the time gap to the road user ahead
-    [planner]  PlannerSettings
+    [planner]  PlannerSettings: the speed planner (eq. 12)
+    [planning] PlanningSettings: the re-planning and the sampling planner
     [sim]      SimSettings: controller sample time and the run's failure bounds
     [baseline] settings of the classical peers (pure pursuit, Stanley, LQR)
 
@@ -24,7 +25,7 @@ shipped), then the user's file, then ``--set``. The resolved configuration is sa
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from importlib import resources
 from pathlib import Path
 from typing import Any, Literal
@@ -38,21 +39,29 @@ from avctl.config import (
     read_toml,
     to_dict,
 )
-from avctl.control.baselines import BaselineSettings
-from avctl.control.estimation import FrictionSettings, RLSSettings
-from avctl.control.following import FollowSettings
-from avctl.control.mpc import MPCSettings
-from avctl.control.pid import PIDSettings
-from avctl.control.plugins import is_plugin_spec
-from avctl.control.speed_planner import PlannerSettings
 from avctl.errors import ConfigError
+from avctl.plugins import is_plugin_spec
 from avctl.road.scenario import ScenarioOptions
+from avctl.settings.control import (
+    BaselineSettings,
+    FollowSettings,
+    FrictionSettings,
+    MPCSettings,
+    PIDSettings,
+    PlannerSettings,
+    RLSSettings,
+)
+from avctl.settings.planning import PlanningSettings
 from avctl.vehicle.params import VehicleParams, load_vehicle, preset_path
 from avctl.vehicle.plant import PlantSettings
 
 CONTROLLERS = ("e-mpc", "mpc", "pure-pursuit", "stanley", "lqr")
 """The built-in steering laws: the LPV-MPC with eq. 25's cost (``e-mpc``) or eq. 20's (``mpc``),
 and the classical peers."""
+PLANNERS = ("lane", "frenet", "reactive")
+"""The built-in planners: the route's lane at the controller's own speed (``lane``), the sampling
+planner in the route's Frenet frame (``frenet``), and CommonRoad's reactive planner (``reactive``,
+``pip install 'avctl[reactive]'``)."""
 
 
 @dataclass(frozen=True)
@@ -61,17 +70,27 @@ class RunSettings:
 
     controller: str = "e-mpc"
     """A built-in (``CONTROLLERS``) or a plugin: ``FILE.py:CLASS``, ``MODULE:CLASS`` or an entry
-    point of the group ``avctl.controllers`` (:mod:`avctl.control.plugins`)."""
+    point of the group ``avctl.controllers`` (:mod:`avctl.plugins`)."""
     seed: int = 0
     plant: Literal["avctl", "commonroad-mb", "commonroad-std"] = "avctl"
     """The plant that stands in for the car: ours, or CommonRoad's multibody or single-track drift
     model (``pip install avctl[commonroad]``)."""
+    planner: str = ""
+    """What plans the car's way: a built-in (``PLANNERS``) or a plugin (``FILE.py:CLASS``,
+    ``MODULE:CLASS``, an entry point of the group ``avctl.planners``). Unset: ``frenet`` for
+    CommonRoad files (their lanes, traffic and goals), ``lane`` for everything else (so that the
+    paper's runs and the robustness suite drive as the paper does)."""
 
     def __post_init__(self) -> None:
         if self.controller not in CONTROLLERS and not is_plugin_spec(self.controller):
             raise ConfigError(
                 f"run.controller: unknown {self.controller!r} (built-in: {', '.join(CONTROLLERS)}; "
                 "or FILE.py:CLASS, MODULE:CLASS, an avctl.controllers entry point)"
+            )
+        if self.planner and self.planner not in PLANNERS and not is_plugin_spec(self.planner, "planner"):
+            raise ConfigError(
+                f"run.planner: unknown {self.planner!r} (built-in: {', '.join(PLANNERS)}; "
+                "or FILE.py:CLASS, MODULE:CLASS, an avctl.planners entry point)"
             )
 
 
@@ -144,6 +163,7 @@ class RunConfig:
     friction: FrictionSettings = field(default_factory=FrictionSettings)
     follow: FollowSettings = field(default_factory=FollowSettings)
     planner: PlannerSettings = field(default_factory=PlannerSettings)
+    planning: PlanningSettings = field(default_factory=PlanningSettings)
     sim: SimSettings = field(default_factory=SimSettings)
     baseline: BaselineSettings = field(default_factory=BaselineSettings)
     nominal: NominalModel = field(default_factory=NominalModel)
@@ -168,6 +188,7 @@ SECTIONS: dict[str, type] = {
     "friction": FrictionSettings,
     "follow": FollowSettings,
     "planner": PlannerSettings,
+    "planning": PlanningSettings,
     "sim": SimSettings,
     "baseline": BaselineSettings,
 }
@@ -181,9 +202,8 @@ def pid_preset_path(scenario_name: str) -> Path | None:
 
 
 def build_config(data: dict[str, Any], where: str, scenario_name: str | None = None) -> RunConfig:
-    """A :class:`RunConfig` from nested tables; ``where`` names the source in errors; for a
-    CommonRoad file (``scenario_name``), the controllers' car steers within the limits of the car
-    its solution is written for (:func:`_nominal`)."""
+    """A :class:`RunConfig` from nested tables; ``where`` names the source in errors; the planner,
+    unless set, is the scenario's (``scenario_name``: ``frenet`` for a CommonRoad file)."""
     unknown = sorted(set(data) - set(SECTIONS) - {"vehicle", "nominal"})
     if unknown:
         raise ConfigError(f"{where}: unknown section [{unknown[0]}] (known: vehicle, nominal, {', '.join(SECTIONS)})")
@@ -198,8 +218,10 @@ def build_config(data: dict[str, Any], where: str, scenario_name: str | None = N
     base, own, preset = _vehicle_table(data, "vehicle", "paper_sedan", where)
     kwargs["vehicle"] = from_dict(VehicleParams, {**base, **own}, f"{where}: [vehicle]")
     kwargs["vehicle_preset"] = preset
+    kwargs["nominal"] = _nominal(data, preset, kwargs["run"], kwargs["plant"], where)
     commonroad = scenario_name is not None and scenario_name.endswith((".xml", ".pb"))
-    kwargs["nominal"] = _nominal(data, preset, kwargs["run"], kwargs["plant"], where, commonroad)
+    if not kwargs["run"].planner and scenario_name is not None:
+        kwargs["run"] = replace(kwargs["run"], planner="frenet" if commonroad else "lane")
     return RunConfig(**kwargs)
 
 
@@ -222,22 +244,16 @@ def _vehicle_table(
 
 
 def _nominal(
-    data: dict[str, Any], plant_preset: str, run: RunSettings, plant: PlantSettings, where: str, commonroad: bool
+    data: dict[str, Any], plant_preset: str, run: RunSettings, plant: PlantSettings, where: str
 ) -> NominalModel:
     """The controllers' car: ``[nominal]``'s fields over its preset. The preset defaults to the
     plant's; on a CommonRoad plant, to that preset with the CommonRoad car's data sheet (mass,
-    inertia, geometry, steering limits). Never the plant's own ``[vehicle]`` overrides. On a
-    CommonRoad file (``commonroad``), the steering stays within the limits of the CommonRoad car
-    the solution is written for (``plant.commonroad_vehicle``: its checker rejects a trajectory
-    that steers faster, 0.4 rad/s for each of theirs), unless ``[nominal]`` sets them."""
+    inertia, geometry, steering limits). Never the plant's own ``[vehicle]`` overrides."""
     base, own, preset = _vehicle_table(data, "nominal", plant_preset, where, extra=("mu",))
-    data_sheet = run.plant != "avctl" and "preset" not in data.get("nominal", {})
-    if data_sheet or commonroad:
+    if run.plant != "avctl" and "preset" not in data.get("nominal", {}):
         from avctl.vehicle.commonroad import controller_view
 
-        view = to_dict(controller_view(from_dict(VehicleParams, base, where), plant.commonroad_vehicle))
-        steering = {k: view[k] for k in ("steer_max_rad", "steer_rate_max_rad_s")}
-        base = view if data_sheet else {**base, **steering}
+        base = to_dict(controller_view(from_dict(VehicleParams, base, where), plant.commonroad_vehicle))
     car = from_dict(VehicleParams, {**base, **own}, f"{where}: [nominal]")
     mu = data.get("nominal", {}).get("mu", NominalModel.mu)
     return from_dict(NominalModel, {"preset": preset, "mu": mu}, f"{where}: [nominal]", NominalModel(vehicle=car))

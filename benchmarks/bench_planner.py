@@ -1,0 +1,137 @@
+"""The planners on every CommonRoad file in a folder, as a user runs them: ``avctl run FILE.xml
+--planner NAME`` (the E-MPC tracking), judged by CommonRoad's own checker.
+
+Usage: ``python benchmarks/bench_planner.py [FOLDER] [--planners frenet,lane,reactive]
+[--workers N] [--markdown]`` (default folder ``../shared/data/commonroad/``). For each planner:
+``solutions_valid`` (``valid_solution`` accepts ``solution.xml``), ``goals``, ``collisions`` (and
+those with the ego at fault), the time per plan over every plan of every file (``plan_median_ms``,
+``plan_p99_ms``; the first plan of a run, which loads the compiled kernels, left out) and the
+whole runs' real-time factor (simulated time over wall time, re-planning included). The first
+planner's figures head the last line's JSON (the targets: plan median <= 5 ms, p99 <= 20 ms, runs
+at >= 50x real time); ``by_planner`` holds each. Runs one file at a time per worker: pass
+``--workers 1`` on a loaded machine for clean timings.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import json
+import math
+import os
+import sys
+import tempfile
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+DEFAULT_FOLDER = Path(__file__).resolve().parents[2] / "shared" / "data" / "commonroad"
+PEER_BUDGET_S = 5.0
+"""The reactive planner's time budget per plan [s] (ours: ``planning.budget_s``, 0.5 s): it plans
+in pure Python, 0.1-5 s a plan; past the budget the loop drives the last plan or brakes."""
+
+
+def run_file(job: tuple[str, str, str]) -> dict:
+    import contextlib
+    import io
+
+    import pandas as pd
+
+    from avctl.cli import main
+
+    file, planner, out_root = job
+    out = Path(out_root) / planner / Path(file).stem
+    err = io.StringIO()
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(err):
+        extra = ["--set", f"planning.budget_s={PEER_BUDGET_S}"] if planner == "reactive" else []
+        code = main(["run", file, "--planner", planner, "--out", str(out), "--no-figures", *extra])
+    row: dict = {"file": Path(file).stem, "planner": planner, "exit": code, "stderr": err.getvalue().strip()[-300:]}
+    if code != 0 or not (out / "metrics.json").is_file():
+        return row
+    summary = json.loads((out / "metrics.json").read_text())
+    dirs = [out / p["directory"] for p in summary["planning_problems"]] if "planning_problems" in summary else [out]
+    runs = [json.loads((d / "metrics.json").read_text()) for d in dirs]
+    traces = [pd.read_parquet(d / "trace.parquet") for d in dirs]
+    plan_ms = np.concatenate([tr.plan_us.dropna().to_numpy()[1:] / 1e3 for tr in traces])
+    row.update(
+        solution_valid=bool(summary.get("solution_valid")),
+        invalid_reason=str(summary.get("solution_invalid_reason", "")).split(":")[0],
+        goal_reached=all(bool(m.get("goal_reached")) for m in runs),
+        collision=any(m["status"] == "collision" for m in runs),
+        ego_at_fault=any(bool(m.get("ego_at_fault")) for m in runs),
+        status=summary["status"],
+        plan_ms=plan_ms.tolist(),
+        sim_s=sum(m["sim_time_s"] for m in runs),
+        wall_s=sum(m["wall_time_s"] for m in runs if m.get("wall_time_s") is not None),
+        fallbacks=sum(int(m.get("plan_fallbacks", 0)) for m in runs),
+        failures=sum(int(m.get("plan_failures", 0)) for m in runs),
+    )
+    return row
+
+
+def figures(rows: list[dict]) -> dict:
+    done = [r for r in rows if r["exit"] == 0]
+    ms = np.concatenate([np.asarray(r["plan_ms"], dtype=float) for r in done]) if done else np.zeros(0)
+    sim = sum(r["sim_s"] for r in done)
+    wall = sum(r["wall_s"] for r in done)
+    return {
+        "files": len(rows),
+        "exit_nonzero": sum(r["exit"] != 0 for r in rows),
+        "solutions_valid": sum(r["solution_valid"] for r in done),
+        "goals_reached": sum(r["goal_reached"] for r in done),
+        "collisions": sum(r["collision"] for r in done),
+        "collisions_ego_at_fault": sum(r["ego_at_fault"] for r in done),
+        "plans": int(ms.size),
+        "plan_median_ms": float(np.median(ms)) if ms.size else math.nan,
+        "plan_p99_ms": float(np.percentile(ms, 99)) if ms.size else math.nan,
+        "real_time_factor": sim / wall if wall > 0 else math.nan,
+        "plan_fallbacks": sum(r["fallbacks"] for r in done),
+        "plan_failures": sum(r["failures"] for r in done),
+        "valid_files": sorted(r["file"] for r in done if r["solution_valid"]),
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("folder", nargs="?", type=Path, default=DEFAULT_FOLDER)
+    ap.add_argument("--planners", default="frenet,lane,reactive")
+    ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    ap.add_argument("--markdown", action="store_true", help="print the docs' table")
+    args = ap.parse_args()
+    planners = [p.strip() for p in args.planners.split(",") if p.strip()]
+    if "reactive" in planners and importlib.util.find_spec("commonroad_rp") is None:
+        print("reactive: not installed (pip install 'avctl[reactive]'): left out", file=sys.stderr)
+        planners.remove("reactive")
+    files = sorted(str(p) for p in args.folder.glob("*.xml"))
+    with tempfile.TemporaryDirectory() as tmp, ProcessPoolExecutor(max_workers=args.workers) as pool:
+        rows = list(pool.map(run_file, [(f, p, tmp) for p in planners for f in files], chunksize=1))
+    for r in rows:
+        if r["exit"] != 0:
+            print(f"{r['planner']} {r['file']}: exit {r['exit']}: {r['stderr']}", file=sys.stderr)
+    by = {p: figures([r for r in rows if r["planner"] == p]) for p in planners}
+    if args.markdown:
+        print("| file | " + " | ".join(planners) + " |")
+        print("|---|" + "---|" * len(planners))
+        for f in files:
+            cells = []
+            for p in planners:
+                r = next(x for x in rows if x["planner"] == p and x["file"] == Path(f).stem)
+                if r["exit"] != 0:
+                    cells.append(f"exit {r['exit']}")
+                    continue
+                cell = "valid" if r["solution_valid"] else f"invalid ({r['invalid_reason']})"
+                cells.append(cell + ("" if r["goal_reached"] else ", goal missed"))
+            print(f"| {Path(f).stem} | " + " | ".join(cells) + " |")
+    first = by[planners[0]]
+    peer = {}
+    if "reactive" in by and planners[0] != "reactive":
+        theirs = by["reactive"]
+        peer = {"valid_more_than_reactive": first["solutions_valid"] - theirs["solutions_valid"],
+                "plan_median_speedup_vs_reactive": theirs["plan_median_ms"] / first["plan_median_ms"]}  # fmt: skip
+    print(json.dumps({"planner": planners[0], **{k: v for k, v in first.items() if k != "valid_files"}, **peer,
+                      "by_planner": by}))  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,73 @@
+"""The sampling planner (``--planner frenet``, the default for CommonRoad files) on synthetic roads,
+judged as CommonRoad judges: a parked car passed in the next lane, a car closing from behind."""
+
+from __future__ import annotations
+
+import json
+
+import pandas as pd
+import pytest
+
+pytest.importorskip("commonroad")
+pytest.importorskip("commonroad_route_planner")
+pytest.importorskip("commonroad_dc")
+
+from avctl.cli import main  # noqa: E402
+from tests.commonroad_files import Problem, car_obstacle, write_road  # noqa: E402
+
+
+def _run(tmp_path, file, *args):
+    out = tmp_path / "out"
+    assert main(["run", str(file), "--out", str(out), "--no-figures", *args]) == 0
+    return json.loads((out / "metrics.json").read_text()), pd.read_parquet(out / "trace.parquet")
+
+
+def test_a_parked_car_is_passed_in_the_next_lane(tmp_path):
+    file = write_road(tmp_path / "parked.xml", lanes=2, obstacles=[car_obstacle(50, 80.0, 0.0, static=True)],
+                      problems=[Problem(speed=12.0, goal_steps=(0, 300), goal_x=200.0, goal_lane=0)])  # fmt: skip
+    m, tr = _run(tmp_path, file)
+    assert m["solution_valid"] is True, m["solution_invalid_reason"]
+    assert m["goal_reached"] is True and m["planner"] == "frenet"
+    beside = tr[(tr.x_m > 75.0) & (tr.x_m < 85.0)]
+    # Beside the parked car (lane 0, 2 m wide): clear of it, and on the road (lane 1 ends at 5.25 m).
+    assert beside.y_m.min() > 1.0 + 0.9 and tr.y_m.max() < 5.25 - 0.9
+    assert abs(tr.y_m.iloc[-1]) < 0.3  # back in the goal's lane
+    assert tr.vx_mps.min() > 6.0  # passed, not stopped behind
+
+
+def test_the_lane_planner_stops_behind_the_parked_car_instead(tmp_path):
+    file = write_road(tmp_path / "parked.xml", lanes=2, obstacles=[car_obstacle(50, 80.0, 0.0, static=True)],
+                      problems=[Problem(speed=12.0, goal_steps=(0, 300), goal_x=200.0, goal_lane=0)])  # fmt: skip
+    m, _ = _run(tmp_path, file, "--planner", "lane")
+    assert m["goal_reached"] is False and m["solution_valid"] is False
+
+
+@pytest.mark.parametrize(("lanes", "speed"), [(1, 16.0), (2, 20.0)])
+def test_a_car_closing_from_behind_does_not_run_into_ours(tmp_path, lanes, speed):
+    # Ours at 8 m/s, the other 30 m behind at 16-20 m/s: recorded, it cannot brake for ours. On one
+    # lane ours speeds away; on two it may also make room in the other.
+    file = write_road(tmp_path / "behind.xml", lanes=lanes, obstacles=[car_obstacle(51, 5.0, speed)],
+                      problems=[Problem(x=40.0, speed=8.0, goal_steps=(0, 250), goal_x=280.0)])  # fmt: skip
+    m, _ = _run(tmp_path, file)
+    assert m["status"] == "ok" and m["goal_reached"] is True
+    assert m["solution_valid"] is True, m["solution_invalid_reason"]
+    if lanes == 2:  # the lane planner, which sees no one behind, is run into
+        m, _ = _run(tmp_path, file, "--planner", "lane")
+        assert m["status"] == "collision" and m["ego_at_fault"] is False
+
+
+def test_the_reactive_planner_is_a_planner_like_any(tmp_path):
+    pytest.importorskip("commonroad_rp")
+    # Its plans, driven by our controller, to a goal 120 m down the road (how it fares in traffic
+    # is bench_planner.py's comparison).
+    file = write_road(tmp_path / "road.xml", problems=[Problem(speed=10.0, goal_steps=(0, 200), goal_x=120.0)])
+    m, tr = _run(tmp_path, file, "--planner", "reactive", "--set", "planning.budget_s=10")
+    assert m["planner"] == "reactive" and m["plans"] > 5 and m["plan_failures"] == 0
+    assert m["status"] == "ok" and m["goal_reached"] is True and m["solution_valid"] is True
+    assert tr.lateral_error_m.abs().max() < 0.1  # its plans, tracked
+
+
+def test_the_reactive_planner_says_it_needs_a_commonroad_file(tmp_path, capsys):
+    pytest.importorskip("commonroad_rp")
+    assert main(["run", "straight", "--planner", "reactive", "--out", str(tmp_path), "--no-figures"]) == 2
+    assert "CommonRoad files only" in capsys.readouterr().err
