@@ -12,6 +12,7 @@ import pytest
 
 import avctl.control.mpc as mpc
 import avctl.sim.warmup as warmup
+from avctl.campaign.runner import TIMING_COLUMNS
 from avctl.cli import main
 from avctl.settings.run import load_run_config
 
@@ -74,6 +75,7 @@ def test_a_first_run_split_over_two_processes_computes_what_one_does(tmp_path): 
 import sys
 from numba.core import event
 import avctl.sim.warmup as w
+from avctl.campaign.runner import TIMING_COLUMNS
 from avctl.cli import main
 split, late = w.compile_first_run, []
 def watched(*a):
@@ -96,7 +98,7 @@ raise SystemExit(code)
     assert "compiled during the run: []" in done.stdout
     assert main([*args, "--out", str(tmp_path / "here")]) == 0
     cold, here = (json.loads((tmp_path / d / "metrics.json").read_text()) for d in ("cold", "here"))
-    timing = {"wall_time_s", "real_time_factor", "mpc_step_median_us", "mpc_step_p99_us", "controller_step_mean_us"}
+    timing = set(TIMING_COLUMNS)  # the campaign's list of what a clock measures, not the run
     assert {k: v for k, v in cold.items() if k not in timing} == {k: v for k, v in here.items() if k not in timing}
 
 
@@ -107,6 +109,7 @@ def test_the_childs_brief_run_says_nothing_to_the_user(tmp_path):  # type: ignor
     code = f"""
 import logging, warnings
 import avctl.sim.warmup as w
+from avctl.campaign.runner import TIMING_COLUMNS
 from avctl.cli import main
 brief = w._simulate_briefly
 def chatty(scenario, cfg):

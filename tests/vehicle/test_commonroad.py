@@ -104,11 +104,12 @@ def test_controllers_see_the_commonroad_car():
     assert view.steer_rate_max_rad_s == pytest.approx(0.4)
 
 
-@pytest.mark.parametrize("controller", ["e-mpc", "mpc"])
 @pytest.mark.parametrize("plant", ["commonroad-mb", "commonroad-std"])
-def test_paper_lane_change_on_their_models(controller, plant):
-    r = run("paper-lane-change", controller, overrides=[f"run.plant={plant}"])
-    assert r.status == "ok" and r.metrics["qp_failures"] == 0  # its figures: tests/golden.py
+def test_paper_lane_change_on_their_models(plant):
+    # The whole run, both MPCs, and its figures: tests/golden.py. Here its first 2.5 s (the first
+    # lane change), and what the controller is told.
+    r = run("paper-lane-change", "e-mpc", overrides=[f"run.plant={plant}", "scenario.duration_s=2.5"])
+    assert r.status == "ok" and r.metrics["qp_failures"] == 0
     # The controllers are designed on the CommonRoad car's data sheet, not on our sedan.
     assert r.config["nominal"]["mass_kg"] == pytest.approx(1093.3, abs=0.1)
     assert r.config["vehicle"]["mass_kg"] == 1575.0

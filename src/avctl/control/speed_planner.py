@@ -92,7 +92,7 @@ def curvature_speed_limit(kappa: np.ndarray, mu: np.ndarray, bank_rad: np.ndarra
     tan_phi = np.tan(np.asarray(bank_rad, dtype=float)) * np.sign(kappa)
     num = tan_phi + mu
     den = 1.0 - mu * tan_phi
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):  # kappa -> 0: no limit
         v2 = GRAVITY_MPS2 / np.abs(kappa) * num / den
     v = np.where((den > 0) & (v2 > 0), np.sqrt(np.abs(v2)), np.where(den <= 0, V_CAP_MPS, 0.0))
     return np.minimum(np.nan_to_num(v, nan=V_CAP_MPS, posinf=V_CAP_MPS), V_CAP_MPS)
@@ -170,7 +170,7 @@ class SpeedPlanner:
         kappa_abs = np.interp(self.s, path.s, running_max(np.abs(path.curvature), window))
         self._kappa = kappa_abs * np.where(path.curvature_at(self.s) < 0, -1.0, 1.0)
         # The caps that do not depend on the friction: lateral acceleration, steering, signs.
-        with np.errstate(divide="ignore"):
+        with np.errstate(divide="ignore", over="ignore"):  # straight (kappa -> 0): no limit
             other = np.minimum(V_CAP_MPS, np.sqrt(self.settings.lateral_accel_max_mps2 / kappa_abs))
         if steering is not None:
             dkappa = np.abs(np.gradient(path.curvature, path.s))
