@@ -88,6 +88,7 @@ def write_scenario(
     goal_steps=(0, 200),
     heading=0.02,
     goal_heading=None,
+    light=False,
 ):
     from commonroad.planning.goal import GoalRegion
     from commonroad.planning.planning_problem import PlanningProblem, PlanningProblemSet
@@ -107,6 +108,16 @@ def write_scenario(
             10, [TrafficSignElement(TrafficSignIDGermany.MAX_SPEED, [limit])], {2}, np.array([200.0, -2])
         )
         sc.lanelet_network.add_traffic_sign(sign, {2})
+    if light:  # a traffic light at the bend's start, green throughout
+        from commonroad.scenario.traffic_light import (
+            TrafficLight,
+            TrafficLightCycle,
+            TrafficLightCycleElement,
+            TrafficLightState,
+        )
+
+        cycle = TrafficLightCycle([TrafficLightCycleElement(TrafficLightState.GREEN, 1000)])
+        sc.lanelet_network.add_traffic_light(TrafficLight(20, np.array([200.0, -2.0]), cycle), {1})
     for o in obstacles:
         sc.add_objects(o)
     init = InitialState(

@@ -40,3 +40,19 @@ def test_a_failed_drawing_child_costs_no_figure(result, tmp_path, monkeypatch): 
     paths = figures.save_figures([result], tmp_path)
     assert [p.name for p in paths] == [f"{name}.png" for name in figures.FIGURES]
     assert all(p.read_bytes().startswith(b"\x89PNG") for p in paths)
+
+
+def test_every_row_of_the_terminal_table_carries_its_unit(result):  # type: ignore[no-untyped-def]
+    import io
+
+    from rich.console import Console
+
+    from avctl.report.tables import TABLE_METRICS, print_table
+
+    out = io.StringIO()
+    print_table([result], Console(file=out, width=200))
+    text = out.getvalue()
+    shown = [label for key, label in TABLE_METRICS if key in result.metrics]
+    assert len(shown) >= 12
+    for label in shown:
+        assert label.endswith("]") and label in text, label  # the unit, printed (not eaten as markup)

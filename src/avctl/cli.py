@@ -216,15 +216,24 @@ def _is_commonroad(scenario: str) -> bool:
 
 def _optional(result: RunResult, directory: Path, output: str, make: Callable[[], object]) -> None:
     """Make one optional output; a failure is one warning line (on stderr and in run.log) and an
-    ``outputs_failed`` entry in the run's metrics.json, never the run's end."""
+    ``outputs_failed`` entry in the run's metrics.json, never the run's end. ``make`` may return
+    a list of the layers it left out (a figure drawn without one), recorded the same way."""
     try:
-        make()
+        made = make()
     except Exception as exc:  # noqa: BLE001 - an optional output must not fail a run
         why = f"{type(exc).__name__}: {' '.join(str(exc).split())}"[:300]
-        logging.getLogger("avctl").warning("%s not written: %s", output, why)
-        print(f"avctl: warning: {output} not written ({why})", file=sys.stderr)
-        result.metrics.setdefault("outputs_failed", {})[output] = why
-        result.write_metrics(directory)
+        _output_failed(result, directory, output, "not written", why)
+        return
+    if isinstance(made, list) and made and all(isinstance(x, str) for x in made):
+        _output_failed(result, directory, output, "drawn without", "; ".join(made))
+
+
+def _output_failed(result: RunResult, directory: Path, output: str, what: str, why: str) -> None:
+    logging.getLogger("avctl").warning("%s %s: %s", output, what, why)
+    print(f"avctl: warning: {output} {what} {why}" if what == "drawn without" else
+          f"avctl: warning: {output} {what} ({why})", file=sys.stderr)  # fmt: skip
+    result.metrics.setdefault("outputs_failed", {})[output] = f"{what} {why}" if what == "drawn without" else why
+    result.write_metrics(directory)
 
 
 def _solution_and_verdict(results: list[RunResult], dirs: list[Path], out: Path) -> None:

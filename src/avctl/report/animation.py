@@ -1,6 +1,7 @@
 """An animated top view of a run (``avctl run ... --animate``): ``run.gif`` in the run directory.
 
-The reference path, the car's footprint and its trail, and the other road users' footprints, at
+The reference path, the car's footprint and its trail, the other road users' footprints, and the
+latest plan (the chosen trajectory solid, its fan of candidates faint; a fallback dashed red), at
 ``fps`` frames a second of simulated time (at most ``max_frames``; longer runs are sampled more
 sparsely), written with matplotlib's Pillow writer (no external binaries). The view follows the
 car, 60 m wide.
@@ -35,6 +36,11 @@ def animate(result: RunResult, path: Path, fps: int = 10, max_frames: int = 300,
     ax.plot(scenario.path.x, scenario.path.y, color="0.6", lw=1, ls="--")
     if scenario.cones is not None:
         ax.plot(scenario.cones[:, 0], scenario.cones[:, 1], "^", color="tab:orange", ms=4)
+    records = result.extras.get("plans") or []
+    made = np.array([r.t_s for r in records])
+    widest = max((len(r.candidates) for r in records), default=0)
+    fan = [ax.plot([], [], color="0.35", alpha=0.15, lw=0.6)[0] for _ in range(widest)]
+    (chosen,) = ax.plot([], [], color="tab:orange", lw=1.2)
     (trail,) = ax.plot([], [], color="tab:red", lw=1.2)
     (body,) = ax.plot([], [], color="tab:red", lw=2)
     others = [ax.plot([], [], color="tab:blue", lw=1.5)[0] for _ in scenario.traffic.users]
@@ -57,10 +63,17 @@ def animate(result: RunResult, path: Path, fps: int = 10, max_frames: int = 300,
                 continue
             c = footprint(state[0], state[1], state[2], user.length_m, user.width_m)
             line.set_data(c[:, 0], c[:, 1])
+        if records:
+            rec = records[max(int(np.searchsorted(made, t[i], side="right")) - 1, 0)]
+            chosen.set_data(rec.x_m, rec.y_m)
+            chosen.set_color("tab:red" if rec.note else "tab:orange")
+            chosen.set_linestyle("--" if rec.note else "-")
+            for n, line in enumerate(fan):
+                line.set_data(*(rec.candidates[n] if n < len(rec.candidates) else ([], [])))
         ax.set_xlim(x - view_m / 2, x + view_m / 2)
         ax.set_ylim(y - view_m / 2, y + view_m / 2)
         label.set_text(f"t = {t[i]:.1f} s, v = {tr.vx_mps.iloc[i]:.1f} m/s, e = {tr.lateral_error_m.iloc[i]:+.2f} m")
-        return [trail, body, label, *others]
+        return [trail, body, label, chosen, *fan, *others]
 
     anim = FuncAnimation(fig, draw, frames=len(idx), blit=False)
     anim.save(path, writer=PillowWriter(fps=fps))

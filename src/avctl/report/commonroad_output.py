@@ -2,7 +2,8 @@
 
 * ``scenario.png``: commonroad-io's renderer draws the lanelets, the other road users at the
   start and the goal region; over it, the ego's path (coloured by time), its footprint each
-  second, and the other road users' footprints at a few instants.
+  second, the other road users' footprints at a few instants, and the plans as they were made,
+  about one a second: a faint fan of the candidates, the chosen one solid (a fallback dashed red).
 * ``solution.xml``: the driven trajectories of the file's planning problems as one CommonRoad
   solution (commonroad-io's ``CommonRoadSolutionWriter``), resampled at the file's time step, as
   states of the single-track model (ST) of the CommonRoad car the plant drives (the BMW 320i for
@@ -30,31 +31,60 @@ def _source(result: RunResult) -> Any:
     return None if scenario is None else scenario.source
 
 
-def scenario_figure(result: RunResult, path: Path) -> Path | None:
-    """Write ``path`` (PNG) for a run of a CommonRoad file; None for other scenarios."""
+def scenario_figure(result: RunResult, path: Path) -> list[str]:
+    """Write ``path`` (PNG) for a run of a CommonRoad file (nothing for other scenarios); returns the
+    layers left out, and why: where commonroad-io's renderer fails on the map's traffic signs and
+    lights (it has, on real files), the figure is drawn without them."""
     source = _source(result)
     if source is None:
-        return None
+        return []
+    try:
+        _draw_scenario(result, path, source[0].lanelet_network)
+        return []
+    except Exception as exc:  # noqa: BLE001 - their renderer's failure: one layer less, said so
+        from commonroad.scenario.lanelet import LaneletNetwork
+
+        why = f"{type(exc).__name__}: {' '.join(str(exc).split())}"[:200]
+        bare = LaneletNetwork.create_from_lanelet_list(list(source[0].lanelet_network.lanelets))  # (copies)
+        for lanelet in bare.lanelets:  # the lanelets' references to the signs and lights left out
+            lanelet.traffic_signs, lanelet.traffic_lights = set(), set()
+        _draw_scenario(result, path, bare)
+        return [f"traffic signs and lights ({why})"]
+
+
+def _draw_scenario(result: RunResult, path: Path, network: Any) -> None:
     import matplotlib.pyplot as plt
     from commonroad.visualization.mp_renderer import MPRenderer
 
-    cr, problems, pid = source
+    _, problems, pid = _source(result)
     tr = result.trace
-    car = result.config["vehicle"]
     xs, ys = tr.x_m.to_numpy(), tr.y_m.to_numpy()
     margin = 15.0
     limits = [xs.min() - margin, xs.max() + margin, ys.min() - margin, ys.max() + margin]
     fig, ax = plt.subplots(figsize=(9, 8))
-    renderer = MPRenderer(plot_limits=limits, ax=ax)
-    cr.lanelet_network.draw(renderer)
-    problems.find_planning_problem_by_id(pid).goal.draw(renderer)
-    renderer.render()
+    try:
+        renderer = MPRenderer(plot_limits=limits, ax=ax)
+        network.draw(renderer)
+        problems.find_planning_problem_by_id(pid).goal.draw(renderer)
+        renderer.render()
+        _draw_run(result, fig, ax, limits)
+        fig.savefig(path, dpi=110)
+    finally:
+        plt.close(fig)
+
+
+def _draw_run(result: RunResult, fig: Any, ax: Any, limits: list[float]) -> None:
+    """Over the map: the traffic, the plans, the car's path and footprints."""
+    tr = result.trace
+    car = result.config["vehicle"]
+    xs, ys = tr.x_m.to_numpy(), tr.y_m.to_numpy()
     scenario = result.extras["scenario"]
     t_end = float(tr.t_s.iloc[-1])
     for frac, alpha in ((0.0, 0.25), (0.5, 0.45), (1.0, 0.7)):
         t = frac * t_end
         for user, (x, y, psi, _) in scenario.traffic.at(t):
             _box(ax, x, y, psi, user.length_m, user.width_m, "tab:blue", alpha)
+    draw_plans(ax, result.extras.get("plans") or [], every_s=1.0)
     points = ax.scatter(xs, ys, c=tr.t_s, cmap="viridis", s=4, zorder=30)
     fig.colorbar(points, ax=ax, label="time [s]", shrink=0.7)
     ahead = car["cg_to_front_axle_m"] + car["front_overhang_m"] - 0.5 * car["length_m"]
@@ -69,9 +99,20 @@ def scenario_figure(result: RunResult, path: Path) -> Path | None:
     ax.set_xlabel("X [m]")
     ax.set_ylabel("Y [m]")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+
+
+def draw_plans(ax: Any, records: list[Any], every_s: float) -> None:
+    """The plans (:class:`~avctl.sim.replanning.PlanRecord`) made ``every_s`` apart at least: each
+    one's candidates faint, the chosen one solid (a fallback's dashed red)."""
+    last = -math.inf
+    for rec in records:
+        if rec.t_s < last + every_s - 1e-9:
+            continue
+        last = rec.t_s
+        for cx, cy in rec.candidates:
+            ax.plot(cx, cy, color="0.35", alpha=0.12, lw=0.6, zorder=20)
+        style = {"color": "tab:red", "ls": "--"} if rec.note else {"color": "tab:orange", "ls": "-"}
+        ax.plot(rec.x_m, rec.y_m, lw=1.1, alpha=0.9, zorder=22, **style)
 
 
 def _box(ax: Any, x: float, y: float, psi: float, length: float, width: float, color: str, alpha: float) -> None:

@@ -6,6 +6,7 @@ import math
 from collections.abc import Sequence
 
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
 
 from avctl.sim.result import RunResult
@@ -15,7 +16,7 @@ TABLE_METRICS = (
     ("lateral_max_abs_m", "max |lateral error| [m]"),
     ("heading_mse_rad2", "heading MSE [rad^2]"),
     ("speed_mse_mps2", "speed MSE [(m/s)^2]"),
-    ("pedal_reversals", "pedal reversals"),
+    ("pedal_reversals", "pedal reversals [count]"),
     ("longitudinal_jerk_rms_mps3", "longitudinal jerk RMS [m/s^3]"),
     ("energy_wh", "battery energy [Wh]"),
     ("energy_wh_per_km", "battery energy [Wh/km]"),
@@ -23,10 +24,10 @@ TABLE_METRICS = (
     ("max_sideslip_deg", "max side slip [deg]"),
     ("max_lateral_accel_mps2", "max lateral accel [m/s^2]"),
     ("steer_rate_max_rad_s", "max steering rate [rad/s]"),
-    ("cones_hit", "cones hit"),
-    ("qp_failures", "QP failures"),
+    ("cones_hit", "cones hit [count]"),
+    ("qp_failures", "QP failures [count]"),
     ("mpc_step_median_us", "MPC step median [us]"),
-    ("real_time_factor", "real-time factor"),
+    ("real_time_factor", "real-time factor [x]"),
 )
 
 
@@ -71,7 +72,7 @@ def print_table(
     for i, h in enumerate(header):
         table.add_column(h, justify="left" if i == 0 else "right")
     for row in body:
-        table.add_row(*row)
+        table.add_row(*(escape(cell) for cell in row))  # "[deg]" is a unit, not rich markup
     (console or Console()).print(table)
 
 

@@ -1,0 +1,59 @@
+"""Optional outputs never fail a run (issue 30): a renderer that raises leaves exit 0, the run's
+data written and ``outputs_failed`` saying what and why; a failing layer of the scenario figure
+(commonroad-io's traffic signs, on real files) leaves the figure without it, and says so."""
+
+from __future__ import annotations
+
+import json
+
+import pandas as pd
+import pytest
+
+pytest.importorskip("commonroad")
+pytest.importorskip("commonroad_route_planner")
+
+from avctl.cli import main  # noqa: E402
+from tests.commonroad_files import write_scenario  # noqa: E402
+
+SHORT = ["--set", "scenario.duration_s=2", "--set", "sim.end_at_goal=false"]
+
+
+def _run(tmp_path, capsys):
+    file = write_scenario(tmp_path / "signs.xml", limit="13.9", light=True)  # a MAX_SPEED sign and a light
+    out = tmp_path / "out"
+    code = main(["run", file, "--out", str(out), *SHORT])
+    return code, out, json.loads((out / "metrics.json").read_text()), capsys.readouterr().err
+
+
+def test_a_renderer_that_fails_leaves_the_run_and_its_data(tmp_path, capsys, monkeypatch):
+    import commonroad.visualization.mp_renderer as mp
+
+    def broken(self, *args, **kwargs):
+        raise ValueError("The truth value of an array with more than one element is ambiguous")
+
+    monkeypatch.setattr(mp.MPRenderer, "render", broken)
+    code, out, m, err = _run(tmp_path, capsys)
+    assert code == 0 and m["status"] == "ok"
+    assert len(pd.read_parquet(out / "trace.parquet")) > 10 and (out / "config.toml").is_file()
+    assert not (out / "scenario.png").exists()
+    assert m["outputs_failed"]["scenario.png"].startswith("ValueError: The truth value")
+    assert "warning: scenario.png not written" in err and "Traceback" not in err
+    assert "scenario.png not written" in (out / "run.log").read_text()
+    assert (out / "xy.png").is_file()  # the other figures are there
+
+
+def test_a_traffic_sign_layer_that_fails_is_left_out_and_said_so(tmp_path, capsys, monkeypatch):
+    import commonroad.visualization.mp_renderer as mp
+
+    draw = mp.draw_traffic_light_signs
+
+    def broken(signs, *args, **kwargs):  # as on real files: only where there are signs to draw
+        if signs:
+            raise ValueError("The truth value of an array with more than one element is ambiguous")
+        return draw(signs, *args, **kwargs)
+
+    monkeypatch.setattr(mp, "draw_traffic_light_signs", broken)
+    code, out, m, err = _run(tmp_path, capsys)
+    assert code == 0 and (out / "scenario.png").stat().st_size > 10_000
+    assert m["outputs_failed"]["scenario.png"].startswith("drawn without traffic signs and lights (ValueError")
+    assert "warning: scenario.png drawn without traffic signs" in err
