@@ -30,7 +30,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from avctl.road.path import Path
+import numpy as np
+
+from avctl.road.path import Path, project_many
 from avctl.road.traffic import RoadUser, Traffic
 from avctl.settings.control import FollowSettings
 
@@ -94,12 +96,39 @@ class Follower:
             self.v_last = None
         return found
 
+    def ahead(self, t: float, s_ego: float, x_ego: float, y_ego: float) -> Lead | None:
+        """The nearest road user ahead in the car's corridor, where the car is (``x_ego``,
+        ``y_ego``: beside the route when it passes), at ``t``: no crossings, no state. What the
+        trace logs under a planner's timed plan, which has made room for it; every road user
+        projected at once."""
+        if not self.settings.enabled or not len(self.traffic):
+            return None
+        now = list(self.traffic.at(t))
+        if not now:
+            return None
+        x, y, psi, v = (np.array(c, dtype=float) for c in zip(*(state for _, state in now), strict=True))
+        s, d, heading = project_many(self.path, np.append(x, x_ego), np.append(y, y_ego), s_ego, 2.0,
+                                     self.settings.lookahead_m)  # fmt: skip
+        d_ego, s, d, heading = d[-1], s[:-1], d[:-1], heading[:-1]
+        rel = psi - heading
+        length = np.array([u.length_m for u, _ in now])
+        width = np.array([u.width_m for u, _ in now])
+        across = 0.5 * (np.abs(width * np.cos(rel)) + np.abs(length * np.sin(rel)))
+        along = 0.5 * (np.abs(length * np.cos(rel)) + np.abs(width * np.sin(rel)))
+        gap = s - s_ego - self.front_m - along
+        inside = (s > s_ego) & (s < self.path.length_m + 1.0)
+        inside &= np.abs(d - d_ego) - across <= self.half_width_m + self.settings.corridor_margin_m
+        if not inside.any():
+            return None
+        i = int(np.argmin(np.where(inside, gap, np.inf)))
+        return Lead(now[i][0], float(gap[i]), max(float(v[i] * math.cos(rel[i])), 0.0))
+
     def _nearest(self, t: float, s_ego: float, v_ego: float) -> Lead | None:
         best: Lead | None = None
         for user, (x, y, psi, v) in self.traffic.at(t):
+            preview = self.settings.preview_s if user.vulnerable else VEHICLE_PREVIEW_S
             found = self._in_the_way(user, x, y, psi, v, s_ego)
             if found is None and v >= STANDING_LEAD_MPS:
-                preview = self.settings.preview_s if user.vulnerable else VEHICLE_PREVIEW_S
                 found = self._crossing(user, t, s_ego, v_ego, preview)
             if found is not None and (best is None or found.gap_m < best.gap_m):
                 best = found

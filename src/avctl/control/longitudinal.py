@@ -97,8 +97,12 @@ class SpeedControl:
         capped so that a goal on the path with a time window is not reached early (never a reason to
         go faster than planned), and by the following policy behind the road user ahead."""
         v = max(m.vx_mps, 0.0)
-        lead = self.follower.lead(t, s, m.vx_mps)
-        if lead is not None:  # logged under any plan; a timed plan has already made room for it
+        # Under a timed plan, which has made room for it, the road user ahead is only logged.
+        if self.plan is not None:
+            lead = self.follower.ahead(t, s, m.x_m, m.y_m)
+        else:
+            lead = self.follower.lead(t, s, m.vx_mps)
+        if lead is not None:
             info.lead_id, info.lead_gap_m, info.lead_speed_mps = lead.user.id, lead.gap_m, lead.speed_mps
         if self.plan is not None:
             return self._planned(t, s, v)

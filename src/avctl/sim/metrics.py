@@ -161,6 +161,10 @@ def compute_metrics(trace: pd.DataFrame, scenario: Scenario, car: VehicleParams,
     m["distance_m"] = float(trace["s_m"].iloc[-1]) if len(trace) else 0.0
     if scenario.cones is not None:
         m["cones_hit"] = cones_hit(trace, scenario.cones, car)
+    if scenario.speed_limit_mps is not None and len(trace):
+        # Above the posted limit (a goal that asks for more: planning.goal_over_speed_limit) [m/s].
+        over = trace["vx_mps"].to_numpy() - scenario.speed_limit_mps(trace["s_m"].to_numpy())
+        m["speed_limit_excess_mps"] = float(max(np.max(over), 0.0))
     if len(scenario.traffic):
         m.update(following_metrics(trace))
     tight = scenario.path.tighter_than(car.wheelbase_m / math.tan(car.steer_max_rad))
