@@ -112,3 +112,23 @@ def test_a_collision_makes_the_solution_invalid_with_the_checker_s_reason(tmp_pa
                 "sim.judge_collisions=false")  # fmt: skip
     assert m["goal_reached"] is True and m["solution_valid"] is False
     assert m["solution_invalid_reason"].startswith("CollisionException")
+
+
+@pytest.mark.parametrize(
+    "problem",
+    [
+        Problem(speed=12.0, goal_steps=(0, 0)),  # a goal of time alone, at step 0
+        Problem(x=20.0, speed=12.0, goal_steps=(0, 50), goal_x=20.0),  # the start inside the goal's box
+    ],
+    ids=["step-0", "start-inside"],
+)
+def test_a_goal_met_at_the_start_ends_the_run_there(tmp_path, problem):
+    out, m = _run(tmp_path, write_road(tmp_path / "zero.xml", problems=[problem]), "--animate")
+    assert m["status"] == "ok" and m["goal_reached"] is True and m["time_to_goal_s"] == 0.0
+    # CommonRoad's checker rejects a single state: the run goes on for one of the file's steps.
+    assert m["sim_time_s"] == pytest.approx(0.1)
+    assert m["message"] == "reached the goal at t = 0.00 s, the run ended at t = 0.10 s"
+    (pps,) = _solution(out).planning_problem_solutions
+    assert [s.time_step for s in pps.trajectory.state_list] == [0, 1]
+    assert m["solution_valid"] is True, m["solution_invalid_reason"]
+    assert "outputs_failed" not in m and (out / "run.gif").stat().st_size > 0  # a run of one step animated

@@ -250,5 +250,7 @@ def test_the_goal_is_judged_on_the_scenario_s_own_steps_on_the_solution_s_states
     first = steps[-1]
     assert asked[-1][1] >= 40.0 and asked[-2][1] < 40.0
     assert r.metrics["goal_reached"] is True and r.metrics["time_to_goal_s"] == pytest.approx(0.04 * first)
-    assert tr.t_s.iloc[-1] == pytest.approx(0.1 * np.ceil(0.4 * first - 1e-9))  # the next control step
-    assert r.message == f"reached the goal at t = {0.04 * first:.2f} s"
+    end = 0.1 * np.ceil(0.4 * first - 1e-9)  # the next control step
+    assert tr.t_s.iloc[-1] == pytest.approx(end) and r.metrics["sim_time_s"] == pytest.approx(end)
+    # The message names both times where they differ, and ends with the run's own.
+    assert r.message.startswith(f"reached the goal at t = {0.04 * first:.2f} s") and r.message.endswith(f"{end:.2f} s")

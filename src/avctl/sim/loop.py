@@ -234,7 +234,10 @@ class Referee:
             if math.isnan(self.goal_time):
                 self._judge_goal(goal, t, truth)
             if self.cfg.sim.end_at_goal and t >= max(self.goal_time, goal.dt_s) - 1e-9:
-                return "ok", f"reached the goal at t = {self.goal_time:.2f} s"
+                # At the next control step, and one scenario step on at least (a goal met at the
+                # start): say when the run, and sim_time_s, ended.
+                later = f", the run ended at t = {t:.2f} s" if t > self.goal_time + 1e-6 else ""
+                return "ok", f"reached the goal at t = {self.goal_time:.2f} s{later}"
             if self.cfg.sim.end_at_goal and math.isnan(self.goal_time) and t > goal.time_s[1] + 1e-9:
                 return "ok", f"the goal's time window closed at t = {goal.time_s[1]:.2f} s"
         end = self._road_end(t, proj, truth)
