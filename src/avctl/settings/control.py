@@ -406,8 +406,11 @@ class PlannerSettings:
     limit, which leaves the tyres no reserve for steering corrections or braking in the bend
     (measured: the general run leaves the road at 1.0 and at 0.9 of mu 0.95); 0.75 of the assumed
     dry road is the 0.76 g the planner has used since it planned at 0.8 of the scenario's 0.95."""
-    accel_max_mps2: float = 1.5
-    """Longitudinal acceleration allowed by the forward pass [m/s^2]; a comfort value (ours)."""
+    accel_max_mps2: float = 1.4
+    """Longitudinal acceleration allowed by the forward pass [m/s^2]; a comfort value (ours).
+    Measured on the general run against 1.5: jerk RMS 1.010 -> 0.987 m/s^3, speed MSE against the
+    plan 0.0187 -> 0.0174, 18 pedal reversals either way; against the paper's raw reference (which
+    the curvature limit cuts in any case) 2.17 -> 2.21 (m/s)^2. The lane change does not reach it."""
     decel_max_mps2: float = 2.0
     """Deceleration allowed by the backward pass [m/s^2]; a comfort value (ours). Measured on the
     general run: 3.0 needs brake steps the 0.45 s brake lag turns into a 2x larger speed MSE."""
