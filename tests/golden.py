@@ -18,7 +18,10 @@ import json
 import math
 import sys
 from dataclasses import dataclass
+from decimal import Decimal
 from pathlib import Path
+
+from avctl.road.library import PAPER_GENERAL, PAPER_LANE_CHANGE
 
 GOLDEN_FILE = Path(__file__).with_name("golden_metrics.json")
 COMMONROAD = Path(__file__).resolve().parents[2] / "shared" / "data" / "commonroad"
@@ -30,6 +33,8 @@ SETTLED = ("lateral_max_after_settle_m",)
 
 REL_BAND = 0.25
 """A figure may move by this share of its golden value either way (a 2x regression fails)."""
+HEADLINE_BAND = 0.10
+"""The paper runs' share: a 15 % regression of one of their headline figures fails."""
 ABS_FLOOR = {
     "lateral_mse_m2": 1e-7,
     "lateral_max_abs_m": 2e-4,
@@ -52,6 +57,9 @@ class Case:
     robustness: bool = False
     """A case of the robustness suite (``benchmarks/bench_robustness.py``): its settled error counts
     toward the suite's worst case."""
+    rel_band: float = REL_BAND
+    paper_bar: dict[str, float] | None = None
+    """The paper's figures the README claims this case matches or beats (``beyond_paper``)."""
 
     @property
     def needs_commonroad(self) -> bool:
@@ -67,12 +75,15 @@ def _robust(label: str, scenario: str, *overrides: str) -> dict[str, Case]:
 NO_TRAFFIC = ("follow.enabled=false", "sim.judge_collisions=false", "sim.end_at_goal=false", "run.planner=lane")
 """The map's route tracked as it is: the controller's test, not the planner's."""
 OFFSET = ("scenario.lateral_offset_m=1.0",)
+LANE_BAR, GENERAL_BAR = PAPER_LANE_CHANGE["e-mpc"], PAPER_GENERAL["e-mpc"]
+"""The README holds both our MPCs to the paper's better controller, its E-MPC."""
+HEAD = {"rel_band": HEADLINE_BAND}
 CASES: dict[str, Case] = {
-    "lane change / e-mpc": Case("paper-lane-change", "e-mpc"),
-    "lane change / mpc": Case("paper-lane-change", "mpc"),
-    "lane change, paper PID / e-mpc": Case("paper-lane-change", "e-mpc", ("pid.mode=paper",)),
-    "general / e-mpc": Case("paper-general", "e-mpc"),
-    "general / mpc": Case("paper-general", "mpc", metrics=TRACKING),
+    "lane change / e-mpc": Case("paper-lane-change", "e-mpc", paper_bar=LANE_BAR, **HEAD),
+    "lane change / mpc": Case("paper-lane-change", "mpc", paper_bar=LANE_BAR, **HEAD),
+    "lane change, paper PID / e-mpc": Case("paper-lane-change", "e-mpc", ("pid.mode=paper",), **HEAD),
+    "general / e-mpc": Case("paper-general", "e-mpc", paper_bar=GENERAL_BAR, **HEAD),
+    "general / mpc": Case("paper-general", "mpc", metrics=TRACKING, paper_bar=GENERAL_BAR, **HEAD),
     **{
         f"lane change on {plant} / {c}": Case("paper-lane-change", c, (f"run.plant={plant}",), TRACKING)
         for plant in ("commonroad-mb", "commonroad-std")
@@ -98,13 +109,26 @@ def measure(case: Case) -> dict[str, float]:
     return {"status": r.status, **{k: float(r.metrics[k]) for k in case.metrics}}
 
 
-def band(metric: str, golden: float) -> float:
+def band(metric: str, golden: float, rel: float = REL_BAND) -> float:
     """How far ``metric`` may move from its golden value."""
-    return max(REL_BAND * abs(golden), ABS_FLOOR[metric])
+    return max(rel * abs(golden), ABS_FLOOR[metric])
 
 
-def moved(measured: dict[str, float], golden: dict[str, float]) -> list[str]:
-    """What left its band: one line per figure (empty when all hold)."""
+def printed_bound(value: float) -> float:
+    """The largest figure that still prints as the paper's ``value``: half a unit of its last
+    printed digit above it (0.0187 -> 0.01875), so that "matches the paper" means what it says."""
+    return value + 0.5 * 10.0 ** Decimal(repr(value)).as_tuple().exponent
+
+
+def beyond_paper(case: Case, measured: dict[str, float]) -> list[str]:
+    """The figures the README claims match or beat the paper's, where they no longer do."""
+    bar = case.paper_bar or {}
+    return [f"{k}: {measured[k]:.4g} worse than the paper's {bar[k]:.4g}"
+            for k in case.metrics if k in bar and not measured[k] <= printed_bound(bar[k])]  # fmt: skip
+
+
+def moved(measured: dict[str, float], golden: dict[str, float], rel: float = REL_BAND) -> list[str]:
+    """What left its band (``rel`` of the golden value): one line per figure (empty when all hold)."""
     out = []
     if measured["status"] != golden["status"]:
         out.append(f"status {golden['status']} -> {measured['status']}")
@@ -112,9 +136,9 @@ def moved(measured: dict[str, float], golden: dict[str, float]) -> list[str]:
         if k == "status":
             continue
         m = measured[k]
-        if not (math.isfinite(m) and abs(m - g) <= band(k, g)):
+        if not (math.isfinite(m) and abs(m - g) <= band(k, g, rel)):
             change = f"{m / g:.2f}x" if g else f"{m - g:+.3g}"
-            out.append(f"{k}: {g:.4g} -> {m:.4g} ({change}; band +-{band(k, g):.3g})")
+            out.append(f"{k}: {g:.4g} -> {m:.4g} ({change}; band +-{band(k, g, rel):.3g})")
     return out
 
 
@@ -144,7 +168,7 @@ def main() -> int:
                 if m != g:
                     print(f"{name}: {k} {g} -> {m}")
                 continue
-            flag = "  OUT OF BAND" if abs(m - g) > band(k, g) else ""
+            flag = "  OUT OF BAND" if abs(m - g) > band(k, g, case.rel_band) else ""
             if m != g:
                 print(f"{name}: {k} {g:.6g} -> {m:.6g} ({(m - g) / g * 100 if g else math.inf:+.2f} %){flag}")
     if args.update:
