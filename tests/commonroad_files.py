@@ -130,8 +130,9 @@ def write_scenario(
 @dataclass(frozen=True)
 class Problem:
     """A planning problem on :func:`write_road`: the start (x, lane index, speed) and the goal
-    (time steps, and a 10 m box at ``goal_x`` centred in ``goal_lane`` or ``goal_y`` from lane 0's
-    centre, when given, facing ``goal_heading`` +- 0.3 rad when given)."""
+    (time steps, and a box ``goal_length`` long at ``goal_x`` centred in ``goal_lane`` or ``goal_y``
+    from lane 0's centre, when given, facing ``goal_heading`` +- 0.3 rad when given; a speed
+    interval when given)."""
 
     x: float = 5.0
     lane: int = 0
@@ -142,6 +143,8 @@ class Problem:
     goal_y: float | None = None
     goal_heading: float | None = None
     problem_id: int = 1
+    goal_length: float = 10.0
+    goal_speed: tuple[float, float] | None = None
 
 
 def write_road(path, lanes=1, length=300.0, dt=0.1, obstacles=(), problems=(Problem(),), width=3.5):
@@ -170,6 +173,10 @@ def write_road(path, lanes=1, length=300.0, dt=0.1, obstacles=(), problems=(Prob
                             yaw_rate=0.0, slip_angle=0.0)  # fmt: skip
         y = (p.lane if p.goal_lane is None else p.goal_lane) * width if p.goal_y is None else p.goal_y
         box = None if p.goal_x is None else (p.goal_x, y)
-        goal = _goal_state(p.goal_steps, box, p.goal_heading, box_size=(10.0, width))
+        goal = _goal_state(p.goal_steps, box, p.goal_heading, box_size=(p.goal_length, width))
+        if p.goal_speed is not None:
+            from commonroad.common.util import Interval
+
+            goal.velocity = Interval(*p.goal_speed)
         pps.append(PlanningProblem(p.problem_id, init, GoalRegion([goal])))
     return _write(path, sc, PlanningProblemSet(pps))

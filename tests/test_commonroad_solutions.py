@@ -132,3 +132,13 @@ def test_a_goal_met_at_the_start_ends_the_run_there(tmp_path, problem):
     assert [s.time_step for s in pps.trajectory.state_list] == [0, 1]
     assert m["solution_valid"] is True, m["solution_invalid_reason"]
     assert "outputs_failed" not in m and (out / "run.gif").stat().st_size > 0  # a run of one step animated
+
+
+def test_a_long_goal_region_is_entered_at_its_speed_inside_its_narrow_window(tmp_path):
+    # A region 100 m long (its centre 110 m ahead), a window of 0.1 s at 12 s and a speed window of
+    # 0-8 m/s: the region's centre in time asks for 9 m/s, but the goal holds anywhere in the region
+    # (the ZAM_Tjunction pattern). The car enters it at the goal's speed, not late and fast.
+    problem = Problem(speed=5.0, goal_steps=(120, 121), goal_x=115.0, goal_length=100.0, goal_speed=(0.0, 8.0))
+    out, m = _run(tmp_path, write_road(tmp_path / "long.xml", length=400.0, problems=[problem]))
+    assert m["goal_reached"] is True and m["time_to_goal_s"] == pytest.approx(12.0)
+    assert m["solution_valid"] is True, m["solution_invalid_reason"]

@@ -45,6 +45,7 @@ from avctl.planning.profiles import lateral_geometry, polynomials, quintic_offse
 from avctl.road.lanes import DEFAULT_LANE_WIDTH_M, LaneMap
 from avctl.road.path import Path, project_many
 from avctl.road.scenario import Scenario
+from avctl.road.traffic import Goal
 from avctl.settings.planning import PlanningSettings
 from avctl.vehicle.params import GRAVITY_MPS2
 
@@ -62,6 +63,9 @@ GOAL_SPEED_MARGIN_MPS = 1.0
 """A goal's speed window is aimed at this far inside either edge (or its middle, when narrower) [m/s]."""
 GOAL_INSIDE_M = 0.5
 """A candidate counts as in the goal region this far past where the path enters it [m]."""
+GOAL_DEPTH_M = 5.0
+"""A timed goal region is aimed at this far past its entry, or its centre when that is nearer [m]:
+the longitudinal tracking lags the plan by up to 3 m after a launch (USA_Peach)."""
 STANDING_MPS = 0.1
 """Below this speed the car stands: a plan starts from it at no deceleration [m/s]."""
 CONSISTENT_M = 0.5
@@ -387,7 +391,9 @@ class FrenetPlanner:
         window = self._goal_window()
         goal = self.scenario.goal
         if window is not None and goal is not None and goal.s_m is not None:
-            ahead = np.maximum(goal.s_m - s, 0.0)
+            # Inside the speed window from the region's entry on: the goal holds anywhere in it, so
+            # a long region is entered at the goal's speed, not braked to it only at its centre.
+            ahead = np.maximum(self._inside_s(goal) - s, 0.0)
             v = np.minimum(v, np.sqrt(window[1] ** 2 + 2.0 * COMFORT_DECEL_MPS2 * ahead))
         if self.stop_s is not None and not self._goal_first(t, s0):
             v = np.minimum(v, np.sqrt(2.0 * COMFORT_DECEL_MPS2 * np.maximum(self.stop_s - s, 0.0)))
@@ -450,8 +456,9 @@ class FrenetPlanner:
             lift = np.where((s > goal.s_m - ramp) & (s < beyond), window[0], lift)
         lo, hi = goal.time_s
         left = hi - min(0.25 * (hi - lo), 1.0) - t
-        if math.isfinite(hi) and left > 0.0 and s0 < goal.s_m:
-            late = (goal.s_m - s0) / left
+        inside = self._deep_s(goal)
+        if math.isfinite(hi) and left > 0.0 and s0 < inside:
+            late = (inside - s0) / left
             lift = np.where((s >= s0 - BEHIND_M) & (s < beyond), np.maximum(lift, late), lift)
         return lift
 
@@ -621,17 +628,37 @@ class FrenetPlanner:
         if goal is None or goal.s_m is None or not math.isfinite(goal.time_s[1]):
             return np.zeros(p.shape[0])
         lo, hi = goal.time_s
-        reached = p >= goal.s_m
-        inside = reached.any(axis=1)
-        k = np.argmax(reached, axis=1)
-        t_arrive = np.where(inside, t + self.t_rel[k], np.nan)
-        end_speed = np.maximum(v[:, -1], 0.3)
-        beyond = t + self.t_rel[-1] + (goal.s_m - p[:, -1]) / end_speed
-        t_arrive = np.where(inside, t_arrive, beyond)
-        late = np.maximum(t_arrive - hi, 0.0)
-        early = np.maximum(lo - t_arrive, 0.0)
-        weight = np.where(inside, 1.0, 0.3)
+        # Late: not inside the region (past its entry, by a margin) when the window closes; early:
+        # past its centre (its extent along the route is not known beyond it) before it opens.
+        t_enter, sure_in = self._time_at(t, p, v, self._deep_s(goal))
+        t_centre, sure_centre = self._time_at(t, p, v, goal.s_m)
+        late = np.maximum(t_enter - hi, 0.0)
+        early = np.maximum(lo - t_centre, 0.0)
+        weight = np.where(sure_in & sure_centre, 1.0, 0.3)
         return self.settings.weight_goal_time * weight * (late + early) ** 2
+
+    def _time_at(self, t: float, p: np.ndarray, v: np.ndarray, station: float) -> tuple[np.ndarray, np.ndarray]:
+        """When each longitudinal candidate reaches route station ``station`` (as ``p``, absolute):
+        within the horizon, or beyond it at the end speed (then not sure) [s]; and whether within."""
+        reached = p >= station
+        within = np.asarray(reached.any(axis=1))
+        k = np.argmax(reached, axis=1)
+        beyond = t + self.t_rel[-1] + (station - p[:, -1]) / np.maximum(v[:, -1], 0.3)
+        return np.where(within, t + self.t_rel[k], beyond), within
+
+    @staticmethod
+    def _inside_s(goal: Goal) -> float:
+        """The route station at which the car is inside the goal region [m] (``goal.s_m`` set)."""
+        assert goal.s_m is not None
+        entry = goal.entry_s_m if goal.entry_s_m is not None else goal.s_m
+        return min(entry + GOAL_INSIDE_M, goal.s_m)
+
+    @staticmethod
+    def _deep_s(goal: Goal) -> float:
+        """The station the car aims to be past when the goal's window closes [m]: inside by a
+        margin (``GOAL_DEPTH_M``, at most to the centre), which the tracking lag may eat."""
+        assert goal.s_m is not None
+        return min(FrenetPlanner._inside_s(goal) + GOAL_DEPTH_M, goal.s_m)
 
     def _blocked_cost(self, lat: dict, lon: dict) -> np.ndarray:
         """``STOP_BLOCKED_COST`` for the pairs that end standing behind a static road user in its
