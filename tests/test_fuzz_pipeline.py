@@ -1,0 +1,221 @@
+"""The whole pipeline fuzzed: generated CommonRoad files, written by commonroad-io itself, each run
+through ``avctl run`` with its solution and CommonRoad's verdict, and one in ten with figures,
+the scenario figure and the animation as well.
+
+The invariant (docs/cli.md): exit 0, or 2 with one line on stderr naming what is wrong; never an
+internal error (exit 1) or a traceback. The generated roads are straight or curved, of 1-3 lanes
+with or without adjacency; with parked and driving cars and speed signs; goals of every kind (time
+alone, a box, an orientation, a speed, the start already inside); scenario steps of 0.02-0.5 s;
+one or two planning problems; starts on and off the map.
+
+A few cases in the default run, 200 with ``-m slow``. Every failing example found is kept below as
+a regular test (``test_found_*``).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import math
+import tempfile
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("commonroad")
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+from avctl.cli import main  # noqa: E402
+from tests.commonroad_files import _write, lanelet  # noqa: E402
+
+FAST = settings(max_examples=8, deadline=None, suppress_health_check=list(HealthCheck), derandomize=True)
+SLOW = settings(max_examples=200, deadline=None, suppress_health_check=list(HealthCheck))
+GOAL_KINDS = ("time", "box", "orientation", "speed", "inside")
+
+
+@dataclass(frozen=True)
+class Start:
+    s_frac: float
+    lane: int
+    speed: float
+    heading_noise: float
+    off_map_m: float  # lateral offset off the lane's centre: beyond the road when large
+    goal: str
+    goal_s_frac: float
+    window_s: tuple[float, float]
+
+
+@dataclass(frozen=True)
+class Case:
+    length_m: float
+    radius_m: float | None  # None: straight
+    turn: int  # +1 left, -1 right
+    lanes: int
+    width_m: float
+    adjacent: bool
+    dt_s: float
+    cars: tuple[tuple[float, int, float, bool], ...]  # (s fraction, lane, speed, parked)
+    sign_kph: float | None
+    starts: tuple[Start, ...] = field(default=())
+    drawn: bool = True
+    """Figures, the scenario figure and the animation too (3-4 s of matplotlib a case, so one case
+    in ten: 200 cases fit the slow tests' budget); else the data, the solution and its verdict."""
+
+
+def centreline(case: Case, offset: float, n: int = 121) -> np.ndarray:
+    """Lane points at ``offset`` [m] left of the reference line (arc length = ``case.length_m``)."""
+    s = np.linspace(0.0, case.length_m, n)
+    if case.radius_m is None:
+        return np.stack([s, np.full_like(s, offset)], 1)
+    r = case.radius_m * case.turn  # signed: the centre at (0, r)
+    a = s / case.radius_m
+    rr = r - offset
+    return np.stack([rr * np.sin(a * case.turn), r - rr * np.cos(a * case.turn)], 1)
+
+
+def pose(case: Case, s: float, lane: int, lateral: float = 0.0) -> tuple[np.ndarray, float]:
+    line = centreline(case, lane * case.width_m + lateral, 601)
+    d = np.diff(line, axis=0)
+    seg = np.concatenate([[0.0], np.cumsum(np.hypot(d[:, 0], d[:, 1]))])
+    s = min(max(s, 0.0), seg[-1])
+    xy = np.array([np.interp(s, seg, line[:, 0]), np.interp(s, seg, line[:, 1])])
+    k = min(int(np.searchsorted(seg, s, side="right")) - 1, len(d) - 1)
+    return xy, float(math.atan2(d[max(k, 0), 1], d[max(k, 0), 0]))
+
+
+@st.composite
+def cases(draw):  # type: ignore[no-untyped-def]
+    curved = draw(st.booleans())
+    lanes = draw(st.integers(1, 3))
+    length = draw(st.floats(40.0, 250.0))
+    dt = draw(st.one_of(st.sampled_from([0.02, 0.04, 0.05, 0.1, 0.2, 0.25, 0.5]), st.floats(0.02, 0.5)))
+    n_cars = draw(st.integers(0, 3))
+    cars = tuple(
+        (draw(st.floats(0.0, 1.0)), draw(st.integers(0, lanes - 1)), draw(st.floats(0.0, 20.0)), draw(st.booleans()))
+        for _ in range(n_cars)
+    )
+    starts = []
+    for _ in range(draw(st.integers(1, 2))):
+        k0 = draw(st.floats(0.0, 2.0))  # short runs: 200 cases with their figures fit CI's budget
+        starts.append(
+            Start(
+                s_frac=draw(st.floats(0.0, 0.6)),
+                lane=draw(st.integers(0, lanes - 1)),
+                speed=draw(st.floats(0.0, 20.0)),
+                heading_noise=draw(st.floats(-0.3, 0.3)),
+                off_map_m=draw(st.one_of(st.just(0.0), st.floats(-1.0, 1.0), st.sampled_from([-15.0, 25.0]))),
+                goal=draw(st.sampled_from(GOAL_KINDS)),
+                goal_s_frac=draw(st.floats(0.2, 1.0)),
+                window_s=(k0, k0 + draw(st.floats(0.0, 2.5))),
+            )
+        )
+    return Case(
+        length_m=length,
+        radius_m=max(draw(st.floats(15.0, 300.0)), length / 2.5) if curved else None,  # no road over itself
+        turn=draw(st.sampled_from([1, -1])),
+        lanes=lanes,
+        width_m=draw(st.floats(2.8, 4.0)),
+        adjacent=draw(st.booleans()),
+        dt_s=round(dt, 3),
+        cars=cars,
+        sign_kph=draw(st.one_of(st.none(), st.floats(10.0, 120.0))),
+        starts=tuple(starts),
+        drawn=draw(st.sampled_from([True, *[False] * 9])),
+    )
+
+
+def write_case(path: Path, case: Case) -> str:
+    """The case as a CommonRoad file, written by commonroad-io."""
+    from commonroad.common.util import AngleInterval, Interval
+    from commonroad.geometry.shape import Rectangle
+    from commonroad.planning.goal import GoalRegion
+    from commonroad.planning.planning_problem import PlanningProblem, PlanningProblemSet
+    from commonroad.prediction.prediction import TrajectoryPrediction
+    from commonroad.scenario.obstacle import DynamicObstacle, ObstacleType, StaticObstacle
+    from commonroad.scenario.scenario import Scenario, ScenarioID
+    from commonroad.scenario.state import CustomState, InitialState, KSState
+    from commonroad.scenario.traffic_sign import TrafficSign, TrafficSignElement, TrafficSignIDGermany
+    from commonroad.scenario.trajectory import Trajectory
+
+    sc = Scenario(dt=case.dt_s, scenario_id=ScenarioID(map_name="AvctlFuzz", map_id=case.lanes))
+    for i in range(case.lanes):
+        links = {}
+        if case.adjacent and i > 0:
+            links.update(adjacent_right=100 + i - 1, adjacent_right_same_direction=True)
+        if case.adjacent and i < case.lanes - 1:
+            links.update(adjacent_left=100 + i + 1, adjacent_left_same_direction=True)
+        sc.lanelet_network.add_lanelet(lanelet(centreline(case, i * case.width_m), case.width_m, 100 + i, **links))
+    if case.sign_kph is not None:
+        xy, _ = pose(case, 0.0, 0, -case.width_m)
+        element = TrafficSignElement(TrafficSignIDGermany.MAX_SPEED, [f"{case.sign_kph / 3.6:.2f}"])
+        sc.lanelet_network.add_traffic_sign(TrafficSign(50, [element], {100}, xy), {100})
+    steps = max(2, min(400, int(6.0 / case.dt_s)))  # the cars' recordings: 6 s, held beyond
+    shape = Rectangle(4.5, 1.8)
+    for j, (frac, lane, speed, parked) in enumerate(case.cars):
+        s0 = frac * case.length_m
+        xy, psi = pose(case, s0, lane)
+        init = InitialState(time_step=0, position=xy, orientation=psi, velocity=0.0 if parked else speed,
+                            yaw_rate=0.0, slip_angle=0.0)  # fmt: skip
+        if parked:
+            sc.add_objects(StaticObstacle(200 + j, ObstacleType.PARKED_VEHICLE, shape, init))
+            continue
+        states = []
+        for k in range(1, steps):
+            p, h = pose(case, s0 + speed * k * case.dt_s, lane)
+            states.append(KSState(time_step=k, position=p, orientation=h, velocity=speed, steering_angle=0.0))
+        prediction = TrajectoryPrediction(Trajectory(1, states), shape)
+        sc.add_objects(DynamicObstacle(200 + j, ObstacleType.CAR, shape, init, prediction))
+    problems = []
+    for i, start in enumerate(case.starts):
+        s0 = start.s_frac * case.length_m
+        xy, psi = pose(case, s0, start.lane, start.off_map_m)
+        init = InitialState(time_step=0, position=xy, orientation=psi + start.heading_noise, velocity=start.speed,
+                            yaw_rate=0.0, slip_angle=0.0)  # fmt: skip
+        window = Interval(*(max(0, round(t / case.dt_s)) for t in start.window_s))
+        goal = CustomState(time_step=window)
+        if start.goal in ("box", "orientation", "inside"):
+            s_goal = s0 if start.goal == "inside" else start.goal_s_frac * case.length_m
+            centre, heading = pose(case, s_goal, start.lane)
+            goal.position = Rectangle(8.0, case.width_m, centre, heading)
+            if start.goal == "orientation":
+                goal.orientation = AngleInterval(heading - 0.4, heading + 0.4)
+        elif start.goal == "speed":
+            goal.velocity = Interval(max(0.0, start.speed - 3.0), start.speed + 3.0)
+        problems.append(PlanningProblem(1 + i, init, GoalRegion([goal])))
+    return _write(path, sc, PlanningProblemSet(problems))
+
+
+def check_run(case: Case) -> None:
+    """The invariant on one case."""
+    with tempfile.TemporaryDirectory() as tmp:
+        file = write_case(Path(tmp) / "fuzz.xml", case)
+        err = io.StringIO()
+        with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()), warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            outputs = ["--animate"] if case.drawn else ["--no-figures"]
+            code = main(["run", file, "--out", str(Path(tmp) / "out"), *outputs])
+        text = err.getvalue()
+        assert "Traceback" not in text and "internal error" not in text, (case, text)
+        assert code in (0, 2), (case, code, text)
+        if code == 2:
+            errors = [line for line in text.splitlines() if line.startswith("avctl: error:")]
+            assert len(errors) == 1, (case, text)
+        else:
+            assert (Path(tmp) / "out" / "metrics.json").is_file(), case
+
+
+@given(cases())
+@FAST
+def test_generated_files_run_or_are_refused_in_one_line(case):  # type: ignore[no-untyped-def]
+    check_run(case)
+
+
+@pytest.mark.slow
+@given(cases())
+@SLOW
+def test_generated_files_200(case):  # type: ignore[no-untyped-def]
+    check_run(case)
