@@ -5,6 +5,9 @@ data written and ``outputs_failed`` saying what and why; a failing layer of the 
 from __future__ import annotations
 
 import json
+import os
+import signal
+import sys
 
 import pandas as pd
 import pytest
@@ -57,3 +60,29 @@ def test_a_traffic_sign_layer_that_fails_is_left_out_and_said_so(tmp_path, capsy
     assert code == 0 and (out / "scenario.png").stat().st_size > 10_000
     assert m["outputs_failed"]["scenario.png"].startswith("drawn without traffic signs and lights (ValueError")
     assert "warning: scenario.png drawn without traffic signs" in err
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the checker is contained by a fork on Linux")
+def test_a_checker_that_crashes_leaves_the_run_and_says_so(tmp_path, capsys, monkeypatch):
+    # Found by tests/test_fuzz_pipeline.py: the drivability checker's road-boundary construction
+    # can die of a segmentation fault; the verdict's child dies, the run does not.
+    import commonroad_dc.feasibility.solution_checker as checker
+
+    monkeypatch.setattr(checker, "valid_solution", lambda *a, **k: os.kill(os.getpid(), signal.SIGSEGV))
+    code, out, m, err = _run(tmp_path, capsys)
+    assert code == 0 and m["status"] == "ok" and (out / "solution.xml").is_file()
+    assert m["outputs_failed"]["solution verdict"] == (
+        "ChildCrashed: CommonRoad's solution checker crashed with signal 11 (SIGSEGV)"
+    )
+    assert "solution_valid" not in m and "warning: solution verdict not written" in err
+
+
+def test_contained_work_returns_raises_or_reports_its_crash():
+    from avctl.forking import ChildCrashed, contained
+
+    assert contained(lambda: {"valid": True, "why": ""}) == {"valid": True, "why": ""}
+    with pytest.raises(KeyError, match="missing"):
+        contained(lambda: {}["missing"])
+    if sys.platform.startswith("linux"):
+        with pytest.raises(ChildCrashed, match="SIGABRT"):
+            contained(lambda: os.abort())

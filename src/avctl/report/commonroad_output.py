@@ -182,7 +182,17 @@ def judge_solution(result: RunResult, solution_xml: Path) -> tuple[bool, str]:
     each goal reached, the start at the initial state, no collision with a road user or the road
     boundary, every step feasible for the solution's vehicle model), against the scenario the run
     read: (valid, the reason it is not: the checker's exception class and message, or the first
-    infeasible step)."""
+    infeasible step). The checker runs in a forked child (:func:`avctl.forking.contained`): it can
+    die of a segmentation fault building the road boundary, which then raises ``ChildCrashed``."""
+    from avctl.forking import ChildCrashed, contained
+
+    try:
+        return contained(lambda: _judge(result, solution_xml))
+    except ChildCrashed as exc:
+        raise ChildCrashed(f"CommonRoad's solution checker {exc}") from None
+
+
+def _judge(result: RunResult, solution_xml: Path) -> tuple[bool, str]:
     from commonroad.common.solution import CommonRoadSolutionReader
     from commonroad_dc.feasibility.solution_checker import SolutionCheckerException, valid_solution
 
