@@ -111,6 +111,14 @@ def main() -> None:
             print(f"{r['planner']} {r['file']}: exit {r['exit']}: {r['stderr']}", file=sys.stderr)
     by = {p: figures([r for r in rows if r["planner"] == p]) for p in planners}
     if args.markdown:
+        print("| planner | valid solutions | goals reached | collisions (ego at fault) | plan median / p99 [ms] "
+              "| real-time factor |")  # fmt: skip
+        print("|---|---|---|---|---|---|")
+        for p, f in by.items():
+            print(f"| {p} | {f['solutions_valid']} of {f['files']} | {f['goals_reached']} | {f['collisions']} "
+                  f"({f['collisions_ego_at_fault']}) | {f['plan_median_ms']:.3g} / {f['plan_p99_ms']:.3g} "
+                  f"| {f['real_time_factor']:.3g} |")  # fmt: skip
+        print()
         print("| file | " + " | ".join(planners) + " |")
         print("|---|" + "---|" * len(planners))
         for f in files:
