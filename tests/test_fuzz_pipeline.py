@@ -100,7 +100,9 @@ def cases(draw):  # type: ignore[no-untyped-def]
     )
     starts = []
     for _ in range(draw(st.integers(1, 2))):
-        k0 = draw(st.floats(0.0, 2.0))  # short runs: 200 cases with their figures fit CI's budget
+        # Short runs: CommonRoad's feasibility check takes ~50 ms a state (225 states for 4.5 s at
+        # 0.02 s), and 200 cases must fit the slow tests' budget.
+        k0 = draw(st.floats(0.0, 1.0))
         starts.append(
             Start(
                 s_frac=draw(st.floats(0.0, 0.6)),
@@ -110,7 +112,7 @@ def cases(draw):  # type: ignore[no-untyped-def]
                 off_map_m=draw(st.one_of(st.just(0.0), st.floats(-1.0, 1.0), st.sampled_from([-15.0, 25.0]))),
                 goal=draw(st.sampled_from(GOAL_KINDS)),
                 goal_s_frac=draw(st.floats(0.2, 1.0)),
-                window_s=(k0, k0 + draw(st.floats(0.0, 2.5))),
+                window_s=(k0, k0 + draw(st.floats(0.0, 1.5))),
             )
         )
     return Case(
