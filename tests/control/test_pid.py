@@ -200,3 +200,20 @@ def test_one_pedal_at_a_time_after_a_hard_stop():
         both.append(throttle > 0.0 and brake > 0.0)
     assert not any(both)
     assert throttle > 0.0 and brake == 0.0
+
+
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_a_saturated_integral_unwinds_once_the_error_pulls_back(sign):
+    # The integral alone holds the output beyond its limit; the error turns to pull it back:
+    # the integral moves with that error (the clamp stops only a windup further into saturation).
+    from avctl.control.pid import PID_STATE_SIZE, pid_update
+
+    state = np.zeros(PID_STATE_SIZE)
+    state[0], state[2], state[3] = sign * 50.0, -sign * 0.5, 1.0
+    u = pid_update(state, -sign * 0.5, 0.0, 1.0, 1.0, 0.0, 0.1, 0.0, 0.1, -1.0, 1.0)
+    assert u == sign * 1.0  # still saturated
+    assert state[0] == pytest.approx(sign * (50.0 - 0.05))  # ... and unwinding
+    # The same error further into saturation does not wind it up.
+    state[0] = sign * 50.0
+    pid_update(state, sign * 0.5, 0.0, 1.0, 1.0, 0.0, 0.1, 0.0, 0.1, -1.0, 1.0)
+    assert state[0] == sign * 50.0
