@@ -365,3 +365,13 @@ def test_a_car_far_off_its_lane_at_speed_rejoins_it_without_spinning(cost):
     assert r.status == "ok", r.message
     assert r.metrics["lateral_max_after_settle_m"] < 0.05
     assert r.trace.ay_mps2.abs().max() < 6.0
+
+
+@pytest.mark.parametrize(("raw", "expected"), [(0.3, 0.12), (-0.3, 0.08), (0.105, 0.105), (float("nan"), 0.1)])
+def test_the_steering_limits_move_the_angle_one_step_either_way(raw, expected):
+    # From 0.1 rad, at most 0.02 rad a sample, within +-0.12 rad (a surviving mutant, seed 2: the
+    # rate limit's lower side dropped, every step then the largest one to the left).
+    from avctl.control.stability import SteeringLimits
+
+    limits = SteeringLimits(1.2, 1.6, 0.5, 0.6, False, 0.0, step_max_rad=0.02)
+    assert limits.apply(raw, 0.1, 0.12) == pytest.approx(expected)
