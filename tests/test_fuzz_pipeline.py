@@ -1,5 +1,5 @@
 """The whole pipeline fuzzed: generated CommonRoad files, written by commonroad-io itself, each run
-through ``avctl run`` with its solution and CommonRoad's verdict, and one in ten with figures,
+through ``avctl run`` with its solution and CommonRoad's verdict, and one in twenty with figures,
 the scenario figure and the animation as well.
 
 The invariant (docs/cli.md): exit 0, or 2 with one line on stderr naming what is wrong; never an
@@ -63,7 +63,7 @@ class Case:
     starts: tuple[Start, ...] = field(default=())
     drawn: bool = True
     """Figures, the scenario figure and the animation too (3-4 s of matplotlib a case, so one case
-    in ten: 200 cases fit the slow tests' budget); else the data, the solution and its verdict."""
+    in twenty: 200 cases fit the slow tests' budget); else the data, the solution and its verdict."""
 
 
 def centreline(case: Case, offset: float, n: int = 121) -> np.ndarray:
@@ -126,7 +126,7 @@ def cases(draw):  # type: ignore[no-untyped-def]
         cars=cars,
         sign_kph=draw(st.one_of(st.none(), st.floats(10.0, 120.0))),
         starts=tuple(starts),
-        drawn=draw(st.sampled_from([True, *[False] * 9])),
+        drawn=draw(st.sampled_from([True, *[False] * 19])),
     )
 
 

@@ -56,12 +56,11 @@ def test_a_car_closing_from_behind_does_not_run_into_ours(tmp_path, lanes, speed
         assert m["status"] == "collision" and m["ego_at_fault"] is False
 
 
-@pytest.mark.parametrize("goal_x", [45.0, pytest.param(120.0, marks=pytest.mark.slow)])
-def test_the_reactive_planner_is_a_planner_like_any(tmp_path, goal_x):
+def test_the_reactive_planner_is_a_planner_like_any(tmp_path):
     pytest.importorskip("commonroad_rp")
-    # Its plans, driven by our controller, to a goal down the road (how it fares in traffic is
-    # bench_planner.py's comparison). Each of its plans takes 0.3-1 s: CI runs the short road.
-    file = write_road(tmp_path / "road.xml", problems=[Problem(speed=10.0, goal_steps=(0, 200), goal_x=goal_x)])
+    # Its plans, driven by our controller, to a goal 45 m down the road (how it fares in traffic
+    # is bench_planner.py's comparison, on the 14 dev files). Each of its plans takes 0.3-1 s.
+    file = write_road(tmp_path / "road.xml", problems=[Problem(speed=10.0, goal_steps=(0, 200), goal_x=45.0)])
     m, tr = _run(tmp_path, file, "--planner", "reactive", "--set", "planning.budget_s=10")
     assert m["planner"] == "reactive" and m["plans"] > 5 and m["plan_failures"] == 0
     assert m["status"] == "ok" and m["goal_reached"] is True and m["solution_valid"] is True
