@@ -34,6 +34,7 @@ non-finite state is a :class:`~avctl.errors.DivergenceError`.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from typing import Any, Literal
 
@@ -168,17 +169,24 @@ def _std_tyres(x: np.ndarray, accel: float, p: Any) -> tuple[float, float, float
     return _lateral(s_f, alpha_f, 0.0, f_zf, p.tire), _lateral(s_r, alpha_r, 0.0, f_zr, p.tire), -alpha_f, -alpha_r
 
 
+@functools.lru_cache(maxsize=4)
+def _sheet(vehicle_id: int):  # type: ignore[no-untyped-def]
+    """CommonRoad's parameters of car ``vehicle_id``, read only: loading them (omegaconf) takes
+    0.13 s, twice a CommonRoad run. A plant gets its own copy (:func:`_load`)."""
+    return _load("std", vehicle_id)[0]
+
+
 def outline(vehicle_id: int = 2) -> tuple[float, float]:
     """The length and width of CommonRoad's car ``vehicle_id`` [m] (the rectangle its solution
     checker collides, centred on the solution's reference point)."""
-    p, _, _ = _load("std", vehicle_id)
+    p = _sheet(vehicle_id)
     return float(p.l), float(p.w)
 
 
 def controller_view(car: VehicleParams, vehicle_id: int = 2) -> VehicleParams:
     """Our vehicle parameters with the CommonRoad car's mass, inertia, geometry and steering limits:
     what the controllers know of the car they drive (its data sheet)."""
-    p, _, _ = _load("std", vehicle_id)
+    p = _sheet(vehicle_id)
     return dataclasses.replace(
         car,
         mass_kg=float(p.m),
