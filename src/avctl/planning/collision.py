@@ -19,14 +19,7 @@ def rectangles_overlap(cx, cy, c, s, hl, hw, ox, oy, oc, os_, ohl, ohw):  # type
     """Whether two oriented rectangles overlap: centres, cos/sin of their headings, half lengths
     and half widths [m] (the separating-axis test on the four edge normals)."""
     dx, dy = ox - cx, oy - cy
-    # Axes of the first rectangle.
-    for ax, ay in ((c, s), (-s, c)):
-        d = abs(dx * ax + dy * ay)
-        r1 = hl * abs(c * ax + s * ay) + hw * abs(-s * ax + c * ay)
-        r2 = ohl * abs(oc * ax + os_ * ay) + ohw * abs(-os_ * ax + oc * ay)
-        if d > r1 + r2:
-            return False
-    for ax, ay in ((oc, os_), (-os_, oc)):
+    for ax, ay in ((c, s), (-s, c), (oc, os_), (-os_, oc)):  # each rectangle's two edge normals
         d = abs(dx * ax + dy * ay)
         r1 = hl * abs(c * ax + s * ay) + hw * abs(-s * ax + c * ay)
         r2 = ohl * abs(oc * ax + os_ * ay) + ohw * abs(-os_ * ax + oc * ay)
