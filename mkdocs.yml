@@ -15,6 +15,7 @@ nav:
   - The paper, reproduced: paper.md
   - Plants: plants.md
   - Scenarios: scenarios.md
+  - Reactive traffic: traffic.md
   - Controllers: controllers.md
   - Robustness: robustness.md
   - Campaigns: campaigns.md

@@ -91,6 +91,7 @@ LAYERS = {
     # package: the packages it must never reach, at any depth
     "avctl.settings": ("avctl.control", "avctl.planning", "avctl.sim", "avctl.traffic", "avctl.report"),
     "avctl.planning": ("avctl.control", "avctl.sim", "avctl.report", "avctl.campaign", "avctl.tuning"),
+    "avctl.traffic": ("avctl.control", "avctl.sim", "avctl.report", "avctl.campaign", "avctl.tuning"),
     "avctl.control": ("avctl.sim", "avctl.report", "avctl.campaign", "avctl.tuning"),
     "avctl.road": ("avctl.control", "avctl.planning", "avctl.sim", "avctl.report"),
     "avctl.vehicle": ("avctl.control", "avctl.planning", "avctl.sim", "avctl.report", "avctl.road"),

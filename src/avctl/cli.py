@@ -19,6 +19,7 @@ import sys
 import threading
 import traceback
 from collections.abc import Callable
+from functools import partial
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -110,6 +111,13 @@ def _planner_option(p: argparse.ArgumentParser) -> None:
         "reactive (CommonRoad's reactive planner: pip install 'avctl[reactive]'), or your own: "
         "FILE.py:CLASS, MODULE:CLASS or an avctl.planners entry point",
     )
+    p.add_argument(
+        "--traffic",
+        choices=("recorded", "sumo"),
+        default=None,
+        help="a scenario file's other road users: recorded (its trajectories, the default) or sumo "
+        "(co-simulated in SUMO: they react to the car; pip install 'avctl[sumo]')",
+    )
 
 
 def _plant_option(p: argparse.ArgumentParser) -> None:
@@ -152,6 +160,8 @@ def _overrides(args: argparse.Namespace) -> list[str]:
         extra.append(f"run.plant={args.plant}")
     if getattr(args, "planner", None):
         extra.append(f"run.planner={args.planner}")
+    if getattr(args, "traffic", None):
+        extra.append(f"traffic.mode={args.traffic}")
     return extra
 
 
@@ -189,6 +199,7 @@ def _run_one(cfg: RunConfig, scenario: str, out: Path, figures: bool, animate: b
     first; then the optional outputs (the solution and CommonRoad's verdict on it, the figures,
     the animation), each on its own: one that fails is a warning, recorded in ``outputs_failed``."""
     from avctl.api import solve
+    from avctl.report.commonroad_output import write_traffic
     from avctl.sim.loop import scenario_for, simulate
     from avctl.sim.warmup import compile_first_run
 
@@ -202,6 +213,9 @@ def _run_one(cfg: RunConfig, scenario: str, out: Path, figures: bool, animate: b
         for result, d in zip(results, dirs, strict=True):
             result.save(d)  # the data first: a failed figure must not lose it
         if _is_commonroad(scenario):
+            for result, d in zip(results, dirs, strict=True):
+                if result.metrics.get("traffic") == "sumo":
+                    _optional(result, d, "traffic.xml", partial(write_traffic, result, d / "traffic.xml"))
             _solution_and_verdict(results, dirs, out)
         for result, d in zip(results, dirs, strict=True):
             _optional_outputs(result, d, figures, animate)
@@ -313,7 +327,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     if len(results) > 1:
         what = f"problem-ID/ for each of {len(results)} planning problems ({what}), solution.xml, metrics.json"
     elif _is_commonroad(args.scenario):
-        what += ", solution.xml"
+        what += ", solution.xml" + (", traffic.xml" if results[0].metrics.get("traffic") == "sumo" else "")
     print(f"wrote {out}/ ({what})")
     return 0
 

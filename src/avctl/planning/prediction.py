@@ -104,3 +104,68 @@ class RecordedFutures:
         before = t[None, :] < self.first[:, None] - 1e-9
         x = np.where(before, np.nan, x)
         return Futures(self.ids, self.kinds, self.length, self.width, x, y, psi, v, self.static)
+
+
+PRESENT_ACCEL_MPS2 = (-9.0, 4.0)
+"""The range of the accelerations :class:`PresentFutures` extrapolates [m/s^2]."""
+BEHIND_LATERAL_M = 2.0
+"""A road user within this of our car's line, behind it, is behind it in its lane [m]."""
+
+
+class PresentFutures:
+    """What a planner can know of traffic that reacts (SUMO): each road user's present pose and its
+    present acceleration (from its state ``history_s`` ago), held over the horizon along its present
+    heading until it stands (constant acceleration; it never reverses); a static obstacle where it
+    is. Nothing of the simulated future is read: a road user goes on as it goes now.
+
+    A road user behind our car in its lane is not extrapolated to speed up into it (see ``ego``).
+    Its heading is held: extrapolating its turn rate as well (for up to a quarter turn) made cars
+    changing lanes in USA_US101's jam swerve into ours, which missed its goal's window.
+
+    Measured on DEU_Flensburg: at constant velocity our car, 12 m behind a car braking at 4.5 m/s^2
+    to a stop, saw it stop 0.5 s too late and ran into it; at constant acceleration it stops behind.
+    On USA_Peach, a car standing behind ours and starting with it was extrapolated into it: no plan
+    was free of collision for the first 1.2 s, and the goal's instant was missed.
+    """
+
+    def __init__(self, traffic: Traffic, history_s: float = 0.1) -> None:
+        self.traffic, self.history_s = traffic, history_s
+        self.ego: tuple[float, float, float] | None = None
+        """Our car's (x, y, heading) now, set by the loop: a road user behind it, going its way, is
+        not extrapolated to speed up into it (it sees our car, as SUMO's drivers do)."""
+
+    def _behind(self, x0: np.ndarray, y0: np.ndarray, psi0: np.ndarray) -> np.ndarray:
+        """Which road users are behind our car, within a lane's width of its line, heading its way."""
+        if self.ego is None:
+            return np.zeros(x0.shape[0], dtype=bool)
+        ex, ey, epsi = self.ego
+        c, s = math.cos(epsi), math.sin(epsi)
+        lon = (x0[:, 0] - ex) * c + (y0[:, 0] - ey) * s
+        lat = -(x0[:, 0] - ex) * s + (y0[:, 0] - ey) * c
+        same_way = np.cos(psi0[:, 0] - epsi) > math.cos(math.pi / 4)
+        return (lon < 0.0) & (np.abs(lat) < BEHIND_LATERAL_M) & same_way
+
+    def over(self, t0: float, n: int, dt: float) -> Futures:
+        now = self.traffic.at(t0)
+        m = len(now)
+        tau = (dt * np.arange(n))[None, :]
+        x0, y0, psi0, v0 = (np.array([s[j] for _, s in now], dtype=float).reshape(m, 1) for j in range(4))
+        static = np.array([u.t_s.size == 1 for u, _ in now], dtype=bool)
+        before = [u.state(t0 - self.history_s) if t0 >= self.history_s else None for u, _ in now]
+        v_before = np.array([v0[i, 0] if b is None else b[3] for i, b in enumerate(before)], dtype=float)
+        a0 = np.clip((v0[:, 0] - v_before) / self.history_s, *PRESENT_ACCEL_MPS2).reshape(m, 1)
+        v0 = np.where(static[:, None], 0.0, v0)
+        a0 = np.where(static[:, None] | (v0 <= 0.0), 0.0, a0)
+        a0 = np.where(self._behind(x0, y0, psi0)[:, None], np.minimum(a0, 0.0), a0)
+        # Constant acceleration until it stands: distance v0 tau + a tau^2 / 2, capped at the stop.
+        stop = np.where(a0 < 0.0, v0 / np.maximum(-a0, 1e-9), np.inf)
+        reach = np.minimum(tau, stop)
+        dist = v0 * reach + 0.5 * a0 * reach**2
+        v = np.maximum(v0 + a0 * reach, 0.0)
+        x = x0 + dist * np.cos(psi0)
+        y = y0 + dist * np.sin(psi0)
+        return Futures(
+            np.array([u.id for u, _ in now], dtype=np.int64), tuple(u.kind for u, _ in now),
+            np.array([u.length_m for u, _ in now], dtype=float), np.array([u.width_m for u, _ in now], dtype=float),
+            x, y, np.broadcast_to(psi0, (m, n)).copy(), v, static,
+        )  # fmt: skip

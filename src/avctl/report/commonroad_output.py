@@ -10,6 +10,8 @@
   our own plant, whose car CommonRoad does not list; the controller steers within its limits), so
   that CommonRoad's tools can read and check it; :func:`judge_solution` asks CommonRoad's own
   checker whether it is valid.
+* ``traffic.xml`` (``--traffic sumo``): the scenario with its road users as they were simulated,
+  the scenario the solution is judged against.
 """
 
 from __future__ import annotations
@@ -173,6 +175,18 @@ def write_solution(results: RunResult | list[RunResult], path: Path) -> Path | N
         )
     solution = Solution(_source(results[0])[0].scenario_id, solutions)
     CommonRoadSolutionWriter(solution).write_to_file(output_path=str(path.parent), filename=path.name, overwrite=True)
+    return path
+
+
+def write_traffic(result: RunResult, path: Path) -> Path:
+    """Write the scenario a run drove in (its road users as simulated) as a CommonRoad file."""
+    from commonroad.common.file_writer import CommonRoadFileWriter, OverwriteExistingFile
+
+    cr, problems, _ = _source(result)
+    writer = CommonRoadFileWriter(
+        cr, problems, author="avctl", affiliation="", source="avctl --traffic sumo", tags=cr.tags
+    )
+    writer.write_to_file(str(path), OverwriteExistingFile.ALWAYS)
     return path
 
 

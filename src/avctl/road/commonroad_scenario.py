@@ -621,6 +621,20 @@ def _is_the_ego(obstacle: Any, start: StartState) -> bool:
     return math.hypot(x - start.x_m, y - start.y_m) < 0.5 and same_heading
 
 
+def recorded_states(obstacle: Any) -> list[tuple[int, tuple[float, float, float, float]]]:
+    """An obstacle's states as (time step, (x, y, orientation, speed)): its initial state, then its
+    trajectory's (a position given as a shape: its centre)."""
+    states = [obstacle.initial_state]
+    trajectory = getattr(getattr(obstacle, "prediction", None), "trajectory", None)
+    if trajectory is not None:
+        states += list(trajectory.state_list)
+    return [
+        (int(_exact(s.time_step)), (*_xy(s.position), _exact(getattr(s, "orientation", None)),
+                                    _exact(getattr(s, "velocity", None))))
+        for s in states
+    ]  # fmt: skip
+
+
 def _traffic(cr: Any, start: StartState, step0: int, others: tuple[Any, ...] = ()) -> Traffic:
     """Every dynamic and static obstacle (but the ego's own recording) and ``others`` (dynamic
     obstacles of the same file's other planning problems' solutions), with the drivability
@@ -630,29 +644,15 @@ def _traffic(cr: Any, start: StartState, step0: int, others: tuple[Any, ...] = (
         if _is_the_ego(obstacle, start):
             LOG.info("obstacle %s starts where the car does: taken for the ego's own recording", obstacle.obstacle_id)
             continue
-        states = [obstacle.initial_state]
-        prediction = getattr(obstacle, "prediction", None)
-        trajectory = getattr(prediction, "trajectory", None)
-        if trajectory is not None:
-            states += list(trajectory.state_list)
         shape = obstacle.obstacle_shape
         length = float(getattr(shape, "length", 2 * getattr(shape, "radius", 0.5)))
         width = float(getattr(shape, "width", 2 * getattr(shape, "radius", 0.5)))
         static = obstacle in cr.static_obstacles
-        kept = states[:1] if static else states
-        users.append(
-            RoadUser(
-                int(obstacle.obstacle_id),
-                obstacle.obstacle_type.value,
-                length,
-                width,
-                np.array([0.0 if static else (_exact(s.time_step) - step0) * cr.dt for s in kept]),
-                np.array([_xy(s.position)[0] for s in kept]),
-                np.array([_xy(s.position)[1] for s in kept]),
-                np.array([_exact(getattr(s, "orientation", None)) for s in kept]),
-                np.array([_exact(getattr(s, "velocity", None)) for s in kept]),
-            )
-        )
+        rows = recorded_states(obstacle)
+        kept = rows[:1] if static else rows
+        x, y, psi, v = (np.array(c) for c in zip(*(state for _, state in kept), strict=True))
+        t = np.array([0.0 if static else (k - step0) * cr.dt for k, _ in kept])
+        users.append(RoadUser(int(obstacle.obstacle_id), obstacle.obstacle_type.value, length, width, t, x, y, psi, v))
         shapes.append(obstacle)
     return Traffic(tuple(users), _collision_test(shapes, users, cr.dt, step0) if users else None)
 
@@ -687,10 +687,14 @@ def _collision_test(obstacles: list[Any], users: list[RoadUser], dt: float, step
     objects = [create_collision_object(o) for o in obstacles]
     _release_at_exit(objects)
 
-    def collision(t: float, x: float, y: float, psi: float, length: float, width: float) -> RoadUser | None:
+    def collision(
+        t: float, x: float, y: float, psi: float, length: float, width: float, skip: frozenset[int] = frozenset()
+    ) -> RoadUser | None:
         ego = pycrcc.RectOBB(0.5 * length, 0.5 * width, psi, x, y)
         k = step0 + round(t / dt)
         for user, obj in zip(users, objects, strict=True):
+            if user.id in skip:
+                continue
             if isinstance(obj, pycrcc.TimeVariantCollisionObject):
                 if not obj.time_start_idx() <= k <= obj.time_end_idx():
                     continue

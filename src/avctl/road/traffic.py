@@ -33,14 +33,18 @@ class RoadUser:
 
     def state(self, t: float) -> tuple[float, float, float, float] | None:
         """(x, y, psi, v) at time ``t`` (held between states), or None once its trajectory has
-        ended or before it begins; a static obstacle is there at all times."""
+        ended, before it begins, or where its state is NaN (not there); a static obstacle is there
+        at all times."""
         if self.t_s.size == 1:
             return float(self.x_m[0]), float(self.y_m[0]), float(self.psi_rad[0]), 0.0
         if t < self.t_s[0] - 1e-9 or t > self.t_s[-1] + 1e-9:
             return None
         i = min(int(np.searchsorted(self.t_s, t + 1e-9)) - 1, self.t_s.size - 1)
         i = max(i, 0)
-        return float(self.x_m[i]), float(self.y_m[i]), float(self.psi_rad[i]), float(self.v_mps[i])
+        x = float(self.x_m[i])
+        if x != x:  # NaN: not there at that time (traffic that is simulated as the run goes)
+            return None
+        return x, float(self.y_m[i]), float(self.psi_rad[i]), float(self.v_mps[i])
 
     @property
     def vulnerable(self) -> bool:
@@ -53,10 +57,10 @@ class Traffic:
     """The other road users of a scenario, and the test of a collision with them."""
 
     users: tuple[RoadUser, ...] = ()
-    collision: Callable[[float, float, float, float, float, float], RoadUser | None] | None = None
-    """``collision(t, x, y, psi, length, width)``: the road user a car's rectangle (centred at
-    (x, y), heading psi) touches at time t, or None (commonroad-drivability-checker for
-    CommonRoad scenarios)."""
+    collision: Callable[..., RoadUser | None] | None = None
+    """``collision(t, x, y, psi, length, width, skip=frozenset())``: the road user a car's
+    rectangle (centred at (x, y), heading psi) touches at time t, or None, leaving out the road
+    users whose ids are in ``skip`` (commonroad-drivability-checker for CommonRoad scenarios)."""
 
     def __len__(self) -> int:
         return len(self.users)

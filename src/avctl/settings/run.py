@@ -16,6 +16,7 @@ Sections (each a table in a ``--config`` file, each key settable by ``--set sect
     [follow]   FollowSettings: the time gap to the road user ahead
     [planner]  PlannerSettings: the speed planner (eq. 12)
     [planning] PlanningSettings: the re-planning and the sampling planner
+    [traffic]  TrafficSettings: the other road users, recorded or co-simulated in SUMO
     [sim]      SimSettings: controller sample time and the run's failure bounds
     [baseline] settings of the classical peers (pure pursuit, Stanley, LQR)
 
@@ -52,6 +53,7 @@ from avctl.settings.control import (
     RLSSettings,
 )
 from avctl.settings.planning import PlanningSettings
+from avctl.settings.traffic import TrafficSettings
 from avctl.vehicle.params import VehicleParams, load_vehicle, preset_path
 from avctl.vehicle.plant import PlantSettings
 
@@ -164,6 +166,7 @@ class RunConfig:
     follow: FollowSettings = field(default_factory=FollowSettings)
     planner: PlannerSettings = field(default_factory=PlannerSettings)
     planning: PlanningSettings = field(default_factory=PlanningSettings)
+    traffic: TrafficSettings = field(default_factory=TrafficSettings)
     sim: SimSettings = field(default_factory=SimSettings)
     baseline: BaselineSettings = field(default_factory=BaselineSettings)
     nominal: NominalModel = field(default_factory=NominalModel)
@@ -189,6 +192,7 @@ SECTIONS: dict[str, type] = {
     "follow": FollowSettings,
     "planner": PlannerSettings,
     "planning": PlanningSettings,
+    "traffic": TrafficSettings,
     "sim": SimSettings,
     "baseline": BaselineSettings,
 }

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Literal
 
 import numpy as np
@@ -20,7 +20,7 @@ from avctl.control.factory import build_controller, build_planner
 from avctl.control.interfaces import Controller, StepInfo
 from avctl.control.stability import kinematic_sideslip_rad
 from avctl.errors import DivergenceError
-from avctl.planning.prediction import RecordedFutures
+from avctl.planning.prediction import PresentFutures, RecordedFutures
 from avctl.road.library import CarShape, load_scenario
 from avctl.road.path import Projection
 from avctl.road.scenario import Scenario
@@ -29,6 +29,7 @@ from avctl.settings.run import RunConfig, load_run_config
 from avctl.sim.metrics import compute_metrics
 from avctl.sim.replanning import Replanner
 from avctl.sim.result import RunResult
+from avctl.traffic.sumo import SumoTraffic, open_traffic, with_simulated_traffic
 from avctl.vehicle.commonroad import CommonRoadPlant
 from avctl.vehicle.plant import Command, Measurement, Plant, PlantInterface
 
@@ -310,13 +311,38 @@ def simulate(scenario: Scenario, cfg: RunConfig, controller: Any = None, planner
     The planner plans every ``planning.replan_s`` (:class:`avctl.sim.replanning.Replanner`); a
     controller with ``follow(plan)`` tracks the latest plan, and the errors in the trace are
     against the path it tracks (``route_lateral_m``: the offset from the route's centre line)."""
+    ts = cfg.sim.sample_time_s
+    car = cfg.vehicle
+    front = car.cg_to_front_axle_m + car.front_overhang_m
+    seed = cfg.traffic.seed if cfg.traffic.seed >= 0 else cfg.run.seed
+    cosim, traffic_facts = open_traffic(scenario, cfg.traffic, seed, ts, (car.length_m, car.width_m, front))
+    try:
+        if cosim is not None:
+            scenario = replace(scenario, traffic=cosim.traffic)  # live: read by controller, planner, judge
+        result = _simulate(scenario, cfg, controller, planner, cosim)
+    finally:
+        if cosim is not None:
+            cosim.close()
+    result.metrics.update(traffic_facts)
+    if cosim is not None:
+        result.metrics.update(cosim.metrics())
+        result.extras["scenario"] = with_simulated_traffic(scenario, cosim)
+    return result
+
+
+def _simulate(
+    scenario: Scenario, cfg: RunConfig, controller: Any, planner: Any, cosim: SumoTraffic | None
+) -> RunResult:
+    """The loop of :func:`simulate`, with the road users recorded, or co-simulated by ``cosim``."""
     plant = make_plant(cfg, np.random.default_rng(cfg.run.seed))
     _place(plant, scenario)
     ctl: Controller = build_controller(scenario, cfg, controller)
     follow = getattr(ctl, "follow", None)
     ts = cfg.sim.sample_time_s
+    # Recorded traffic is known in advance; traffic that reacts only as far as the present.
+    prediction = RecordedFutures(scenario.traffic) if cosim is None else PresentFutures(scenario.traffic, ts)
     replanner = Replanner(
-        build_planner(scenario, cfg, planner), scenario, RecordedFutures(scenario.traffic),
+        build_planner(scenario, cfg, planner), scenario, prediction,
         max(1, round(cfg.planning.replan_s / ts)), cfg.planning.budget_s, cfg.planning.horizon_s, cfg.planning.step_s,
     )  # fmt: skip
     referee = Referee(scenario, cfg)
@@ -334,6 +360,8 @@ def simulate(scenario: Scenario, cfg: RunConfig, controller: Any = None, planner
         t = k * ts
         meas = plant.measure()
         truth = plant.true_measurement()  # what the logs and metrics see, whatever the sensors say
+        if isinstance(prediction, PresentFutures):
+            prediction.ego = (truth.x_m, truth.y_m, truth.psi_rad)
         plan = replanner.at(k, t, meas)
         if plan is not None and follow is not None:
             follow(plan)
@@ -361,6 +389,8 @@ def simulate(scenario: Scenario, cfg: RunConfig, controller: Any = None, planner
         if end is not None:
             status, message = end
             break
+        if cosim is not None:  # the road users on to the next step, having seen the car where it is
+            cosim.step(k, truth.x_m, truth.y_m, truth.psi_rad, truth.vx_mps)
         try:
             plant.advance(cmd, env, ts)
         except DivergenceError as exc:

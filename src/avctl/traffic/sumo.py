@@ -1,0 +1,544 @@
+"""Traffic that reacts: a CommonRoad file's vehicles co-simulated in SUMO (``--traffic sumo``).
+
+The map is converted once per file and process by commonroad-sumo (``CR2SumoMapConverter``), and
+the loop drives SUMO through libsumo, one SUMO step per control step (``sim.sample_time_s``):
+
+* **Who.** Every vehicle of the file (car, truck, bus, motorcycle, taxi, priority vehicle) whose
+  first state lies within ``traffic.map_match_m`` of a SUMO lane. Pedestrians, cyclists, static
+  obstacles and vehicles off the map stay as recorded; SUMO's drivers do not see them.
+* **Entry.** At its recorded first state (or the one at run time 0): position, heading, speed.
+* **Driving.** Toward where its recording went (the roads it crossed, then on for
+  ``traffic.route_extension_m``), at its recorded speed and in its recorded lane while the recording
+  lasts (``traffic.follow_recording``), SUMO's car-following and lane-changing models keeping it
+  safe behind what is ahead, our car too; after the recording, SUMO's model at the recording's top
+  speed.
+* **Our car** is a SUMO vehicle moved every step to where the plant put it (``moveToXY``), so
+  SUMO's drivers brake for it. SUMO's reply to our step ``k`` is the road users' state at ``k + 1``:
+  a reaction time of one control step.
+* **What is known in advance.** Nothing: the live :class:`~avctl.road.traffic.Traffic` holds each
+  vehicle's states up to the present only, and the planner's prediction extrapolates the present
+  (:class:`avctl.planning.prediction.PresentFutures`).
+
+Faults of commonroad-sumo 2025.1.4 and libsumo 1.28 worked around (each tested):
+
+1. Its traffic generator fails on files of the 2018b format (positions given as shapes): we insert
+   vehicles ourselves, from the states avctl has already read.
+2. Its map matching (``map_matching_delta=5``) drops vehicles: we match each vehicle's own states
+   with SUMO's ``convertRoad``.
+3. It computes ``departPos`` from a vehicle's centre, where SUMO reads the front bumper: we place
+   each vehicle's front bumper where the recording has it.
+4. Its loop's ``setSpeed(v0)`` at t = 0 stays in force (cars never speed up again): a speed set by
+   us is the recorded one of that step, and released (``setSpeed(-1)``) when the recording ends.
+5. ``overwrite_speed_limit`` puts 130 km/h on every lane (``None`` gives some lanes 0 m/s): we keep
+   it, and cap each vehicle's own speed at its recording's top speed instead.
+6. Routes end where the recording ends, so cars vanish at a stop line: ours go on.
+7. netconvert is looked up on ``PATH`` or ``SUMO_HOME``: both are set from the ``eclipse-sumo``
+   package itself (no system SUMO).
+8. libsumo has one simulation per process, and it crashes (segmentation fault) when asked about a
+   vehicle that has left or that a ``moveToXY`` has not yet placed: we ask only about vehicles SUMO
+   lists as running that were placed before its last step. Campaign workers are processes, each
+   running one simulation at a time, so a local pool and a Dask cluster of process workers both
+   work; a Dask worker with several threads must be started with ``--nthreads 1``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import copy
+import io
+import logging
+import math
+import os
+import shutil
+import tempfile
+import time
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from avctl.planning.collision import rectangles_overlap
+from avctl.road.scenario import Scenario
+from avctl.road.traffic import RoadUser, Traffic
+from avctl.settings.traffic import TrafficSettings
+
+LOG = logging.getLogger("avctl.traffic")
+
+VEHICLE_KINDS = ("car", "truck", "bus", "motorcycle", "taxi", "priorityvehicle")
+"""Road users SUMO drives (CommonRoad's obstacle types, lower case)."""
+
+EGO = "avctl-ego"
+"""Our car's id in SUMO."""
+
+LANE_EVERY_STEPS = 3
+"""A vehicle's recorded lane is looked up this often (every 0.3 s at 0.1 s steps): a lane change
+takes SUMO a second or more, and each lookup costs a map search."""
+
+
+class TrafficUnavailable(RuntimeError):
+    """SUMO cannot run this file's traffic (not installed, or the map does not convert)."""
+
+
+def _sumo() -> Any:
+    """libsumo, with SUMO's own binaries (netconvert) found from the eclipse-sumo package."""
+    try:
+        import sumo
+    except ImportError:
+        raise TrafficUnavailable("SUMO is not installed (pip install 'avctl[sumo]')") from None
+    home = str(sumo.SUMO_HOME)
+    os.environ["SUMO_HOME"] = home  # fault 7: netconvert and SUMO's data, from the package
+    binaries = os.path.join(home, "bin")
+    if binaries not in os.environ.get("PATH", "").split(os.pathsep):
+        os.environ["PATH"] = binaries + os.pathsep + os.environ.get("PATH", "")
+    with contextlib.redirect_stdout(io.StringIO()):  # its import prints a pyarrow version notice
+        import libsumo
+    return libsumo
+
+
+_NETWORKS: dict[tuple[str, int], Path] = {}
+
+
+def _network(cr: Any) -> Path:
+    """The SUMO network of a CommonRoad map, converted once per process (0.2-1.6 s)."""
+    key = (str(cr.scenario_id), len(cr.lanelet_network.lanelets))
+    if key in _NETWORKS and _NETWORKS[key].is_file():
+        return _NETWORKS[key]
+    _sumo()
+    from commonroad_sumo.cr2sumo.map_converter.map_converter import CR2SumoMapConverter, CR2SumoMapConverterConfig
+
+    folder = Path(tempfile.mkdtemp(prefix="avctl-sumo-"))
+    import atexit
+
+    atexit.register(shutil.rmtree, folder, True)
+    conf = CR2SumoMapConverterConfig.from_scenario(cr)  # fault 5: its 130 km/h on every lane kept
+    try:
+        with contextlib.redirect_stdout(io.StringIO()):
+            project = CR2SumoMapConverter(cr, conf).create_sumo_files(folder)
+    except Exception as exc:  # noqa: BLE001 - their converter's failure: recorded traffic instead
+        raise TrafficUnavailable(f"the map does not convert to SUMO ({type(exc).__name__}: {exc})"[:300]) from None
+    nets = sorted(folder.glob("*.net.xml"))
+    if project is None or not nets:
+        raise TrafficUnavailable("the map does not convert to SUMO (netconvert produced no network)")
+    _NETWORKS[key] = nets[0]
+    return nets[0]
+
+
+@dataclass
+class _Driven:
+    """One vehicle SUMO drives: its live road user (states filled in as the run goes) and what its
+    recording asks of it."""
+
+    live: RoadUser
+    recorded: RoadUser
+    enter_step: int
+    top_speed: float
+    sumo_id: str
+    entered: bool = False
+    gone: bool = False
+    replayed: bool = False
+    """Taken out of SUMO, driving as recorded (:meth:`SumoTraffic._replay`)."""
+
+
+def _sumo_angle(psi: float) -> float:
+    """SUMO's heading: degrees clockwise from north."""
+    return (90.0 - math.degrees(psi)) % 360.0
+
+
+class SumoTraffic:
+    """A scenario's road users with SUMO driving its vehicles (see the module doc).
+
+    ``traffic`` is the live :class:`~avctl.road.traffic.Traffic` the controller, the planner and the
+    collision judge read; :meth:`step` moves our car in SUMO and advances it one control step."""
+
+    def __init__(self, scenario: Scenario, settings: TrafficSettings, seed: int, ts: float,
+                 car_length_m: float, car_width_m: float, car_front_m: float) -> None:  # fmt: skip
+        if scenario.source is None:
+            raise TrafficUnavailable("SUMO traffic needs a CommonRoad file")
+        self.ls = _sumo()
+        t0 = time.perf_counter()
+        net = _network(scenario.source[0])
+        self.convert_s = time.perf_counter() - t0
+        self.settings, self.ts = settings, ts
+        self.car = (car_length_m, car_width_m, car_front_m)
+        self.recorded = scenario.traffic
+        self._start(net, seed)
+        self.n = int(math.ceil(scenario.duration_s / ts - 1e-9)) + 2
+        self.grid = np.arange(self.n) * ts
+        file_ids = {int(o.obstacle_id) for o in scenario.source[0].dynamic_obstacles}
+        self.driven: list[_Driven] = []
+        kept: list[RoadUser] = []
+        for user in self.recorded.users:
+            d = self._drivable(user) if user.id in file_ids else None
+            if d is None:
+                kept.append(user)
+            else:
+                self.driven.append(d)
+        self.skip = frozenset(d.live.id for d in self.driven)
+        self.traffic = Traffic((*kept, *(d.live for d in self.driven)), self._collision)
+        self.step_ms: list[float] = []
+        self.ego_in_sumo = self._add_ego(scenario)
+        self._enter_at(0)
+
+    # -- set-up ---------------------------------------------------------------------------------
+
+    def _start(self, net: Path, seed: int) -> None:
+        ls, st = self.ls, self.settings
+        with contextlib.suppress(Exception):  # fault 8: one simulation a process; a left-over one ends
+            ls.close()
+        ls.start([
+            "sumo", "-n", str(net), "--step-length", f"{self.ts}", "--seed", str(seed),
+            "--no-step-log", "true", "--no-warnings", "true", "--collision.action", "none",
+            "--time-to-teleport", "-1", "--carfollow.model", st.car_follow_model,
+        ])  # fmt: skip
+        ls.vehicletype.copy("DEFAULT_VEHTYPE", "avctl-car")
+        ls.vehicletype.setImperfection("avctl-car", st.sigma)
+        ls.vehicletype.setTau("avctl-car", st.tau_s)
+        ls.vehicletype.setAccel("avctl-car", st.accel_mps2)
+        ls.vehicletype.setDecel("avctl-car", st.decel_mps2)
+        ls.vehicletype.setEmergencyDecel("avctl-car", max(st.emergency_decel_mps2, st.decel_mps2))
+        ls.vehicletype.setSpeedFactor("avctl-car", 1.0)
+
+    def _front(self, x: float, y: float, psi: float, length: float) -> tuple[float, float]:
+        return x + 0.5 * length * math.cos(psi), y + 0.5 * length * math.sin(psi)
+
+    def _on_lane(self, x: float, y: float, psi: float | None = None) -> tuple[str, float, int] | None:
+        """The SUMO lane nearest a point, if one is within ``map_match_m`` (and, given a heading
+        ``psi``, runs within 45 deg of it: not a crossing or an oncoming lane of a junction):
+        (edge, position, index)."""
+        try:
+            edge, pos, index = self.ls.simulation.convertRoad(x, y, False, "passenger")
+            lx, ly = self.ls.simulation.convert2D(edge, pos, index)
+            along = None if psi is None else self.ls.lane.getAngle(f"{edge}_{index}", pos)
+        except self.ls.TraCIException:
+            return None
+        if not edge or math.hypot(lx - x, ly - y) > self.settings.map_match_m:
+            return None
+        if psi is not None and along is not None:
+            if abs(math.remainder(math.radians(90.0 - along) - psi, 2 * math.pi)) > math.pi / 4:
+                return None
+        return edge, pos, index
+
+    def _drivable(self, user: RoadUser) -> _Driven | None:
+        """A vehicle SUMO can drive (see the module doc), with its route added to SUMO, or None."""
+        if user.kind.lower() not in VEHICLE_KINDS or user.t_s.size < 2 or user.t_s[-1] < 0:
+            return None
+        k0 = max(0, int(math.ceil(user.t_s[0] / self.ts - 1e-9)))  # its first control step
+        t_enter = k0 * self.ts
+        if user.state(t_enter) is None:
+            return None
+        x, y, psi, _ = _interp(user, t_enter)
+        if self._on_lane(*self._front(x, y, psi, user.length_m)) is None:  # off the map: recorded
+            return None
+        edges: list[str] = []
+        for i in range(user.t_s.size):  # fault 2: the roads its own states lie on, its way
+            if user.t_s[i] < t_enter - 1e-9:
+                continue
+            psi_i = float(user.psi_rad[i])
+            on = self._on_lane(*self._front(user.x_m[i], user.y_m[i], psi_i, user.length_m), psi_i)
+            if on is not None and not on[0].startswith(":") and (not edges or edges[-1] != on[0]):
+                edges.append(on[0])
+        route = self._route(edges)
+        if not route:
+            return None
+        sid = f"cr-{user.id}"
+        self.ls.route.add(f"route-{sid}", route)
+        nan = np.full(self.n, np.nan)
+        live = RoadUser(user.id, user.kind, user.length_m, user.width_m, self.grid, nan.copy(), nan.copy(),
+                        nan.copy(), nan.copy())  # fmt: skip
+        top = float(np.nanmax(user.v_mps[user.t_s >= t_enter - 1e-9]))
+        return _Driven(live, user, k0, max(top, 1.0), sid)
+
+    def _route(self, edges: list[str]) -> list[str]:
+        """The edges through ``edges`` (SUMO's shortest connections between them), then on along
+        the straightest successors for ``route_extension_m`` (fault 6)."""
+        if not edges:
+            return []
+        ls = self.ls
+        route = [edges[0]]
+        for e in edges[1:]:
+            try:
+                leg = list(ls.simulation.findRoute(route[-1], e).edges)
+            except ls.TraCIException:
+                leg = []
+            if leg:
+                route += leg[1:]
+        extended = 0.0
+        while extended < self.settings.route_extension_m and len(route) < 200:
+            nxt = self._successor(route[-1])
+            if nxt is None or nxt in route:
+                break
+            route.append(nxt)
+            extended += ls.lane.getLength(f"{nxt}_0")
+        return route
+
+    def _successor(self, edge: str) -> str | None:
+        """The edge a vehicle reaches from ``edge`` going straight on, else any it can reach."""
+        ls = self.ls
+        best = None
+        for i in range(ls.edge.getLaneNumber(edge)):
+            for link in ls.lane.getLinks(f"{edge}_{i}"):
+                to = ls.lane.getEdgeID(link[0])
+                if best is None or link[6] == "s":
+                    best = to
+        return best
+
+    def _add_ego(self, scenario: Scenario) -> bool:
+        """Our car as a SUMO vehicle, on the lane under its start (False if it starts off SUMO's map)."""
+        x, y, psi = scenario.initial_pose()
+        length, width, front = self.car
+        fx, fy = x + front * math.cos(psi), y + front * math.sin(psi)
+        on = self._on_lane(fx, fy)
+        if on is None:
+            LOG.warning("the car starts off SUMO's map: SUMO's drivers do not see it")
+            return False
+        ls = self.ls
+        ls.vehicletype.copy("DEFAULT_VEHTYPE", "avctl-ego")
+        ls.route.add("route-ego", [on[0]])
+        ls.vehicle.add(EGO, "route-ego", typeID="avctl-ego", depart="now")
+        ls.vehicle.setLength(EGO, length)
+        ls.vehicle.setWidth(EGO, width)
+        ls.vehicle.setSpeedMode(EGO, 0)
+        ls.vehicle.setLaneChangeMode(EGO, 0)
+        v = scenario.v0
+        self._move_ego(x + v * self.ts * math.cos(psi), y + v * self.ts * math.sin(psi), psi, v)
+        return True
+
+    def _move_ego(self, x: float, y: float, psi: float, v: float) -> None:
+        front = self.car[2]
+        fx, fy = x + front * math.cos(psi), y + front * math.sin(psi)
+        try:
+            self.ls.vehicle.moveToXY(EGO, "", -1, fx, fy, _sumo_angle(psi), 2)
+            self.ls.vehicle.setSpeed(EGO, max(v, 0.0))
+        except self.ls.TraCIException as exc:  # off SUMO's lanes for now: they do not see it there
+            LOG.debug("our car not moved in SUMO: %s", exc)
+
+    # -- the run --------------------------------------------------------------------------------
+
+    def step(self, k: int, x: float, y: float, psi: float, v: float) -> None:
+        """Our car at control step ``k`` (its CG's pose [m, rad] and speed [m/s]) into SUMO, SUMO on
+        to step ``k + 1``, and the vehicles whose recording begins then onto its roads."""
+        w0 = time.perf_counter()
+        ls = self.ls
+        running = set(ls.vehicle.getIDList())
+        for d in self.driven:
+            if not d.entered or d.gone or d.enter_step >= k:  # placed for step k: SUMO places it now
+                continue
+            if d.sumo_id not in running:  # it has left SUMO's map
+                d.gone = True
+            elif self.settings.follow_recording:
+                self._follow(d, k)
+        if self.ego_in_sumo:  # where it will be at k + 1, as SUMO's vehicles will be after the step
+            self._move_ego(x + v * self.ts * math.cos(psi), y + v * self.ts * math.sin(psi), psi, v)
+        ls.simulationStep()
+        running = set(ls.vehicle.getIDList())
+        for d in self.driven:
+            if d.entered and not d.gone and d.enter_step <= k and d.sumo_id in running:
+                self._read(d, k + 1)
+                if d.enter_step == k and self._misplaced(d, k + 1):
+                    self._replay(d)
+        self._enter_at(k + 1)
+        self.step_ms.append(1e3 * (time.perf_counter() - w0))
+
+    def _enter_at(self, k: int) -> None:
+        """The vehicles whose recording begins at control step ``k``: their recorded state there, and
+        SUMO told to place them where the recording has them one step on (a ``moveToXY`` takes
+        effect in the next SUMO step; fault 3: by the front bumper)."""
+        ls = self.ls
+        for d in self.driven:
+            if d.entered or d.gone or d.enter_step != k:
+                continue
+            u = d.recorded
+            x, y, psi, v = _interp(u, k * self.ts)
+            nx, ny, npsi, _ = _interp(u, (k + 1) * self.ts)
+            fx, fy = self._front(nx, ny, npsi, u.length_m)
+            ls.vehicle.add(d.sumo_id, f"route-{d.sumo_id}", typeID="avctl-car", depart="now",
+                           departSpeed=f"{max(v, 0.0):.3f}")  # fmt: skip
+            ls.vehicle.setLength(d.sumo_id, u.length_m)
+            ls.vehicle.setWidth(d.sumo_id, u.width_m)
+            ls.vehicle.setMaxSpeed(d.sumo_id, d.top_speed)
+            try:  # onto the nearest lane of its route that runs its way (SUMO weighs the heading)
+                ls.vehicle.moveToXY(d.sumo_id, "", -1, fx, fy, _sumo_angle(npsi), 1)
+            except ls.TraCIException:
+                ls.vehicle.remove(d.sumo_id)
+                d.gone = True
+                continue
+            if self.settings.follow_recording:
+                ls.vehicle.setSpeed(d.sumo_id, max(v, 0.0))
+            d.entered = True
+            live = d.live
+            live.x_m[k], live.y_m[k], live.psi_rad[k], live.v_mps[k] = x, y, psi, v
+
+    def _follow(self, d: _Driven, k: int) -> None:
+        """While its recording lasts: its recorded speed of step ``k + 1`` as the speed it aims at
+        (SUMO's safe speed still bounds it), and its recorded lane; then SUMO's own (fault 4)."""
+        ls, u = self.ls, d.recorded
+        t = (k + 1) * self.ts
+        if t > u.t_s[-1] + 1e-9:
+            if k * self.ts <= u.t_s[-1] + 1e-9:
+                ls.vehicle.setSpeed(d.sumo_id, -1.0)
+            return
+        x, y, psi, v = _interp(u, t)
+        ls.vehicle.setSpeed(d.sumo_id, max(v, 0.0))
+        if (k - d.enter_step) % LANE_EVERY_STEPS:
+            return
+        on = self._on_lane(*self._front(x, y, psi, u.length_m))
+        if on is not None and on[0] == ls.vehicle.getRoadID(d.sumo_id) and on[2] != ls.vehicle.getLaneIndex(d.sumo_id):
+            ls.vehicle.changeLane(d.sumo_id, on[2], 1.0)
+
+    def _misplaced(self, d: _Driven, k: int) -> bool:
+        """Whether SUMO placed a vehicle farther than ``map_match_m`` from its recording (one that
+        starts inside a junction can be put on its route's first road beyond it)."""
+        x, y, _, _ = _interp(d.recorded, k * self.ts)
+        return bool(math.hypot(d.live.x_m[k] - x, d.live.y_m[k] - y) > self.settings.map_match_m)
+
+    def _replay(self, d: _Driven) -> None:
+        """Take a vehicle out of SUMO and let it drive as recorded (SUMO's drivers no longer see it)."""
+        with contextlib.suppress(self.ls.TraCIException):
+            self.ls.vehicle.remove(d.sumo_id)
+        d.gone, d.replayed = True, True
+        u, live = d.recorded, d.live
+        inside = (self.grid >= d.enter_step * self.ts - 1e-9) & (self.grid <= u.t_s[-1] + 1e-9)
+        psi = np.unwrap(u.psi_rad)
+        for out, values in ((live.x_m, u.x_m), (live.y_m, u.y_m), (live.psi_rad, psi), (live.v_mps, u.v_mps)):
+            out[:] = np.nan
+            out[inside] = np.interp(self.grid[inside], u.t_s, values)
+        LOG.info("road user %s: SUMO placed it off its recording; it drives as recorded", u.id)
+
+    def _read(self, d: _Driven, k: int) -> None:
+        if k >= self.n:
+            return
+        ls, live = self.ls, d.live
+        fx, fy = ls.vehicle.getPosition(d.sumo_id)
+        psi = math.radians(90.0 - ls.vehicle.getAngle(d.sumo_id))
+        psi = math.remainder(psi, 2 * math.pi)
+        half = 0.5 * live.length_m
+        live.x_m[k], live.y_m[k] = fx - half * math.cos(psi), fy - half * math.sin(psi)
+        live.psi_rad[k], live.v_mps[k] = psi, ls.vehicle.getSpeed(d.sumo_id)
+
+    def _collision(self, t: float, x: float, y: float, psi: float, length: float, width: float,
+                   skip: frozenset[int] = frozenset()) -> RoadUser | None:  # fmt: skip
+        """The road user our car's rectangle touches at ``t``: the recorded ones by their own test
+        (the drivability checker's), the SUMO-driven ones by their present rectangle."""
+        test = self.recorded.collision
+        hit = test(t, x, y, psi, length, width, skip=self.skip | skip) if test is not None else None
+        if hit is not None:
+            return hit
+        c, s = math.cos(psi), math.sin(psi)
+        for d in self.driven:
+            state = d.live.state(t)
+            if state is None or d.live.id in skip:
+                continue
+            ox, oy, opsi, _ = state
+            if rectangles_overlap(x, y, c, s, 0.5 * length, 0.5 * width, ox, oy, math.cos(opsi), math.sin(opsi),
+                                  0.5 * d.live.length_m, 0.5 * d.live.width_m):  # fmt: skip
+                return d.live
+        return None
+
+    def close(self) -> None:
+        with contextlib.suppress(Exception):
+            self.ls.close()
+
+    # -- after the run --------------------------------------------------------------------------
+
+    def simulated(self) -> Traffic:
+        """The road users as they were simulated: each SUMO-driven vehicle's states from its entry
+        to its exit (or the run's end), the others as recorded."""
+        users = []
+        driven = {d.live.id: d for d in self.driven}
+        for user in self.traffic.users:
+            d = driven.get(user.id)
+            if d is None:
+                users.append(user)
+                continue
+            have = np.flatnonzero(np.isfinite(user.x_m))
+            if have.size < 1:
+                continue
+            i = have[: np.argmax(np.diff(np.r_[have, have[-1] + 2]) > 1) + 1]  # the first unbroken run
+            states = (a[i].copy() for a in (self.grid, user.x_m, user.y_m, user.psi_rad, user.v_mps))
+            users.append(RoadUser(user.id, user.kind, user.length_m, user.width_m, *states))
+        return Traffic(tuple(users), self._collision)
+
+    def metrics(self) -> dict[str, Any]:
+        steps = np.asarray(self.step_ms[1:] or self.step_ms or [math.nan])
+        return {
+            "traffic": "sumo",
+            "traffic_sumo_vehicles": sum(not d.replayed for d in self.driven),
+            "traffic_recorded_users": len(self.traffic) - len(self.driven) + sum(d.replayed for d in self.driven),
+            "traffic_step_median_ms": float(np.median(steps)),
+            "traffic_step_p99_ms": float(np.percentile(steps, 99)),
+            "traffic_convert_s": self.convert_s,
+        }
+
+
+def _interp(user: RoadUser, t: float) -> tuple[float, float, float, float]:
+    """A recording's state at ``t``, linearly interpolated between its states [m, rad, m/s]."""
+    psi = np.unwrap(user.psi_rad)
+    return tuple(float(np.interp(t, user.t_s, a)) for a in (user.x_m, user.y_m, psi, user.v_mps))  # type: ignore[return-value]
+
+
+def open_traffic(scenario: Scenario, settings: TrafficSettings, seed: int, ts: float,
+                 car: tuple[float, float, float]) -> tuple[SumoTraffic | None, dict[str, Any]]:  # fmt: skip
+    """The co-simulation ``settings.mode`` asks for, and the metrics that say which traffic ran: None
+    for recorded traffic; where SUMO cannot run the file (not installed, a map that does not
+    convert), a warning and recorded traffic, with the reason in ``traffic_fallback``."""
+    if settings.mode != "sumo":
+        return None, {"traffic": "recorded"}
+    if scenario.source is None:
+        return None, {"traffic": "recorded", "traffic_fallback": "not a CommonRoad file: no vehicles to co-simulate"}
+    try:
+        sim = SumoTraffic(scenario, settings, seed, ts, *car)
+    except TrafficUnavailable as exc:
+        LOG.warning("SUMO traffic unavailable, recorded traffic instead: %s", exc)
+        return None, {"traffic": "recorded", "traffic_fallback": str(exc)}
+    return sim, {}
+
+
+def simulated_scenario(cr: Any, traffic: Traffic, driven: frozenset[int], step0: int) -> Any:
+    """The CommonRoad scenario ``cr`` with each vehicle of ``driven`` as ``traffic`` has it: its
+    recorded states before SUMO took it over, the simulated ones after, on the file's time steps
+    (what ``traffic.xml`` holds, and CommonRoad's checker judges the solution against)."""
+    from commonroad.prediction.prediction import TrajectoryPrediction
+    from commonroad.scenario.obstacle import DynamicObstacle
+    from commonroad.scenario.state import CustomState, InitialState
+    from commonroad.scenario.trajectory import Trajectory
+
+    from avctl.road.commonroad_scenario import recorded_states
+
+    out = copy.deepcopy(cr)
+    dt = float(cr.dt)
+    users = {u.id: u for u in traffic.users}
+    for oid in sorted(driven):
+        old = out.obstacle_by_id(oid)
+        user = users.get(oid)
+        if old is None or user is None or user.t_s.size < 1:
+            continue
+        t_first = float(user.t_s[0])
+        before = [(k, st) for k, st in recorded_states(old) if (k - step0) * dt < t_first - 1e-9]
+        k_from = step0 + int(math.ceil(t_first / dt - 1e-9))
+        k_to = step0 + int(math.floor(float(user.t_s[-1]) / dt + 1e-9))
+        rows = list(before)
+        for k in range(k_from, k_to + 1):
+            rows.append((k, _interp(user, (k - step0) * dt)))
+        if len(rows) < 2:
+            continue
+        states = [CustomState(time_step=k, position=np.array([x, y]), orientation=psi, velocity=v)
+                  for k, (x, y, psi, v) in rows]  # fmt: skip
+        k, (x, y, psi, v) = rows[0]
+        init = InitialState(time_step=k, position=np.array([x, y]), orientation=psi, velocity=v, yaw_rate=0.0,
+                            slip_angle=0.0, acceleration=0.0)  # fmt: skip
+        shape = old.obstacle_shape
+        prediction = TrajectoryPrediction(Trajectory(states[1].time_step, states[1:]), shape)
+        out.remove_obstacle(old)
+        out.add_objects(DynamicObstacle(oid, old.obstacle_type, shape, init, prediction))
+    return out
+
+
+def with_simulated_traffic(scenario: Scenario, sim: SumoTraffic) -> Scenario:
+    """The scenario as it was driven: its road users as simulated, its CommonRoad source with them."""
+    traffic = sim.simulated()
+    source = scenario.source
+    step0 = scenario.goal.step0 if scenario.goal is not None else 0
+    if source is not None:
+        source = (simulated_scenario(source[0], traffic, sim.skip, step0), *source[1:])
+    return replace(scenario, traffic=traffic, source=source)

@@ -1,0 +1,143 @@
+"""Traffic that reacts (``--traffic sumo``): the road users co-simulated in SUMO, on synthetic roads
+judged as CommonRoad judges, against the traffic as it was simulated (``traffic.xml``)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+
+pytest.importorskip("commonroad")
+pytest.importorskip("commonroad_route_planner")
+pytest.importorskip("commonroad_dc")
+pytest.importorskip("commonroad_sumo")
+pytest.importorskip("sumo")
+
+from avctl.cli import main  # noqa: E402
+from avctl.planning.prediction import PresentFutures  # noqa: E402
+from avctl.road.traffic import RoadUser, Traffic  # noqa: E402
+from tests.commonroad_files import Problem, car_obstacle, write_road  # noqa: E402
+
+
+def _run(tmp_path, file, *args, name="out"):
+    out = tmp_path / name
+    assert main(["run", str(file), "--out", str(out), "--no-figures", *args]) == 0
+    return json.loads((out / "metrics.json").read_text()), pd.read_parquet(out / "trace.parquet"), out
+
+
+def _boxed_in(tmp_path, speed=15.0):
+    # Ours stands at x = 100 on one lane, a parked car ahead of it, until the goal's time step 60
+    # (a goal of time alone); a car 80 m behind closes at 15 m/s and would reach ours at about 5 s.
+    return write_road(tmp_path / "behind.xml", lanes=1, obstacles=[car_obstacle(51, 20.0, speed),
+                      car_obstacle(52, 110.0, 0.0, static=True)],
+                      problems=[Problem(x=100.0, speed=0.0, goal_steps=(60, 60))])  # fmt: skip
+
+
+def test_a_car_closing_from_behind_brakes_for_ours_in_sumo_and_not_recorded(tmp_path):
+    file = _boxed_in(tmp_path)
+    m, _, _ = _run(tmp_path, file, name="recorded")
+    assert m["traffic"] == "recorded"
+    assert m["status"] == "collision" and m["collision_obstacle_id"] == 51 and m["ego_at_fault"] is False
+    m, tr, out = _run(tmp_path, file, "--traffic", "sumo", name="sumo")
+    assert m["traffic"] == "sumo" and m["traffic_sumo_vehicles"] == 1 and m["traffic_recorded_users"] == 1
+    assert m["status"] == "ok" and m["goal_reached"] is True
+    assert m["solution_valid"] is True, m["solution_invalid_reason"]
+    # traffic.xml holds car 51 as SUMO drove it: braking behind ours, not through it.
+    from commonroad.common.file_reader import CommonRoadFileReader
+
+    sc, _ = CommonRoadFileReader(str(out / "traffic.xml")).open()
+    states = sc.obstacle_by_id(51).prediction.trajectory.state_list
+    x = np.array([s.position[0] for s in states])
+    car_rear = tr.x_m.min() - 1.5  # our CG is 1.2-1.5 m ahead of our rear
+    assert x.max() + 2.25 < car_rear and states[-1].velocity < 0.5 * 15.0
+    assert x.max() > 80.0  # it came close, and braked: it was not simply slow
+
+
+def test_sumo_vehicles_enter_where_their_recording_is_and_drive_on_past_its_end(tmp_path):
+    # A car ahead of ours recorded for 3 s only: SUMO places it by its front bumper where the
+    # recording has its centre (fault 3) and drives it on beyond (fault 6), at its recorded speed.
+    file = write_road(tmp_path / "short.xml", lanes=1, obstacles=[car_obstacle(51, 60.0, 10.0, steps=30)],
+                      problems=[Problem(x=5.0, speed=10.0, goal_steps=(0, 120), goal_x=150.0)])  # fmt: skip
+    m, _, out = _run(tmp_path, file, "--traffic", "sumo")
+    assert m["traffic"] == "sumo" and m["status"] == "ok"
+    from commonroad.common.file_reader import CommonRoadFileReader
+
+    sc, _ = CommonRoadFileReader(str(out / "traffic.xml")).open()
+    states = sc.obstacle_by_id(51).prediction.trajectory.state_list
+    xs = {s.time_step: float(s.position[0]) for s in states}
+    assert all(abs(xs[k] - (60.0 + 1.0 * k)) < 0.3 for k in range(1, 30))  # on its recording
+    assert max(xs) > 60 and xs[max(xs)] > 60.0 + 10.0 * 3.0 + 20.0  # on past the recording's 3 s
+
+
+def test_sumo_runs_are_deterministic_for_a_seed(tmp_path):
+    file = _boxed_in(tmp_path)
+    a, ta, _ = _run(
+        tmp_path, file, "--traffic", "sumo", "--set", "traffic.sigma=0.5", "--set", "traffic.seed=3", name="a"
+    )
+    b, tb, _ = _run(
+        tmp_path, file, "--traffic", "sumo", "--set", "traffic.sigma=0.5", "--set", "traffic.seed=3", name="b"
+    )
+    assert a["status"] == b["status"]
+    pd.testing.assert_frame_equal(ta[["x_m", "y_m", "vx_mps"]], tb[["x_m", "y_m", "vx_mps"]])
+    assert (tmp_path / "a" / "traffic.xml").read_bytes() == (tmp_path / "b" / "traffic.xml").read_bytes()
+
+
+def test_a_map_that_does_not_convert_runs_on_recorded_traffic_and_says_so(tmp_path, monkeypatch, capsys):
+    from commonroad_sumo.cr2sumo.map_converter import map_converter
+
+    def fail(self, *args, **kwargs):
+        raise RuntimeError("netconvert failed")
+
+    monkeypatch.setattr(map_converter.CR2SumoMapConverter, "create_sumo_files", fail)
+    monkeypatch.setattr("avctl.traffic.sumo._NETWORKS", {})
+    file = write_road(tmp_path / "road.xml", problems=[Problem(speed=10.0, goal_steps=(0, 100), goal_x=60.0)])
+    m, _, out = _run(tmp_path, file, "--traffic", "sumo")
+    assert m["traffic"] == "recorded" and "does not convert" in m["traffic_fallback"]
+    assert m["status"] == "ok" and not (out / "traffic.xml").exists()
+    assert "recorded traffic instead" in (out / "run.log").read_text()
+
+
+@pytest.mark.parametrize("setting", ["traffic.mode=bogus", "traffic.sigma=2", "traffic.tau_s=-1", "traffic.nope=1"])
+def test_bad_traffic_settings_are_one_line_errors(tmp_path, capsys, setting):
+    file = write_road(tmp_path / "road.xml")
+    assert main(["run", str(file), "--out", str(tmp_path / "o"), "--no-figures", "--set", setting]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "traffic" in err
+
+
+def _user(t, x, v, psi=0.0):
+    t = np.asarray(t, dtype=float)
+    return RoadUser(
+        7, "car", 4.5, 1.8, t, np.asarray(x, float), np.zeros_like(t), np.full_like(t, psi), np.asarray(v, float)
+    )
+
+
+def test_the_reactive_prediction_reads_the_present_not_the_future():
+    t = np.arange(0, 3.01, 0.1)
+    v = np.maximum(10.0 - 4.0 * t, 0.0)  # braking at 4 m/s^2 from 10 m/s: stands at 2.5 s
+    x = np.concatenate([[0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) * 0.1)])
+    known = _user(t, x, v)
+    fut = PresentFutures(Traffic((known,)), 0.1).over(1.0, 31, 0.1)
+    # Constant acceleration from the present (x, v and the last step's deceleration), to a stop.
+    i = 10
+    stop = x[i] + v[i] ** 2 / (2 * 4.0)
+    assert fut.x_m[0, 0] == pytest.approx(x[i]) and fut.x_m[0, -1] == pytest.approx(stop, abs=0.05)
+    assert fut.v_mps[0, -1] == 0.0 and np.all(np.diff(fut.x_m[0]) >= -1e-12)  # it never reverses
+    # A different future (it speeds up again) changes nothing: the prediction never saw it.
+    other = _user(t, np.where(t > 1.0, x + (t - 1.0) ** 2, x), np.where(t > 1.0, v + 2 * (t - 1.0), v))
+    again = PresentFutures(Traffic((other,)), 0.1).over(1.0, 31, 0.1)
+    np.testing.assert_allclose(again.x_m, fut.x_m)
+
+
+def test_a_road_user_behind_ours_is_not_extrapolated_into_it():
+    t = np.arange(0, 2.01, 0.1)
+    v = 5.0 + 2.0 * t  # speeding up at 2 m/s^2, 20 m behind ours
+    x = -20.0 + 5.0 * t + t**2
+    pred = PresentFutures(Traffic((_user(t, x, v),)), 0.1)
+    ahead = pred.over(1.0, 21, 0.1)
+    pred.ego = (10.0, 0.0, 0.0)  # ours ahead of it, the same way: it will not speed up into ours
+    behind = pred.over(1.0, 21, 0.1)
+    assert behind.x_m[0, -1] == pytest.approx(x[10] + v[10] * 2.0)  # its present speed, held
+    assert ahead.x_m[0, -1] == pytest.approx(x[10] + v[10] * 2.0 + 0.5 * 2.0 * 2.0**2, abs=1e-6)
