@@ -1,20 +1,23 @@
 """Every CommonRoad file in a folder, run as a user runs it: ``avctl run FILE.xml``.
 
 Usage: ``python benchmarks/bench_commonroad.py [FOLDER] [--controller e-mpc] [--workers N]
-[--traffic recorded|sumo] [--markdown]`` (default folder ``../shared/data/commonroad/``). Each file
-runs through the CLI's ``main`` (exit code, run directory, run.log), in a process pool. ``after_settle`` is the largest
-|cross-track error| after the first 3 s, or after the initial offset has halved, whichever is
-later (runs that ended before then have none and are left out of its median and p90); the
-start offset is the distance between the planning problem's position and the trace's first one;
-``solutions_valid`` counts the solutions CommonRoad's own checker accepts (``valid_solution``, the
-benchmark's acceptance test, as ``avctl run`` records it in ``metrics.json``) and
-``invalid_reasons`` histograms the checker's reasons for the others (its exception class, or
-``Infeasible`` for a step its vehicle model cannot drive). A file with several planning problems
-counts once, by its summary. With ``--traffic sumo`` the road users are co-simulated in SUMO
-and each solution is judged against the traffic as simulated (``traffic.xml``); the JSON adds
-``traffic_step_median_ms`` (the median over the runs of each run's median co-simulation cost per
-0.1 s step: what SUMO adds to the loop), ``traffic_step_p99_ms`` (the largest of the runs' p99)
-and ``traffic_fallbacks`` (files run on recorded traffic, their map not converting). Last line: JSON.
+[--traffic recorded|sumo] [--set KEY=VALUE] [--markdown]`` (default folder
+``../shared/data/commonroad/``). Each file runs through the CLI's ``main`` (exit code, run
+directory, run.log), in a process pool. ``after_settle`` is the largest |cross-track error| after
+the first 3 s, or after the initial offset has halved, whichever is later (runs that ended before
+then have none and are left out of its median and p90); the start offset is the distance between
+the planning problem's position and the trace's first one; ``solutions_valid`` counts the
+solutions CommonRoad's own checker accepts (``valid_solution``, the benchmark's acceptance test,
+as ``avctl run`` records it in ``metrics.json``) and ``invalid_reasons`` histograms the checker's
+reasons for the others (its exception class, or ``Infeasible`` for a step its vehicle model cannot
+drive). A file with several planning problems counts once, by its summary.
+
+With ``--traffic sumo`` the road users are co-simulated in SUMO and each solution is judged
+against the traffic as simulated (``traffic.xml``); the JSON adds ``traffic_step_median_ms`` (the
+median over the runs of each run's median co-simulation cost per 0.1 s step: what SUMO adds to the
+loop), ``traffic_step_p99_ms`` (the largest of the runs' p99) and ``traffic_fallbacks`` (files run
+on recorded traffic, their map not converting). ``plan_median_ms`` is the median of the runs'
+median plan times (what the prediction adds shows there). Last line: JSON.
 """
 
 from __future__ import annotations
@@ -44,11 +47,12 @@ def run_file(job: tuple[str, str, str]) -> dict:
 
     from avctl.cli import main
 
-    file, controller, out_root, traffic = job
+    file, controller, out_root, traffic, sets = job
     out = Path(out_root) / Path(file).stem
     err = io.StringIO()
     with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(err):
-        code = main(["run", file, "--controller", controller, "--out", str(out), "--no-figures", "--traffic", traffic])
+        args = ["run", file, "--controller", controller, "--out", str(out), "--no-figures", "--traffic", traffic]
+        code = main(args + [a for kv in sets for a in ("--set", kv)])
     row: dict = {"file": Path(file).stem, "exit": code, "stderr": err.getvalue().strip()[-300:]}
     if code != 0 or not (out / "metrics.json").is_file():
         return row
@@ -75,6 +79,7 @@ def run_file(job: tuple[str, str, str]) -> dict:
         solution_valid=metrics.get("solution_valid"),
         invalid_reason=metrics.get("solution_invalid_reason", ""),
         traffic=detail.get("traffic"),
+        plan_median_ms=detail.get("plan_median_ms"),
         traffic_step_median_ms=detail.get("traffic_step_median_ms"),
         traffic_step_p99_ms=detail.get("traffic_step_p99_ms"),
         traffic_xml=(first / "traffic.xml").is_file(),
@@ -88,11 +93,12 @@ def main() -> None:
     ap.add_argument("--controller", default="e-mpc")
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     ap.add_argument("--traffic", choices=("recorded", "sumo"), default="recorded")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="a setting for every run")
     ap.add_argument("--markdown", action="store_true", help="print the README's table")
     args = ap.parse_args()
     files = sorted(str(p) for p in args.folder.glob("*.xml"))
     with tempfile.TemporaryDirectory() as tmp, ProcessPoolExecutor(max_workers=args.workers) as pool:
-        rows = list(pool.map(run_file, [(f, args.controller, tmp, args.traffic) for f in files], chunksize=1))
+        rows = list(pool.map(run_file, [(f, args.controller, tmp, args.traffic, args.set) for f in files], chunksize=1))
     for r in rows:
         if r["exit"] != 0:
             print(f"{r['file']}: exit {r['exit']}: {r['stderr']}", file=sys.stderr)
@@ -111,6 +117,7 @@ def main() -> None:
     done = [r for r in rows if r["exit"] == 0]
     settle = np.array([r["after_settle_m"] for r in done if np.isfinite(r["after_settle_m"])])
     collisions = [r for r in done if r["status"] == "collision"]
+    plans = [r["plan_median_ms"] for r in done if r.get("plan_median_ms") is not None]
     cosim = {}
     if args.traffic == "sumo":
         step = [r["traffic_step_median_ms"] for r in done if r.get("traffic_step_median_ms") is not None]
@@ -139,6 +146,7 @@ def main() -> None:
                 "p90_after_settle_m": float(np.percentile(settle, 90)) if settle.size else math.nan,
                 "start_offset_max_m": max((r["start_offset_m"] for r in done), default=math.nan),
                 "solutions_valid": sum(bool(r["solution_valid"]) for r in done),
+                "plan_median_ms": float(np.median(plans)) if plans else math.nan,
                 "invalid_reasons": dict(
                     Counter(r["invalid_reason"].split(":")[0] for r in done if r["solution_valid"] is False)
                 ),

@@ -141,3 +141,51 @@ def test_a_road_user_behind_ours_is_not_extrapolated_into_it():
     behind = pred.over(1.0, 21, 0.1)
     assert behind.x_m[0, -1] == pytest.approx(x[10] + v[10] * 2.0)  # its present speed, held
     assert ahead.x_m[0, -1] == pytest.approx(x[10] + v[10] * 2.0 + 0.5 * 2.0 * 2.0**2, abs=1e-6)
+
+
+def test_the_intent_prediction_is_the_recording_where_the_traffic_is_as_recorded():
+    from avctl.planning.prediction import IntentFutures, RecordedFutures
+
+    t = np.arange(0, 6.01, 0.1)
+    v = np.where(t < 2.0, 0.0, np.minimum(2.0 * (t - 2.0), 8.0))  # stands 2 s, then drives off
+    x = np.concatenate([[0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) * 0.1)])
+    traffic = Traffic((_user(t, x, v),))
+    for t0 in (0.0, 1.0, 2.5, 4.0):
+        a, b = IntentFutures(traffic, traffic, 0.1).over(t0, 40, 0.1), RecordedFutures(traffic).over(t0, 40, 0.1)
+        np.testing.assert_allclose(a.x_m, b.x_m, atol=1e-9)
+
+
+def test_the_intent_prediction_follows_the_recording_from_where_a_delayed_car_is():
+    from avctl.planning.prediction import IntentFutures
+
+    t = np.arange(0, 8.01, 0.1)
+    v = np.where(t < 2.0, 0.0, np.minimum(2.0 * (t - 2.0), 8.0))  # recorded: stands 2 s, drives off
+    x = np.concatenate([[0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) * 0.1)])
+    recorded = Traffic((_user(t, x, v),))
+    # Simulated: it still stands at 0 at t = 4 s (it waited for our car), 0.3 m to the side.
+    live = Traffic((_user(t, np.where(t <= 4.0, 0.0, np.nan), np.where(t <= 4.0, 0.0, np.nan)),))
+    live.users[0].y_m[:] = 0.3
+    fut = IntentFutures(live, recorded, 0.1).over(4.0, 30, 0.1)
+
+    # From where it stands: the recording from where it drove off (2 s, or within the 5 cm that
+    # count as one place: 2.2 s), not from now (4 s, when the recording was 4 m on), 0.3 m aside.
+    def off(t_star):  # the recording from t_star on, moved to where the car is (x = 0)
+        return np.max(np.abs(fut.x_m[0] - (np.interp(t_star + 0.1 * np.arange(30), t, x) - np.interp(t_star, t, x))))
+
+    errors = {t_star: off(t_star) for t_star in (2.0, 2.1, 2.2, 4.0)}
+    assert min(errors[2.0], errors[2.1], errors[2.2]) < 1e-9 and errors[4.0] > 3.0
+    np.testing.assert_allclose(fut.y_m[0], 0.3)
+
+
+def test_the_intent_prediction_never_reads_the_simulated_future():
+    from avctl.planning.prediction import IntentFutures
+
+    t = np.arange(0, 6.01, 0.1)
+    v = np.full_like(t, 5.0)
+    recorded = Traffic((_user(t, 5.0 * t, v),))
+    known = _user(t, np.where(t <= 2.0, 5.0 * t, np.nan), np.where(t <= 2.0, v, np.nan))
+    filled = _user(t, np.where(t <= 2.0, 5.0 * t, 10.0 + 9.0 * (t - 2.0)), np.where(t <= 2.0, v, 9.0))
+    a = IntentFutures(Traffic((known,)), recorded, 0.1).over(2.0, 30, 0.1)
+    b = IntentFutures(Traffic((filled,)), recorded, 0.1).over(2.0, 30, 0.1)
+    np.testing.assert_array_equal(a.x_m, b.x_m)
+    np.testing.assert_allclose(a.x_m[0], 10.0 + 5.0 * 0.1 * np.arange(30))  # the recording, not 9 m/s

@@ -79,31 +79,37 @@ class RecordedFutures:
             self.first[i], self.last[i] = u.t_s[0], u.t_s[-1]
 
     def over(self, t0: float, n: int, dt: float) -> Futures:
-        t = t0 + dt * np.arange(n)
+        t = np.broadcast_to(t0 + dt * np.arange(n), (len(self.ids), n))
+        x, y, psi, v = self.sample(np.arange(len(self.ids)), t)
+        return Futures(self.ids, self.kinds, self.length, self.width, x, y, psi, v, self.static)
+
+    def sample(self, rows: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Road users ``rows``' (x, y, psi, v) at run times ``t`` (one row of times each), NaN
+        before a recording begins, held at constant velocity beyond its end."""
         q = np.clip(t / self.dt, 0.0, self.n_grid - 1)
         k = np.minimum(np.floor(q).astype(np.int64), max(self.n_grid - 2, 0))
         w = q - k
         k1 = np.minimum(k + 1, self.n_grid - 1)
+        r = rows[:, None]
 
         def lerp(a: np.ndarray) -> np.ndarray:
-            return a[:, k] * (1.0 - w) + a[:, k1] * w
+            return a[r, k] * (1.0 - w) + a[r, k1] * w
 
         x, y, psi, v = lerp(self.x), lerp(self.y), lerp(self.psi), lerp(self.v)
         # Beyond a recording's end: on at its last speed and heading.
-        after = t[None, :] > self.last[:, None] + 1e-9
+        last = self.last[rows][:, None]
+        after = t > last + 1e-9
         if after.any():
-            i_last = np.clip(np.round(self.last / self.dt).astype(np.int64), 0, self.n_grid - 1)
-            rows = np.arange(len(self.ids))
-            xl, yl = self.x[rows, i_last], self.y[rows, i_last]
-            pl, vl = self.psi[rows, i_last], self.v[rows, i_last]
-            tau = np.maximum(t[None, :] - self.last[:, None], 0.0)
-            x = np.where(after, xl[:, None] + vl[:, None] * np.cos(pl)[:, None] * tau, x)
-            y = np.where(after, yl[:, None] + vl[:, None] * np.sin(pl)[:, None] * tau, y)
-            psi = np.where(after, pl[:, None], psi)
-            v = np.where(after, vl[:, None], v)
-        before = t[None, :] < self.first[:, None] - 1e-9
-        x = np.where(before, np.nan, x)
-        return Futures(self.ids, self.kinds, self.length, self.width, x, y, psi, v, self.static)
+            i_last = np.clip(np.round(self.last[rows] / self.dt).astype(np.int64), 0, self.n_grid - 1)
+            xl, yl = self.x[rows, i_last][:, None], self.y[rows, i_last][:, None]
+            pl, vl = self.psi[rows, i_last][:, None], self.v[rows, i_last][:, None]
+            tau = np.maximum(t - last, 0.0)
+            x = np.where(after, xl + vl * np.cos(pl) * tau, x)
+            y = np.where(after, yl + vl * np.sin(pl) * tau, y)
+            psi = np.where(after, pl, psi)
+            v = np.where(after, vl, v)
+        before = t < self.first[rows][:, None] - 1e-9
+        return np.where(before, np.nan, x), y, psi, v
 
 
 PRESENT_ACCEL_MPS2 = (-9.0, 4.0)
@@ -169,3 +175,58 @@ class PresentFutures:
             np.array([u.length_m for u, _ in now], dtype=float), np.array([u.width_m for u, _ in now], dtype=float),
             x, y, np.broadcast_to(psi0, (m, n)).copy(), v, static,
         )  # fmt: skip
+
+
+INTENT_LEAD_S = 1.0
+"""How far ahead of the present :class:`IntentFutures` looks for where a road user is on its recording [s]."""
+INTENT_SAME_PLACE_M = 0.05
+"""Recorded states this close to the nearest one are one place (where it stood) [m]."""
+
+
+class IntentFutures(PresentFutures):
+    """What a planner knows of traffic that reacts, with the file's recordings as its drivers'
+    intentions: a road user whose recording still runs goes on as recorded *from where it is now*.
+
+    For each such road user, the moment ``t*`` of its recording that passes nearest its present
+    position (of a place it stood at, the moment nearest now; no later than ``INTENT_LEAD_S``
+    ahead) says how
+    far along its recording it is: ahead of it, or behind after braking for our car. Its predicted
+    poses are the recording's from ``t*`` on, shifted by its present offset from it. The recording
+    is what the file says each driver meant to do; nothing of the simulated future is read. Road
+    users without a recording, or past its end, and those behind our car in its lane (they see our
+    car: a recording that drives through it is not what they will do), are extrapolated as
+    :class:`PresentFutures` does.
+
+    Measured on USA_Peach (a left turn in a busy junction, the goal an instant 5.2 s in): with the
+    present extrapolated alone, oncoming cars that the recording has stop at the junction were
+    predicted through our car's turn, it waited, and missed the instant; with their intentions, it
+    turns in time.
+    """
+
+    def __init__(self, traffic: Traffic, recorded: Traffic, history_s: float = 0.1) -> None:
+        super().__init__(traffic, history_s)
+        self.recording = RecordedFutures(recorded)
+        self.row = {int(i): j for j, i in enumerate(self.recording.ids)}
+
+    def over(self, t0: float, n: int, dt: float) -> Futures:
+        fut = super().over(t0, n, dt)
+        rec = self.recording
+        behind = self._behind(fut.x_m[:, :1], fut.y_m[:, :1], fut.psi_rad[:, :1])
+        for i, uid in enumerate(fut.ids):
+            j = self.row.get(int(uid))
+            if j is None or fut.static[i] or behind[i] or not rec.first[j] - 1e-9 <= t0 <= rec.last[j] + 1e-9:
+                continue
+            grid = np.arange(rec.first[j], min(rec.last[j], t0 + INTENT_LEAD_S) + 1e-9, rec.dt)
+            px, py, _, _ = rec.sample(np.array([j]), grid[None, :])
+            d2 = (px[0] - fut.x_m[i, 0]) ** 2 + (py[0] - fut.y_m[i, 0]) ** 2
+            if not np.isfinite(d2).any():
+                continue
+            best = int(np.nanargmin(d2))
+            same = (px[0] - px[0, best]) ** 2 + (py[0] - py[0, best]) ** 2 <= INTENT_SAME_PLACE_M**2
+            near = grid[same]
+            at = near[np.argmin(np.abs(near - t0))]  # of a place it stood at, the moment nearest now
+            x, y, psi, v = rec.sample(np.array([j]), (at + dt * np.arange(n))[None, :])
+            fut.x_m[i] = x[0] + (fut.x_m[i, 0] - x[0, 0])
+            fut.y_m[i] = y[0] + (fut.y_m[i, 0] - y[0, 0])
+            fut.psi_rad[i], fut.v_mps[i] = psi[0], v[0]
+        return fut

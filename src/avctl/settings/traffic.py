@@ -42,6 +42,12 @@ class TrafficSettings:
     """While its recording lasts, a vehicle aims at its recorded speed and lane (SUMO still brakes
     it for what is ahead, our car too); beyond it, SUMO's own model at the recording's top speed.
     Off: SUMO's model from the start, at that speed (the recording only gives routes)."""
+    prediction: Literal["intent", "present"] = "intent"
+    """What the planner expects of the road users SUMO drives (it never sees their simulated future):
+    ``present``, their present state extrapolated (constant acceleration along their heading);
+    ``intent``, their recordings as their drivers' intentions, from where they are now
+    (:class:`avctl.planning.prediction.IntentFutures`; measured: 12 of the 14 dev files valid,
+    against 11 with ``present``)."""
     map_match_m: float = 3.0
     """A vehicle whose first state is farther than this from every SUMO lane stays recorded [m]."""
     route_extension_m: float = 300.0

@@ -20,7 +20,7 @@ from avctl.control.factory import build_controller, build_planner
 from avctl.control.interfaces import Controller, StepInfo
 from avctl.control.stability import kinematic_sideslip_rad
 from avctl.errors import DivergenceError
-from avctl.planning.prediction import PresentFutures, RecordedFutures
+from avctl.planning.prediction import IntentFutures, PresentFutures, RecordedFutures
 from avctl.road.library import CarShape, load_scenario
 from avctl.road.path import Projection
 from avctl.road.scenario import Scenario
@@ -339,8 +339,13 @@ def _simulate(
     ctl: Controller = build_controller(scenario, cfg, controller)
     follow = getattr(ctl, "follow", None)
     ts = cfg.sim.sample_time_s
-    # Recorded traffic is known in advance; traffic that reacts only as far as the present.
-    prediction = RecordedFutures(scenario.traffic) if cosim is None else PresentFutures(scenario.traffic, ts)
+    # Recorded traffic is known in advance; traffic that reacts only as far as the present (and, for
+    # ``traffic.prediction = "intent"``, what its recordings say its drivers meant to do).
+    prediction: RecordedFutures | PresentFutures = RecordedFutures(scenario.traffic)
+    if cosim is not None:
+        prediction = PresentFutures(scenario.traffic, ts)
+        if cfg.traffic.prediction == "intent":
+            prediction = IntentFutures(scenario.traffic, cosim.recorded, ts)
     replanner = Replanner(
         build_planner(scenario, cfg, planner), scenario, prediction,
         max(1, round(cfg.planning.replan_s / ts)), cfg.planning.budget_s, cfg.planning.horizon_s, cfg.planning.step_s,

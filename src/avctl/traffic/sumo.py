@@ -71,6 +71,9 @@ VEHICLE_KINDS = ("car", "truck", "bus", "motorcycle", "taxi", "priorityvehicle")
 EGO = "avctl-ego"
 """Our car's id in SUMO."""
 
+EGO_ROUTE_STEP_M = 2.0
+"""Our car's path is matched to SUMO's roads at points this far apart [m]."""
+
 LANE_EVERY_STEPS = 3
 """A vehicle's recorded lane is looked up this often (every 0.3 s at 0.1 s steps): a lane change
 takes SUMO a second or more, and each lookup costs a map search."""
@@ -162,6 +165,7 @@ class SumoTraffic:
         self.settings, self.ts = settings, ts
         self.car = (car_length_m, car_width_m, car_front_m)
         self.recorded = scenario.traffic
+        self._joins: dict[str, tuple[str, str]] | None = None
         self._start(net, seed)
         self.n = int(math.ceil(scenario.duration_s / ts - 1e-9)) + 2
         self.grid = np.arange(self.n) * ts
@@ -230,15 +234,10 @@ class SumoTraffic:
         x, y, psi, _ = _interp(user, t_enter)
         if self._on_lane(*self._front(x, y, psi, user.length_m)) is None:  # off the map: recorded
             return None
-        edges: list[str] = []
-        for i in range(user.t_s.size):  # fault 2: the roads its own states lie on, its way
-            if user.t_s[i] < t_enter - 1e-9:
-                continue
-            psi_i = float(user.psi_rad[i])
-            on = self._on_lane(*self._front(user.x_m[i], user.y_m[i], psi_i, user.length_m), psi_i)
-            if on is not None and not on[0].startswith(":") and (not edges or edges[-1] != on[0]):
-                edges.append(on[0])
-        route = self._route(edges)
+        later = user.t_s >= t_enter - 1e-9  # fault 2: the roads its own states lie on, its way
+        states = zip(user.x_m[later], user.y_m[later], user.psi_rad[later], strict=True)
+        fronts = [(*self._front(px, py, pp, user.length_m), pp) for px, py, pp in states]
+        route = self._route(self._edges_along(fronts))
         if not route:
             return None
         sid = f"cr-{user.id}"
@@ -248,6 +247,33 @@ class SumoTraffic:
                         nan.copy(), nan.copy())  # fmt: skip
         top = float(np.nanmax(user.v_mps[user.t_s >= t_enter - 1e-9]))
         return _Driven(live, user, k0, max(top, 1.0), sid)
+
+    def _edges_along(self, points: list[tuple[float, float, float]]) -> list[str]:
+        """The roads (SUMO's edges, in order) that points (x, y, heading) lie on, each on a lane that
+        runs its way; a point on a junction's internal lane counts as the roads that lane joins."""
+        edges: list[str] = []
+        for x, y, psi in points:
+            on = self._on_lane(x, y, float(psi))
+            if on is None:
+                continue
+            joined = self._junction_lanes().get(f"{on[0]}_{on[2]}", ()) if on[0].startswith(":") else (on[0],)
+            for e in joined:
+                if not edges or edges[-1] != e:
+                    edges.append(e)
+        return edges
+
+    def _junction_lanes(self) -> dict[str, tuple[str, str]]:
+        """Each internal (junction) lane of the network -> the edges it leads from and to."""
+        if self._joins is None:
+            ls = self.ls
+            self._joins = {}
+            for lane in ls.lane.getIDList():
+                if lane.startswith(":"):
+                    continue
+                for link in ls.lane.getLinks(lane):
+                    if link[4]:
+                        self._joins[link[4]] = (ls.lane.getEdgeID(lane), ls.lane.getEdgeID(link[0]))
+        return self._joins
 
     def _route(self, edges: list[str]) -> list[str]:
         """The edges through ``edges`` (SUMO's shortest connections between them), then on along
@@ -284,7 +310,8 @@ class SumoTraffic:
         return best
 
     def _add_ego(self, scenario: Scenario) -> bool:
-        """Our car as a SUMO vehicle, on the lane under its start (False if it starts off SUMO's map)."""
+        """Our car as a SUMO vehicle on the roads its path runs on (so that SUMO's drivers on them,
+        inside junctions too, see it ahead), or False if it starts off SUMO's map."""
         x, y, psi = scenario.initial_pose()
         length, width, front = self.car
         fx, fy = x + front * math.cos(psi), y + front * math.sin(psi)
@@ -292,9 +319,14 @@ class SumoTraffic:
         if on is None:
             LOG.warning("the car starts off SUMO's map: SUMO's drivers do not see it")
             return False
+        path = scenario.path
+        s = np.arange(0.0, path.length_m, EGO_ROUTE_STEP_M)
+        px, py = path.position(s)
+        heading = path.heading_at(s)
+        route = self._route(self._edges_along(list(zip(px, py, heading, strict=True)))) or [on[0]]
         ls = self.ls
         ls.vehicletype.copy("DEFAULT_VEHTYPE", "avctl-ego")
-        ls.route.add("route-ego", [on[0]])
+        ls.route.add("route-ego", route)
         ls.vehicle.add(EGO, "route-ego", typeID="avctl-ego", depart="now")
         ls.vehicle.setLength(EGO, length)
         ls.vehicle.setWidth(EGO, width)
@@ -305,13 +337,17 @@ class SumoTraffic:
         return True
 
     def _move_ego(self, x: float, y: float, psi: float, v: float) -> None:
+        """Our car where the plant put it: on its route where it is on it, anywhere on the map else."""
         front = self.car[2]
         fx, fy = x + front * math.cos(psi), y + front * math.sin(psi)
-        try:
-            self.ls.vehicle.moveToXY(EGO, "", -1, fx, fy, _sumo_angle(psi), 2)
-            self.ls.vehicle.setSpeed(EGO, max(v, 0.0))
-        except self.ls.TraCIException as exc:  # off SUMO's lanes for now: they do not see it there
-            LOG.debug("our car not moved in SUMO: %s", exc)
+        ls = self.ls
+        for keep_route in (1, 2):
+            try:
+                ls.vehicle.moveToXY(EGO, "", -1, fx, fy, _sumo_angle(psi), keep_route)
+                ls.vehicle.setSpeed(EGO, max(v, 0.0))
+                return
+            except ls.TraCIException as exc:  # off SUMO's lanes for now: they do not see it there
+                LOG.debug("our car not moved in SUMO (keepRoute %d): %s", keep_route, exc)
 
     # -- the run --------------------------------------------------------------------------------
 
