@@ -189,3 +189,17 @@ def test_the_intent_prediction_never_reads_the_simulated_future():
     b = IntentFutures(Traffic((filled,)), recorded, 0.1).over(2.0, 30, 0.1)
     np.testing.assert_array_equal(a.x_m, b.x_m)
     np.testing.assert_allclose(a.x_m[0], 10.0 + 5.0 * 0.1 * np.arange(30))  # the recording, not 9 m/s
+
+
+def test_a_campaign_sweeps_sumo_seeds_and_driver_parameters(tmp_path):
+    from avctl.api import run_campaign
+
+    _boxed_in(tmp_path)
+    (tmp_path / "spec.toml").write_text(
+        '[campaign]\nname = "sumo-seeds"\nscenario = "behind.xml"\ncontroller = "e-mpc"\nseed = 7\n'
+        '[base]\n"traffic.mode" = "sumo"\n"traffic.sigma" = 0.5\n'
+        '[grid]\n"traffic.seed" = [-1, 2]\n"traffic.tau_s" = [0.5, 1.0]\n'
+    )
+    rows = run_campaign(tmp_path / "spec.toml", tmp_path / "out", workers=2)
+    assert len(rows) == 4 and set(rows.status) == {"ok"}  # -1: the run's own 63-bit seed, reduced
+    assert set(rows.traffic) == {"sumo"} and rows.goal_reached.all() and (rows.traffic_sumo_vehicles == 1).all()

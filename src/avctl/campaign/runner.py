@@ -60,6 +60,10 @@ def _row(spec: RunSpec, status: str = "", error: str = "") -> dict[str, Any]:
     }
 
 
+LABEL_METRICS = ("planner", "traffic", "traffic_fallback")
+"""The metrics a row keeps as text: what planned, who drove the traffic, and why not SUMO."""
+
+
 def execute(spec: RunSpec, trace_dir: str | None = None) -> dict[str, Any]:
     """Run one campaign run and return its row; never raises for the run's own failures."""
     from avctl.sim.loop import run
@@ -72,6 +76,8 @@ def execute(spec: RunSpec, trace_dir: str | None = None) -> dict[str, Any]:
         for k, v in result.metrics.items():
             if k != "status" and isinstance(v, (int, float)):
                 row[k] = float(v)  # booleans (goal_reached, ego_at_fault) as 1.0 / 0.0
+            elif k in LABEL_METRICS and isinstance(v, str):
+                row[k] = v
         if trace_dir is not None:
             result.save(Path(trace_dir) / f"run_{spec.run_id:06d}")
     except AvctlError as exc:

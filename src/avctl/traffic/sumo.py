@@ -191,7 +191,7 @@ class SumoTraffic:
         with contextlib.suppress(Exception):  # fault 8: one simulation a process; a left-over one ends
             ls.close()
         ls.start([
-            "sumo", "-n", str(net), "--step-length", f"{self.ts}", "--seed", str(seed),
+            "sumo", "-n", str(net), "--step-length", f"{self.ts}", "--seed", str(seed % 2**31),  # its seed: an int
             "--no-step-log", "true", "--no-warnings", "true", "--collision.action", "none",
             "--time-to-teleport", "-1", "--carfollow.model", st.car_follow_model,
         ])  # fmt: skip
