@@ -203,3 +203,23 @@ def test_a_campaign_sweeps_sumo_seeds_and_driver_parameters(tmp_path):
     rows = run_campaign(tmp_path / "spec.toml", tmp_path / "out", workers=2)
     assert len(rows) == 4 and set(rows.status) == {"ok"}  # -1: the run's own 63-bit seed, reduced
     assert set(rows.traffic) == {"sumo"} and rows.goal_reached.all() and (rows.traffic_sumo_vehicles == 1).all()
+
+
+def test_the_figures_and_the_animation_draw_the_traffic_as_simulated(tmp_path):
+    from avctl.report.animation import animate
+    from avctl.report.commonroad_output import scenario_figure
+    from avctl.settings.run import load_run_config
+    from avctl.sim.loop import scenario_for, simulate
+
+    file = _boxed_in(tmp_path)
+    cfg = load_run_config(None, ["traffic.mode=sumo"], file)
+    result = simulate(scenario_for(file, cfg), cfg)
+    drawn = result.extras["scenario"].traffic  # what both draw
+    t_end = float(result.trace.t_s.iloc[-1])
+    (car, (x, _, _, v)), *_ = [(u, s) for u, s in drawn.at(t_end) if u.id == 51]
+    assert x + 2.25 < float(result.trace.x_m.iloc[-1]) - 1.5 and v < 7.5  # braked behind ours
+    recorded = next(u for u in scenario_for(file, cfg).traffic.users if u.id == 51)
+    assert recorded.state(t_end)[0] > x + 5.0  # the recording had driven on, through ours
+    assert scenario_figure(result, tmp_path / "scenario.png") == [] and (tmp_path / "scenario.png").stat().st_size
+    animate(result, tmp_path / "run.gif")
+    assert (tmp_path / "run.gif").stat().st_size > 0

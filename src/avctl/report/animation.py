@@ -48,7 +48,8 @@ def animate(result: RunResult, path: Path, fps: int = 10, max_frames: int = 300,
     ax.set_aspect("equal")
     ax.set_xlabel("X [m]")
     ax.set_ylabel("Y [m]")
-    ax.set_title(f"{result.scenario}, {result.controller}: {result.status}", fontsize=9)
+    who = ", traffic simulated in SUMO" if result.metrics.get("traffic") == "sumo" else ""
+    ax.set_title(f"{result.scenario}, {result.controller}: {result.status}{who}", fontsize=9)
 
     def draw(k: int):  # type: ignore[no-untyped-def]
         i = idx[k]

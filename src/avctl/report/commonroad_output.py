@@ -97,7 +97,8 @@ def _draw_run(result: RunResult, fig: Any, ax: Any, limits: list[float]) -> None
     ax.set_xlim(limits[0], limits[1])
     ax.set_ylim(limits[2], limits[3])
     ax.set_aspect("equal")
-    ax.set_title(f"{result.scenario}: {result.status} ({result.message})", fontsize=9)
+    who = ", traffic simulated in SUMO" if result.metrics.get("traffic") == "sumo" else ""
+    ax.set_title(f"{result.scenario}: {result.status} ({result.message}){who}", fontsize=9)
     ax.set_xlabel("X [m]")
     ax.set_ylabel("Y [m]")
     fig.tight_layout()
