@@ -223,3 +223,17 @@ def test_the_figures_and_the_animation_draw_the_traffic_as_simulated(tmp_path):
     assert scenario_figure(result, tmp_path / "scenario.png") == [] and (tmp_path / "scenario.png").stat().st_size
     animate(result, tmp_path / "run.gif")
     assert (tmp_path / "run.gif").stat().st_size > 0
+
+
+def test_a_vehicle_that_leaves_sumos_map_is_gone_and_the_run_goes_on(tmp_path):
+    # A car 40 m from the road's end at 15 m/s leaves SUMO's map after about 3 s; libsumo crashes
+    # the process if asked about a vehicle that has left (fault 8): the run must not ask.
+    file = write_road(tmp_path / "leave.xml", lanes=1, obstacles=[car_obstacle(51, 260.0, 15.0, steps=80)],
+                      problems=[Problem(x=5.0, speed=10.0, goal_steps=(0, 150), goal_x=120.0)])  # fmt: skip
+    m, tr, out = _run(tmp_path, file, "--traffic", "sumo")
+    assert m["status"] == "ok" and m["goal_reached"] is True and tr.t_s.iloc[-1] > 6.0
+    from commonroad.common.file_reader import CommonRoadFileReader
+
+    sc, _ = CommonRoadFileReader(str(out / "traffic.xml")).open()
+    last = sc.obstacle_by_id(51).prediction.trajectory.state_list[-1]
+    assert last.position[0] > 290.0 and last.time_step < 40  # it drove to the map's end, and left

@@ -521,7 +521,9 @@ def open_traffic(scenario: Scenario, settings: TrafficSettings, seed: int, ts: f
     if settings.mode != "sumo":
         return None, {"traffic": "recorded"}
     if scenario.source is None:
-        return None, {"traffic": "recorded", "traffic_fallback": "not a CommonRoad file: no vehicles to co-simulate"}
+        why = "not a CommonRoad file: no vehicles to co-simulate"
+        LOG.warning("SUMO traffic unavailable, recorded traffic instead: %s", why)
+        return None, {"traffic": "recorded", "traffic_fallback": why}
     try:
         sim = SumoTraffic(scenario, settings, seed, ts, *car)
     except TrafficUnavailable as exc:
