@@ -8,8 +8,9 @@ with or without adjacency; with parked and driving cars and speed signs; goals o
 alone, a box, an orientation, a speed, the start already inside); scenario steps of 0.02-0.5 s;
 one or two planning problems; starts on and off the map.
 
-A few cases in the default run, 200 with ``-m slow``. Every failing example found is kept below as
-a regular test (``test_found_*``).
+A few cases in the default run, 200 with ``-m slow``; the same with ``--traffic sumo`` (4, and 30
+with ``-m slow``; 100 ran clean when it came in). Every failing example found is kept below as a
+regular test (``test_found_*``).
 """
 
 from __future__ import annotations
@@ -191,15 +192,15 @@ def write_case(path: Path, case: Case) -> str:
     return _write(path, sc, PlanningProblemSet(problems))
 
 
-def check_run(case: Case) -> None:
-    """The invariant on one case."""
+def check_run(case: Case, *extra: str) -> None:
+    """The invariant on one case (``extra``: more ``avctl run`` options)."""
     with tempfile.TemporaryDirectory() as tmp:
         file = write_case(Path(tmp) / "fuzz.xml", case)
         err = io.StringIO()
         with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()), warnings.catch_warnings():
             warnings.simplefilter("ignore")
             outputs = ["--animate"] if case.drawn else ["--no-figures"]
-            code = main(["run", file, "--out", str(Path(tmp) / "out"), *outputs])
+            code = main(["run", file, "--out", str(Path(tmp) / "out"), *outputs, *extra])
         text = err.getvalue()
         assert "Traceback" not in text and "internal error" not in text, (case, text)
         assert code in (0, 2), (case, code, text)
@@ -221,3 +222,22 @@ def test_generated_files_run_or_are_refused_in_one_line(case):  # type: ignore[n
 @SLOW
 def test_generated_files_200(case):  # type: ignore[no-untyped-def]
     check_run(case)
+
+
+SUMO_FAST = settings(max_examples=4, deadline=None, suppress_health_check=list(HealthCheck), derandomize=True)
+SUMO_SLOW = settings(max_examples=30, deadline=None, suppress_health_check=list(HealthCheck))
+
+
+@given(cases())
+@SUMO_FAST
+def test_generated_files_run_with_sumo_traffic(case):  # type: ignore[no-untyped-def]
+    pytest.importorskip("commonroad_sumo")
+    check_run(case, "--traffic", "sumo")
+
+
+@pytest.mark.slow
+@given(cases())
+@SUMO_SLOW
+def test_generated_files_30_with_sumo_traffic(case):  # type: ignore[no-untyped-def]
+    pytest.importorskip("commonroad_sumo")
+    check_run(case, "--traffic", "sumo")
