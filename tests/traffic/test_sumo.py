@@ -237,3 +237,34 @@ def test_a_vehicle_that_leaves_sumos_map_is_gone_and_the_run_goes_on(tmp_path):
     sc, _ = CommonRoadFileReader(str(out / "traffic.xml")).open()
     last = sc.obstacle_by_id(51).prediction.trajectory.state_list[-1]
     assert last.position[0] > 290.0 and last.time_step < 40  # it drove to the map's end, and left
+
+
+DEV = __import__("pathlib").Path(__file__).resolve().parents[3] / "shared" / "data" / "commonroad"
+
+
+def test_a_file_of_the_2018b_format_is_co_simulated(tmp_path):
+    # Fault 1: commonroad-sumo's traffic generator fails on positions given as shapes (2018b).
+    file = DEV / "DEU_A9-3_1_T-1.xml"
+    if not file.is_file():
+        pytest.skip("the dev files are not beside the checkout")
+    m, tr, _ = _run(
+        tmp_path, file, "--traffic", "sumo", "--set", "sim.end_at_goal=false", "--set", "scenario.duration_s=6"
+    )
+    assert m["traffic"] == "sumo" and m["traffic_sumo_vehicles"] >= 5 and m["status"] == "ok"
+    assert tr.t_s.iloc[-1] > 5.0
+
+
+def test_a_vehicle_past_its_recording_speeds_up_again_but_not_past_its_top_speed(tmp_path):
+    # Fault 4: a speed set at t = 0 stays in force (cars never speed up again); fault 5: every lane
+    # at 130 km/h. Recorded: 15 m/s braking to 5 m/s in 2.5 s, and the recording ends there.
+    obstacle = car_obstacle(51, 40.0, 15.0, steps=26, brake_at_s=0.0, decel=4.0)
+    file = write_road(tmp_path / "slow.xml", lanes=1, length=400.0, obstacles=[obstacle],
+                      problems=[Problem(x=5.0, speed=5.0, goal_steps=(0, 150), goal_x=140.0)])  # fmt: skip
+    m, _, out = _run(tmp_path, file, "--traffic", "sumo")
+    assert m["traffic"] == "sumo" and m["status"] == "ok"
+    from commonroad.common.file_reader import CommonRoadFileReader
+
+    sc, _ = CommonRoadFileReader(str(out / "traffic.xml")).open()
+    speed = {s.time_step: s.velocity for s in sc.obstacle_by_id(51).prediction.trajectory.state_list}
+    assert speed[25] < 6.0  # as recorded
+    assert max(speed.values()) <= 15.0 + 1e-6 and speed[max(speed)] > 12.0  # then SUMO's own, capped
