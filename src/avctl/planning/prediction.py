@@ -212,21 +212,25 @@ class IntentFutures(PresentFutures):
         fut = super().over(t0, n, dt)
         rec = self.recording
         behind = self._behind(fut.x_m[:, :1], fut.y_m[:, :1], fut.psi_rad[:, :1])
-        for i, uid in enumerate(fut.ids):
-            j = self.row.get(int(uid))
-            if j is None or fut.static[i] or behind[i] or not rec.first[j] - 1e-9 <= t0 <= rec.last[j] + 1e-9:
-                continue
-            grid = np.arange(rec.first[j], min(rec.last[j], t0 + INTENT_LEAD_S) + 1e-9, rec.dt)
-            px, py, _, _ = rec.sample(np.array([j]), grid[None, :])
-            d2 = (px[0] - fut.x_m[i, 0]) ** 2 + (py[0] - fut.y_m[i, 0]) ** 2
-            if not np.isfinite(d2).any():
-                continue
-            best = int(np.nanargmin(d2))
-            same = (px[0] - px[0, best]) ** 2 + (py[0] - py[0, best]) ** 2 <= INTENT_SAME_PLACE_M**2
-            near = grid[same]
-            at = near[np.argmin(np.abs(near - t0))]  # of a place it stood at, the moment nearest now
-            x, y, psi, v = rec.sample(np.array([j]), (at + dt * np.arange(n))[None, :])
-            fut.x_m[i] = x[0] + (fut.x_m[i, 0] - x[0, 0])
-            fut.y_m[i] = y[0] + (fut.y_m[i, 0] - y[0, 0])
-            fut.psi_rad[i], fut.v_mps[i] = psi[0], v[0]
+        rows = np.array([self.row.get(int(u), -1) for u in fut.ids], dtype=np.int64)
+        i = np.flatnonzero((rows >= 0) & ~fut.static & ~behind)
+        j = rows[i]
+        running = (rec.first[j] - 1e-9 <= t0) & (t0 <= rec.last[j] + 1e-9)
+        i, j = i[running], j[running]
+        k_end = min(int(math.floor((t0 + INTENT_LEAD_S) / rec.dt + 1e-9)), rec.n_grid - 1) + 1
+        px, py = rec.x[j, :k_end], rec.y[j, :k_end]  # NaN outside each recording
+        d2 = (px - fut.x_m[i, :1]) ** 2 + (py - fut.y_m[i, :1]) ** 2
+        known = np.isfinite(d2).any(axis=1)
+        i, j, px, py, d2 = i[known], j[known], px[known], py[known], d2[known]
+        if i.size == 0:
+            return fut
+        r = np.arange(i.size)
+        best = np.nanargmin(d2, axis=1)
+        same = (px - px[r, best][:, None]) ** 2 + (py - py[r, best][:, None]) ** 2 <= INTENT_SAME_PLACE_M**2
+        t_grid = np.arange(k_end) * rec.dt
+        at = t_grid[np.argmin(np.where(same, np.abs(t_grid - t0), np.inf), axis=1)]  # nearest now
+        x, y, psi, v = rec.sample(j, at[:, None] + dt * np.arange(n))
+        fut.x_m[i] = x + (fut.x_m[i, :1] - x[:, :1])
+        fut.y_m[i] = y + (fut.y_m[i, :1] - y[:, :1])
+        fut.psi_rad[i], fut.v_mps[i] = psi, v
         return fut
