@@ -268,3 +268,40 @@ def test_a_vehicle_past_its_recording_speeds_up_again_but_not_past_its_top_speed
     speed = {s.time_step: s.velocity for s in sc.obstacle_by_id(51).prediction.trajectory.state_list}
     assert speed[25] < 6.0  # as recorded
     assert max(speed.values()) <= 15.0 + 1e-6 and speed[max(speed)] > 12.0  # then SUMO's own, capped
+
+
+def test_sumo_failing_mid_run_leaves_the_traffic_recorded_from_then_on_and_says_so(tmp_path, monkeypatch):
+    from avctl.traffic import sumo
+
+    real = sumo.SumoTraffic._step
+
+    def failing(self, k, *args):
+        if k == 20:
+            raise RuntimeError("libsumo lost its simulation")
+        real(self, k, *args)
+
+    monkeypatch.setattr(sumo.SumoTraffic, "_step", failing)
+    file = write_road(tmp_path / "short.xml", lanes=1, obstacles=[car_obstacle(51, 60.0, 10.0, steps=60)],
+                      problems=[Problem(x=5.0, speed=10.0, goal_steps=(0, 120), goal_x=150.0)])  # fmt: skip
+    m, _, out = _run(tmp_path, file, "--traffic", "sumo")
+    assert m["status"] == "ok" and m["traffic"] == "sumo"
+    assert m["traffic_failure"].startswith("at t = 2.10 s: RuntimeError: libsumo lost its simulation")
+    assert "drive as recorded from then on" in (out / "run.log").read_text()
+    from commonroad.common.file_reader import CommonRoadFileReader
+
+    sc, _ = CommonRoadFileReader(str(out / "traffic.xml")).open()
+    xs = {s.time_step: float(s.position[0]) for s in sc.obstacle_by_id(51).prediction.trajectory.state_list}
+    assert all(abs(xs[k] - (60.0 + 1.0 * k)) < 0.3 for k in range(21, 60))  # its recording, from then on
+
+
+def test_sumo_that_does_not_start_leaves_the_run_on_recorded_traffic(tmp_path, monkeypatch):
+    from avctl.traffic import sumo
+
+    def broken(self, net, seed):
+        raise RuntimeError("Error: could not load the network")
+
+    monkeypatch.setattr(sumo.SumoTraffic, "_start", broken)
+    file = write_road(tmp_path / "road.xml", problems=[Problem(speed=10.0, goal_steps=(0, 100), goal_x=60.0)])
+    m, _, _ = _run(tmp_path, file, "--traffic", "sumo")
+    assert m["status"] == "ok" and m["traffic"] == "recorded"
+    assert m["traffic_fallback"] == "SUMO did not start (RuntimeError: Error: could not load the network)"

@@ -181,6 +181,7 @@ class SumoTraffic:
         self.skip = frozenset(d.live.id for d in self.driven)
         self.traffic = Traffic((*kept, *(d.live for d in self.driven)), self._collision)
         self.step_ms: list[float] = []
+        self.failure = ""
         self.ego_in_sumo = self._add_ego(scenario)
         self._enter_at(0)
 
@@ -353,7 +354,21 @@ class SumoTraffic:
 
     def step(self, k: int, x: float, y: float, psi: float, v: float) -> None:
         """Our car at control step ``k`` (its CG's pose [m, rad] and speed [m/s]) into SUMO, SUMO on
-        to step ``k + 1``, and the vehicles whose recording begins then onto its roads."""
+        to step ``k + 1``, and the vehicles whose recording begins then onto its roads. Should SUMO
+        fail, the run goes on with every vehicle as recorded from then on (``traffic_failure``)."""
+        if self.failure:
+            return
+        try:
+            self._step(k, x, y, psi, v)
+        except Exception as exc:  # noqa: BLE001 - SUMO's failure: the run goes on, recorded, and says so
+            self.failure = f"at t = {(k + 1) * self.ts:.2f} s: {type(exc).__name__}: {exc}"[:300]
+            LOG.warning("SUMO failed %s; the road users drive as recorded from then on", self.failure)
+            for d in self.driven:
+                if not d.replayed:
+                    self._replay(d, k + 1)
+            self.close()
+
+    def _step(self, k: int, x: float, y: float, psi: float, v: float) -> None:
         w0 = time.perf_counter()
         ls = self.ls
         running = set(ls.vehicle.getIDList())
@@ -373,6 +388,7 @@ class SumoTraffic:
                 self._read(d, k + 1)
                 if d.enter_step == k and self._misplaced(d, k + 1):
                     self._replay(d)
+                    LOG.info("road user %s: SUMO placed it off its recording; it drives as recorded", d.live.id)
         self._enter_at(k + 1)
         self.step_ms.append(1e3 * (time.perf_counter() - w0))
 
@@ -428,18 +444,19 @@ class SumoTraffic:
         x, y, _, _ = _interp(d.recorded, k * self.ts)
         return bool(math.hypot(d.live.x_m[k] - x, d.live.y_m[k] - y) > self.settings.map_match_m)
 
-    def _replay(self, d: _Driven) -> None:
-        """Take a vehicle out of SUMO and let it drive as recorded (SUMO's drivers no longer see it)."""
-        with contextlib.suppress(self.ls.TraCIException):
+    def _replay(self, d: _Driven, from_step: int | None = None) -> None:
+        """Take a vehicle out of SUMO and let it drive as recorded from ``from_step`` on (default:
+        from its entry); SUMO's drivers no longer see it."""
+        with contextlib.suppress(Exception):
             self.ls.vehicle.remove(d.sumo_id)
         d.gone, d.replayed = True, True
         u, live = d.recorded, d.live
-        inside = (self.grid >= d.enter_step * self.ts - 1e-9) & (self.grid <= u.t_s[-1] + 1e-9)
+        k0 = d.enter_step if from_step is None else from_step
+        inside = (self.grid >= k0 * self.ts - 1e-9) & (self.grid <= u.t_s[-1] + 1e-9)
         psi = np.unwrap(u.psi_rad)
         for out, values in ((live.x_m, u.x_m), (live.y_m, u.y_m), (live.psi_rad, psi), (live.v_mps, u.v_mps)):
-            out[:] = np.nan
+            out[k0:] = np.nan
             out[inside] = np.interp(self.grid[inside], u.t_s, values)
-        LOG.info("road user %s: SUMO placed it off its recording; it drives as recorded", u.id)
 
     def _read(self, d: _Driven, k: int) -> None:
         if k >= self.n:
@@ -504,6 +521,7 @@ class SumoTraffic:
             "traffic_step_median_ms": float(np.median(steps)),
             "traffic_step_p99_ms": float(np.percentile(steps, 99)),
             "traffic_convert_s": self.convert_s,
+            **({"traffic_failure": self.failure} if self.failure else {}),
         }
 
 
@@ -526,9 +544,12 @@ def open_traffic(scenario: Scenario, settings: TrafficSettings, seed: int, ts: f
         return None, {"traffic": "recorded", "traffic_fallback": why}
     try:
         sim = SumoTraffic(scenario, settings, seed, ts, *car)
-    except TrafficUnavailable as exc:
-        LOG.warning("SUMO traffic unavailable, recorded traffic instead: %s", exc)
-        return None, {"traffic": "recorded", "traffic_fallback": str(exc)}
+    except Exception as exc:  # noqa: BLE001 - SUMO not installed, a map it cannot take: recorded instead
+        why = str(exc) if isinstance(exc, TrafficUnavailable) else f"SUMO did not start ({type(exc).__name__}: {exc})"
+        LOG.warning("SUMO traffic unavailable, recorded traffic instead: %s", why[:300])
+        with contextlib.suppress(Exception):
+            _sumo().close()
+        return None, {"traffic": "recorded", "traffic_fallback": why[:300]}
     return sim, {}
 
 
