@@ -12,21 +12,27 @@ the loop drives SUMO through libsumo, one SUMO step per control step (``sim.samp
   lasts (``traffic.follow_recording``), SUMO's car-following and lane-changing models keeping it
   safe behind what is ahead, our car too; after the recording, SUMO's model at the recording's top
   speed.
-* **Our car** is a SUMO vehicle moved every step to where the plant put it (``moveToXY``), so
-  SUMO's drivers brake for it. SUMO's reply to our step ``k`` is the road users' state at ``k + 1``:
-  a reaction time of one control step.
-* **What is known in advance.** Nothing: the live :class:`~avctl.road.traffic.Traffic` holds each
-  vehicle's states up to the present only, and the planner's prediction extrapolates the present
-  (:class:`avctl.planning.prediction.PresentFutures`).
+* **Our car** is a SUMO vehicle on the roads its path runs on, moved every step to where the plant
+  will have put it one step on (``moveToXY``), so SUMO's drivers brake for it, inside junctions
+  too. SUMO's reply to our step ``k`` is the road users' state at ``k + 1``: a reaction time of one
+  control step.
+* **What is known in advance.** Nothing of the simulation: the live
+  :class:`~avctl.road.traffic.Traffic` holds each vehicle's states up to the present only. The
+  planner predicts from the present and the file's recordings
+  (:class:`avctl.planning.prediction.IntentFutures`, or ``PresentFutures``: ``traffic.prediction``).
+* **Failures.** A map that does not convert, or SUMO that does not start: recorded traffic
+  (:func:`open_traffic`). SUMO failing during the run: every vehicle as recorded from then on.
 
 Faults of commonroad-sumo 2025.1.4 and libsumo 1.28 worked around (each tested):
 
 1. Its traffic generator fails on files of the 2018b format (positions given as shapes): we insert
    vehicles ourselves, from the states avctl has already read.
 2. Its map matching (``map_matching_delta=5``) drops vehicles: we match each vehicle's own states
-   with SUMO's ``convertRoad``.
+   with SUMO's ``convertRoad``, on lanes that run its way (a junction's internal lane counts as the
+   roads it joins).
 3. It computes ``departPos`` from a vehicle's centre, where SUMO reads the front bumper: we place
-   each vehicle's front bumper where the recording has it.
+   each vehicle's front bumper where the recording has it (one step on: a ``moveToXY`` takes effect
+   in the next SUMO step).
 4. Its loop's ``setSpeed(v0)`` at t = 0 stays in force (cars never speed up again): a speed set by
    us is the recorded one of that step, and released (``setSpeed(-1)``) when the recording ends.
 5. ``overwrite_speed_limit`` puts 130 km/h on every lane (``None`` gives some lanes 0 m/s): we keep
