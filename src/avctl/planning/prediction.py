@@ -152,6 +152,10 @@ class PresentFutures:
         return (lon < 0.0) & (np.abs(lat) < BEHIND_LATERAL_M) & same_way
 
     def over(self, t0: float, n: int, dt: float) -> Futures:
+        return self._extrapolated(t0, n, dt)[0]
+
+    def _extrapolated(self, t0: float, n: int, dt: float) -> tuple[Futures, np.ndarray]:
+        """The futures, and which road users are behind our car (:meth:`_behind`)."""
         now = self.traffic.at(t0)
         m = len(now)
         tau = (dt * np.arange(n))[None, :]
@@ -162,7 +166,8 @@ class PresentFutures:
         a0 = np.clip((v0[:, 0] - v_before) / self.history_s, *PRESENT_ACCEL_MPS2).reshape(m, 1)
         v0 = np.where(static[:, None], 0.0, v0)
         a0 = np.where(static[:, None] | (v0 <= 0.0), 0.0, a0)
-        a0 = np.where(self._behind(x0, y0, psi0)[:, None], np.minimum(a0, 0.0), a0)
+        behind = self._behind(x0, y0, psi0)
+        a0 = np.where(behind[:, None], np.minimum(a0, 0.0), a0)
         # Constant acceleration until it stands: distance v0 tau + a tau^2 / 2, capped at the stop.
         stop = np.where(a0 < 0.0, v0 / np.maximum(-a0, 1e-9), np.inf)
         reach = np.minimum(tau, stop)
@@ -174,7 +179,7 @@ class PresentFutures:
             np.array([u.id for u, _ in now], dtype=np.int64), tuple(u.kind for u, _ in now),
             np.array([u.length_m for u, _ in now], dtype=float), np.array([u.width_m for u, _ in now], dtype=float),
             x, y, np.broadcast_to(psi0, (m, n)).copy(), v, static,
-        )  # fmt: skip
+        ), behind  # fmt: skip
 
 
 INTENT_LEAD_S = 1.0
@@ -189,8 +194,7 @@ class IntentFutures(PresentFutures):
 
     For each such road user, the moment ``t*`` of its recording that passes nearest its present
     position (of a place it stood at, the moment nearest now; no later than ``INTENT_LEAD_S``
-    ahead) says how
-    far along its recording it is: ahead of it, or behind after braking for our car. Its predicted
+    ahead) says how far along its recording it is: ahead of it, or behind after braking for our car. Its predicted
     poses are the recording's from ``t*`` on, shifted by its present offset from it. The recording
     is what the file says each driver meant to do; nothing of the simulated future is read. Road
     users without a recording, or past its end, and those behind our car in its lane (they see our
@@ -209,9 +213,8 @@ class IntentFutures(PresentFutures):
         self.row = {int(i): j for j, i in enumerate(self.recording.ids)}
 
     def over(self, t0: float, n: int, dt: float) -> Futures:
-        fut = super().over(t0, n, dt)
+        fut, behind = self._extrapolated(t0, n, dt)
         rec = self.recording
-        behind = self._behind(fut.x_m[:, :1], fut.y_m[:, :1], fut.psi_rad[:, :1])
         rows = np.array([self.row.get(int(u), -1) for u in fut.ids], dtype=np.int64)
         i = np.flatnonzero((rows >= 0) & ~fut.static & ~behind)
         j = rows[i]

@@ -64,7 +64,7 @@ from typing import Any
 
 import numpy as np
 
-from avctl.planning.collision import rectangles_overlap
+from avctl.planning.collision import footprint_overlaps
 from avctl.road.scenario import Scenario
 from avctl.road.traffic import RoadUser, Traffic
 from avctl.settings.traffic import TrafficSettings
@@ -459,10 +459,11 @@ class SumoTraffic:
         u, live = d.recorded, d.live
         k0 = d.enter_step if from_step is None else from_step
         inside = (self.grid >= k0 * self.ts - 1e-9) & (self.grid <= u.t_s[-1] + 1e-9)
-        psi = np.unwrap(u.psi_rad)
-        for out, values in ((live.x_m, u.x_m), (live.y_m, u.y_m), (live.psi_rad, psi), (live.v_mps, u.v_mps)):
+        for out, values in zip(
+            (live.x_m, live.y_m, live.psi_rad, live.v_mps), _states(u, self.grid[inside]), strict=True
+        ):
             out[k0:] = np.nan
-            out[inside] = np.interp(self.grid[inside], u.t_s, values)
+            out[inside] = values
 
     def _read(self, d: _Driven, k: int) -> None:
         if k >= self.n:
@@ -483,14 +484,12 @@ class SumoTraffic:
         hit = test(t, x, y, psi, length, width, skip=self.skip | skip) if test is not None else None
         if hit is not None:
             return hit
-        c, s = math.cos(psi), math.sin(psi)
         for d in self.driven:
             state = d.live.state(t)
             if state is None or d.live.id in skip:
                 continue
             ox, oy, opsi, _ = state
-            if rectangles_overlap(x, y, c, s, 0.5 * length, 0.5 * width, ox, oy, math.cos(opsi), math.sin(opsi),
-                                  0.5 * d.live.length_m, 0.5 * d.live.width_m):  # fmt: skip
+            if footprint_overlaps(x, y, psi, length, width, ox, oy, opsi, d.live.length_m, d.live.width_m):
                 return d.live
         return None
 
@@ -513,7 +512,8 @@ class SumoTraffic:
             have = np.flatnonzero(np.isfinite(user.x_m))
             if have.size < 1:
                 continue
-            i = have[: np.argmax(np.diff(np.r_[have, have[-1] + 2]) > 1) + 1]  # the first unbroken run
+            breaks = np.flatnonzero(np.diff(have) > 1)
+            i = have[: breaks[0] + 1] if breaks.size else have  # from its entry to its exit
             states = (a[i].copy() for a in (self.grid, user.x_m, user.y_m, user.psi_rad, user.v_mps))
             users.append(RoadUser(user.id, user.kind, user.length_m, user.width_m, *states))
         return Traffic(tuple(users), self._collision)
@@ -531,10 +531,16 @@ class SumoTraffic:
         }
 
 
-def _interp(user: RoadUser, t: float) -> tuple[float, float, float, float]:
-    """A recording's state at ``t``, linearly interpolated between its states [m, rad, m/s]."""
+def _states(user: RoadUser, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """A recording's (x, y, psi, v) at times ``t``, linearly interpolated between its states [m, rad, m/s]."""
     psi = np.unwrap(user.psi_rad)
-    return tuple(float(np.interp(t, user.t_s, a)) for a in (user.x_m, user.y_m, psi, user.v_mps))  # type: ignore[return-value]
+    x, y, h, v = (np.interp(t, user.t_s, a) for a in (user.x_m, user.y_m, psi, user.v_mps))
+    return x, y, h, v
+
+
+def _interp(user: RoadUser, t: float) -> tuple[float, float, float, float]:
+    """A recording's state at ``t`` (:func:`_states` at one time)."""
+    return tuple(float(a) for a in _states(user, np.asarray(t)))  # type: ignore[return-value]
 
 
 def open_traffic(scenario: Scenario, settings: TrafficSettings, seed: int, ts: float,
