@@ -34,7 +34,7 @@ from avctl.cli import main  # noqa: E402
 from tests.commonroad_files import _write, lanelet  # noqa: E402
 
 FAST = settings(max_examples=8, deadline=None, suppress_health_check=list(HealthCheck), derandomize=True)
-SLOW = settings(max_examples=200, deadline=None, suppress_health_check=list(HealthCheck))
+SLOW = settings(max_examples=200, deadline=None, suppress_health_check=list(HealthCheck), derandomize=True)
 GOAL_KINDS = ("time", "box", "orientation", "speed", "inside")
 
 
