@@ -10,7 +10,10 @@ the planning problem's position and the trace's first one; ``solutions_valid`` c
 solutions CommonRoad's own checker accepts (``valid_solution``, the benchmark's acceptance test,
 as ``avctl run`` records it in ``metrics.json``) and ``invalid_reasons`` histograms the checker's
 reasons for the others (its exception class, or ``Infeasible`` for a step its vehicle model cannot
-drive). A file with several planning problems counts once, by its summary.
+drive). ``solutions_impossible`` lists the files whose solutions no car can make valid, and why
+(``solution_impossible`` in ``metrics.json``: a road user or the road's edge at the car's initial
+state, a goal region off the road); ``solutions_valid_of_possible`` counts against the others. A
+file with several planning problems counts once, by its summary.
 
 With ``--traffic sumo`` the road users are co-simulated in SUMO and each solution is judged
 against the traffic as simulated (``traffic.xml``); the JSON adds ``traffic_step_median_ms`` (the
@@ -78,6 +81,7 @@ def run_file(job: tuple[str, str, str]) -> dict:
         max_speed_mps=float(trace.vx_mps.max()),
         solution_valid=metrics.get("solution_valid"),
         invalid_reason=metrics.get("solution_invalid_reason", ""),
+        impossible=metrics.get("solution_impossible", ""),
         traffic=detail.get("traffic"),
         plan_median_ms=detail.get("plan_median_ms"),
         traffic_step_median_ms=detail.get("traffic_step_median_ms"),
@@ -113,6 +117,7 @@ def main() -> None:
             note = r["message"] if r["status"] != "ok" else ""
             settle = f"{r['after_settle_m']:.3f}" if math.isfinite(r["after_settle_m"]) else "(ended before)"
             valid = "yes" if r["solution_valid"] else f"no ({r['invalid_reason'].split(':')[0]})"
+            valid += "; none can be" if r["impossible"] else ""
             print(f"| {r['file']} | {r['status']} | {goal} | {valid} | {settle} | {note} |")
     done = [r for r in rows if r["exit"] == 0]
     settle = np.array([r["after_settle_m"] for r in done if np.isfinite(r["after_settle_m"])])
@@ -146,6 +151,11 @@ def main() -> None:
                 "p90_after_settle_m": float(np.percentile(settle, 90)) if settle.size else math.nan,
                 "start_offset_max_m": max((r["start_offset_m"] for r in done), default=math.nan),
                 "solutions_valid": sum(bool(r["solution_valid"]) for r in done),
+                "solutions_impossible": {r["file"]: r["impossible"] for r in done if r["impossible"]},
+                "solutions_valid_of_possible": [
+                    sum(bool(r["solution_valid"]) for r in done),
+                    sum(not r["impossible"] for r in done),
+                ],
                 "plan_median_ms": float(np.median(plans)) if plans else math.nan,
                 "invalid_reasons": dict(
                     Counter(r["invalid_reason"].split(":")[0] for r in done if r["solution_valid"] is False)

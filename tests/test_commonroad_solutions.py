@@ -98,6 +98,8 @@ def test_the_car_stops_before_the_end_of_the_mapped_road(tmp_path):
     assert m["goal_reached"] is False and m["solution_valid"] is False
     assert m["solution_invalid_reason"].startswith("GoalNotReachedException")
     assert (pd.read_parquet(out / "trace.parquet").x_m + 2.1).max() < 120.0 - 0.5
+    # The bay lies off the lanelets: no solution can be valid, and the file says why.
+    assert m["solution_impossible"].startswith("the goal region of planning problem 1 lies wholly off the lanelets")
 
 
 def test_a_collision_makes_the_solution_invalid_with_the_checker_s_reason(tmp_path):
@@ -112,6 +114,27 @@ def test_a_collision_makes_the_solution_invalid_with_the_checker_s_reason(tmp_pa
                 "sim.judge_collisions=false")  # fmt: skip
     assert m["goal_reached"] is True and m["solution_valid"] is False
     assert m["solution_invalid_reason"].startswith("CollisionException")
+    assert "solution_impossible" not in m  # another car would not have run into it
+
+
+def test_a_file_that_rules_out_every_solution_says_why(tmp_path, capsys):
+    # A parked car 2 m ahead of the car's start overlaps it: CommonRoad's checker rejects every
+    # solution at its first state, which must be the initial state.
+    from commonroad.geometry.shape import Rectangle
+    from commonroad.scenario.obstacle import ObstacleType, StaticObstacle
+    from commonroad.scenario.state import InitialState
+
+    init = InitialState(time_step=0, position=np.array([32.0, 0.0]), orientation=0.0, velocity=0.0, yaw_rate=0.0,
+                        slip_angle=0.0)  # fmt: skip
+    parked = StaticObstacle(70, ObstacleType.PARKED_VEHICLE, Rectangle(4.5, 1.8), init)
+    problem = Problem(x=30.0, speed=5.0, goal_steps=(30, 30))
+    file = write_road(tmp_path / "on.xml", obstacles=[parked], problems=[problem])
+    _, m = _run(tmp_path, file)
+    assert m["status"] == "collision" and m["solution_valid"] is False  # (the run ended at once)
+    assert m["solution_impossible"] == (
+        "at its initial state the car of planning problem 1 touches a road user (the checker's collision test)"
+    )
+    assert f"no solution of this file can be valid: {m['solution_impossible']}" in capsys.readouterr().out
 
 
 @pytest.mark.parametrize(

@@ -255,9 +255,11 @@ def _solution_and_verdict(results: list[RunResult], dirs: list[Path], out: Path)
     from avctl.report.commonroad_output import judge_solution, write_solution
 
     def verdict() -> None:
-        valid, why = judge_solution(results[0], out / "solution.xml")
+        valid, why, impossible = judge_solution(results[0], out / "solution.xml")
         for result, d in zip(results, dirs, strict=True):
             result.metrics.update(solution_valid=valid, solution_invalid_reason=why)
+            if impossible:
+                result.metrics["solution_impossible"] = impossible
             result.write_metrics(d)
 
     written: list[object] = []
@@ -299,7 +301,7 @@ def _write_summary(results: list[RunResult], dirs: list[Path], out: Path) -> Non
             for r, d in zip(results, dirs, strict=True)
         ],
         "goals_reached": sum(bool(r.metrics.get("goal_reached")) for r in results),
-        **{k: first[k] for k in ("solution_valid", "solution_invalid_reason") if k in first},
+        **{k: first[k] for k in ("solution_valid", "solution_invalid_reason", "solution_impossible") if k in first},
     }
     (out / "metrics.json").write_text(json.dumps(summary, indent=2) + "\n")
 
@@ -323,6 +325,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     if verdict is not None:
         why = results[0].metrics.get("solution_invalid_reason", "")
         print("solution: valid (CommonRoad's solution checker accepts it)" if verdict else f"solution: invalid ({why})")
+        if results[0].metrics.get("solution_impossible"):
+            print(f"no solution of this file can be valid: {results[0].metrics['solution_impossible']}")
     what = "metrics.json, trace.parquet, config.toml" + (", figures" if not args.no_figures else "")
     if len(results) > 1:
         what = f"problem-ID/ for each of {len(results)} planning problems ({what}), solution.xml, metrics.json"

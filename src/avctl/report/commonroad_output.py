@@ -16,6 +16,7 @@
 
 from __future__ import annotations
 
+import copy
 import math
 from pathlib import Path
 from typing import Any
@@ -191,14 +192,15 @@ def write_traffic(result: RunResult, path: Path) -> Path:
     return path
 
 
-def judge_solution(result: RunResult, solution_xml: Path) -> tuple[bool, str]:
+def judge_solution(result: RunResult, solution_xml: Path) -> tuple[bool, str, str]:
     """CommonRoad's own verdict on a written solution (``valid_solution`` of
     commonroad-drivability-checker, the benchmark's acceptance test: every planning problem solved,
     each goal reached, the start at the initial state, no collision with a road user or the road
     boundary, every step feasible for the solution's vehicle model), against the scenario the run
     read: (valid, the reason it is not: the checker's exception class and message, or the first
-    infeasible step). The checker runs in a forked child (:func:`avctl.forking.contained`): it can
-    die of a segmentation fault building the road boundary, which then raises ``ChildCrashed``."""
+    infeasible step; and when not, why no solution can be valid, if the file says so:
+    :func:`_impossible`). The checker runs in a forked child (:func:`avctl.forking.contained`): it
+    can die of a segmentation fault building the road boundary, which then raises ``ChildCrashed``."""
     from avctl.forking import ChildCrashed, contained
 
     try:
@@ -207,7 +209,7 @@ def judge_solution(result: RunResult, solution_xml: Path) -> tuple[bool, str]:
         raise ChildCrashed(f"CommonRoad's solution checker {exc}") from None
 
 
-def _judge(result: RunResult, solution_xml: Path) -> tuple[bool, str]:
+def _judge(result: RunResult, solution_xml: Path) -> tuple[bool, str, str]:
     from commonroad.common.solution import CommonRoadSolutionReader
     from commonroad_dc.feasibility.solution_checker import SolutionCheckerException, valid_solution
 
@@ -217,14 +219,60 @@ def _judge(result: RunResult, solution_xml: Path) -> tuple[bool, str]:
         valid, checked = valid_solution(cr, problems, solution)
     except SolutionCheckerException as exc:
         cause = f" ({type(exc.__cause__).__name__})" if exc.__cause__ is not None else ""
-        return False, f"{type(exc).__name__}: {' '.join(str(exc).split())}{cause}"
+        return False, f"{type(exc).__name__}: {' '.join(str(exc).split())}{cause}", _impossible(cr, problems, solution)
     if valid:
-        return True, ""
+        return True, "", ""
     for pid, (feasible, inputs, _) in checked.items():
         if not feasible:
             step = len(inputs.state_list) if inputs is not None else 0
-            return False, f"Infeasible: planning problem {pid} is not feasible for its vehicle model at step {step}"
-    return False, "Invalid: the checker gave no reason"
+            return False, f"Infeasible: planning problem {pid} is not feasible for its vehicle model at step {step}", ""
+    return False, "Invalid: the checker gave no reason", ""
+
+
+def _impossible(cr: Any, problems: Any, solution: Any) -> str:
+    """Why CommonRoad's checker rejects every solution of the file, whatever the car does, or "":
+    a planning problem's car touches a road user or leaves the road at its initial state (the
+    checker's own collision and boundary tests of the solution cut to its first state, which the
+    checker requires to be the initial state), or its goal region lies wholly off the lanelets while
+    the car starts on them (on the way, at the speeds a car drives, the car's rectangle crosses the
+    road's boundary, which the checker collides)."""
+    from commonroad.common.solution import Solution
+    from commonroad.scenario.trajectory import Trajectory
+    from commonroad_dc.feasibility.solution_checker import CollisionException, boundary_collision, obstacle_collision
+    from shapely.geometry import Point
+    from shapely.ops import unary_union
+
+    first = []
+    for pp in solution.planning_problem_solutions:
+        start = pp.trajectory.state_list[0]
+        first.append(copy.copy(pp))
+        first[-1].trajectory = Trajectory(start.time_step, [start])
+    for test, what, name in (
+        (obstacle_collision, "touches a road user", "collision"),
+        (boundary_collision, "is off the road", "road boundary"),
+    ):
+        try:
+            test(cr, problems, Solution(solution.scenario_id, first))
+        except CollisionException as exc:
+            pid = str(exc).split()[-1]
+            return f"at its initial state the car of planning problem {pid} {what} (the checker's {name} test)"
+    road = unary_union([lanelet.polygon.shapely_object for lanelet in cr.lanelet_network.lanelets])
+    for pid, problem in problems.planning_problem_dict.items():
+        goal = problem.goal.state_list  # reached in any one of them
+        if not all(getattr(st, "position", None) is not None for st in goal):
+            continue
+        if road.contains(Point(*problem.initial_state.position)):
+            if not any(s.intersects(road) for st in goal for s in _shapes(st.position)):
+                return (
+                    f"the goal region of planning problem {pid} lies wholly off the lanelets, its car starts on "
+                    "them: the way there crosses the road's boundary (the checker's road boundary test)"
+                )
+    return ""
+
+
+def _shapes(position: Any) -> list[Any]:
+    """The shapely shapes of a goal state's position (a shape, or a shape group)."""
+    return [s.shapely_object for s in getattr(position, "shapes", [position])]
 
 
 def ego_obstacle(result: RunResult, obstacle_id: int) -> Any:
