@@ -50,6 +50,28 @@ def test_projection_on_a_circle_beyond_a_full_turn():
     assert early.s_m == pytest.approx(0.25 * 2 * math.pi * r, abs=0.01)
 
 
+def test_the_coarse_then_fine_search_finds_the_nearest_table_point():
+    # An S of 4.2 m radius turns (a car's tightest) and points up to 3 m off it: the projection's
+    # two-stage search lands on the table point a search of every point finds.
+    from avctl.road.path import from_curvature, project_many
+
+    path = from_curvature([(10.0, 0.0, 0.0), (6.0, 1 / 4.2, 1 / 4.2), (6.0, -1 / 4.2, -1 / 4.2), (10.0, 0.0, 0.0)])
+    rng = np.random.default_rng(3)
+    s = rng.uniform(0.0, path.length_m, 400)
+    x, y = path.position(s)
+    h = path.heading_at(s)
+    off = rng.uniform(-3.0, 3.0, s.size)
+    px, py = x - off * np.sin(h), y + off * np.cos(h)
+    got, _, _ = project_many(path, px, py, 0.0, 1.0, path.length_m + 1.0)
+    for k in range(s.size):
+        i = int(np.argmin((path.x - px[k]) ** 2 + (path.y - py[k]) ** 2))
+        along = (px[k] - path.x[i]) * math.cos(path.heading[i]) + (py[k] - path.y[i]) * math.sin(path.heading[i])
+        ref = path.s[i] + along
+        if 0 < i < path.s.size - 1:
+            ref = min(max(ref, path.s[i - 1]), path.s[i + 1])
+        assert got[k] == pytest.approx(ref, abs=1e-9), (k, s[k], off[k])
+
+
 def test_projection_on_the_general_trajectory_recovers_arc_length():
     path = load_scenario("paper-general").path
     rng = np.random.default_rng(3)

@@ -491,7 +491,9 @@ class FrenetPlanner:
             polys.stop("stop before the road's end", max(self.stop_s - s0, 0.0), v0, times)
         self._blocking: list[tuple[float, float]] = []  # static road users in a lane: (rear station, offset)
         leads = self._leads(fut, near, s0)
-        for row, (s_lead, v_lead, oid, static, i_fut) in leads.items():
+        tracks = {row: self._lead_track(fut, lead[4], s0) for row, lead in leads.items()}
+        last_steps = np.minimum((times / st.step_s + 0.5).astype(np.int64), self.n - 1)  # each duration's
+        for row, (s_lead, v_lead, oid, static, _) in leads.items():
             if v_lead <= 0.5:  # a stop behind it, in any lane: what is left of it is the collision test's
                 polys.stop(f"stop behind {oid}", max(s_lead - self.standstill_m - s0, 0.0), v0, times)
                 if static:  # it will not move off: room to steer out and pass it
@@ -500,7 +502,7 @@ class FrenetPlanner:
                     self._blocking.append((s_lead, dict(self.lanes.lanes_at(s_lead)).get(row, 0.0)))
                 continue
             # Where it is expected at each duration's end, and how fast: the time gap behind it then.
-            at_s, at_v = self._lead_at(fut, i_fut, s0, times)
+            at_s, at_v = tracks[row][0][last_steps], tracks[row][1][last_steps]
             for T, s_T, v_T in zip(times, at_s, at_v, strict=True):
                 gap = self.standstill_m + self.time_gap_s * v_T
                 polys.add(f"follow {oid}", max(s_T - gap - s0, 0.0), v_T, T, row=row)
@@ -554,20 +556,19 @@ class FrenetPlanner:
         return {
             "s_rel": p, "sd": np.maximum(v, 0.0), "sdd": a, "cost": cost, "ok": ok, "mode": modes,
             "lane_row": rows, "brake": brake, "k_end": k_end,
-            "gap_cost": self._gap_costs(fut, leads, s0, p, v, k_end),
+            "gap_cost": self._gap_costs(tracks, s0, p, v, k_end),
         }  # fmt: skip
 
-    def _gap_costs(self, fut: Futures, leads: dict, s0: float, p: np.ndarray, v: np.ndarray,
-                   k_end: np.ndarray) -> dict[int, np.ndarray]:  # fmt: skip
-        """Per lane row with a road user ahead, each longitudinal candidate's cost of falling short
-        of the following gap behind it (``planning.weight_gap``, ``planning.weight_standstill``),
-        until the run ends at the goal (``k_end``)."""
+    def _gap_costs(self, tracks: dict[int, tuple[np.ndarray, np.ndarray]], s0: float, p: np.ndarray,
+                   v: np.ndarray, k_end: np.ndarray) -> dict[int, np.ndarray]:  # fmt: skip
+        """Per lane row with a road user ahead (``tracks``: :meth:`_lead_track`), each longitudinal
+        candidate's cost of falling short of the following gap behind it (``planning.weight_gap``,
+        ``planning.weight_standstill``), until the run ends at the goal (``k_end``)."""
         st = self.settings
         weigh_in = np.minimum(self.t_rel / HEADWAY_RAMP_S, 1.0)[None, :] * st.step_s
         weigh_in = np.where(np.arange(self.n)[None, :] <= k_end[:, None], weigh_in, 0.0)
         costs = {}
-        for row, (_, _, _, _, i_fut) in leads.items():
-            behind, _ = self._lead_at(fut, i_fut, s0, self.t_rel)
+        for row, (behind, _) in tracks.items():
             gap = (behind - s0)[None, :] - p
             short_time = np.maximum(self.standstill_m + self.time_gap_s * v - gap, 0.0)
             short_stand = np.maximum(self.standstill_m - gap, 0.0)
@@ -705,13 +706,12 @@ class FrenetPlanner:
                 leads[row] = (float(rear[n]), speed, int(fut.ids[i]), bool(fut.static[i]), i)
         return leads
 
-    def _lead_at(self, fut: Futures, i: int, s0: float, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Where a lead is expected at the ends of ``times``: the station the car's reference point
-        keeps behind its rear bumper, and its speed along the route (held at its last known pose
-        where its prediction ends)."""
+    def _lead_track(self, fut: Futures, i: int, s0: float) -> tuple[np.ndarray, np.ndarray]:
+        """Where a lead is expected at each step of the horizon: the station the car's reference
+        point keeps behind its rear bumper, and its speed along the route (held at its last known
+        pose where its prediction ends)."""
         known = np.flatnonzero(np.isfinite(fut.x_m[i]))
-        steps = np.minimum((times / self.settings.step_s + 0.5).astype(np.int64), self.n - 1)
-        steps = known[np.maximum(np.searchsorted(known, steps, side="right") - 1, 0)]
+        steps = known[np.maximum(np.searchsorted(known, np.arange(self.n), side="right") - 1, 0)]
         s, _, h = project_many(self.path, fut.x_m[i, steps], fut.y_m[i, steps], s0, 5.0, 250.0)
         rel = fut.psi_rad[i, steps] - h
         return s - (0.5 * float(fut.length_m[i]) + self.car.front_m), np.maximum(fut.v_mps[i, steps] * np.cos(rel), 0.0)
@@ -748,7 +748,8 @@ class FrenetPlanner:
             c, L, sig, np.asarray(xr), np.asarray(yr), hr, kr, dkr, left, right, half
         )
         kappa_ok = clear & (np.abs(kappa).max(axis=1) <= car.curvature_max_1pm)
-        pref = np.array([dict(lanes.lanes_at(s0 + length)).get(0, 0.0) for length in L])
+        route_lane = {length: dict(lanes.lanes_at(s0 + length)).get(0, 0.0) for length in lengths}
+        pref = np.array([route_lane[length] for length in L])
         cost = st.weight_lateral_jerk * jerk2
         cost += st.weight_offset * (dT - pref) ** 2 + st.weight_lane_change * (rows != 0)
         goal_offset = np.zeros(dT.size)

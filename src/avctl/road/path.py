@@ -33,6 +33,8 @@ MAX_COORDINATE_M = 1e6
 """Largest coordinate a path point may have [m]."""
 MAX_LENGTH_M = 200e3
 """Longest path (along its points) [m]; the 5 cm table of a longer one would not fit in memory."""
+COARSE_M = 0.5
+"""The projection's first search steps this far along the path's table [m]."""
 
 
 @dataclass(frozen=True)
@@ -249,10 +251,19 @@ def _interp_uniform(s, table_s, values):  # type: ignore[no-untyped-def]
 def _project(table_s, xs, ys, hs, lo, hi, x, y):  # type: ignore[no-untyped-def]
     """Nearest table point in [lo, hi), refined along its tangent; (s, signed lateral, heading).
 
+    The nearest point is searched every ``COARSE_M`` first, then point by point around the
+    nearest of those (a path's distance from a point has one minimum within a metre: the paths are
+    smoothed to a car's turning radius, 4 m and more).
+
     Beyond either end the path continues straight along its end tangent (as :meth:`Path.position`).
     """
+    stride = max(1, int(COARSE_M / (table_s[1] - table_s[0])))
     best, i = np.inf, lo
-    for j in range(lo, hi):
+    for j in range(lo, hi, stride):
+        d2 = (xs[j] - x) ** 2 + (ys[j] - y) ** 2
+        if d2 < best:
+            best, i = d2, j
+    for j in range(max(lo, i - stride), min(hi, i + stride + 1)):
         d2 = (xs[j] - x) ** 2 + (ys[j] - y) ** 2
         if d2 < best:
             best, i = d2, j

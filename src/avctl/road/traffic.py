@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
@@ -37,14 +38,32 @@ class RoadUser:
         at all times."""
         if self.t_s.size == 1:
             return float(self.x_m[0]), float(self.y_m[0]), float(self.psi_rad[0]), 0.0
-        if t < self.t_s[0] - 1e-9 or t > self.t_s[-1] + 1e-9:
+        t0, t1, step = self._times
+        if t < t0 - 1e-9 or t > t1 + 1e-9:
             return None
-        i = min(int(np.searchsorted(self.t_s, t + 1e-9)) - 1, self.t_s.size - 1)
-        i = max(i, 0)
+        i = self._index(t, step)
         x = float(self.x_m[i])
         if x != x:  # NaN: not there at that time (traffic that is simulated as the run goes)
             return None
         return x, float(self.y_m[i]), float(self.psi_rad[i]), float(self.v_mps[i])
+
+    @cached_property
+    def _times(self) -> tuple[float, float, float]:
+        """(first time, last time, the time step where the times are evenly spaced, else 0) [s]."""
+        steps = np.diff(self.t_s)
+        even = steps.size > 0 and steps[0] > 0 and bool(np.all(np.abs(steps - steps[0]) < 1e-9))
+        return float(self.t_s[0]), float(self.t_s[-1]), float(steps[0]) if even else 0.0
+
+    def _index(self, t: float, step: float) -> int:
+        """The last state at or before ``t`` (within its span): by arithmetic on an even grid (the
+        loop asks every road user at every step), else by bisection."""
+        last = self.t_s.size - 1
+        if step <= 0.0:
+            return max(min(int(np.searchsorted(self.t_s, t + 1e-9)) - 1, last), 0)
+        i = max(min(int((t + 1e-9 - self.t_s[0]) / step), last), 0)
+        if self.t_s[i] > t + 1e-9:  # rounding, at a state's own time
+            return max(i - 1, 0)
+        return i + 1 if i < last and self.t_s[i + 1] <= t + 1e-9 else i
 
     @property
     def vulnerable(self) -> bool:
