@@ -225,3 +225,58 @@ def test_the_route_choice_takes_the_corners_the_car_can_brake_for():
     # A route running across the car's heading is taken last, whatever its length.
     across = _candidate([(x, 0.0) for x in np.arange(-3.0, 30.0, 1.0)])
     assert min([across, routes[0]], key=lambda c: _route_key(c, slow)) is routes[0]
+
+
+DEV_FILES = __import__("pathlib").Path(__file__).resolve().parents[3] / "shared" / "data" / "commonroad"
+
+
+@pytest.mark.parametrize("stem", ["ZAM_Loading_Bay-1_1_T", "USA_US101-5_1_T-1", "DEU_Flensburg-10_1_T-1"])
+def test_the_collision_judge_finds_what_asking_every_obstacle_finds(stem):
+    # The judge's broad phase (each obstacle's box over all time, its steps) leaves out only
+    # obstacles the drivability checker, asked for every one, finds no contact with: cars placed
+    # on and around every road user, at its own times and between them.
+    pytest.importorskip("commonroad_dc")
+    import commonroad_dc.pycrcc as pycrcc
+    from commonroad.common.file_reader import CommonRoadFileReader
+    from commonroad_dc.collision.collision_detection.pycrcc_collision_dispatch import create_collision_object
+
+    file = DEV_FILES / f"{stem}.xml"
+    if not file.is_file():
+        pytest.skip("the development files are not beside this checkout")
+    sc = load_scenario(str(file))
+    cr, _ = CommonRoadFileReader(str(file)).open()
+    objects = {o.obstacle_id: create_collision_object(o) for o in cr.obstacles}
+    users = {u.id for u in sc.traffic.users}
+    step0, dt = sc.goal.step0, sc.goal.dt_s
+    rng = np.random.default_rng(7)
+    hits = 0
+    for obstacle in cr.obstacles:
+        if obstacle.obstacle_id not in users:
+            continue
+        user = next(u for u in sc.traffic.users if u.id == obstacle.obstacle_id)
+        for t in [*user.t_s[::5], *(user.t_s[-1:] + 0.3)]:
+            t = float(max(t, 0.0) + rng.choice([0.0, 0.1]))
+            k = step0 + round(t / dt)
+            occupancy = obstacle.occupancy_at_time(k)
+            if occupancy is None:
+                continue
+            shape = occupancy.shape
+            points = np.asarray(getattr(shape, "vertices", [shape.center]), dtype=float)
+            for _ in range(3):
+                px, py = points[rng.integers(len(points))] + rng.normal(scale=2.0, size=2)
+                psi, length, width = rng.uniform(-np.pi, np.pi), rng.uniform(2.0, 6.0), rng.uniform(1.0, 2.5)
+                got = sc.traffic.collision(t, px, py, psi, length, width)
+                ego = pycrcc.RectOBB(0.5 * length, 0.5 * width, psi, px, py)
+                want = set()
+                for oid, obj in objects.items():
+                    if oid not in users:
+                        continue
+                    if isinstance(obj, pycrcc.TimeVariantCollisionObject):
+                        if not obj.time_start_idx() <= k <= obj.time_end_idx():
+                            continue
+                        obj = obj.obstacle_at_time(k)
+                    if obj.collide(ego):
+                        want.add(oid)
+                assert (got is None) == (not want) and (got is None or got.id in want), (t, px, py)
+                hits += bool(want)
+    assert hits > 20  # the cars placed did touch road users

@@ -103,16 +103,14 @@ class Follower:
         projected at once."""
         if not self.settings.enabled or not len(self.traffic):
             return None
-        now = list(self.traffic.at(t))
-        if not now:
+        which, (x, y, psi, v) = self.traffic.snapshot(t)
+        if not which.size:
             return None
-        x, y, psi, v = (np.array(c, dtype=float) for c in zip(*(state for _, state in now), strict=True))
         s, d, heading = project_many(self.path, np.append(x, x_ego), np.append(y, y_ego), s_ego, 2.0,
                                      self.settings.lookahead_m)  # fmt: skip
         d_ego, s, d, heading = d[-1], s[:-1], d[:-1], heading[:-1]
         rel = psi - heading
-        length = np.array([u.length_m for u, _ in now])
-        width = np.array([u.width_m for u, _ in now])
+        length, width = self.traffic.sizes[:, which]
         across = 0.5 * (np.abs(width * np.cos(rel)) + np.abs(length * np.sin(rel)))
         along = 0.5 * (np.abs(length * np.cos(rel)) + np.abs(width * np.sin(rel)))
         gap = s - s_ego - self.front_m - along
@@ -121,7 +119,7 @@ class Follower:
         if not inside.any():
             return None
         i = int(np.argmin(np.where(inside, gap, np.inf)))
-        return Lead(now[i][0], float(gap[i]), max(float(v[i] * math.cos(rel[i])), 0.0))
+        return Lead(self.traffic.users[which[i]], float(gap[i]), max(float(v[i] * math.cos(rel[i])), 0.0))
 
     def _nearest(self, t: float, s_ego: float, v_ego: float) -> Lead | None:
         best: Lead | None = None

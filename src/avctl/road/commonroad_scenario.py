@@ -686,13 +686,29 @@ def _collision_test(obstacles: list[Any], users: list[RoadUser], dt: float, step
         return None
     objects = [create_collision_object(o) for o in obstacles]
     _release_at_exit(objects)
+    # The broad phase: the box each obstacle's occupancies stay in over all time, and the steps it
+    # is there; only those whose box the car's circle reaches are asked (the loop asks every step,
+    # of tens of parked cars).
+    reach = np.array([_reach_m(o) for o in obstacles])
+    box = np.array([[np.min(u.x_m), np.max(u.x_m), np.min(u.y_m), np.max(u.y_m)] for u in users]).reshape(-1, 4)
+    box += reach[:, None] * [-1.0, 1.0, -1.0, 1.0]
+    box[~np.isfinite(box).all(axis=1)] = [-math.inf, math.inf, -math.inf, math.inf]  # unknown: always asked
+    steps = np.array(
+        [[o.time_start_idx(), o.time_end_idx()] if isinstance(o, pycrcc.TimeVariantCollisionObject)
+         else [-(2**62), 2**62] for o in objects],
+        dtype=np.int64,
+    ).reshape(-1, 2)  # fmt: skip
 
     def collision(
         t: float, x: float, y: float, psi: float, length: float, width: float, skip: frozenset[int] = frozenset()
     ) -> RoadUser | None:
         ego = pycrcc.RectOBB(0.5 * length, 0.5 * width, psi, x, y)
         k = step0 + round(t / dt)
-        for user, obj in zip(users, objects, strict=True):
+        r = 0.5 * math.hypot(length, width)
+        near = (box[:, 0] - r <= x) & (x <= box[:, 1] + r) & (box[:, 2] - r <= y) & (y <= box[:, 3] + r)
+        near &= (steps[:, 0] <= k) & (k <= steps[:, 1])
+        for i in np.flatnonzero(near):
+            user, obj = users[i], objects[i]
             if user.id in skip:
                 continue
             if isinstance(obj, pycrcc.TimeVariantCollisionObject):
@@ -704,6 +720,36 @@ def _collision_test(obstacles: list[Any], users: list[RoadUser], dt: float, step
         return None
 
     return collision
+
+
+def _reach_m(obstacle: Any) -> float:
+    """How far an obstacle's occupancy reaches from its state's position [m] (its shape's farthest
+    point), or inf where its occupancies are not its shape at its states (a set-based prediction,
+    an uncertain position, a shape of another kind)."""
+    prediction = getattr(obstacle, "prediction", None)
+    states = [obstacle.initial_state]
+    if prediction is not None:
+        if getattr(prediction, "trajectory", None) is None:
+            return math.inf
+        states += list(prediction.trajectory.state_list)
+    if any(not isinstance(getattr(s, "position", None), np.ndarray) for s in states):
+        return math.inf
+    return _shape_reach(getattr(prediction, "shape", None) or obstacle.obstacle_shape)
+
+
+def _shape_reach(shape: Any) -> float:
+    """A shape's farthest point from its local origin [m], inf for a kind not known here."""
+    kind = type(shape).__name__
+    if kind == "ShapeGroup":
+        return max((_shape_reach(s) for s in shape.shapes), default=math.inf)
+    if kind == "Polygon":
+        return float(np.max(np.hypot(*np.asarray(shape.vertices, dtype=float).T)))
+    centre = float(np.hypot(*np.asarray(getattr(shape, "center", (0.0, 0.0)), dtype=float)))
+    if kind == "Rectangle":
+        return centre + 0.5 * math.hypot(float(shape.length), float(shape.width))
+    if kind == "Circle":
+        return centre + float(shape.radius)
+    return math.inf
 
 
 def _cruise_to_arrive(distance_m: float, time_s: float, v0: float, accel: float) -> float:

@@ -81,17 +81,107 @@ class Traffic:
     rectangle (centred at (x, y), heading psi) touches at time t, or None, leaving out the road
     users whose ids are in ``skip`` (commonroad-drivability-checker for CommonRoad scenarios)."""
 
+    live_ids: frozenset[int] = frozenset()
+    """Road users whose states are written as the run goes (co-simulated traffic): read afresh at
+    every call, never from :meth:`snapshot`'s table."""
+
     def __len__(self) -> int:
         return len(self.users)
 
     def at(self, t: float) -> list[tuple[RoadUser, tuple[float, float, float, float]]]:
         """The road users present at time ``t`` with their (x, y, psi, v)."""
-        out = []
-        for u in self.users:
-            s = u.state(t)
-            if s is not None:
-                out.append((u, s))
-        return out
+        which, states = self.snapshot(t)
+        return [(self.users[i], tuple(map(float, s))) for i, s in zip(which, states.T, strict=True)]  # type: ignore[misc]
+
+    def snapshot(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """The road users present at time ``t`` (their places in ``users``, in order) and their
+        states as rows x, y, psi, v (4 x n), as :meth:`RoadUser.state` gives them: the recorded ones
+        read off one table at once (the loop asks at every step, for tens of parked cars), the
+        others one by one."""
+        table = self._table
+        k = table.column(t)
+        now = table.states[k]
+        idx = np.flatnonzero(table.there[k] & (table.first <= t + 1e-9) & (table.last >= t - 1e-9))
+        which, states = table.pos[idx], now[:, idx]
+        rest = [(i, s) for i, u in zip(table.others_pos, table.others, strict=True) if (s := u.state(t)) is not None]
+        if rest:
+            which = np.concatenate([which, [i for i, _ in rest]])
+            states = np.hstack([states, np.array([s for _, s in rest], dtype=float).T])
+            order = np.argsort(which, kind="stable")
+            which, states = which[order], states[:, order]
+        return which, states
+
+    @cached_property
+    def sizes(self) -> np.ndarray:
+        """The road users' lengths and widths (2 x n) [m]."""
+        return np.array([[u.length_m for u in self.users], [u.width_m for u in self.users]]).reshape(2, -1)
+
+    @cached_property
+    def _table(self) -> _Table:
+        return _Table.of(self.users, self.live_ids)
+
+
+TABLE_MAX_CELLS = 4_000_000
+"""The largest table (road users x time steps) :class:`_Table` builds (128 MB of states); road
+users past it are read one by one."""
+
+
+@dataclass(frozen=True)
+class _Table:
+    """Recorded road users on one even time grid (``t0 + k step``; NaN where a user is not there;
+    a static obstacle, one state, in every column), and the road users read one by one instead:
+    co-simulated ones, and those whose times are not on the grid."""
+
+    pos: np.ndarray
+    """The tabled road users' places in the traffic's order."""
+    others: list[RoadUser]
+    others_pos: list[int]
+    t0: float
+    step: float
+    states: np.ndarray
+    """Their states (columns x 4 (x, y, psi, v) x road users)."""
+    there: np.ndarray
+    """Where their states are known (columns x road users)."""
+    first: np.ndarray
+    last: np.ndarray
+
+    @staticmethod
+    def of(users: tuple[RoadUser, ...], live: frozenset[int]) -> _Table:
+        moving = [u for u in users if u.id not in live and u.t_s.size > 1 and u._times[2] > 0.0]
+        step = min((u._times[2] for u in moving), default=1.0)
+        t0 = min((float(u.t_s[0]) for u in moving), default=0.0)
+
+        def on_grid(u: RoadUser) -> bool:
+            if u.t_s.size == 1:  # a static obstacle (one with no position is asked one by one)
+                return bool(np.isfinite(u.x_m[0]))
+            if u._times[2] <= 0.0 or abs(u._times[2] - step) > 1e-9:
+                return False
+            return bool(np.all(np.abs(u.t_s - t0 - step * np.round((u.t_s - t0) / step)) < 1e-9))
+
+        tabled = [u.id not in live and on_grid(u) for u in users]
+        kept = [u for u, keep in zip(users, tabled, strict=True) if keep]
+        n = 1 + max((round((float(u.t_s[-1]) - t0) / step) for u in kept if u.t_s.size > 1), default=0)
+        if len(kept) * n > TABLE_MAX_CELLS:
+            kept, tabled = [], [False] * len(users)
+        pos = np.flatnonzero(tabled)
+        others_pos = [i for i, keep in enumerate(tabled) if not keep]
+        states = np.full((n, 4, len(kept)), np.nan)
+        first, last = np.full(len(kept), -math.inf), np.full(len(kept), math.inf)
+        for i, u in enumerate(kept):
+            if u.t_s.size == 1:
+                states[:, :, i] = (u.x_m[0], u.y_m[0], u.psi_rad[0], 0.0)
+                continue
+            j = np.round((u.t_s - t0) / step).astype(np.int64)
+            states[j, :, i] = np.column_stack([u.x_m, u.y_m, u.psi_rad, u.v_mps])
+            first[i], last[i] = float(u.t_s[0]), float(u.t_s[-1])
+        there = np.isfinite(states[:, 0, :])
+        return _Table(pos, [users[i] for i in others_pos], others_pos, t0, step, states, there, first, last)
+
+    def column(self, t: float) -> int:
+        """The grid column held at ``t`` (the last at or before it), clamped to the grid: before
+        or past it, ``first`` and ``last`` leave only the static obstacles."""
+        k = math.floor((t + 1e-9 - self.t0) / self.step)
+        return min(max(k, 0), self.states.shape[0] - 1)
 
 
 def footprint(x: float, y: float, psi: float, length: float, width: float) -> np.ndarray:

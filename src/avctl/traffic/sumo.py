@@ -185,7 +185,7 @@ class SumoTraffic:
             else:
                 self.driven.append(d)
         self.skip = frozenset(d.live.id for d in self.driven)
-        self.traffic = Traffic((*kept, *(d.live for d in self.driven)), self._collision)
+        self.traffic = Traffic((*kept, *(d.live for d in self.driven)), self._collision, self.skip)
         self.step_ms: list[float] = []
         self.failure = ""
         self.ego_in_sumo = self._add_ego(scenario)
