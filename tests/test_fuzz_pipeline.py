@@ -218,6 +218,7 @@ def test_generated_files_run_or_are_refused_in_one_line(case):  # type: ignore[n
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("slow-200")  # .ci/run: on a worker of its own, the rest on the other (--dist loadgroup)
 @given(cases())
 @SLOW
 def test_generated_files_200(case):  # type: ignore[no-untyped-def]
@@ -236,6 +237,7 @@ def test_generated_files_run_with_sumo_traffic(case):  # type: ignore[no-untyped
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("slow-rest")
 @given(cases())
 @SUMO_SLOW
 def test_generated_files_30_with_sumo_traffic(case):  # type: ignore[no-untyped-def]

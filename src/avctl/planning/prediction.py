@@ -64,52 +64,68 @@ class RecordedFutures:
         grid = np.arange(self.n_grid) * self.dt
         shape = (len(users), self.n_grid)
         self.x, self.y, self.psi, self.v = (np.full(shape, np.nan) for _ in range(4))
+        # The same held at each end (NaN states inside stay NaN), which the interpolation reads: a
+        # recording's last state, between two grid times, is not NaN for the column after it.
+        self._held = [np.full(shape, np.nan) for _ in range(4)]
         self.first = np.zeros(len(users))
         self.last = np.zeros(len(users))
         self.static = np.array([u.t_s.size == 1 for u in users], dtype=bool)
         for i, u in enumerate(users):
             if u.t_s.size == 1:
                 self.x[i], self.y[i], self.psi[i], self.v[i] = u.x_m[0], u.y_m[0], u.psi_rad[0], 0.0
+                for held, value in zip(self._held, (u.x_m[0], u.y_m[0], u.psi_rad[0], 0.0), strict=True):
+                    held[i] = value
                 self.first[i], self.last[i] = -math.inf, math.inf
                 continue
             inside = (grid >= u.t_s[0] - 1e-9) & (grid <= u.t_s[-1] + 1e-9)
             psi = np.unwrap(u.psi_rad)
-            for out, values in ((self.x, u.x_m), (self.y, u.y_m), (self.psi, psi), (self.v, u.v_mps)):
-                out[i, inside] = np.interp(grid[inside], u.t_s, values)
+            for out, held, values in zip((self.x, self.y, self.psi, self.v), self._held,
+                                         (u.x_m, u.y_m, psi, u.v_mps), strict=True):  # fmt: skip
+                held[i] = np.interp(grid, u.t_s, values)
+                out[i, inside] = held[i, inside]
             self.first[i], self.last[i] = u.t_s[0], u.t_s[-1]
+        # Each one's last state, which it holds beyond its recording's end.
+        i_last = np.round(np.where(self.static, 0.0, self.last) / self.dt).astype(np.int64)
+        rows = np.arange(len(users))
+        i_last = np.clip(i_last, 0, self.n_grid - 1)
+        self.end = tuple(a[rows, i_last] for a in (self.x, self.y, self.psi, self.v))
 
     def over(self, t0: float, n: int, dt: float) -> Futures:
-        t = np.broadcast_to(t0 + dt * np.arange(n), (len(self.ids), n))
-        x, y, psi, v = self.sample(np.arange(len(self.ids)), t)
+        # One row of times for all: the table read by columns.
+        t = t0 + dt * np.arange(n)
+        k, k1, w = self._columns(t)
+        x, y, psi, v = (a[:, k] * (1.0 - w) + a[:, k1] * w for a in self._held)
+        x, y, psi, v = self._beyond(np.arange(len(self.ids)), t[None, :], x, y, psi, v)
         return Futures(self.ids, self.kinds, self.length, self.width, x, y, psi, v, self.static)
 
     def sample(self, rows: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Road users ``rows``' (x, y, psi, v) at run times ``t`` (one row of times each), NaN
         before a recording begins, held at constant velocity beyond its end."""
+        k, k1, w = self._columns(t)
+        r = rows[:, None]
+        x, y, psi, v = (a[r, k] * (1.0 - w) + a[r, k1] * w for a in self._held)
+        return self._beyond(rows, t, x, y, psi, v)
+
+    def _columns(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The grid columns around times ``t`` and the weight of the later one."""
         q = np.clip(t / self.dt, 0.0, self.n_grid - 1)
         k = np.minimum(np.floor(q).astype(np.int64), max(self.n_grid - 2, 0))
-        w = q - k
-        k1 = np.minimum(k + 1, self.n_grid - 1)
-        r = rows[:, None]
+        return k, np.minimum(k + 1, self.n_grid - 1), q - k
 
-        def lerp(a: np.ndarray) -> np.ndarray:
-            return a[r, k] * (1.0 - w) + a[r, k1] * w
-
-        x, y, psi, v = lerp(self.x), lerp(self.y), lerp(self.psi), lerp(self.v)
-        # Beyond a recording's end: on at its last speed and heading.
+    def _beyond(self, rows: np.ndarray, t: np.ndarray, x: np.ndarray, y: np.ndarray, psi: np.ndarray,
+                v: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
+        """Beyond a recording's end: on at its last speed and heading; NaN before it begins."""
         last = self.last[rows][:, None]
         after = t > last + 1e-9
         if after.any():
-            i_last = np.clip(np.round(self.last[rows] / self.dt).astype(np.int64), 0, self.n_grid - 1)
-            xl, yl = self.x[rows, i_last][:, None], self.y[rows, i_last][:, None]
-            pl, vl = self.psi[rows, i_last][:, None], self.v[rows, i_last][:, None]
+            xl, yl, pl, vl = (a[rows][:, None] for a in self.end)
             tau = np.maximum(t - last, 0.0)
             x = np.where(after, xl + vl * np.cos(pl) * tau, x)
             y = np.where(after, yl + vl * np.sin(pl) * tau, y)
             psi = np.where(after, pl, psi)
             v = np.where(after, vl, v)
         before = t < self.first[rows][:, None] - 1e-9
-        return np.where(before, np.nan, x), y, psi, v
+        return tuple(np.where(before, np.nan, a) for a in (x, y, psi, v))  # type: ignore[return-value]
 
 
 PRESENT_ACCEL_MPS2 = (-9.0, 4.0)
