@@ -240,6 +240,8 @@ def test_the_collision_judge_finds_what_asking_every_obstacle_finds(stem):
     from commonroad.common.file_reader import CommonRoadFileReader
     from commonroad_dc.collision.collision_detection.pycrcc_collision_dispatch import create_collision_object
 
+    from avctl.road.commonroad_scenario import collides_at
+
     file = DEV_FILES / f"{stem}.xml"
     if not file.is_file():
         pytest.skip("the development files are not beside this checkout")
@@ -267,16 +269,7 @@ def test_the_collision_judge_finds_what_asking_every_obstacle_finds(stem):
                 psi, length, width = rng.uniform(-np.pi, np.pi), rng.uniform(2.0, 6.0), rng.uniform(1.0, 2.5)
                 got = sc.traffic.collision(t, px, py, psi, length, width)
                 ego = pycrcc.RectOBB(0.5 * length, 0.5 * width, psi, px, py)
-                want = set()
-                for oid, obj in objects.items():
-                    if oid not in users:
-                        continue
-                    if isinstance(obj, pycrcc.TimeVariantCollisionObject):
-                        if not obj.time_start_idx() <= k <= obj.time_end_idx():
-                            continue
-                        obj = obj.obstacle_at_time(k)
-                    if obj.collide(ego):
-                        want.add(oid)
+                want = {oid for oid, obj in objects.items() if oid in users and collides_at(obj, ego, k)}
                 assert (got is None) == (not want) and (got is None or got.id in want), (t, px, py)
                 hits += bool(want)
     assert hits > 20  # the cars placed did touch road users

@@ -63,38 +63,30 @@ class RecordedFutures:
         self.n_grid = int(round(end / self.dt)) + 1
         grid = np.arange(self.n_grid) * self.dt
         shape = (len(users), self.n_grid)
+        # Each row held at its recording's ends, so that a last state between two grid times does
+        # not read a NaN column after it; ``_beyond`` says what lies outside (NaN states stay NaN).
         self.x, self.y, self.psi, self.v = (np.full(shape, np.nan) for _ in range(4))
-        # The same held at each end (NaN states inside stay NaN), which the interpolation reads: a
-        # recording's last state, between two grid times, is not NaN for the column after it.
-        self._held = [np.full(shape, np.nan) for _ in range(4)]
         self.first = np.zeros(len(users))
         self.last = np.zeros(len(users))
         self.static = np.array([u.t_s.size == 1 for u in users], dtype=bool)
         for i, u in enumerate(users):
             if u.t_s.size == 1:
                 self.x[i], self.y[i], self.psi[i], self.v[i] = u.x_m[0], u.y_m[0], u.psi_rad[0], 0.0
-                for held, value in zip(self._held, (u.x_m[0], u.y_m[0], u.psi_rad[0], 0.0), strict=True):
-                    held[i] = value
                 self.first[i], self.last[i] = -math.inf, math.inf
                 continue
-            inside = (grid >= u.t_s[0] - 1e-9) & (grid <= u.t_s[-1] + 1e-9)
             psi = np.unwrap(u.psi_rad)
-            for out, held, values in zip((self.x, self.y, self.psi, self.v), self._held,
-                                         (u.x_m, u.y_m, psi, u.v_mps), strict=True):  # fmt: skip
-                held[i] = np.interp(grid, u.t_s, values)
-                out[i, inside] = held[i, inside]
+            for out, values in ((self.x, u.x_m), (self.y, u.y_m), (self.psi, psi), (self.v, u.v_mps)):
+                out[i] = np.interp(grid, u.t_s, values)
             self.first[i], self.last[i] = u.t_s[0], u.t_s[-1]
         # Each one's last state, which it holds beyond its recording's end.
-        i_last = np.round(np.where(self.static, 0.0, self.last) / self.dt).astype(np.int64)
-        rows = np.arange(len(users))
-        i_last = np.clip(i_last, 0, self.n_grid - 1)
-        self.end = tuple(a[rows, i_last] for a in (self.x, self.y, self.psi, self.v))
+        i_last = np.clip(np.round(np.where(self.static, 0.0, self.last) / self.dt).astype(np.int64), 0, self.n_grid - 1)
+        self.end = tuple(a[np.arange(len(users)), i_last] for a in (self.x, self.y, self.psi, self.v))
 
     def over(self, t0: float, n: int, dt: float) -> Futures:
         # One row of times for all: the table read by columns.
         t = t0 + dt * np.arange(n)
         k, k1, w = self._columns(t)
-        x, y, psi, v = (a[:, k] * (1.0 - w) + a[:, k1] * w for a in self._held)
+        x, y, psi, v = (a[:, k] * (1.0 - w) + a[:, k1] * w for a in (self.x, self.y, self.psi, self.v))
         x, y, psi, v = self._beyond(np.arange(len(self.ids)), t[None, :], x, y, psi, v)
         return Futures(self.ids, self.kinds, self.length, self.width, x, y, psi, v, self.static)
 
@@ -103,7 +95,7 @@ class RecordedFutures:
         before a recording begins, held at constant velocity beyond its end."""
         k, k1, w = self._columns(t)
         r = rows[:, None]
-        x, y, psi, v = (a[r, k] * (1.0 - w) + a[r, k1] * w for a in self._held)
+        x, y, psi, v = (a[r, k] * (1.0 - w) + a[r, k1] * w for a in (self.x, self.y, self.psi, self.v))
         return self._beyond(rows, t, x, y, psi, v)
 
     def _columns(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -237,7 +229,9 @@ class IntentFutures(PresentFutures):
         running = (rec.first[j] - 1e-9 <= t0) & (t0 <= rec.last[j] + 1e-9)
         i, j = i[running], j[running]
         k_end = min(int(math.floor((t0 + INTENT_LEAD_S) / rec.dt + 1e-9)), rec.n_grid - 1) + 1
-        px, py = rec.x[j, :k_end], rec.y[j, :k_end]  # NaN outside each recording
+        t_grid = np.arange(k_end) * rec.dt
+        outside = (t_grid < rec.first[j, None] - 1e-9) | (t_grid > rec.last[j, None] + 1e-9)
+        px, py = (np.where(outside, np.nan, a[j, :k_end]) for a in (rec.x, rec.y))  # each recording's own span
         d2 = (px - fut.x_m[i, :1]) ** 2 + (py - fut.y_m[i, :1]) ** 2
         known = np.isfinite(d2).any(axis=1)
         i, j, px, py, d2 = i[known], j[known], px[known], py[known], d2[known]
@@ -246,7 +240,6 @@ class IntentFutures(PresentFutures):
         r = np.arange(i.size)
         best = np.nanargmin(d2, axis=1)
         same = (px - px[r, best][:, None]) ** 2 + (py - py[r, best][:, None]) ** 2 <= INTENT_SAME_PLACE_M**2
-        t_grid = np.arange(k_end) * rec.dt
         at = t_grid[np.argmin(np.where(same, np.abs(t_grid - t0), np.inf), axis=1)]  # nearest now
         x, y, psi, v = rec.sample(j, at[:, None] + dt * np.arange(n))
         fut.x_m[i] = x + (fut.x_m[i, :1] - x[:, :1])

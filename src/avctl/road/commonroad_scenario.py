@@ -694,7 +694,7 @@ def _collision_test(obstacles: list[Any], users: list[RoadUser], dt: float, step
     box += reach[:, None] * [-1.0, 1.0, -1.0, 1.0]
     box[~np.isfinite(box).all(axis=1)] = [-math.inf, math.inf, -math.inf, math.inf]  # unknown: always asked
     steps = np.array(
-        [[o.time_start_idx(), o.time_end_idx()] if isinstance(o, pycrcc.TimeVariantCollisionObject)
+        [[o.time_start_idx(), o.time_end_idx()] if hasattr(o, "obstacle_at_time")
          else [-(2**62), 2**62] for o in objects],
         dtype=np.int64,
     ).reshape(-1, 2)  # fmt: skip
@@ -708,18 +708,21 @@ def _collision_test(obstacles: list[Any], users: list[RoadUser], dt: float, step
         near = (box[:, 0] - r <= x) & (x <= box[:, 1] + r) & (box[:, 2] - r <= y) & (y <= box[:, 3] + r)
         near &= (steps[:, 0] <= k) & (k <= steps[:, 1])
         for i in np.flatnonzero(near):
-            user, obj = users[i], objects[i]
-            if user.id in skip:
-                continue
-            if isinstance(obj, pycrcc.TimeVariantCollisionObject):
-                if not obj.time_start_idx() <= k <= obj.time_end_idx():
-                    continue
-                obj = obj.obstacle_at_time(k)
-            if obj.collide(ego):
-                return user
+            if users[i].id not in skip and collides_at(objects[i], ego, k):
+                return users[i]
         return None
 
     return collision
+
+
+def collides_at(obj: Any, ego: Any, k: int) -> bool:
+    """Whether the drivability checker's collision object ``obj`` touches ``ego`` at the
+    scenario's time step ``k`` (a time-variant one only within its steps)."""
+    if hasattr(obj, "obstacle_at_time"):  # a TimeVariantCollisionObject
+        if not obj.time_start_idx() <= k <= obj.time_end_idx():
+            return False
+        obj = obj.obstacle_at_time(k)
+    return bool(obj.collide(ego))
 
 
 def _reach_m(obstacle: Any) -> float:
