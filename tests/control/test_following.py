@@ -105,3 +105,59 @@ def test_a_car_cutting_in_close_is_dropped_behind_gently_unless_safety_asks_for_
     g = follower(close)
     bound = math.sqrt(10.0**2 - 2.0 * s.comfort_decel_mps2 * 0.0)  # room = max(1 - d0, 0) = 0
     assert g.speed(g.lead(0.0, 0.0, 10.0), 12.0, 0.1) == pytest.approx(bound, abs=1e-6)
+
+
+def parked(uid, x, y, psi, length=4.5, width=1.8):
+    one = np.array([0.0])
+    return RoadUser(uid, "parkedVehicle", length, width, one, one * 0 + x, one * 0 + y, one * 0 + psi, one * 0)
+
+
+def test_the_logged_lead_is_the_nearest_in_the_corridor_within_the_lookahead():
+    # Road users strewn about a winding road, the car beside its route (passing): the compiled
+    # search, which projects only those near enough, finds the one a projection of each finds.
+    from avctl.road.path import from_curvature
+
+    road = from_curvature([(60.0, 0.0, 0.0), (80.0, 0.0, 0.02), (80.0, 0.02, -0.03), (100.0, -0.03, 0.0)])
+    rng = np.random.default_rng(7)
+    stations = rng.uniform(0.0, road.length_m, 16)
+    offsets = rng.normal(0.0, 3.0, 16)
+    users = []
+    for uid, (s, d) in enumerate(zip(stations, offsets, strict=True)):
+        x, y = road.position(s)
+        h = float(road.heading_at(s))
+        users.append(parked(uid, x - d * math.sin(h), y + d * math.cos(h), h + rng.normal(0.0, 0.3)))
+    settings = FollowSettings(lookahead_m=60.0)
+    follow = Follower(settings, Traffic(tuple(users)), road, FRONT_M, WIDTH_M)
+    gaps = []
+    for s_ego in np.linspace(0.0, road.length_m - 20.0, 60):
+        x, y = road.position(s_ego)
+        h = float(road.heading_at(s_ego))
+        x_ego, y_ego = x - 1.5 * math.sin(h), y + 1.5 * math.cos(h)
+        d_ego = road.project(x_ego, y_ego, s_guess=s_ego, back_m=2.0, ahead_m=60.0).lateral_error_m
+        best = None
+        for u in users:
+            p = road.project(u.x_m[0], u.y_m[0], s_guess=s_ego, back_m=2.0, ahead_m=60.0)
+            if not (s_ego < p.s_m < road.length_m + 1.0 and p.s_m <= s_ego + 60.0):
+                continue
+            rel = u.psi_rad[0] - float(road.heading_at(p.s_m))
+            across = 0.5 * (abs(u.width_m * math.cos(rel)) + abs(u.length_m * math.sin(rel)))
+            if abs(p.lateral_error_m - d_ego) - across > 0.5 * WIDTH_M + settings.corridor_margin_m:
+                continue
+            along = 0.5 * (abs(u.length_m * math.cos(rel)) + abs(u.width_m * math.sin(rel)))
+            gap = p.s_m - s_ego - FRONT_M - along
+            if best is None or gap < best[1]:
+                best = (u.id, gap)
+        got = follow.ahead(0.0, s_ego, x_ego, y_ego)
+        assert (got is None) == (best is None)
+        if best is not None:
+            gaps.append(best[1])
+            assert got.user.id == best[0] and got.gap_m == pytest.approx(best[1], abs=1e-9)
+    assert len(gaps) >= 20 and max(gaps) > 40.0  # leads near and far within the lookahead
+
+
+def test_a_road_user_past_the_lookahead_is_no_lead_even_straight_ahead():
+    settings = FollowSettings(lookahead_m=100.0)
+    far = Follower(settings, Traffic((parked(1, 250.0, 0.0, 0.0),)), ROAD, FRONT_M, WIDTH_M)
+    assert far.ahead(0.0, 10.0, 10.0, 0.0) is None
+    near = Follower(settings, Traffic((parked(1, 90.0, 0.0, 0.0),)), ROAD, FRONT_M, WIDTH_M)
+    assert near.ahead(0.0, 10.0, 10.0, 0.0).gap_m == pytest.approx(90.0 - 10.0 - FRONT_M - 2.25)

@@ -30,9 +30,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import numpy as np
+from numba import njit
 
-from avctl.road.path import Path, project_many
+from avctl.road.path import Path, project_point
 from avctl.road.traffic import RoadUser, Traffic
 from avctl.settings.control import FollowSettings
 
@@ -99,27 +99,22 @@ class Follower:
     def ahead(self, t: float, s_ego: float, x_ego: float, y_ego: float) -> Lead | None:
         """The nearest road user ahead in the car's corridor, where the car is (``x_ego``,
         ``y_ego``: beside the route when it passes), at ``t``: no crossings, no state. What the
-        trace logs under a planner's timed plan, which has made room for it; every road user
-        projected at once."""
+        trace logs under a planner's timed plan, which has made room for it. Within the lookahead
+        (one farther along the path is no lead, even where its projection stops at the search's
+        end); compiled, as the loop asks at every step (:func:`_nearest_ahead`)."""
         if not self.settings.enabled or not len(self.traffic):
             return None
         which, (x, y, psi, v) = self.traffic.snapshot(t)
         if not which.size:
             return None
-        s, d, heading = project_many(self.path, np.append(x, x_ego), np.append(y, y_ego), s_ego, 2.0,
-                                     self.settings.lookahead_m)  # fmt: skip
-        d_ego, s, d, heading = d[-1], s[:-1], d[:-1], heading[:-1]
-        rel = psi - heading
-        length, width = self.traffic.sizes[:, which]
-        across = 0.5 * (np.abs(width * np.cos(rel)) + np.abs(length * np.sin(rel)))
-        along = 0.5 * (np.abs(length * np.cos(rel)) + np.abs(width * np.sin(rel)))
-        gap = s - s_ego - self.front_m - along
-        inside = (s > s_ego) & (s < self.path.length_m + 1.0)
-        inside &= np.abs(d - d_ego) - across <= self.half_width_m + self.settings.corridor_margin_m
-        if not inside.any():
-            return None
-        i = int(np.argmin(np.where(inside, gap, np.inf)))
-        return Lead(self.traffic.users[which[i]], float(gap[i]), max(float(v[i] * math.cos(rel[i])), 0.0))
+        path, length, width = self.path, *self.traffic.sizes[:, which]
+        lo, hi = path.window(s_ego, 2.0, self.settings.lookahead_m)
+        i, gap, speed = _nearest_ahead(
+            path.s, path.x, path.y, path.heading, lo, hi, x, y, psi, v, length, width, x_ego, y_ego, s_ego,
+            self.front_m, self.half_width_m + self.settings.corridor_margin_m, self.settings.lookahead_m,
+            path.length_m,
+        )  # fmt: skip
+        return None if i < 0 else Lead(self.traffic.users[which[i]], gap, speed)
 
     def _nearest(self, t: float, s_ego: float, v_ego: float) -> Lead | None:
         best: Lead | None = None
@@ -203,3 +198,37 @@ class Follower:
         closing = max(closing, last - s.gap_recovery_decel_mps2 * dt)
         self.v_last = max(min(closing, stopping), 0.0)
         return self.v_last
+
+
+@njit(cache=True)
+def _nearest_ahead(table_s, xs, ys, hs, lo, hi, x, y, psi, v, length, width, x_ego, y_ego,  # type: ignore[no-untyped-def]
+                   s_ego, front_m, corridor_m, lookahead_m, path_length_m):  # fmt: skip
+    """:meth:`Follower.ahead` over the road users (x, y, psi, v, length, width): (the nearest's
+    index or -1, its gap, its speed along the path). Each is projected on the path within the
+    table window [lo, hi); one farther from the car than the lookahead, the car's distance from
+    its station and the corridor allow cannot be in the corridor ahead and is not projected."""
+    _, d_ego, _ = project_point(table_s, xs, ys, hs, lo, hi, x_ego, y_ego)
+    ds = table_s[1] - table_s[0]
+    n = table_s.shape[0]
+    q = min(max(s_ego, 0.0), table_s[n - 1])
+    j = min(int(q / ds), n - 2)
+    w = (q - table_s[j]) / ds
+    off = math.hypot(xs[j] * (1.0 - w) + xs[j + 1] * w - x_ego, ys[j] * (1.0 - w) + ys[j + 1] * w - y_ego)
+    best, best_gap, best_speed = -1, math.inf, 0.0
+    for i in range(x.shape[0]):
+        extent = 0.5 * math.hypot(length[i], width[i])
+        reach = lookahead_m + abs(s_ego - q) + off + abs(d_ego) + extent + corridor_m + 2.0 * ds + 1.0
+        if (x[i] - x_ego) ** 2 + (y[i] - y_ego) ** 2 > reach**2:
+            continue
+        s, d, heading = project_point(table_s, xs, ys, hs, lo, hi, x[i], y[i])
+        if not (s_ego < s < path_length_m + 1.0 and s <= s_ego + lookahead_m):
+            continue
+        rel = psi[i] - heading
+        across = 0.5 * (abs(width[i] * math.cos(rel)) + abs(length[i] * math.sin(rel)))
+        if abs(d - d_ego) - across > corridor_m:
+            continue
+        along = 0.5 * (abs(length[i] * math.cos(rel)) + abs(width[i] * math.sin(rel)))
+        gap = s - s_ego - front_m - along
+        if gap < best_gap:
+            best, best_gap, best_speed = i, gap, max(v[i] * math.cos(rel), 0.0)
+    return best, best_gap, best_speed

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
+from numba import njit
 
 from avctl.road.traffic import Traffic
 
@@ -78,46 +79,51 @@ class RecordedFutures:
             for out, values in ((self.x, u.x_m), (self.y, u.y_m), (self.psi, psi), (self.v, u.v_mps)):
                 out[i] = np.interp(grid, u.t_s, values)
             self.first[i], self.last[i] = u.t_s[0], u.t_s[-1]
-        # Each one's last state, which it holds beyond its recording's end.
+        # Each one's last state and velocity, which it holds beyond its recording's end.
         i_last = np.clip(np.round(np.where(self.static, 0.0, self.last) / self.dt).astype(np.int64), 0, self.n_grid - 1)
-        self.end = tuple(a[np.arange(len(users)), i_last] for a in (self.x, self.y, self.psi, self.v))
+        x_end, y_end, psi_end, v_end = (a[np.arange(len(users)), i_last] for a in (self.x, self.y, self.psi, self.v))
+        self.end = np.array([x_end, y_end, psi_end, v_end, v_end * np.cos(psi_end), v_end * np.sin(psi_end)])
 
     def over(self, t0: float, n: int, dt: float) -> Futures:
-        # One row of times for all: the table read by columns.
-        t = t0 + dt * np.arange(n)
-        k, k1, w = self._columns(t)
-        x, y, psi, v = (a[:, k] * (1.0 - w) + a[:, k1] * w for a in (self.x, self.y, self.psi, self.v))
-        x, y, psi, v = self._beyond(np.arange(len(self.ids)), t[None, :], x, y, psi, v)
+        x, y, psi, v = self.sample(np.arange(len(self.ids)), (t0 + dt * np.arange(n))[None, :])
         return Futures(self.ids, self.kinds, self.length, self.width, x, y, psi, v, self.static)
 
     def sample(self, rows: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Road users ``rows``' (x, y, psi, v) at run times ``t`` (one row of times each), NaN
-        before a recording begins, held at constant velocity beyond its end."""
-        k, k1, w = self._columns(t)
-        r = rows[:, None]
-        x, y, psi, v = (a[r, k] * (1.0 - w) + a[r, k1] * w for a in (self.x, self.y, self.psi, self.v))
-        return self._beyond(rows, t, x, y, psi, v)
+        """Road users ``rows``' (x, y, psi, v) at run times ``t`` (one row of times each, or one
+        row for all), NaN before a recording begins, held at constant velocity beyond its end."""
+        table = (self.x, self.y, self.psi, self.v)
+        return _sample(*table, self.first, self.last, self.end, self.dt, np.asarray(rows, np.int64),
+                       np.atleast_2d(np.asarray(t, float)))  # fmt: skip
 
-    def _columns(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The grid columns around times ``t`` and the weight of the later one."""
-        q = np.clip(t / self.dt, 0.0, self.n_grid - 1)
-        k = np.minimum(np.floor(q).astype(np.int64), max(self.n_grid - 2, 0))
-        return k, np.minimum(k + 1, self.n_grid - 1), q - k
 
-    def _beyond(self, rows: np.ndarray, t: np.ndarray, x: np.ndarray, y: np.ndarray, psi: np.ndarray,
-                v: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
-        """Beyond a recording's end: on at its last speed and heading; NaN before it begins."""
-        last = self.last[rows][:, None]
-        after = t > last + 1e-9
-        if after.any():
-            xl, yl, pl, vl = (a[rows][:, None] for a in self.end)
-            tau = np.maximum(t - last, 0.0)
-            x = np.where(after, xl + vl * np.cos(pl) * tau, x)
-            y = np.where(after, yl + vl * np.sin(pl) * tau, y)
-            psi = np.where(after, pl, psi)
-            v = np.where(after, vl, v)
-        before = t < self.first[rows][:, None] - 1e-9
-        return tuple(np.where(before, np.nan, a) for a in (x, y, psi, v))  # type: ignore[return-value]
+@njit(cache=True)
+def _sample(tx, ty, tpsi, tv, first, last, end, grid_dt, rows, t):  # type: ignore[no-untyped-def]
+    """:meth:`RecordedFutures.sample` in one pass: linear between the grid's columns, on at the
+    last velocity (``end``: x, y, psi, v, v cos psi, v sin psi) after the recording, NaN before."""
+    n_rows, n = rows.shape[0], t.shape[1]
+    n_grid = tx.shape[1]
+    x, y, psi, v = np.empty((n_rows, n)), np.empty((n_rows, n)), np.empty((n_rows, n)), np.empty((n_rows, n))
+    for a in range(n_rows):
+        i, ta = rows[a], min(a, t.shape[0] - 1)
+        for k in range(n):
+            tk = t[ta, k]
+            if tk < first[i] - 1e-9:
+                x[a, k] = y[a, k] = psi[a, k] = v[a, k] = np.nan
+            elif tk > last[i] + 1e-9:
+                tau = tk - last[i]
+                x[a, k] = end[0, i] + end[4, i] * tau
+                y[a, k] = end[1, i] + end[5, i] * tau
+                psi[a, k], v[a, k] = end[2, i], end[3, i]
+            else:
+                q = min(max(tk / grid_dt, 0.0), n_grid - 1.0)
+                c = min(int(math.floor(q)), max(n_grid - 2, 0))
+                c1 = min(c + 1, n_grid - 1)
+                w = q - c
+                x[a, k] = tx[i, c] * (1.0 - w) + tx[i, c1] * w
+                y[a, k] = ty[i, c] * (1.0 - w) + ty[i, c1] * w
+                psi[a, k] = tpsi[i, c] * (1.0 - w) + tpsi[i, c1] * w
+                v[a, k] = tv[i, c] * (1.0 - w) + tv[i, c1] * w
+    return x, y, psi, v
 
 
 PRESENT_ACCEL_MPS2 = (-9.0, 4.0)

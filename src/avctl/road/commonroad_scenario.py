@@ -698,6 +698,10 @@ def _collision_test(obstacles: list[Any], users: list[RoadUser], dt: float, step
          else [-(2**62), 2**62] for o in objects],
         dtype=np.int64,
     ).reshape(-1, 2)  # fmt: skip
+    # ... and, for those with a state at each scenario step (and the reach of their shape), the
+    # circle around that step's state: a car on the same road is near by its box at every step.
+    stepwise = [math.isfinite(reach[i]) and (u.t_s.size == 1 or bool(np.all(np.abs(np.diff(u.t_s) - dt) < 1e-9)))
+                for i, u in enumerate(users)]  # fmt: skip
 
     def collision(
         t: float, x: float, y: float, psi: float, length: float, width: float, skip: frozenset[int] = frozenset()
@@ -708,8 +712,15 @@ def _collision_test(obstacles: list[Any], users: list[RoadUser], dt: float, step
         near = (box[:, 0] - r <= x) & (x <= box[:, 1] + r) & (box[:, 2] - r <= y) & (y <= box[:, 3] + r)
         near &= (steps[:, 0] <= k) & (k <= steps[:, 1])
         for i in np.flatnonzero(near):
-            if users[i].id not in skip and collides_at(objects[i], ego, k):
-                return users[i]
+            user = users[i]
+            if user.id in skip:
+                continue
+            if stepwise[i]:
+                at = user.state((k - step0) * dt)
+                if at is None or (at[0] - x) ** 2 + (at[1] - y) ** 2 > (reach[i] + r) ** 2:
+                    continue
+            if collides_at(objects[i], ego, k):
+                return user
         return None
 
     return collision

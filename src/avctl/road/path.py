@@ -173,6 +173,15 @@ class Path:
                 out.append((float(self.s[a]), float(self.s[b - 1]), 1.0 / k))
         return out
 
+    def window(self, s_guess: float, back_m: float, ahead_m: float) -> tuple[int, int]:
+        """The table points [lo, hi) a projection near ``s_guess`` searches: ``back_m`` behind it
+        to ``ahead_m`` ahead (two at least)."""
+        lo = max(0, int((s_guess - back_m) / self.ds))
+        hi = min(self.s.size, int((s_guess + ahead_m) / self.ds) + 2)
+        if hi - lo < 2:
+            lo, hi = max(0, self.s.size - 2), self.s.size
+        return lo, hi
+
     def project(
         self,
         x: float,
@@ -188,14 +197,8 @@ class Path:
         keeps it on the right branch of paths that come back near themselves; without it the whole
         path is searched.
         """
-        if s_guess is None:
-            lo, hi = 0, self.s.size
-        else:
-            lo = max(0, int((s_guess - back_m) / self.ds))
-            hi = min(self.s.size, int((s_guess + ahead_m) / self.ds) + 2)
-            if hi - lo < 2:
-                lo, hi = max(0, self.s.size - 2), self.s.size
-        s, lateral, h = _project(self.s, self.x, self.y, self.heading, lo, hi, float(x), float(y))
+        lo, hi = (0, self.s.size) if s_guess is None else self.window(s_guess, back_m, ahead_m)
+        s, lateral, h = project_point(self.s, self.x, self.y, self.heading, lo, hi, float(x), float(y))
         heading_error = 0.0 if psi is None else float(wrap_angle(psi - h))
         return Projection(s, lateral, heading_error)
 
@@ -204,10 +207,7 @@ def project_many(path: Path, xs: np.ndarray, ys: np.ndarray, s_guess: float, bac
                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
     """:meth:`Path.project` of many points at once, each searched within ``[s_guess - back_m,
     s_guess + ahead_m]``: (stations, signed offsets, path headings) [m, m, rad]."""
-    lo = max(0, int((s_guess - back_m) / path.ds))
-    hi = min(path.s.size, int((s_guess + ahead_m) / path.ds) + 2)
-    if hi - lo < 2:
-        lo, hi = max(0, path.s.size - 2), path.s.size
+    lo, hi = path.window(s_guess, back_m, ahead_m)
     return _project_many(path.s, path.x, path.y, path.heading, lo, hi, np.asarray(xs, float), np.asarray(ys, float))
 
 
@@ -216,7 +216,7 @@ def _project_many(table_s, xs, ys, hs, lo, hi, px, py):  # type: ignore[no-untyp
     n = px.shape[0]
     s, d, h = np.empty(n), np.empty(n), np.empty(n)
     for i in range(n):
-        s[i], d[i], h[i] = _project(table_s, xs, ys, hs, lo, hi, px[i], py[i])
+        s[i], d[i], h[i] = project_point(table_s, xs, ys, hs, lo, hi, px[i], py[i])
     return s, d, h
 
 
@@ -248,7 +248,7 @@ def _interp_uniform(s, table_s, values):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True)
-def _project(table_s, xs, ys, hs, lo, hi, x, y):  # type: ignore[no-untyped-def]
+def project_point(table_s, xs, ys, hs, lo, hi, x, y):  # type: ignore[no-untyped-def]
     """Nearest table point in [lo, hi), refined along its tangent; (s, signed lateral, heading).
 
     The nearest point is searched every ``COARSE_M`` first, then point by point around the
