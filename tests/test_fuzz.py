@@ -152,7 +152,6 @@ def test_loaders_fast(body):
 
 
 @pytest.mark.slow
-@pytest.mark.xdist_group("slow-rest")  # .ci/run: beside the 200 files (--dist loadgroup)
 @pytest.mark.parametrize("body", BODIES, ids=lambda b: b.__name__)
 def test_loaders_500(body):
     SLOW(given(st.data())(body))()

@@ -34,7 +34,10 @@ from avctl.cli import main  # noqa: E402
 from tests.commonroad_files import _write, lanelet  # noqa: E402
 
 FAST = settings(max_examples=8, deadline=None, suppress_health_check=list(HealthCheck), derandomize=True)
-SLOW = settings(max_examples=200, deadline=None, suppress_health_check=list(HealthCheck), derandomize=True)
+SLOW_PARTS = 4
+"""The 200 slow cases in parts (each its own cases: hypothesis seeds each parametrization apart),
+which pytest-xdist runs on any core."""
+SLOW = settings(max_examples=200 // SLOW_PARTS, deadline=None, suppress_health_check=list(HealthCheck), derandomize=True)
 GOAL_KINDS = ("time", "box", "orientation", "speed", "inside")
 
 
@@ -218,10 +221,10 @@ def test_generated_files_run_or_are_refused_in_one_line(case):  # type: ignore[n
 
 
 @pytest.mark.slow
-@pytest.mark.xdist_group("slow-200")  # .ci/run: on a worker of its own, the rest on the other (--dist loadgroup)
-@given(cases())
+@pytest.mark.parametrize("part", range(SLOW_PARTS))
+@given(case=cases())
 @SLOW
-def test_generated_files_200(case):  # type: ignore[no-untyped-def]
+def test_generated_files_200(part, case):  # type: ignore[no-untyped-def]
     check_run(case)
 
 
@@ -237,7 +240,6 @@ def test_generated_files_run_with_sumo_traffic(case):  # type: ignore[no-untyped
 
 
 @pytest.mark.slow
-@pytest.mark.xdist_group("slow-rest")
 @given(cases())
 @SUMO_SLOW
 def test_generated_files_30_with_sumo_traffic(case):  # type: ignore[no-untyped-def]

@@ -129,7 +129,6 @@ def test_general_trajectory_solves_every_qp():
 
 
 @pytest.mark.slow
-@pytest.mark.xdist_group("slow-rest")  # .ci/run: beside the 200 files (--dist loadgroup)
 def test_shipped_robustness_campaign_end_to_end(tmp_path):
     from avctl.campaign.runner import run_campaign
     from avctl.campaign.spec import load_campaign

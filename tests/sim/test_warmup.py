@@ -50,7 +50,6 @@ def test_a_failed_child_leaves_the_run_intact(tmp_path, monkeypatch):  # type: i
 
 
 @pytest.mark.slow
-@pytest.mark.xdist_group("slow-rest")  # .ci/run: beside the 200 files (--dist loadgroup)
 def test_the_parts_compile_at_the_assemblys_argument_types(tmp_path):  # type: ignore[no-untyped-def]
     """On an empty cache the parts compile first; the assembly must then call them at the same
     argument types (a second signature would be a compile the split did not save)."""
@@ -67,7 +66,6 @@ def test_the_parts_compile_at_the_assemblys_argument_types(tmp_path):  # type: i
 
 @linux
 @pytest.mark.slow
-@pytest.mark.xdist_group("slow-rest")  # .ci/run: beside the 200 files (--dist loadgroup)
 def test_a_first_run_split_over_two_processes_computes_what_one_does(tmp_path):  # type: ignore[no-untyped-def]
     """On an empty cache: after the split nothing compiles during the run (the friction estimate's
     kernel, which runs only once the tyres slide, included), and the run's results are those of a
