@@ -37,7 +37,9 @@ FAST = settings(max_examples=8, deadline=None, suppress_health_check=list(Health
 SLOW_PARTS = 4
 """The 200 slow cases in parts (each its own cases: hypothesis seeds each parametrization apart),
 which pytest-xdist runs on any core."""
-SLOW = settings(max_examples=200 // SLOW_PARTS, deadline=None, suppress_health_check=list(HealthCheck), derandomize=True)
+SLOW = settings(
+    max_examples=200 // SLOW_PARTS, deadline=None, suppress_health_check=list(HealthCheck), derandomize=True
+)
 GOAL_KINDS = ("time", "box", "orientation", "speed", "inside")
 
 
