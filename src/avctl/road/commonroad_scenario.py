@@ -702,6 +702,12 @@ def _collision_test(obstacles: list[Any], users: list[RoadUser], dt: float, step
     # circle around that step's state: a car on the same road is near by its box at every step.
     stepwise = [math.isfinite(reach[i]) and (u.t_s.size == 1 or bool(np.all(np.abs(np.diff(u.t_s) - dt) < 1e-9)))
                 for i, u in enumerate(users)]  # fmt: skip
+    # The static ones in one checker of their own, asked once a step (tens of parked cars beside
+    # the road are near at every step); which one, only when it says there is a collision.
+    timed = np.array([hasattr(o, "obstacle_at_time") for o in objects], dtype=bool)
+    statics = pycrcc.CollisionChecker()
+    for i in np.flatnonzero(~timed):
+        statics.add_collision_object(objects[i])
 
     def collision(
         t: float, x: float, y: float, psi: float, length: float, width: float, skip: frozenset[int] = frozenset()
@@ -711,6 +717,8 @@ def _collision_test(obstacles: list[Any], users: list[RoadUser], dt: float, step
         r = 0.5 * math.hypot(length, width)
         near = (box[:, 0] - r <= x) & (x <= box[:, 1] + r) & (box[:, 2] - r <= y) & (y <= box[:, 3] + r)
         near &= (steps[:, 0] <= k) & (k <= steps[:, 1])
+        if not (~timed & near).any() or not statics.collide(ego):
+            near &= timed
         for i in np.flatnonzero(near):
             user = users[i]
             if user.id in skip:
