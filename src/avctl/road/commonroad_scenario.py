@@ -705,9 +705,10 @@ def _collision_test(obstacles: list[Any], users: list[RoadUser], dt: float, step
     # The static ones in one checker of their own, asked once a step (tens of parked cars beside
     # the road are near at every step); which one, only when it says there is a collision.
     timed = np.array([hasattr(o, "obstacle_at_time") for o in objects], dtype=bool)
-    statics = pycrcc.CollisionChecker()
+    statics = [pycrcc.CollisionChecker()]
+    _release_at_exit(statics)
     for i in np.flatnonzero(~timed):
-        statics.add_collision_object(objects[i])
+        statics[0].add_collision_object(objects[i])
 
     def collision(
         t: float, x: float, y: float, psi: float, length: float, width: float, skip: frozenset[int] = frozenset()
@@ -717,7 +718,7 @@ def _collision_test(obstacles: list[Any], users: list[RoadUser], dt: float, step
         r = 0.5 * math.hypot(length, width)
         near = (box[:, 0] - r <= x) & (x <= box[:, 1] + r) & (box[:, 2] - r <= y) & (y <= box[:, 3] + r)
         near &= (steps[:, 0] <= k) & (k <= steps[:, 1])
-        if not (~timed & near).any() or not statics.collide(ego):
+        if not (~timed & near).any() or not statics[0].collide(ego):
             near &= timed
         for i in np.flatnonzero(near):
             user = users[i]
