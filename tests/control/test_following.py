@@ -161,3 +161,13 @@ def test_a_road_user_past_the_lookahead_is_no_lead_even_straight_ahead():
     assert far.ahead(0.0, 10.0, 10.0, 0.0) is None
     near = Follower(settings, Traffic((parked(1, 90.0, 0.0, 0.0),)), ROAD, FRONT_M, WIDTH_M)
     assert near.ahead(0.0, 10.0, 10.0, 0.0).gap_m == pytest.approx(90.0 - 10.0 - FRONT_M - 2.25)
+
+
+def test_a_standing_car_past_the_lookahead_does_not_slow_the_car():
+    # 250 m ahead, standing: beyond the 100 m lookahead it is no lead (its projection would stop at
+    # the search's end, 100 m ahead, and cap the speed as if it stood there).
+    settings = FollowSettings(lookahead_m=100.0)
+    far = Follower(settings, Traffic((parked(1, 250.0, 0.0, 0.0),)), ROAD, FRONT_M, WIDTH_M)
+    assert far.lead(0.0, 10.0, 30.0) is None
+    near = Follower(settings, Traffic((parked(1, 90.0, 0.0, 0.0),)), ROAD, FRONT_M, WIDTH_M)
+    assert near.lead(0.0, 10.0, 30.0).gap_m == pytest.approx(90.0 - 10.0 - FRONT_M - 2.25)

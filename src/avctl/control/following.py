@@ -129,7 +129,8 @@ class Follower:
 
     def _in_the_way(self, user: RoadUser, x: float, y: float, psi: float, v: float, s_ego: float) -> Lead | None:
         p = self.path.project(x, y, s_guess=s_ego, back_m=2.0, ahead_m=self.settings.lookahead_m)
-        if p.s_m <= s_ego or p.s_m >= self.path.length_m + 1.0:
+        # Past the lookahead (where the projection stops at the search's end) it is no lead.
+        if p.s_m <= s_ego or p.s_m >= self.path.length_m + 1.0 or p.s_m > s_ego + self.settings.lookahead_m:
             return None
         heading = float(self.path.heading_at(p.s_m))
         rel = psi - heading
