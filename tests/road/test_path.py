@@ -102,6 +102,9 @@ def test_extrapolates_straight_beyond_the_ends():
         ([0.0, 1.0, 1.0, 2.0], [0.0, 0.0, 0.0, 0.0], "points 1 and 2 are the same"),
         ([0.0, 1.0, 2.0], [0.0, 0.0], "3 x values but 2 y values"),
         ([0.0, 1.0, 0.0, 1.0], [0.0, 0.0, 0.0, 0.0], "at least 3 distinct points"),
+        # 90 km of points, but the spline through them swings out 5,900 km: its 5 cm table took
+        # 24 GB (the fuzzed loaders found it; the machine killed the process).
+        ([0.0, 20.0, 40.0, 60.0], [0.0, 0.0, 2.0, 9e4], "the curve through the points is 5.93e"),
     ],
 )
 def test_bad_points_are_scenario_errors(x, y, message):

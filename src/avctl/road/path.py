@@ -106,6 +106,11 @@ class Path:
         speed = np.hypot(dx, dy)
         s_of_u = np.concatenate([[0.0], np.cumsum(0.5 * (speed[1:] + speed[:-1]) * np.diff(uu))])
         self.length_m = float(s_of_u[-1])
+        if not self.length_m <= MAX_LENGTH_M:  # before the table is allocated (NaN too)
+            raise ScenarioError(
+                f"path: the curve through the points is {self.length_m / 1000:.3g} km long, at most "
+                f"{MAX_LENGTH_M / 1000:g} km (it swings far from the points: is one out of place?)"
+            )
         n = max(3, math.ceil(self.length_m / ds) + 1)
         self.s = np.linspace(0.0, self.length_m, n)
         u = np.interp(self.s, s_of_u, uu)
