@@ -32,7 +32,7 @@ from dataclasses import dataclass
 
 from numba import njit
 
-from avctl.road.path import Path, project_point
+from avctl.road.path import Path, interp_uniform, project_point
 from avctl.road.traffic import RoadUser, Traffic
 from avctl.settings.control import FollowSettings
 
@@ -210,11 +210,8 @@ def _nearest_ahead(table_s, xs, ys, hs, lo, hi, x, y, psi, v, length, width, x_e
     its station and the corridor allow cannot be in the corridor ahead and is not projected."""
     _, d_ego, _ = project_point(table_s, xs, ys, hs, lo, hi, x_ego, y_ego)
     ds = table_s[1] - table_s[0]
-    n = table_s.shape[0]
-    q = min(max(s_ego, 0.0), table_s[n - 1])
-    j = min(int(q / ds), n - 2)
-    w = (q - table_s[j]) / ds
-    off = math.hypot(xs[j] * (1.0 - w) + xs[j + 1] * w - x_ego, ys[j] * (1.0 - w) + ys[j + 1] * w - y_ego)
+    q = min(max(s_ego, 0.0), table_s[-1])
+    off = math.hypot(interp_uniform(q, table_s, xs) - x_ego, interp_uniform(q, table_s, ys) - y_ego)
     best, best_gap, best_speed = -1, math.inf, 0.0
     for i in range(x.shape[0]):
         extent = 0.5 * math.hypot(length[i], width[i])

@@ -65,7 +65,7 @@ class RecordedFutures:
         grid = np.arange(self.n_grid) * self.dt
         shape = (len(users), self.n_grid)
         # Each row held at its recording's ends, so that a last state between two grid times does
-        # not read a NaN column after it; ``_beyond`` says what lies outside (NaN states stay NaN).
+        # not read a NaN column after it; ``_sample`` says what lies outside (NaN states stay NaN).
         self.x, self.y, self.psi, self.v = (np.full(shape, np.nan) for _ in range(4))
         self.first = np.zeros(len(users))
         self.last = np.zeros(len(users))

@@ -693,9 +693,10 @@ def _collision_test(obstacles: list[Any], users: list[RoadUser], dt: float, step
     box = np.array([[np.min(u.x_m), np.max(u.x_m), np.min(u.y_m), np.max(u.y_m)] for u in users]).reshape(-1, 4)
     box += reach[:, None] * [-1.0, 1.0, -1.0, 1.0]
     box[~np.isfinite(box).all(axis=1)] = [-math.inf, math.inf, -math.inf, math.inf]  # unknown: always asked
+    timed = np.array([hasattr(o, "obstacle_at_time") for o in objects], dtype=bool)  # time-variant
     steps = np.array(
-        [[o.time_start_idx(), o.time_end_idx()] if hasattr(o, "obstacle_at_time")
-         else [-(2**62), 2**62] for o in objects],
+        [[o.time_start_idx(), o.time_end_idx()] if is_timed else [-(2**62), 2**62]
+         for o, is_timed in zip(objects, timed, strict=True)],
         dtype=np.int64,
     ).reshape(-1, 2)  # fmt: skip
     # ... and, for those with a state at each scenario step (and the reach of their shape), the
@@ -704,7 +705,6 @@ def _collision_test(obstacles: list[Any], users: list[RoadUser], dt: float, step
                 for i, u in enumerate(users)]  # fmt: skip
     # The static ones in one checker of their own, asked once a step (tens of parked cars beside
     # the road are near at every step); which one, only when it says there is a collision.
-    timed = np.array([hasattr(o, "obstacle_at_time") for o in objects], dtype=bool)
     statics = [pycrcc.CollisionChecker()]
     _release_at_exit(statics)
     for i in np.flatnonzero(~timed):

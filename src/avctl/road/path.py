@@ -242,7 +242,7 @@ def from_curvature(segments: list[tuple[float, float, float]], step_m: float = 0
 
 
 @njit(cache=True)
-def _interp_uniform(s, table_s, values):  # type: ignore[no-untyped-def]
+def interp_uniform(s, table_s, values):  # type: ignore[no-untyped-def]
     """Linear interpolation on the uniform table, clamped at the ends."""
     n = table_s.shape[0]
     ds = table_s[1] - table_s[0]
@@ -278,8 +278,8 @@ def project_point(table_s, xs, ys, hs, lo, hi, x, y):  # type: ignore[no-untyped
     if 0 < i < n - 1:
         s = min(max(s, table_s[i - 1]), table_s[i + 1])
     sc = min(max(s, 0.0), table_s[n - 1])
-    h = _interp_uniform(sc, table_s, hs)
-    px = _interp_uniform(sc, table_s, xs) + (s - sc) * math.cos(h)
-    py = _interp_uniform(sc, table_s, ys) + (s - sc) * math.sin(h)
+    h = interp_uniform(sc, table_s, hs)
+    px = interp_uniform(sc, table_s, xs) + (s - sc) * math.cos(h)
+    py = interp_uniform(sc, table_s, ys) + (s - sc) * math.sin(h)
     lateral = -(x - px) * math.sin(h) + (y - py) * math.cos(h)
     return s, lateral, h
