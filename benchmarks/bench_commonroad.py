@@ -10,7 +10,12 @@ the planning problem's position and the trace's first one; ``solutions_valid`` c
 solutions CommonRoad's own checker accepts (``valid_solution``, the benchmark's acceptance test,
 as ``avctl run`` records it in ``metrics.json``) and ``invalid_reasons`` histograms the checker's
 reasons for the others (its exception class, or ``Infeasible`` for a step its vehicle model cannot
-drive). ``solutions_impossible`` lists the files whose solutions no car can make valid, and why
+drive); ``solutions_infeasible`` lists the files whose solution fails the checker's feasibility
+test (run also where another test failed first), ``solution_cost_median`` and ``cost_tr1_median``
+are the medians over the valid solutions of their cost (``commonroad_dc.costs``: the solution's own
+cost function, and the competition's TR1), ``goal_miss_reasons`` says for each goal missed why
+(``goal_miss_reason`` in ``metrics.json``). ``solutions_impossible`` lists the files whose
+solutions no car can make valid, and why
 (``solution_impossible`` in ``metrics.json``: a road user or the road's edge at the car's initial
 state, a goal region off the road); ``solutions_valid_of_possible`` counts against the others. A
 file with several planning problems counts once, by its summary.
@@ -82,6 +87,10 @@ def run_file(job: tuple[str, str, str]) -> dict:
         solution_valid=metrics.get("solution_valid"),
         invalid_reason=metrics.get("solution_invalid_reason", ""),
         impossible=metrics.get("solution_impossible", ""),
+        feasible=metrics.get("solution_feasible"),
+        solution_cost=metrics.get("solution_cost"),
+        cost_tr1=metrics.get("cost_tr1"),
+        goal_miss_reason=detail.get("goal_miss_reason"),
         traffic=detail.get("traffic"),
         plan_median_ms=detail.get("plan_median_ms"),
         traffic_step_median_ms=detail.get("traffic_step_median_ms"),
@@ -89,6 +98,11 @@ def run_file(job: tuple[str, str, str]) -> dict:
         traffic_xml=(first / "traffic.xml").is_file(),
     )
     return row
+
+
+def _median(values: list) -> float:
+    finite = [float(v) for v in values if v is not None and math.isfinite(float(v))]
+    return float(np.median(finite)) if finite else math.nan
 
 
 def main() -> None:
@@ -156,6 +170,10 @@ def main() -> None:
                     sum(bool(r["solution_valid"]) for r in done),
                     sum(not r["impossible"] for r in done),
                 ],
+                "solutions_infeasible": sorted(r["file"] for r in done if r["feasible"] is False),
+                "solution_cost_median": _median([r["solution_cost"] for r in done if r["solution_valid"]]),
+                "cost_tr1_median": _median([r["cost_tr1"] for r in done if r["solution_valid"]]),
+                "goal_miss_reasons": {r["file"]: r["goal_miss_reason"] for r in done if r["goal_miss_reason"]},
                 "plan_median_ms": float(np.median(plans)) if plans else math.nan,
                 "invalid_reasons": dict(
                     Counter(r["invalid_reason"].split(":")[0] for r in done if r["solution_valid"] is False)

@@ -6,10 +6,15 @@ Usage: ``python benchmarks/bench_planner.py [FOLDER] [--planners frenet,lane,rea
 ``solutions_valid`` (``valid_solution`` accepts ``solution.xml``), ``goals``, ``collisions`` (and
 those with the ego at fault), the time per plan over every plan of every file (``plan_median_ms``,
 ``plan_p99_ms``; the first plan of a run, which loads the compiled kernels, left out) and the
-whole runs' real-time factor (simulated time over wall time, re-planning included). The first
-planner's figures head the last line's JSON (the targets: plan median <= 5 ms, p99 <= 20 ms, runs
-at >= 50x real time); ``by_planner`` holds each. Runs one file at a time per worker: pass
-``--workers 1`` on a loaded machine for clean timings.
+whole runs' real-time factor (simulated time over wall time, re-planning included), the files
+whose solution fails the checker's feasibility test (``solutions_infeasible``), and the medians over
+the valid solutions of their costs by ``commonroad_dc.costs`` (``solution_cost_median`` for the
+solution's own cost function, ``cost_tr1_median``, ``cost_wx1_median``, ``cost_sm1_median``). The
+first planner's figures head the last line's JSON (the targets: plan median <= 5 ms, p99 <= 20 ms,
+runs at >= 50x real time); ``by_planner`` holds each. With the reactive planner among them,
+``cost_ratio_vs_reactive`` is the median over the files both solve of the first planner's cost
+over the reactive planner's, for TR1, WX1 and SM1 (the targets: TR1 <= 0.8, the others <= 1).
+Runs one file at a time per worker: pass ``--workers 1`` on a loaded machine for clean timings.
 """
 
 from __future__ import annotations
@@ -50,6 +55,8 @@ def run_file(job: tuple[str, str, str]) -> dict:
     if code != 0 or not (out / "metrics.json").is_file():
         return row
     summary = json.loads((out / "metrics.json").read_text())
+    first = json.loads(((out / summary["planning_problems"][0]["directory"]) if "planning_problems" in summary
+                        else out).joinpath("metrics.json").read_text())  # fmt: skip
     dirs = [out / p["directory"] for p in summary["planning_problems"]] if "planning_problems" in summary else [out]
     runs = [json.loads((d / "metrics.json").read_text()) for d in dirs]
     traces = [pd.read_parquet(d / "trace.parquet") for d in dirs]
@@ -66,8 +73,48 @@ def run_file(job: tuple[str, str, str]) -> dict:
         wall_s=sum(m["wall_time_s"] for m in runs if m.get("wall_time_s") is not None),
         fallbacks=sum(int(m.get("plan_fallbacks", 0)) for m in runs),
         failures=sum(int(m.get("plan_failures", 0)) for m in runs),
+        feasible=first.get("solution_feasible"),
+        solution_cost=first.get("solution_cost"),
+        cost_tr1=first.get("cost_tr1"),
+        costs=_costs(file, out / "solution.xml"),
     )
     return row
+
+
+RANKED = ("TR1", "WX1", "SM1")
+"""The cost functions the planners are compared by (``commonroad_dc.costs``): the 2023-2024
+competition's, and two of the benchmark's."""
+
+
+def _costs(file: str, solution_xml: Path) -> dict[str, float]:
+    """The solution's cost for each of ``RANKED`` (NaN where the evaluator fails on it)."""
+    if not solution_xml.is_file():
+        return {}
+    from commonroad.common.file_reader import CommonRoadFileReader
+    from commonroad.common.solution import CommonRoadSolutionReader
+
+    from avctl.report.commonroad_output import solution_costs
+
+    cr, problems = CommonRoadFileReader(file).open()
+    return solution_costs(cr, problems, CommonRoadSolutionReader.open(str(solution_xml)), RANKED)
+
+
+def _median(values: list) -> float:
+    finite = [float(v) for v in values if v is not None and math.isfinite(float(v))]
+    return float(np.median(finite)) if finite else math.nan
+
+
+def cost_ratios(ours: list[dict], theirs: list[dict]) -> dict:
+    """Per cost function of ``RANKED``, the median over the files both planners solve (a valid
+    solution with a cost) of our cost over theirs, and how many files that is."""
+    mine = {r["file"]: r for r in ours if r["exit"] == 0 and r["solution_valid"]}
+    peer = {r["file"]: r for r in theirs if r["exit"] == 0 and r["solution_valid"]}
+    both = sorted(set(mine) & set(peer))
+    out: dict = {"files_both_valid": both}
+    for name in RANKED:
+        ratios = [mine[f]["costs"].get(name, math.nan) / peer[f]["costs"].get(name, math.nan) for f in both]
+        out[name] = _median(ratios)
+    return out
 
 
 def figures(rows: list[dict]) -> dict:
@@ -88,6 +135,15 @@ def figures(rows: list[dict]) -> dict:
         "real_time_factor": sim / wall if wall > 0 else math.nan,
         "plan_fallbacks": sum(r["fallbacks"] for r in done),
         "plan_failures": sum(r["failures"] for r in done),
+        "solutions_infeasible": sorted(r["file"] for r in done if r["feasible"] is False),
+        # Over the valid solutions (the ones the benchmark ranks): the declared cost, TR1, and each
+        # of RANKED.
+        "solution_cost_median": _median([r["solution_cost"] for r in done if r["solution_valid"]]),
+        "cost_tr1_median": _median([r["cost_tr1"] for r in done if r["solution_valid"]]),
+        **{
+            f"cost_{k.lower()}_median": _median([r["costs"].get(k) for r in done if r["solution_valid"]])
+            for k in RANKED[1:]
+        },  # fmt: skip
         "valid_files": sorted(r["file"] for r in done if r["solution_valid"]),
     }
 
@@ -135,8 +191,11 @@ def main() -> None:
     peer = {}
     if "reactive" in by and planners[0] != "reactive":
         theirs = by["reactive"]
+        ratios = cost_ratios([r for r in rows if r["planner"] == planners[0]],
+                             [r for r in rows if r["planner"] == "reactive"])  # fmt: skip
         peer = {"valid_more_than_reactive": first["solutions_valid"] - theirs["solutions_valid"],
-                "plan_median_speedup_vs_reactive": theirs["plan_median_ms"] / first["plan_median_ms"]}  # fmt: skip
+                "plan_median_speedup_vs_reactive": theirs["plan_median_ms"] / first["plan_median_ms"],
+                "cost_ratio_vs_reactive": ratios}  # fmt: skip
     print(json.dumps({"planner": planners[0], **{k: v for k, v in first.items() if k != "valid_files"}, **peer,
                       "by_planner": by}))  # fmt: skip
 

@@ -100,7 +100,9 @@ def cases(commonroad: Path | None, quick: bool = False) -> list[Case]:
         # Their roads, starts and speeds; their traffic is bench_commonroad.py's concern: recorded
         # road users do not react to a car that drives differently from the recorded one. The map's
         # route tracked as it is (the lane planner): the controller's test, not the planner's.
-        no_traffic = ("follow.enabled=false", "sim.judge_collisions=false", "sim.end_at_goal=false", "run.planner=lane")
+        # At the nominal car's own limits: the declared CommonRoad car is the solution's business.
+        no_traffic = ("follow.enabled=false", "sim.judge_collisions=false", "sim.end_at_goal=false", "run.planner=lane",
+                      "commonroad.keep_declared_limits=false")  # fmt: skip
         out += [Case(f.stem, str(f), no_traffic) for f in (files[:3] if quick else files)]
     return out
 

@@ -72,8 +72,10 @@ def _robust(label: str, scenario: str, *overrides: str) -> dict[str, Case]:
     return {f"robust: {label} / {c}": Case(scenario, c, overrides, metrics, robustness=True) for c in ("e-mpc", "mpc")}
 
 
-NO_TRAFFIC = ("follow.enabled=false", "sim.judge_collisions=false", "sim.end_at_goal=false", "run.planner=lane")
-"""The map's route tracked as it is: the controller's test, not the planner's."""
+NO_TRAFFIC = ("follow.enabled=false", "sim.judge_collisions=false", "sim.end_at_goal=false", "run.planner=lane",
+              "commonroad.keep_declared_limits=false")  # fmt: skip
+"""The map's route tracked as it is, at the nominal car's limits: the controller's test, not the
+planner's nor the solution's."""
 OFFSET = ("scenario.lateral_offset_m=1.0",)
 LANE_BAR, GENERAL_BAR = PAPER_LANE_CHANGE["e-mpc"], PAPER_GENERAL["e-mpc"]
 """The README holds both our MPCs to the paper's better controller, its E-MPC."""

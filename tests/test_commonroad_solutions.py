@@ -165,3 +165,65 @@ def test_a_long_goal_region_is_entered_at_its_speed_inside_its_narrow_window(tmp
     out, m = _run(tmp_path, write_road(tmp_path / "long.xml", length=400.0, problems=[problem]))
     assert m["goal_reached"] is True and m["time_to_goal_s"] == pytest.approx(12.0)
     assert m["solution_valid"] is True, m["solution_invalid_reason"]
+
+
+def test_the_solution_declares_the_configured_car_model_and_cost_function(tmp_path):
+    from commonroad.common.file_reader import CommonRoadFileReader
+    from commonroad.common.solution import CostFunction, VehicleType
+    from commonroad_dc.costs.evaluation import CostFunctionEvaluator
+
+    file = write_road(tmp_path / "road.xml", problems=[Problem(speed=12.0, goal_steps=(0, 100), goal_x=60.0)])
+    out, m = _run(tmp_path, file, "--set", "commonroad.vehicle_type=1", "--set", "commonroad.vehicle_model=KS",
+                  "--set", "commonroad.cost_function=SM1")  # fmt: skip
+    solution = _solution(out)
+    assert solution.vehicle_ids == ["KS1"] and solution.cost_ids == ["SM1"]
+    assert (m["solution_vehicle"], m["solution_vehicle_model"], m["solution_cost_function"]) == (
+        "FORD_ESCORT", "KS", "SM1")  # fmt: skip
+    # Feasible for the kinematic model on a straight road, and costed by CommonRoad's evaluator.
+    assert m["solution_valid"] is True and m["solution_feasible"] is True, m["solution_invalid_reason"]
+    scenario, problems = CommonRoadFileReader(file).open()
+    for name, key in (("SM1", "solution_cost"), ("TR1", "cost_tr1")):
+        cost = CostFunctionEvaluator(CostFunction[name], VehicleType.FORD_ESCORT).evaluate_solution(
+            scenario, problems, solution
+        )
+        assert m[key] == pytest.approx(cost.total_costs) and m[key] > 0
+    assert 0 < m["verdict_s"] < 60
+
+
+def test_by_default_the_solution_is_the_bmw_single_track_costed_by_time():
+    from avctl.settings.run import declared_metrics, load_run_config
+
+    cfg = load_run_config(None, [], "file.xml")
+    assert declared_metrics(cfg) == {"solution_vehicle": "BMW_320i", "solution_vehicle_model": "ST",
+                                     "solution_cost_function": "JB1"}  # fmt: skip
+    mb = load_run_config(None, ["run.plant=commonroad-mb", "plant.commonroad_vehicle=3"], "file.xml")
+    assert declared_metrics(mb)["solution_vehicle"] == "VW_VANAGON"  # the car the plant drives
+
+
+def test_a_commonroad_run_keeps_within_the_declared_cars_limits():
+    from avctl.settings.run import load_run_config, within_declared
+
+    cfg = load_run_config(None, ["commonroad.vehicle_type=1", "planning.accel_max_mps2=12"], "file.xml")
+    car, kept = cfg.nominal.vehicle, within_declared(cfg)
+    # The Ford Escort: 0.91 rad of steering, 0.4 rad/s, 11.5 m/s^2; 95 % of each.
+    assert kept.nominal.vehicle.steer_rate_max_rad_s == pytest.approx(0.38)
+    assert kept.nominal.vehicle.steer_max_rad == min(car.steer_max_rad, 0.95 * 0.91)
+    assert kept.planning.accel_max_mps2 == pytest.approx(0.95 * 11.5)
+    assert kept.pid.decel_max_mps2 == min(cfg.pid.decel_max_mps2, 0.95 * 11.5)
+    assert kept.commonroad.vehicle_type == 1
+    free = within_declared(load_run_config(None, ["commonroad.keep_declared_limits=false"], "file.xml"))
+    assert free.nominal.vehicle == car and free.commonroad.vehicle_type == 2
+
+
+def test_the_car_steers_no_faster_than_the_declared_car_where_it_swerves(tmp_path):
+    # A parked car 20 m ahead at 15 m/s, a free lane beside: a quick swerve. Within the BMW 320i's
+    # 0.4 rad/s (95 % of it) it is passed, and the solution is feasible; the nominal car's own
+    # actuator (1 rad/s) steers faster (measured: 0.65 rad/s).
+    problem = Problem(x=5.0, speed=15.0, goal_steps=(0, 200), goal_x=120.0, goal_lane=1)
+    parked = car_obstacle(50, 25.0, 0.0, static=True)
+    file = write_road(tmp_path / "swerve.xml", lanes=2, obstacles=[parked], problems=[problem])
+    _, m = _run(tmp_path, file)
+    assert m["steer_rate_max_rad_s"] <= 0.38 + 1e-6
+    assert m["solution_valid"] is True and m["solution_feasible"] is True, m["solution_invalid_reason"]
+    _, free = _run(tmp_path, file, "--set", "commonroad.keep_declared_limits=false")
+    assert free["steer_rate_max_rad_s"] > 0.4

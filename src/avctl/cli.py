@@ -252,14 +252,12 @@ def _output_failed(result: RunResult, directory: Path, output: str, what: str, w
 
 def _solution_and_verdict(results: list[RunResult], dirs: list[Path], out: Path) -> None:
     """``solution.xml`` (every planning problem) and CommonRoad's verdict on it in each run's metrics."""
-    from avctl.report.commonroad_output import judge_solution, write_solution
+    from avctl.report.commonroad_output import declared, judge_solution, write_solution
 
     def verdict() -> None:
-        valid, why, impossible = judge_solution(results[0], out / "solution.xml")
+        judged = judge_solution(results[0], out / "solution.xml")
         for result, d in zip(results, dirs, strict=True):
-            result.metrics.update(solution_valid=valid, solution_invalid_reason=why)
-            if impossible:
-                result.metrics["solution_impossible"] = impossible
+            result.metrics.update(judged.metrics(declared(result)[2]))
             result.write_metrics(d)
 
     written: list[object] = []
@@ -301,9 +299,15 @@ def _write_summary(results: list[RunResult], dirs: list[Path], out: Path) -> Non
             for r, d in zip(results, dirs, strict=True)
         ],
         "goals_reached": sum(bool(r.metrics.get("goal_reached")) for r in results),
-        **{k: first[k] for k in ("solution_valid", "solution_invalid_reason", "solution_impossible") if k in first},
+        **{k: first[k] for k in SOLUTION_KEYS if k in first},
     }
     (out / "metrics.json").write_text(json.dumps(summary, indent=2) + "\n")
+
+
+SOLUTION_KEYS = ("solution_valid", "solution_invalid_reason", "solution_impossible", "solution_feasible",
+                 "solution_cost", "cost_tr1", "verdict_s", "solution_vehicle", "solution_vehicle_model",
+                 "solution_cost_function")  # fmt: skip
+"""What a file's summary (several planning problems) holds of its one solution."""
 
 
 def _finite_or_none(v: object) -> object:

@@ -71,3 +71,66 @@ def test_the_reactive_planner_says_it_needs_a_commonroad_file(tmp_path, capsys):
     pytest.importorskip("commonroad_rp")
     assert main(["run", "straight", "--planner", "reactive", "--out", str(tmp_path), "--no-figures"]) == 2
     assert "CommonRoad files only" in capsys.readouterr().err
+
+
+def _first_plan(file, *overrides):
+    """The frenet planner's first plan of a file as a run makes it, and what it weighed
+    (``lat``, ``lon``: its lateral and longitudinal candidates)."""
+    import numpy as np
+
+    from avctl.control.factory import build_planner
+    from avctl.planning.frenet import FrenetPlanner
+    from avctl.planning.interfaces import Observation
+    from avctl.planning.prediction import RecordedFutures
+    from avctl.settings.run import load_run_config, within_declared
+    from avctl.sim.loop import _place, make_plant, scenario_for
+
+    cfg = within_declared(load_run_config(None, list(overrides), str(file)))
+    scenario = scenario_for(str(file), cfg)
+    planner = build_planner(scenario, cfg)
+    weighed = {}
+    choose = FrenetPlanner._choose
+
+    def spy(self, ok, cost, lat, lon, fut, near):  # type: ignore[no-untyped-def]
+        weighed.update(lat=lat, lon=lon)
+        return choose(self, ok, cost, lat, lon, fut, near)
+
+    plant = make_plant(cfg, np.random.default_rng(0))
+    _place(plant, scenario)
+    obs = Observation(0.0, plant.measure(), scenario, RecordedFutures(scenario.traffic), None)
+    try:
+        FrenetPlanner._choose = spy  # type: ignore[method-assign]
+        plan = planner.plan(obs)
+    finally:
+        FrenetPlanner._choose = choose  # type: ignore[method-assign]
+    return plan, planner, cfg, weighed
+
+
+def test_the_braking_fallback_steers_within_the_declared_cars_rate(tmp_path):
+    import numpy as np
+
+    from avctl.planning.frenet import candidate_poses
+
+    # A parked car 10 m ahead at 10 m/s, a free lane beside: nothing brakes in time, so the plan
+    # is the fallback. Its braking candidates are those the car can steer, the BMW 320i's 0.4 rad/s
+    # at 95 % and the planner's share of it, over the plan's window of 0.3 s.
+    file = write_road(tmp_path / "close.xml", lanes=2, obstacles=[car_obstacle(50, 15.0, 0.0, static=True)],
+                      problems=[Problem(x=5.0, speed=10.0, goal_steps=(0, 300), goal_x=200.0)])  # fmt: skip
+    plan, planner, cfg, w = _first_plan(file)
+    assert plan.note.startswith("no collision-free candidate")
+    assert cfg.nominal.vehicle.steer_rate_max_rad_s == pytest.approx(0.95 * 0.4)
+    lat, lon = w["lat"], w["lon"]
+    rate = planner.car.curvature_rate_max_1pms * cfg.planning.steer_rate_share
+    window = 3
+    brakes = np.flatnonzero(lon["brake"])
+    steerable = lon["steerable"]
+    changes = np.zeros(steerable.shape)
+    for i in range(steerable.shape[0]):
+        for k, j in enumerate(brakes):
+            *_, kappa = candidate_poses(i, lon["s_rel"][j], lon["sd"][j], lon["sdd"][j], lat["sig"][0], lat["dsig"],
+                                        lat["x"], lat["y"], lat["th"], lat["kappa"], lat["factor"])  # fmt: skip
+            changes[i, k] = np.abs(kappa[window:] - kappa[:-window]).max() / (window * 0.1)
+    assert np.all(changes[steerable] <= rate + 1e-9)
+    assert (changes > rate).any() and steerable.any()  # some swerves are too quick, some are not
+    k = plan.kappa_1pm
+    assert np.abs(k[window:] - k[:-window]).max() / (window * 0.1) <= rate + 1e-9  # the one chosen

@@ -110,3 +110,46 @@ def test_extrapolates_straight_beyond_the_ends():
 def test_bad_points_are_scenario_errors(x, y, message):
     with pytest.raises(ScenarioError, match=message):
         Path(np.array(x), np.array(y))
+
+
+def _turn(radius: float = 8.0) -> Path:
+    """40 m straight, a quarter circle of ``radius`` to the left, 40 m straight: the curvature
+    steps at both ends of the arc, as a junction's lanelet centre line does."""
+    from avctl.road.path import from_curvature
+
+    k = 1.0 / radius
+    return from_curvature([(40.0, 0.0, 0.0), (0.5 * math.pi * radius, k, k), (40.0, 0.0, 0.0)], step_m=0.1)
+
+
+def _curvature_rate(path: Path) -> np.ndarray:
+    return np.abs(np.gradient(path.curvature, path.s))
+
+
+def test_easing_spreads_a_curvature_step_within_the_room():
+    from avctl.road.path import eased_offsets, easing_stations, offset_path
+
+    path = _turn()
+    s = easing_stations(path)
+    room = np.full(s.size, 0.4)
+    d = eased_offsets(path, s, room, room)
+    eased = offset_path(path, s, d)
+    # Where the curvature steps the eased line's rate is a fraction of the centre line's, its
+    # curvature barely above the arc's (a long arc: it is not cut); 40 m away, back on the path.
+    assert _curvature_rate(eased).max() < 0.35 * _curvature_rate(path).max()
+    assert np.abs(eased.curvature).max() < 1.05 / 8.0
+    assert np.all(np.abs(d) <= 0.4 + 2e-3) and np.abs(d).max() > 0.2
+    assert abs(d[0]) < 5e-3 and abs(d[-1]) < 5e-3
+    # No room on the right: none used (and less eased).
+    d_left = eased_offsets(path, s, room, np.zeros_like(room))
+    assert d_left.min() > -2e-3
+    assert _curvature_rate(offset_path(path, s, d_left)).max() < _curvature_rate(path).max()
+
+
+def test_easing_leaves_a_straight_and_a_gentle_bend_alone():
+    from avctl.road.path import eased_offsets, easing_stations, from_curvature
+
+    gentle = from_curvature([(50.0, 0.0, 0.0), (150.0, 0.0, 1 / 300)])
+    for path in (Path(np.linspace(0, 100, 11), np.zeros(11)), gentle):
+        s = easing_stations(path)
+        d = eased_offsets(path, s, np.full(s.size, 0.4), np.full(s.size, 0.4))
+        assert np.abs(d).max() < 0.02

@@ -88,16 +88,18 @@ def configured_limits(cfg: RunConfig) -> SteeringLimits:
     return steering_limits(cfg.mpc, cfg.nominal.vehicle, cfg.sim.sample_time_s)
 
 
-def nominal_planner(scenario: Scenario, cfg: RunConfig) -> SpeedPlanner:
+def nominal_planner(scenario: Scenario, cfg: RunConfig, rate_capped: bool = True) -> SpeedPlanner:
     """The speed planner on the controller's knowledge: the nominal car's steering and steering
-    bound, the assumed friction. The PID tuning plans with the same one."""
+    bound, the assumed friction. The PID tuning plans with the same one. ``rate_capped=False``
+    leaves out the cap of the steering rate the route's curvature changes ask for (for a planner
+    that checks its own trajectories' curvature rate instead)."""
     car = cfg.nominal.vehicle
     lf, lr = car.cg_to_front_axle_m, car.cg_to_rear_axle_m
     steering = SteeringDemand(
         car.wheelbase_m,
         understeer_gradient(car.mass_kg, lf, lr, *nominal_cornering_stiffness(car)),
         configured_limits(cfg).bound,
-        car.steer_rate_max_rad_s,
+        car.steer_rate_max_rad_s if rate_capped else math.inf,
     )
     return SpeedPlanner(scenario, cfg.planner, cfg.nominal.mu, steering)
 
@@ -243,18 +245,29 @@ def car_model(scenario: Scenario, cfg: RunConfig) -> CarModel:
     car = cfg.nominal.vehicle
     front = car.cg_to_front_axle_m + car.front_overhang_m
     rear, half_width = car.length_m - front, 0.5 * car.width_m
+    speed_max, accel_switch = math.inf, math.inf
     if scenario.source is not None:
-        from avctl.vehicle.commonroad import outline
+        from avctl.settings.run import declared_vehicle
+        from avctl.vehicle.commonroad import declared_limits, outline
 
-        length, width = outline(cfg.plant.commonroad_vehicle)
+        vehicle = declared_vehicle(cfg)
+        length, width = outline(vehicle)
         front, rear, half_width = max(front, 0.5 * length), max(rear, 0.5 * length), max(half_width, 0.5 * width)
+    if scenario.source is not None and cfg.commonroad.keep_declared_limits:
+        declared = declared_limits(vehicle).scaled(cfg.commonroad.limit_share)
+        speed_max, accel_switch = declared.speed_max_mps, declared.accel_switch_mps
+        # Its acceleration bound falls as 1/v above the switching speed: from there on, the
+        # planner's bound (at most the declared car's) falls alike.
+        accel_switch *= declared.accel_max_mps2 / min(cfg.planning.accel_max_mps2, declared.accel_max_mps2)
     lock = math.tan(car.steer_max_rad) / car.wheelbase_m
     return CarModel(car.wheelbase_m, lock, car.steer_rate_max_rad_s / car.wheelbase_m, front, rear, half_width,
-                    cfg.nominal.mu, car.throttle_time_constant_s)  # fmt: skip
+                    cfg.nominal.mu, car.throttle_time_constant_s, speed_max, accel_switch)  # fmt: skip
 
 
 def _frenet(scenario: Scenario, cfg: RunConfig) -> Planner:
-    speeds = nominal_planner(scenario, cfg)
+    # Its candidates' own curvature rate is checked (joint_feasible): the route's is no cap of its,
+    # for a candidate may ease a sharp turn's entry and exit within its lane.
+    speeds = nominal_planner(scenario, cfg, rate_capped=False)
     road = RoadSpeed(speeds.s, speeds.v_corner, speeds.v_limit)
     gap = (cfg.follow.standstill_m, cfg.follow.time_gap_s)
     car = car_model(scenario, cfg)

@@ -104,6 +104,15 @@ class CarModel:
     """The road friction it assumes [-]."""
     throttle_lag_s: float = 0.0
     """The throttle's first-order time constant [s]: how fast a positive acceleration can rise."""
+    speed_max_mps: float = math.inf
+    """Its top speed [m/s] (on a CommonRoad file, the declared car's share)."""
+    accel_switch_mps: float = math.inf
+    """Above this speed the largest acceleration falls as ``accel_max v_switch / v`` [m/s] (the
+    declared car's power, as CommonRoad's vehicle models bound it)."""
+
+    def accel_bound_mps2(self, accel_max: float, speed: np.ndarray) -> np.ndarray:
+        """The largest acceleration at ``speed`` [m/s^2]: ``accel_max``, falling above the switch."""
+        return accel_max * np.minimum(1.0, self.accel_switch_mps / np.maximum(speed, 1e-3))
 
 
 @dataclass(frozen=True)
@@ -134,18 +143,25 @@ def _lookup(table, i, q):  # type: ignore[no-untyped-def]
 
 @njit(cache=True)
 def joint_feasible(  # type: ignore[no-untyped-def]
-    sig_min, dsig, kappa, dkappa, factor, sig_out, s_rel, sd, sdd, v_cap, front, a_lat_max, grip, kappa_rate_max, tol
-):
+    sig_min, dsig, kappa, factor, sig_out, s_rel, sd, sdd, v_cap, front, a_lat_max, grip, kappa_rate_max, tol,
+    rate_steps, dt,
+):  # fmt: skip
     """Which (lateral, longitudinal) pairs the car can drive: ``out[i, j]``.
 
-    ``kappa``, ``dkappa``, ``factor`` (lateral x stations): each lateral candidate's curvature,
-    its rate along the route and its arc length per route metre, on the station grid from
-    ``sig_min`` every ``dsig``; ``sig_out``: where it leaves the drivable corridor; ``s_rel``,
-    ``sd``, ``sdd`` (longitudinal x steps): the route station from the car, its rate and
-    acceleration; ``v_cap`` the road's speed cap there.
+    ``kappa``, ``factor`` (lateral x stations): each lateral candidate's curvature and its arc
+    length per route metre, on the station grid from ``sig_min`` every ``dsig``; ``sig_out``: where
+    it leaves the drivable corridor; ``s_rel``, ``sd``, ``sdd`` (longitudinal x steps, ``dt``
+    apart): the route station from the car, its rate and acceleration; ``v_cap`` the road's speed
+    cap there. The curvature may change by at most ``kappa_rate_max`` per second over every
+    ``rate_steps`` steps: the steering rate the car has, over the time its controller's preview
+    spreads a change across (a polynomial's brief peak of curvature rate at its ends is spread,
+    its change over that time is not).
     """
     n_lat, n_lon, n_t = kappa.shape[0], s_rel.shape[0], s_rel.shape[1]
     out = np.zeros((n_lat, n_lon), dtype=np.bool_)
+    w = max(1, min(rate_steps, n_t - 1))
+    max_change = kappa_rate_max * w * dt
+    kap = np.empty(n_t)
     for i in range(n_lat):
         for j in range(n_lon):
             if s_rel[j, n_t - 1] + front > sig_out[i]:
@@ -158,13 +174,13 @@ def joint_feasible(  # type: ignore[no-untyped-def]
                 if v > v_cap[j, k] + tol:
                     ok = False
                     break
-                kap = _lookup(kappa, i, q)
-                a_lat = v * v * abs(kap)
+                kap[k] = _lookup(kappa, i, q)
+                a_lat = v * v * abs(kap[k])
                 a_lon = sdd[j, k] * f
                 if a_lat > a_lat_max or a_lat * a_lat + a_lon * a_lon > grip * grip:
                     ok = False
                     break
-                if abs(_lookup(dkappa, i, q)) * sd[j, k] > kappa_rate_max:
+                if k >= w and abs(kap[k] - kap[k - w]) > max_change:
                     ok = False
                     break
             out[i, j] = ok
@@ -263,6 +279,8 @@ class FrenetPlanner:
         ``ends_at_goal``: the run ends where the goal holds (``sim.end_at_goal``), so what a
         candidate meets after that does not count; ``road_end_margin_m``: the car's front stands
         this far before the end of the mapped road (``sim.road_end_margin_m``)."""
+        top = car.speed_max_mps  # the road's caps, no faster than the car goes
+        road = RoadSpeed(road.s_m, np.minimum(road.road_mps, top), np.minimum(road.limit_mps, top))
         self.scenario, self.settings, self.car, self.road = scenario, settings, car, road
         self.ends_at_goal = ends_at_goal
         self.path = scenario.path
@@ -309,12 +327,20 @@ class FrenetPlanner:
         )
         a_lat_max = min(st.lateral_accel_max_mps2, st.friction_share * car.mu * GRAVITY_MPS2)
         grip = st.friction_share * car.mu * GRAVITY_MPS2
+        kappa_rate = car.curvature_rate_max_1pms * st.steer_rate_share
+        window = max(1, round(st.steer_rate_window_s / st.step_s))
         ok = joint_feasible(
-            sig_min, dsig, lat["kappa"], lat["dkappa"], lat["factor"], lat["sig_out"], lon["s_rel"], lon["sd"],
-            lon["sdd"], v_cap, car.front_m, a_lat_max, grip, car.curvature_rate_max_1pms * st.steer_rate_share,
-            SPEED_TOLERANCE_MPS,
+            sig_min, dsig, lat["kappa"], lat["factor"], lat["sig_out"], lon["s_rel"], lon["sd"], lon["sdd"], v_cap,
+            car.front_m, a_lat_max, grip, kappa_rate, SPEED_TOLERANCE_MPS, window, st.step_s,
         )  # fmt: skip
         ok &= lat["kappa_ok"][:, None]
+        # The braking fallback's pairs the car can steer and that stay on the road: braking harder
+        # than the planned grip is what an emergency is, steering faster than the car can is not.
+        b = lon["brake"]
+        lon["steerable"] = lat["kappa_ok"][:, None] & joint_feasible(
+            sig_min, dsig, lat["kappa"], lat["factor"], lat["sig_out"], lon["s_rel"][b], lon["sd"][b], lon["sdd"][b],
+            v_cap[b], car.front_m, math.inf, math.inf, kappa_rate, SPEED_TOLERANCE_MPS, window, st.step_s,
+        )  # fmt: skip
         cost = lat["cost"][:, None] + lon["cost"][None, :] + self._blocked_cost(lat, lon)
         for row, gap_cost in lon["gap_cost"].items():  # behind the road user ahead in the lane it ends in
             cost[lat["rows"] == row] += gap_cost[None, :]
@@ -521,7 +547,8 @@ class FrenetPlanner:
         launch_to = np.array(sorted(x for x in wanted if x > v0 + 0.5), dtype=float)
         decels = np.array([COMFORT_DECEL_MPS2, 0.5 * (COMFORT_DECEL_MPS2 + st.emergency_decel_mps2),
                            st.emergency_decel_mps2])  # fmt: skip
-        accels = np.concatenate([np.full(launch_to.size, st.accel_max_mps2 * 0.95), -decels])
+        launch = 0.95 * car.accel_bound_mps2(st.accel_max_mps2, launch_to)  # reachable at the speed launched to
+        accels = np.concatenate([launch, -decels])
         ramp = ramps(0.0, v0, a0, accels, np.concatenate([launch_to, np.zeros(decels.size)]),
                      st.throttle_jerk_max_mps3, car.throttle_lag_s, st.jerk_max_mps3 * 0.9, self.t_rel)  # fmt: skip
         follow_accels = np.array([1.5, st.accel_max_mps2 * 0.95])
@@ -533,7 +560,7 @@ class FrenetPlanner:
         rows = np.array(polys.rows + [-99] * (follow_accels.size + accels.size))
         brake = np.zeros(len(modes), dtype=bool)
         brake[-decels.size :] = True
-        ok = (v.min(axis=1) > -0.05) & (a.max(axis=1) <= st.accel_max_mps2 + 1e-6)
+        ok = (v.min(axis=1) > -0.05) & np.all(a <= car.accel_bound_mps2(st.accel_max_mps2, v) + 1e-6, axis=1)
         ok &= (np.abs(j).max(axis=1) <= st.jerk_max_mps3) | brake
         # A positive acceleration rises no faster than the throttle's lag follows.
         # ... nor faster than the throttle's lag lets it approach the whole acceleration.
@@ -743,10 +770,11 @@ class FrenetPlanner:
         kr = self.path.curvature_at(s_abs)
         dkr = np.interp(s_abs, self.path.s, self._dkappa_ref, left=0.0, right=0.0)
         left, right = lanes.corridor(s_abs)
-        half = car.half_width_m + st.road_margin_m
-        x, y, th, kappa, dkappa, factor, d, jerk2, sig_out, clear = lateral_geometry(
-            c, L, sig, np.asarray(xr), np.asarray(yr), hr, kr, dkr, left, right, half
-        )
+        margin = st.road_margin_m
+        x, y, th, kappa, factor, d, jerk2, sig_out, clear = lateral_geometry(
+            c, L, sig, np.asarray(xr), np.asarray(yr), hr, kr, dkr, left, right, car.half_width_m + margin,
+            car.front_m + margin, car.rear_m + margin,
+        )  # fmt: skip
         kappa_ok = clear & (np.abs(kappa).max(axis=1) <= car.curvature_max_1pm)
         route_lane = {length: dict(lanes.lanes_at(s0 + length)).get(0, 0.0) for length in lengths}
         pref = np.array([route_lane[length] for length in L])
@@ -759,7 +787,7 @@ class FrenetPlanner:
             q = int(round((self.goal_sd[0] - s0 - sig[0]) / dsig))
             goal_offset = st.weight_goal_offset * (d[:, q] - self.goal_sd[1]) ** 2
         return {
-            "sig": sig, "x": x, "y": y, "th": th, "kappa": kappa, "dkappa": dkappa, "factor": factor,
+            "sig": sig, "x": x, "y": y, "th": th, "kappa": kappa, "factor": factor,
             "sig_out": sig_out, "kappa_ok": kappa_ok, "cost": cost, "rows": rows, "coeffs": c, "L": L,
             "current": current, "d": d, "s0": s0, "goal_offset": goal_offset, "dsig": dsig,
         }  # fmt: skip
@@ -802,8 +830,11 @@ class FrenetPlanner:
         # headway) comes last, or never; the cheapest of those. Braking alone is no answer to a car
         # closing from behind (measured: rear-ended braking in mid lane change).
         brakes = np.flatnonzero(lon["brake"])
-        lat_ok = np.flatnonzero(lat["kappa_ok"])
-        bi, bj = np.repeat(lat_ok, brakes.size), np.tile(brakes, lat_ok.size)
+        steerable = lon["steerable"]  # (lateral x braking)
+        if not steerable.any():  # none: any lateral the car can steer at all
+            steerable = np.broadcast_to(lat["kappa_ok"][:, None], steerable.shape)
+        bi, k = np.nonzero(steerable)
+        bj = brakes[k]
         all_i, all_j = np.concatenate([pairs_i, bi]), np.concatenate([pairs_j, bj])
         hits = collision_steps(all_i, all_j, lon["s_rel"], lon["sd"], lon["sdd"], lon["k_end"], sig_min, lat["dsig"],
                                *tables, car.front_m, car.rear_m, car.half_width_m, ox, oy, op, ov, olen,

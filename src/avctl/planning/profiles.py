@@ -149,19 +149,60 @@ def quintic_offsets(d0, dp0, dpp0, dT, L):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True)
-def lateral_geometry(c, L, sig, xr, yr, hr, kr, dkr, left, right, half):  # type: ignore[no-untyped-def]
+def _edge_at(edge, k, shift, ds):  # type: ignore[no-untyped-def]
+    """The corridor edge ``edge`` (on the station grid, ``ds`` apart) ``shift`` metres from grid
+    station ``k``, linearly interpolated (held at the grid's ends)."""
+    q = k + shift / ds
+    m = edge.shape[0]
+    if q <= 0.0:
+        return edge[0]
+    if q >= m - 1:
+        return edge[m - 1]
+    j = int(q)
+    w = q - j
+    return edge[j] * (1.0 - w) + edge[j + 1] * w
+
+
+@njit(cache=True)
+def corridor_excess(d, dth, kappa_r, k, front, rear, half, left, right, ds):  # type: ignore[no-untyped-def]
+    """How far the footprint (``front`` ahead of and ``rear`` behind its reference point, ``half``
+    to either side [m]) reaches past the corridor's edges ``left`` and ``right`` (on the station
+    grid ``ds`` apart) at grid station ``k``, offset ``d`` and heading ``dth`` from the route, which
+    curves at ``kappa_r`` [m] (<= 0: inside). Each corner is judged at its own station and offset:
+    a corner ``l`` ahead along the heading and ``w`` beside it lies ``l cos - w sin`` on along the
+    route and ``d + l sin + w cos - kappa l^2 / 2`` from it (to second order: on a tight urban curve,
+    a straight body's front and rear corners swing out by ``l^2 / 2R``); the sides at the reference
+    point too."""
+    c, s = math.cos(dth), math.sin(dth)
+    worst = max(d + half * c - left[k], right[k] - (d - half * c))
+    for ell in (front, -rear):
+        for w in (half, -half):
+            dc = d + ell * s + w * c - 0.5 * kappa_r * ell * ell
+            shift = ell * c - w * s
+            worst = max(worst, dc - _edge_at(left, k, shift, ds), _edge_at(right, k, shift, ds) - dc)
+    return worst
+
+
+@njit(cache=True)
+def lateral_geometry(c, L, sig, xr, yr, hr, kr, dkr, left, right, half, front, rear):  # type: ignore[no-untyped-def]
     """The curves the offsets ``d(sigma)`` (coefficients ``c``, lengths ``L``) draw beside a
     reference sampled at the stations ``sig`` from the car (position, heading, curvature and its
     slope ``xr, yr, hr, kr, dkr``; the drivable corridor's edges ``left``, ``right``): position,
-    heading, curvature, curvature slope per route metre, arc length per route metre, offset; the
-    integral of the offset's jerk squared; the first station ahead where a footprint ``half`` wide
-    leaves the corridor (inf: never); whether the reference's centre of curvature stays clear."""
+    heading, curvature, arc length per route metre, offset; the
+    integral of the offset's jerk squared; the first station ahead where a footprint ``half`` wide,
+    reaching ``front`` ahead and ``rear`` behind, leaves the corridor further than it already is at
+    the car (:func:`corridor_excess`; inf: never); whether the reference's centre of curvature stays
+    clear."""
     n, m = c.shape[1], sig.shape[0]
     x, y, th, kap = np.empty((n, m)), np.empty((n, m)), np.empty((n, m)), np.empty((n, m))
-    dkap, fac, dd = np.empty((n, m)), np.empty((n, m)), np.empty((n, m))
+    fac, dd = np.empty((n, m)), np.empty((n, m))
     jerk2, out, clear = np.zeros(n), np.full(n, np.inf), np.ones(n, dtype=np.bool_)
     ds = sig[1] - sig[0] if m > 1 else 0.5
+    here = 0
+    while here < m - 1 and sig[here] < 0.0:  # the car's own station
+        here += 1
     for i in range(n):
+        start = np.inf  # the excess where the car is: no candidate is blamed for it
         for k in range(m):
             q = sig[k]
             if q < 0.0:  # behind the car: on along its slope
@@ -187,9 +228,10 @@ def lateral_geometry(c, L, sig, xr, yr, hr, kr, dkr, left, right, half):  # type
             fac[i, k] = one / cs
             dd[i, k] = d
             jerk2[i] += d3 * d3 * ds
-            if q >= 0.0 and out[i] == np.inf and (d + half * cs > left[k] or d - half * cs < right[k]):
-                out[i] = q
-        for k in range(m):  # the curvature's slope, by central differences
-            lo, hi = max(k - 1, 0), min(k + 1, m - 1)
-            dkap[i, k] = (kap[i, hi] - kap[i, lo]) / ((hi - lo) * ds)
-    return x, y, th, kap, dkap, fac, dd, jerk2, out, clear
+            if q >= 0.0 and out[i] == np.inf:
+                excess = corridor_excess(d, dth, kr[k], k, front, rear, half, left, right, ds)
+                if k == here:
+                    start = max(excess, 0.0) + 1e-6
+                elif excess > start:
+                    out[i] = q
+    return x, y, th, kap, fac, dd, jerk2, out, clear

@@ -6,10 +6,11 @@
   about one a second: a faint fan of the candidates, the chosen one solid (a fallback dashed red).
 * ``solution.xml``: the driven trajectories of the file's planning problems as one CommonRoad
   solution (commonroad-io's ``CommonRoadSolutionWriter``), resampled at the file's time step, as
-  states of the single-track model (ST) of the CommonRoad car the plant drives (the BMW 320i for
-  our own plant, whose car CommonRoad does not list; the controller steers within its limits), so
-  that CommonRoad's tools can read and check it; :func:`judge_solution` asks CommonRoad's own
-  checker whether it is valid.
+  states of the vehicle model of the car and the cost function the run declares (``[commonroad]``:
+  by default the single-track model, ST, of the CommonRoad car the plant drives, the BMW 320i for
+  our own plant, whose car CommonRoad does not list; the controller and the planner keep within
+  its limits), so that CommonRoad's tools can read and check it; :func:`judge_solution` asks
+  CommonRoad's own checker whether it is valid and feasible, and what it costs.
 * ``traffic.xml`` (``--traffic sumo``): the scenario with its road users as they were simulated,
   the scenario the solution is judged against.
 """
@@ -17,16 +18,24 @@
 from __future__ import annotations
 
 import copy
+import logging
 import math
+import time
+import warnings
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from avctl.road.traffic import footprint
+from avctl.settings.commonroad import VEHICLE_TYPES
 from avctl.sim.result import RunResult
 
-VEHICLE_TYPES = {1: "FORD_ESCORT", 2: "BMW_320i", 3: "VW_VANAGON"}
+LOG = logging.getLogger("avctl.commonroad")
+KS_STEER_MIN_SPEED_MPS = 0.5
+"""Below this speed a KS solution's kinematic steering angle divides by it instead [m/s]."""
+_VEHICLE_IDS = {name: vid for vid, name in VEHICLE_TYPES.items()}
 
 
 def _source(result: RunResult) -> Any:
@@ -124,12 +133,24 @@ def _box(ax: Any, x: float, y: float, psi: float, length: float, width: float, c
     ax.plot(outline[:, 0], outline[:, 1], color=color, alpha=alpha, lw=1.0, zorder=25)
 
 
+def declared(result: RunResult) -> tuple[str, str, str]:
+    """(vehicle type, vehicle model, cost function) a run's solution declares, as CommonRoad names
+    them (``[commonroad]``, resolved by the run)."""
+    c = result.config.get("commonroad", {})
+    vehicle = c.get("vehicle_type") or 2
+    return VEHICLE_TYPES[vehicle], c.get("vehicle_model", "ST"), c.get("cost_function", "JB1")
+
+
 def solution_states(result: RunResult) -> list[Any]:
     """The run's trajectory on the scenario's own time steps, from run time 0 to its end: the
     trace linearly interpolated (the states the goal was judged on, :class:`avctl.sim.loop.Referee`),
-    as :func:`~avctl.road.commonroad_scenario.solution_state` writes them."""
+    as :func:`~avctl.road.commonroad_scenario.solution_state` writes them for the declared vehicle
+    model: for KS, the steering angle that gives the yaw rate kinematically on the declared car's
+    wheelbase (``atan(l r / v)``), which the checker's kinematic model turns the car by."""
     from avctl.road.commonroad_scenario import solution_state
+    from avctl.vehicle.commonroad import wheelbase
 
+    vehicle, model, _ = declared(result)
     cr, problems, pid = _source(result)
     dt = float(cr.dt)
     step0 = int(getattr(problems.find_planning_problem_by_id(pid).initial_state, "time_step", 0) or 0)
@@ -142,7 +163,10 @@ def solution_states(result: RunResult) -> list[Any]:
     delta = np.interp(t, tr.t_s, tr.delta_rad)
     r = np.interp(t, tr.t_s, tr.r_rad_s)
     slip = np.interp(t, tr.t_s, np.arctan2(tr.vy_mps, tr.vx_mps))
-    return [solution_state(step0 + int(k), *(float(c[k]) for c in (x, y, psi, v, delta, r, slip))) for k in steps]
+    if model == "KS":
+        delta = np.arctan(wheelbase(_VEHICLE_IDS[vehicle]) * r / np.maximum(v, KS_STEER_MIN_SPEED_MPS))
+    return [solution_state(step0 + int(k), float(x[k]), float(y[k]), float(psi[k]), float(v[k]), float(delta[k]),
+                           float(r[k]), float(slip[k]), model) for k in steps]  # fmt: skip
 
 
 def write_solution(results: RunResult | list[RunResult], path: Path) -> Path | None:
@@ -164,14 +188,13 @@ def write_solution(results: RunResult | list[RunResult], path: Path) -> Path | N
     solutions = []
     for result in results:
         states = solution_states(result)
-        plant = result.config["run"]["plant"]
-        vehicle = VEHICLE_TYPES[result.config["plant"]["commonroad_vehicle"]] if plant != "avctl" else "BMW_320i"
+        vehicle, model, cost = declared(result)
         solutions.append(
             PlanningProblemSolution(
                 planning_problem_id=_source(result)[2],
-                vehicle_model=VehicleModel.ST,
+                vehicle_model=VehicleModel[model],
                 vehicle_type=VehicleType[vehicle],
-                cost_function=CostFunction.JB1,
+                cost_function=CostFunction[cost],
                 trajectory=Trajectory(states[0].time_step, states),
             )
         )
@@ -192,15 +215,45 @@ def write_traffic(result: RunResult, path: Path) -> Path:
     return path
 
 
-def judge_solution(result: RunResult, solution_xml: Path) -> tuple[bool, str, str]:
+@dataclass(frozen=True)
+class Verdict:
+    """CommonRoad's own verdict on a solution, and what it costs (:func:`judge_solution`)."""
+
+    valid: bool
+    """``valid_solution`` accepts it: the benchmark's acceptance test."""
+    reason: str
+    """Why not: the checker's exception class and message, or the first infeasible step ("" when valid)."""
+    impossible: str
+    """When not valid, why no solution of the file can be (:func:`_impossible`), or ""."""
+    feasible: bool | None
+    """The checker's feasibility test (``solution_feasible``) on every planning problem's trajectory,
+    also where another test failed first; None where the test itself failed, or where no solution
+    of the file can be valid."""
+    costs: dict[str, float]
+    """The solution's cost by ``commonroad_dc.costs`` for its own cost function and for TR1 (NaN
+    where the evaluator fails on the trajectory)."""
+    seconds: float
+    """The verdict's own wall time [s] (the feasibility test is most of it)."""
+
+    def metrics(self, cost_function: str) -> dict[str, Any]:
+        """The run's metrics of this verdict (``solution_valid``, ``solution_feasible``,
+        ``solution_cost``, ``cost_tr1``, ...)."""
+        out: dict[str, Any] = {"solution_valid": self.valid, "solution_invalid_reason": self.reason,
+                               "solution_feasible": self.feasible, "solution_cost": self.costs.get(cost_function),
+                               "cost_tr1": self.costs.get("TR1"), "verdict_s": self.seconds}  # fmt: skip
+        if self.impossible:
+            out["solution_impossible"] = self.impossible
+        return out
+
+
+def judge_solution(result: RunResult, solution_xml: Path) -> Verdict:
     """CommonRoad's own verdict on a written solution (``valid_solution`` of
     commonroad-drivability-checker, the benchmark's acceptance test: every planning problem solved,
     each goal reached, the start at the initial state, no collision with a road user or the road
-    boundary, every step feasible for the solution's vehicle model), against the scenario the run
-    read: (valid, the reason it is not: the checker's exception class and message, or the first
-    infeasible step; and when not, why no solution can be valid, if the file says so:
-    :func:`_impossible`). The checker runs in a forked child (:func:`avctl.forking.contained`): it
-    can die of a segmentation fault building the road boundary, which then raises ``ChildCrashed``."""
+    boundary, every step feasible for the solution's vehicle model) against the scenario the run
+    read, its feasibility test on its own, and its costs (:class:`Verdict`). The checker runs in a
+    forked child (:func:`avctl.forking.contained`): it can die of a segmentation fault building the
+    road boundary, which then raises ``ChildCrashed``."""
     from avctl.forking import ChildCrashed, contained
 
     try:
@@ -209,24 +262,62 @@ def judge_solution(result: RunResult, solution_xml: Path) -> tuple[bool, str, st
         raise ChildCrashed(f"CommonRoad's solution checker {exc}") from None
 
 
-def _judge(result: RunResult, solution_xml: Path) -> tuple[bool, str, str]:
+def _judge(result: RunResult, solution_xml: Path) -> Verdict:
     from commonroad.common.solution import CommonRoadSolutionReader
     from commonroad_dc.feasibility.solution_checker import SolutionCheckerException, valid_solution
 
+    t0 = time.perf_counter()
     cr, problems, _ = _source(result)
     solution = CommonRoadSolutionReader.open(str(solution_xml))
+    costs = solution_costs(cr, problems, solution, (declared(result)[2], "TR1"))
     try:
         valid, checked = valid_solution(cr, problems, solution)
     except SolutionCheckerException as exc:
         cause = f" ({type(exc.__cause__).__name__})" if exc.__cause__ is not None else ""
-        return False, f"{type(exc).__name__}: {' '.join(str(exc).split())}{cause}", _impossible(cr, problems, solution)
-    if valid:
-        return True, "", ""
-    for pid, (feasible, inputs, _) in checked.items():
-        if not feasible:
+        why = f"{type(exc).__name__}: {' '.join(str(exc).split())}{cause}"
+        impossible = _impossible(cr, problems, solution)
+        # Where no solution can be valid, its feasibility is moot (and a long stand costs the test
+        # a second a step: 196 s on ZAM_Loading_Bay).
+        feasible = None if impossible else _feasible(cr, problems, solution)
+        return Verdict(False, why, impossible, feasible, costs, time.perf_counter() - t0)
+    why = "" if valid else "Invalid: the checker gave no reason"
+    for pid, (ok, inputs, _) in checked.items():
+        if not ok:
             step = len(inputs.state_list) if inputs is not None else 0
-            return False, f"Infeasible: planning problem {pid} is not feasible for its vehicle model at step {step}", ""
-    return False, "Invalid: the checker gave no reason", ""
+            why = f"Infeasible: planning problem {pid} is not feasible for its vehicle model at step {step}"
+            break
+    feasible = all(ok for ok, _, _ in checked.values())
+    return Verdict(bool(valid), why, "", feasible, costs, time.perf_counter() - t0)
+
+
+def _feasible(cr: Any, problems: Any, solution: Any) -> bool | None:
+    """The checker's feasibility test of every planning problem's trajectory (None where it fails)."""
+    from commonroad_dc.feasibility.solution_checker import SolutionCheckerException, solution_feasible
+
+    try:
+        return all(ok for ok, _, _ in solution_feasible(solution, cr.dt, problems).values())
+    except SolutionCheckerException:  # the trajectory cannot be tested (as the checker itself raises)
+        return None
+
+
+def solution_costs(cr: Any, problems: Any, solution: Any, names: tuple[str, ...]) -> dict[str, float]:
+    """A solution's total cost by ``commonroad_dc.costs`` (the benchmark's ranking) for each cost
+    function of ``names`` (NaN where its evaluator fails on the trajectory, logged)."""
+    from commonroad.common.solution import CostFunction, VehicleType
+    from commonroad_dc.costs.evaluation import CostFunctionEvaluator
+
+    vehicle = VehicleType(int(solution.vehicle_ids[0][-1]))
+    out = {}
+    for name in dict.fromkeys(names):
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                cost = CostFunctionEvaluator(CostFunction[name], vehicle).evaluate_solution(cr, problems, solution)
+            out[name] = float(cost.total_costs)
+        except Exception as exc:  # noqa: BLE001 - the evaluator's failure on a trajectory: no cost, said so
+            LOG.warning("cost %s not evaluated: %s: %s", name, type(exc).__name__, str(exc)[:200])
+            out[name] = math.nan
+    return out
 
 
 def _impossible(cr: Any, problems: Any, solution: Any) -> str:

@@ -13,7 +13,11 @@ Read with ``commonroad-io``; the first planning problem poses the question:
   ``JOIN_DISTANCE_M`` off it first joins it along a tangent curve; a goal off every lanelet is
   left for along another, :func:`_to_goal`, unless it faces back), smoothed until its radius
   is nowhere below the car's turning radius (least smoothing first, up to ``SMOOTHING_MAX_M`` RMS);
-  what is still tighter is reported by the run (:meth:`avctl.road.path.Path.tighter_than`).
+  what is still tighter is reported by the run (:meth:`avctl.road.path.Path.tighter_than`). Then,
+  but for the lane planner, eased within its lanes (:func:`_eased`): where the centre line's
+  curvature steps (a junction's turn into a straight, a lanelet joint), the line the car drives
+  leaves it by up to a few decimetres, so that its curvature changes at half the rate and a car
+  whose steering is slow (the declared car's 0.4 rad/s) takes the turn at a driver's speed.
 * **Speed.** The goal's speed interval (its middle), else the speed that reaches the goal region
   at the middle of its time interval along the route (held after a launch from the initial speed
   at ``GOAL_LAUNCH_ACCEL_MPS2``; the controller's arrival cap does the timing), else the initial
@@ -49,7 +53,7 @@ import numpy as np
 
 from avctl.errors import ConfigError, ScenarioError
 from avctl.road.lanes import DEFAULT_LANE_WIDTH_M, LaneMap
-from avctl.road.path import Path
+from avctl.road.path import Path, eased_offsets, easing_stations, offset_path
 from avctl.road.profile import Profile
 from avctl.road.scenario import KPH, Scenario, StartState
 from avctl.road.traffic import Goal, RoadUser, Traffic
@@ -424,11 +428,14 @@ def _neighbours(network: Any, lanelet: Any, side: str) -> list[Any]:
     return out
 
 
-def _lane_map(network: Any, route_ids: list[int], path: Path) -> LaneMap:
+def _lane_map(network: Any, route_ids: list[int], path: Path, eased: tuple[np.ndarray, np.ndarray] | None = None
+              ) -> LaneMap:  # fmt: skip
     """The file's lanes along ``path`` (:class:`~avctl.road.lanes.LaneMap`): at each station the
     route's lanelet that runs under the path, its neighbours that run the same way (their centres
     and outer boundaries, projected on the path), the corridor never narrower than a lane around
-    the path itself (a start that joins the route, a goal off the lanelets)."""
+    the path itself (a start that joins the route, a goal off the lanelets). ``eased``: (stations,
+    offsets) by which ``path`` leaves its lanelets' centre line (:func:`_eased`): the own lane's
+    centre is the path there, the line the car drives in it."""
     stations = np.arange(0.0, path.length_m + LANE_STEP_M, LANE_STEP_M)
     half = 0.5 * DEFAULT_LANE_WIDTH_M
     geometry: dict[int, Any] = {}
@@ -462,6 +469,7 @@ def _lane_map(network: Any, route_ids: list[int], path: Path) -> LaneMap:
     n_left = max((len(r[1]) for r in routes), default=0)
     centres = np.full((n_right + 1 + n_left, stations.size), np.nan)
     left, right = np.full(stations.size, half), np.full(stations.size, -half)
+    own_left, own_right = left.copy(), right.copy()
     centres[n_right] = 0.0
     for j, s in enumerate(stations):
         best: tuple[float, Offsets, list[Offsets], list[Offsets]] | None = None
@@ -476,7 +484,8 @@ def _lane_map(network: Any, route_ids: list[int], path: Path) -> LaneMap:
         _, own, lefts, rights = best
         (cs, cd), (ls, ld), (rs, rd) = own
         centres[n_right, j] = float(np.interp(s, cs, cd))
-        left[j], right[j] = max(float(np.interp(s, ls, ld)), half), min(float(np.interp(s, rs, rd)), -half)
+        own_left[j], own_right[j] = float(np.interp(s, ls, ld)), float(np.interp(s, rs, rd))
+        left[j], right[j] = max(own_left[j], half), min(own_right[j], -half)
         for sign, chain in ((1, lefts), (-1, rights)):
             for k, (centre, lb, rb) in enumerate(chain):
                 ns, nd = centre
@@ -487,21 +496,59 @@ def _lane_map(network: Any, route_ids: list[int], path: Path) -> LaneMap:
                     left[j] = max(left[j], float(np.interp(s, *lb)))
                 else:
                     right[j] = min(right[j], float(np.interp(s, *rb)))
-    return LaneMap(stations, left, right, centres, n_right)
+    if eased is not None:
+        centres[n_right] += np.interp(stations, *eased)
+    return LaneMap(stations, left, right, centres, n_right, own_left, own_right)
+
+
+EASE_MARGIN_M = 0.3
+"""An eased line keeps the car's side this far inside its lane's boundaries [m] (and its front
+corners, which a turn swings out by ``l^2 / 2R``)."""
+
+
+def _eased(path: Path, lanes: LaneMap, half_width_m: float, front_m: float) -> tuple[Path, np.ndarray, np.ndarray]:
+    """The path eased within its own lane (:func:`avctl.road.path.eased_offsets`): (the eased path,
+    its stations, its offsets from ``path`` there). Held on the path where the lane leaves the car
+    no room, and over the first and last ``EASE_HELD_M`` (the start, the road's end)."""
+    s = lanes.s_m
+    grid = easing_stations(path)
+    kappa = np.abs(np.asarray(path.curvature_at(grid)))
+    swing = 0.5 * kappa * front_m**2
+    own_l = np.interp(grid, s, lanes.own_left_m if lanes.own_left_m is not None else lanes.left_m)
+    own_r = np.interp(grid, s, lanes.own_right_m if lanes.own_right_m is not None else lanes.right_m)
+    room_l = own_l - half_width_m - EASE_MARGIN_M - swing
+    room_r = -own_r - half_width_m - EASE_MARGIN_M - swing
+    ends = (grid < EASE_HELD_M) | (grid > path.length_m - EASE_HELD_M)
+    room_l[ends], room_r[ends] = 0.0, 0.0
+    d = eased_offsets(path, grid, room_l, room_r)
+    if np.max(np.abs(d), initial=0.0) < 0.01:
+        return path, grid, np.zeros_like(grid)
+    eased = offset_path(path, grid, d)
+    x, y = eased.points  # each station's offset, at the eased path's own arc length there
+    return eased, _arc_lengths(np.column_stack([x, y])), d
+
+
+EASE_HELD_M = 8.0
+"""The eased line keeps to the path over its first and last this many metres [m]."""
 
 
 def solution_state(
     k: int, x: float, y: float, psi: float, v: float, steering_rad: float = 0.0, yaw_rate: float = 0.0,
-    slip: float = 0.0,
+    slip: float = 0.0, model: str = "ST",
 ) -> Any:  # fmt: skip
     """The car's state at the scenario's time step ``k`` as the solution writes it and the goal
-    judges it: a state of CommonRoad's single-track model (ST, the dynamic bicycle: its reference
-    point the centre of gravity), position [m], heading [rad], speed [m/s], road-wheel angle
-    [rad], yaw rate [rad/s] and side slip [rad]. A dynamic car's states are not those of the
-    kinematic model (KS): its side slip and a start's yaw rate and slip angle have no kinematic
-    explanation, and CommonRoad's checker finds them infeasible by more than its 2 cm."""
-    from commonroad.scenario.state import STState
+    judges it: by default a state of CommonRoad's single-track model (ST, the dynamic bicycle: its
+    reference point the centre of gravity), position [m], heading [rad], speed [m/s], road-wheel
+    angle [rad], yaw rate [rad/s] and side slip [rad]; with ``model="KS"`` one of the kinematic
+    model (position, heading, speed and ``steering_rad``, at the same reference point, CommonRoad's
+    convention for every model). A dynamic car's states are not those of the kinematic model: its
+    side slip and a start's yaw rate and slip angle have no kinematic explanation, and CommonRoad's
+    checker may find them infeasible by more than its 2 cm."""
+    from commonroad.scenario.state import KSState, STState
 
+    if model == "KS":
+        return KSState(position=np.array([x, y]), steering_angle=steering_rad, velocity=v, orientation=psi,
+                       time_step=int(k))  # fmt: skip
     return STState(
         position=np.array([x, y]), steering_angle=steering_rad, velocity=v, orientation=psi, yaw_rate=yaw_rate,
         slip_angle=slip, time_step=int(k),
@@ -889,12 +936,17 @@ def load_commonroad(
     speed_kph: float | None = None,
     problem_id: int | None = None,
     others: tuple[Any, ...] = (),
+    car_width_m: float = 1.85,
+    car_front_m: float = 2.1,
+    ease: bool = True,
 ) -> Scenario:
     """A :class:`~avctl.road.scenario.Scenario` from a CommonRoad file (see the module doc) for one
     of its planning problems (``problem_id``; default the first); ``turning_radius_m`` is the
     controller's car's (the smoothing's target) [m], ``speed_kph`` overrides the reference speed,
     ``others`` are dynamic obstacles beside the file's own (the solutions of its other planning
-    problems, driven before this one)."""
+    problems, driven before this one); ``car_width_m`` and ``car_front_m`` (the car's front end
+    ahead of its reference point) [m] bound the eased line within the lanes (:func:`_eased`; off
+    with ``ease=False``: the route's centre line as mapped)."""
     file = FsPath(file)
     cr, problems = _open(file)
     if not problems.planning_problem_dict:
@@ -919,6 +971,10 @@ def load_commonroad(
             LOG.info("the goal lies off every lanelet: the path leaves the route for it")
             points = leg
     path = _smoothed_path(points, turning_radius_m, file)
+    lanes = _lane_map(network, route_ids, path)
+    if ease:
+        path, on, eased = _eased(path, lanes, 0.5 * car_width_m, car_front_m)
+        lanes = _lane_map(network, route_ids, path, (on, eased))
     entry = _region_entry_s(problem.goal, path)
     speed, why = _reference_speed(network, route_ids, path, start, goal, speed_kph, entry)
     if goal.centre_xy is not None:
@@ -948,7 +1004,7 @@ def load_commonroad(
         traffic=traffic,
         goal=goal,
         road_end_s=path.length_m,
-        lanes=_lane_map(network, route_ids, path),
+        lanes=lanes,
         speed_limit_mps=_limits(network, route_ids, path),
         options_used=("speed_kph",),
         source=(cr, problems, problem.planning_problem_id),

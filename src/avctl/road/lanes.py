@@ -34,6 +34,10 @@ class LaneMap:
     """Lane centres (lanes x stations) [m]; NaN where the lane is not there."""
     own: int
     """The row of the path's own lane in ``centres_m``."""
+    own_left_m: np.ndarray | None = None
+    """The own lane's left boundary at each station [m] (None: the corridor's)."""
+    own_right_m: np.ndarray | None = None
+    """The own lane's right boundary at each station [m] (None: the corridor's)."""
 
     @staticmethod
     def single(length_m: float, width_m: float = DEFAULT_LANE_WIDTH_M, step_m: float = 1.0) -> LaneMap:

@@ -438,12 +438,14 @@ def load_scenario(
     car: CarShape | None = None,
     turning_radius_m: float = 4.2,
     others: tuple[Any, ...] = (),
+    ease: bool = True,
 ) -> Scenario:
     """A built-in scenario by name or a scenario TOML or CommonRoad file by path, with ``opts``
     applied; ``car``: the outline of the car under test (ISO 3888's gates and line are laid for
     it; the paper's sedan by default); ``turning_radius_m``: the controller's car's, which a
     CommonRoad route is smoothed to; ``others``: more road users of a CommonRoad file (dynamic
-    obstacles: its other planning problems' cars)."""
+    obstacles: its other planning problems' cars); ``ease``: a CommonRoad route's sharp turns eased
+    within its lanes (off: the lanes' centre line, as mapped)."""
     opts = opts or ScenarioOptions()
     car = car or CarShape.of(load_vehicle())
     if name_or_file in BUILTINS:
@@ -453,7 +455,8 @@ def load_scenario(
     elif name_or_file.endswith((".xml", ".pb")):
         from avctl.road.commonroad_scenario import load_commonroad
 
-        scenario = load_commonroad(name_or_file, turning_radius_m, opts.speed_kph, opts.planning_problem, others)
+        scenario = load_commonroad(name_or_file, turning_radius_m, opts.speed_kph, opts.planning_problem, others,
+                                   car.width_m, car.front_m, ease)  # fmt: skip
     else:
         raise ScenarioError(
             f"unknown scenario {name_or_file!r}: give a built-in name ({', '.join(BUILTINS)}), a .toml file or a "

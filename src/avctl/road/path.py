@@ -225,6 +225,56 @@ def _project_many(table_s, xs, ys, hs, lo, hi, px, py):  # type: ignore[no-untyp
     return s, d, h
 
 
+def easing_stations(path: Path, step_m: float = 0.5) -> np.ndarray:
+    """The stations :func:`eased_offsets` works on: ``step_m`` apart along ``path`` [m]."""
+    return np.arange(0.0, path.length_m + 0.5 * step_m, step_m)
+
+
+def eased_offsets(
+    path: Path, s: np.ndarray, room_left: np.ndarray, room_right: np.ndarray, weight: float = 1e-3
+) -> np.ndarray:
+    """Offsets ``d(s)`` from ``path`` (positive to the left) [m] that ease its sharp curvature
+    changes: the least ``sum (dk/ds)^2 + weight d^2`` of the offset line's curvature
+    ``k + k^2 d + d''`` (to first order in ``d``), on the even stations ``s``
+    (:func:`easing_stations`), with ``d`` within ``room_left`` and ``-room_right`` there (<= 0:
+    none, the line held on the path). A car whose steering is slow takes a turn's entry and exit
+    along such a line, within its lane, instead of the lane's centre line with its curvature
+    stepping at every lanelet joint. ``weight`` [1/m^6] sets how sharp a change must be to be
+    worth an offset: the curvature of a road's gentle bends is left as it is. Solved as sparse
+    least squares, the room enforced by re-weighting the offsets that exceed it."""
+    from scipy.sparse import diags, eye
+    from scipy.sparse.linalg import spsolve
+
+    n = s.size
+    if n < 5:
+        return np.zeros(n)
+    step = float(s[1] - s[0])
+    k = np.asarray(path.curvature_at(s))
+    d2 = diags([1.0, -2.0, 1.0], [0, 1, 2], shape=(n - 2, n)) / step**2  # d'' at stations 1..n-2
+    inner = diags(k[1:-1] ** 2, 1, shape=(n - 2, n)) + d2  # the offset's share of the curvature
+    d1 = diags([-1.0, 1.0], [0, 1], shape=(n - 3, n - 2)) / step
+    m = (d1 @ inner).tocsr()
+    c = d1 @ k[1:-1]
+    lo, hi = -np.maximum(room_right, 0.0), np.maximum(room_left, 0.0)
+    w = np.where((hi - lo) < 1e-3, 1e9, 1.0)  # no room: held on the path
+    mtm, rhs = (m.T @ m).tocsc(), -(m.T @ c)
+    d = np.zeros(n)
+    for _ in range(12):
+        d = spsolve(mtm + weight * diags(w) + 1e-12 * eye(n), rhs)
+        over = (d > hi + 1e-3) | (d < lo - 1e-3)
+        if not over.any():
+            break
+        w = np.where(over, w * 10.0, w)
+    return np.asarray(d)  # (not clipped: a clip's kink is a curvature spike; the room is kept within a mm)
+
+
+def offset_path(path: Path, s: np.ndarray, d: np.ndarray) -> Path:
+    """The path ``d(s)`` to the left of ``path`` (``s`` stations along it) [m]."""
+    x, y = path.position(s)
+    h = path.heading_at(s)
+    return Path(x - d * np.sin(h), y + d * np.cos(h))
+
+
 def from_curvature(segments: list[tuple[float, float, float]], step_m: float = 0.25) -> Path:
     """A path from the origin heading +X through segments ``(length [m], curvature at start, at
     end [1/m])``, curvature linear along each (clothoids, arcs, straights)."""

@@ -62,6 +62,12 @@ class PlanningSettings:
     acceleration together (the friction circle) [-]: the speed planner's reserve."""
     steer_rate_share: float = 0.8
     """Share of the nominal car's steering rate the curvature's rate of change may ask of it [-]."""
+    steer_rate_window_s: float = 0.3
+    """The curvature's rate of change is judged over this long [s]: its change over the window
+    within the rate times the window (one step: the rate at every step). The controller previews
+    the plan (the MPC's 0.9 s) and spreads a quintic's brief peak of curvature rate at its ends;
+    measured, at the BMW 320i's 0.4 rad/s a step's window left no way past the parked car on
+    ZAM_Tutorial_Urban (the car stood behind it), 0.3 s passed it steering at 0.38 rad/s."""
     clearance_m: float = 0.1
     """Every road user's footprint grows by this on each side in the collision test [m]: the
     tracking error (2-5 cm after settling). The car's own footprint is already the union of its
@@ -118,7 +124,7 @@ class PlanningSettings:
         check_positive(
             self, "replan_s", "budget_s", "horizon_s", "step_s", "lateral_min_m", "accel_max_mps2",
             "decel_max_mps2", "emergency_decel_mps2", "jerk_max_mps3", "throttle_jerk_max_mps3",
-            "lateral_accel_max_mps2",
+            "lateral_accel_max_mps2", "steer_rate_window_s",
             "max_collision_checks",
         )  # fmt: skip
         check_nonnegative(

@@ -17,6 +17,7 @@ Sections (each a table in a ``--config`` file, each key settable by ``--set sect
     [planner]  PlannerSettings: the speed planner (eq. 12)
     [planning] PlanningSettings: the re-planning and the sampling planner
     [traffic]  TrafficSettings: the other road users, recorded or co-simulated in SUMO
+    [commonroad] CommonRoadSettings: the car, vehicle model and cost function a solution declares
     [sim]      SimSettings: controller sample time and the run's failure bounds
     [baseline] settings of the classical peers (pure pursuit, Stanley, LQR)
 
@@ -43,6 +44,7 @@ from avctl.config import (
 from avctl.errors import ConfigError
 from avctl.plugins import is_plugin_spec
 from avctl.road.scenario import ScenarioOptions
+from avctl.settings.commonroad import VEHICLE_TYPES, CommonRoadSettings
 from avctl.settings.control import (
     BaselineSettings,
     FollowSettings,
@@ -167,6 +169,7 @@ class RunConfig:
     planner: PlannerSettings = field(default_factory=PlannerSettings)
     planning: PlanningSettings = field(default_factory=PlanningSettings)
     traffic: TrafficSettings = field(default_factory=TrafficSettings)
+    commonroad: CommonRoadSettings = field(default_factory=CommonRoadSettings)
     sim: SimSettings = field(default_factory=SimSettings)
     baseline: BaselineSettings = field(default_factory=BaselineSettings)
     nominal: NominalModel = field(default_factory=NominalModel)
@@ -193,6 +196,7 @@ SECTIONS: dict[str, type] = {
     "planner": PlannerSettings,
     "planning": PlanningSettings,
     "traffic": TrafficSettings,
+    "commonroad": CommonRoadSettings,
     "sim": SimSettings,
     "baseline": BaselineSettings,
 }
@@ -293,3 +297,56 @@ def load_run_config(
             data = merge(read_toml(preset), data)
             sources.insert(0, preset.name)
     return build_config(data, " + ".join(sources) or "defaults", scenario_name)
+
+
+def declared_vehicle(cfg: RunConfig) -> int:
+    """The id of the car a run's solution names (``commonroad.vehicle_type``, 0 resolved)."""
+    if cfg.commonroad.vehicle_type:
+        return cfg.commonroad.vehicle_type
+    return cfg.plant.commonroad_vehicle if cfg.run.plant != "avctl" else 2
+
+
+def within_declared(cfg: RunConfig) -> RunConfig:
+    """``cfg`` for a CommonRoad run: the declared car resolved, and the controller's car (steering
+    angle and rate), the planner's and the pedal logic's accelerations and decelerations at most
+    ``commonroad.limit_share`` of that car's (unless ``commonroad.keep_declared_limits`` is off).
+    The planner also keeps to its top speed and to its acceleration bound falling with speed
+    (:func:`avctl.control.factory.car_model`)."""
+    from avctl.vehicle.commonroad import declared_limits
+
+    vehicle = declared_vehicle(cfg)
+    if not cfg.commonroad.keep_declared_limits:
+        return replace(cfg, commonroad=replace(cfg.commonroad, vehicle_type=vehicle))
+    lim = declared_limits(vehicle).scaled(cfg.commonroad.limit_share)
+    car = cfg.nominal.vehicle
+    car = replace(
+        car,
+        steer_max_rad=min(car.steer_max_rad, lim.steer_max_rad),
+        steer_rate_max_rad_s=min(car.steer_rate_max_rad_s, lim.steer_rate_max_rad_s),
+    )
+    pl, pid = cfg.planning, cfg.pid
+    return replace(
+        cfg,
+        commonroad=replace(cfg.commonroad, vehicle_type=vehicle),
+        nominal=replace(cfg.nominal, vehicle=car),
+        planning=replace(
+            pl,
+            accel_max_mps2=min(pl.accel_max_mps2, lim.accel_max_mps2),
+            decel_max_mps2=min(pl.decel_max_mps2, lim.accel_max_mps2),
+            emergency_decel_mps2=min(pl.emergency_decel_mps2, lim.accel_max_mps2),
+        ),
+        pid=replace(
+            pid,
+            accel_max_mps2=min(pid.accel_max_mps2, lim.accel_max_mps2),
+            decel_max_mps2=min(pid.decel_max_mps2, lim.accel_max_mps2),
+            emergency_decel_mps2=min(pid.emergency_decel_mps2, lim.accel_max_mps2),
+        ),
+    )
+
+
+def declared_metrics(cfg: RunConfig) -> dict[str, str]:
+    """What a CommonRoad run's solution declares, as its metrics say it (``solution_vehicle``,
+    ``solution_vehicle_model``, ``solution_cost_function``)."""
+    return {"solution_vehicle": VEHICLE_TYPES[declared_vehicle(cfg)],
+            "solution_vehicle_model": cfg.commonroad.vehicle_model,
+            "solution_cost_function": cfg.commonroad.cost_function}  # fmt: skip

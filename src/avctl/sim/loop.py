@@ -25,7 +25,7 @@ from avctl.road.library import CarShape, load_scenario
 from avctl.road.path import Projection
 from avctl.road.scenario import Scenario
 from avctl.road.traffic import Goal
-from avctl.settings.run import RunConfig, load_run_config
+from avctl.settings.run import RunConfig, declared_metrics, load_run_config, within_declared
 from avctl.sim.metrics import compute_metrics
 from avctl.sim.replanning import Replanner
 from avctl.sim.result import RunResult
@@ -311,6 +311,8 @@ def simulate(scenario: Scenario, cfg: RunConfig, controller: Any = None, planner
     The planner plans every ``planning.replan_s`` (:class:`avctl.sim.replanning.Replanner`); a
     controller with ``follow(plan)`` tracks the latest plan, and the errors in the trace are
     against the path it tracks (``route_lateral_m``: the offset from the route's centre line)."""
+    if scenario.source is not None:  # a CommonRoad file: within the limits of the car its solution names
+        cfg = within_declared(cfg)
     ts = cfg.sim.sample_time_s
     car = cfg.vehicle
     front = car.cg_to_front_axle_m + car.front_overhang_m
@@ -324,6 +326,8 @@ def simulate(scenario: Scenario, cfg: RunConfig, controller: Any = None, planner
         if cosim is not None:
             cosim.close()
     result.metrics.update(traffic_facts)
+    if scenario.source is not None:
+        result.metrics.update(declared_metrics(cfg))
     if cosim is not None:
         result.metrics.update(cosim.metrics())
         result.extras["scenario"] = with_simulated_traffic(scenario, cosim)
@@ -436,4 +440,7 @@ def scenario_for(name_or_file: str, cfg: RunConfig, others: tuple[Any, ...] = ()
     CommonRoad file, see :func:`avctl.road.library.load_scenario`)."""
     car = cfg.nominal.vehicle
     turning_radius = car.wheelbase_m / math.tan(car.steer_max_rad)
-    return load_scenario(name_or_file, cfg.scenario, CarShape.of(cfg.vehicle), turning_radius, others)
+    # The lane planner drives the lanes' centre line as mapped; a planner of its own line plans it
+    # from the route's sharp turns eased within the lanes.
+    ease = cfg.run.planner != "lane"
+    return load_scenario(name_or_file, cfg.scenario, CarShape.of(cfg.vehicle), turning_radius, others, ease)

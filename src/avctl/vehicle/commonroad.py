@@ -183,6 +183,51 @@ def outline(vehicle_id: int = 2) -> tuple[float, float]:
     return float(p.l), float(p.w)
 
 
+def wheelbase(vehicle_id: int = 2) -> float:
+    """The wheelbase of CommonRoad's car ``vehicle_id`` [m]."""
+    p = _sheet(vehicle_id)
+    return float(p.a + p.b)
+
+
+@dataclasses.dataclass(frozen=True)
+class DeclaredLimits:
+    """What CommonRoad's car ``vehicle_id`` can do by its data sheet: the bounds its vehicle models
+    clip their inputs and states to, which the solution checker's feasibility test reconstructs a
+    solution's inputs within (``commonroad_dc.feasibility``)."""
+
+    steer_max_rad: float
+    """Road-wheel angle bound [rad]."""
+    steer_rate_max_rad_s: float
+    """Steering-angle rate bound [rad/s] (0.4 for each of the three cars)."""
+    accel_max_mps2: float
+    """Acceleration and deceleration bound [m/s^2]."""
+    accel_switch_mps: float
+    """Above this speed the positive acceleration bound falls as ``accel_max v_switch / v``: the
+    engine's power [m/s]."""
+    speed_max_mps: float
+    """Top speed [m/s]."""
+
+    def scaled(self, share: float) -> DeclaredLimits:
+        """The bounds times ``share`` (the speed where the acceleration bound starts to fall kept)."""
+        return dataclasses.replace(
+            self, steer_max_rad=self.steer_max_rad * share, steer_rate_max_rad_s=self.steer_rate_max_rad_s * share,
+            accel_max_mps2=self.accel_max_mps2 * share, speed_max_mps=self.speed_max_mps * share,
+        )  # fmt: skip
+
+    def accel_bound_mps2(self, speed_mps: np.ndarray | float) -> np.ndarray:
+        """The positive acceleration bound at ``speed_mps`` [m/s^2] (vehiclemodels' acceleration
+        constraint)."""
+        v = np.maximum(np.asarray(speed_mps, dtype=float), self.accel_switch_mps)
+        return self.accel_max_mps2 * self.accel_switch_mps / v
+
+
+def declared_limits(vehicle_id: int = 2) -> DeclaredLimits:
+    """The data sheet's bounds of CommonRoad's car ``vehicle_id`` (:class:`DeclaredLimits`)."""
+    p = _sheet(vehicle_id)
+    return DeclaredLimits(float(p.steering.max), float(p.steering.v_max), float(p.longitudinal.a_max),
+                          float(p.longitudinal.v_switch), float(p.longitudinal.v_max))  # fmt: skip
+
+
 def controller_view(car: VehicleParams, vehicle_id: int = 2) -> VehicleParams:
     """Our vehicle parameters with the CommonRoad car's mass, inertia, geometry and steering limits:
     what the controllers know of the car they drive (its data sheet)."""
