@@ -51,6 +51,29 @@ def car_obstacle(oid, x0, speed, dt=0.1, steps=300, static=False, brake_at_s=Non
     return DynamicObstacle(oid, ObstacleType.CAR, shape, init, TrajectoryPrediction(Trajectory(1, states), shape))
 
 
+def odd_recording(oid, x0, speed, kind, y=0.0, dt=0.1, steps=100):
+    """A car at ``speed`` along +x from x0 whose recording is one that files have: ``"repeats"`` its
+    initial time step (the prediction starts there), lists its states ``"unsorted"``, or is a
+    ``"single"`` state (no prediction)."""
+    from commonroad.geometry.shape import Rectangle
+    from commonroad.prediction.prediction import TrajectoryPrediction
+    from commonroad.scenario.obstacle import DynamicObstacle, ObstacleType
+    from commonroad.scenario.state import InitialState, KSState
+    from commonroad.scenario.trajectory import Trajectory
+
+    shape = Rectangle(4.5, 1.8)
+    init = InitialState(time_step=0, position=np.array([x0, y]), orientation=0.0, velocity=speed, yaw_rate=0.0,
+                        slip_angle=0.0)  # fmt: skip
+    if kind == "single":
+        return DynamicObstacle(oid, ObstacleType.CAR, shape, init, None)
+    first = 0 if kind == "repeats" else 1
+    states = [KSState(time_step=k, position=np.array([x0 + speed * dt * k, y]), orientation=0.0, velocity=speed,
+                      steering_angle=0.0) for k in range(first, steps)]  # fmt: skip
+    if kind == "unsorted":
+        states[3], states[5] = states[5], states[3]
+    return DynamicObstacle(oid, ObstacleType.CAR, shape, init, TrajectoryPrediction(Trajectory(first, states), shape))
+
+
 def _write(path, sc, problems) -> str:
     from commonroad.common.file_writer import CommonRoadFileWriter, OverwriteExistingFile
     from commonroad.common.util import FileFormat
@@ -147,9 +170,10 @@ class Problem:
     goal_speed: tuple[float, float] | None = None
 
 
-def write_road(path, lanes=1, length=300.0, dt=0.1, obstacles=(), problems=(Problem(),), width=3.5):
+def write_road(path, lanes=1, length=300.0, dt=0.1, obstacles=(), problems=(Problem(),), width=3.5, limit_mps=None):
     """A straight road along +x of ``lanes`` parallel lanes ``width`` apart (lane 0 centred on
-    y = 0, the others to its left, each the adjacent of the next, all driven the same way)."""
+    y = 0, the others to its left, each the adjacent of the next, all driven the same way), with a
+    MAX_SPEED sign of ``limit_mps`` on every lane when given."""
     from commonroad.planning.goal import GoalRegion
     from commonroad.planning.planning_problem import PlanningProblem, PlanningProblemSet
     from commonroad.scenario.scenario import Scenario, ScenarioID
@@ -165,6 +189,12 @@ def write_road(path, lanes=1, length=300.0, dt=0.1, obstacles=(), problems=(Prob
             neighbours.update(adjacent_left=100 + i + 1, adjacent_left_same_direction=True)
         centre = np.stack([x, np.full_like(x, i * width)], 1)
         sc.lanelet_network.add_lanelet(lanelet(centre, width, 100 + i, **neighbours))
+    if limit_mps is not None:
+        from commonroad.scenario.traffic_sign import TrafficSign, TrafficSignElement, TrafficSignIDGermany
+
+        element = TrafficSignElement(TrafficSignIDGermany.MAX_SPEED, [f"{limit_mps:g}"])
+        ids = {100 + i for i in range(lanes)}
+        sc.lanelet_network.add_traffic_sign(TrafficSign(10, [element], ids, np.array([0.0, -width])), ids)
     for o in obstacles:
         sc.add_objects(o)
     pps = []

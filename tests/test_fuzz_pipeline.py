@@ -3,10 +3,13 @@ through ``avctl run`` with its solution and CommonRoad's verdict, and one in twe
 the scenario figure and the animation as well.
 
 The invariant (docs/cli.md): exit 0, or 2 with one line on stderr naming what is wrong; never an
-internal error (exit 1) or a traceback. The generated roads are straight or curved, of 1-3 lanes
-with or without adjacency; with parked and driving cars and speed signs; goals of every kind (time
-alone, a box, an orientation, a speed, the start already inside); scenario steps of 0.02-0.5 s;
-one or two planning problems; starts on and off the map.
+internal error (exit 1) or a traceback; and, for cars that start on their lane on files of time
+steps up to 0.25 s, a solution CommonRoad's feasibility test accepts (the declared car's limits).
+The generated roads are straight or curved, of 1-3 lanes with or without adjacency; with parked and
+driving cars and speed signs, the driving cars' recordings of every kind files have (a prediction
+that repeats the initial step, states out of order, none at all); goals of every kind (time alone,
+a box, an orientation, a speed, the start already inside); scenario steps of 0.02-0.5 s; one or two
+planning problems; starts on and off the map.
 
 A few cases in the default run, 200 with ``-m slow``; the same with ``--traffic sumo`` (4, and 30
 with ``-m slow``; 100 ran clean when it came in). Every failing example found is kept below as a
@@ -17,6 +20,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import json
 import math
 import tempfile
 import warnings
@@ -41,6 +45,9 @@ SLOW = settings(
     max_examples=200 // SLOW_PARTS, deadline=None, suppress_health_check=list(HealthCheck), derandomize=True
 )
 GOAL_KINDS = ("time", "box", "orientation", "speed", "inside")
+RECORDINGS = ("steps", "repeats", "unsorted", "single")
+"""How a driving car's recording is written: one state a step after its initial one; a prediction
+that starts at the initial state's step (repeating it); its states out of order; no prediction."""
 
 
 @dataclass(frozen=True)
@@ -64,7 +71,7 @@ class Case:
     width_m: float
     adjacent: bool
     dt_s: float
-    cars: tuple[tuple[float, int, float, bool], ...]  # (s fraction, lane, speed, parked)
+    cars: tuple[tuple[float, int, float, bool, str], ...]  # (s fraction, lane, speed, parked, recording)
     sign_kph: float | None
     starts: tuple[Start, ...] = field(default=())
     drawn: bool = True
@@ -101,9 +108,10 @@ def cases(draw):  # type: ignore[no-untyped-def]
     dt = draw(st.one_of(st.sampled_from([0.02, 0.04, 0.05, 0.1, 0.2, 0.25, 0.5]), st.floats(0.02, 0.5)))
     n_cars = draw(st.integers(0, 3))
     cars = tuple(
-        (draw(st.floats(0.0, 1.0)), draw(st.integers(0, lanes - 1)), draw(st.floats(0.0, 20.0)), draw(st.booleans()))
+        (draw(st.floats(0.0, 1.0)), draw(st.integers(0, lanes - 1)), draw(st.floats(0.0, 20.0)), draw(st.booleans()),
+         draw(st.sampled_from(RECORDINGS)))
         for _ in range(n_cars)
-    )
+    )  # fmt: skip
     starts = []
     for _ in range(draw(st.integers(1, 2))):
         # Short runs: CommonRoad's feasibility check takes ~50 ms a state (225 states for 4.5 s at
@@ -163,7 +171,7 @@ def write_case(path: Path, case: Case) -> str:
         sc.lanelet_network.add_traffic_sign(TrafficSign(50, [element], {100}, xy), {100})
     steps = max(2, min(400, int(6.0 / case.dt_s)))  # the cars' recordings: 6 s, held beyond
     shape = Rectangle(4.5, 1.8)
-    for j, (frac, lane, speed, parked) in enumerate(case.cars):
+    for j, (frac, lane, speed, parked, recording) in enumerate(case.cars):
         s0 = frac * case.length_m
         xy, psi = pose(case, s0, lane)
         init = InitialState(time_step=0, position=xy, orientation=psi, velocity=0.0 if parked else speed,
@@ -171,11 +179,17 @@ def write_case(path: Path, case: Case) -> str:
         if parked:
             sc.add_objects(StaticObstacle(200 + j, ObstacleType.PARKED_VEHICLE, shape, init))
             continue
+        if recording == "single":
+            sc.add_objects(DynamicObstacle(200 + j, ObstacleType.CAR, shape, init, None))
+            continue
+        first = 0 if recording == "repeats" else 1
         states = []
-        for k in range(1, steps):
+        for k in range(first, steps):
             p, h = pose(case, s0 + speed * k * case.dt_s, lane)
             states.append(KSState(time_step=k, position=p, orientation=h, velocity=speed, steering_angle=0.0))
-        prediction = TrajectoryPrediction(Trajectory(1, states), shape)
+        if recording == "unsorted" and len(states) > 3:
+            states[1], states[-1] = states[-1], states[1]
+        prediction = TrajectoryPrediction(Trajectory(first, states), shape)
         sc.add_objects(DynamicObstacle(200 + j, ObstacleType.CAR, shape, init, prediction))
     problems = []
     for i, start in enumerate(case.starts):
@@ -213,7 +227,16 @@ def check_run(case: Case, *extra: str) -> None:
             errors = [line for line in text.splitlines() if line.startswith("avctl: error:")]
             assert len(errors) == 1, (case, text)
         else:
-            assert (Path(tmp) / "out" / "metrics.json").is_file(), case
+            metrics = json.loads((Path(tmp) / "out" / "metrics.json").read_text())
+            # Whatever else the checker says of it, the solution is one the declared car can drive,
+            # for cars that start on their lane (one 15-25 m off the road joins it at the friction
+            # limit, where our plant and the declared car's linear-tyre model part) on a file's time
+            # step of 0.25 s at most (the checker simulates each step at a constant acceleration and
+            # steering rate: within its 2 cm, a 0.5 s step leaves a speed profile 4 m/s^3 of jerk,
+            # less than the pedals' lags give: measured, braking from 8 m/s missed by 2.1 cm).
+            on_road = all(abs(start.off_map_m) <= 1.0 for start in case.starts)
+            if on_road and case.dt_s <= 0.25:
+                assert metrics.get("solution_feasible") is not False, (case, metrics.get("solution_invalid_reason"))
 
 
 @given(cases())

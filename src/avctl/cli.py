@@ -214,7 +214,9 @@ def _run_one(cfg: RunConfig, scenario: str, out: Path, figures: bool, animate: b
             result.save(d)  # the data first: a failed figure must not lose it
         if _is_commonroad(scenario):
             for result, d in zip(results, dirs, strict=True):
-                if result.metrics.get("traffic") == "sumo":
+                if cfg.traffic.mode == "sumo":  # as simulated, or as recorded where SUMO fell back
+                    simulated = result.metrics.get("traffic") == "sumo"
+                    result.metrics["traffic_xml"] = "simulated" if simulated else "recorded"
                     _optional(result, d, "traffic.xml", partial(write_traffic, result, d / "traffic.xml"))
             _solution_and_verdict(results, dirs, out)
         for result, d in zip(results, dirs, strict=True):
@@ -335,7 +337,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     if len(results) > 1:
         what = f"problem-ID/ for each of {len(results)} planning problems ({what}), solution.xml, metrics.json"
     elif _is_commonroad(args.scenario):
-        what += ", solution.xml" + (", traffic.xml" if results[0].metrics.get("traffic") == "sumo" else "")
+        what += ", solution.xml" + (", traffic.xml" if cfg.traffic.mode == "sumo" else "")
     print(f"wrote {out}/ ({what})")
     return 0
 

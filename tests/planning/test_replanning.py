@@ -68,3 +68,19 @@ def test_a_failing_planner_leaves_the_last_plan_then_a_stop_and_says_so(tmp_path
     # The first plan, 5 s long, is driven while it lasts; then the car brakes to a stop.
     assert tr[(tr.t_s > 2.0) & (tr.t_s < 4.5)].vx_mps.mean() == pytest.approx(8.0, abs=0.2)
     assert tr.vx_mps.iloc[-1] < 0.5
+
+
+def test_a_built_in_planner_whose_construction_raises_is_contained(monkeypatch):
+    # A third-party planner that asserts in its constructor (commonroad-reactive-planner's time
+    # sampling did, on a file of 0.25 s steps): the run brakes along the route and says why.
+    from avctl.control import factory
+
+    def broken(scenario, cfg):  # type: ignore[no-untyped-def]
+        raise AssertionError("<TimeSampling: lower bound too small>")
+
+    monkeypatch.setitem(factory.PLANNERS, "frenet", broken)
+    r = run("straight", "e-mpc", None, [*ON, "run.planner=frenet"])
+    m = r.metrics
+    assert m["plan_failures"] == m["plans"] > 1
+    assert "could not be built (AssertionError: <TimeSampling: lower bound too small>)" in m["plan_failure_first"]
+    assert r.trace.vx_mps.iloc[-1] < 0.1  # braked to a stop along the route

@@ -273,3 +273,23 @@ def test_the_collision_judge_finds_what_asking_every_obstacle_finds(stem):
                 assert (got is None) == (not want) and (got is None or got.id in want), (t, px, py)
                 hits += bool(want)
     assert hits > 20  # the cars placed did touch road users
+
+
+@pytest.mark.parametrize("traffic", ["recorded", "sumo"])
+def test_recordings_that_repeat_their_first_step_or_are_unsorted_or_single_are_read(tmp_path, traffic):
+    if traffic == "sumo":
+        pytest.importorskip("commonroad_sumo")
+    from tests.commonroad_files import Problem, odd_recording, write_road
+
+    users = [odd_recording(60, 30.0, 8.0, "repeats", y=3.5), odd_recording(61, 60.0, 5.0, "unsorted", y=3.5),
+             odd_recording(62, 90.0, 0.0, "single", y=7.0)]  # fmt: skip
+    file = write_road(tmp_path / "odd.xml", lanes=3, obstacles=users,
+                      problems=[Problem(x=5.0, speed=10.0, goal_steps=(0, 200), goal_x=120.0)])  # fmt: skip
+    import json
+
+    from avctl.cli import main
+
+    out = tmp_path / "out"
+    assert main(["run", file, "--out", str(out), "--no-figures", "--traffic", traffic]) == 0
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["goal_reached"] is True and m["solution_valid"] is True, m["solution_invalid_reason"]

@@ -74,3 +74,18 @@ def test_the_traffic_snapshot_is_every_users_own_state(dt, live):
         u.x_m[:] = 42.0
         t = float(u.t_s[-1])
         assert any(s[0] == 42.0 for v, s in traffic.at(t) if v is u) or u.state(t) is None
+
+
+def test_a_recording_that_repeats_a_time_or_lists_it_out_of_order_is_read_in_time_order():
+    # A prediction that starts at the initial state's step repeats it; states out of order. The
+    # first of each time is kept (the initial state, as commonroad-io's state_at_time gives it).
+    t = np.array([0.0, 0.0, 0.1, 0.3, 0.2, 0.4])
+    x = np.array([0.0, 9.0, 1.0, 3.0, 2.0, 4.0])
+    u = RoadUser(1, "car", 4.5, 1.8, t, x, np.zeros(6), np.zeros(6), np.ones(6))
+    np.testing.assert_array_equal(u.t_s, [0.0, 0.1, 0.2, 0.3, 0.4])
+    np.testing.assert_array_equal(u.x_m, [0.0, 1.0, 2.0, 3.0, 4.0])
+    assert u.state(0.25)[0] == 2.0
+    from avctl.planning.prediction import RecordedFutures
+
+    futures = RecordedFutures(Traffic((u,))).over(0.0, 5, 0.1)
+    np.testing.assert_allclose(futures.x_m[0], [0.0, 1.0, 2.0, 3.0, 4.0])

@@ -92,11 +92,19 @@ def test_a_map_that_does_not_convert_runs_on_recorded_traffic_and_says_so(tmp_pa
 
     monkeypatch.setattr(map_converter.CR2SumoMapConverter, "create_sumo_files", fail)
     monkeypatch.setattr("avctl.traffic.sumo._NETWORKS", {})
-    file = write_road(tmp_path / "road.xml", problems=[Problem(speed=10.0, goal_steps=(0, 100), goal_x=60.0)])
+    ahead = car_obstacle(51, 80.0, 12.0)  # faster, ahead: no one to meet
+    file = write_road(tmp_path / "road.xml", obstacles=[ahead],
+                      problems=[Problem(speed=10.0, goal_steps=(0, 100), goal_x=60.0)])  # fmt: skip
     m, _, out = _run(tmp_path, file, "--traffic", "sumo")
     assert m["traffic"] == "recorded" and "does not convert" in m["traffic_fallback"]
-    assert m["status"] == "ok" and not (out / "traffic.xml").exists()
     assert "recorded traffic instead" in (out / "run.log").read_text()
+    # traffic.xml is written all the same, with the road users as recorded, and says so.
+    assert m["status"] == "ok" and m["traffic_xml"] == "recorded" and m["solution_valid"] is True
+    from commonroad.common.file_reader import CommonRoadFileReader
+
+    written, _ = CommonRoadFileReader(str(out / "traffic.xml")).open()
+    original, _ = CommonRoadFileReader(file).open()
+    assert [o.obstacle_id for o in written.obstacles] == [o.obstacle_id for o in original.obstacles] == [51]
 
 
 @pytest.mark.parametrize("setting", ["traffic.mode=bogus", "traffic.sigma=2", "traffic.tau_s=-1", "traffic.nope=1"])

@@ -245,10 +245,12 @@ class _Polys:
         self.hold: list[bool] = []
         self.modes: list[str] = []
         self.rows: list[int] = []
+        self.holders: list[int] = []
 
     def add(self, mode: str, p1: float, v1: float, T: float, quartic: bool = False, hold: bool = False,
-            row: int = -99) -> None:  # fmt: skip
-        """One candidate; ``row``: the lane it keeps to (-99: any)."""
+            row: int = -99, holder: int = -1) -> None:  # fmt: skip
+        """One candidate; ``row``: the lane it keeps to (-99: any); ``holder``: the road user it
+        follows or stops behind (-1: none)."""
         self.p1.append(p1)
         self.v1.append(v1)
         self.T.append(T)
@@ -256,11 +258,12 @@ class _Polys:
         self.hold.append(hold)
         self.modes.append(mode)
         self.rows.append(row)
+        self.holders.append(holder)
 
-    def stop(self, mode: str, dist: float, v0: float, times: np.ndarray) -> None:
+    def stop(self, mode: str, dist: float, v0: float, times: np.ndarray, holder: int = -1) -> None:
         """Stops ``dist`` ahead, over each duration and over the one a constant deceleration takes."""
         for T in sorted({*times.tolist(), max(2.0 * dist / max(v0, 0.1), 1.0)}):
-            self.add(mode, dist, 0.0, T, hold=True)
+            self.add(mode, dist, 0.0, T, hold=True, holder=holder)
 
     def arrays(self) -> tuple[np.ndarray, ...]:
         return (np.array(self.p1, dtype=float), np.array(self.v1, dtype=float), np.array(self.T, dtype=float),
@@ -347,8 +350,8 @@ class FrenetPlanner:
         if self.goal_sd is not None:
             reaches = lon["s_rel"][:, -1] >= self.goal_sd[0] - s0
             cost += lat["goal_offset"][:, None] * reaches[None, :]
-        chosen, fallback, fan = self._choose(ok, cost, lat, lon, futures, near)
-        return self._plan(obs.t_s, s0, lat, lon, chosen, fallback, fan)
+        chosen, fallback, fan, blocker = self._choose(ok, cost, lat, lon, futures, near)
+        return self._plan(obs.t_s, s0, lat, lon, chosen, fallback, fan, blocker)
 
     def _longitudinal_start(self, obs: Observation, m: object, e_psi: float, kappa_r: float, d: float) -> tuple:
         """(speed along the route, acceleration) the plan starts from: the last plan's at this time
@@ -521,17 +524,17 @@ class FrenetPlanner:
         last_steps = np.minimum((times / st.step_s + 0.5).astype(np.int64), self.n - 1)  # each duration's
         for row, (s_lead, v_lead, oid, static, _) in leads.items():
             if v_lead <= 0.5:  # a stop behind it, in any lane: what is left of it is the collision test's
-                polys.stop(f"stop behind {oid}", max(s_lead - self.standstill_m - s0, 0.0), v0, times)
+                polys.stop(f"stop behind {oid}", max(s_lead - self.standstill_m - s0, 0.0), v0, times, oid)
                 if static:  # it will not move off: room to steer out and pass it
                     polys.stop(f"stop behind {oid}", max(s_lead - self.standstill_m - st.pass_room_m - s0, 0.0), v0,
-                               times)  # fmt: skip
+                               times, oid)  # fmt: skip
                     self._blocking.append((s_lead, dict(self.lanes.lanes_at(s_lead)).get(row, 0.0)))
                 continue
             # Where it is expected at each duration's end, and how fast: the time gap behind it then.
             at_s, at_v = tracks[row][0][last_steps], tracks[row][1][last_steps]
             for T, s_T, v_T in zip(times, at_s, at_v, strict=True):
                 gap = self.standstill_m + self.time_gap_s * v_T
-                polys.add(f"follow {oid}", max(s_T - gap - s0, 0.0), v_T, T, row=row)
+                polys.add(f"follow {oid}", max(s_T - gap - s0, 0.0), v_T, T, row=row, holder=oid)
         arrivals = self._arrivals(t, s0, des_s, v_des)
         if arrivals is not None:  # into the goal region inside its time window, at its speed
             for s_a, v_a, T_a in zip(*arrivals, strict=True):
@@ -583,6 +586,7 @@ class FrenetPlanner:
         return {
             "s_rel": p, "sd": np.maximum(v, 0.0), "sdd": a, "cost": cost, "ok": ok, "mode": modes,
             "lane_row": rows, "brake": brake, "k_end": k_end,
+            "holder": np.array(polys.holders + [-1] * (follow_accels.size + accels.size), dtype=np.int64),
             "gap_cost": self._gap_costs(tracks, s0, p, v, k_end),
         }  # fmt: skip
 
@@ -795,8 +799,10 @@ class FrenetPlanner:
     # ---- the choice ------------------------------------------------------------------------
 
     def _choose(self, ok: np.ndarray, cost: np.ndarray, lat: dict, lon: dict, fut: Futures,
-                near: np.ndarray) -> tuple[tuple[int, int], str, list]:  # fmt: skip
-        """The cheapest collision-free pair, or the braking pair that collides last (and why)."""
+                near: np.ndarray) -> tuple[tuple[int, int], str, list, int]:  # fmt: skip
+        """The cheapest collision-free pair, or the braking pair that collides last (and why); and
+        the road user the cheapest feasible pair would have touched, when it is not the one chosen
+        (the one the plan gives way to; -1: none)."""
         st, car = self.settings, self.car
         # A following or stopping candidate keeps to its lane: only with lateral ends in that lane.
         rows = lon["lane_row"]
@@ -814,6 +820,18 @@ class FrenetPlanner:
                           *tables,
                           car.front_m, car.rear_m, car.half_width_m, st.headway_s, HEADWAY_RAMP_S / st.step_s,
                           ox, oy, op, ov, olen, owid)  # fmt: skip
+        blocker = -1
+        if rank != 0 and n_ok:  # the cheapest collides: with whom, first
+            i, j = int(pairs_i[0]), int(pairs_j[0])
+            x, y, h, v, _, _ = candidate_poses(i, lon["s_rel"][j], lon["sd"][j], lon["sdd"][j], sig_min, lat["dsig"],
+                                               *tables)  # fmt: skip
+            n = int(lon["k_end"][j]) + 1
+            steps = [first_collision(x[:n], y[:n], h[:n], v[:n], car.front_m, car.rear_m, car.half_width_m,
+                                    st.headway_s, HEADWAY_RAMP_S / st.step_s, ox[u:u + 1], oy[u:u + 1], op[u:u + 1],
+                                    ov[u:u + 1], olen[u:u + 1], owid[u:u + 1]) for u in range(near.size)]  # fmt: skip
+            touched = [(k, u) for u, k in enumerate(steps) if k >= 0]
+            if touched:
+                blocker = int(fut.ids[near[min(touched)[1]]])
         fan = []
         for r in np.linspace(0, max(n_ok - 1, 0), min(FAN, n_ok)).astype(int) if n_ok else []:
             i, j = divmod(int(order[r]), ok.shape[1])
@@ -825,7 +843,7 @@ class FrenetPlanner:
                                 lat["dsig"], *tables, car.front_m, car.rear_m, car.half_width_m, ox, oy, op, ov,
                                 olen, owid)  # fmt: skip
                 self._compiled = True
-            return (int(pairs_i[rank]), int(pairs_j[rank])), "", fan
+            return (int(pairs_i[rank]), int(pairs_j[rank])), "", fan, blocker
         # None free: of those tested and the braking ones, the one whose first contact (without the
         # headway) comes last, or never; the cheapest of those. Braking alone is no answer to a car
         # closing from behind (measured: rear-ended braking in mid lane change).
@@ -846,10 +864,10 @@ class FrenetPlanner:
         tested = f"{checked.size} tested of {n_ok} feasible" if n_ok > checked.size else f"{n_ok} feasible"
         why = f"no collision-free candidate ({tested}): the latest to collide ({when} without the headway)"
         LOG.info("plan at s = %.1f m: %s", lat["s0"], why)
-        return (int(all_i[best]), int(all_j[best])), why, fan
+        return (int(all_i[best]), int(all_j[best])), why, fan, blocker
 
     def _plan(self, t: float, s0: float, lat: dict, lon: dict, chosen: tuple[int, int], fallback: str,
-              fan: list) -> Plan:  # fmt: skip
+              fan: list, blocker: int = -1) -> Plan:  # fmt: skip
         i, j = chosen
         sig = lat["sig"]
         x, y, h, v, a, k = candidate_poses(i, lon["s_rel"][j], lon["sd"][j], lon["sdd"][j], sig[0], lat["dsig"],
@@ -863,4 +881,8 @@ class FrenetPlanner:
         side = "keep lane" if row == current else ("change left" if row > current else "change right")
         mode = lon["mode"][j]
         kind = f"{side}, {mode}" if mode not in ("keep", "launch", "desired speed") else f"{side}, {v[-1]:.1f} m/s"
-        return Plan(t + self.t_rel, x, y, h, v, a, k, path, True, route_s, kind, fallback, tuple(fan))
+        # The road user that holds the car back: the one it follows or stops behind, else the one
+        # it gives way to (a cheaper candidate would have touched it).
+        holder = int(lon["holder"][j])
+        extra = {"held_by": holder if holder >= 0 else blocker}
+        return Plan(t + self.t_rel, x, y, h, v, a, k, path, True, route_s, kind, fallback, tuple(fan), extra)

@@ -51,6 +51,9 @@ class ReactivePeer:
         config.planning.dt = float(cr.dt)
         config.planning.time_steps_computation = max(int(round(setup.config.planning.horizon_s / cr.dt)), 2)
         config.planning.__post_init__()  # the horizon follows the two
+        # Its time sampling asserts a shortest manoeuvre of two steps at least (0.4 s by default:
+        # on a file of 0.25 s steps it raised AssertionError at every plan).
+        config.sampling.t_min = max(config.sampling.t_min, 2.0 * float(cr.dt))
         config.debug.logging_level = "CRITICAL"
         # One process: its kinematic check forks six workers per plan by default, which the plan's
         # time budget (a timer signal) can interrupt mid-exchange (measured: a run hung on USA_US101).

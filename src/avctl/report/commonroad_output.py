@@ -12,7 +12,8 @@
   its limits), so that CommonRoad's tools can read and check it; :func:`judge_solution` asks
   CommonRoad's own checker whether it is valid and feasible, and what it costs.
 * ``traffic.xml`` (``--traffic sumo``): the scenario with its road users as they were simulated,
-  the scenario the solution is judged against.
+  the scenario the solution is judged against; where SUMO could not run the file, as recorded
+  (``traffic_xml`` in the metrics says which).
 """
 
 from __future__ import annotations
@@ -144,11 +145,10 @@ def declared(result: RunResult) -> tuple[str, str, str]:
 def solution_states(result: RunResult) -> list[Any]:
     """The run's trajectory on the scenario's own time steps, from run time 0 to its end: the
     trace linearly interpolated (the states the goal was judged on, :class:`avctl.sim.loop.Referee`),
-    as :func:`~avctl.road.commonroad_scenario.solution_state` writes them for the declared vehicle
-    model: for KS, the steering angle that gives the yaw rate kinematically on the declared car's
-    wheelbase (``atan(l r / v)``), which the checker's kinematic model turns the car by."""
+    as :func:`~avctl.road.commonroad_scenario.solution_state` writes them for the declared car and
+    vehicle model. Position, heading, speed, yaw rate and side slip are the car's own; the steering
+    angle is the declared car's that drives them (:func:`declared_steering`), within its rate."""
     from avctl.road.commonroad_scenario import solution_state
-    from avctl.vehicle.commonroad import wheelbase
 
     vehicle, model, _ = declared(result)
     cr, problems, pid = _source(result)
@@ -163,10 +163,39 @@ def solution_states(result: RunResult) -> list[Any]:
     delta = np.interp(t, tr.t_s, tr.delta_rad)
     r = np.interp(t, tr.t_s, tr.r_rad_s)
     slip = np.interp(t, tr.t_s, np.arctan2(tr.vy_mps, tr.vx_mps))
-    if model == "KS":
-        delta = np.arctan(wheelbase(_VEHICLE_IDS[vehicle]) * r / np.maximum(v, KS_STEER_MIN_SPEED_MPS))
+    delta = declared_steering(_VEHICLE_IDS[vehicle], model, dt, v, r, slip, delta)
     return [solution_state(step0 + int(k), float(x[k]), float(y[k]), float(psi[k]), float(v[k]), float(delta[k]),
                            float(r[k]), float(slip[k]), model) for k in steps]  # fmt: skip
+
+
+def declared_steering(vehicle_id: int, model: str, dt: float, v: np.ndarray, r: np.ndarray, slip: np.ndarray,
+                      own: np.ndarray) -> np.ndarray:  # fmt: skip
+    """The steering angles a solution of the declared car and model holds at its states (``dt``
+    apart; speed ``v``, yaw rate ``r``, side slip ``slip``) [rad]. The car the plant drives is not
+    the declared one: its own angle (``own``) turns the declared car otherwise, and CommonRoad's
+    checker, which simulates each step from the state it reads, finds it infeasible (measured: a car
+    at the friction limit, 0.18 rad of its own steering over-rotated the BMW 320i's single-track
+    model by 0.1 rad in 0.25 s). For ST, the angle with which the declared car's single-track model
+    turns as the car does over each step (:func:`avctl.vehicle.commonroad.single_track_steering`);
+    for KS, the one that gives the yaw rate kinematically on its wheelbase (``atan(l r / v)``); the
+    car's own below walking pace. Within the declared car's steering angle, and its rate from state
+    to state (a forward and a backward pass)."""
+    from avctl.vehicle.commonroad import declared_limits, single_track_steering, wheelbase
+
+    limits = declared_limits(vehicle_id)
+    if model == "KS":
+        delta = np.arctan(wheelbase(vehicle_id) * r / np.maximum(v, KS_STEER_MIN_SPEED_MPS))
+    else:
+        ahead = lambda a: np.append(np.diff(a), np.diff(a)[-1:]) / dt if a.size > 1 else np.zeros_like(a)  # noqa: E731
+        delta = single_track_steering(vehicle_id, dt, v, r, slip, ahead(v), ahead(r), ahead(slip))
+        delta = np.where(np.isfinite(delta), delta, own)
+    delta = np.clip(delta, -limits.steer_max_rad, limits.steer_max_rad)
+    step = limits.steer_rate_max_rad_s * dt
+    for order in (range(1, delta.size), range(delta.size - 2, -1, -1)):
+        for k in order:
+            near = delta[k - 1] if order.step > 0 else delta[k + 1]
+            delta[k] = min(max(delta[k], near - step), near + step)
+    return delta
 
 
 def write_solution(results: RunResult | list[RunResult], path: Path) -> Path | None:

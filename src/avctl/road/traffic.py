@@ -32,6 +32,17 @@ class RoadUser:
     psi_rad: np.ndarray
     v_mps: np.ndarray
 
+    def __post_init__(self) -> None:
+        # Files repeat a time step (a prediction that starts at the initial state's step) or list
+        # states out of order: the states in time order, the first of each time kept (the initial
+        # state, as commonroad-io's ``state_at_time`` gives it).
+        t = np.asarray(self.t_s, dtype=float)
+        if t.size > 1 and not np.all(np.diff(t) > 0):
+            order = np.argsort(t, kind="stable")
+            keep = order[np.concatenate([[True], np.diff(t[order]) > 1e-9])]
+            for name in ("t_s", "x_m", "y_m", "psi_rad", "v_mps"):
+                object.__setattr__(self, name, np.asarray(getattr(self, name))[keep])
+
     def state(self, t: float) -> tuple[float, float, float, float] | None:
         """(x, y, psi, v) at time ``t`` (held between states), or None once its trajectory has
         ended, before it begins, or where its state is NaN (not there); a static obstacle is there

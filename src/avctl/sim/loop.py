@@ -19,15 +19,16 @@ import pandas as pd
 from avctl.control.factory import build_controller, build_planner
 from avctl.control.interfaces import Controller, StepInfo
 from avctl.control.stability import kinematic_sideslip_rad
-from avctl.errors import DivergenceError
+from avctl.errors import AvctlError, DivergenceError
 from avctl.planning.prediction import IntentFutures, PresentFutures, RecordedFutures
 from avctl.road.library import CarShape, load_scenario
 from avctl.road.path import Projection
 from avctl.road.scenario import Scenario
 from avctl.road.traffic import Goal
 from avctl.settings.run import RunConfig, declared_metrics, load_run_config, within_declared
+from avctl.sim.goal_miss import goal_miss_reason
 from avctl.sim.metrics import compute_metrics
-from avctl.sim.replanning import Replanner
+from avctl.sim.replanning import Replanner, UnbuiltPlanner
 from avctl.sim.result import RunResult
 from avctl.traffic.sumo import SumoTraffic, open_traffic, with_simulated_traffic
 from avctl.vehicle.commonroad import CommonRoadPlant
@@ -143,6 +144,18 @@ def _failure(cfg: RunConfig, t: float, proj: Projection, truth: Measurement, fau
         why = f"side slip {beta_deg:.1f} deg beyond the kinematic, speed {truth.vx_mps:.2f} m/s at t = {t:.2f} s"
         return "lost-control", why
     return "", ""
+
+
+def _planner(scenario: Scenario, cfg: RunConfig, planner: Any) -> Any:
+    """The run's planner (:func:`avctl.control.factory.build_planner`); one whose construction
+    fails in its own code (not the user's settings) is contained like one whose plans fail."""
+    try:
+        return build_planner(scenario, cfg, planner)
+    except AvctlError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - a third-party or user planner's constructor: the run goes on
+        name = planner if isinstance(planner, str) else (cfg.run.planner or "planner")
+        return UnbuiltPlanner(str(name), exc)
 
 
 def make_plant(cfg: RunConfig, rng: np.random.Generator) -> PlantInterface:
@@ -351,7 +364,7 @@ def _simulate(
         if cfg.traffic.prediction == "intent":
             prediction = IntentFutures(scenario.traffic, cosim.recorded, ts)
     replanner = Replanner(
-        build_planner(scenario, cfg, planner), scenario, prediction,
+        _planner(scenario, cfg, planner), scenario, prediction,
         max(1, round(cfg.planning.replan_s / ts)), cfg.planning.budget_s, cfg.planning.horizon_s, cfg.planning.step_s,
     )  # fmt: skip
     referee = Referee(scenario, cfg)
@@ -412,6 +425,10 @@ def _simulate(
     metrics["sim_time_s"] = advanced * ts  # a run that ends at a step has not simulated past it
     goal, message = referee.goal_metrics(status, message, metrics["sim_time_s"])
     metrics.update(goal)
+    if goal and not goal["goal_reached"]:
+        metrics["goal_miss_reason"] = goal_miss_reason(
+            scenario, cfg, status, replanner.records, replanner.failures, trace.t_s.to_numpy(), trace.s_m.to_numpy()
+        )
     metrics["wall_time_s"] = wall
     timed_s = (advanced - 1) * ts  # the steps after the first
     metrics["real_time_factor"] = timed_s / wall if wall > 0 else float("nan")

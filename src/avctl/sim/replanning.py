@@ -1,7 +1,8 @@
 """Re-planning in the loop: every ``planning.replan_s`` the planner plans from what the car
 measures; a plan that fails never ends the run.
 
-A planner that raises, overruns its wall-clock budget (``planning.budget_s``: stopped by a timer
+A planner that raises (or whose construction raised: :class:`UnbuiltPlanner`), overruns its
+wall-clock budget (``planning.budget_s``: stopped by a timer
 signal where the process can take one, else its late plan is dropped) or returns a plan that is no
 plan: the run goes on with the last plan while it still covers the present, else brakes along its
 path (:func:`avctl.planning.fallback.braking_plan`); each failure is a warning in ``run.log`` and
@@ -36,6 +37,21 @@ class PlanTimeout(Exception):
     """A planner ran past its budget."""
 
 
+class UnbuiltPlanner:
+    """Stands in for a planner whose construction raised: each plan raises that error again, so
+    that the run goes on as for any failing planner (it brakes along the route) and says why."""
+
+    def __init__(self, name: str, error: Exception) -> None:
+        self.name = name
+        self.why = f"could not be built ({type(error).__name__}: {' '.join(str(error).split())[:200]})"
+
+    def reset(self) -> None:
+        pass
+
+    def plan(self, obs: Observation) -> Plan:
+        raise RuntimeError(self.why)
+
+
 @contextlib.contextmanager
 def time_budget(seconds: float) -> Iterator[None]:
     """Raise :class:`PlanTimeout` in the code inside once ``seconds`` of wall time have passed
@@ -59,7 +75,8 @@ def time_budget(seconds: float) -> Iterator[None]:
 
 @dataclass(frozen=True)
 class PlanRecord:
-    """What the figures keep of one plan: when it was made, the trajectory chosen, the fan."""
+    """What the figures keep of one plan: when it was made, the trajectory chosen, the fan; and the
+    road user that held it back (followed, stopped behind or given way to; -1: none)."""
 
     t_s: float
     x_m: np.ndarray
@@ -67,6 +84,7 @@ class PlanRecord:
     kind: str
     note: str
     candidates: tuple[tuple[np.ndarray, np.ndarray], ...]
+    held_by: int = -1
 
 
 @dataclass
@@ -114,7 +132,8 @@ class Replanner:
         if new.note:
             self.fallbacks += 1
         self.plan = new
-        self.records.append(PlanRecord(t, new.x_m, new.y_m, new.kind, new.note, new.candidates))
+        held = int(new.extra.get("held_by", -1)) if isinstance(new.extra, dict) else -1
+        self.records.append(PlanRecord(t, new.x_m, new.y_m, new.kind, new.note, new.candidates, held))
         return new
 
     def _instead(self, obs: Observation, t: float, why: str) -> Plan:

@@ -189,6 +189,46 @@ def wheelbase(vehicle_id: int = 2) -> float:
     return float(p.a + p.b)
 
 
+ORIENTATION_TOLERANCE_RAD, POSITION_TOLERANCE_M = 0.03, 0.02
+"""How far CommonRoad's feasibility test lets a step's simulated orientation and position miss the
+next state (``commonroad_dc.feasibility``'s defaults)."""
+
+
+def single_track_steering(vehicle_id: int, dt: float, v: np.ndarray, r: np.ndarray, beta: np.ndarray,
+                          accel: np.ndarray, r_dot: np.ndarray, beta_dot: np.ndarray) -> np.ndarray:  # fmt: skip
+    """The road-wheel angle [rad] with which CommonRoad's single-track model of car ``vehicle_id``
+    (``vehiclemodels``' ``vehicle_dynamics_st``: linear tyres, load transfer by ``accel``) turns as
+    a state of speed ``v``, yaw rate ``r`` and side slip ``beta`` does at the rates ``r_dot`` and
+    ``beta_dot`` over a step of ``dt``: both its equations are linear in the angle, and so are the
+    misses they make over the step, of the orientation (``dt^2 / 2`` times the yaw acceleration's)
+    and of the position across the heading (``v dt^2`` times half the slip rate's and a sixth of
+    ``dt`` the yaw acceleration's); the least squares of the two, each against the feasibility
+    test's tolerance. NaN below the model's 0.1 m/s (kinematic there)."""
+    p = _sheet(vehicle_id)
+    g, mu, c = 9.81, float(p.tire.p_dy1), -float(p.tire.p_ky1) / float(p.tire.p_dy1)
+    lf, lr, h, m, iz = float(p.a), float(p.b), float(p.h_s), float(p.m), float(p.I_z)
+    wheelbase = lf + lr
+    v = np.asarray(v, dtype=float)
+    fast = v >= 0.1
+    vs = np.where(fast, v, 1.0)
+    front, rear = c * (g * lr - accel * h), c * (g * lf + accel * h)  # the axles' load-scaled stiffness
+    # r_dot = a_r delta + b_r, beta_dot = a_b delta + b_b (vehicle_dynamics_st, v >= 0.1 m/s).
+    a_r = mu * m / (iz * wheelbase) * lf * front
+    b_r = -mu * m / (vs * iz * wheelbase) * (lf**2 * front + lr**2 * rear) * r + mu * m / (iz * wheelbase) * (
+        lr * rear - lf * front) * beta  # fmt: skip
+    a_b = mu / (vs * wheelbase) * front
+    b_b = (mu / (vs**2 * wheelbase) * (rear * lr - front * lf) - 1.0) * r
+    b_b -= mu / (vs * wheelbase) * (rear + front) * beta
+    # Each miss as (slope in delta, value at delta = 0), over its tolerance.
+    turn = 0.5 * dt**2 / ORIENTATION_TOLERANCE_RAD
+    psi_a, psi_b = turn * a_r, turn * (b_r - r_dot)
+    lat = vs * dt**2 / POSITION_TOLERANCE_M
+    pos_a = lat * (0.5 * a_b + dt / 6.0 * a_r)
+    pos_b = lat * (0.5 * (b_b - beta_dot) + dt / 6.0 * (b_r - r_dot))
+    delta = -(psi_a * psi_b + pos_a * pos_b) / (psi_a**2 + pos_a**2)
+    return np.where(fast, delta, np.nan)
+
+
 @dataclasses.dataclass(frozen=True)
 class DeclaredLimits:
     """What CommonRoad's car ``vehicle_id`` can do by its data sheet: the bounds its vehicle models
