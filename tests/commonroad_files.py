@@ -9,6 +9,7 @@ commonroad-io is installed: the test modules skip without it).
 
 from __future__ import annotations
 
+import math
 import warnings
 from dataclasses import dataclass
 
@@ -24,9 +25,10 @@ def lanelet(centre, width, lid, **kw):
     return Lanelet(centre + n * width / 2, centre, centre - n * width / 2, lid, **kw)
 
 
-def car_obstacle(oid, x0, speed, dt=0.1, steps=300, static=False, brake_at_s=None, decel=0.0, y=0.0):
-    """A car 4.5 x 1.8 m on the line y = ``y`` at x0, driving at ``speed`` along +x (or parked),
-    braking to a stop at ``decel`` [m/s^2] from ``brake_at_s`` on; its states every ``dt``."""
+def car_obstacle(oid, x0, speed, dt=0.1, steps=300, static=False, brake_at_s=None, decel=0.0, y=0.0, heading=0.0):
+    """A car 4.5 x 1.8 m on the line y = ``y`` at x0, driving at ``speed`` along +x (``heading``
+    pi: along -x) (or parked), braking to a stop at ``decel`` [m/s^2] from ``brake_at_s`` on; its
+    states every ``dt``."""
     from commonroad.geometry.shape import Rectangle
     from commonroad.prediction.prediction import TrajectoryPrediction
     from commonroad.scenario.obstacle import DynamicObstacle, ObstacleType, StaticObstacle
@@ -34,18 +36,19 @@ def car_obstacle(oid, x0, speed, dt=0.1, steps=300, static=False, brake_at_s=Non
     from commonroad.scenario.trajectory import Trajectory
 
     shape = Rectangle(4.5, 1.8)
-    init = InitialState(time_step=0, position=np.array([x0, y]), orientation=0.0, velocity=speed, yaw_rate=0.0,
+    init = InitialState(time_step=0, position=np.array([x0, y]), orientation=heading, velocity=speed, yaw_rate=0.0,
                         slip_angle=0.0)  # fmt: skip
     if static:
         return StaticObstacle(oid, ObstacleType.PARKED_VEHICLE, shape, init)
+    along = math.cos(heading)
     x, v, xs, vs = x0, speed, [], []
     for k in range(steps):
         xs.append(x)
         vs.append(v)
         v_next = max(v - decel * dt, 0.0) if brake_at_s is not None and k * dt >= brake_at_s else v
-        x, v = x + 0.5 * (v + v_next) * dt, v_next
+        x, v = x + along * 0.5 * (v + v_next) * dt, v_next
     states = [
-        KSState(time_step=k, position=np.array([xs[k], y]), orientation=0.0, velocity=vs[k], steering_angle=0.0)
+        KSState(time_step=k, position=np.array([xs[k], y]), orientation=heading, velocity=vs[k], steering_angle=0.0)
         for k in range(1, steps)
     ]
     return DynamicObstacle(oid, ObstacleType.CAR, shape, init, TrajectoryPrediction(Trajectory(1, states), shape))
@@ -170,10 +173,12 @@ class Problem:
     goal_speed: tuple[float, float] | None = None
 
 
-def write_road(path, lanes=1, length=300.0, dt=0.1, obstacles=(), problems=(Problem(),), width=3.5, limit_mps=None):
+def write_road(path, lanes=1, length=300.0, dt=0.1, obstacles=(), problems=(Problem(),), width=3.5, limit_mps=None,
+               oncoming=(), line=None):  # fmt: skip
     """A straight road along +x of ``lanes`` parallel lanes ``width`` apart (lane 0 centred on
-    y = 0, the others to its left, each the adjacent of the next, all driven the same way), with a
-    MAX_SPEED sign of ``limit_mps`` on every lane when given."""
+    y = 0, the others to its left, each the adjacent of the next, all driven along +x but the
+    ``oncoming`` ones, driven along -x), with a MAX_SPEED sign of ``limit_mps`` on every lane when
+    given, and the line markings ``line`` ("dashed", "solid") between lanes when given."""
     from commonroad.planning.goal import GoalRegion
     from commonroad.planning.planning_problem import PlanningProblem, PlanningProblemSet
     from commonroad.scenario.scenario import Scenario, ScenarioID
@@ -181,14 +186,27 @@ def write_road(path, lanes=1, length=300.0, dt=0.1, obstacles=(), problems=(Prob
 
     x = np.linspace(0.0, length, max(3, int(length / 2.0) + 1))
     sc = Scenario(dt=dt, scenario_id=ScenarioID(map_name="AvctlRoad", map_id=lanes))
+    from commonroad.common.common_lanelet import LineMarking
+
     for i in range(lanes):
+        back = i in oncoming
         neighbours = {}
+        # Seen from a lane driven along -x, its left is the road's right (-y).
+        toward_low, toward_high = ("left", "right") if back else ("right", "left")
         if i > 0:
-            neighbours.update(adjacent_right=100 + i - 1, adjacent_right_same_direction=True)
+            neighbours[f"adjacent_{toward_low}"] = 100 + i - 1
+            neighbours[f"adjacent_{toward_low}_same_direction"] = (i - 1 in oncoming) == back
         if i < lanes - 1:
-            neighbours.update(adjacent_left=100 + i + 1, adjacent_left_same_direction=True)
+            neighbours[f"adjacent_{toward_high}"] = 100 + i + 1
+            neighbours[f"adjacent_{toward_high}_same_direction"] = (i + 1 in oncoming) == back
+        if line is not None:
+            marking = LineMarking(line)
+            if i > 0:
+                neighbours[f"line_marking_{toward_low}_vertices"] = marking
+            if i < lanes - 1:
+                neighbours[f"line_marking_{toward_high}_vertices"] = marking
         centre = np.stack([x, np.full_like(x, i * width)], 1)
-        sc.lanelet_network.add_lanelet(lanelet(centre, width, 100 + i, **neighbours))
+        sc.lanelet_network.add_lanelet(lanelet(centre[::-1] if back else centre, width, 100 + i, **neighbours))
     if limit_mps is not None:
         from commonroad.scenario.traffic_sign import TrafficSign, TrafficSignElement, TrafficSignIDGermany
 

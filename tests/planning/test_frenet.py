@@ -134,3 +134,38 @@ def test_the_braking_fallback_steers_within_the_declared_cars_rate(tmp_path):
     assert (changes > rate).any() and steerable.any()  # some swerves are too quick, some are not
     k = plan.kappa_1pm
     assert np.abs(k[window:] - k[:-window]).max() / (window * 0.1) <= rate + 1e-9  # the one chosen
+
+
+def _two_way(tmp_path, line, oncoming_car=True):
+    """A two-way road, one lane each way (``line`` between them), a parked car in ours at 60 m and,
+    when asked, a car coming the other way from 150 m at 10 m/s; ours at 10 m/s, its goal 150 m on
+    in its own lane within 25 s."""
+    import math
+
+    users = [car_obstacle(50, 60.0, 0.0, static=True)]
+    if oncoming_car:
+        users.append(car_obstacle(52, 150.0, 10.0, y=3.5, heading=math.pi))
+    problem = Problem(x=5.0, speed=10.0, goal_steps=(0, 250), goal_x=150.0, goal_lane=0)
+    return write_road(tmp_path / f"two_way_{line}.xml", lanes=2, oncoming=(1,), line=line, obstacles=users,
+                      problems=[problem])  # fmt: skip
+
+
+def test_a_parked_car_is_passed_over_the_oncoming_lane_after_the_oncoming_car(tmp_path):
+    m, tr = _run(tmp_path, _two_way(tmp_path, "dashed"))
+    assert m["solution_valid"] is True, m["solution_invalid_reason"]
+    over = tr[tr.y_m > 1.75 - 0.9]  # our footprint over the line
+    assert len(over) > 10 and tr.y_m.max() > 2.5
+    # Not before the oncoming car has gone by: it was behind us (x falling from 150 at 10 m/s) when
+    # we first crossed. Waiting for it, we slowed down, and stopped with room to pull out.
+    first = over.iloc[0]
+    assert 150.0 - 10.0 * first.t_s < first.x_m
+    assert tr.vx_mps.min() < 3.0 and tr.x_m[tr.vx_mps < 3.0].min() < 60.0 - 4.5 / 2 - 4.0
+    assert abs(tr.y_m.iloc[-1]) < 0.5  # back in our lane at the goal
+
+
+def test_with_no_one_coming_the_pass_goes_at_once_and_never_over_a_solid_line(tmp_path):
+    m, tr = _run(tmp_path, _two_way(tmp_path, "dashed", oncoming_car=False))
+    assert m["solution_valid"] is True and tr.vx_mps.min() > 5.0  # passed without waiting
+    m, tr = _run(tmp_path, _two_way(tmp_path, "solid"))
+    assert tr.y_m.max() < 1.75 - 0.9 and m["goal_reached"] is False  # it waits behind the parked car
+    assert m["goal_miss_reason"] == "blocked by road user 50"

@@ -79,8 +79,14 @@ SPEED_TOLERANCE_MPS = 0.5
 """A candidate may exceed the road's speed cap by this [m/s] (the cap is sampled)."""
 FAN = 12
 """Candidates kept for the pictures of a plan."""
-STOP_BLOCKED_COST = 10.0
+STOP_BLOCKED_COST = 100.0
 """The extra cost of a stop too close behind a static obstacle to steer out past it."""
+RESUME_ACCEL_MPS2 = 1.5
+"""A candidate slower at its horizon's end than the desired speed is taken to speed back up at
+this beyond it, for its arrival time at the goal [m/s^2]."""
+ONCOMING_RETURN_S = 3.0
+"""A plan that ends over an oncoming lane leaves this long, at least, before what comes the other
+way there reaches it [s]: a lane change back (1.7 s at the shortest) and a margin."""
 HEADWAY_RAMP_S = 2.0
 """A candidate has this long to open the headway to a road user ahead [s] (the present gap is
 what it is)."""
@@ -233,6 +239,24 @@ def first_free(  # type: ignore[no-untyped-def]
     return -1
 
 
+def _oncoming_lines(lanes: LaneMap) -> tuple[np.ndarray, np.ndarray]:
+    """The lines into an oncoming lane at each station of ``lanes``, left and right [m]: halfway
+    between its centre and the centre of the lane before it (NaN where there is none)."""
+    n = lanes.s_m.size
+    left, right = np.full(n, np.nan), np.full(n, np.nan)
+    if lanes.oncoming is None:
+        return left, right
+    c, own = lanes.centres_m, lanes.own
+    for j in range(n):
+        for line, rows in ((left, range(own + 1, c.shape[0])), (right, range(own - 1, -1, -1))):
+            for r in rows:
+                if lanes.oncoming[r, j]:
+                    before = r - 1 if r > own else r + 1
+                    line[j] = 0.5 * (c[r, j] + c[before, j])
+                    break
+    return left, right
+
+
 class _Polys:
     """The polynomial candidates of one plan, as :func:`~avctl.planning.profiles.polynomials` takes
     them: end station (from the car), end speed, duration, quartic or quintic, standing after."""
@@ -288,6 +312,7 @@ class FrenetPlanner:
         self.ends_at_goal = ends_at_goal
         self.path = scenario.path
         self.lanes = scenario.lanes or LaneMap.single(scenario.path.length_m)
+        self._oncoming_lines = _oncoming_lines(self.lanes)
         self.standstill_m, self.time_gap_s = follow_gap
         self.n = int(round(settings.horizon_s / settings.step_s)) + 1
         self.t_rel = settings.step_s * np.arange(self.n)
@@ -350,6 +375,10 @@ class FrenetPlanner:
         if self.goal_sd is not None:
             reaches = lon["s_rel"][:, -1] >= self.goal_sd[0] - s0
             cost += lat["goal_offset"][:, None] * reaches[None, :]
+        if self.lanes.oncoming is not None and self.lanes.oncoming.any():
+            over_cost, back_in_time = self._oncoming(s0, lat, lon, futures, near)
+            cost += over_cost
+            ok &= back_in_time
         chosen, fallback, fan, blocker = self._choose(ok, cost, lat, lon, futures, near)
         return self._plan(obs.t_s, s0, lat, lon, chosen, fallback, fan, blocker)
 
@@ -410,10 +439,11 @@ class FrenetPlanner:
         reach = max(20.0, (v0 + 0.5 * st.accel_max_mps2 * st.horizon_s) * st.horizon_s)
         s = s0 + np.arange(-BEHIND_M, reach + 30.0, 1.0)
         road = np.interp(s, self.road.s_m, self.road.road_mps)
-        limit = self.scenario.speed_limit_mps
-        # Cruising at the posted limit (the goal's timing is this planner's own business), else at
-        # the scenario's reference.
-        v = np.minimum(road, limit(s)) if limit is not None else np.interp(s, self.road.s_m, self.road.limit_mps)
+        # At the scenario's reference (a goal's speed, the speed that arrives in its window, else the
+        # initial speed; within the posted limits): no speed change the goal does not ask for, each
+        # of which CommonRoad's cost functions charge (SM1 and WX1 its acceleration, its path length).
+        # A goal the car would miss that way lifts it (below).
+        v = np.interp(s, self.road.s_m, self.road.limit_mps)
         if self.scenario.speed_along == "t":
             v = np.minimum(road, self.scenario.reference_speed(t, s0))
         v = np.maximum(v, np.minimum(self._goal_lift(t, s0, s), road))
@@ -522,13 +552,15 @@ class FrenetPlanner:
         leads = self._leads(fut, near, s0)
         tracks = {row: self._lead_track(fut, lead[4], s0) for row, lead in leads.items()}
         last_steps = np.minimum((times / st.step_s + 0.5).astype(np.int64), self.n - 1)  # each duration's
-        for row, (s_lead, v_lead, oid, static, _) in leads.items():
+        for row, (s_lead, v_lead, oid, static, lead_i) in leads.items():
             if v_lead <= 0.5:  # a stop behind it, in any lane: what is left of it is the collision test's
                 polys.stop(f"stop behind {oid}", max(s_lead - self.standstill_m - s0, 0.0), v0, times, oid)
-                if static:  # it will not move off: room to steer out and pass it
+                d_lead = dict(self.lanes.lanes_at(s_lead)).get(row, 0.0)
+                if static and self._passable(s_lead, d_lead, float(fut.width_m[lead_i])):
+                    # It will not move off, and there is a way past it: room to steer out.
                     polys.stop(f"stop behind {oid}", max(s_lead - self.standstill_m - st.pass_room_m - s0, 0.0), v0,
                                times, oid)  # fmt: skip
-                    self._blocking.append((s_lead, dict(self.lanes.lanes_at(s_lead)).get(row, 0.0)))
+                    self._blocking.append((s_lead, d_lead))
                 continue
             # Where it is expected at each duration's end, and how fast: the time gap behind it then.
             at_s, at_v = tracks[row][0][last_steps], tracks[row][1][last_steps]
@@ -581,7 +613,9 @@ class FrenetPlanner:
         cost = st.weight_speed * np.sum((v - des) ** 2, axis=1) * dt / st.horizon_s
         cost += st.weight_longitudinal_jerk * np.sum(j**2, axis=1) * dt
         cost += st.weight_accel * np.sum(a**2, axis=1) * dt
-        cost += self._goal_time_cost(t, s0 + p, v)
+        # Beyond the horizon each drives on, back up to the desired speed (a stop behind a road user,
+        # waiting for a gap, is a delay, not the end of the drive).
+        cost += self._goal_time_cost(t, s0 + p, v, float(np.interp(s0 + p[:, -1].max(), des_s, v_des)))
         cost = np.where(brake, cost + 1e3, cost)  # a fallback, never a choice
         return {
             "s_rel": p, "sd": np.maximum(v, 0.0), "sdd": a, "cost": cost, "ok": ok, "mode": modes,
@@ -653,29 +687,37 @@ class FrenetPlanner:
         first = np.where(reached.any(axis=1), np.argmax(reached, axis=1), self.n - 1)
         return np.maximum(first, 1).astype(np.int64)
 
-    def _goal_time_cost(self, t: float, p: np.ndarray, v: np.ndarray) -> np.ndarray:
+    def _goal_time_cost(self, t: float, p: np.ndarray, v: np.ndarray, v_resume: float) -> np.ndarray:
         """The goal's timing: arriving at its station outside its time window, per s^2 (within the
-        horizon; beyond it, at the end speed)."""
+        horizon; beyond it, driving on back up to ``v_resume``: :meth:`_time_at`)."""
         goal = self.scenario.goal
         if goal is None or goal.s_m is None or not math.isfinite(goal.time_s[1]):
             return np.zeros(p.shape[0])
         lo, hi = goal.time_s
         # Late: not inside the region (past its entry, by a margin) when the window closes; early:
         # past its centre (its extent along the route is not known beyond it) before it opens.
-        t_enter, sure_in = self._time_at(t, p, v, self._deep_s(goal))
-        t_centre, sure_centre = self._time_at(t, p, v, goal.s_m)
+        t_enter, sure_in = self._time_at(t, p, v, self._deep_s(goal), v_resume)
+        t_centre, sure_centre = self._time_at(t, p, v, goal.s_m, v_resume)
         late = np.maximum(t_enter - hi, 0.0)
         early = np.maximum(lo - t_centre, 0.0)
         weight = np.where(sure_in & sure_centre, 1.0, 0.3)
         return self.settings.weight_goal_time * weight * (late + early) ** 2
 
-    def _time_at(self, t: float, p: np.ndarray, v: np.ndarray, station: float) -> tuple[np.ndarray, np.ndarray]:
+    def _time_at(self, t: float, p: np.ndarray, v: np.ndarray, station: float,
+                 v_resume: float = 0.0) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
         """When each longitudinal candidate reaches route station ``station`` (as ``p``, absolute):
-        within the horizon, or beyond it at the end speed (then not sure) [s]; and whether within."""
+        within the horizon, or beyond it (then not sure) driving on from its end speed, back up to
+        ``v_resume`` at ``RESUME_ACCEL_MPS2`` when slower [s]; and whether within."""
         reached = p >= station
         within = np.asarray(reached.any(axis=1))
         k = np.argmax(reached, axis=1)
-        beyond = t + self.t_rel[-1] + (station - p[:, -1]) / np.maximum(v[:, -1], 0.3)
+        rest = np.maximum(station - p[:, -1], 0.0)
+        v_end = np.maximum(v[:, -1], 0.3)
+        top = np.maximum(v_end, v_resume)
+        a = RESUME_ACCEL_MPS2
+        ramp = (top**2 - v_end**2) / (2.0 * a)  # the distance to speed back up
+        on_ramp = (np.sqrt(v_end**2 + 2.0 * a * np.minimum(rest, ramp)) - v_end) / a
+        beyond = t + self.t_rel[-1] + on_ramp + np.maximum(rest - ramp, 0.0) / top
         return np.where(within, t + self.t_rel[k], beyond), within
 
     @staticmethod
@@ -692,23 +734,74 @@ class FrenetPlanner:
         assert goal.s_m is not None
         return min(FrenetPlanner._inside_s(goal) + GOAL_DEPTH_M, goal.s_m)
 
+    def _passable(self, s_rear: float, d: float, width: float) -> bool:
+        """Whether the corridor leaves the car room beside a road user (``width`` wide at offset
+        ``d``) whose rear the car's front reaches at ``s_rear``: its width, its margins to the road
+        and the clearance, on one side or the other."""
+        left, right = self.lanes.corridor(s_rear + self.car.front_m + 1.0)
+        need = 2.0 * (self.car.half_width_m + self.settings.road_margin_m + self.settings.clearance_m)
+        return bool(max(left - (d + 0.5 * width), (d - 0.5 * width) - right) >= need)
+
     def _blocked_cost(self, lat: dict, lon: dict) -> np.ndarray:
-        """``STOP_BLOCKED_COST`` for the pairs that end standing behind a static road user in its
-        lane, too close to steer out past it (``planning.pass_room_m``): a myopic planner would
-        otherwise stop where it cannot go on."""
+        """``STOP_BLOCKED_COST`` for the pairs that come to stand (where they end, or braking on
+        from there at the comfort deceleration) behind a static road user in its lane, too close to
+        steer out past it (nearer than ``follow.standstill_m`` and ``planning.pass_room_m``): a
+        myopic planner would otherwise stop where it cannot go on (measured: waiting for an
+        oncoming car, it crept up to 0.4 m behind a parked car and stood there)."""
         cost = np.zeros((lat["d"].shape[0], lon["s_rel"].shape[0]))
         if not self._blocking:
             return cost
         end = lon["s_rel"][:, -1]
-        standing = lon["sd"][:, -1] < 0.5
+        stands_at = end + lon["sd"][:, -1] ** 2 / (2.0 * COMFORT_DECEL_MPS2) + lat["s0"]
         q = np.clip((end - lat["sig"][0]) / lat["dsig"], 0, lat["d"].shape[1] - 1).astype(int)
         d_end = lat["d"][:, q]  # (lateral x longitudinal)
-        room = self.standstill_m + self.settings.pass_room_m + self.car.front_m
-        for s_rear, d_lead in self._blocking:
-            behind = standing & (end + lat["s0"] > s_rear - room) & (end + lat["s0"] < s_rear)
+        room = self.standstill_m + self.settings.pass_room_m - 0.5  # the stop with room to pass is clear of it
+        for s_rear, d_lead in self._blocking:  # (s_rear: where the car's front would touch it)
+            behind = (stands_at > s_rear - room) & (stands_at < s_rear + 1.0)
             in_lane = np.abs(d_end - d_lead) < 0.5 * DEFAULT_LANE_WIDTH_M
             cost += np.where(behind[None, :] & in_lane, STOP_BLOCKED_COST, 0.0)
         return cost
+
+    def _oncoming(self, s0: float, lat: dict, lon: dict, fut: Futures, near: np.ndarray
+                  ) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+        """Passing over an oncoming lane, per pair: the cost of the time its footprint spends over
+        the line (``planning.weight_oncoming_s``, until the run ends), and whether a pair that ends
+        the horizon in the oncoming lane leaves ``ONCOMING_RETURN_S`` before what comes the other
+        way there reaches it (the time to be back in its own lane): the next plans must find the
+        way back clear."""
+        st, car, lanes = self.settings, self.car, self.lanes
+        p = s0 + lon["s_rel"]  # (lon x steps) route stations
+        col = np.clip(np.floor(p / (lanes.s_m[1] - lanes.s_m[0])).astype(int), 0, lanes.s_m.size - 1)
+        q = np.clip(np.round((lon["s_rel"] - lat["sig"][0]) / lat["dsig"]).astype(int), 0, lat["d"].shape[1] - 1)
+        d = lat["d"][:, q]  # (lat x lon x steps) offsets
+        half = car.half_width_m
+        left_line, right_line = (line[col][None] for line in self._oncoming_lines)  # NaN: none there
+        with np.errstate(invalid="ignore"):
+            over = (d + half > left_line) | (d - half < right_line)
+        until = np.arange(self.n)[None, :] <= lon["k_end"][:, None]  # what happens after the end does not count
+        cost = st.weight_oncoming_s * st.step_s * np.sum(over & until[None], axis=2)
+        # Ending the horizon over there (and the run goes on): what comes the other way keeps away.
+        ends_over = over[:, :, -1] & (lon["k_end"] >= self.n - 1)[None, :]
+        ok = np.ones(cost.shape, dtype=bool)
+        if not ends_over.any() or not near.size:
+            return cost, ok
+        last = np.isfinite(fut.x_m[near, -1])
+        users = near[last]
+        if not users.size:
+            return cost, ok
+        s_u, d_u, h_u = project_many(self.path, fut.x_m[users, -1], fut.y_m[users, -1], s0, 5.0, 400.0)
+        toward = np.cos(fut.psi_rad[users, -1] - h_u) < -0.5  # coming the other way
+        v_u = np.maximum(np.nan_to_num(fut.v_mps[users, -1]), 0.0)
+        s_end = p[:, -1]  # (lon,)
+        v_end = lon["sd"][:, -1]
+        gap = s_u[None, :] - s_end[:, None] - car.front_m - 0.5 * fut.length_m[users][None, :]
+        meets = toward[None, :] & (gap > -car.rear_m)
+        t_meet = np.where(meets, np.maximum(gap, 0.0) / np.maximum(v_end[:, None] + v_u[None, :], 0.1), np.inf)
+        # A road user that comes the other way in the lane the pair ends in (within a lane's width).
+        d_end = d[:, :, -1]  # (lat x lon)
+        same_lane = np.abs(d_end[:, :, None] - d_u[None, None, :]) < DEFAULT_LANE_WIDTH_M
+        soon = same_lane & (t_meet[None, :, :] < ONCOMING_RETURN_S)
+        return cost, ok & ~(ends_over & soon.any(axis=2))
 
     def _leads(self, fut: Futures, near: np.ndarray, s0: float) -> dict[int, tuple[float, float, int, bool, int]]:
         """The nearest road user ahead in each lane (lane row relative to the route's): the station
@@ -753,7 +846,12 @@ class FrenetPlanner:
         dsig = max(SIGMA_STEP_M, (max(reach, 20.0) + BEHIND_M) / SIGMA_POINTS)
         sig = np.arange(-BEHIND_M, max(reach, 20.0) + dsig, dsig)
         # The shortest manoeuvre too, whatever the speed: an evasive one, driven slower.
-        lengths = sorted({max(st.lateral_min_m, v0 * T) for T in st.lateral_times_s} | {st.lateral_min_m})
+        spans = {max(st.lateral_min_m, v0 * T) for T in st.lateral_times_s} | {st.lateral_min_m}
+        if v0 * min(st.lateral_times_s) < st.lateral_min_m:
+            # Slow, the short durations all give the shortest length: too sharp a turn out from
+            # behind a parked car or a queue. Gentler ones too.
+            spans |= {1.5 * st.lateral_min_m, 2.0 * st.lateral_min_m}
+        lengths = sorted(spans)
         current = lanes.lane_of(s0, d0)
         targets: list[tuple[float, float, int]] = []  # (end offset, length, lane row)
         for length in lengths:

@@ -14,7 +14,8 @@ Read with ``commonroad-io``; the first planning problem poses the question:
   left for along another, :func:`_to_goal`, unless it faces back), smoothed until its radius
   is nowhere below the car's turning radius (least smoothing first, up to ``SMOOTHING_MAX_M`` RMS);
   what is still tighter is reported by the run (:meth:`avctl.road.path.Path.tighter_than`). Then,
-  but for the lane planner, eased within its lanes (:func:`_eased`): where the centre line's
+  for the declared car's limits (``commonroad.keep_declared_limits``), eased within its lanes
+  (:func:`_eased`): where the centre line's
   curvature steps (a junction's turn into a straight, a lanelet joint), the line the car drives
   leaves it by up to a few decimetres, so that its curvature changes at half the rate and a car
   whose steering is slow (the declared car's 0.4 rad/s) takes the turn at a driver's speed.
@@ -414,25 +415,49 @@ def _offsets(path: Path, vertices: np.ndarray, s_guess: float, window_m: float) 
     return s[order], d[order]
 
 
-def _neighbours(network: Any, lanelet: Any, side: str) -> list[Any]:
-    """The lanelets beside ``lanelet`` on ``side`` ("left" or "right") that run its way, nearest first."""
-    out, current = [], lanelet
+NO_CROSSING = frozenset({"solid", "solid_solid", "broad_solid", "solid_dashed", "dashed_solid", "curb",
+                         "lowered_curb"})  # fmt: skip
+"""Line markings that no lane change crosses (a double line with a dashed side among them: which side
+is which, the format leaves to the file)."""
+
+
+def _crossable(a: Any, side: str, b: Any) -> bool:
+    """Whether the line between lanelet ``a`` and ``b``, its neighbour on ``side`` that runs the
+    other way, may be crossed: neither's marking of it is a solid line (``NO_CROSSING``); none given
+    allows it. (``b`` runs the other way: the line is its boundary on the same side, by name.)"""
+    marks = (getattr(a, f"line_marking_{side}_vertices", None), getattr(b, f"line_marking_{side}_vertices", None))
+    return not any(getattr(m, "value", None) in NO_CROSSING for m in marks)
+
+
+def _neighbours(network: Any, lanelet: Any, side: str) -> list[tuple[Any, bool]]:
+    """The lanelets beside ``lanelet`` on ``side`` ("left" or "right"), nearest first: those that
+    run its way, then the first that runs the other way (an oncoming lane), where the line to it
+    may be crossed (:func:`_crossable`); each with whether it is oncoming."""
+    out: list[tuple[Any, bool]] = []
+    current = lanelet
     for _ in range(NEIGHBOURS_MAX):
         nxt = getattr(current, f"adj_{side}")
-        if nxt is None or not getattr(current, f"adj_{side}_same_direction"):
+        if nxt is None:
             break
-        current = network.find_lanelet_by_id(nxt)
-        if current is None or current in out or current is lanelet:
+        same = bool(getattr(current, f"adj_{side}_same_direction"))
+        found = network.find_lanelet_by_id(nxt)
+        if found is None or found is lanelet or any(found is n for n, _ in out):
             break
-        out.append(current)
+        if not same:
+            if _crossable(current, side, found):
+                out.append((found, True))
+            break
+        out.append((found, False))
+        current = found
     return out
 
 
 def _lane_map(network: Any, route_ids: list[int], path: Path, eased: tuple[np.ndarray, np.ndarray] | None = None
               ) -> LaneMap:  # fmt: skip
     """The file's lanes along ``path`` (:class:`~avctl.road.lanes.LaneMap`): at each station the
-    route's lanelet that runs under the path, its neighbours that run the same way (their centres
-    and outer boundaries, projected on the path), the corridor never narrower than a lane around
+    route's lanelet that runs under the path, its neighbours that run the same way and beyond them
+    the first that runs the other way where the line to it may be crossed (:func:`_neighbours`:
+    their centres and outer boundaries, projected on the path), the corridor never narrower than a lane around
     the path itself (a start that joins the route, a goal off the lanelets). ``eased``: (stations,
     offsets) by which ``path`` leaves its lanelets' centre line (:func:`_eased`): the own lane's
     centre is the path there, the line the car drives in it."""
@@ -440,15 +465,20 @@ def _lane_map(network: Any, route_ids: list[int], path: Path, eased: tuple[np.nd
     half = 0.5 * DEFAULT_LANE_WIDTH_M
     geometry: dict[int, Any] = {}
 
-    def lanelet_offsets(lanelet: Any, s_guess: float, window: float) -> Any:
+    def lanelet_offsets(lanelet: Any, s_guess: float, window: float, oncoming: bool = False) -> Any:
+        """(centre, left boundary, right boundary, oncoming) as seen from the path: an oncoming
+        lanelet's left boundary is its own right one."""
         if lanelet.lanelet_id not in geometry:
-            geometry[lanelet.lanelet_id] = tuple(
-                _offsets(path, np.asarray(v, dtype=float), s_guess, window)
-                for v in (lanelet.center_vertices, lanelet.left_vertices, lanelet.right_vertices)
-            )
+            bounds = (lanelet.right_vertices, lanelet.left_vertices) if oncoming else (
+                lanelet.left_vertices, lanelet.right_vertices)  # fmt: skip
+            geometry[lanelet.lanelet_id] = (
+                *(_offsets(path, np.asarray(v, dtype=float), s_guess, window) for v in (lanelet.center_vertices,
+                                                                                        *bounds)),
+                oncoming,
+            )  # fmt: skip
         return geometry[lanelet.lanelet_id]
 
-    Offsets = tuple[tuple[np.ndarray, np.ndarray], ...]  # centre, left and right boundaries
+    Offsets = tuple[Any, ...]  # centre, left and right boundaries, oncoming
     routes: list[tuple[Offsets, list[Offsets], list[Offsets]]] = []
     s_guess = 0.0
     for lid in route_ids:
@@ -461,15 +491,16 @@ def _lane_map(network: Any, route_ids: list[int], path: Path, eased: tuple[np.nd
             float(first[0, 0]), float(first[0, 1]), s_guess=s_guess, back_m=20.0, ahead_m=length + 50.0
         )
         window, mid = length + 20.0, start.s_m + 0.5 * length
-        lefts = [lanelet_offsets(n, mid, window) for n in _neighbours(network, lanelet, "left")]
-        rights = [lanelet_offsets(n, mid, window) for n in _neighbours(network, lanelet, "right")]
+        lefts = [lanelet_offsets(n, mid, window, opp) for n, opp in _neighbours(network, lanelet, "left")]
+        rights = [lanelet_offsets(n, mid, window, opp) for n, opp in _neighbours(network, lanelet, "right")]
         routes.append((lanelet_offsets(lanelet, mid, window), lefts, rights))
         s_guess = start.s_m + length
     n_right = max((len(r[2]) for r in routes), default=0)
     n_left = max((len(r[1]) for r in routes), default=0)
     centres = np.full((n_right + 1 + n_left, stations.size), np.nan)
+    oncoming = np.zeros(centres.shape, dtype=bool)
     left, right = np.full(stations.size, half), np.full(stations.size, -half)
-    own_left, own_right = left.copy(), right.copy()
+    own_left, own_right = np.full(stations.size, np.nan), np.full(stations.size, np.nan)  # NaN: off the lanelets
     centres[n_right] = 0.0
     for j, s in enumerate(stations):
         best: tuple[float, Offsets, list[Offsets], list[Offsets]] | None = None
@@ -482,23 +513,27 @@ def _lane_map(network: Any, route_ids: list[int], path: Path, eased: tuple[np.nd
         if best is None:
             continue
         _, own, lefts, rights = best
-        (cs, cd), (ls, ld), (rs, rd) = own
-        centres[n_right, j] = float(np.interp(s, cs, cd))
+        (cs, cd), (ls, ld), (rs, rd), _ = own
+        centre = float(np.interp(s, cs, cd))
+        if abs(centre) > half:  # the path leaves its lanelets (for a goal beside them): the path is the lane
+            continue
+        centres[n_right, j] = centre
         own_left[j], own_right[j] = float(np.interp(s, ls, ld)), float(np.interp(s, rs, rd))
         left[j], right[j] = max(own_left[j], half), min(own_right[j], -half)
         for sign, chain in ((1, lefts), (-1, rights)):
-            for k, (centre, lb, rb) in enumerate(chain):
+            for k, (centre, lb, rb, opposite) in enumerate(chain):
                 ns, nd = centre
                 if not ns[0] - 0.5 <= s <= ns[-1] + 0.5:
                     break
                 centres[n_right + sign * (k + 1), j] = float(np.interp(s, ns, nd))
+                oncoming[n_right + sign * (k + 1), j] = opposite
                 if sign > 0:
                     left[j] = max(left[j], float(np.interp(s, *lb)))
                 else:
                     right[j] = min(right[j], float(np.interp(s, *rb)))
     if eased is not None:
         centres[n_right] += np.interp(stations, *eased)
-    return LaneMap(stations, left, right, centres, n_right, own_left, own_right)
+    return LaneMap(stations, left, right, centres, n_right, own_left, own_right, oncoming)
 
 
 EASE_MARGIN_M = 0.3
@@ -516,8 +551,9 @@ def _eased(path: Path, lanes: LaneMap, half_width_m: float, front_m: float) -> t
     swing = 0.5 * kappa * front_m**2
     own_l = np.interp(grid, s, lanes.own_left_m if lanes.own_left_m is not None else lanes.left_m)
     own_r = np.interp(grid, s, lanes.own_right_m if lanes.own_right_m is not None else lanes.right_m)
-    room_l = own_l - half_width_m - EASE_MARGIN_M - swing
-    room_r = -own_r - half_width_m - EASE_MARGIN_M - swing
+    # Off the lanelets (a start that joins the route, a goal beside it): held on the path.
+    room_l = np.nan_to_num(own_l - half_width_m - EASE_MARGIN_M - swing, nan=0.0)
+    room_r = np.nan_to_num(-own_r - half_width_m - EASE_MARGIN_M - swing, nan=0.0)
     ends = (grid < EASE_HELD_M) | (grid > path.length_m - EASE_HELD_M)
     room_l[ends], room_r[ends] = 0.0, 0.0
     d = eased_offsets(path, grid, room_l, room_r)

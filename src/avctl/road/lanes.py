@@ -4,7 +4,8 @@ A :class:`LaneMap` gives, along the path's arc length ``s``, the drivable corrid
 path runs in and its neighbours that run the same way) and each lane's centre line, as signed
 offsets from the path (positive to the left) [m]. Row ``own`` of ``centres_m`` is the path's own
 lane; the rows above it are its left neighbours, those below its right ones (NaN where a lane is
-not there). CommonRoad files build it from their lanelets
+not there); a neighbour may run the other way (``oncoming``: a two-way road's other lane, to pass
+over). CommonRoad files build it from their lanelets
 (:func:`avctl.road.commonroad_scenario.load_commonroad`); a scenario without a map has one lane of
 :data:`DEFAULT_LANE_WIDTH_M` around its path.
 """
@@ -35,9 +36,18 @@ class LaneMap:
     own: int
     """The row of the path's own lane in ``centres_m``."""
     own_left_m: np.ndarray | None = None
-    """The own lane's left boundary at each station [m] (None: the corridor's)."""
+    """The own lane's left boundary at each station [m] (NaN off the lanes; None: the corridor's)."""
     own_right_m: np.ndarray | None = None
-    """The own lane's right boundary at each station [m] (None: the corridor's)."""
+    """The own lane's right boundary at each station [m] (NaN off the lanes; None: the corridor's)."""
+    oncoming: np.ndarray | None = None
+    """Where a lane runs the other way (lanes x stations; None: nowhere): an oncoming lane, which
+    the corridor takes in where the line to it may be crossed."""
+
+    def oncoming_rows(self, s: float) -> set[int]:
+        """The rows (relative to the own lane) of the lanes at ``s`` that run the other way."""
+        if self.oncoming is None:
+            return set()
+        return {int(r) - self.own for r in np.flatnonzero(self.oncoming[:, self.index(s)])}
 
     @staticmethod
     def single(length_m: float, width_m: float = DEFAULT_LANE_WIDTH_M, step_m: float = 1.0) -> LaneMap:

@@ -89,6 +89,9 @@ class PlanningSettings:
     """Cost of the end offset from the route's lane centre, per m^2."""
     weight_lane_change: float = 4.0
     """Cost of ending in another lane than the route's."""
+    weight_oncoming_s: float = 3.0
+    """Cost of each second the footprint spends over the line into an oncoming lane (passing on a
+    two-way road; only where the line may be crossed)."""
     weight_longitudinal_jerk: float = 0.05
     """Cost of the longitudinal jerk, ``int jerk^2 dt`` [s^5/m^2]."""
     weight_accel: float = 0.1
@@ -131,7 +134,7 @@ class PlanningSettings:
             self, "clearance_m", "headway_s", "road_margin_m", "weight_lateral_jerk", "weight_offset",
             "weight_goal_offset",
             "weight_lane_change", "weight_longitudinal_jerk", "weight_accel", "weight_speed", "weight_goal_time",
-            "weight_gap", "weight_standstill",
+            "weight_gap", "weight_standstill", "weight_oncoming_s",
         )  # fmt: skip
         check_range(self, "friction_share", 0.0, 1.0, lo_open=True)
         check_range(self, "steer_rate_share", 0.0, 1.0, lo_open=True)

@@ -457,7 +457,7 @@ def scenario_for(name_or_file: str, cfg: RunConfig, others: tuple[Any, ...] = ()
     CommonRoad file, see :func:`avctl.road.library.load_scenario`)."""
     car = cfg.nominal.vehicle
     turning_radius = car.wheelbase_m / math.tan(car.steer_max_rad)
-    # The lane planner drives the lanes' centre line as mapped; a planner of its own line plans it
-    # from the route's sharp turns eased within the lanes.
-    ease = cfg.run.planner != "lane"
+    # Within the declared car's slow steering, the route's sharp turns are eased within the lanes;
+    # tracked at the nominal car's own limits (the robustness suite), the lanes' centre line as mapped.
+    ease = cfg.commonroad.keep_declared_limits
     return load_scenario(name_or_file, cfg.scenario, CarShape.of(cfg.vehicle), turning_radius, others, ease)
