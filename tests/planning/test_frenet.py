@@ -169,3 +169,20 @@ def test_with_no_one_coming_the_pass_goes_at_once_and_never_over_a_solid_line(tm
     m, tr = _run(tmp_path, _two_way(tmp_path, "solid"))
     assert tr.y_m.max() < 1.75 - 0.9 and m["goal_reached"] is False  # it waits behind the parked car
     assert m["goal_miss_reason"] == "blocked by road user 50"
+
+
+@pytest.mark.parametrize("lanes", [1, 2])
+def test_a_window_that_needs_slowing_with_a_car_behind(tmp_path, lanes):
+    # Ours at 10 m/s must slow to be in the region (145-155 m) within 12-14 s; a recorded car 30 m
+    # behind at 12 m/s cannot brake for ours. With a neighbour lane ours makes way into it and is
+    # on time; on one lane it keeps pace rather than be run into, and says what kept it.
+    file = write_road(tmp_path / "behind.xml", lanes=lanes, obstacles=[car_obstacle(51, 5.0, 12.0)],
+                      problems=[Problem(x=35.0, speed=10.0, goal_steps=(120, 140), goal_x=150.0)])  # fmt: skip
+    m, tr = _run(tmp_path, file)
+    assert m["status"] == "ok"  # not run into
+    if lanes == 2:
+        assert m["solution_valid"] is True, m["solution_invalid_reason"]
+        assert tr.y_m.max() > 1.75  # into the other lane, out of its way
+    else:
+        assert m["goal_reached"] is False and m["goal_miss_reason"] == "blocked by road user 51"
+        assert tr.vx_mps.min() > 8.0  # kept pace

@@ -681,6 +681,8 @@ class FrenetPlanner:
                 return last
             entry = goal.entry_s_m if goal.entry_s_m is not None else goal.s_m
             reached = reached & (p >= entry + GOAL_INSIDE_M)
+            if goal.exit_s_m is not None:  # and not through it yet
+                reached = reached & (p <= goal.exit_s_m - GOAL_INSIDE_M)
         if goal.speed_mps is not None:
             reached = reached & (v >= goal.speed_mps[0]) & (v <= goal.speed_mps[1])
         # After one step at least (as the run), the last step when never.
@@ -695,9 +697,11 @@ class FrenetPlanner:
             return np.zeros(p.shape[0])
         lo, hi = goal.time_s
         # Late: not inside the region (past its entry, by a margin) when the window closes; early:
-        # past its centre (its extent along the route is not known beyond it) before it opens.
+        # through it (or past its centre, where its extent along the route is not known) before
+        # it opens.
         t_enter, sure_in = self._time_at(t, p, v, self._deep_s(goal), v_resume)
-        t_centre, sure_centre = self._time_at(t, p, v, goal.s_m, v_resume)
+        through = goal.s_m if goal.exit_s_m is None else max(goal.exit_s_m - GOAL_INSIDE_M, self._deep_s(goal))
+        t_centre, sure_centre = self._time_at(t, p, v, through, v_resume)
         late = np.maximum(t_enter - hi, 0.0)
         early = np.maximum(lo - t_centre, 0.0)
         weight = np.where(sure_in & sure_centre, 1.0, 0.3)
@@ -780,9 +784,12 @@ class FrenetPlanner:
             over = (d + half > left_line) | (d - half < right_line)
         until = np.arange(self.n)[None, :] <= lon["k_end"][:, None]  # what happens after the end does not count
         cost = st.weight_oncoming_s * st.step_s * np.sum(over & until[None], axis=2)
+        # Over there at the step the run would end at the goal, it is not in the goal's lane: the
+        # run goes on (and what follows was never tested).
+        at_goal = lon["k_end"] < self.n - 1
+        ok = ~(over[:, np.arange(lon["k_end"].size), lon["k_end"]] & at_goal[None, :])
         # Ending the horizon over there (and the run goes on): what comes the other way keeps away.
-        ends_over = over[:, :, -1] & (lon["k_end"] >= self.n - 1)[None, :]
-        ok = np.ones(cost.shape, dtype=bool)
+        ends_over = over[:, :, -1] & ~at_goal[None, :]
         if not ends_over.any() or not near.size:
             return cost, ok
         last = np.isfinite(fut.x_m[near, -1])

@@ -650,16 +650,21 @@ def _goal(goal_region: Any, dt: float, step0: int) -> Goal:
     return Goal(reached, (lo, hi), centre, ", ".join(parts), speeds, has_position=has_position, dt_s=dt, step0=step0)
 
 
-def _region_entry_s(goal_region: Any, path: Path, step_m: float = 0.5) -> float | None:
-    """Where along the path [m] it first enters the goal region's position, or None (no position
-    given, or one the path misses)."""
+def _region_span_s(goal_region: Any, path: Path, step_m: float = 0.5) -> tuple[float | None, float | None]:
+    """Where along the path [m] it first enters the goal region's position and leaves it again
+    (the last station of that stretch inside), or (None, None) (no position given, or one the path
+    misses)."""
     shapes = [st.position for st in goal_region.state_list if getattr(st, "position", None) is not None]
     stations = np.arange(0.0, path.length_m, step_m)
     xs, ys = path.position(stations)
+    entry = None
     for s, x, y in zip(stations, xs, ys, strict=True):
-        if any(shape.contains_point(np.array([x, y])) for shape in shapes):
-            return float(s)
-    return None
+        inside = any(shape.contains_point(np.array([x, y])) for shape in shapes)
+        if inside and entry is None:
+            entry = float(s)
+        elif not inside and entry is not None:
+            return entry, float(s) - step_m
+    return entry, None if entry is None else float(stations[-1])
 
 
 def _off_the_road(network: Any, points: np.ndarray, centre: tuple[float, float]) -> bool:
@@ -1011,12 +1016,12 @@ def load_commonroad(
     if ease:
         path, on, eased = _eased(path, lanes, 0.5 * car_width_m, car_front_m)
         lanes = _lane_map(network, route_ids, path, (on, eased))
-    entry = _region_entry_s(problem.goal, path)
+    entry, leave = _region_span_s(problem.goal, path)
     speed, why = _reference_speed(network, route_ids, path, start, goal, speed_kph, entry)
     if goal.centre_xy is not None:
         on_path = path.project(*goal.centre_xy)
         if abs(on_path.lateral_error_m) < GOAL_ON_PATH_M:
-            goal = dataclasses.replace(goal, s_m=on_path.s_m, entry_s_m=entry)
+            goal = dataclasses.replace(goal, s_m=on_path.s_m, entry_s_m=entry, exit_s_m=leave)
     v_min = max(float(np.min(speed.values)), 1.0)
     duration = 1.3 * path.length_m / v_min + 10.0
     if math.isfinite(goal.time_s[1]):

@@ -227,6 +227,8 @@ class Goal:
     """Where along the reference path the goal region lies, when it lies on it [m]."""
     entry_s_m: float | None = None
     """Where along the reference path it enters the goal region, when it does [m]."""
+    exit_s_m: float | None = None
+    """... and where it leaves it again [m]."""
     dt_s: float = 0.1
     """The scenario's time step [s]."""
     step0: int = 0

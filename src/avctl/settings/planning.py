@@ -89,9 +89,11 @@ class PlanningSettings:
     """Cost of the end offset from the route's lane centre, per m^2."""
     weight_lane_change: float = 4.0
     """Cost of ending in another lane than the route's."""
-    weight_oncoming_s: float = 3.0
+    weight_oncoming_s: float = 10.0
     """Cost of each second the footprint spends over the line into an oncoming lane (passing on a
-    two-way road; only where the line may be crossed)."""
+    two-way road; only where the line may be crossed). Measured: at 3 a second the car pulled out
+    past a slow car 3 s before its goal's window on DEU_Flensburg (SUMO traffic), and was still
+    over the line when it closed."""
     weight_longitudinal_jerk: float = 0.05
     """Cost of the longitudinal jerk, ``int jerk^2 dt`` [s^5/m^2]."""
     weight_accel: float = 0.1

@@ -53,7 +53,8 @@ def goal_miss_reason(
             return (f"unreachable from the start: the quickest drive the road allows is in the region at "
                     f"{earliest:.1f} s, its window closes at {hi:.1f} s")  # fmt: skip
         in_window = (t_s >= lo - 1e-9) & (t_s <= hi + 1e-9)
-        if np.any(in_window & (s_m >= entry + GOAL_INSIDE_M)):
+        leave = math.inf if goal.exit_s_m is None else goal.exit_s_m - GOAL_INSIDE_M
+        if np.any(in_window & (s_m >= entry + GOAL_INSIDE_M) & (s_m <= leave)):
             return "in the region in time, outside its speed or orientation"
     before = [r for r in records if r.t_s <= hi + 1e-9]
     held = Counter(r.held_by for r in before if r.held_by >= 0)
