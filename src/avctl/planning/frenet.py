@@ -375,6 +375,7 @@ class FrenetPlanner:
         if self.goal_sd is not None:
             reaches = lon["s_rel"][:, -1] >= self.goal_sd[0] - s0
             cost += lat["goal_offset"][:, None] * reaches[None, :]
+        cost += self._ranked_terms(s0, lat, lon)
         if self.lanes.oncoming is not None and self.lanes.oncoming.any():
             over_cost, back_in_time = self._oncoming(s0, lat, lon, futures, near)
             cost += over_cost
@@ -628,17 +629,21 @@ class FrenetPlanner:
                    v: np.ndarray, k_end: np.ndarray) -> dict[int, np.ndarray]:  # fmt: skip
         """Per lane row with a road user ahead (``tracks``: :meth:`_lead_track`), each longitudinal
         candidate's cost of falling short of the following gap behind it (``planning.weight_gap``,
-        ``planning.weight_standstill``), until the run ends at the goal (``k_end``)."""
+        ``planning.weight_standstill``), and of its nearness (``planning.weight_obstacle_distance``),
+        until the run ends at the goal (``k_end``)."""
         st = self.settings
         weigh_in = np.minimum(self.t_rel / HEADWAY_RAMP_S, 1.0)[None, :] * st.step_s
         weigh_in = np.where(np.arange(self.n)[None, :] <= k_end[:, None], weigh_in, 0.0)
+        until = np.where(np.arange(self.n)[None, :] <= k_end[:, None], st.step_s, 0.0)
         costs = {}
         for row, (behind, _) in tracks.items():
             gap = (behind - s0)[None, :] - p
             short_time = np.maximum(self.standstill_m + self.time_gap_s * v - gap, 0.0)
             short_stand = np.maximum(self.standstill_m - gap, 0.0)
             shortfall = st.weight_gap * short_time**2 + st.weight_standstill * short_stand**2
-            costs[row] = np.sum(shortfall * weigh_in, axis=1)
+            # TR1's distance to the road user ahead in the lane, exp(-0.2 d) (its D term).
+            near = st.weight_obstacle_distance * np.exp(-0.2 * np.maximum(gap, 0.0))
+            costs[row] = np.sum(shortfall * weigh_in + near * until, axis=1)
         return costs
 
     def _arrivals(self, t: float, s0: float, des_s: np.ndarray, v_des: np.ndarray) -> tuple[np.ndarray, ...] | None:
@@ -765,6 +770,32 @@ class FrenetPlanner:
             in_lane = np.abs(d_end - d_lead) < 0.5 * DEFAULT_LANE_WIDTH_M
             cost += np.where(behind[None, :] & in_lane, STOP_BLOCKED_COST, 0.0)
         return cost
+
+    def _ranked_terms(self, s0: float, lat: dict, lon: dict) -> np.ndarray:
+        """Per pair, the terms of the cost CommonRoad's competition ranks by (TR1) that depend on
+        the lateral and the longitudinal candidate together, until the run ends at the goal: the
+        steering rate, ``int (l dkappa/dt)^2 dt`` (the kinematic steering of the curvature's rate,
+        ``planning.weight_steer_rate``), and the offset from the nearest lane centre, ``int d^2 dt``
+        (``planning.weight_lane_centre``). Along the lateral candidate's stations, as integrals over
+        its route distance (``dt = ds / v``, ``dkappa/dt = v dkappa/ds``) at the longitudinal
+        candidate's mean speed: a table each, read where the run ends."""
+        st, lanes, car = self.settings, self.lanes, self.car
+        sig, dsig = lat["sig"], lat["dsig"]
+        ahead = sig >= 0.0
+        dk = np.diff(lat["kappa"], axis=1, append=lat["kappa"][:, -1:]) / dsig
+        col = np.clip(np.floor((s0 + sig) / (lanes.s_m[1] - lanes.s_m[0])).astype(int), 0, lanes.s_m.size - 1)
+        centres = lanes.centres_m[:, col]  # (lanes x stations)
+        off = np.nanmin(np.abs(lat["d"][:, None, :] - centres[None]), axis=1, initial=np.inf)
+        off = np.where(np.isfinite(off), off, 0.0)
+        rate = np.cumsum(np.where(ahead, dk**2, 0.0), axis=1) * dsig  # int dkappa/ds^2 ds (lat x stations)
+        offset = np.cumsum(np.where(ahead, off**2, 0.0), axis=1) * dsig  # int d^2 ds
+        k_end = lon["k_end"]
+        end = lon["s_rel"][np.arange(k_end.size), k_end]
+        q = np.clip(np.round((end - sig[0]) / dsig).astype(int), 0, sig.size - 1)
+        steps = np.arange(self.n)[None, :] <= k_end[:, None]
+        v_mean = np.maximum(np.sum(lon["sd"] * steps, axis=1) / np.sum(steps, axis=1), 0.5)
+        steer = st.weight_steer_rate * car.wheelbase_m**2 * rate[:, q] * v_mean[None, :]
+        return steer + st.weight_lane_centre * offset[:, q] / v_mean[None, :]
 
     def _oncoming(self, s0: float, lat: dict, lon: dict, fut: Futures, near: np.ndarray
                   ) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip

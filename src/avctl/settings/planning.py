@@ -89,15 +89,29 @@ class PlanningSettings:
     """Cost of the end offset from the route's lane centre, per m^2."""
     weight_lane_change: float = 4.0
     """Cost of ending in another lane than the route's."""
-    weight_oncoming_s: float = 10.0
+    weight_steer_rate: float = 22.0
+    """Cost of the steering rate the candidate's curvature asks for, ``int (l dkappa/dt)^2 dt``
+    [s/rad^2] (TR1's steering-rate term, at TR1's weight: the cost CommonRoad's competition ranks
+    by)."""
+    weight_lane_centre: float = 0.5
+    """Cost of the offset from the nearest lane centre, ``int d^2 dt`` [1/(m^2 s)] (TR1's lane-centre
+    term, at its weight)."""
+    weight_obstacle_distance: float = 2.0
+    """Cost of nearness to the road user ahead in the lane, ``int exp(-0.2 gap) dt`` [1/s] (TR1's
+    distance term, at a quarter of its weight: at TR1's 8 the car slowed away from leads, and SM1's
+    acceleration term rose 10 % over the reactive planner's)."""
+    weight_oncoming_s: float = 5.0
     """Cost of each second the footprint spends over the line into an oncoming lane (passing on a
     two-way road; only where the line may be crossed). Measured: at 3 a second the car pulled out
-    past a slow car 3 s before its goal's window on DEU_Flensburg (SUMO traffic), and was still
-    over the line when it closed."""
+    past a slow car 3 s before its goal's window on DEU_Flensburg (SUMO traffic) and was still over
+    the line when it closed; at 10, with TR1's steering-rate and lane-centre terms, it waited
+    behind a parked car for good rather than pass it."""
     weight_longitudinal_jerk: float = 0.05
     """Cost of the longitudinal jerk, ``int jerk^2 dt`` [s^5/m^2]."""
     weight_accel: float = 0.1
-    """Cost of the acceleration, ``int a^2 dt`` [s^3/m^2] (comfort and energy)."""
+    """Cost of the acceleration, ``int a^2 dt`` [s^3/m^2] (comfort and energy; CommonRoad's SM1
+    charges it most). Measured: at 0.5 SM1 fell where the car slows behind a lead (HRV_Pula, 3.6 to
+    2.8 times the reactive planner's), but the car then followed at a 1.0 s time gap, not 1.6."""
     weight_speed: float = 1.0
     """Cost of the speed's departure from the desired speed, per (m/s)^2 (its mean over the horizon)."""
     weight_gap: float = 0.1
@@ -136,7 +150,8 @@ class PlanningSettings:
             self, "clearance_m", "headway_s", "road_margin_m", "weight_lateral_jerk", "weight_offset",
             "weight_goal_offset",
             "weight_lane_change", "weight_longitudinal_jerk", "weight_accel", "weight_speed", "weight_goal_time",
-            "weight_gap", "weight_standstill", "weight_oncoming_s",
+            "weight_gap", "weight_standstill", "weight_oncoming_s", "weight_steer_rate", "weight_lane_centre",
+            "weight_obstacle_distance",
         )  # fmt: skip
         check_range(self, "friction_share", 0.0, 1.0, lo_open=True)
         check_range(self, "steer_rate_share", 0.0, 1.0, lo_open=True)
