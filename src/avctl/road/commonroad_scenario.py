@@ -1014,8 +1014,10 @@ def load_commonroad(
     path = _smoothed_path(points, turning_radius_m, file)
     lanes = _lane_map(network, route_ids, path)
     if ease:
+        centre_line = path
         path, on, eased = _eased(path, lanes, 0.5 * car_width_m, car_front_m)
-        lanes = _lane_map(network, route_ids, path, (on, eased))
+        if path is not centre_line:  # the lanes, as seen from the eased line
+            lanes = _lane_map(network, route_ids, path, (on, eased))
     entry, leave = _region_span_s(problem.goal, path)
     speed, why = _reference_speed(network, route_ids, path, start, goal, speed_kph, entry)
     if goal.centre_xy is not None:
