@@ -93,7 +93,7 @@ def _costs(file: str, solution_xml: Path) -> dict[str, float]:
     from commonroad.common.file_reader import CommonRoadFileReader
     from commonroad.common.solution import CommonRoadSolutionReader
 
-    from avctl.report.commonroad_output import solution_costs
+    from avctl.report.commonroad_verdict import solution_costs
 
     cr, problems = CommonRoadFileReader(file).open()
     return solution_costs(cr, problems, CommonRoadSolutionReader.open(str(solution_xml)), RANKED)

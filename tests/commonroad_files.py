@@ -228,3 +228,32 @@ def write_road(path, lanes=1, length=300.0, dt=0.1, obstacles=(), problems=(Prob
             goal.velocity = Interval(*p.goal_speed)
         pps.append(PlanningProblem(p.problem_id, init, GoalRegion([goal])))
     return _write(path, sc, PlanningProblemSet(pps))
+
+
+def checker_verdicts(file, solution_xml, processes=2):
+    """``valid_solution`` of commonroad-drivability-checker and avctl's (its feasibility test over
+    ``processes`` cores), on a file's solution, each as what a user sees of it: (valid, per planning
+    problem (feasible, the reconstructed inputs' values)), or the exception's class and message."""
+    from commonroad.common.file_reader import CommonRoadFileReader
+    from commonroad.common.solution import CommonRoadSolutionReader
+    from commonroad_dc.feasibility import solution_checker
+
+    from avctl.report import commonroad_verdict
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        cr, problems = CommonRoadFileReader(str(file)).open()
+    solution = CommonRoadSolutionReader.open(str(solution_xml))
+    out = []
+    for judge in (solution_checker.valid_solution, lambda *a: commonroad_verdict.valid_solution(*a, processes)):
+        try:
+            valid, results = judge(cr, problems, solution)
+        except solution_checker.SolutionCheckerException as exc:
+            out.append((type(exc).__name__, str(exc)))
+            continue
+        inputs = {
+            pid: (ok, [tuple(sorted(vars(u).items())) for u in checked.state_list])
+            for pid, (ok, checked, _) in results.items()
+        }
+        out.append((valid, inputs))
+    return out

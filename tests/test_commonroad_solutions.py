@@ -227,3 +227,33 @@ def test_the_car_steers_no_faster_than_the_declared_car_where_it_swerves(tmp_pat
     assert m["solution_valid"] is True and m["solution_feasible"] is True, m["solution_invalid_reason"]
     _, free = _run(tmp_path, file, "--set", "commonroad.keep_declared_limits=false")
     assert free["steer_rate_max_rad_s"] > 0.4
+
+
+DEV_FILES = __import__("pathlib").Path(__file__).resolve().parents[2] / "shared" / "data" / "commonroad"
+FAST_DEV = ("DEU_Moabit-4_1_T-1", "OSC_Overtake-1_1_T-1")  # a valid solution, and one the checker rejects
+SLOW_DEV = sorted(p.stem for p in DEV_FILES.glob("*.xml") if p.stem not in (*FAST_DEV, "ZAM_Loading_Bay-1_1_T"))
+"""ZAM_Loading_Bay's 12 long stands take the checker's own feasibility test 196 s (compared by hand)."""
+
+
+def _verdict_is_the_checkers(tmp_path, stem):
+    from tests.commonroad_files import checker_verdicts
+
+    file = DEV_FILES / f"{stem}.xml"
+    if not file.is_file():
+        pytest.skip("the development files are not beside this checkout")
+    out, m = _run(tmp_path, file)
+    theirs, ours = checker_verdicts(file, out / "solution.xml")
+    assert ours == theirs
+    assert m["solution_valid"] is (theirs[0] is True)
+    assert m["verdict_s"] > 0.0
+
+
+@pytest.mark.parametrize("stem", FAST_DEV)
+def test_the_verdict_over_the_cores_is_the_checkers_own_on_dev_files(tmp_path, stem):
+    _verdict_is_the_checkers(tmp_path, stem)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("stem", SLOW_DEV)
+def test_the_verdict_over_the_cores_is_the_checkers_own_on_every_dev_file(tmp_path, stem):
+    _verdict_is_the_checkers(tmp_path, stem)

@@ -4,7 +4,9 @@ the scenario figure and the animation as well.
 
 The invariant (docs/cli.md): exit 0, or 2 with one line on stderr naming what is wrong; never an
 internal error (exit 1) or a traceback; and, for cars that start on their lane on files of time
-steps up to 0.25 s, a solution CommonRoad's feasibility test accepts (the declared car's limits).
+steps up to 0.25 s, a solution CommonRoad's feasibility test accepts (the declared car's limits);
+and a verdict that is ``valid_solution``'s own (:mod:`avctl.report.commonroad_verdict` tests its
+feasibility over the cores: the same answer and the same reconstructed inputs, or the same error).
 The generated roads are straight or curved, of 1-3 lanes with or without adjacency; with parked and
 driving cars and speed signs, the driving cars' recordings of every kind files have (a prediction
 that repeats the initial step, states out of order, none at all); goals of every kind (time alone,
@@ -35,7 +37,7 @@ from hypothesis import HealthCheck, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
 from avctl.cli import main  # noqa: E402
-from tests.commonroad_files import _write, lanelet  # noqa: E402
+from tests.commonroad_files import _write, checker_verdicts, lanelet  # noqa: E402
 
 FAST = settings(max_examples=8, deadline=None, suppress_health_check=list(HealthCheck), derandomize=True)
 SLOW_PARTS = 4
@@ -234,6 +236,11 @@ def check_run(case: Case, *extra: str) -> None:
             # step of 0.25 s at most (the checker simulates each step at a constant acceleration and
             # steering rate: within its 2 cm, a 0.5 s step leaves a speed profile 4 m/s^3 of jerk,
             # less than the pedals' lags give: measured, braking from 8 m/s missed by 2.1 cm).
+            solution = Path(tmp) / "out" / "solution.xml"
+            assert solution.is_file() or "solution.xml" in metrics.get("outputs_failed", {}), case
+            if solution.is_file():
+                theirs, ours = checker_verdicts(file, solution)
+                assert ours == theirs, case  # the verdict over two cores is the checker's own
             on_road = all(abs(start.off_map_m) <= 1.0 for start in case.starts)
             if on_road and case.dt_s <= 0.25:
                 assert metrics.get("solution_feasible") is not False, (case, metrics.get("solution_invalid_reason"))

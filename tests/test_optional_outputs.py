@@ -68,13 +68,49 @@ def test_a_checker_that_crashes_leaves_the_run_and_says_so(tmp_path, capsys, mon
     # can die of a segmentation fault; the verdict's child dies, the run does not.
     import commonroad_dc.feasibility.solution_checker as checker
 
-    monkeypatch.setattr(checker, "valid_solution", lambda *a, **k: os.kill(os.getpid(), signal.SIGSEGV))
+    monkeypatch.setattr(checker, "boundary_collision", lambda *a, **k: os.kill(os.getpid(), signal.SIGSEGV))
     code, out, m, err = _run(tmp_path, capsys)
     assert code == 0 and m["status"] == "ok" and (out / "solution.xml").is_file()
     assert m["outputs_failed"]["solution verdict"] == (
         "ChildCrashed: CommonRoad's solution checker crashed with signal 11 (SIGSEGV)"
     )
     assert "solution_valid" not in m and "warning: solution verdict not written" in err
+
+
+@pytest.mark.parametrize("processes", [1, 2, 3])
+def test_work_mapped_over_forked_children_comes_back_in_order(processes):
+    from avctl.forking import fork_map
+
+    def square_until_seven(items):  # stops early: the rest of its share is None
+        out = []
+        for x in items:
+            if x == 7:
+                break
+            out.append((x * x, os.getpid()))
+        return out
+
+    got = fork_map(square_until_seven, list(range(10)), processes)
+    # Child i takes items i, i + processes, ...: the one that meets 7 leaves the rest of its share.
+    after_seven = {1: [None, None], 2: [64, None], 3: [64, 81]}[processes]
+    assert [v[0] if v else None for v in got] == [0, 1, 4, 9, 16, 25, 36, None, *after_seven]
+    pids = {v[1] for v in got if v}
+    assert len(pids) == processes and (os.getpid() in pids) is (processes == 1)
+
+
+def test_a_forked_map_raises_what_a_child_raised_or_its_crash():
+    from avctl.forking import ChildCrashed, ForkedMap, fork_map
+
+    with pytest.raises(ZeroDivisionError):
+        fork_map(lambda items: [1 / x for x in items], [1, 0, 2], 2)
+    if sys.platform.startswith("linux"):
+        with pytest.raises(ChildCrashed, match="SIGABRT"):
+            fork_map(lambda items: [os.abort() if 3 in items else x for x in items], [1, 2, 3, 4], 2)
+        pending = ForkedMap(lambda items: [__import__("time").sleep(60)], [1, 2], 2)
+        pids = [pid for pid, _ in pending.children]
+        pending.cancel()  # killed, not waited for a minute
+        for pid in pids:
+            with pytest.raises(ChildProcessError):
+                os.waitpid(pid, os.WNOHANG)  # reaped
 
 
 def test_contained_work_returns_raises_or_reports_its_crash():

@@ -254,7 +254,8 @@ def _output_failed(result: RunResult, directory: Path, output: str, what: str, w
 
 def _solution_and_verdict(results: list[RunResult], dirs: list[Path], out: Path) -> None:
     """``solution.xml`` (every planning problem) and CommonRoad's verdict on it in each run's metrics."""
-    from avctl.report.commonroad_output import declared, judge_solution, write_solution
+    from avctl.report.commonroad_output import declared, write_solution
+    from avctl.report.commonroad_verdict import judge_solution
 
     def verdict() -> None:
         judged = judge_solution(results[0], out / "solution.xml")

@@ -5,20 +5,24 @@ Used for a first run's compilation (:mod:`avctl.sim.warmup`) and for drawing a r
 (:mod:`avctl.report.figures`): the child inherits everything imported and computed so far, and
 leaves at once when done (no exit handlers, no flushing the parent's buffers). And for CommonRoad's
 solution checker (:func:`contained`), which can die of a segmentation fault in its road-boundary
-construction on a lanelet network that it otherwise reads.
+construction on a lanelet network that it otherwise reads; and for that checker's feasibility test
+over the cores a run has (:func:`fork_map`): its steps are independent of each other.
 """
 
 from __future__ import annotations
 
+import contextlib
 import faulthandler
 import os
 import pickle
 import signal
 import sys
-from collections.abc import Callable
-from typing import TypeVar
+from collections.abc import Callable, Sequence
+from functools import partial
+from typing import Generic, TypeVar
 
 T = TypeVar("T")
+X = TypeVar("X")
 
 
 class ChildCrashed(RuntimeError):
@@ -63,13 +67,80 @@ def contained(work: Callable[[], T]) -> T:
     in this process."""
     if sys.platform != "linux":
         return work()
+    try:
+        child = _forked(work)
+    except OSError:
+        return work()
+    return _collect(*child)
+
+
+def cores() -> int:
+    """The cores this process may run on."""
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+
+
+def fork_map(work: Callable[[list[X]], list[T]], items: Sequence[X], processes: int) -> list[T]:
+    """``work`` over ``items`` on ``processes`` forked children: :class:`ForkedMap`'s results."""
+    return ForkedMap(work, items, processes).results()
+
+
+class ForkedMap(Generic[X, T]):
+    """``work`` over ``items`` on ``processes`` forked children (Linux), started at once: child
+    ``i`` takes items ``i, i + processes, ...`` (so that each gets early and late ones); this
+    process is free meanwhile, :meth:`results` waits for them, in the order of ``items``. ``work``
+    takes a list of items and returns one result each (it may stop early: missing results are None).
+    In this process, at :meth:`results`, where a fork does not pay (one process, one item, not
+    Linux) or fails. A child that raises or crashes raises at :meth:`results`, as :func:`contained`
+    does; :meth:`cancel` ends the children instead."""
+
+    def __init__(self, work: Callable[[list[X]], list[T]], items: Sequence[X], processes: int) -> None:
+        self.work, self.items = work, list(items)
+        n = min(processes, len(self.items)) if sys.platform == "linux" else 1
+        self.shares = [list(range(i, len(self.items), max(n, 1))) for i in range(max(n, 1))]
+        self.children: list[tuple[int, int] | None] = []
+        for share in self.shares if n > 1 else []:
+            try:
+                self.children.append(_forked(partial(self._do, share)))
+            except OSError:  # no more processes: this share here
+                self.children.append(None)
+
+    def _do(self, share: list[int]) -> list[T]:
+        return self.work([self.items[k] for k in share])
+
+    def results(self) -> list[T]:
+        out: list[T | None] = [None] * len(self.items)
+        children = self.children or [None] * len(self.shares)
+        for share, child in zip(self.shares, children, strict=True):
+            values = _collect(*child) if child is not None else self._do(share)
+            for k, value in zip(share, _padded(values, len(share)), strict=True):
+                out[k] = value
+        self.children = []
+        return out  # type: ignore[return-value]
+
+    def cancel(self) -> None:
+        """End the children still running (their results are not wanted)."""
+        for child in self.children:
+            if child is not None:
+                with contextlib.suppress(OSError):
+                    os.kill(child[0], signal.SIGKILL)
+                os.close(child[1])
+                os.waitpid(child[0], 0)
+        self.children = []
+
+
+def _padded(values: list[T], n: int) -> list[T]:
+    return [*values, *([None] * (n - len(values)))]  # type: ignore[list-item]
+
+
+def _forked(work: Callable[[], T]) -> tuple[int, int]:
+    """Fork a child that pickles ``work()`` (or the exception it raised) into a pipe: (pid, read end)."""
     read, write = os.pipe()
     try:
         pid = os.fork()
     except OSError:
         os.close(read)
         os.close(write)
-        return work()
+        raise
     if pid == 0:
         os.close(read)
         faulthandler.disable()  # a crash is the parent's to report, in one line
@@ -88,6 +159,11 @@ def contained(work: Callable[[], T]) -> T:
         finally:
             os._exit(code)
     os.close(write)
+    return pid, read
+
+
+def _collect(pid: int, read: int):  # type: ignore[no-untyped-def]
+    """The result of a child of :func:`_forked`: its value, its exception raised, or ChildCrashed."""
     with os.fdopen(read, "rb") as pipe:
         data = pipe.read()
     status = os.waitpid(pid, 0)[1]

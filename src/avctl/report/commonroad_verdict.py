@@ -1,0 +1,288 @@
+"""CommonRoad's own verdict on a run's solution, and what it costs (:func:`judge_solution`).
+
+The verdict is ``valid_solution``'s of commonroad-drivability-checker, the benchmark's acceptance
+test, by construction: its tests are called as it calls them, in its order. Only its feasibility
+test, which is most of its time (it reconstructs each step's input by a numerical minimisation, about
+10-45 ms a step), runs over the cores the run has: the steps are independent of each other, so the
+trajectory is cut into consecutive pieces, each piece is tested by the checker's own
+``trajectory_feasibility`` in a forked child (:func:`avctl.forking.fork_map`), and the pieces' answers
+are joined as its loop would have: feasible when every step is, else the inputs up to the first
+infeasible step. Where a piece raises, or the solution holds inputs rather than states, the checker's
+``solution_feasible`` runs as it is. The costs are computed meanwhile.
+"""
+
+from __future__ import annotations
+
+import copy
+import logging
+import math
+import time
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from avctl.forking import ForkedMap, cores
+from avctl.report.commonroad_output import declared
+from avctl.sim.result import RunResult
+
+LOG = logging.getLogger("avctl.commonroad")
+PIECES_PER_PROCESS = 3
+"""Pieces a trajectory's feasibility test is cut into, per process (a balance of the steps' unequal costs)."""
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """CommonRoad's own verdict on a solution, and what it costs (:func:`judge_solution`)."""
+
+    valid: bool
+    """``valid_solution`` accepts it: the benchmark's acceptance test."""
+    reason: str
+    """Why not: the checker's exception class and message, or the first infeasible step ("" when valid)."""
+    impossible: str
+    """When not valid, why no solution of the file can be (:func:`_impossible`), or ""."""
+    feasible: bool | None
+    """The checker's feasibility test (``solution_feasible``) on every planning problem's trajectory,
+    also where another test failed first; None where the test itself failed, or where no solution
+    of the file can be valid."""
+    costs: dict[str, float]
+    """The solution's cost by ``commonroad_dc.costs`` for its own cost function and for TR1 (NaN
+    where the evaluator fails on the trajectory)."""
+    seconds: float
+    """The verdict's own wall time [s] (the feasibility test is most of it)."""
+
+    def metrics(self, cost_function: str) -> dict[str, Any]:
+        """The run's metrics of this verdict (``solution_valid``, ``solution_feasible``,
+        ``solution_cost``, ``cost_tr1``, ...)."""
+        out: dict[str, Any] = {"solution_valid": self.valid, "solution_invalid_reason": self.reason,
+                               "solution_feasible": self.feasible, "solution_cost": self.costs.get(cost_function),
+                               "cost_tr1": self.costs.get("TR1"), "verdict_s": self.seconds}  # fmt: skip
+        if self.impossible:
+            out["solution_impossible"] = self.impossible
+        return out
+
+
+def judge_solution(result: RunResult, solution_xml: Path, processes: int | None = None) -> Verdict:
+    """CommonRoad's own verdict on a written solution (``valid_solution`` of
+    commonroad-drivability-checker, the benchmark's acceptance test: every planning problem solved,
+    each goal reached, the start at the initial state, no collision with a road user or the road
+    boundary, every step feasible for the solution's vehicle model) against the scenario the run
+    read, its feasibility test on its own, and its costs (:class:`Verdict`); the feasibility test on
+    ``processes`` cores (default: all this process may run on; see the module doc). The checker runs
+    in a forked child (:func:`avctl.forking.contained`): it can die of a segmentation fault building
+    the road boundary, which then raises ``ChildCrashed``."""
+    from avctl.forking import ChildCrashed, contained
+
+    processes = cores() if processes is None else max(1, processes)
+    try:
+        return contained(lambda: _judge(result, solution_xml, processes))
+    except ChildCrashed as exc:
+        raise ChildCrashed(f"CommonRoad's solution checker {exc}") from None
+
+
+def _judge(result: RunResult, solution_xml: Path, processes: int) -> Verdict:
+    from commonroad.common.solution import CommonRoadSolutionReader
+    from commonroad_dc.feasibility.solution_checker import SolutionCheckerException
+
+    t0 = time.perf_counter()
+    cr, problems, _ = result.extras["scenario"].source
+    solution = CommonRoadSolutionReader.open(str(solution_xml))
+    feasibility = Feasibility(solution, cr.dt, problems, processes)  # on the other cores from now
+    try:
+        costs = solution_costs(cr, problems, solution, (declared(result)[2], "TR1"))
+        try:
+            valid = checks_but_feasibility(cr, problems, solution)
+        except SolutionCheckerException as exc:
+            cause = f" ({type(exc.__cause__).__name__})" if exc.__cause__ is not None else ""
+            why = f"{type(exc).__name__}: {' '.join(str(exc).split())}{cause}"
+            impossible = _impossible(cr, problems, solution)
+            # Where no solution can be valid, its feasibility is moot (and a long stand costs the
+            # test a second a step: 196 s on ZAM_Loading_Bay).
+            feasible = None if impossible else _feasible(feasibility)
+            return Verdict(False, why, impossible, feasible, costs, time.perf_counter() - t0)
+        checked = feasibility.results()
+    finally:
+        feasibility.cancel()
+    valid = valid and all(ok for ok, _, _ in checked.values())
+    why = "" if valid else "Invalid: the checker gave no reason"
+    for pid, (ok, inputs, _) in checked.items():
+        if not ok:
+            step = len(inputs.state_list) if inputs is not None else 0
+            why = f"Infeasible: planning problem {pid} is not feasible for its vehicle model at step {step}"
+            break
+    feasible = all(ok for ok, _, _ in checked.values())
+    return Verdict(bool(valid), why, "", feasible, costs, time.perf_counter() - t0)
+
+
+def _feasible(feasibility: Feasibility) -> bool | None:
+    """The checker's feasibility test of every planning problem's trajectory (None where it fails)."""
+    from commonroad_dc.feasibility.solution_checker import SolutionCheckerException
+
+    try:
+        return all(ok for ok, _, _ in feasibility.results().values())
+    except SolutionCheckerException:  # the trajectory cannot be tested (as the checker itself raises)
+        return None
+
+
+def solution_costs(cr: Any, problems: Any, solution: Any, names: tuple[str, ...]) -> dict[str, float]:
+    """A solution's total cost by ``commonroad_dc.costs`` (the benchmark's ranking) for each cost
+    function of ``names`` (NaN where its evaluator fails on the trajectory, logged)."""
+    from commonroad.common.solution import CostFunction, VehicleType
+    from commonroad_dc.costs.evaluation import CostFunctionEvaluator
+
+    vehicle = VehicleType(int(solution.vehicle_ids[0][-1]))
+    out = {}
+    for name in dict.fromkeys(names):
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                cost = CostFunctionEvaluator(CostFunction[name], vehicle).evaluate_solution(cr, problems, solution)
+            out[name] = float(cost.total_costs)
+        except Exception as exc:  # noqa: BLE001 - the evaluator's failure on a trajectory: no cost, said so
+            LOG.warning("cost %s not evaluated: %s: %s", name, type(exc).__name__, str(exc)[:200])
+            out[name] = math.nan
+    return out
+
+
+def _impossible(cr: Any, problems: Any, solution: Any) -> str:
+    """Why CommonRoad's checker rejects every solution of the file, whatever the car does, or "":
+    a planning problem's car touches a road user or leaves the road at its initial state (the
+    checker's own collision and boundary tests of the solution cut to its first state, which the
+    checker requires to be the initial state), or its goal region lies wholly off the lanelets while
+    the car starts on them (on the way, at the speeds a car drives, the car's rectangle crosses the
+    road's boundary, which the checker collides)."""
+    from commonroad.common.solution import Solution
+    from commonroad.scenario.trajectory import Trajectory
+    from commonroad_dc.feasibility.solution_checker import CollisionException, boundary_collision, obstacle_collision
+    from shapely.geometry import Point
+    from shapely.ops import unary_union
+
+    first = []
+    for pp in solution.planning_problem_solutions:
+        start = pp.trajectory.state_list[0]
+        first.append(copy.copy(pp))
+        first[-1].trajectory = Trajectory(start.time_step, [start])
+    for test, what, name in (
+        (obstacle_collision, "touches a road user", "collision"),
+        (boundary_collision, "is off the road", "road boundary"),
+    ):
+        try:
+            test(cr, problems, Solution(solution.scenario_id, first))
+        except CollisionException as exc:
+            pid = str(exc).split()[-1]
+            return f"at its initial state the car of planning problem {pid} {what} (the checker's {name} test)"
+    road = unary_union([lanelet.polygon.shapely_object for lanelet in cr.lanelet_network.lanelets])
+    for pid, problem in problems.planning_problem_dict.items():
+        goal = problem.goal.state_list  # reached in any one of them
+        if not all(getattr(st, "position", None) is not None for st in goal):
+            continue
+        if road.contains(Point(*problem.initial_state.position)):
+            if not any(s.intersects(road) for st in goal for s in _shapes(st.position)):
+                return (
+                    f"the goal region of planning problem {pid} lies wholly off the lanelets, its car starts on "
+                    "them: the way there crosses the road's boundary (the checker's road boundary test)"
+                )
+    return ""
+
+
+def _shapes(position: Any) -> list[Any]:
+    """The shapely shapes of a goal state's position (a shape, or a shape group)."""
+    return [s.shapely_object for s in getattr(position, "shapes", [position])]
+
+
+def valid_solution(cr: Any, problems: Any, solution: Any, processes: int) -> tuple[bool, dict[int, Any]]:
+    """``commonroad_dc``'s ``valid_solution``: its tests called as it calls them (each may raise
+    ``SolutionCheckerException`` as there), its feasibility test on ``processes`` cores
+    (:class:`Feasibility`)."""
+    feasibility = Feasibility(solution, cr.dt, problems, processes)
+    try:
+        valid = checks_but_feasibility(cr, problems, solution)
+        results = feasibility.results()
+    finally:
+        feasibility.cancel()
+    return valid and all(result[0] for result in results.values()), results
+
+
+def checks_but_feasibility(cr: Any, problems: Any, solution: Any) -> bool:
+    """``valid_solution``'s tests before its feasibility test, as it calls them (each may raise)."""
+    from commonroad_dc.feasibility import solution_checker as checker
+
+    return all([
+        checker.solved_all_problems(problems, solution),
+        checker.goal_reached(cr, problems, solution),
+        checker.starts_at_correct_state(solution, problems),
+        not checker.obstacle_collision(cr, problems, solution),
+        not checker.boundary_collision(cr, problems, solution),
+        not checker.ego_collision(cr, problems, solution),
+    ])  # fmt: skip
+
+
+class Feasibility:
+    """``commonroad_dc``'s ``solution_feasible`` (planning problem id -> (feasible, the inputs it
+    reconstructed, the trajectory)), each state trajectory's steps tested in pieces on ``processes``
+    cores by its ``trajectory_feasibility`` (see the module doc), started at once; the checker's own
+    where a piece raises, or the solution is of inputs."""
+
+    def __init__(self, solution: Any, dt: float, problems: Any, processes: int) -> None:
+        from commonroad.common.solution import TrajectoryType
+
+        self.solution, self.dt, self.problems = solution, dt, problems
+        self.solutions = solution.planning_problem_solutions
+        inputs = any(s.trajectory_type in (TrajectoryType.Input, TrajectoryType.PMInput) for s in self.solutions)
+        self.jobs: list[tuple[int, list[Any]]] = []  # (solution's index, its piece's states)
+        for i, pp in enumerate([] if inputs or processes <= 1 else self.solutions):
+            states = pp.trajectory.state_list  # a piece shares its first state with the last one's end
+            n_pieces = max(1, min(PIECES_PER_PROCESS * processes, len(states) - 1))
+            bounds = [round(j * (len(states) - 1) / n_pieces) for j in range(n_pieces + 1)]
+            self.jobs += [(i, states[a : b + 1]) for a, b in zip(bounds[:-1], bounds[1:], strict=True) if b > a]
+        self.pieces = ForkedMap(self._test, self.jobs, processes) if self.jobs else None
+
+    def _test(self, pieces: list[tuple[int, list[Any]]]) -> list[tuple[bool, list[Any]] | None]:
+        from commonroad.scenario.trajectory import Trajectory
+        from commonroad_dc.feasibility import feasibility_checker
+        from commonroad_dc.feasibility.vehicle_dynamics import VehicleDynamics
+
+        out: list[tuple[bool, list[Any]] | None] = []
+        failed: set[int] = set()  # the solutions a piece of this share failed: their later pieces cannot matter
+        for i, states in pieces:
+            pp = self.solutions[i]
+            if i in failed:
+                out.append(None)
+                continue
+            dynamics = VehicleDynamics.from_model(pp.vehicle_model, pp.vehicle_type)
+            try:
+                ok, inputs = feasibility_checker.trajectory_feasibility(
+                    Trajectory(states[0].time_step, states), dynamics, self.dt
+                )
+            except Exception:  # noqa: BLE001 - the checker's own test, run as it is, says how
+                out.append(None)
+                continue
+            out.append((bool(ok), list(inputs.state_list)))
+            if not ok:
+                failed.add(i)
+        return out
+
+    def results(self) -> dict[int, Any]:
+        from commonroad.scenario.trajectory import Trajectory
+        from commonroad_dc.feasibility import solution_checker as checker
+
+        if self.pieces is None:
+            return checker.solution_feasible(self.solution, self.dt, self.problems)
+        answers: list[tuple[bool, list[Any]] | None] = self.pieces.results()
+        results = {}
+        for i, pp in enumerate(self.solutions):
+            inputs: list[Any] = []
+            feasible = True
+            for (j, _), answer in zip(self.jobs, answers, strict=True):
+                if j != i or not feasible:
+                    continue
+                if answer is None:  # a piece raised (or was not tested): the checker's own test says how
+                    return checker.solution_feasible(self.solution, self.dt, self.problems)
+                feasible, piece = answer
+                inputs += piece
+            results[pp.planning_problem_id] = (feasible, Trajectory(inputs[0].time_step, inputs), pp.trajectory)
+        return results
+
+    def cancel(self) -> None:
+        if self.pieces is not None:
+            self.pieces.cancel()
