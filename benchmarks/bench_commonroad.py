@@ -69,7 +69,7 @@ def run_file(job: tuple[str, str, str]) -> dict:
     first = out / f"problem-{metrics['planning_problems'][0]['planning_problem_id']}" if several else out
     detail = json.loads((first / "metrics.json").read_text())
     trace = pd.read_parquet(first / "trace.parquet")
-    from avctl.road.commonroad_scenario import _open, _start_state
+    from avctl.road.commonroad.reading import _open, _start_state
 
     _, problems = _open(Path(file))
     start = _start_state(Path(file), problems.planning_problem_dict[min(problems.planning_problem_dict)].initial_state)

@@ -231,8 +231,7 @@ def test_the_car_steers_no_faster_than_the_declared_car_where_it_swerves(tmp_pat
 
 DEV_FILES = __import__("pathlib").Path(__file__).resolve().parents[2] / "shared" / "data" / "commonroad"
 FAST_DEV = ("DEU_Moabit-4_1_T-1", "OSC_Overtake-1_1_T-1")  # a valid solution, and one the checker rejects
-SLOW_DEV = sorted(p.stem for p in DEV_FILES.glob("*.xml") if p.stem not in (*FAST_DEV, "ZAM_Loading_Bay-1_1_T"))
-"""ZAM_Loading_Bay's 12 long stands take the checker's own feasibility test 196 s (compared by hand)."""
+SLOW_DEV = sorted(p.stem for p in DEV_FILES.glob("*.xml") if p.stem not in FAST_DEV)
 
 
 def _verdict_is_the_checkers(tmp_path, stem):

@@ -224,7 +224,7 @@ def solve(
     from dataclasses import replace
 
     from avctl.report.commonroad_output import ego_obstacle
-    from avctl.road.commonroad_scenario import planning_problem_ids
+    from avctl.road.commonroad import planning_problem_ids
     from avctl.sim.loop import scenario_for
 
     cfg = _config_for(str(file), config, overrides)

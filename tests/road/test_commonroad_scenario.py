@@ -49,7 +49,7 @@ def test_the_speed_reaches_the_goal_in_its_time(tmp_path):
 
 
 def test_the_speed_to_a_timed_goal_allows_for_the_launch_from_a_standing_start(tmp_path):
-    from avctl.road.commonroad_scenario import GOAL_LAUNCH_ACCEL_MPS2, _cruise_to_arrive
+    from avctl.road.commonroad.speed import GOAL_LAUNCH_ACCEL_MPS2, _cruise_to_arrive
 
     # Closed form: accelerate from v0 at a to v, hold it; the distance covered in T is D.
     d, t, v0, a = 40.0, 10.0, 0.0, GOAL_LAUNCH_ACCEL_MPS2
@@ -208,7 +208,7 @@ def _candidate(xy, lane_changes=0):
 
 
 def test_the_route_choice_takes_the_corners_the_car_can_brake_for():
-    from avctl.road.commonroad_scenario import _route_key
+    from avctl.road.commonroad.route import _route_key
     from avctl.road.scenario import StartState
 
     # Two routes from one start heading north: a hairpin of 5 m radius 10 m ahead (70 m long),
@@ -240,7 +240,7 @@ def test_the_collision_judge_finds_what_asking_every_obstacle_finds(stem):
     from commonroad.common.file_reader import CommonRoadFileReader
     from commonroad_dc.collision.collision_detection.pycrcc_collision_dispatch import create_collision_object
 
-    from avctl.road.commonroad_scenario import collides_at
+    from avctl.road.commonroad import collides_at
 
     file = DEV_FILES / f"{stem}.xml"
     if not file.is_file():

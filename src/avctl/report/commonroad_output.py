@@ -141,10 +141,10 @@ def declared(result: RunResult) -> tuple[str, str, str]:
 def solution_states(result: RunResult) -> list[Any]:
     """The run's trajectory on the scenario's own time steps, from run time 0 to its end: the
     trace linearly interpolated (the states the goal was judged on, :class:`avctl.sim.loop.Referee`),
-    as :func:`~avctl.road.commonroad_scenario.solution_state` writes them for the declared car and
+    as :func:`~avctl.road.commonroad.solution_state` writes them for the declared car and
     vehicle model. Position, heading, speed, yaw rate and side slip are the car's own; the steering
     angle is the declared car's that drives them (:func:`declared_steering`), within its rate."""
-    from avctl.road.commonroad_scenario import solution_state
+    from avctl.road.commonroad import solution_state
 
     vehicle, model, _ = declared(result)
     cr, problems, pid = _source(result)

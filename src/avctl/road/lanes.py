@@ -6,7 +6,7 @@ offsets from the path (positive to the left) [m]. Row ``own`` of ``centres_m`` i
 lane; the rows above it are its left neighbours, those below its right ones (NaN where a lane is
 not there); a neighbour may run the other way (``oncoming``: a two-way road's other lane, to pass
 over). CommonRoad files build it from their lanelets
-(:func:`avctl.road.commonroad_scenario.load_commonroad`); a scenario without a map has one lane of
+(:func:`avctl.road.commonroad.load_commonroad`); a scenario without a map has one lane of
 :data:`DEFAULT_LANE_WIDTH_M` around its path.
 """
 

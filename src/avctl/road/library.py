@@ -453,7 +453,7 @@ def load_scenario(
     elif name_or_file.endswith(".toml"):
         scenario = load_scenario_file(name_or_file)
     elif name_or_file.endswith((".xml", ".pb")):
-        from avctl.road.commonroad_scenario import load_commonroad
+        from avctl.road.commonroad import load_commonroad
 
         scenario = load_commonroad(name_or_file, turning_radius_m, opts.speed_kph, opts.planning_problem, others,
                                    car.width_m, car.front_m, ease)  # fmt: skip

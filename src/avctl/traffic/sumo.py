@@ -574,7 +574,7 @@ def simulated_scenario(cr: Any, traffic: Traffic, driven: frozenset[int], step0:
     from commonroad.scenario.state import CustomState, InitialState
     from commonroad.scenario.trajectory import Trajectory
 
-    from avctl.road.commonroad_scenario import recorded_states
+    from avctl.road.commonroad import recorded_states
 
     out = copy.deepcopy(cr)
     dt = float(cr.dt)

@@ -1,0 +1,112 @@
+"""Reading a CommonRoad file (commonroad-io; its console messages to the ``avctl.commonroad`` log),
+its planning problems' initial states, and the states a solution or a goal test is written in.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import logging
+import math
+import warnings
+from collections.abc import Iterator
+from pathlib import Path as FsPath
+from typing import Any
+
+import numpy as np
+
+from avctl.errors import ConfigError, ScenarioError
+from avctl.road.scenario import StartState
+
+LOG = logging.getLogger("avctl.commonroad")
+
+
+@contextlib.contextmanager
+def _quiet() -> Iterator[None]:
+    """commonroad-io prints and warns about old formats; keep that off the console, in the log."""
+    out = io.StringIO()
+    with warnings.catch_warnings(record=True) as caught, contextlib.redirect_stdout(out):
+        warnings.simplefilter("always")
+        yield
+    for line in out.getvalue().splitlines():
+        if line.strip():
+            LOG.info(line)
+    for w in caught:
+        LOG.info("%s: %s", w.category.__name__, w.message)
+
+
+def _open(path: FsPath):  # type: ignore[no-untyped-def]
+    try:
+        from commonroad.common.file_reader import CommonRoadFileReader
+    except ImportError:
+        raise ConfigError("CommonRoad scenario files need commonroad-io: pip install 'avctl[commonroad]'") from None
+    if not path.is_file():
+        raise ScenarioError(f"{path}: no such file")
+    try:
+        with _quiet():
+            return CommonRoadFileReader(str(path)).open()
+    except Exception as exc:  # noqa: BLE001 - the reader raises many kinds for a bad file
+        raise ScenarioError(f"{path}: not a readable CommonRoad file ({type(exc).__name__}: {exc})") from None
+
+
+def _start_state(file: FsPath, init: Any) -> StartState:
+    try:
+        position = np.asarray(init.position, dtype=float).reshape(2)
+        heading, speed = float(init.orientation), float(init.velocity)
+    except (AttributeError, TypeError, ValueError):
+        raise ScenarioError(f"{file}: the initial state needs an exact position, orientation and velocity") from None
+    if not (np.all(np.isfinite(position)) and math.isfinite(heading) and math.isfinite(speed)):
+        raise ScenarioError(f"{file}: the initial state has non-finite values")
+    return StartState(
+        float(position[0]),
+        float(position[1]),
+        heading,
+        max(speed, 0.0),
+        float(getattr(init, "yaw_rate", 0.0) or 0.0),
+        float(getattr(init, "slip_angle", 0.0) or 0.0),
+    )
+
+
+def _exact(value: Any, default: float = 0.0) -> float:
+    """A state attribute as a number: an interval's middle, or ``default`` when absent."""
+    if value is None:
+        return default
+    if hasattr(value, "start") and hasattr(value, "end"):
+        return 0.5 * (float(value.start) + float(value.end))
+    return float(value)
+
+
+def _xy(position: Any) -> tuple[float, float]:
+    """A state's position: the point, or the centre of an uncertain position's (first) shape."""
+    shape = getattr(position, "shapes", [position])[0]
+    centre = getattr(shape, "center", shape)
+    return float(centre[0]), float(centre[1])
+
+
+def planning_problem_ids(file: str | FsPath) -> list[int]:
+    """The ids of a CommonRoad file's planning problems, in order (each is one run)."""
+    _, problems = _open(FsPath(file))
+    return sorted(problems.planning_problem_dict)
+
+
+def solution_state(
+    k: int, x: float, y: float, psi: float, v: float, steering_rad: float = 0.0, yaw_rate: float = 0.0,
+    slip: float = 0.0, model: str = "ST",
+) -> Any:  # fmt: skip
+    """The car's state at the scenario's time step ``k`` as the solution writes it and the goal
+    judges it: by default a state of CommonRoad's single-track model (ST, the dynamic bicycle: its
+    reference point the centre of gravity), position [m], heading [rad], speed [m/s], road-wheel
+    angle [rad], yaw rate [rad/s] and side slip [rad]; with ``model="KS"`` one of the kinematic
+    model (position, heading, speed and ``steering_rad``, at the same reference point, CommonRoad's
+    convention for every model). A dynamic car's states are not those of the kinematic model: its
+    side slip and a start's yaw rate and slip angle have no kinematic explanation, and CommonRoad's
+    checker may find them infeasible by more than its 2 cm."""
+    from commonroad.scenario.state import KSState, STState
+
+    if model == "KS":
+        return KSState(position=np.array([x, y]), steering_angle=steering_rad, velocity=v, orientation=psi,
+                       time_step=int(k))  # fmt: skip
+    return STState(
+        position=np.array([x, y]), steering_angle=steering_rad, velocity=v, orientation=psi, yaw_rate=yaw_rate,
+        slip_angle=slip, time_step=int(k),
+    )  # fmt: skip

@@ -1,0 +1,105 @@
+"""A :class:`~avctl.road.scenario.Scenario` from a CommonRoad file's planning problem (see the
+package's doc): reading, route, reference path, lanes, goal, speed and road users put together.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path as FsPath
+from typing import Any
+
+import numpy as np
+
+from avctl.errors import ScenarioError
+from avctl.road.commonroad.goals import GOAL_ON_PATH_M, _goal, _goal_heading, _off_the_road, _region_span_s
+from avctl.road.commonroad.lanes import _lane_map
+from avctl.road.commonroad.reading import LOG, _exact, _open, _start_state
+from avctl.road.commonroad.reference import _eased, _path_points, _smoothed_path, _to_goal
+from avctl.road.commonroad.road_users import _traffic
+from avctl.road.commonroad.route import _onward, _route, _routing_problem
+from avctl.road.commonroad.speed import _limits, _reference_speed
+from avctl.road.scenario import Scenario
+
+
+def load_commonroad(
+    file: str | FsPath,
+    turning_radius_m: float = 4.2,
+    speed_kph: float | None = None,
+    problem_id: int | None = None,
+    others: tuple[Any, ...] = (),
+    car_width_m: float = 1.85,
+    car_front_m: float = 2.1,
+    ease: bool = True,
+) -> Scenario:
+    """A :class:`~avctl.road.scenario.Scenario` from a CommonRoad file (see the module doc) for one
+    of its planning problems (``problem_id``; default the first); ``turning_radius_m`` is the
+    controller's car's (the smoothing's target) [m], ``speed_kph`` overrides the reference speed,
+    ``others`` are dynamic obstacles beside the file's own (the solutions of its other planning
+    problems, driven before this one); ``car_width_m`` and ``car_front_m`` (the car's front end
+    ahead of its reference point) [m] bound the eased line within the lanes (:func:`_eased`; off
+    with ``ease=False``: the route's centre line as mapped)."""
+    file = FsPath(file)
+    cr, problems = _open(file)
+    if not problems.planning_problem_dict:
+        raise ScenarioError(f"{file}: no planning problem (where does the car start?)")
+    if problem_id is None:
+        problem_id = min(problems.planning_problem_dict)
+    if problem_id not in problems.planning_problem_dict:
+        ids = ", ".join(map(str, sorted(problems.planning_problem_dict)))
+        raise ScenarioError(f"{file}: no planning problem {problem_id} (it has: {ids})")
+    problem = problems.planning_problem_dict[problem_id]
+    start = _start_state(file, problem.initial_state)
+    step0 = int(_exact(getattr(problem.initial_state, "time_step", 0)))
+    network = cr.lanelet_network
+    route = _route(network, _routing_problem(network, problem, start, file), start, file)
+    ref_xy, route_ids = _onward(network, np.asarray(route.reference_path, dtype=float), list(route.lanelet_ids))
+    goal = _goal(problem.goal, float(cr.dt), step0)
+    points, s_on_route = _path_points(ref_xy, start)
+    if goal.centre_xy is not None and _off_the_road(network, points, goal.centre_xy):
+        heading = _goal_heading(problem.goal)
+        leg = _to_goal(points, s_on_route, start, np.asarray(goal.centre_xy), heading)
+        if leg is not None:
+            LOG.info("the goal lies off every lanelet: the path leaves the route for it")
+            points = leg
+    path = _smoothed_path(points, turning_radius_m, file)
+    lanes = _lane_map(network, route_ids, path)
+    if ease:
+        centre_line = path
+        path, on, eased = _eased(path, lanes, 0.5 * car_width_m, car_front_m)
+        if path is not centre_line:  # the lanes, as seen from the eased line
+            lanes = _lane_map(network, route_ids, path, (on, eased))
+    entry, leave = _region_span_s(problem.goal, path)
+    speed, why = _reference_speed(network, route_ids, path, start, goal, speed_kph, entry)
+    if goal.centre_xy is not None:
+        on_path = path.project(*goal.centre_xy)
+        if abs(on_path.lateral_error_m) < GOAL_ON_PATH_M:
+            goal = dataclasses.replace(goal, s_m=on_path.s_m, entry_s_m=entry, exit_s_m=leave)
+    v_min = max(float(np.min(speed.values)), 1.0)
+    duration = 1.3 * path.length_m / v_min + 10.0
+    if math.isfinite(goal.time_s[1]):
+        duration = max(duration, goal.time_s[1] + 5.0)
+    traffic = _traffic(cr, start, step0, others)
+    several = len(problems.planning_problem_dict) > 1
+    return Scenario(
+        name=str(cr.scenario_id) + (f" #{problem_id}" if several else ""),
+        description=(
+            f"CommonRoad {file.name}"
+            + (f", planning problem {problem_id}" if several else "")
+            + f": lanelets {route_ids}, {len(traffic)} other road users, "
+            f"speed from {why}; goal {goal.description}"
+        ),
+        path=path,
+        speed_mps=speed,
+        speed_along="s",
+        duration_s=min(duration, 600.0),
+        initial_speed_mps=start.speed_mps,
+        start=start,
+        traffic=traffic,
+        goal=goal,
+        road_end_s=path.length_m,
+        lanes=lanes,
+        speed_limit_mps=_limits(network, route_ids, path),
+        options_used=("speed_kph",),
+        source=(cr, problems, problem.planning_problem_id),
+    )
