@@ -95,9 +95,11 @@ LAYERS = {
     "avctl.control": ("avctl.sim", "avctl.report", "avctl.campaign", "avctl.tuning"),
     "avctl.road": ("avctl.control", "avctl.planning", "avctl.sim", "avctl.report"),
     "avctl.vehicle": ("avctl.control", "avctl.planning", "avctl.sim", "avctl.report", "avctl.road"),
+    "avctl.report": ("avctl.campaign", "avctl.tuning", "avctl.cli", "avctl.api", "avctl.sim.loop"),
 }
 """The layers: the schema below everything that reads it, roads and vehicles below planning,
-planning below control, control below the loop (DESIGN.md)."""
+planning below control, control below the loop, the reports below the campaigns and the commands
+that call them (DESIGN.md)."""
 
 
 def test_the_layers_hold():

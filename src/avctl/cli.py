@@ -393,7 +393,12 @@ def cmd_campaign(args: argparse.Namespace) -> int:
 def cmd_report(args: argparse.Namespace) -> int:
     from avctl.report.html import write_report
 
-    print(f"wrote {write_report(args.directory)}")
+    sections = []
+    if (Path(args.directory) / "campaign.parquet").is_file():
+        from avctl.campaign.report import campaign_section
+
+        sections.append(campaign_section(Path(args.directory)))
+    print(f"wrote {write_report(args.directory, sections)}")
     return 0
 
 

@@ -236,13 +236,14 @@ def test_the_replay_command_is_quoted_typed_and_replays_the_row(tmp_path):
 def test_the_campaign_report_shows_its_runs(full_local, tmp_path):
     import shutil
 
-    from avctl.report.html import write_report
+    from avctl.cli import main
 
     spec, df = full_local
     d = tmp_path / "c"
     d.mkdir()
     df.to_parquet(d / "campaign.parquet")
-    html = write_report(d).read_text()
+    assert main(["report", str(d)]) == 0
+    html = (d / "report.html").read_text()
     assert f"Campaign: {spec.n_runs} runs" in html and "ok: 6" in html
     assert html.count("<img") >= 2 and "Worst runs" in html
     assert all(f"--seed {seed}" in html for seed in df.seed)  # each row's replay command

@@ -1,12 +1,15 @@
-"""A self-contained HTML page (figures embedded as base64) for a run, a comparison or a campaign."""
+"""A self-contained HTML page (figures embedded as base64) for a run, a comparison or a campaign.
+
+The page takes its sections from its callers (a campaign's, :func:`avctl.campaign.report.campaign_section`),
+so that this package imports nothing above it."""
 
 from __future__ import annotations
 
 import html
 import json
+from collections.abc import Sequence
 from pathlib import Path
 
-from avctl.campaign.report import campaign_section
 from avctl.errors import AvctlError
 from avctl.report.embed import img_tag
 from avctl.report.tables import fmt
@@ -27,18 +30,16 @@ def _metrics_table(metrics: list[dict]) -> str:
     return f"<table><tr><th>metric</th>{head}</tr>{body}</table>"
 
 
-def write_report(directory: str | Path) -> Path:
-    """Write ``report.html`` into a run, comparison or campaign directory and return its path."""
+def write_report(directory: str | Path, sections: Sequence[str] = ()) -> Path:
+    """Write ``report.html`` into a run, comparison or campaign directory and return its path;
+    ``sections``: HTML the caller adds before the runs' metrics (a campaign's)."""
     d = Path(directory)
     if not d.is_dir():
         raise AvctlError(f"{d}: no such directory")
     runs = sorted(p.parent for p in d.glob("*/metrics.json")) if not (d / "metrics.json").exists() else [d]
-    campaign = d / "campaign.parquet"
-    if not runs and not campaign.exists():
+    if not runs and not sections:
         raise AvctlError(f"{d}: neither a run (metrics.json), a comparison nor a campaign (campaign.parquet)")
-    parts = [f"<h1>avctl report: {html.escape(d.name)}</h1>"]
-    if campaign.exists():
-        parts.append(campaign_section(d))
+    parts = [f"<h1>avctl report: {html.escape(d.name)}</h1>", *sections]
     if runs:
         metrics = [json.loads((r / "metrics.json").read_text()) for r in runs]
         parts.append("<h2>Metrics</h2>" + _metrics_table(metrics))
