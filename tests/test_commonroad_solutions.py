@@ -256,3 +256,23 @@ def test_the_verdict_over_the_cores_is_the_checkers_own_on_dev_files(tmp_path, s
 @pytest.mark.parametrize("stem", SLOW_DEV)
 def test_the_verdict_over_the_cores_is_the_checkers_own_on_every_dev_file(tmp_path, stem):
     _verdict_is_the_checkers(tmp_path, stem)
+
+
+def test_a_run_without_figures_never_imports_matplotlib_and_a_figure_later_gets_the_real_one(tmp_path):
+    # The route planner's debugging plots and the checker's unused pyplot are stand-ins while
+    # imported (avctl.imports), and gone after: a later figure in the same process draws.
+    import subprocess
+    import sys
+
+    file = write_road(tmp_path / "road.xml", length=150.0, problems=[Problem(speed=10.0, goal_steps=(20, 20))])
+    script = (
+        "import sys\nfrom avctl.cli import main\n"
+        f"assert main(['run', {str(file)!r}, '--out', {str(tmp_path / 'out')!r}, '--no-figures']) == 0\n"
+        "plots = [m for m in sys.modules if m.startswith('matplotlib') or m.endswith(('utility.visualization', "
+        "'mp_renderer'))]\nassert not plots, plots\n"
+        "import matplotlib.pyplot as plt\nimport commonroad_route_planner.utility.visualization as vis\n"
+        "plt.figure(); assert callable(vis.debug_visualize) and type(vis).__name__ == 'module'\n"
+    )
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert json.loads((tmp_path / "out" / "metrics.json").read_text())["solution_valid"] is True

@@ -224,19 +224,21 @@ def solve(
     from dataclasses import replace
 
     from avctl.report.commonroad_output import ego_obstacle
-    from avctl.road.commonroad import planning_problem_ids
+    from avctl.road.commonroad import planning_problem_ids, read_once
     from avctl.sim.loop import scenario_for
 
     cfg = _config_for(str(file), config, overrides)
-    ids = [cfg.scenario.planning_problem] if cfg.scenario.planning_problem is not None else planning_problem_ids(file)
-    results: list[RunResult] = []
-    egos: list[Any] = []
-    for pid in ids:
-        one = replace(cfg, scenario=replace(cfg.scenario, planning_problem=pid))
-        result = simulate(scenario_for(str(file), one, tuple(egos)), one, controller=controller)
-        result.metrics["planning_problem_id"] = pid
-        results.append(result)
-        egos.append(ego_obstacle(result, EGO_OBSTACLE_ID + len(egos)))
+    with read_once():  # one parse of the file for all its planning problems
+        pick = cfg.scenario.planning_problem
+        ids = [pick] if pick is not None else planning_problem_ids(file)
+        results: list[RunResult] = []
+        egos: list[Any] = []
+        for pid in ids:
+            one = replace(cfg, scenario=replace(cfg.scenario, planning_problem=pid))
+            result = simulate(scenario_for(str(file), one, tuple(egos)), one, controller=controller)
+            result.metrics["planning_problem_id"] = pid
+            results.append(result)
+            egos.append(ego_obstacle(result, EGO_OBSTACLE_ID + len(egos)))
     return results
 
 

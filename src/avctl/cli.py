@@ -271,10 +271,10 @@ def _solution_and_verdict(results: list[RunResult], dirs: list[Path], out: Path)
 
 
 def _optional_outputs(result: RunResult, d: Path, figures: bool, animate: bool) -> None:
-    from avctl.report.commonroad_output import scenario_figure
-    from avctl.report.figures import save_figures
-
     if figures:
+        from avctl.report.commonroad_output import scenario_figure
+        from avctl.report.figures import save_figures
+
         _optional(result, d, "figures", lambda: save_figures([result], d))
         _optional(result, d, "scenario.png", lambda: scenario_figure(result, d / "scenario.png"))
     if animate:

@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from avctl.forking import ForkedMap, cores
+from avctl.imports import without
 from avctl.report.commonroad_output import declared
 from avctl.sim.result import RunResult
 
@@ -128,7 +129,10 @@ def solution_costs(cr: Any, problems: Any, solution: Any, names: tuple[str, ...]
     """A solution's total cost by ``commonroad_dc.costs`` (the benchmark's ranking) for each cost
     function of ``names`` (NaN where its evaluator fails on the trajectory, logged)."""
     from commonroad.common.solution import CostFunction, VehicleType
-    from commonroad_dc.costs.evaluation import CostFunctionEvaluator
+
+    # Its route matcher imports pyplot and commonroad-io's renderer for a debugging plot (avctl.imports).
+    with without("matplotlib", "matplotlib.pyplot", "commonroad.visualization.mp_renderer"):
+        from commonroad_dc.costs.evaluation import CostFunctionEvaluator
 
     vehicle = VehicleType(int(solution.vehicle_ids[0][-1]))
     out = {}

@@ -36,8 +36,16 @@ logger, which ``avctl run`` writes to ``run.log`` in the run's directory.
 """
 
 from avctl.road.commonroad.collision import collides_at
-from avctl.road.commonroad.reading import LOG, planning_problem_ids, solution_state
+from avctl.road.commonroad.reading import LOG, planning_problem_ids, read_once, solution_state
 from avctl.road.commonroad.road_users import recorded_states
 from avctl.road.commonroad.scenario import load_commonroad
 
-__all__ = ["load_commonroad", "planning_problem_ids", "solution_state", "recorded_states", "collides_at", "LOG"]
+__all__ = [
+    "load_commonroad",
+    "planning_problem_ids",
+    "read_once",
+    "solution_state",
+    "recorded_states",
+    "collides_at",
+    "LOG",
+]

@@ -35,7 +35,37 @@ def _quiet() -> Iterator[None]:
         LOG.info("%s: %s", w.category.__name__, w.message)
 
 
+_PARSED: dict[str, Any] = {}
+"""Files read within :func:`read_once`: path -> (its (mtime, size), what the reader returned)."""
+_READ_ONCE = [0]
+
+
+@contextlib.contextmanager
+def read_once() -> Iterator[None]:
+    """Within it, a file is parsed once however often it is opened (a run's planning problems, its
+    scenario, its verdict: parsing is most of a file's loading); the parsed objects are shared, and
+    nothing avctl does changes them (SUMO's traffic is written into a copy)."""
+    _READ_ONCE[0] += 1
+    try:
+        yield
+    finally:
+        _READ_ONCE[0] -= 1
+        if not _READ_ONCE[0]:
+            _PARSED.clear()
+
+
 def _open(path: FsPath):  # type: ignore[no-untyped-def]
+    """The file's (scenario, planning problem set); parsed once within :func:`read_once`."""
+    if not _READ_ONCE[0]:
+        return _parse(path)
+    key = str(path.resolve())
+    stamp = (path.stat().st_mtime_ns, path.stat().st_size) if path.is_file() else None
+    if key not in _PARSED or _PARSED[key][0] != stamp:
+        _PARSED[key] = (stamp, _parse(path))
+    return _PARSED[key][1]
+
+
+def _parse(path: FsPath):  # type: ignore[no-untyped-def]
     try:
         from commonroad.common.file_reader import CommonRoadFileReader
     except ImportError:

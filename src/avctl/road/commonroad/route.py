@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 
 from avctl.errors import ConfigError, ScenarioError
+from avctl.imports import without
 from avctl.road.commonroad.reading import LOG, _quiet
 from avctl.road.commonroad.reference import _arc_lengths, _foot
 from avctl.road.scenario import StartState
@@ -66,8 +67,7 @@ def _route(network: Any, problem: Any, start: StartState, file: FsPath) -> Any:
     """The reference path object of commonroad-route-planner for the planning problem: of its
     candidates, the one :func:`_route_key` ranks first."""
     try:
-        from commonroad_route_planner.reference_path_planner import ReferencePathPlanner
-        from commonroad_route_planner.route_planner import RoutePlanner
+        ReferencePathPlanner, RoutePlanner = _route_planners()
     except ImportError:
         raise ConfigError("CommonRoad routes need commonroad-route-planner: pip install 'avctl[commonroad]'") from None
     try:
@@ -81,6 +81,15 @@ def _route(network: Any, problem: Any, start: StartState, file: FsPath) -> Any:
     if not candidates:
         raise ScenarioError(f"{file}: no route from the start to the goal")
     return min(candidates, key=lambda c: _route_key(c, start))
+
+
+def _route_planners() -> tuple[Any, Any]:
+    """commonroad-route-planner's ReferencePathPlanner and RoutePlanner, without its plotting
+    (:mod:`avctl.imports`; it draws a failed choice, a branch avctl's use never takes)."""
+    with without("commonroad_route_planner.utility.visualization"):
+        from commonroad_route_planner.reference_path_planner import ReferencePathPlanner
+        from commonroad_route_planner.route_planner import RoutePlanner
+    return ReferencePathPlanner, RoutePlanner
 
 
 def _route_key(route: Any, start: StartState) -> tuple[bool, bool, int, float]:
