@@ -9,17 +9,12 @@ from __future__ import annotations
 
 import argparse
 import atexit
-import contextlib
 import gc
 import json
-import logging
-import math
 import os
 import sys
 import threading
 import traceback
-from collections.abc import Callable
-from functools import partial
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -54,8 +49,13 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
     sub.add_parser("scenarios", help="list the built-in scenarios")
 
-    run = sub.add_parser("run", help="run one scenario with one controller")
-    run.add_argument("scenario", help="a built-in name (see `avctl scenarios`) or a scenario .toml file")
+    run = sub.add_parser("run", help="run a scenario with one controller, or many files at once")
+    run.add_argument(
+        "scenario",
+        nargs="+",
+        help="a built-in name (see `avctl scenarios`), a scenario .toml file or a CommonRoad file; several "
+        "files or a folder run as a batch (a process pool, summary.json)",
+    )
     run.add_argument(
         "--controller",
         default=None,
@@ -67,6 +67,12 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--out", help="output directory (default runs/SCENARIO-CONTROLLER[-PLANT])")
     run.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     run.add_argument("--animate", action="store_true", help="also write run.gif, an animated top view")
+    batch = run.add_mutually_exclusive_group()
+    batch.add_argument("--workers", type=int, help="a batch's local worker processes (default: all cores)")
+    batch.add_argument("--scheduler", help="run a batch on a Dask cluster, e.g. tcp://host:8786")
+    run.add_argument(
+        "--force", action="store_true", help="run a batch's files again even where their outputs are complete"
+    )
     _common(run)
 
     cmp_ = sub.add_parser("compare", help="run several controllers on one scenario, side by side")
@@ -165,27 +171,6 @@ def _overrides(args: argparse.Namespace) -> list[str]:
     return extra
 
 
-@contextlib.contextmanager
-def run_log(out: Path):  # type: ignore[no-untyped-def]
-    """Third-party messages (commonroad-io's, Python warnings) of a run go to ``out/run.log``."""
-    out.mkdir(parents=True, exist_ok=True)
-    handler = logging.FileHandler(out / "run.log", mode="w", encoding="utf-8")
-    handler.setFormatter(logging.Formatter("%(name)s: %(message)s"))
-    loggers = [logging.getLogger("avctl"), logging.getLogger("py.warnings")]
-    for lg in loggers:
-        lg.addHandler(handler)
-        lg.setLevel(logging.INFO)
-        lg.propagate = False
-    logging.captureWarnings(True)
-    try:
-        yield
-    finally:
-        logging.captureWarnings(False)
-        for lg in loggers:
-            lg.removeHandler(handler)
-        handler.close()
-
-
 def _config(args: argparse.Namespace, controller: str | None) -> RunConfig:
     """The run's resolved configuration: the file, the overrides, the controller and the seed."""
     from avctl.settings.run import load_run_config
@@ -193,137 +178,18 @@ def _config(args: argparse.Namespace, controller: str | None) -> RunConfig:
     return load_run_config(args.config, _overrides(args), args.scenario, controller, args.seed)
 
 
-def _run_one(cfg: RunConfig, scenario: str, out: Path, figures: bool, animate: bool = False) -> list[RunResult]:
-    """Run a scenario, every planning problem of a CommonRoad file in turn (``problem-ID/`` each
-    when it has several), into ``out``. Each run's data (metrics, trace, configuration) is written
-    first; then the optional outputs (the solution and CommonRoad's verdict on it, the figures,
-    the animation), each on its own: one that fails is a warning, recorded in ``outputs_failed``."""
-    from avctl.api import solve
-    from avctl.report.commonroad_output import write_traffic
-    from avctl.sim.loop import scenario_for, simulate
-    from avctl.sim.warmup import compile_first_run
-
-    compile_first_run(scenario, cfg)  # a first run's kernels, on two cores (not in the run's log)
-    with run_log(out):
-        if _is_commonroad(scenario):
-            results = solve(scenario, cfg)
-        else:
-            results = [simulate(scenario_for(scenario, cfg), cfg)]
-        dirs = [out] if len(results) == 1 else [out / f"problem-{r.metrics['planning_problem_id']}" for r in results]
-        for result, d in zip(results, dirs, strict=True):
-            result.save(d)  # the data first: a failed figure must not lose it
-        if _is_commonroad(scenario):
-            for result, d in zip(results, dirs, strict=True):
-                if cfg.traffic.mode == "sumo":  # as simulated, or as recorded where SUMO fell back
-                    simulated = result.metrics.get("traffic") == "sumo"
-                    result.metrics["traffic_xml"] = "simulated" if simulated else "recorded"
-                    _optional(result, d, "traffic.xml", partial(write_traffic, result, d / "traffic.xml"))
-            _solution_and_verdict(results, dirs, out)
-        for result, d in zip(results, dirs, strict=True):
-            _optional_outputs(result, d, figures, animate)
-        if len(results) > 1:
-            _write_summary(results, dirs, out)
-    return results
-
-
-def _is_commonroad(scenario: str) -> bool:
-    return scenario.endswith((".xml", ".pb"))
-
-
-def _optional(result: RunResult, directory: Path, output: str, make: Callable[[], object]) -> None:
-    """Make one optional output; a failure is one warning line (on stderr and in run.log) and an
-    ``outputs_failed`` entry in the run's metrics.json, never the run's end. ``make`` may return
-    a list of the layers it left out (a figure drawn without one), recorded the same way."""
-    try:
-        made = make()
-    except Exception as exc:  # noqa: BLE001 - an optional output must not fail a run
-        why = f"{type(exc).__name__}: {' '.join(str(exc).split())}"[:300]
-        _output_failed(result, directory, output, "not written", why)
-        return
-    if isinstance(made, list) and made and all(isinstance(x, str) for x in made):
-        _output_failed(result, directory, output, "drawn without", "; ".join(made))
-
-
-def _output_failed(result: RunResult, directory: Path, output: str, what: str, why: str) -> None:
-    logging.getLogger("avctl").warning("%s %s: %s", output, what, why)
-    print(f"avctl: warning: {output} {what} {why}" if what == "drawn without" else
-          f"avctl: warning: {output} {what} ({why})", file=sys.stderr)  # fmt: skip
-    result.metrics.setdefault("outputs_failed", {})[output] = f"{what} {why}" if what == "drawn without" else why
-    result.write_metrics(directory)
-
-
-def _solution_and_verdict(results: list[RunResult], dirs: list[Path], out: Path) -> None:
-    """``solution.xml`` (every planning problem) and CommonRoad's verdict on it in each run's metrics."""
-    from avctl.report.commonroad_output import declared, write_solution
-    from avctl.report.commonroad_verdict import judge_solution
-
-    def verdict() -> None:
-        judged = judge_solution(results[0], out / "solution.xml")
-        for result, d in zip(results, dirs, strict=True):
-            result.metrics.update(judged.metrics(declared(result)[2]))
-            result.write_metrics(d)
-
-    written: list[object] = []
-    path = out / "solution.xml"
-    _optional(results[0], dirs[0], "solution.xml", lambda: written.append(write_solution(results, path)))
-    if written:
-        _optional(results[0], dirs[0], "solution verdict", verdict)
-
-
-def _optional_outputs(result: RunResult, d: Path, figures: bool, animate: bool) -> None:
-    if figures:
-        from avctl.report.commonroad_output import scenario_figure
-        from avctl.report.figures import save_figures
-
-        _optional(result, d, "figures", lambda: save_figures([result], d))
-        _optional(result, d, "scenario.png", lambda: scenario_figure(result, d / "scenario.png"))
-    if animate:
-        from avctl.report.animation import animate as make_gif
-
-        _optional(result, d, "run.gif", lambda: make_gif(result, d / "run.gif"))
-
-
-def _write_summary(results: list[RunResult], dirs: list[Path], out: Path) -> None:
-    """``out/metrics.json`` of a file with several planning problems: each one's outcome."""
-    first = results[0].metrics
-    summary: dict[str, object] = {
-        "scenario": results[0].scenario.rpartition(" #")[0],
-        "controller": results[0].controller,
-        "status": next((r.status for r in results if r.status != "ok"), "ok"),
-        "planning_problems": [
-            {
-                "planning_problem_id": r.metrics["planning_problem_id"],
-                "directory": d.name,
-                "status": r.status,
-                "message": r.message,
-                "goal_reached": r.metrics.get("goal_reached"),
-                "time_to_goal_s": _finite_or_none(r.metrics.get("time_to_goal_s")),
-            }
-            for r, d in zip(results, dirs, strict=True)
-        ],
-        "goals_reached": sum(bool(r.metrics.get("goal_reached")) for r in results),
-        **{k: first[k] for k in SOLUTION_KEYS if k in first},
-    }
-    (out / "metrics.json").write_text(json.dumps(summary, indent=2) + "\n")
-
-
-SOLUTION_KEYS = ("solution_valid", "solution_invalid_reason", "solution_impossible", "solution_feasible",
-                 "solution_cost", "cost_tr1", "verdict_s", "solution_vehicle", "solution_vehicle_model",
-                 "solution_cost_function")  # fmt: skip
-"""What a file's summary (several planning problems) holds of its one solution."""
-
-
-def _finite_or_none(v: object) -> object:
-    return v if not isinstance(v, float) or math.isfinite(v) else None
-
-
 def cmd_run(args: argparse.Namespace) -> int:
     from avctl.report.tables import print_table
+    from avctl.runs import is_commonroad, run_into
+
+    if len(args.scenario) > 1 or Path(args.scenario[0]).is_dir():
+        return cmd_batch(args)
+    args.scenario = args.scenario[0]
 
     # Named after what runs: the resolved configuration's controller and plant, however set.
     cfg = _config(args, args.controller)
     out = _out_dir(args, _label(cfg.run.controller), cfg.run.plant)
-    results = _run_one(cfg, args.scenario, out, not args.no_figures, args.animate)
+    results = run_into(cfg, args.scenario, out, not args.no_figures, args.animate)
     print_table(results, labels=[_problem_label(r) for r in results] if len(results) > 1 else None)
     for r in results:
         who = f"{_problem_label(r)}: " if len(results) > 1 else ""
@@ -337,10 +203,50 @@ def cmd_run(args: argparse.Namespace) -> int:
     what = "metrics.json, trace.parquet, config.toml" + (", figures" if not args.no_figures else "")
     if len(results) > 1:
         what = f"problem-ID/ for each of {len(results)} planning problems ({what}), solution.xml, metrics.json"
-    elif _is_commonroad(args.scenario):
+    elif is_commonroad(args.scenario):
         what += ", solution.xml" + (", traffic.xml" if cfg.traffic.mode == "sumo" else "")
     print(f"wrote {out}/ ({what})")
     return 0
+
+
+def cmd_batch(args: argparse.Namespace) -> int:
+    """``avctl run`` of several files or a folder (:mod:`avctl.campaign.batch`)."""
+    from rich.console import Console
+    from rich.markup import escape
+    from rich.table import Table
+
+    from avctl.campaign.batch import plan_batch, run_batch, scenario_files, settings_of, table_rows
+    from avctl.forking import cores
+    from avctl.settings.run import load_run_config
+
+    files = scenario_files(args.scenario)
+    if args.workers is not None and args.workers < 1:
+        raise AvctlError(f"--workers must be >= 1, got {args.workers}")
+    # The settings, resolved for the first file: a bad --set or config fails here, before any worker.
+    cfg = load_run_config(args.config, _overrides(args), str(files[0]), args.controller, args.seed)
+    plant = cfg.run.plant if cfg.run.plant != "avctl" else ""
+    out = Path(args.out or f"runs/batch-{_label(cfg.run.controller)}" + (f"-{plant}" if plant else ""))
+    workers = args.workers or cores()
+    settings = settings_of(args.config, _overrides(args), args.controller, args.seed, not args.no_figures, args.animate)
+    # The feasibility test of each file's verdict runs on the cores its worker leaves.
+    jobs = plan_batch(args.scenario, out, settings, 1 if args.scheduler else max(1, cores() // workers))
+    summary = run_batch(jobs, out, workers, args.scheduler, args.force, sumo=cfg.traffic.mode == "sumo")
+    header, body = table_rows(summary)
+    table = Table(title=f"{len(jobs)} files, {summary['total']['workers']} workers")
+    for i, h in enumerate(header):
+        table.add_column(h, justify="left" if i == 0 else "right")
+    for row in body:
+        table.add_row(*(escape(cell) for cell in row))
+    Console(width=None if sys.stdout.isatty() else 150).print(table)
+    failed = [r for r in summary["files"] if r["status"] in ("invalid", "error", "worker-died")]
+    for r in failed:
+        print(
+            f"avctl: {'error' if r['status'] == 'invalid' else r['status']}: {r['file']}: {r['error']}", file=sys.stderr
+        )
+    print(f"wrote {out}/ (NAME/ for each of {len(jobs)} files, as `avctl run FILE` writes them; summary.json)")
+    if any(r["status"] != "invalid" for r in failed):
+        return 1
+    return 2 if failed else 0
 
 
 def _problem_label(result: RunResult) -> str:
@@ -361,8 +267,10 @@ def cmd_compare(args: argparse.Namespace) -> int:
             if bad
             else "--controllers: give at least one"
         )
+    from avctl.runs import run_into
+
     out = _out_dir(args, "compare")
-    results = [r for c in controllers for r in _run_one(_config(args, c), args.scenario, out / _label(c), False)]
+    results = [r for c in controllers for r in run_into(_config(args, c), args.scenario, out / _label(c), False)]
     save_figures(results, out)
     (out / "compare.md").write_text(markdown_table(results) + "\n")
     print_table(results)

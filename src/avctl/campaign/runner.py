@@ -19,6 +19,7 @@ import time
 from collections.abc import Callable, Iterable
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
+from functools import partial
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -140,36 +141,51 @@ class RowStore:
         return df
 
 
-def _mp_context() -> multiprocessing.context.BaseContext:
+def _mp_context(preload: tuple[str, ...] = ()) -> multiprocessing.context.BaseContext:
     # forkserver: workers fork from a clean server process that has avctl imported (fast, and no
     # fork of a process with threads running, such as the progress bar's).
     if "forkserver" in multiprocessing.get_all_start_methods():
         ctx = multiprocessing.get_context("forkserver")
-        ctx.set_forkserver_preload(["avctl.sim.loop", "avctl.campaign.runner"])
+        ctx.set_forkserver_preload(["avctl.sim.loop", "avctl.campaign.runner", *preload])
         return ctx
     return multiprocessing.get_context("spawn")
 
 
+Task = Callable[[Any], dict[str, Any]]
+"""What a worker does with one job: its row (a module-level function, or a partial of one: pickled)."""
+
+
+def _died(spec: RunSpec, error: str) -> dict[str, Any]:
+    return _row(spec, status="worker-died", error=error)
+
+
 def run_local(
-    runs: Iterable[RunSpec],
+    runs: Iterable[Any],
     workers: int,
     on_row: Callable[[dict[str, Any]], None],
     trace_dir: str | None = None,
     stop_after: int | None = None,
+    task: Task | None = None,
+    died: Callable[[Any, str], dict[str, Any]] = _died,
+    preload: tuple[str, ...] = (),
 ) -> None:
-    """Run on a local process pool, at most ``workers`` runs in flight; survive dying workers."""
+    """Run on a local process pool, at most ``workers`` runs in flight; survive dying workers.
+    ``task`` does one run (default :func:`execute`, keeping traces in ``trace_dir``); the runs have a
+    ``run_id``; ``died`` is the row of one that kept killing its worker; ``preload``: modules the
+    workers import before their first run."""
+    task = task or partial(execute, trace_dir=trace_dir)
     remaining = list(runs)
     attempts: dict[int, int] = {}
     finished = 0
     while remaining:
-        with ProcessPoolExecutor(max_workers=workers, mp_context=_mp_context()) as pool:
+        with ProcessPoolExecutor(max_workers=workers, mp_context=_mp_context(preload)) as pool:
             in_flight: dict[Any, RunSpec] = {}
             queue = list(remaining)
             try:
                 while queue or in_flight:
                     while queue and len(in_flight) < workers:
                         spec = queue.pop(0)
-                        in_flight[pool.submit(execute, spec, trace_dir)] = spec
+                        in_flight[pool.submit(task, spec)] = spec
                     done, _ = wait(in_flight, return_when=FIRST_COMPLETED)
                     for fut in done:
                         spec = in_flight.pop(fut)
@@ -187,21 +203,24 @@ def run_local(
                 for spec in in_flight.values():
                     attempts[spec.run_id] = attempts.get(spec.run_id, 0) + 1
                     if attempts[spec.run_id] >= MAX_ATTEMPTS:
-                        on_row(
-                            _row(
-                                spec,
-                                status="worker-died",
-                                error=f"the worker process died {MAX_ATTEMPTS} times running this run",
-                            )
-                            | {"attempts": MAX_ATTEMPTS}
-                        )
+                        why = f"the worker process died {MAX_ATTEMPTS} times running this run"
+                        on_row(died(spec, why) | {"attempts": MAX_ATTEMPTS})
                         remaining.remove(spec)
 
 
 def run_dask(
-    runs: Iterable[RunSpec], scheduler: Any, on_row: Callable[[dict[str, Any]], None], trace_dir: str | None = None
+    runs: Iterable[Any],
+    scheduler: Any,
+    on_row: Callable[[dict[str, Any]], None],
+    trace_dir: str | None = None,
+    task: Task | None = None,
+    died: Callable[[Any, str], dict[str, Any]] = _died,
+    one_thread: str = "",
 ) -> None:
-    """Run on a Dask cluster: ``scheduler`` is an address (tcp://host:port) or a Client/cluster."""
+    """Run on a Dask cluster: ``scheduler`` is an address (tcp://host:port) or a Client/cluster;
+    ``task`` and ``died`` as for :func:`run_local`. ``one_thread``: why each worker must run one
+    thread (SUMO: one simulation a process), checked before any run, or ""."""
+    task = task or partial(execute, trace_dir=trace_dir)
     try:
         from distributed import Client, as_completed
     except ImportError:  # pragma: no cover - depends on the environment
@@ -216,13 +235,14 @@ def run_dask(
     except (OSError, TimeoutError) as exc:
         raise ConfigError(f"--scheduler {scheduler}: cannot connect ({exc})") from None
     try:
+        if one_thread:
+            _one_thread_a_worker(client, one_thread)
         by_key = {}
         for spec in runs:
             fut = client.submit(
-                execute,
+                task,
                 spec,
-                trace_dir,
-                key=f"avctl-run-{spec.run_id}-{spec.seed}",
+                key=f"avctl-run-{spec.run_id}-{getattr(spec, 'seed', 0)}",
                 pure=False,
                 retries=MAX_ATTEMPTS - 1,
             )
@@ -231,11 +251,26 @@ def run_dask(
             try:
                 on_row(fut.result())
             except Exception as exc:  # noqa: BLE001 - a task Dask gave up on is still a row
-                spec = by_key[fut.key][1]
-                on_row(_row(spec, status="worker-died", error=f"{type(exc).__name__}: {exc}"))
+                on_row(died(by_key[fut.key][1], f"{type(exc).__name__}: {exc}"))
     finally:
         if own:
             client.close()
+
+
+SUMO_ONE_THREAD = "the runs co-simulate their traffic in SUMO, which holds one simulation a process"
+
+
+def _one_thread_a_worker(client: Any, why: str) -> None:
+    """Raise ConfigError unless every worker of the cluster runs one thread (``why`` it must)."""
+    workers = client.scheduler_info().get("workers", {})
+    many = {info.get("name") or address: info.get("nthreads") for address, info in workers.items()
+            if info.get("nthreads", 1) != 1}  # fmt: skip
+    if many:
+        name, n = next(iter(many.items()))
+        raise ConfigError(
+            f"--scheduler: {why}, so each Dask worker must run one thread (dask worker --nthreads 1); "
+            f"worker {name} runs {n}" + (f" and {len(many) - 1} more have several" if len(many) > 1 else "")
+        )
 
 
 def run_campaign(
@@ -259,8 +294,12 @@ def run_campaign(
         )
     done = store.done_ids()
     pending = [r for r in runs if r.run_id not in done]
+    sumo = ""
     if pending:
         name, first = _check_first_run(pending[0])
+        if first.traffic.mode == "sumo" or any("traffic.mode=sumo" in o.replace(" ", "") for r in pending
+                                               for o in r.overrides):  # fmt: skip
+            sumo = SUMO_ONE_THREAD
         if scheduler is None:  # the workers share this machine's kernel cache: fill it on two cores
             from avctl.sim.warmup import compile_first_run
 
@@ -295,7 +334,7 @@ def run_campaign(
             task = bar.add_task("runs", total=len(runs), completed=len(done), failed=0)
             bar.start()
         if scheduler is not None:
-            run_dask(pending, scheduler, on_row, trace_dir)
+            run_dask(pending, scheduler, on_row, trace_dir, one_thread=sumo)
         else:
             run_local(pending, workers or os.cpu_count() or 1, on_row, trace_dir, stop_after)
     finally:

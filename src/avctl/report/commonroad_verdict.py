@@ -75,10 +75,21 @@ def judge_solution(result: RunResult, solution_xml: Path, processes: int | None 
     from avctl.forking import ChildCrashed, contained
 
     processes = cores() if processes is None else max(1, processes)
+    _import_the_checker()  # here, not in the child: a batch's worker imports it once, not once a file
     try:
         return contained(lambda: _judge(result, solution_xml, processes))
     except ChildCrashed as exc:
         raise ChildCrashed(f"CommonRoad's solution checker {exc}") from None
+
+
+def _import_the_checker() -> None:
+    """The checker's modules, and the cost evaluator's (without its plotting: :mod:`avctl.imports`)."""
+    import commonroad.common.solution  # noqa: F401
+    import commonroad_dc.feasibility.feasibility_checker  # noqa: F401
+    import commonroad_dc.feasibility.solution_checker  # noqa: F401
+
+    with without("matplotlib", "matplotlib.pyplot", "commonroad.visualization.mp_renderer"):
+        import commonroad_dc.costs.evaluation  # noqa: F401
 
 
 def _judge(result: RunResult, solution_xml: Path, processes: int) -> Verdict:
@@ -130,9 +141,8 @@ def solution_costs(cr: Any, problems: Any, solution: Any, names: tuple[str, ...]
     function of ``names`` (NaN where its evaluator fails on the trajectory, logged)."""
     from commonroad.common.solution import CostFunction, VehicleType
 
-    # Its route matcher imports pyplot and commonroad-io's renderer for a debugging plot (avctl.imports).
-    with without("matplotlib", "matplotlib.pyplot", "commonroad.visualization.mp_renderer"):
-        from commonroad_dc.costs.evaluation import CostFunctionEvaluator
+    _import_the_checker()  # its route matcher imports pyplot and a renderer for a debugging plot
+    from commonroad_dc.costs.evaluation import CostFunctionEvaluator
 
     vehicle = VehicleType(int(solution.vehicle_ids[0][-1]))
     out = {}
