@@ -276,3 +276,33 @@ def test_a_run_without_figures_never_imports_matplotlib_and_a_figure_later_gets_
     done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr[-2000:]
     assert json.loads((tmp_path / "out" / "metrics.json").read_text())["solution_valid"] is True
+
+
+def test_the_top_views_name_our_car_the_road_users_by_kind_the_plans_and_the_goal(tmp_path, monkeypatch):
+    # The README's figure: a newcomer tells our car from the parked one and the driving one.
+    import avctl.report.animation as animation
+    import avctl.report.commonroad_output as output
+    from avctl.report import legend
+
+    file = write_road(tmp_path / "legend.xml", lanes=2,
+                      obstacles=[car_obstacle(51, 60.0, 0.0, static=True), car_obstacle(52, 30.0, 12.0, y=3.5)],
+                      problems=[Problem(speed=10.0, goal_steps=(30, 60), goal_x=60.0, goal_lane=1)])  # fmt: skip
+    seen = []
+    real = legend.add_legend
+
+    def spy(ax, *args, **kwargs):
+        real(ax, *args, **kwargs)
+        seen.append([t.get_text() for t in ax.get_legend().get_texts()])
+
+    monkeypatch.setattr(output, "add_legend", spy)
+    monkeypatch.setattr(animation, "add_legend", spy)
+    out = tmp_path / "out"
+    assert main(["run", str(file), "--out", str(out), "--animate"]) == 0
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["goal_reached"] is True and (out / "scenario.png").is_file() and (out / "run.gif").is_file()
+    figure, gif = seen
+    for labels in (figure, gif):
+        assert labels[0] == "our car" and {"parked vehicle", "car", "chosen plan", "candidates", "goal region"} <= set(
+            labels
+        ), labels
+    assert legend.kind_colour("parkedVehicle") != legend.kind_colour("car") != legend.OUR_CAR

@@ -1,10 +1,11 @@
 """An animated top view of a run (``avctl run ... --animate``): ``run.gif`` in the run directory.
 
-The reference path, the car's footprint and its trail, the other road users' footprints, and the
-latest plan (the chosen trajectory solid, its fan of candidates faint; a fallback dashed red), at
-``fps`` frames a second of simulated time (at most ``max_frames``; longer runs are sampled more
-sparsely), written with matplotlib's Pillow writer (no external binaries). The view follows the
-car, 60 m wide.
+The reference path, the car's footprint and its trail, the other road users' footprints (coloured by
+kind), the goal region, and the latest plan (the chosen trajectory solid, its fan of candidates
+faint; a fallback dashed red), at ``fps`` frames a second of simulated time (at most
+``max_frames``; longer runs are sampled more sparsely), written with matplotlib's Pillow writer (no
+external binaries). The view follows the car, 60 m wide; a legend (:mod:`avctl.report.legend`)
+names what is drawn.
 """
 
 from __future__ import annotations
@@ -14,6 +15,15 @@ from pathlib import Path
 
 import numpy as np
 
+from avctl.report.legend import (
+    CHOSEN_PLAN,
+    FALLBACK_PLAN,
+    GOAL_REGION,
+    OUR_CAR,
+    add_legend,
+    goal_outlines,
+    kind_colour,
+)
 from avctl.road.traffic import footprint
 from avctl.sim.result import RunResult
 
@@ -40,10 +50,15 @@ def animate(result: RunResult, path: Path, fps: int = 10, max_frames: int = 300,
     made = np.array([r.t_s for r in records])
     widest = max((len(r.candidates) for r in records), default=0)
     fan = [ax.plot([], [], color="0.35", alpha=0.15, lw=0.6)[0] for _ in range(widest)]
-    (chosen,) = ax.plot([], [], color="tab:orange", lw=1.2)
-    (trail,) = ax.plot([], [], color="tab:red", lw=1.2)
-    (body,) = ax.plot([], [], color="tab:red", lw=2)
-    others = [ax.plot([], [], color="tab:blue", lw=1.5)[0] for _ in scenario.traffic.users]
+    (chosen,) = ax.plot([], [], color=CHOSEN_PLAN, lw=1.2)
+    (trail,) = ax.plot([], [], color=OUR_CAR, lw=1.2)
+    (body,) = ax.plot([], [], color=OUR_CAR, lw=2)
+    others = [ax.plot([], [], color=kind_colour(u.kind), lw=1.5)[0] for u in scenario.traffic.users]
+    goals = goal_outlines(scenario)
+    for outline in goals:
+        ax.fill(outline[:, 0], outline[:, 1], facecolor=GOAL_REGION, edgecolor="#302404", alpha=0.6, zorder=1)
+    kinds = [u.kind for u in scenario.traffic.users]
+    add_legend(ax, kinds, bool(records), bool(goals), any(r.note for r in records), path="its trail")
     label = ax.text(0.02, 0.97, "", transform=ax.transAxes, va="top", fontsize=9)
     ax.set_aspect("equal")
     ax.set_xlabel("X [m]")
@@ -67,7 +82,7 @@ def animate(result: RunResult, path: Path, fps: int = 10, max_frames: int = 300,
         if records:
             rec = records[max(int(np.searchsorted(made, t[i], side="right")) - 1, 0)]
             chosen.set_data(rec.x_m, rec.y_m)
-            chosen.set_color("tab:red" if rec.note else "tab:orange")
+            chosen.set_color(FALLBACK_PLAN if rec.note else CHOSEN_PLAN)
             chosen.set_linestyle("--" if rec.note else "-")
             for n, line in enumerate(fan):
                 line.set_data(*(rec.candidates[n] if n < len(rec.candidates) else ([], [])))

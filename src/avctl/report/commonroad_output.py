@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from avctl.report.legend import CANDIDATES, CHOSEN_PLAN, FALLBACK_PLAN, OUR_CAR, add_legend, goal_outlines, kind_colour
 from avctl.road.traffic import footprint
 from avctl.settings.commonroad import VEHICLE_TYPES
 from avctl.sim.result import RunResult
@@ -89,18 +90,23 @@ def _draw_run(result: RunResult, fig: Any, ax: Any, limits: list[float]) -> None
     xs, ys = tr.x_m.to_numpy(), tr.y_m.to_numpy()
     scenario = result.extras["scenario"]
     t_end = float(tr.t_s.iloc[-1])
+    kinds = []
     for frac, alpha in ((0.0, 0.25), (0.5, 0.45), (1.0, 0.7)):
         t = frac * t_end
         for user, (x, y, psi, _) in scenario.traffic.at(t):
-            _box(ax, x, y, psi, user.length_m, user.width_m, "tab:blue", alpha)
-    draw_plans(ax, result.extras.get("plans") or [], every_s=1.0)
+            _box(ax, x, y, psi, user.length_m, user.width_m, kind_colour(user.kind), alpha)
+            kinds.append(user.kind)
+    plans = result.extras.get("plans") or []
+    drawn = draw_plans(ax, plans, every_s=1.0)
     points = ax.scatter(xs, ys, c=tr.t_s, cmap="viridis", s=4, zorder=30)
     fig.colorbar(points, ax=ax, label="time [s]", shrink=0.7)
     ahead = car["cg_to_front_axle_m"] + car["front_overhang_m"] - 0.5 * car["length_m"]
     for i in range(0, len(tr), max(1, round(1.0 / max(tr.t_s.diff().median(), 1e-3)))):
         psi = float(tr.psi_rad.iloc[i])
         cx, cy = xs[i] + ahead * math.cos(psi), ys[i] + ahead * math.sin(psi)
-        _box(ax, cx, cy, psi, car["length_m"], car["width_m"], "tab:red", 0.5)
+        _box(ax, cx, cy, psi, car["length_m"], car["width_m"], OUR_CAR, 0.5)
+    add_legend(ax, kinds, bool(drawn), bool(goal_outlines(scenario)), any(rec.note for rec in drawn),
+               path="its path, coloured by time (footprint each second)", path_colour="#21918c")  # fmt: skip
     ax.set_xlim(limits[0], limits[1])
     ax.set_ylim(limits[2], limits[3])
     ax.set_aspect("equal")
@@ -111,18 +117,21 @@ def _draw_run(result: RunResult, fig: Any, ax: Any, limits: list[float]) -> None
     fig.tight_layout()
 
 
-def draw_plans(ax: Any, records: list[Any], every_s: float) -> None:
+def draw_plans(ax: Any, records: list[Any], every_s: float) -> list[Any]:
     """The plans (:class:`~avctl.sim.replanning.PlanRecord`) made ``every_s`` apart at least: each
-    one's candidates faint, the chosen one solid (a fallback's dashed red)."""
+    one's candidates faint, the chosen one solid (a fallback's dashed red); returns those drawn."""
     last = -math.inf
+    drawn = []
     for rec in records:
         if rec.t_s < last + every_s - 1e-9:
             continue
         last = rec.t_s
+        drawn.append(rec)
         for cx, cy in rec.candidates:
-            ax.plot(cx, cy, color="0.35", alpha=0.12, lw=0.6, zorder=20)
-        style = {"color": "tab:red", "ls": "--"} if rec.note else {"color": "tab:orange", "ls": "-"}
+            ax.plot(cx, cy, color=CANDIDATES, alpha=0.12, lw=0.6, zorder=20)
+        style = {"color": FALLBACK_PLAN, "ls": "--"} if rec.note else {"color": CHOSEN_PLAN, "ls": "-"}
         ax.plot(rec.x_m, rec.y_m, lw=1.1, alpha=0.9, zorder=22, **style)
+    return drawn
 
 
 def _box(ax: Any, x: float, y: float, psi: float, length: float, width: float, color: str, alpha: float) -> None:
