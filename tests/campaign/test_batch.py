@@ -122,3 +122,35 @@ def test_a_dask_cluster_runs_the_batch_and_sumo_needs_one_thread_a_worker(folder
     metrics = json.loads((tmp_path / "dask" / "short" / "metrics.json").read_text())
     assert metrics["traffic"] == "sumo" and metrics["traffic_xml"] == "simulated"
     assert (tmp_path / "dask" / "short" / "traffic.xml").is_file()
+
+
+def test_a_campaign_over_commonroad_files_judges_their_solutions_and_its_report_shows_validity_and_cost(
+    folder, tmp_path
+):
+    from avctl.campaign.runner import run_campaign
+    from avctl.campaign.spec import load_campaign
+
+    spec_file = tmp_path / "cr.toml"
+    spec_file.write_text(
+        f'[campaign]\nname="cr"\nscenario="{folder}/*.xml"\n[grid]\n"scenario.speed_kph"=[25.0, 35.0]\n'
+    )
+    spec = load_campaign(spec_file)
+    assert spec.verdict is True and all(run.verdict for run in spec.runs())
+    df = run_campaign(spec, tmp_path / "c", workers=2, progress=False)
+    assert len(df) == 4 and (df.status == "ok").all()
+    assert (df.solution_valid == 1.0).all() and (df.solution_cost > 0).all() and (df.cost_tr1 > 0).all()
+    assert (df.solution_invalid_reason == "").all()
+    # The same verdict as the batch's for the same file and settings.
+    out = tmp_path / "batch"
+    assert main(["run", str(folder / "short.xml"), str(folder / "two.xml"), "--no-figures", "--workers", "1",
+                 "--set", "scenario.speed_kph=25.0", "--out", str(out)]) == 0  # fmt: skip
+    batch = {r["directory"]: r for r in _summary(out)["files"]}
+    first = df[df["param.scenario.speed_kph"] == 25.0].set_index("param.scenario")
+    assert first.loc["short", "solution_cost"] == pytest.approx(batch["short"]["solution_cost"])
+    assert first.loc["two", "cost_tr1"] == pytest.approx(batch["two"]["cost_tr1"])
+    assert main(["report", str(tmp_path / "c")]) == 0
+    html = (tmp_path / "c" / "report.html").read_text()
+    assert "valid solutions" in html and "median cost (valid)" in html and "median TR1 (valid)" in html
+    off = tmp_path / "off.toml"
+    off.write_text(f'[campaign]\nname="off"\nscenario="{folder}/*.xml"\nverdict=false\n')
+    assert not any(run.verdict for run in load_campaign(off).runs())

@@ -99,7 +99,8 @@ def campaign_section(directory: Path) -> str:
 
 def by_scenario(df: pd.DataFrame) -> pd.DataFrame:
     """Per scenario of a scenario axis: runs, ok, goals reached, collisions (and how many with the
-    ego at fault), and the median of the runs' maximum cross-track error."""
+    ego at fault), the median of the runs' maximum cross-track error, and for CommonRoad files the
+    valid solutions and the median cost of those (the file's cost function, and TR1)."""
     g = df.groupby("param.scenario")
     out = pd.DataFrame({"runs": g.size(), "ok": g.apply(lambda d: int((d.status == "ok").sum()))})
     if "goal_reached" in df:
@@ -109,4 +110,11 @@ def by_scenario(df: pd.DataFrame) -> pd.DataFrame:
         out["ego at fault"] = g["ego_at_fault"].apply(lambda x: int(np.nansum(x)))
     if "lateral_max_abs_m" in df:
         out["median max |cross-track| [m]"] = g["lateral_max_abs_m"].median().round(4)
+    if "solution_valid" in df:  # CommonRoad files' solutions, as the checker judged them
+        out["valid solutions"] = g["solution_valid"].apply(lambda x: int(np.nansum(x)))
+        valid = df[df["solution_valid"] == 1.0].groupby("param.scenario")
+        if "solution_cost" in df:
+            out["median cost (valid)"] = valid["solution_cost"].median().round(3)
+        if "cost_tr1" in df:
+            out["median TR1 (valid)"] = valid["cost_tr1"].median().round(3)
     return out

@@ -30,6 +30,7 @@ from avctl.errors import AvctlError, ConfigError
 
 if TYPE_CHECKING:
     from avctl.settings.run import RunConfig
+    from avctl.sim.result import RunResult
 
 MAX_ATTEMPTS = 3
 TIMING_COLUMNS = (
@@ -61,8 +62,29 @@ def _row(spec: RunSpec, status: str = "", error: str = "") -> dict[str, Any]:
     }
 
 
-LABEL_METRICS = ("planner", "traffic", "traffic_fallback")
-"""The metrics a row keeps as text: what planned, who drove the traffic, and why not SUMO."""
+LABEL_METRICS = ("planner", "traffic", "traffic_fallback", "solution_invalid_reason", "solution_impossible")
+"""The metrics a row keeps as text: what planned, who drove the traffic, why not SUMO, and why the
+solution is not valid."""
+
+
+def _run_and_judge(spec: RunSpec) -> RunResult:
+    """A CommonRoad file's run with its solution's verdict in its metrics: every planning problem
+    solved (the row is the first's), the solution written to a scratch directory and judged as
+    ``avctl run FILE`` judges it (its feasibility test on one core: the pool has the others)."""
+    import tempfile
+
+    from avctl.api import solve
+    from avctl.report.commonroad_output import declared, write_solution
+    from avctl.report.commonroad_verdict import judge_solution
+    from avctl.settings.run import load_run_config
+
+    cfg = load_run_config(spec.config, list(spec.overrides), spec.scenario, spec.controller, spec.seed)
+    results = solve(spec.scenario, cfg)
+    with tempfile.TemporaryDirectory() as tmp:
+        path = write_solution(results, Path(tmp) / "solution.xml")
+        if path is not None:
+            results[0].metrics.update(judge_solution(results[0], path, processes=1).metrics(declared(results[0])[2]))
+    return results[0]
 
 
 def execute(spec: RunSpec, trace_dir: str | None = None) -> dict[str, Any]:
@@ -72,7 +94,10 @@ def execute(spec: RunSpec, trace_dir: str | None = None) -> dict[str, Any]:
     t0 = time.perf_counter()
     row = _row(spec)
     try:
-        result = run(spec.scenario, spec.controller, spec.config, list(spec.overrides), spec.seed)
+        if spec.verdict:
+            result = _run_and_judge(spec)
+        else:
+            result = run(spec.scenario, spec.controller, spec.config, list(spec.overrides), spec.seed)
         row["status"], row["message"] = result.status, result.message
         for k, v in result.metrics.items():
             if k != "status" and isinstance(v, (int, float)):

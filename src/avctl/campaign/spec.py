@@ -11,6 +11,8 @@ Format (TOML)::
     seed = 2026                         # every run's seed derives from it
     config = "base.toml"                # optional run config, relative to the spec
     traces = false                      # keep each run's trace and config under runs/
+    verdict = true                      # CommonRoad files: the solution's validity and cost (as
+                                        # `avctl run FILE` records them; about a second a run)
 
     [base]                              # --set overrides for every run
     "plant.noise" = true
@@ -59,6 +61,9 @@ class RunSpec:
     overrides: tuple[str, ...]
     params: dict[str, Any] = field(default_factory=dict)
     """The swept values (grid and random), by --set key."""
+    verdict: bool = False
+    """A CommonRoad file's run also solves its other planning problems and asks CommonRoad's checker
+    for its solution's verdict and cost (``[campaign].verdict``)."""
 
     def argv(self) -> list[str]:
         """The ``avctl run`` arguments that replay this run."""
@@ -93,6 +98,7 @@ class CampaignSpec:
     seed: int
     config: str | None
     traces: bool
+    verdict: bool
     base: dict[str, Any]
     grid: dict[str, list[Any]]
     random: dict[str, tuple[str, list[Any]]]
@@ -118,7 +124,8 @@ class CampaignSpec:
             overrides = tuple(f"{k}={_toml(v)}" for k, v in {**self.base, **params}.items())
             if len(self.scenarios) > 1:
                 params = {"scenario": Path(scenario).stem, **params}
-            out.append(RunSpec(i, run_seed, scenario, self.controller, self.config, overrides, params))
+            verdict = self.verdict and scenario.endswith((".xml", ".pb"))
+            out.append(RunSpec(i, run_seed, scenario, self.controller, self.config, overrides, params, verdict))
         return out
 
 
@@ -141,7 +148,7 @@ def _toml(v: Any) -> str:
     return repr(v)
 
 
-_CAMPAIGN_KEYS = {"name", "scenario", "controller", "samples", "seed", "config", "traces"}
+_CAMPAIGN_KEYS = {"name", "scenario", "controller", "samples", "seed", "config", "traces", "verdict"}
 
 
 def load_campaign(path: str | Path) -> CampaignSpec:
@@ -171,6 +178,7 @@ def load_campaign(path: str | Path) -> CampaignSpec:
         seed=c.get("seed", 0),
         config=None if config is None else _relative(config, path),
         traces=c.get("traces", False),
+        verdict=c.get("verdict", True),
         base=dict(base),
         grid={k: list(v) for k, v in grid.items()},
         random=random,
@@ -197,8 +205,9 @@ def _campaign_table(c: Any, where: str) -> dict[str, Any]:
         raise ConfigError(f"{where}: [campaign].samples: expected an integer in 1 .. 1000000, got {samples!r}")
     if not _is_int(seed) or seed < 0:
         raise ConfigError(f"{where}: [campaign].seed: expected a non-negative integer, got {seed!r}")
-    if not isinstance(c.get("traces", False), bool):
-        raise ConfigError(f"{where}: [campaign].traces: expected true or false")
+    for key, default in (("traces", False), ("verdict", True)):
+        if not isinstance(c.get(key, default), bool):
+            raise ConfigError(f"{where}: [campaign].{key}: expected true or false")
     if not isinstance(c.get("controller", "e-mpc"), str):
         raise ConfigError(f"{where}: [campaign].controller: expected a string")
     return c

@@ -30,7 +30,7 @@ def add_legend(ax: Any, kinds: list[str], plans: bool, goal: bool, fallback: boo
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
 
-    handles = [Line2D([], [], color=OUR_CAR, lw=2, label="our car")]
+    handles: list[Any] = [Line2D([], [], color=OUR_CAR, lw=2, label="our car")]
     if path:
         handles.append(Line2D([], [], color=path_colour, lw=1.2, marker=".", label=path))
     for kind in dict.fromkeys(kinds):
