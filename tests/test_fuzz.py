@@ -155,3 +155,13 @@ def test_loaders_fast(body):
 @pytest.mark.parametrize("body", BODIES, ids=lambda b: b.__name__)
 def test_loaders_500(body):
     SLOW(given(st.data())(body))()
+
+
+def test_the_fuzz_tests_memory_cap_makes_a_runaway_allocation_an_error():
+    import resource
+
+    from tests.conftest import FUZZ_MEMORY_CAP_BYTES
+
+    assert resource.getrlimit(resource.RLIMIT_DATA)[0] <= FUZZ_MEMORY_CAP_BYTES
+    with pytest.raises(MemoryError):
+        np.ones(FUZZ_MEMORY_CAP_BYTES // 8 + 1)
