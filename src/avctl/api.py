@@ -221,29 +221,9 @@ def solve(
     >>> [(r.status, r.metrics["goal_reached"]) for r in results][:1] in ([], [("ok", True)])
     True
     """
-    from dataclasses import replace
+    from avctl.sim.commonroad_file import solve_file
 
-    from avctl.report.commonroad_output import ego_obstacle
-    from avctl.road.commonroad import planning_problem_ids, read_once
-    from avctl.sim.loop import scenario_for
-
-    cfg = _config_for(str(file), config, overrides)
-    with read_once():  # one parse of the file for all its planning problems
-        pick = cfg.scenario.planning_problem
-        ids = [pick] if pick is not None else planning_problem_ids(file)
-        results: list[RunResult] = []
-        egos: list[Any] = []
-        for pid in ids:
-            one = replace(cfg, scenario=replace(cfg.scenario, planning_problem=pid))
-            result = simulate(scenario_for(str(file), one, tuple(egos)), one, controller=controller)
-            result.metrics["planning_problem_id"] = pid
-            results.append(result)
-            egos.append(ego_obstacle(result, EGO_OBSTACLE_ID + len(egos)))
-    return results
-
-
-EGO_OBSTACLE_ID = 900_000_000
-"""Obstacle ids of the egos of a file's other planning problems (clear of the file's own)."""
+    return solve_file(str(file), _config_for(str(file), config, overrides), controller)
 
 
 def compare(

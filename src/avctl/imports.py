@@ -49,3 +49,25 @@ def without(*names: str, before: tuple[str, ...] = ()) -> Iterator[None]:
         for name in missing:
             if isinstance(sys.modules.get(name), StandIn):
                 del sys.modules[name]
+
+
+PLOTS = ("matplotlib", "matplotlib.pyplot", "commonroad.visualization.mp_renderer")
+"""What the drivability checker's modules import to plot, and never call in avctl's use."""
+CHECKER_NEEDS = ("numpy", "shapely", "scipy.signal", "commonroad.geometry.shape", "commonroad.prediction.prediction",
+                 "commonroad.scenario.obstacle", "commonroad.scenario.scenario", "commonroad_dc.pycrcc")  # fmt: skip
+"""What they import beside: imported first, as themselves, so that only they see the stand-ins."""
+
+
+def collision_checker() -> None:
+    """Import commonroad-drivability-checker's collision modules without their plotting."""
+    with without(*PLOTS, before=CHECKER_NEEDS):
+        import commonroad_dc.collision.collision_detection.pycrcc_collision_dispatch  # noqa: F401
+
+
+def solution_checker() -> None:
+    """Import its solution checker and cost evaluator (and the collision modules) without their plotting."""
+    with without(*PLOTS, before=CHECKER_NEEDS):
+        import commonroad_dc.collision.collision_detection.pycrcc_collision_dispatch  # noqa: F401
+        import commonroad_dc.costs.evaluation  # noqa: F401
+        import commonroad_dc.feasibility.feasibility_checker  # noqa: F401
+        import commonroad_dc.feasibility.solution_checker  # noqa: F401

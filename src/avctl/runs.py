@@ -50,15 +50,15 @@ def run_into(
     when it has several), into ``out``. Each run's data (metrics, trace, configuration) is written
     first; then the optional outputs (the solution and CommonRoad's verdict on it, the figures,
     the animation), each on its own: one that fails is a warning, recorded in ``outputs_failed``."""
-    from avctl.api import solve
     from avctl.report.commonroad_output import write_traffic
+    from avctl.sim.commonroad_file import solve_file
     from avctl.sim.loop import scenario_for, simulate
     from avctl.sim.warmup import compile_first_run
 
     compile_first_run(scenario, cfg)  # a first run's kernels, on two cores (not in the run's log)
     with run_log(out):
         if is_commonroad(scenario):
-            results = solve(scenario, cfg)
+            results = solve_file(scenario, cfg)
         else:
             results = [simulate(scenario_for(scenario, cfg), cfg)]
         dirs = [out] if len(results) == 1 else [out / f"problem-{r.metrics['planning_problem_id']}" for r in results]

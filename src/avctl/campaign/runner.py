@@ -73,13 +73,13 @@ def _run_and_judge(spec: RunSpec) -> RunResult:
     ``avctl run FILE`` judges it (its feasibility test on one core: the pool has the others)."""
     import tempfile
 
-    from avctl.api import solve
     from avctl.report.commonroad_output import declared, write_solution
     from avctl.report.commonroad_verdict import judge_solution
     from avctl.settings.run import load_run_config
+    from avctl.sim.commonroad_file import solve_file
 
     cfg = load_run_config(spec.config, list(spec.overrides), spec.scenario, spec.controller, spec.seed)
-    results = solve(spec.scenario, cfg)
+    results = solve_file(spec.scenario, cfg)
     with tempfile.TemporaryDirectory() as tmp:
         path = write_solution(results, Path(tmp) / "solution.xml")
         if path is not None:

@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from avctl.forking import ForkedMap, cores
-from avctl.imports import without
+from avctl.imports import solution_checker
 from avctl.report.commonroad_output import declared
 from avctl.sim.result import RunResult
 
@@ -75,21 +75,11 @@ def judge_solution(result: RunResult, solution_xml: Path, processes: int | None 
     from avctl.forking import ChildCrashed, contained
 
     processes = cores() if processes is None else max(1, processes)
-    _import_the_checker()  # here, not in the child: a batch's worker imports it once, not once a file
+    solution_checker()  # here, not in the child: a batch's worker imports it once, not once a file
     try:
         return contained(lambda: _judge(result, solution_xml, processes))
     except ChildCrashed as exc:
         raise ChildCrashed(f"CommonRoad's solution checker {exc}") from None
-
-
-def _import_the_checker() -> None:
-    """The checker's modules, and the cost evaluator's (without its plotting: :mod:`avctl.imports`)."""
-    import commonroad.common.solution  # noqa: F401
-    import commonroad_dc.feasibility.feasibility_checker  # noqa: F401
-    import commonroad_dc.feasibility.solution_checker  # noqa: F401
-
-    with without("matplotlib", "matplotlib.pyplot", "commonroad.visualization.mp_renderer"):
-        import commonroad_dc.costs.evaluation  # noqa: F401
 
 
 def _judge(result: RunResult, solution_xml: Path, processes: int) -> Verdict:
@@ -141,7 +131,7 @@ def solution_costs(cr: Any, problems: Any, solution: Any, names: tuple[str, ...]
     function of ``names`` (NaN where its evaluator fails on the trajectory, logged)."""
     from commonroad.common.solution import CostFunction, VehicleType
 
-    _import_the_checker()  # its route matcher imports pyplot and a renderer for a debugging plot
+    solution_checker()  # its route matcher imports pyplot and a renderer for a debugging plot
     from commonroad_dc.costs.evaluation import CostFunctionEvaluator
 
     vehicle = VehicleType(int(solution.vehicle_ids[0][-1]))

@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from avctl.imports import without
+from avctl.imports import collision_checker
 from avctl.road.commonroad.reading import LOG
 from avctl.road.traffic import RoadUser
 
@@ -33,20 +33,14 @@ def _release_at_exit(objects: list[Any]) -> None:
     _CHECKER_OBJECTS.append(objects)
 
 
-CHECKER_IMPORTS = ("numpy", "shapely", "commonroad.geometry.shape", "commonroad.prediction.prediction",
-                   "commonroad.scenario.obstacle", "commonroad.scenario.scenario", "commonroad_dc.pycrcc")  # fmt: skip
-"""What the checker's collision modules import beside matplotlib (imported as themselves)."""
-
-
 def _collision_test(obstacles: list[Any], users: list[RoadUser], dt: float, step0: int):  # type: ignore[no-untyped-def]
     """``collision(t, x, y, psi, length, width)`` with commonroad-drivability-checker, or None
     without it (the run then judges no collisions and says so)."""
     try:
         import commonroad_dc.pycrcc as pycrcc
 
-        # Its collision module imports matplotlib.pyplot and never calls it (avctl.imports).
-        with without("matplotlib", "matplotlib.pyplot", before=CHECKER_IMPORTS):
-            from commonroad_dc.collision.collision_detection.pycrcc_collision_dispatch import create_collision_object
+        collision_checker()  # its collision module imports matplotlib.pyplot and never calls it
+        from commonroad_dc.collision.collision_detection.pycrcc_collision_dispatch import create_collision_object
     except ImportError:
         LOG.warning("commonroad-drivability-checker is not installed: collisions are not judged")
         return None
