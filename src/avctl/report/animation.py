@@ -18,6 +18,7 @@ import numpy as np
 from avctl.report.legend import (
     CHOSEN_PLAN,
     FALLBACK_PLAN,
+    GOAL_EDGE,
     GOAL_REGION,
     OUR_CAR,
     add_legend,
@@ -56,7 +57,7 @@ def animate(result: RunResult, path: Path, fps: int = 10, max_frames: int = 300,
     others = [ax.plot([], [], color=kind_colour(u.kind), lw=1.5)[0] for u in scenario.traffic.users]
     goals = goal_outlines(scenario)
     for outline in goals:
-        ax.fill(outline[:, 0], outline[:, 1], facecolor=GOAL_REGION, edgecolor="#302404", alpha=0.6, zorder=1)
+        ax.fill(outline[:, 0], outline[:, 1], facecolor=GOAL_REGION, edgecolor=GOAL_EDGE, alpha=0.6, zorder=1)
     kinds = [u.kind for u in scenario.traffic.users]
     add_legend(ax, kinds, bool(records), bool(goals), any(r.note for r in records), path="its trail")
     label = ax.text(0.02, 0.97, "", transform=ax.transAxes, va="top", fontsize=9)

@@ -25,7 +25,17 @@ from typing import Any
 
 import numpy as np
 
-from avctl.report.legend import CANDIDATES, CHOSEN_PLAN, FALLBACK_PLAN, OUR_CAR, add_legend, goal_outlines, kind_colour
+from avctl.report.legend import (
+    CANDIDATES,
+    CHOSEN_PLAN,
+    FALLBACK_PLAN,
+    GOAL_EDGE,
+    GOAL_REGION,
+    OUR_CAR,
+    add_legend,
+    goal_outlines,
+    kind_colour,
+)
 from avctl.road.traffic import footprint
 from avctl.settings.commonroad import VEHICLE_TYPES
 from avctl.sim.result import RunResult
@@ -64,6 +74,7 @@ def scenario_figure(result: RunResult, path: Path) -> list[str]:
 
 def _draw_scenario(result: RunResult, path: Path, network: Any) -> None:
     import matplotlib.pyplot as plt
+    from commonroad.visualization.draw_params import OccupancyParams, ShapeParams
     from commonroad.visualization.mp_renderer import MPRenderer
 
     _, problems, pid = _source(result)
@@ -75,7 +86,10 @@ def _draw_scenario(result: RunResult, path: Path, network: Any) -> None:
     try:
         renderer = MPRenderer(plot_limits=limits, ax=ax)
         network.draw(renderer)
-        problems.find_planning_problem_by_id(pid).goal.draw(renderer)
+        goal_style = OccupancyParams(
+            shape=ShapeParams(facecolor=GOAL_REGION, edgecolor=GOAL_EDGE, opacity=0.6, zorder=18)
+        )
+        problems.find_planning_problem_by_id(pid).goal.draw(renderer, goal_style)
         renderer.render()
         _draw_run(result, fig, ax, limits)
         fig.savefig(path, dpi=110)

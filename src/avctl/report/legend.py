@@ -7,8 +7,8 @@ from typing import Any
 
 OUR_CAR = "tab:red"
 CHOSEN_PLAN, FALLBACK_PLAN, CANDIDATES = "tab:orange", "tab:red", "0.35"
-GOAL_REGION = "#f1b514"
-"""commonroad-io's renderer's goal region face colour (PlanningProblemParams.goal_region)."""
+GOAL_REGION, GOAL_EDGE = "#f1b514", "#302404"
+"""The goal region's face and edge (commonroad-io's planning problem colours, asked of its renderer)."""
 KINDS = {
     "car": "tab:blue", "truck": "tab:cyan", "bus": "tab:cyan", "motorcycle": "tab:purple",
     "bicycle": "tab:green", "pedestrian": "tab:pink", "parkedVehicle": "tab:brown",
@@ -41,7 +41,7 @@ def add_legend(ax: Any, kinds: list[str], plans: bool, goal: bool, fallback: boo
     if fallback:
         handles.append(Line2D([], [], color=FALLBACK_PLAN, ls="--", lw=1.2, label="fallback plan"))
     if goal:
-        handles.append(Patch(facecolor=GOAL_REGION, edgecolor="#302404", label="goal region"))
+        handles.append(Patch(facecolor=GOAL_REGION, edgecolor=GOAL_EDGE, alpha=0.6, label="goal region"))
     ax.legend(handles=handles, loc="upper right", fontsize=7, framealpha=0.85).set_zorder(40)
 
 
