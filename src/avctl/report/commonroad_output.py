@@ -22,6 +22,7 @@ import logging
 import math
 from pathlib import Path
 from typing import Any
+from xml.etree import ElementTree
 
 import numpy as np
 
@@ -247,7 +248,11 @@ def write_solution(results: RunResult | list[RunResult], path: Path) -> Path | N
             )
         )
     solution = Solution(_source(results[0])[0].scenario_id, solutions)
-    CommonRoadSolutionWriter(solution).write_to_file(output_path=str(path.parent), filename=path.name, overwrite=True)
+    # The writer's own pretty printing (minidom) takes a second for 20,000 states; ElementTree indents
+    # the same XML in a fiftieth of that.
+    root = ElementTree.fromstring(CommonRoadSolutionWriter(solution).dump(pretty=False))
+    ElementTree.indent(root, space="  ")
+    path.write_bytes(ElementTree.tostring(root, encoding="utf-8", xml_declaration=True))
     return path
 
 
