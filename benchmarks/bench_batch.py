@@ -16,7 +16,11 @@ wall time), ``sum_loop_wall_s`` (the closed loops' own time, summed over the fil
 ``sum_verdict_s`` (CommonRoad's verdicts), ``overhead_ratio`` (the files' summed wall time in their
 workers over their loops'), ``overhead_ratio_without_verdict`` (the same without the verdicts),
 ``median_file_wall_s`` and ``median_file_wall_without_verdict_s``, ``files_per_hour`` (at the warm
-batch's pace); ``warm_over_one_by_one`` is the ratio of the wall times. Last line: JSON.
+batch's pace); ``warm_over_one_by_one`` is the ratio of the wall times. ``schedule_bound_wall_s`` is
+the least any schedule of the warm files on the workers could take (the longest file's wall time, or
+the files' sum shared out evenly, whichever is more): a batch bounded by one long file (the longest,
+``longest_file``) cannot go below it; ``warm_rest_over_one_by_one_rest`` is the ratio for the other
+files (their summed warm wall time over the workers, against their one-by-one time). Last line: JSON.
 """
 
 from __future__ import annotations
@@ -73,8 +77,9 @@ def main() -> None:
     traffic = ["--traffic", args.traffic]
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp)
-        one_by_one = sum(avctl("run", str(f), "--no-figures", "--out", str(root / "one" / f.stem), *traffic)
-                         for f in files)  # fmt: skip
+        each = {f.stem: avctl("run", str(f), "--no-figures", "--out", str(root / "one" / f.stem), *traffic)
+                for f in files}  # fmt: skip
+        one_by_one = sum(each.values())
         cold_env = {**os.environ, "NUMBA_CACHE_DIR": str(root / "numba-cache")}
         batch = ["run", args.folder, "--no-figures", "--workers", str(args.workers), *traffic, "--force"]
         cold = avctl(*batch, "--out", str(root / "cold"), env=cold_env)
@@ -93,6 +98,11 @@ def main() -> None:
         print(f"  {r['directory'][:34]:34s} {r['wall_s']:6.2f} s (loop {r['loop_wall_s']:.2f}, verdict "
               f"{r['verdict_s'] or 0:.2f}) valid={r['solution_valid']}")  # fmt: skip
     total = summary["total"]
+    longest = max(rows, key=lambda r: r["wall_s"])
+    # No schedule of these files on these workers ends sooner than the longest file, or than the
+    # files' summed wall time shared out evenly.
+    bound = max(longest["wall_s"], float(walls.sum()) / args.workers)
+    rest = one_by_one - each[Path(longest["file"]).stem]
     print(json.dumps({
         "files": len(files), "workers": args.workers, "traffic": args.traffic,
         "total_wall_s": round(warm, 2), "cold_wall_s": round(cold, 2), "one_by_one_wall_s": round(one_by_one, 2),
@@ -103,6 +113,10 @@ def main() -> None:
         "median_file_wall_s": round(float(np.median(walls)), 2),
         "median_file_wall_without_verdict_s": round(float(np.median(walls - verdicts)), 2),
         "files_per_hour": round(3600.0 * len(files) / warm),
+        "longest_file": longest["directory"], "longest_file_wall_s": round(longest["wall_s"], 2),
+        "schedule_bound_wall_s": round(bound, 2), "bound_over_one_by_one": round(bound / one_by_one, 3),
+        "one_by_one_without_longest_s": round(rest, 2),
+        "warm_rest_over_one_by_one_rest": round(float(walls.sum() - longest["wall_s"]) / args.workers / rest, 3),
         "solutions_valid": total["solutions_valid"], "goals_reached": total["goals_reached"],
         "collisions": total["collisions"], "results_equal": not differing, "differing": differing[:10],
     }))  # fmt: skip
