@@ -245,7 +245,15 @@ def checker_verdicts(file, solution_xml, processes=2):
         cr, problems = CommonRoadFileReader(str(file)).open()
     solution = CommonRoadSolutionReader.open(str(solution_xml))
     out = []
-    for judge in (solution_checker.valid_solution, lambda *a: commonroad_verdict.valid_solution(*a, processes)):
+
+    def ours(cr, problems, solution):  # as avctl's verdict runs it
+        feasibility = commonroad_verdict.Feasibility(solution, cr.dt, problems, processes)
+        try:
+            return commonroad_verdict.valid_solution(cr, problems, solution, feasibility)
+        finally:
+            feasibility.cancel()
+
+    for judge in (solution_checker.valid_solution, ours):
         try:
             valid, results = judge(cr, problems, solution)
         except solution_checker.SolutionCheckerException as exc:

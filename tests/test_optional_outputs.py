@@ -79,7 +79,7 @@ def test_a_checker_that_crashes_leaves_the_run_and_says_so(tmp_path, capsys, mon
 
 @pytest.mark.parametrize("processes", [1, 2, 3])
 def test_work_mapped_over_forked_children_comes_back_in_order(processes):
-    from avctl.forking import fork_map
+    from avctl.forking import ForkedMap
 
     def square_until_seven(items):  # stops early: the rest of its share is None
         out = []
@@ -89,7 +89,7 @@ def test_work_mapped_over_forked_children_comes_back_in_order(processes):
             out.append((x * x, os.getpid()))
         return out
 
-    got = fork_map(square_until_seven, list(range(10)), processes)
+    got = ForkedMap(square_until_seven, list(range(10)), processes).results()
     # Child i takes items i, i + processes, ...: the one that meets 7 leaves the rest of its share.
     after_seven = {1: [None, None], 2: [64, None], 3: [64, 81]}[processes]
     assert [v[0] if v else None for v in got] == [0, 1, 4, 9, 16, 25, 36, None, *after_seven]
@@ -98,13 +98,13 @@ def test_work_mapped_over_forked_children_comes_back_in_order(processes):
 
 
 def test_a_forked_map_raises_what_a_child_raised_or_its_crash():
-    from avctl.forking import ChildCrashed, ForkedMap, fork_map
+    from avctl.forking import ChildCrashed, ForkedMap
 
     with pytest.raises(ZeroDivisionError):
-        fork_map(lambda items: [1 / x for x in items], [1, 0, 2], 2)
+        ForkedMap(lambda items: [1 / x for x in items], [1, 0, 2], 2).results()
     if sys.platform.startswith("linux"):
         with pytest.raises(ChildCrashed, match="SIGABRT"):
-            fork_map(lambda items: [os.abort() if 3 in items else x for x in items], [1, 2, 3, 4], 2)
+            ForkedMap(lambda items: [os.abort() if 3 in items else x for x in items], [1, 2, 3, 4], 2).results()
         pending = ForkedMap(lambda items: [__import__("time").sleep(60)], [1, 2], 2)
         pids = [pid for pid, _ in pending.children]
         pending.cancel()  # killed, not waited for a minute

@@ -212,11 +212,10 @@ def cmd_run(args: argparse.Namespace) -> int:
 def cmd_batch(args: argparse.Namespace) -> int:
     """``avctl run`` of several files or a folder (:mod:`avctl.campaign.batch`)."""
     from rich.console import Console
-    from rich.markup import escape
-    from rich.table import Table
 
     from avctl.campaign.batch import plan_batch, run_batch, scenario_files, settings_of, table_rows
     from avctl.forking import cores
+    from avctl.report.tables import print_rows
     from avctl.settings.run import load_run_config
 
     files = scenario_files(args.scenario)
@@ -231,13 +230,8 @@ def cmd_batch(args: argparse.Namespace) -> int:
     # The feasibility test of each file's verdict runs on the cores its worker leaves.
     jobs = plan_batch(args.scenario, out, settings, 1 if args.scheduler else max(1, cores() // workers))
     summary = run_batch(jobs, out, workers, args.scheduler, args.force, sumo=cfg.traffic.mode == "sumo")
-    header, body = table_rows(summary)
-    table = Table(title=f"{len(jobs)} files, {summary['total']['workers']} workers")
-    for i, h in enumerate(header):
-        table.add_column(h, justify="left" if i == 0 else "right")
-    for row in body:
-        table.add_row(*(escape(cell) for cell in row))
-    Console(width=None if sys.stdout.isatty() else 150).print(table)
+    title = f"{len(jobs)} files, {summary['total']['workers']} workers"
+    print_rows(*table_rows(summary), title, Console(width=None if sys.stdout.isatty() else 150))
     failed = [r for r in summary["files"] if r["status"] in ("invalid", "error", "worker-died")]
     for r in failed:
         print(

@@ -6,7 +6,7 @@ Used for a first run's compilation (:mod:`avctl.sim.warmup`) and for drawing a r
 leaves at once when done (no exit handlers, no flushing the parent's buffers). And for CommonRoad's
 solution checker (:func:`contained`), which can die of a segmentation fault in its road-boundary
 construction on a lanelet network that it otherwise reads; and for that checker's feasibility test
-over the cores a run has (:func:`fork_map`): its steps are independent of each other.
+over the cores a run has (:class:`ForkedMap`): its steps are independent of each other.
 """
 
 from __future__ import annotations
@@ -77,11 +77,6 @@ def contained(work: Callable[[], T]) -> T:
 def cores() -> int:
     """The cores this process may run on."""
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
-
-
-def fork_map(work: Callable[[list[X]], list[T]], items: Sequence[X], processes: int) -> list[T]:
-    """``work`` over ``items`` on ``processes`` forked children: :class:`ForkedMap`'s results."""
-    return ForkedMap(work, items, processes).results()
 
 
 class ForkedMap(Generic[X, T]):

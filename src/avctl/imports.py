@@ -53,9 +53,10 @@ def without(*names: str, before: tuple[str, ...] = ()) -> Iterator[None]:
 
 PLOTS = ("matplotlib", "matplotlib.pyplot", "commonroad.visualization.mp_renderer")
 """What the drivability checker's modules import to plot, and never call in avctl's use."""
-CHECKER_NEEDS = ("numpy", "shapely", "scipy.signal", "commonroad.geometry.shape", "commonroad.prediction.prediction",
+CHECKER_NEEDS = ("numpy", "shapely", "commonroad.geometry.shape", "commonroad.prediction.prediction",
                  "commonroad.scenario.obstacle", "commonroad.scenario.scenario", "commonroad_dc.pycrcc")  # fmt: skip
-"""What they import beside: imported first, as themselves, so that only they see the stand-ins."""
+"""What they import beside: imported first, as themselves, so that only they see the stand-ins (the
+cost evaluator's scipy.signal too: 0.4 s a run that loads a file and judges nothing does not pay)."""
 
 
 def collision_checker() -> None:
@@ -66,7 +67,7 @@ def collision_checker() -> None:
 
 def solution_checker() -> None:
     """Import its solution checker and cost evaluator (and the collision modules) without their plotting."""
-    with without(*PLOTS, before=CHECKER_NEEDS):
+    with without(*PLOTS, before=(*CHECKER_NEEDS, "scipy.signal")):
         import commonroad_dc.collision.collision_detection.pycrcc_collision_dispatch  # noqa: F401
         import commonroad_dc.costs.evaluation  # noqa: F401
         import commonroad_dc.feasibility.feasibility_checker  # noqa: F401

@@ -100,8 +100,7 @@ def run_file(job: FileRun) -> dict[str, Any]:
     from avctl.settings.run import load_run_config
 
     t0 = time.perf_counter()
-    row: dict[str, Any] = {"run_id": job.run_id, "file": job.scenario, "directory": Path(job.out).name,
-                           "status": "", "error": "", "resumed": False}  # fmt: skip
+    row = _row(job)
     try:
         cfg = load_run_config(job.config, list(job.overrides), job.scenario, job.controller, job.seed)
         results = run_into(cfg, job.scenario, Path(job.out), job.figures, job.animate, job.verdict_processes)
@@ -152,9 +151,14 @@ def _done_row(directory: Path, fingerprint: str) -> dict[str, Any] | None:
     return {**record["row"], "resumed": True}
 
 
-def _died(job: FileRun, error: str) -> dict[str, Any]:
-    return {"run_id": job.run_id, "file": job.scenario, "directory": Path(job.out).name, "status": "worker-died",
+def _row(job: FileRun, status: str = "", error: str = "") -> dict[str, Any]:
+    """A file's row before it ran: which file, where, and how it ended when it did not run."""
+    return {"run_id": job.run_id, "file": job.scenario, "directory": Path(job.out).name, "status": status,
             "error": error, "resumed": False}  # fmt: skip
+
+
+def _died(job: FileRun, error: str) -> dict[str, Any]:
+    return _row(job, "worker-died", error)
 
 
 def plan_batch(paths: list[str], out: Path, settings: dict[str, Any], verdict_processes: int) -> list[FileRun]:

@@ -68,23 +68,18 @@ solution is not valid."""
 
 
 def _run_and_judge(spec: RunSpec) -> RunResult:
-    """A CommonRoad file's run with its solution's verdict in its metrics: every planning problem
-    solved (the row is the first's), the solution written to a scratch directory and judged as
-    ``avctl run FILE`` judges it (its feasibility test on one core: the pool has the others)."""
+    """A CommonRoad file's run with its solution's verdict in its metrics, as ``avctl run FILE``
+    makes them (:func:`avctl.runs.run_into`, into a scratch directory, without figures): every
+    planning problem solved, the row the first's; the feasibility test on one core (the pool has
+    the others)."""
     import tempfile
 
-    from avctl.report.commonroad_output import declared, write_solution
-    from avctl.report.commonroad_verdict import judge_solution
+    from avctl.runs import run_into
     from avctl.settings.run import load_run_config
-    from avctl.sim.commonroad_file import solve_file
 
     cfg = load_run_config(spec.config, list(spec.overrides), spec.scenario, spec.controller, spec.seed)
-    results = solve_file(spec.scenario, cfg)
     with tempfile.TemporaryDirectory() as tmp:
-        path = write_solution(results, Path(tmp) / "solution.xml")
-        if path is not None:
-            results[0].metrics.update(judge_solution(results[0], path, processes=1).metrics(declared(results[0])[2]))
-    return results[0]
+        return run_into(cfg, spec.scenario, Path(tmp), figures=False, verdict_processes=1)[0]
 
 
 def execute(spec: RunSpec, trace_dir: str | None = None) -> dict[str, Any]:

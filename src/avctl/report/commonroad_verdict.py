@@ -5,7 +5,7 @@ test, by construction: its tests are called as it calls them, in its order. Only
 test, which is most of its time (it reconstructs each step's input by a numerical minimisation, about
 10-45 ms a step), runs over the cores the run has: the steps are independent of each other, so the
 trajectory is cut into consecutive pieces, each piece is tested by the checker's own
-``trajectory_feasibility`` in a forked child (:func:`avctl.forking.fork_map`), and the pieces' answers
+``trajectory_feasibility`` in a forked child (:class:`avctl.forking.ForkedMap`), and the pieces' answers
 are joined as its loop would have: feasible when every step is, else the inputs up to the first
 infeasible step. Where a piece raises, or the solution holds inputs rather than states, the checker's
 ``solution_feasible`` runs as it is. The costs are computed meanwhile.
@@ -93,7 +93,7 @@ def _judge(result: RunResult, solution_xml: Path, processes: int) -> Verdict:
     try:
         costs = solution_costs(cr, problems, solution, (declared(result)[2], "TR1"))
         try:
-            valid = checks_but_feasibility(cr, problems, solution)
+            valid, checked = valid_solution(cr, problems, solution, feasibility)
         except SolutionCheckerException as exc:
             cause = f" ({type(exc.__cause__).__name__})" if exc.__cause__ is not None else ""
             why = f"{type(exc).__name__}: {' '.join(str(exc).split())}{cause}"
@@ -102,10 +102,8 @@ def _judge(result: RunResult, solution_xml: Path, processes: int) -> Verdict:
             # test a second a step: 196 s on ZAM_Loading_Bay).
             feasible = None if impossible else _feasible(feasibility)
             return Verdict(False, why, impossible, feasible, costs, time.perf_counter() - t0)
-        checked = feasibility.results()
     finally:
         feasibility.cancel()
-    valid = valid and all(ok for ok, _, _ in checked.values())
     why = "" if valid else "Invalid: the checker gave no reason"
     for pid, (ok, inputs, _) in checked.items():
         if not ok:
@@ -194,16 +192,12 @@ def _shapes(position: Any) -> list[Any]:
     return [s.shapely_object for s in getattr(position, "shapes", [position])]
 
 
-def valid_solution(cr: Any, problems: Any, solution: Any, processes: int) -> tuple[bool, dict[int, Any]]:
+def valid_solution(cr: Any, problems: Any, solution: Any, feasibility: Feasibility) -> tuple[bool, dict[int, Any]]:
     """``commonroad_dc``'s ``valid_solution``: its tests called as it calls them (each may raise
-    ``SolutionCheckerException`` as there), its feasibility test on ``processes`` cores
-    (:class:`Feasibility`)."""
-    feasibility = Feasibility(solution, cr.dt, problems, processes)
-    try:
-        valid = checks_but_feasibility(cr, problems, solution)
-        results = feasibility.results()
-    finally:
-        feasibility.cancel()
+    ``SolutionCheckerException`` as there), its feasibility test the one ``feasibility`` runs over
+    the cores (started before, so that the caller can work meanwhile; the caller ends it)."""
+    valid = checks_but_feasibility(cr, problems, solution)
+    results = feasibility.results()
     return valid and all(result[0] for result in results.values()), results
 
 

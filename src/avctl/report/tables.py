@@ -67,8 +67,14 @@ def rows(results: Sequence[RunResult], labels: Sequence[str] | None = None) -> t
 def print_table(
     results: Sequence[RunResult], console: Console | None = None, labels: Sequence[str] | None = None
 ) -> None:
-    header, body = rows(results, labels)
-    table = Table(title=results[0].title, show_lines=False)
+    print_rows(*rows(results, labels), results[0].title, console)
+
+
+def print_rows(
+    header: Sequence[str], body: Sequence[Sequence[str]], title: str, console: Console | None = None
+) -> None:
+    """A table in the terminal: the first column left-aligned, the others right."""
+    table = Table(title=title, show_lines=False)
     for i, h in enumerate(header):
         table.add_column(h, justify="left" if i == 0 else "right")
     for row in body:

@@ -59,7 +59,8 @@ def _open(path: FsPath):  # type: ignore[no-untyped-def]
     if not _READ_ONCE[0]:
         return _parse(path)
     key = str(path.resolve())
-    stamp = (path.stat().st_mtime_ns, path.stat().st_size) if path.is_file() else None
+    stat = path.stat() if path.is_file() else None
+    stamp = None if stat is None else (stat.st_mtime_ns, stat.st_size)
     if key not in _PARSED or _PARSED[key][0] != stamp:
         _PARSED[key] = (stamp, _parse(path))
     return _PARSED[key][1]
