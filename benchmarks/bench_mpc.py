@@ -4,9 +4,13 @@ Times the whole step (model update, ZOH discretisation, condensing, DAQP) and, i
 the same QP written in cvxpy (parameterised with DPP, warm, its default QP solver) on a subset.
 Solutions are compared with cvxpy's answer at tight tolerances (Clarabel, 1e-10); the default
 solver's (OSQP at its default tolerances) difference is reported too.
+The joint LPV-MPC (``joint-mpc``: steering and acceleration in one QP) is timed beside it on the
+same random states (with random reference speeds and path curvatures), and its QP cross-checked
+with cvxpy's tight solve likewise.
 Last line: JSON {"mpc_step_median_us", "mpc_step_p99_us", "cvxpy_step_median_us",
-"speedup_vs_cvxpy", "max_solution_diff", ...}. Goals: median <= 150 us, p99 <= 500 us,
-speedup >= 20, solutions equal to 1e-6.
+"speedup_vs_cvxpy", "max_solution_diff", "joint_step_median_us", "joint_over_lateral",
+"joint_max_solution_diff", ...}. Goals: median <= 150 us, p99 <= 500 us, speedup >= 20, solutions
+equal to 1e-6; the joint step at most 2x the lateral one.
 """
 
 from __future__ import annotations
@@ -19,7 +23,9 @@ import warnings
 import numpy as np
 
 from avctl.control.lpv_model import BicycleParams
+from avctl.control.joint_mpc import JointLimits, JointMPC
 from avctl.control.mpc import LateralMPC, MPCSettings
+from avctl.settings.control import JointSettings
 
 
 def cvxpy_problem(n_z: int, n_general: int):  # type: ignore[no-untyped-def]
@@ -34,6 +40,29 @@ def cvxpy_problem(n_z: int, n_general: int):  # type: ignore[no-untyped-def]
     cons = [z <= bu[:n_z], z >= bl[:n_z], a @ z <= bu[n_z:], a @ z >= bl[n_z:]]
     prob = cp.Problem(cp.Minimize(cp.sum_squares(m @ z) + c @ z), cons)
     return prob, z, (m, c, a, bu, bl)
+
+
+def joint_cross_check(joint: JointMPC, cases: list, **solve_kw) -> list[float]:  # type: ignore[no-untyped-def]
+    """The joint QP of each case solved by cvxpy (tight): the largest difference of its moves."""
+    import cvxpy
+
+    diffs = []
+    for (x, u, v, cf, cr, kappa, v_ref, v_now), out in cases:
+        if not out.status.ok or out.fallback:
+            continue
+        qp = joint.build_qp(x, u, v, cf, cr, kappa, v_ref, v_now, None, 0.0, None, 1.0, np.zeros(2), 0.0)
+        prob, z, (m, c, a, bu, bl) = cvxpy_problem(len(qp["f"]), qp["A"].shape[0])
+        m.value = np.linalg.cholesky(qp["H"] / 2).T
+        c.value, a.value = qp["f"], qp["A"]
+        bu.value, bl.value = np.minimum(qp["bu"], 1e6), np.maximum(qp["bl"], -1e6)
+        try:
+            prob.solve(**solve_kw)
+        except cvxpy.SolverError:  # counted by what is left out of "joint_compared"
+            continue
+        if prob.status == "optimal":
+            n = 2 * joint.n_c
+            diffs.append(float(np.max(np.abs(z.value[:n] - np.concatenate((out.du_steer, out.du_accel))))))
+    return diffs
 
 
 def main() -> None:
@@ -58,17 +87,33 @@ def main() -> None:
             rng.normal(0, 0.05, settings.horizon),
         )
 
+    joint = JointMPC(car, settings, JointSettings(), JointLimits(3.0, 10.0, 10.0, (0.3, 0.15)))
+
+    def joint_case(case):  # type: ignore[no-untyped-def]
+        """The same state, with a reference speed and a curvature along the horizon."""
+        x, u, v, cf, cr, r_ref = case
+        v_ref = v + float(rng.normal(0, 0.5)) + np.cumsum(rng.normal(0, 0.05, settings.horizon))
+        return (x, (u, float(rng.uniform(-1, 1))), v, cf, cr, r_ref / v, v_ref, float(v_ref[0]))
+
     for _ in range(50):  # warm-up: compile and caches
         mpc.step(*sample())
-    times, cases = [], []
+        joint.step(*joint_case(sample()))
+    times, joint_times, cases, joint_cases = [], [], [], []
     for k in range(args.steps):
         case = sample()
+        both = joint_case(case)
         t0 = time.perf_counter()
         out = mpc.step(*case)
-        times.append(time.perf_counter() - t0)
+        t1 = time.perf_counter()
+        joint_out = joint.step(*both)
+        t2 = time.perf_counter()
+        times.append(t1 - t0)
+        joint_times.append(t2 - t1)
         if k < args.cvxpy_steps:
             cases.append((case, out))
+            joint_cases.append((both, joint_out))
     us = np.array(times) * 1e6
+    joint_us = np.array(joint_times) * 1e6
 
     import cvxpy
 
@@ -102,6 +147,7 @@ def main() -> None:
         default_us, default_diffs, default_first, default_status, default_solver = run_cvxpy()
         tight = {"solver": "CLARABEL", "tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10, "tol_feas": 1e-10}
         tight_us, tight_diffs, tight_first, tight_status, tight_solver = run_cvxpy(**tight)
+        joint_diffs = joint_cross_check(joint, joint_cases, **tight)
     result = {
         "mpc_step_median_us": float(np.median(us)),
         "mpc_step_p99_us": float(np.percentile(us, 99)),
@@ -118,6 +164,11 @@ def main() -> None:
         "compared": len(tight_diffs),
         "steps": args.steps,
         "cost": args.cost,
+        "joint_step_median_us": float(np.median(joint_us)),
+        "joint_step_p99_us": float(np.percentile(joint_us, 99)),
+        "joint_over_lateral": float(np.median(joint_us) / np.median(us)),
+        "joint_max_solution_diff": float(np.max(joint_diffs)),
+        "joint_compared": len(joint_diffs),
     }
     print(json.dumps(result))
 

@@ -86,6 +86,8 @@ CASES: dict[str, Case] = {
     "lane change, paper PID / e-mpc": Case("paper-lane-change", "e-mpc", ("pid.mode=paper",), **HEAD),
     "general / e-mpc": Case("paper-general", "e-mpc", paper_bar=GENERAL_BAR, **HEAD),
     "general / mpc": Case("paper-general", "mpc", metrics=TRACKING, paper_bar=GENERAL_BAR, **HEAD),
+    "lane change / joint-mpc": Case("paper-lane-change", "joint-mpc", paper_bar=LANE_BAR, **HEAD),
+    "general / joint-mpc": Case("paper-general", "joint-mpc", paper_bar=GENERAL_BAR, **HEAD),
     **{
         f"lane change on {plant} / {c}": Case("paper-lane-change", c, (f"run.plant={plant}",), TRACKING)
         for plant in ("commonroad-mb", "commonroad-std")

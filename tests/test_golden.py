@@ -53,7 +53,8 @@ def test_the_bands_catch_a_doubling_and_hold_a_rounding():
 def test_a_headline_regression_of_15_percent_fails():
     paper_runs = {n for n, c in golden.CASES.items() if c.rel_band == golden.HEADLINE_BAND}
     assert paper_runs == {"lane change / e-mpc", "lane change / mpc", "lane change, paper PID / e-mpc",
-                          "general / e-mpc", "general / mpc"}  # fmt: skip
+                          "general / e-mpc", "general / mpc", "lane change / joint-mpc",
+                          "general / joint-mpc"}  # fmt: skip
     for name in paper_runs:
         case = golden.CASES[name]
         worse = {k: (1.15 * v if k != "status" else v) for k, v in GOLDEN[name].items()}

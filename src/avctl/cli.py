@@ -59,7 +59,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument(
         "--controller",
         default=None,
-        help="e-mpc (default), mpc, pure-pursuit, stanley, lqr, or your own: FILE.py:CLASS, "
+        help="e-mpc (default), mpc, joint-mpc, pure-pursuit, stanley, lqr, or your own: FILE.py:CLASS, "
         "MODULE:CLASS or an avctl.controllers entry point",
     )
     _plant_option(run)

@@ -50,6 +50,9 @@ class CoordinatedController:
         self.limits, self.name = limits, name
         self.ts = observer.ts
         self.lf, self.lr = limits.lf_m, limits.lr_m
+        self.drives = bool(getattr(lateral, "drives", False))
+        """The lateral law commands the acceleration too (the joint MPC): the pedal law is then
+        the pedal logic it drives."""
         self.reset()
 
     def reset(self) -> None:
@@ -93,8 +96,11 @@ class CoordinatedController:
         )
         self.longitudinal.plan_with(est.mu)
         s_route = proj.s_m if self.plan is None else self.plan.route_station(proj.s_m)
-        throttle, brake = self.longitudinal.step(m, t, s_route, info)
-        merge_diagnostics(info, self.longitudinal.law)
+        if self.drives:
+            lon = self.longitudinal.context(m, t, s_route, info)
+        else:
+            throttle, brake = self.longitudinal.step(m, t, s_route, info)
+            merge_diagnostics(info, self.longitudinal.law)
 
         bound = self.limits.bound(m.vx_mps)
         info.steer_bound_rad = bound
@@ -103,11 +109,20 @@ class CoordinatedController:
             m, self.path, proj.s_m, proj.lateral_error_m, proj.heading_error_rad, est.cf, est.cr,
             t, self.u_prev, bound, est.mu, self.ts,
         )  # fmt: skip
-        raw = float(self.lateral.steer(ctx))
-        if getattr(self.lateral, "enforces_limits", False):
-            steer = raw
+        if self.drives:
+            # One law of both axes: the speed reference over its horizon in, the steering and an
+            # acceleration command out, which the pedal logic turns into throttle and brake.
+            speed = self.longitudinal
+            v_ref = speed.horizon(t, s_route, lon.v_ref_mps, self.lateral.horizon)  # type: ignore[attr-defined]
+            station_error = speed.station_error(t, proj.s_m)
+            steer, accel = self.lateral.drive(ctx, lon, v_ref, station_error)  # type: ignore[attr-defined]
+            throttle, brake = speed.law.pedals(dataclasses.replace(lon, a_ref_mps2=accel))
         else:
-            steer = self.limits.apply(raw, self.u_prev, bound)
+            raw = float(self.lateral.steer(ctx))
+            if getattr(self.lateral, "enforces_limits", False):
+                steer = raw
+            else:
+                steer = self.limits.apply(raw, self.u_prev, bound)
         merge_diagnostics(info, self.lateral)
         self.u_prev = steer
         self.last = info

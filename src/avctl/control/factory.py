@@ -23,10 +23,11 @@ from avctl.control.coordinator import CoordinatedController
 from avctl.control.estimation import FrictionEstimator, StiffnessRLS
 from avctl.control.following import Follower
 from avctl.control.interfaces import Controller, LateralLaw, LongitudinalLaw
+from avctl.control.joint import JointDriving
 from avctl.control.lateral import MPCSteering, mpc_settings_for, steering_limits
 from avctl.control.longitudinal import SpeedControl
 from avctl.control.observer import Observer
-from avctl.control.pid import SpeedPID
+from avctl.control.pid import AccelPedals, SpeedPID
 from avctl.control.pose_filter import PoseFilter
 from avctl.control.speed_planner import SpeedPlanner, SteeringDemand
 from avctl.control.stability import SteeringLimits, understeer_gradient
@@ -67,6 +68,16 @@ def _mpc(cost: str) -> Callable[[ControllerSetup], LateralLaw]:
     return build
 
 
+def _joint(setup: ControllerSetup) -> LateralLaw:
+    cfg, ts = setup.config, setup.sample_time_s
+    if abs(cfg.mpc.sample_time_s - ts) > 1e-12:
+        raise ConfigError("mpc.sample_time_s must equal sim.sample_time_s")
+    if cfg.pid.mode != "production":
+        raise ConfigError("joint-mpc drives the production pedal logic: pid.mode must be 'production'")
+    mpc = mpc_settings_for(cfg.mpc, "enhanced", setup.car, ts)
+    return JointDriving(mpc, cfg.joint, cfg.pid, setup.car, ts)  # type: ignore[return-value]
+
+
 def _lqr(setup: ControllerSetup) -> LateralLaw:
     car = setup.car
     lf, lr = car.cg_to_front_axle_m, car.cg_to_rear_axle_m
@@ -76,6 +87,7 @@ def _lqr(setup: ControllerSetup) -> LateralLaw:
 LATERAL_LAWS: dict[str, Callable[[ControllerSetup], LateralLaw]] = {
     "e-mpc": _mpc("enhanced"),
     "mpc": _mpc("standard"),
+    "joint-mpc": _joint,
     "pure-pursuit": lambda s: PurePursuit(s.config.baseline, s.car.wheelbase_m, s.car.cg_to_rear_axle_m),
     "stanley": lambda s: Stanley(s.config.baseline, s.car.wheelbase_m, s.car.cg_to_front_axle_m),
     "lqr": _lqr,
@@ -152,7 +164,9 @@ def build_controller(scenario: Scenario, cfg: RunConfig, controller: Any = None)
     if kind == "lateral":
         return coordinated(scenario, cfg, obj, None, controller_name(obj))  # type: ignore[arg-type]
     if kind == "longitudinal":
-        default = cfg.run.controller if cfg.run.controller in LATERAL_LAWS else "e-mpc"
+        default = (
+            cfg.run.controller if cfg.run.controller in LATERAL_LAWS and cfg.run.controller != "joint-mpc" else "e-mpc"
+        )
         return coordinated(scenario, cfg, LATERAL_LAWS[default](setup), obj, controller_name(obj))  # type: ignore[arg-type]
     if not hasattr(obj, "name"):
         obj.name = controller_name(obj)  # type: ignore[attr-defined]
@@ -161,7 +175,14 @@ def build_controller(scenario: Scenario, cfg: RunConfig, controller: Any = None)
 
 def _kind(obj: object) -> str:
     """Which protocol ``obj`` follows, by its methods (duck typing: no base class needed)."""
-    for method, kind in (("steer", "lateral"), ("pedals", "longitudinal"), ("step", "controller")):
+    # A law of both axes (``drive(ctx, lon, v_ref, station_error)``, the joint MPC's) sits where a
+    # steering law does, in the coordinated controller.
+    for method, kind in (
+        ("steer", "lateral"),
+        ("drive", "lateral"),
+        ("pedals", "longitudinal"),
+        ("step", "controller"),
+    ):
         if callable(getattr(obj, method, None)):
             return kind
     return ""
@@ -188,7 +209,8 @@ def coordinated(
     """The coordinated controller around a steering law (and a pedal law; default the PID)."""
     car, ts = cfg.nominal.vehicle, cfg.sim.sample_time_s
     if longitudinal is None:
-        longitudinal = SpeedPID(cfg.pid, ts, car)
+        drives = getattr(lateral, "drives", False)
+        longitudinal = AccelPedals(cfg.pid, ts, car) if drives else SpeedPID(cfg.pid, ts, car)
     front = car.cg_to_front_axle_m + car.front_overhang_m
     speed = SpeedControl(
         scenario,

@@ -20,6 +20,8 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from avctl.control.following import Follower
 from avctl.control.interfaces import LongitudinalContext, LongitudinalLaw, StepInfo
 from avctl.control.pid import lag_share
@@ -69,6 +71,8 @@ class SpeedControl:
         self._v_plan_prev: float | None = None
         self._replanned = False
         self._a_ff: float | None = None
+        self._cap_rate = 0.0
+        self._plan_stations: tuple[Plan, np.ndarray] | None = None
 
     def follow(self, plan: Plan) -> None:
         """Follow ``plan``'s speed in time when it is timed (else the speed policy above)."""
@@ -82,15 +86,58 @@ class SpeedControl:
 
     def step(self, m: Measurement, t: float, s: float, info: StepInfo) -> tuple[float, float]:
         """Throttle [0-1] and brake pressure [MPa] at station ``s`` [m] and time ``t`` [s]."""
+        return self.law.pedals(self.context(m, t, s, info))
+
+    def context(self, m: Measurement, t: float, s: float, info: StepInfo) -> LongitudinalContext:
+        """What the pedal law sees at station ``s`` [m] and time ``t`` [s]: the reference and its
+        filtered feed-forward, and the map's grade."""
         v_ref, a_ff = self.reference(m, t, s, info)
         self._a_ff = a_ff if self._a_ff is None else self._a_ff + (a_ff - self._a_ff) * self._ff_share
         a_ff = self._a_ff
         # The map's grade, for slope compensation (an HD map carries it).
         grade = float(self.scenario.grade_rad(s))
-        throttle, brake = self.law.pedals(LongitudinalContext(m, t, v_ref, a_ff, grade))
         info.v_ref_mps = v_ref
         info.v_ref_scenario_mps = self.scenario.reference_speed(t, s)
-        return throttle, brake
+        return LongitudinalContext(m, t, v_ref, a_ff, grade)
+
+    def horizon(self, t: float, s: float, v_ref: float, n: int) -> np.ndarray:
+        """The reference speed at the end of each of the next ``n`` sample intervals [m/s], from
+        ``v_ref`` now at station ``s`` [m]: a timed plan's in time; else the planner's at the
+        stations the reference reaches, and while a cap governs (``v_ref`` below the plan: the goal's
+        timing, the stop, the road user ahead) no higher than that cap falling at its rate."""
+        ts = self.ts
+        out = np.empty(n)
+        if self.plan is not None:
+            for j in range(n):
+                out[j] = self.plan.speed_at(t + ts * (j + 1))
+            return out
+        v_plan = self._v_plan_prev if self._v_plan_prev is not None else v_ref
+        capped = v_ref < v_plan - 1e-9
+        rate = min(self._cap_rate, 0.0)
+        station, v = s, v_ref
+        for j in range(n):
+            station += v * ts
+            v = self.planner.speed(t + ts * (j + 1), station)
+            if capped:
+                v = min(v, max(v_ref + rate * ts * (j + 1), 0.0))
+            out[j] = v
+        return out
+
+    def station_error(self, t: float, s_path: float) -> float | None:
+        """The station ``s_path`` on a timed plan's path [m] less where the plan is at ``t``; None
+        without a timed plan."""
+        plan = self.plan
+        if plan is None:
+            return None
+        if self._plan_stations is None or self._plan_stations[0] is not plan:
+            start = plan.path.project(float(plan.x_m[0]), float(plan.y_m[0]), float(plan.psi_rad[0])).s_m
+            dt = np.diff(plan.t_s)
+            along = np.concatenate(([0.0], np.cumsum(0.5 * (plan.v_mps[1:] + plan.v_mps[:-1]) * dt)))
+            self._plan_stations = (plan, start + along)
+        stations = self._plan_stations[1]
+        if t >= plan.t_s[-1]:  # held beyond the horizon at the plan's last speed
+            return s_path - (float(stations[-1]) + float(plan.v_mps[-1]) * (t - float(plan.t_s[-1])))
+        return s_path - float(np.interp(t, plan.t_s, stations))
 
     def reference(self, m: Measurement, t: float, s: float, info: StepInfo) -> tuple[float, float]:
         """The speed to track [m/s] and its feed-forward acceleration [m/s^2]: the planner's speed,
@@ -138,7 +185,8 @@ class SpeedControl:
             # step, not a rate), no more than an emergency stop. A cap that rises (a creeping or
             # departing lead) gives no push: the feedback follows it.
             rate = (v_ref - v_prev) / self.ts if v_prev is not None and v_prev < v_plan else 0.0
-            return v_ref, min(max(rate, -self.emergency_decel), 0.0)
+            self._cap_rate = min(max(rate, -self.emergency_decel), 0.0)
+            return v_ref, self._cap_rate
         ahead = self.preview_s
         v_ahead = v_plan if ahead == 0.0 else self.planner.speed(t + ahead, s + v * ahead)
         v_after = self.planner.speed(t + ahead + self.ts, s + v * (ahead + self.ts))

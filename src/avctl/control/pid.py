@@ -242,3 +242,29 @@ class SpeedPID:
         )
         throttle, brake = pedal_split(u, s.brake_max_mpa)
         return u, throttle, brake
+
+
+class AccelPedals:
+    """The production pedal logic driven by an acceleration command (the joint MPC's): the
+    command stands in for the feed-forward and the PID's gains are zero, so the coasting band,
+    regeneration, the jerk limits, one pedal at a time and the standstill hold are the PID's own,
+    and the comfort metrics mean the same for both controllers. ``ctx.a_ref_mps2`` is the
+    command [m/s^2]."""
+
+    def __init__(self, settings: PIDSettings, sample_time_s: float, car: VehicleParams) -> None:
+        self.ts = sample_time_s
+        self._law = settings.law().copy()
+        self._law[1] = 1.0  # the command itself, whatever the PID's feed-forward gain
+        self._car = kernel_params(car)
+        self.state = np.zeros(PID_STATE_SIZE)
+
+    def reset(self) -> None:
+        self.state[:] = 0.0
+
+    def pedals(self, ctx: LongitudinalContext) -> tuple[float, float]:
+        v = ctx.meas.vx_mps
+        throttle, brake, _ = production_step(
+            self.state, ctx.v_ref_mps - v, ctx.v_ref_mps, ctx.a_ref_mps2, v, ctx.grade_rad, 0.0, 0.0, 0.0,
+            self._law, self.ts, self._car,
+        )  # fmt: skip
+        return throttle, brake

@@ -171,6 +171,43 @@ class MPCSettings:
 
 
 @dataclass(frozen=True)
+class JointSettings:
+    """The joint LPV-MPC's longitudinal half (``--controller joint-mpc``; its lateral half takes
+    ``[mpc]``'s settings with the enhanced cost). Ours: the paper's future work."""
+
+    q_speed: float = 35.0
+    """Weight on the speed error [1/(m/s)^2]. Measured on the two paper runs (dry): 20 tracks the
+    lane change's speed 23 % worse than the PID, 50 the general run's path 20 % worse than the
+    E-MPC (the speed then follows the plan's every step); 35 with ``r_jerk`` 0.07 sits between."""
+    q_station: float = 2.0
+    """Weight on the station error to a timed plan [1/m^2] (none without one)."""
+    r_jerk: float = 0.07
+    """Weight on the jerk of the acceleration command, ``(du_a / T_s)^2`` [s^6/m^2]."""
+    jerk_max_mps3: float = 10.0
+    """Bound on the acceleration command's rate [m/s^3] (the pedal logic limits the jerk felt)."""
+    friction_margin: float = 0.9
+    """The friction ellipse's radius is this share of ``mu_hat g``."""
+    friction_facet_spacing_deg: float = 45.0
+    """The angle between the facets of the friction ellipse, tangents to its circle all around,
+    one at each stage's reference point [deg]: the polygon is at most ``1 / cos(half of it)``
+    outside the circle (8 % at 45 deg, inside the margin)."""
+    speed_tolerance_mps: float = 0.2
+    """The speed's bound is the planner's plus this [m/s] (what noise may add)."""
+    disturbance_time_constant_s: float = 0.4
+    """Time constant of the estimate of the acceleration the model misses [s] (offset-free speed):
+    the pedal logic's coasting band and jerk limits are outside the model, and 0.4 s tracks the
+    paper runs' speed 10-25 % closer than 1 s."""
+
+    def __post_init__(self) -> None:
+        check_positive(self, "jerk_max_mps3", "friction_margin", "friction_facet_spacing_deg",
+                       "disturbance_time_constant_s")  # fmt: skip
+        check_nonnegative(self, "q_speed", "q_station", "speed_tolerance_mps")
+        if not self.r_jerk > 0:
+            raise ValueError(f"r_jerk must be > 0 (the QP needs it), got {self.r_jerk}")
+        check_range(self, "friction_facet_spacing_deg", 10.0, 90.0)
+
+
+@dataclass(frozen=True)
 class PIDSettings:
     """Speed PID gains and the pedal logic.
 

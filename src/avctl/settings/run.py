@@ -11,6 +11,7 @@ Sections (each a table in a ``--config`` file, each key settable by ``--set sect
     [scenario] ScenarioOptions: speed_kph, mu, wind_scale, duration_s, radius_m
     [pid]      PIDSettings
     [mpc]      MPCSettings
+    [joint]    JointSettings: the joint MPC's longitudinal half (--controller joint-mpc)
     [rls]      RLSSettings
     [friction] FrictionSettings: the online road-friction estimate
     [follow]   FollowSettings: the time gap to the road user ahead
@@ -49,6 +50,7 @@ from avctl.settings.control import (
     BaselineSettings,
     FollowSettings,
     FrictionSettings,
+    JointSettings,
     MPCSettings,
     PIDSettings,
     PlannerSettings,
@@ -59,7 +61,7 @@ from avctl.settings.traffic import TrafficSettings
 from avctl.vehicle.params import VehicleParams, load_vehicle, preset_path
 from avctl.vehicle.plant import PlantSettings
 
-CONTROLLERS = ("e-mpc", "mpc", "pure-pursuit", "stanley", "lqr")
+CONTROLLERS = ("e-mpc", "mpc", "joint-mpc", "pure-pursuit", "stanley", "lqr")
 """The built-in steering laws: the LPV-MPC with eq. 25's cost (``e-mpc``) or eq. 20's (``mpc``),
 and the classical peers."""
 PLANNERS = ("lane", "frenet", "reactive")
@@ -163,6 +165,7 @@ class RunConfig:
     scenario: ScenarioOptions = field(default_factory=ScenarioOptions)
     pid: PIDSettings = field(default_factory=PIDSettings)
     mpc: MPCSettings = field(default_factory=MPCSettings)
+    joint: JointSettings = field(default_factory=JointSettings)
     rls: RLSSettings = field(default_factory=RLSSettings)
     friction: FrictionSettings = field(default_factory=FrictionSettings)
     follow: FollowSettings = field(default_factory=FollowSettings)
@@ -190,6 +193,7 @@ SECTIONS: dict[str, type] = {
     "scenario": ScenarioOptions,
     "pid": PIDSettings,
     "mpc": MPCSettings,
+    "joint": JointSettings,
     "rls": RLSSettings,
     "friction": FrictionSettings,
     "follow": FollowSettings,

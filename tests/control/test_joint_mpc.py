@@ -1,0 +1,162 @@
+"""The joint LPV-MPC: its prediction against the plant, its constraints, its slack and fallback."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import avctl
+from avctl.control.factory import LATERAL_LAWS, ControllerSetup
+from avctl.control.joint import JointDriving
+from avctl.control.joint_mpc import JointLimits, JointMPC
+from avctl.control.lpv_model import BicycleParams
+from avctl.control.qp import QPResult, QPStatus
+from avctl.settings.control import JointSettings, MPCSettings
+from avctl.vehicle.params import GRAVITY_MPS2
+
+CAR = BicycleParams(1575.0, 2875.0, 1.2, 1.6, steer_lock_rad=0.6)
+LIMITS = JointLimits(3.0, 10.0, 10.0, (0.3, 0.15))
+SETTINGS = MPCSettings(steering_lag_s=0.05)
+
+
+def joint(**kw) -> JointMPC:  # type: ignore[no-untyped-def]
+    return JointMPC(CAR, SETTINGS, JointSettings(**kw), LIMITS)
+
+
+class Recording:
+    """The shipped joint MPC, keeping each step's prediction."""
+
+    name = "joint-mpc"
+
+    def __init__(self, setup: ControllerSetup) -> None:
+        self.inner: JointDriving = LATERAL_LAWS["joint-mpc"](setup)  # type: ignore[assignment]
+        self.drives, self.enforces_limits, self.horizon = True, True, self.inner.horizon
+        self.predictions: list[np.ndarray] = []
+
+    def reset(self) -> None:
+        self.inner.reset()
+        self.predictions = []
+
+    def drive(self, ctx, lon, v_ref, station_error):  # type: ignore[no-untyped-def]
+        out = self.inner.drive(ctx, lon, v_ref, station_error)
+        self.predictions.append(self.inner.last_step.predicted.copy())  # type: ignore[union-attr]
+        return out
+
+    def diagnostics(self) -> dict[str, float]:
+        return self.inner.diagnostics()
+
+
+@pytest.mark.parametrize(
+    ("scenario", "overrides", "speed_tol", "lateral_tol"),
+    [
+        ("straight", ["scenario.duration_s=20"], 0.15, 0.01),  # speed steps 50-80-40 km/h
+        ("circle", ["scenario.duration_s=12"], 0.15, 0.03),  # 50 m radius at 50 km/h: 3.9 m/s^2
+    ],
+)
+def test_the_models_prediction_follows_the_plant(scenario, overrides, speed_tol, lateral_tol):
+    """Five steps (0.5 s) ahead, the predicted speed and cross-track error are the plant's."""
+    cfg = avctl.load_config(overrides=overrides, scenario=scenario)
+    sc = avctl.load_scenario(scenario, cfg)
+    rec = Recording(ControllerSetup(sc, cfg, cfg.nominal.vehicle, cfg.sim.sample_time_s))
+    result = avctl.simulate(sc, cfg, controller=rec)
+    assert result.status == "ok"
+    trace = result.trace
+    ahead = 5
+    v, e_y = trace["vx_mps"].to_numpy(), trace["lateral_error_m"].to_numpy()
+    speed_miss, lateral_miss = [], []
+    for k in range(20, len(rec.predictions) - ahead):
+        predicted = rec.predictions[k][ahead - 1]
+        speed_miss.append(abs(predicted[2] - v[k + ahead]))
+        lateral_miss.append(abs(predicted[0] - e_y[k + ahead]))
+    assert np.percentile(speed_miss, 95) < speed_tol
+    assert np.percentile(lateral_miss, 95) < lateral_tol
+    # The speed changes it predicted are real ones (not a model that predicts the speed held).
+    assert np.ptp(v) > 5.0 if scenario == "straight" else True
+
+
+def test_the_friction_polygon_holds_in_a_braking_turn():
+    """A bend at a speed well above the planner's, on mu_hat 0.6: the QP brakes and steers with
+    its predicted accelerations within the ellipse's facets (a polygon at most 1/cos(22.5 deg)
+    outside the circle)."""
+    mpc = joint()
+    v, kappa = 16.0, np.full(9, 0.02)  # 5.1 m/s^2 of lateral acceleration at 16 m/s
+    x = np.array([0.0, 0.0, v * 0.02, 0.0, 0.0])
+    v_ref = np.linspace(15.0, 11.0, 9)  # the planner wants 4 m/s less within 0.9 s
+    out = mpc.step(x, (0.08, -1.0), v, 8e4, 8e4, kappa, v_ref, 15.5, None, -1.0, None, 0.6)
+    assert out.status.ok and not out.fallback
+    grip = JointSettings().friction_margin * 0.6 * GRAVITY_MPS2
+    total = np.hypot(out.predicted[:, 3], out.predicted[:, 4])
+    assert np.all(total <= grip / math.cos(math.radians(22.5)) + 1e-6)
+    assert out.accel_mps2 < -1.0  # it still brakes, within what the bend leaves
+    # Without the polygon (a road of mu 5 would allow all of it) it brakes harder.
+    free = joint().step(x, (0.08, -1.0), v, 8e4, 8e4, kappa, v_ref, 15.5, None, -1.0, None, 5.0)
+    assert np.max(np.hypot(free.predicted[:, 3], free.predicted[:, 4])) > np.max(total) + 0.2
+
+
+def test_the_slack_is_zero_when_the_hard_problem_is_feasible_and_the_speed_stays_below_the_plan():
+    mpc = joint()
+    rng = np.random.default_rng(1)
+    tol = JointSettings().speed_tolerance_mps
+    for _ in range(50):
+        v = float(rng.uniform(5, 25))
+        x = rng.normal(0, [0.05, 0.01, 0.02, 0.05, 0.01])
+        v_ref = v + np.cumsum(rng.normal(0, 0.1, 9)) - 0.3  # some of it below the car's speed
+        out = mpc.step(x, (0.0, 0.0), v, 8e4, 8e4, np.zeros(9), v_ref, v - 0.3, None, 0.0)
+        assert out.status.ok
+        assert out.slack == pytest.approx(0.0, abs=1e-9)
+        # Never above the plan where the car can be below it (the bound is the lowest speed the
+        # lag and the jerk reach, where that is higher).
+        reachable = v_ref + tol >= v
+        assert np.all(out.predicted[reachable, 2] <= v_ref[reachable] + tol + 1e-6)
+        assert np.all(out.predicted[:, 2] <= np.maximum(v_ref + tol, v) + 1e-6)
+
+
+def test_every_sequence_respects_the_steering_acceleration_and_jerk_limits():
+    mpc = joint()
+    rng = np.random.default_rng(2)
+    jerk_step = LIMITS.jerk_max_mps3 * SETTINGS.sample_time_s
+    for _ in range(50):
+        v = float(rng.uniform(3, 30))
+        x = rng.normal(0, [0.3, 0.05, 0.1, 0.5, 0.05])
+        v_ref = np.full(9, float(rng.uniform(0, 30)))
+        u = (float(rng.uniform(-0.05, 0.05)), float(rng.uniform(-3, 2)))
+        out = mpc.step(x, u, v, 8e4, 8e4, rng.normal(0, 0.01, 9), v_ref, float(v_ref[0]), None, u[1])
+        steer = u[0] + np.cumsum(out.du_steer)
+        accel = u[1] + np.cumsum(out.du_accel)
+        assert np.all(np.abs(out.du_steer) <= SETTINGS.steer_step_max_rad + 1e-9)
+        assert np.all(np.abs(steer) <= max(out.steer_bound_rad, abs(u[0])) + 1e-9)
+        assert np.all(np.abs(out.du_accel) <= jerk_step + 1e-9)
+        assert np.all(accel <= LIMITS.accel_max_mps2 + 1e-9) and np.all(accel >= -LIMITS.decel_max_mps2 - 1e-9)
+
+
+def test_a_failed_solve_falls_back_to_the_shifted_sequences(monkeypatch):
+    mpc = joint()
+    x, kappa, v_ref = np.zeros(5), np.zeros(9), np.full(9, 15.0)
+    good = mpc.step(x, (0.0, 0.0), 14.0, 8e4, 8e4, kappa, v_ref, 15.0)
+    assert good.status.ok and good.du_accel[0] > 0  # it speeds up toward the plan
+    failed = QPResult(np.zeros(mpc.n_z), QPStatus.INFEASIBLE, 0, 0.0)
+    monkeypatch.setattr("avctl.control.joint_mpc.solve_qp", lambda *a: failed)
+    out = mpc.step(x, (good.steer_rad, good.accel_mps2), 14.0, 8e4, 8e4, kappa, v_ref, 15.0)
+    assert out.fallback and math.isnan(out.slack)
+    np.testing.assert_allclose(out.du_accel[:-1], good.du_accel[1:])
+    np.testing.assert_allclose(out.du_steer[:-1], good.du_steer[1:])
+
+
+def test_the_joint_mpc_drives_the_paper_lane_change_through_the_pedal_logic():
+    result = avctl.simulate("paper-lane-change", controller="joint-mpc")
+    assert result.status == "ok"
+    m = result.metrics
+    assert m["qp_failures"] == 0
+    assert m["lateral_max_abs_m"] < 0.02
+    assert m["speed_mse_mps2"] < 0.03
+    assert m["pedal_reversals"] <= 3  # the coasting band and one pedal at a time hold
+    assert m["longitudinal_jerk_rms_mps3"] < 1.2
+
+
+def test_joint_settings_out_of_range_are_refused():
+    with pytest.raises(ValueError, match="r_jerk"):
+        JointSettings(r_jerk=0.0)
+    with pytest.raises(ValueError, match="friction_margin"):
+        JointSettings(friction_margin=-1.0)
