@@ -22,8 +22,8 @@ import warnings
 
 import numpy as np
 
-from avctl.control.lpv_model import BicycleParams
 from avctl.control.joint_mpc import JointLimits, JointMPC
+from avctl.control.lpv_model import BicycleParams
 from avctl.control.mpc import LateralMPC, MPCSettings
 from avctl.settings.control import JointSettings
 
