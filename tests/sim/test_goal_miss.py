@@ -13,13 +13,12 @@ pytest.importorskip("commonroad_dc")
 
 from avctl.cli import main  # noqa: E402
 from tests.commonroad_files import Problem, car_obstacle, write_road  # noqa: E402
+from tests.planning.test_frenet import _run  # noqa: E402
 from tests.planning.test_replanning import _plugin  # noqa: E402
 
 
 def _reason(tmp_path, file, *args):
-    out = tmp_path / "out"
-    assert main(["run", str(file), "--out", str(out), "--no-figures", *args]) == 0
-    m = json.loads((out / "metrics.json").read_text())
+    m, _ = _run(tmp_path, file, *args)
     assert m["goal_reached"] is False
     return m["goal_miss_reason"]
 

@@ -15,8 +15,8 @@ import numpy as np
 from avctl.control.disturbance import DisturbanceObserver
 from avctl.control.interfaces import LateralContext, LongitudinalContext
 from avctl.control.joint_mpc import JointLimits, JointMPC, JointStep
+from avctl.control.lateral import frenet_inputs, step_diagnostics
 from avctl.control.lpv_model import BicycleParams
-from avctl.control.mpc import rejoin_reference
 from avctl.control.pid import lag_share
 from avctl.settings.control import JointSettings, MPCSettings, PIDSettings
 from avctl.vehicle.params import VehicleParams
@@ -74,14 +74,7 @@ class JointDriving:
         ``v_ref`` the reference speed at the end of each interval of the horizon."""
         s = self.mpc.settings
         m = ctx.meas
-        vx = max(m.vx_mps, s.min_speed_mps)
-        s_ahead = ctx.s_m + vx * self.ts * (np.arange(s.horizon) + 0.5)
-        kappa = ctx.path.curvature_at(s_ahead)
-        x = np.array([m.vy_mps, ctx.heading_error_rad, m.r_rad_s, ctx.lateral_error_m])
-        if s.steering_lag_s > 0:
-            x = np.append(x, m.delta_rad)
-        e_rate = vx * math.sin(ctx.heading_error_rad) + m.vy_mps * math.cos(ctx.heading_error_rad)
-        y_ref = rejoin_reference(ctx.lateral_error_m, e_rate, vx, self.ts, s.horizon, s.rejoin_lateral_accel_mps2)
+        vx, kappa, x, y_ref = frenet_inputs(ctx, s, self.ts)
         d = None if self.observer is None else self.observer.update(x, ctx.steer_prev_rad, m.vx_mps)
         self._update_speed_disturbance(m.vx_mps)
         out = self.mpc.step(
@@ -98,16 +91,7 @@ class JointDriving:
         self._speed_predicted = vx + float(out.next_free[n_l + 1] + out.next_move[n_l + 1] @ moves)
         self.accel_model += (accel - self.accel_model) * lag_share(self.ts, self.mpc.accel_lag(self.accel_cmd))
         self.accel_cmd = accel
-        self._info = {
-            "qp_status": int(out.status),
-            "qp_fallback": out.fallback,
-            "slack": out.slack,
-            "step_time_us": out.step_time_s * 1e6,
-            "qp_iterations": out.iterations,
-            "pid_output": accel,
-        }
-        if d is not None:
-            self._info["disturbance_ay_mps2"], self._info["disturbance_yaw_rad_s2"] = float(d[0]), float(d[1])
+        self._info = {**step_diagnostics(out, d), "pid_output": accel}
         return steer, accel
 
     def _update_speed_disturbance(self, v: float) -> None:

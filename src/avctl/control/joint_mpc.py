@@ -50,12 +50,15 @@ from avctl.control.mpc import (
     Q_FLOOR,
     cost_output_matrix,
     cost_terms,
+    held_sequence,
+    lateral_stage_weights,
     output_weight_matrix,
     riccati_cost_to_go,
     steady_states,
+    steering_limits_of,
 )
 from avctl.control.qp import QPStatus, solve_qp
-from avctl.control.stability import SteeringLimits, kinematic_sideslip_rad
+from avctl.control.stability import kinematic_sideslip_rad
 from avctl.settings.control import JointSettings, MPCSettings
 from avctl.vehicle.params import GRAVITY_MPS2
 
@@ -387,7 +390,7 @@ def assemble_joint_qp(  # type: ignore[no-untyped-def]
         next_state[r, 4] = g_all[r, 1]
     next_state[LX.PSI, 0] += -kappa[0] * ts * xi0[n_l + 1] - 0.5 * kappa[0] * ts * ts * xi0[n_l + 2]
     next_state[LX.Y, 0] += -0.5 * kappa[0] * v0 * ts * ts * xi0[n_l + 1]
-    return h, f, g, bu, bl, pred_free, pred_move, next_state, lon[n_l + 1, 0]
+    return h, f, g, bu, bl, pred_free, pred_move, next_state
 
 
 @njit(cache=True)
@@ -534,10 +537,7 @@ class JointMPC:
     def __init__(self, car: BicycleParams, mpc: MPCSettings, joint: JointSettings, limits: JointLimits) -> None:
         self.car, self.settings, self.joint, self.lon = car, mpc, joint, limits
         s = mpc
-        self.limits = SteeringLimits(
-            car.lf_m, car.lr_m, s.steer_max_rad, car.steer_lock_rad, s.sideslip_steer_bound,
-            s.sideslip_free_lateral_accel_mps2, s.steer_step_max_rad,
-        )  # fmt: skip
+        self.limits = steering_limits_of(car, s)
         n_p, n_c = s.horizon, s.control_horizon
         self.w_out = s.beta ** -np.arange(1.0, n_p + 1)
         w_in = s.beta ** -np.arange(1.0, n_c + 1) if s.input_decay else np.full(n_c, 1.0 / s.beta)
@@ -570,13 +570,10 @@ class JointMPC:
         return drive if a_prev >= 0.0 else brake
 
     def stage_weights(self, vx: float, timed: bool) -> np.ndarray:
-        """The weights of the six outputs at speed ``vx`` (the station's only under a timed plan)."""
-        s = self.settings
-        q_heading = s.q_heading
-        if s.heading_weight_speed_mps > 0:
-            q_heading *= 1.0 + (max(vx, s.min_speed_mps) / s.heading_weight_speed_mps) ** 2
+        """The weights of the six outputs at speed ``vx``: the E-MPC's four, the speed's and the
+        station's (only under a timed plan)."""
         q_station = self.joint.q_station if timed else 0.0
-        return np.array([s.q_lateral, q_heading, s.q_yaw_rate, s.q_cross_track_rate, self.joint.q_speed, q_station])
+        return np.append(lateral_stage_weights(self.settings, vx), (self.joint.q_speed, q_station))
 
     def build_qp(
         self,
@@ -608,7 +605,7 @@ class JointMPC:
         timed = station_error is not None
         lon_state = np.array([0.0 if station_error is None else station_error, vx - v0, accel])
         tau = self.accel_lag(u_prev[1])
-        h, f, g, bu, bl, pred_free, pred_move, next_state, g_accel = assemble_joint_qp(
+        h, f, g, bu, bl, pred_free, pred_move, next_state = assemble_joint_qp(
             np.concatenate((np.asarray(x, dtype=float), lon_state)),
             np.array(u_prev, dtype=float),
             np.asarray(kappa, dtype=float),
@@ -645,7 +642,7 @@ class JointMPC:
             self.facets,
         )
         return {"H": h, "f": f, "A": g, "bu": bu, "bl": bl, "pred_free": pred_free, "pred_move": pred_move,
-                "next": next_state, "steer_bound": ub, "accel_input": g_accel}  # fmt: skip
+                "next": next_state, "steer_bound": ub}  # fmt: skip
 
     def step(
         self,
@@ -708,22 +705,21 @@ class JointMPC:
         )
 
     def _fallback(self, u_prev: tuple[float, float], bound: float) -> tuple[np.ndarray, np.ndarray]:
-        """The last good sequences shifted by one step, within the current limits; without one,
-        the steering held and the acceleration eased toward zero."""
+        """The last good sequences shifted by one step, within the current limits (the steering as
+        the E-MPC's, :func:`~avctl.control.mpc.held_sequence`); without one, the steering held and
+        the acceleration eased toward zero."""
         s, n_c = self.settings, self.n_c
-        du_s, du_a = np.zeros(n_c), np.zeros(n_c)
         jerk_step = self.lon.jerk_max_mps3 * s.sample_time_s
+        last_s, last_a = (None, None) if self._last is None else self._last
         if self._last is not None:
             self._last_age += 1
-            rest_s, rest_a = (seq[self._last_age :] for seq in self._last)
-            du_s[: rest_s.size], du_a[: rest_a.size] = rest_s, rest_a
+        du_s = held_sequence(last_s, self._last_age, n_c, s.steer_step_max_rad, u_prev[0], bound)
+        du_a = np.zeros(n_c)
+        if last_a is not None:
+            rest = last_a[self._last_age :]
+            du_a[: rest.size] = rest
         else:
             du_a[0] = -u_prev[1]
-        du_s = np.clip(du_s, -s.steer_step_max_rad, s.steer_step_max_rad)
         du_a = np.clip(du_a, -jerk_step, jerk_step)
-        u0 = u_prev[0] + du_s[0]
-        if abs(u0) > bound:
-            du_s[0] = float(np.clip(np.sign(u0) * bound - u_prev[0], -s.steer_step_max_rad, s.steer_step_max_rad))
-        a0 = u_prev[1] + du_a[0]
-        du_a[0] = float(np.clip(a0, -self.lon.decel_max_mps2, self.lon.accel_max_mps2) - u_prev[1])
+        du_a[0] = float(np.clip(u_prev[1] + du_a[0], -self.lon.decel_max_mps2, self.lon.accel_max_mps2) - u_prev[1])
         return du_s, du_a

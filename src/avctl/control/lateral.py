@@ -15,8 +15,9 @@ import numpy as np
 
 from avctl.control.disturbance import DisturbanceObserver
 from avctl.control.interfaces import LateralContext
+from avctl.control.joint_mpc import JointStep
 from avctl.control.lpv_model import BicycleParams, rate_limited_lag
-from avctl.control.mpc import LateralMPC, MPCSettings, rejoin_reference
+from avctl.control.mpc import LateralMPC, MPCSettings, MPCStep, rejoin_reference
 from avctl.control.stability import SteeringLimits
 from avctl.vehicle.params import VehicleParams
 
@@ -76,31 +77,50 @@ class MPCSteering:
     def steer(self, ctx: LateralContext) -> float:
         s = self.mpc.settings
         m = ctx.meas
-        vx = max(m.vx_mps, s.min_speed_mps)
-        # Stations the car reaches at the middle of each sample interval (ZOH holds r_ref over it).
-        s_ahead = ctx.s_m + vx * self.ts * (np.arange(s.horizon) + 0.5)
-        r_ref = vx * ctx.path.curvature_at(s_ahead)
-        x = np.array([m.vy_mps, ctx.heading_error_rad, m.r_rad_s, ctx.lateral_error_m])
-        if s.steering_lag_s > 0:
-            x = np.append(x, m.delta_rad)
-        e_rate = vx * math.sin(ctx.heading_error_rad) + m.vy_mps * math.cos(ctx.heading_error_rad)
-        y_ref = rejoin_reference(ctx.lateral_error_m, e_rate, vx, self.ts, s.horizon, s.rejoin_lateral_accel_mps2)
+        vx, kappa, x, y_ref = frenet_inputs(ctx, s, self.ts)
+        r_ref = vx * kappa
         d = None if self.observer is None else self.observer.update(x, ctx.steer_prev_rad, m.vx_mps)
         out = self.mpc.step(x, ctx.steer_prev_rad, vx, ctx.cf, ctx.cr, r_ref, y_ref, ctx.mu, d)
         if self.observer is not None and out.disturbance_input is not None:
             self.observer.predicted(out.next_free, out.next_move, out.disturbance_input, ctx.steer_prev_rad)
-        self._info = {
-            "qp_status": int(out.status),
-            "qp_fallback": out.fallback,
-            "slack": out.slack,
-            "step_time_us": out.step_time_s * 1e6,
-            "qp_iterations": out.iterations,
-        }
-        if d is not None:
-            self._info["disturbance_ay_mps2"], self._info["disturbance_yaw_rad_s2"] = float(d[0]), float(d[1])
+        self._info = step_diagnostics(out, d)
         return out.steer_rad if math.isfinite(out.steer_rad) else ctx.steer_prev_rad
 
     def diagnostics(self) -> dict[str, float]:
         """The last step's QP status, fallback flag, slack, time [us], iterations and disturbance
         estimate."""
         return self._info
+
+
+def frenet_inputs(
+    ctx: LateralContext, s: MPCSettings, ts: float
+) -> tuple[float, np.ndarray, np.ndarray, np.ndarray | None]:
+    """What the LPV-MPC (and the joint one) steer from: the scheduling speed [m/s], the path's
+    curvature at the stations the car reaches at the middle of each sample interval (ZOH holds the
+    path's yaw rate over it) [1/m], the Frenet state ``[v_y, e_psi, r, e_y]`` (and the measured
+    road-wheel angle when the model carries the steering lag), and the rejoining reference."""
+    m = ctx.meas
+    vx = max(m.vx_mps, s.min_speed_mps)
+    s_ahead = ctx.s_m + vx * ts * (np.arange(s.horizon) + 0.5)
+    kappa = ctx.path.curvature_at(s_ahead)
+    x = np.array([m.vy_mps, ctx.heading_error_rad, m.r_rad_s, ctx.lateral_error_m])
+    if s.steering_lag_s > 0:
+        x = np.append(x, m.delta_rad)
+    e_rate = vx * math.sin(ctx.heading_error_rad) + m.vy_mps * math.cos(ctx.heading_error_rad)
+    y_ref = rejoin_reference(ctx.lateral_error_m, e_rate, vx, ts, s.horizon, s.rejoin_lateral_accel_mps2)
+    return vx, kappa, x, y_ref
+
+
+def step_diagnostics(out: MPCStep | JointStep, d: np.ndarray | None) -> dict[str, float]:
+    """A step's trace fields: QP status, fallback, slack, time [us], iterations, and the
+    disturbance estimate when there is one."""
+    info = {
+        "qp_status": int(out.status),
+        "qp_fallback": out.fallback,
+        "slack": out.slack,
+        "step_time_us": out.step_time_s * 1e6,
+        "qp_iterations": out.iterations,
+    }
+    if d is not None:
+        info["disturbance_ay_mps2"], info["disturbance_yaw_rad_s2"] = float(d[0]), float(d[1])
+    return info

@@ -504,10 +504,7 @@ class LateralMPC:
     def __init__(self, car: BicycleParams, settings: MPCSettings | None = None) -> None:
         self.car = car
         self.settings = s = settings or MPCSettings()
-        self.limits = SteeringLimits(
-            car.lf_m, car.lr_m, s.steer_max_rad, car.steer_lock_rad, s.sideslip_steer_bound,
-            s.sideslip_free_lateral_accel_mps2, s.steer_step_max_rad,
-        )  # fmt: skip
+        self.limits = steering_limits_of(car, s)
         n_p, n_c = s.horizon, s.control_horizon
         enhanced = s.cost == "enhanced"
         self.n_z = n_c + (1 if enhanced else 0)
@@ -625,12 +622,8 @@ class LateralMPC:
         }
 
     def stage_weights(self, vx: float) -> np.ndarray:
-        """The diagonal weights on the cost's outputs ``[e_y, e_psi, r - r_ref, de_y/dt]`` at speed ``vx``."""
-        s = self.settings
-        q_heading = s.q_heading
-        if s.heading_weight_speed_mps > 0:
-            q_heading *= 1.0 + (max(vx, s.min_speed_mps) / s.heading_weight_speed_mps) ** 2
-        return np.array([s.q_lateral, q_heading, s.q_yaw_rate, s.q_cross_track_rate])
+        """The diagonal weights on the cost's outputs at speed ``vx`` (:func:`lateral_stage_weights`)."""
+        return lateral_stage_weights(self.settings, vx)
 
     # ---- the step ------------------------------------------------------------------------------
 
@@ -693,17 +686,42 @@ class LateralMPC:
         )
 
     def _fallback_sequence(self, u_prev: float, bound: float) -> np.ndarray:
-        """The last good sequence shifted by one step (zero increments once it runs out), limited."""
+        """The last good sequence shifted by one step, limited (:func:`held_sequence`)."""
         s = self.settings
-        n_c = s.control_horizon
-        du = np.zeros(n_c)
         if self._last_seq is not None:
             self._last_age += 1
-            rest = self._last_seq[self._last_age :]
-            du[: rest.size] = rest
-        du = np.clip(du, -s.steer_step_max_rad, s.steer_step_max_rad)
-        # Keep the applied input within its bound (moving toward it by at most one step).
-        u0 = u_prev + du[0]
-        if abs(u0) > bound:
-            du[0] = float(np.clip(np.sign(u0) * bound - u_prev, -s.steer_step_max_rad, s.steer_step_max_rad))
-        return du
+        return held_sequence(self._last_seq, self._last_age, s.control_horizon, s.steer_step_max_rad, u_prev, bound)
+
+
+def held_sequence(
+    last: np.ndarray | None, age: int, n_c: int, step_max: float, u_prev: float, bound: float
+) -> np.ndarray:
+    """The increments of a failed step: the last good sequence ``age`` steps on (zero increments
+    once it runs out, or without one), each within ``step_max``, and the first keeping the input
+    within ``bound`` (moving toward it by at most one step)."""
+    du = np.zeros(n_c)
+    if last is not None:
+        rest = last[age:]
+        du[: rest.size] = rest
+    du = np.clip(du, -step_max, step_max)
+    u0 = u_prev + du[0]
+    if abs(u0) > bound:
+        du[0] = float(np.clip(np.sign(u0) * bound - u_prev, -step_max, step_max))
+    return du
+
+
+def steering_limits_of(car: BicycleParams, s: MPCSettings) -> SteeringLimits:
+    """The steering bound and step of the MPC's settings on the bicycle model's car."""
+    return SteeringLimits(
+        car.lf_m, car.lr_m, s.steer_max_rad, car.steer_lock_rad, s.sideslip_steer_bound,
+        s.sideslip_free_lateral_accel_mps2, s.steer_step_max_rad,
+    )  # fmt: skip
+
+
+def lateral_stage_weights(s: MPCSettings, vx: float) -> np.ndarray:
+    """The diagonal weights on the cost's outputs ``[e_y, e_psi, r - r_ref, de_y/dt]`` at speed ``vx``,
+    the heading's scheduled with speed (``heading_weight_speed_mps``)."""
+    q_heading = s.q_heading
+    if s.heading_weight_speed_mps > 0:
+        q_heading *= 1.0 + (max(vx, s.min_speed_mps) / s.heading_weight_speed_mps) ** 2
+    return np.array([s.q_lateral, q_heading, s.q_yaw_rate, s.q_cross_track_rate])
