@@ -16,6 +16,13 @@ Last line: JSON with ``min_damping_ratio`` (the minimum over the grid; 1 where n
 and model, ``mismatch_*``: the rate-limited model around the unsaturated actuator, and
 ``tyre_mismatch_spectral_radius``: the largest over speeds and both costs with the car's tyres
 0.6-1.6 x the model's (what the disturbance estimate's time constant is chosen by).
+
+The joint MPC (``joint-mpc``) likewise: its unconstrained first moves (steering and acceleration)
+are a linear feedback on its state, closed around the joint model it describes (the steering's
+exact lag, the powertrain's lag), with both disturbance estimates in the loop, over the same speeds
+and stiffnesses, following a speed (the station error is then no state of the loop: it is zero at
+every step) and a timed plan (its station error weighed). ``joint_min_damping`` is that grid's least
+damping, ``joint_spectral_radius`` its largest pole.
 """
 
 from __future__ import annotations
@@ -27,7 +34,10 @@ import numpy as np
 
 from avctl.control.disturbance import DisturbanceObserver
 from avctl.control.lpv_model import LX, BicycleParams
+from avctl.control.joint_mpc import JointLimits, JointMPC, joint_model
 from avctl.control.mpc import LateralMPC, MPCSettings
+from avctl.settings.control import JointSettings
+from avctl.vehicle.params import load_vehicle
 
 CAR = BicycleParams(1575.0, 2875.0, 1.2, 1.6)
 CF, CR = 78600.0, 69700.0
@@ -113,6 +123,77 @@ def closed_loop(
     mpc = LateralMPC(CAR, settings(cost, model_lag, paper))
     plant = LateralMPC(CAR, settings(cost, plant_lag, paper))
     ev = np.linalg.eigvals(loop_matrix(mpc, plant, vx, CF * scale, CR * scale))
+    return damping_of(ev, mpc.settings.sample_time_s)
+
+
+_SEDAN = load_vehicle("paper_sedan")
+JOINT_LAGS = (_SEDAN.throttle_time_constant_s, _SEDAN.brake_time_constant_s)
+"""The powertrain's and the brakes' lag the joint model schedules on (the paper sedan's)."""
+
+
+def joint_loop_matrix(vx: float, scale: float, timed: bool, paper: bool) -> np.ndarray:
+    """The joint MPC's closed loop on ``[xi (without e_s unless timed); d_lat; d_a]``, driving,
+    around its own model at ``(vx, scale x the stiffnesses)`` on a straight road."""
+    s = settings("enhanced", PLANT_LAG_S, paper)
+    mpc = JointMPC(CAR, s, JointSettings(), JointLimits(1e3, 1e3, 1e4, JOINT_LAGS))
+    cf, cr, n_c = CF * scale, CR * scale, s.control_horizon
+    a, b, _, g, lon, n_l = joint_model(vx, cf, cr, mpc._car, s.sample_time_s, True, s.steering_lag_s, JOINT_LAGS[0])
+    n = a.shape[0]
+    e_s, dv = n_l, n_l + 1
+
+    def first_moves(xi: np.ndarray, d: np.ndarray, d_a: float) -> np.ndarray:
+        x = np.concatenate((xi[: n_l - 1], [xi[e_s]]))
+        speed_error = xi[dv]  # the speed above the plan: the plan shifted down by it
+        v_ref = np.full(s.horizon, vx - speed_error)
+        qp = mpc.build_qp(np.append(x, xi[n_l + 2]), (xi[n_l - 1], xi[n - 1]), vx, cf, cr, np.zeros(s.horizon),
+                          v_ref, vx - speed_error, xi[e_s] if timed else None, xi[n_l + 2], None, 1.0, d, d_a)  # fmt: skip
+        m = 2 * n_c
+        z = -np.linalg.solve(qp["H"][:m, :m], qp["f"][:m])
+        return np.array([z[0], z[n_c]])
+
+    # The feedback, du_0 = -K [xi; d; d_a], by linearity (build_qp takes x and dv apart: the lateral
+    # state, then e_s and a; xi[n_l - 1] and xi[n - 1] are the last inputs).
+    m_state = n + 3
+    zero = first_moves(np.zeros(n), np.zeros(2), 0.0)
+    gain = np.zeros((2, m_state))
+    for i in range(m_state):
+        z = np.zeros(m_state)
+        z[i] = 1e-3
+        gain[:, i] = (first_moves(z[:n], z[n : n + 2], z[n + 2]) - zero) / 1e-3
+    lat_gain = DisturbanceObserver(s.disturbance_time_constant_s, s.sample_time_s).gain
+    lon_gain = DisturbanceObserver(JointSettings().disturbance_time_constant_s, s.sample_time_s).gain
+    rows = [LX.VY, LX.R]
+    state = np.hstack([np.eye(n), np.zeros((n, 3))])
+    xi_next = a @ state + b @ gain  # the car is the model (the disturbance's push is the estimate's business)
+    predicted = xi_next + g @ np.hstack([np.zeros((2, n)), np.eye(2), np.zeros((2, 1))])
+    predicted[:, n + 2] += lon[:, 0]
+    miss = xi_next - predicted
+    d_next = np.hstack([np.zeros((2, n)), np.eye(2), np.zeros((2, 1))]) + lat_gain * np.linalg.solve(g[rows], miss[rows])
+    d_a_next = np.eye(1, m_state, n + 2) + lon_gain * miss[dv] / lon[dv, 0]
+    loop = np.vstack([xi_next, d_next, d_a_next])
+    keep = [i for i in range(m_state) if timed or i != e_s]
+    return loop[np.ix_(keep, keep)]
+
+
+def joint_damping(paper: bool) -> dict[str, object]:
+    """The joint MPC's least damping and largest pole over speeds, stiffnesses, untimed and timed."""
+    worst: tuple[float, dict | None] = (2.0, None)
+    radius_max = 0.0
+    for timed in (False, True):
+        for vx in SPEEDS:
+            for scale in STIFFNESS_SCALES:
+                ev = np.linalg.eigvals(joint_loop_matrix(vx, scale, timed, paper))
+                zeta, freq, radius = damping_of(ev, 0.1)
+                radius_max = max(radius_max, radius)
+                if zeta < worst[0]:
+                    worst = (zeta, {"speed_mps": vx, "stiffness_scale": scale, "timed": timed, "freq_hz": round(freq, 3)})
+    return {"joint_min_damping": round(worst[0], 4), "joint_worst_at": worst[1],
+            "joint_spectral_radius": round(radius_max, 4)}  # fmt: skip
+
+
+def damping_of(ev: np.ndarray, ts: float) -> tuple[float, float, float]:
+    """(damping ratio of the least damped lasting complex pair, its frequency [Hz], spectral radius)
+    of the poles ``ev``; 0 when unstable, 1 where none is complex."""
     radius = float(np.max(np.abs(ev)))
     # Every oscillatory mode that lasts: complex poles that lose less than half their size a step.
     pairs = ev[(ev.imag > 1e-9) & (np.abs(ev) >= SLOW_POLE)]
@@ -120,7 +201,7 @@ def closed_loop(
         return 0.0, 0.0, radius
     if pairs.size == 0:
         return 1.0, 0.0, radius
-    s = np.log(pairs) / mpc.settings.sample_time_s
+    s = np.log(pairs) / ts
     zeta = -s.real / np.abs(s)
     i = int(np.argmin(zeta))
     return float(zeta[i]), float(abs(s[i].imag) / (2 * np.pi)), radius
@@ -167,6 +248,7 @@ def main() -> None:
     out["min_damping_ratio"] = round(overall, 4)
     out["max_spectral_radius"] = round(radius_max, 5)
     out["grid_points"] = len(SPEEDS) * len(STIFFNESS_SCALES) * 4
+    out.update(joint_damping(args.paper))
     print(json.dumps(out))
 
 
