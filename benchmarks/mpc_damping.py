@@ -33,8 +33,8 @@ import json
 import numpy as np
 
 from avctl.control.disturbance import DisturbanceObserver
-from avctl.control.lpv_model import LX, BicycleParams
 from avctl.control.joint_mpc import JointLimits, JointMPC, joint_model
+from avctl.control.lpv_model import LX, BicycleParams
 from avctl.control.mpc import LateralMPC, MPCSettings
 from avctl.settings.control import JointSettings
 from avctl.vehicle.params import load_vehicle
@@ -168,7 +168,9 @@ def joint_loop_matrix(vx: float, scale: float, timed: bool, paper: bool) -> np.n
     predicted = xi_next + g @ np.hstack([np.zeros((2, n)), np.eye(2), np.zeros((2, 1))])
     predicted[:, n + 2] += lon[:, 0]
     miss = xi_next - predicted
-    d_next = np.hstack([np.zeros((2, n)), np.eye(2), np.zeros((2, 1))]) + lat_gain * np.linalg.solve(g[rows], miss[rows])
+    d_next = np.hstack([np.zeros((2, n)), np.eye(2), np.zeros((2, 1))]) + lat_gain * np.linalg.solve(
+        g[rows], miss[rows]
+    )
     d_a_next = np.eye(1, m_state, n + 2) + lon_gain * miss[dv] / lon[dv, 0]
     loop = np.vstack([xi_next, d_next, d_a_next])
     keep = [i for i in range(m_state) if timed or i != e_s]
@@ -186,7 +188,10 @@ def joint_damping(paper: bool) -> dict[str, object]:
                 zeta, freq, radius = damping_of(ev, 0.1)
                 radius_max = max(radius_max, radius)
                 if zeta < worst[0]:
-                    worst = (zeta, {"speed_mps": vx, "stiffness_scale": scale, "timed": timed, "freq_hz": round(freq, 3)})
+                    worst = (
+                        zeta,
+                        {"speed_mps": vx, "stiffness_scale": scale, "timed": timed, "freq_hz": round(freq, 3)},
+                    )
     return {"joint_min_damping": round(worst[0], 4), "joint_worst_at": worst[1],
             "joint_spectral_radius": round(radius_max, 4)}  # fmt: skip
 
