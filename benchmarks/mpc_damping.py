@@ -145,8 +145,9 @@ def joint_loop_matrix(vx: float, scale: float, timed: bool, paper: bool) -> np.n
         x = np.concatenate((xi[: n_l - 1], [xi[e_s]]))
         speed_error = xi[dv]  # the speed above the plan: the plan shifted down by it
         v_ref = np.full(s.horizon, vx - speed_error)
+        station = xi[e_s] if timed else None
         qp = mpc.build_qp(np.append(x, xi[n_l + 2]), (xi[n_l - 1], xi[n - 1]), vx, cf, cr, np.zeros(s.horizon),
-                          v_ref, vx - speed_error, xi[e_s] if timed else None, xi[n_l + 2], None, 1.0, d, d_a)  # fmt: skip
+                          v_ref, vx - speed_error, station, xi[n_l + 2], None, 1.0, d, d_a)  # fmt: skip
         m = 2 * n_c
         z = -np.linalg.solve(qp["H"][:m, :m], qp["f"][:m])
         return np.array([z[0], z[n_c]])
