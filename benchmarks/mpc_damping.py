@@ -142,18 +142,17 @@ def joint_loop_matrix(vx: float, scale: float, timed: bool, paper: bool) -> np.n
     e_s, dv = n_l, n_l + 1
 
     def first_moves(xi: np.ndarray, d: np.ndarray, d_a: float) -> np.ndarray:
-        x = np.concatenate((xi[: n_l - 1], [xi[e_s]]))
         speed_error = xi[dv]  # the speed above the plan: the plan shifted down by it
         v_ref = np.full(s.horizon, vx - speed_error)
         station = xi[e_s] if timed else None
-        qp = mpc.build_qp(np.append(x, xi[n_l + 2]), (xi[n_l - 1], xi[n - 1]), vx, cf, cr, np.zeros(s.horizon),
-                          v_ref, vx - speed_error, station, xi[n_l + 2], None, 1.0, d, d_a)  # fmt: skip
+        qp = mpc.build_qp(xi[: n_l - 1], (xi[n_l - 1], xi[n - 1]), vx, cf, cr, np.zeros(s.horizon), v_ref,
+                          vx - speed_error, station, xi[n_l + 2], None, 1.0, d, d_a)  # fmt: skip
         m = 2 * n_c
         z = -np.linalg.solve(qp["H"][:m, :m], qp["f"][:m])
         return np.array([z[0], z[n_c]])
 
-    # The feedback, du_0 = -K [xi; d; d_a], by linearity (build_qp takes x and dv apart: the lateral
-    # state, then e_s and a; xi[n_l - 1] and xi[n - 1] are the last inputs).
+    # The feedback, du_0 = -K [xi; d; d_a], by linearity (build_qp takes the lateral state, the last
+    # inputs xi[n_l - 1] and xi[n - 1], the station error and the acceleration apart).
     m_state = n + 3
     zero = first_moves(np.zeros(n), np.zeros(2), 0.0)
     gain = np.zeros((2, m_state))

@@ -179,10 +179,10 @@ class JointSettings:
     """Weight on the speed error [1/(m/s)^2]. Measured on the two paper runs (dry): 20 tracks the
     lane change's speed 23 % worse than the PID, 50 the general run's path 20 % worse than the
     E-MPC (the speed then follows the plan's every step); 35 with ``r_jerk`` 0.07 sits between."""
-    q_station: float = 0.2
+    q_station: float = 2.0
     """Weight on the station error to a timed plan [1/m^2] (none without one). The station and the
-    speed close a slow loop through the powertrain's lag: measured (``benchmarks/mpc_damping.py``),
-    its damping is 0.45 at 2, 0.51 at 0.25 and above the lateral loop's 0.525 at 0.1."""
+    speed close a slow loop through the powertrain's lag; at 2 its slowest pole is 0.95 (0.98 at
+    0.2), its damping above the lateral loop's (``benchmarks/mpc_damping.py``)."""
     r_jerk: float = 0.07
     """Weight on the jerk of the acceleration command, ``(du_a / T_s)^2`` [s^6/m^2]."""
     jerk_max_mps3: float = 10.0
