@@ -205,33 +205,40 @@ def joint_outputs(n, n_l, v0):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True)
-def terminal_weight(a, b, n_l, c, weights, r_steer, r_accel, scale):  # type: ignore[no-untyped-def]
-    """The terminal cost's ``P``: the Riccati cost-to-go of each block (the coupling left out),
-    scaled by ``scale`` (block diagonal)."""
+def block_cost_to_go(a, b, start, size, col, c, weights, o0, n_o, r):  # type: ignore[no-untyped-def]
+    """The Riccati cost-to-go of one block of the joint model (states ``start`` to
+    ``start + size``, input ``col``, outputs ``o0`` to ``o0 + n_o``; the coupling left out)."""
+    ab = np.empty((size, size))
+    bb = np.empty((size, 1))
+    for i in range(size):
+        bb[i, 0] = b[start + i, col]
+        for k in range(size):
+            ab[i, k] = a[start + i, start + k]
+    cb = np.zeros((n_o, size))
+    wb = np.empty(n_o)
+    for o in range(n_o):
+        wb[o] = weights[o0 + o]
+        for k in range(size):
+            cb[o, k] = c[o0 + o, start + k]
+    return riccati_cost_to_go(ab, bb, output_weight_matrix(cb, wb, Q_FLOOR), r)
+
+
+@njit(cache=True)
+def terminal_weight(a, b, n_l, c, weights, r_steer, p_lon, scale):  # type: ignore[no-untyped-def]
+    """The terminal cost's ``P``, block diagonal and scaled by ``scale``: the lateral block's
+    Riccati cost-to-go at this schedule, and the longitudinal one's ``p_lon``
+    (:meth:`JointMPC.longitudinal_cost_to_go`: it depends on the lag and the weights alone)."""
     n = a.shape[0]
     p = np.zeros((n, n))
     if scale <= 0.0:
         return p
-    for block in range(2):
-        # The lateral block (steering, the first four outputs), then the longitudinal one.
-        start, size, col, o0, r = (0, n_l, 0, 0, r_steer) if block == 0 else (n_l, 4, 1, 4, r_accel)
-        n_o = 4 if block == 0 else 2
-        ab = np.empty((size, size))
-        bb = np.empty((size, 1))
-        for i in range(size):
-            bb[i, 0] = b[start + i, col]
-            for k in range(size):
-                ab[i, k] = a[start + i, start + k]
-        cb = np.zeros((n_o, size))
-        wb = np.empty(n_o)
-        for o in range(n_o):
-            wb[o] = weights[o0 + o]
-            for k in range(size):
-                cb[o, k] = c[o0 + o, start + k]
-        pb = riccati_cost_to_go(ab, bb, output_weight_matrix(cb, wb, Q_FLOOR), r)
-        for i in range(size):
-            for k in range(size):
-                p[start + i, start + k] = scale * pb[i, k]
+    pl = block_cost_to_go(a, b, 0, n_l, 0, c, weights, 0, 4, r_steer)
+    for i in range(n_l):
+        for k in range(n_l):
+            p[i, k] = scale * pl[i, k]
+    for i in range(4):
+        for k in range(4):
+            p[n_l + i, n_l + k] = scale * p_lon[i, k]
     return p
 
 
@@ -259,7 +266,7 @@ def assemble_joint_qp(  # type: ignore[no-untyped-def]
     r_w,
     terminal_scale,
     r_steer,
-    r_accel,
+    p_lon,
     rho,
     rho_lin,
     slack_max,
@@ -339,7 +346,7 @@ def assemble_joint_qp(  # type: ignore[no-untyped-def]
             y_ref_all[j, 3] = v0 * math.tan(y_ref[j, 1])
         xi_terminal[LX.Y] += y_ref[n_p - 1, 0]
     c = joint_outputs(n, n_l, v0)
-    p_terminal = terminal_weight(a0, b, n_l, c, weights, r_steer, r_accel, terminal_scale)
+    p_terminal = terminal_weight(a0, b, n_l, c, weights, r_steer, p_lon, terminal_scale)
     x_free, theta = ltv_response(a0, b, kappa, w, xi0, n_c, n_l, v0, ts)
     y_free = np.zeros((n_p, N_OUT))
     gamma = np.zeros((n_p, N_OUT, n_mv))
@@ -554,7 +561,24 @@ class JointMPC:
         self.n_c = n_c
         self.n_z = 2 * n_c + 3
         self._accel_bounds = np.array([limits.accel_max_mps2, limits.decel_max_mps2])
+        self._p_lon: dict[tuple[float, bool], np.ndarray] = {}
         self.reset()
+
+    def longitudinal_cost_to_go(self, tau: float, timed: bool) -> np.ndarray:
+        """The longitudinal block's Riccati cost-to-go (4 x 4) at the lag ``tau``: it depends on
+        neither the speed nor the stiffnesses, so each lag's (and with or without a timed plan's
+        station weight) is solved once."""
+        key = (tau, timed)
+        p = self._p_lon.get(key)
+        if p is None:
+            s = self.settings
+            v = max(s.min_speed_mps, 1.0)
+            a, b, _, _, _, n_l = joint_model(v, 1.0, 1.0, self._car, s.sample_time_s, True, s.steering_lag_s, tau)
+            c = joint_outputs(a.shape[0], n_l, v)
+            p = self._p_lon[key] = block_cost_to_go(
+                a, b, n_l, 4, 1, c, self.stage_weights(v, timed), 4, 2, self.r_accel
+            )
+        return p
 
     def reset(self) -> None:
         self._last: tuple[np.ndarray, np.ndarray] | None = None
@@ -628,7 +652,7 @@ class JointMPC:
             self.r_w,
             self._terminal_scale,
             s.r_steer_rate,
-            self.r_accel,
+            self.longitudinal_cost_to_go(tau, timed),
             s.rho,
             s.rho_linear,
             s.slack_max,
