@@ -13,16 +13,19 @@ Per controller, one row:
   solutions, goals, and the arrival-window timing error (how far outside its goal's time window a
   car arrived, 0 inside; the median over the files with a window).
 
-Both controllers' speed planners re-plan on the friction estimate (``SpeedControl.plan_with``),
-as they always have: the comparison is fair on that count.
+Both controllers' speed planners re-plan on the friction estimate (``SpeedControl.plan_with``).
+The joint MPC plans on the lowest friction the road has shown (``friction.planning_memory_s``, on
+for it by default); the pair's row ``e-mpc+memory`` runs with the same memory, so the comparison is
+fair on that count too.
 
 Usage: ``python benchmarks/bench_joint.py [--workers N] [--quick] [--commonroad DIR]``. Last line:
-JSON, ``{"rows": {controller: {...}}, "ratios": {joint over pair}}``.
+JSON, ``{"rows": {row: {...}}, "ratios": {joint over the pair with the memory}}``.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import sys
@@ -36,7 +39,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import bench_commonroad  # noqa: E402
 import bench_robustness  # noqa: E402
 
-CONTROLLERS = ("e-mpc", "joint-mpc")
+CONTROLLERS = {"e-mpc": ("e-mpc", ()), "e-mpc+memory": ("e-mpc", ("friction.planning_memory_s=300",)),
+               "joint-mpc": ("joint-mpc", ())}  # fmt: skip
+"""Each row: its controller and the settings it runs with."""
 FRICTIONS = (0.5, 0.6, 0.8, 1.0)
 PAPER_METRICS = ("lateral_mse_m2", "lateral_max_abs_m", "speed_mse_mps2", "longitudinal_jerk_rms_mps3",
                  "pedal_reversals", "energy_wh")  # fmt: skip
@@ -48,13 +53,22 @@ def closed_loop(job: tuple[str, str, tuple[str, ...]]) -> dict:
     warnings.filterwarnings("ignore")
     from avctl.sim.loop import run
 
-    scenario, controller, overrides = job
-    r = run(scenario, controller, None, list(overrides), 0)
+    scenario, row, overrides = job
+    controller, own = CONTROLLERS[row]
+    r = run(scenario, controller, None, [*own, *overrides], 0)
     return {
         "status": r.status,
         **{k: float(r.metrics[k]) for k in PAPER_METRICS},
         "step_us": r.metrics["mpc_step_median_us"],
     }
+
+
+def robustness_case(job: tuple[bench_robustness.Case, str]) -> bench_robustness.Outcome:
+    """A robustness case under a row's controller (its settings already in the case)."""
+    case, row = job
+    out = bench_robustness.run_one((case, CONTROLLERS[row][0]))
+    out.controller = row
+    return out
 
 
 def timing_error(file: str, row: dict, t_goal: float | None) -> float | None:
@@ -72,8 +86,9 @@ def timing_error(file: str, row: dict, t_goal: float | None) -> float | None:
 
 
 def dev_file(job: tuple[str, str, str]) -> dict:
-    file, controller, tmp = job
-    row = bench_commonroad.run_file((file, controller, tmp, "recorded", []))
+    file, name, tmp = job
+    controller, own = CONTROLLERS[name]
+    row = bench_commonroad.run_file((file, controller, tmp, "recorded", list(own)))
     out = Path(tmp) / Path(file).stem / "metrics.json"
     metrics = json.loads(out.read_text()) if out.is_file() else {}
     # One planning problem: its arrival against its window (several run one after another).
@@ -96,7 +111,9 @@ def main() -> None:
         paper = [(s, c, ()) for s in ("paper-lane-change", "paper-general") for c in CONTROLLERS]
         wet = [("paper-general", c, (f"scenario.mu={mu}",)) for mu in FRICTIONS for c in CONTROLLERS]
         loops = list(pool.map(closed_loop, paper + wet))
-        robust = list(pool.map(bench_robustness.run_one, [(case, c) for case in cases for c in CONTROLLERS]))
+        robust_jobs = [(dataclasses.replace(case, overrides=(*case.overrides, *CONTROLLERS[c][1])), c)
+                       for case in cases for c in CONTROLLERS]  # fmt: skip
+        robust = list(pool.map(robustness_case, robust_jobs))
         dev = list(pool.map(dev_file, [(f, c, str(Path(tmp) / c)) for f in files for c in CONTROLLERS]))
     for (scenario, controller, overrides), out in zip(paper + wet, loops, strict=True):
         row = rows[controller]
@@ -130,7 +147,7 @@ def main() -> None:
         timing = row.pop("_timing", [])
         row["dev_timing_error_median_s"] = float(np.median(timing)) if timing else None
         row["dev_timing_error_max_s"] = float(np.max(timing)) if timing else None
-    pair, joint = rows["e-mpc"], rows["joint-mpc"]
+    pair, joint = rows["e-mpc+memory"], rows["joint-mpc"]
     ratios = {k: joint[k] / pair[k] for k in pair if isinstance(pair[k], float) and pair[k] and k in joint
               and not k.endswith("_status") and isinstance(joint[k], float)}  # fmt: skip
     for name, row in rows.items():

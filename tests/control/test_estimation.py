@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 import pytest
@@ -154,6 +155,40 @@ def test_friction_estimate_keeps_the_assumed_mu_in_the_linear_range_and_recovers
     for _ in range(200):  # 20 s on the straight: back toward the assumed mu by 1 - 1/e
         low.update(dataclasses.replace(gentle, alpha_front_rad=0.0, alpha_rear_rad=0.0), stiffness, 0.1)
     assert 0.75 < low.mu < 0.9
+
+
+def test_a_planning_memory_keeps_the_low_the_road_has_shown_while_the_estimate_recovers():
+    _, gentle, stiffness = _turn(1.0, share=0.3)
+    straight = dataclasses.replace(gentle, alpha_front_rad=0.0, alpha_rear_rad=0.0)
+    plans = {}
+    for memory in (0.0, 300.0):
+        est, m_low, _ = _turn(0.5)
+        est.memory_s = memory
+        est.reset()
+        for _ in range(30):
+            est.update(m_low, stiffness, 0.1)
+        for _ in range(300):  # 30 s on the straight
+            est.update(straight, stiffness, 0.1)
+        assert 0.85 < est.mu < 0.92  # the estimate itself recovers alike, past the plan margin
+        plans[memory] = est.mu_for_planning
+    assert plans[0.0] == 1.0  # back within the plan margin: the assumed road
+    assert plans[300.0] == pytest.approx(0.5 + 0.5 * (1 - math.exp(-30 / 300)), abs=0.04)
+
+
+def test_the_planning_memory_is_on_for_the_joint_mpc_and_off_for_the_pair_unless_set():
+    from avctl.api import load_config
+    from avctl.control.factory import JOINT_PLANNING_MEMORY_S, planning_memory_s
+    from avctl.control.joint import JointDriving
+
+    class Pair:
+        drives = False
+
+    joint = object.__new__(JointDriving)
+    cfg = load_config()
+    assert planning_memory_s(cfg, Pair()) == 0.0
+    assert planning_memory_s(cfg, joint) == JOINT_PLANNING_MEMORY_S
+    cfg = load_config(overrides=["friction.planning_memory_s=60"])
+    assert planning_memory_s(cfg, Pair()) == planning_memory_s(cfg, joint) == 60.0
 
 
 def test_friction_estimate_is_not_fooled_by_traction():

@@ -129,9 +129,13 @@ class FrictionEstimator:
     the first bend on a slippery road is taken at the assumed friction.
     """
 
-    def __init__(self, assumed_mu: float, car: VehicleParams, settings: FrictionSettings | None = None) -> None:
+    def __init__(
+        self, assumed_mu: float, car: VehicleParams, settings: FrictionSettings | None = None, memory_s: float = 0.0
+    ) -> None:
+        """``memory_s``: :attr:`FrictionSettings.planning_memory_s` resolved (0: none)."""
         self.settings = settings or FrictionSettings()
         self.assumed = assumed_mu
+        self.memory_s = memory_s
         self.kernel = kernel_params(car)
         self.nominal_stiffness = nominal_cornering_stiffness(car)
         self.car = car
@@ -139,12 +143,16 @@ class FrictionEstimator:
 
     def reset(self) -> None:
         self.mu = self.assumed
+        self.lowest = self.assumed
+        """The lowest estimate, returning to the assumed mu in ``memory_s`` (with a memory)."""
         self.observations = 0
 
     @property
     def mu_for_planning(self) -> float:
-        """The friction to plan with: the estimate once clearly below the assumed mu, else that."""
-        return self.mu if self.mu < (1.0 - self.settings.plan_margin) * self.assumed else self.assumed
+        """The friction to plan with: the estimate (or with a memory, its remembered low) once
+        clearly below the assumed mu, else that."""
+        mu = min(self.mu, self.lowest) if self.memory_s > 0 else self.mu
+        return mu if mu < (1.0 - self.settings.plan_margin) * self.assumed else self.assumed
 
     def wheel_loads(self, ax_mps2: float, ay_mps2: float) -> tuple[tuple[float, float], tuple[float, float]]:
         """(left, right) loads of the front and rear axle [N] (quasi-static transfer)."""
@@ -204,4 +212,7 @@ class FrictionEstimator:
         if not seen:
             self.mu += (self.assumed - self.mu) * min(dt_s / s.recovery_time_s, 1.0)
         self.mu = min(max(self.mu, floor), self.assumed)
+        if self.memory_s > 0:
+            self.lowest += (self.assumed - self.lowest) * min(dt_s / self.memory_s, 1.0)
+            self.lowest = min(self.lowest, self.mu)
         return self.mu

@@ -226,10 +226,22 @@ def coordinated(
     observer = Observer(
         PoseFilter.from_sensors(ts, cfg.plant),
         StiffnessRLS(*nominal_cornering_stiffness(car), cfg.rls),
-        FrictionEstimator(cfg.nominal.mu, car, cfg.friction),
+        FrictionEstimator(cfg.nominal.mu, car, cfg.friction, planning_memory_s(cfg, lateral)),
         ts,
     )
     return CoordinatedController(scenario.path, observer, speed, lateral, configured_limits(cfg), name)
+
+
+JOINT_PLANNING_MEMORY_S = 300.0
+"""``friction.planning_memory_s`` unset, under a law of both axes (the joint MPC) [s]."""
+
+
+def planning_memory_s(cfg: RunConfig, lateral: object) -> float:
+    """:attr:`~avctl.settings.control.FrictionSettings.planning_memory_s` resolved: unset, on for
+    the joint MPC and off for the other laws (the paper's pair does not move)."""
+    if cfg.friction.planning_memory_s is not None:
+        return cfg.friction.planning_memory_s
+    return JOINT_PLANNING_MEMORY_S if getattr(lateral, "drives", False) else 0.0
 
 
 def default_planner(scenario: Scenario) -> str:

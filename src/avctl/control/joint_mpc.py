@@ -457,9 +457,10 @@ def joint_rows(  # type: ignore[no-untyped-def]
     # bound below it (a bound the car cannot meet from where it is, or only at its limits, would
     # price the slack above its exact penalty).
     lowest = np.empty(n_p)
-    brake = 0.5 * min(accel_bounds[1], grip)
     u, du_brake = u_prev[1], np.zeros(n_c)
     for k in range(n_c):
+        ay = v0 * v0 * kappa[k]
+        brake = 0.5 * min(accel_bounds[1], math.sqrt(max(grip * grip - ay * ay, 0.0)))
         nxt = max(u - 0.5 * jerk_step, -brake) if u > -brake else u
         du_brake[k], u = nxt - u, nxt
     for j in range(n_p):
