@@ -6,7 +6,7 @@ Per controller, one row:
 * both paper runs (dry): lateral MSE and max, speed MSE against the plan, jerk RMS, pedal
   reversals, energy;
 * the general trajectory on friction 0.5, 0.6, 0.8 and 1.0, none of them told (``nominal.mu`` stays
-  1): the largest cross-track error;
+  1): the largest cross-track error, and the largest after the first bend (24 s);
 * the robustness suite (``bench_robustness.py``'s cases, the truth hidden): failed runs, the worst
   settled error;
 * the CommonRoad dev files (``--commonroad``, default ``../shared/data/commonroad``): valid
@@ -43,6 +43,9 @@ CONTROLLERS = {"e-mpc": ("e-mpc", ()), "e-mpc+memory": ("e-mpc", ("friction.plan
                "joint-mpc": ("joint-mpc", ())}  # fmt: skip
 """Each row: its controller and the settings it runs with."""
 FRICTIONS = (0.5, 0.6, 0.8, 1.0)
+FIRST_BEND_END_S = 24.0
+"""The general run's first sharp bend ends here: on a road it was not told of, the first bend
+comes before the tyres have shown the friction; what follows says what was learnt from it."""
 PAPER_METRICS = ("lateral_mse_m2", "lateral_max_abs_m", "speed_mse_mps2", "longitudinal_jerk_rms_mps3",
                  "pedal_reversals", "energy_wh")  # fmt: skip
 
@@ -125,6 +128,7 @@ def main() -> None:
         else:
             mu = overrides[0].split("=")[1]
             row[f"general_mu{mu}_lateral_max_m"] = out["lateral_max_abs_m"]
+            row[f"general_mu{mu}_after_first_bend_m"] = out["after_first_bend_m"]
             row[f"general_mu{mu}_status"] = out["status"]
     for o in robust:
         row = rows[o.controller]
