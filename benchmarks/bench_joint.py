@@ -59,10 +59,13 @@ def closed_loop(job: tuple[str, str, tuple[str, ...]]) -> dict:
     scenario, row, overrides = job
     controller, own = CONTROLLERS[row]
     r = run(scenario, controller, None, [*own, *overrides], 0)
+    tr = r.trace
+    later = np.abs(tr.lateral_error_m.to_numpy()[tr.t_s.to_numpy() >= FIRST_BEND_END_S])
     return {
         "status": r.status,
         **{k: float(r.metrics[k]) for k in PAPER_METRICS},
         "step_us": r.metrics["mpc_step_median_us"],
+        "after_first_bend_m": float(later.max()),
     }
 
 
