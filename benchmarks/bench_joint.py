@@ -65,7 +65,7 @@ def closed_loop(job: tuple[str, str, tuple[str, ...]]) -> dict:
         "status": r.status,
         **{k: float(r.metrics[k]) for k in PAPER_METRICS},
         "step_us": r.metrics["mpc_step_median_us"],
-        "after_first_bend_m": float(later.max()),
+        "after_first_bend_m": float(later.max()) if later.size else math.nan,
     }
 
 
