@@ -15,8 +15,7 @@ import numpy as np
 from avctl.control.disturbance import DisturbanceObserver
 from avctl.control.interfaces import LateralContext, LongitudinalContext
 from avctl.control.joint_mpc import JointLimits, JointMPC, JointStep
-from avctl.control.lateral import frenet_inputs, step_diagnostics
-from avctl.control.lpv_model import BicycleParams
+from avctl.control.lateral import bicycle_of, frenet_inputs, step_diagnostics
 from avctl.control.pid import lag_share
 from avctl.settings.control import JointSettings, MPCSettings, PIDSettings
 from avctl.vehicle.params import VehicleParams
@@ -39,14 +38,11 @@ class JointDriving:
     def __init__(
         self, mpc: MPCSettings, joint: JointSettings, pid: PIDSettings, car: VehicleParams, sample_time_s: float
     ) -> None:
-        bicycle = BicycleParams(
-            car.mass_kg, car.yaw_inertia_kgm2, car.cg_to_front_axle_m, car.cg_to_rear_axle_m, car.steer_max_rad
-        )
         limits = JointLimits(
             pid.accel_max_mps2, pid.decel_max_mps2, joint.jerk_max_mps3,
             (car.throttle_time_constant_s, car.brake_time_constant_s),
         )  # fmt: skip
-        self.mpc = JointMPC(bicycle, mpc, joint, limits)
+        self.mpc = JointMPC(bicycle_of(car), mpc, joint, limits)
         self.horizon = mpc.horizon
         self.ts = sample_time_s
         tau = mpc.disturbance_time_constant_s

@@ -164,23 +164,31 @@ def ltv_response(a0, b, kappa, w, xi0, n_c, n_l, v0, ts):  # type: ignore[no-unt
     theta = np.zeros((n_p, n, 2 * n_c))
     prev = xi0.copy()
     prev_t = np.zeros((n, 2 * n_c))
+    # ``a0`` is block diagonal (the lateral block, then the longitudinal one), and the moves from
+    # stage j on have not moved the states before it: only the nonzero products are summed (the
+    # zeros they leave out add nothing, bit for bit).
     for j in range(n_p):
         k = kappa[j]
+        started = min(j, n_c)
         for r in range(n):
+            lo, hi = (0, n_l) if r < n_l else (n_l, n)
             s = w[j, r]
-            for m in range(n):
+            for m in range(lo, hi):
                 s += a0[r, m] * prev[m]
             x[j, r] = s
-            for c in range(2 * n_c):
-                t = 0.0
-                for m in range(n):
-                    t += a0[r, m] * prev_t[m, c]
-                theta[j, r, c] = t
+            for block in range(2):
+                for i in range(started):
+                    c = block * n_c + i
+                    t = 0.0
+                    for m in range(lo, hi):
+                        t += a0[r, m] * prev_t[m, c]
+                    theta[j, r, c] = t
         # The coupling (first order over the interval).
         cp_v, cp_a, cy_v = -k * ts, -0.5 * k * ts * ts, -0.5 * k * v0 * ts * ts
         x[j, LX.PSI] += cp_v * prev[dv] + cp_a * prev[acc]
         x[j, LX.Y] += cy_v * prev[dv]
-        for c in range(2 * n_c):
+        for i in range(started):
+            c = n_c + i  # only the acceleration's moves reach the speed
             theta[j, LX.PSI, c] += cp_v * prev_t[dv, c] + cp_a * prev_t[acc, c]
             theta[j, LX.Y, c] += cy_v * prev_t[dv, c]
         if j < n_c:
@@ -245,7 +253,11 @@ def terminal_weight(a, b, n_l, c, weights, r_steer, p_lon, scale):  # type: igno
 @njit(cache=True)
 def assemble_joint_qp(  # type: ignore[no-untyped-def]
     x,
-    u_prev,
+    station_error,
+    speed_offset,
+    accel,
+    u_steer,
+    u_accel,
     kappa,
     v_end,
     v_now,
@@ -281,7 +293,8 @@ def assemble_joint_qp(  # type: ignore[no-untyped-def]
 ):
     """One step's joint QP ``(H, f, G, bu, bl)`` and the pieces of its prediction.
 
-    ``x`` the lateral state and ``[e_s, dv, a]``; ``u_prev = [steer, accel]``; per stage the path's
+    ``x`` the lateral state, then ``e_s``, ``dv`` (below zero only under the scheduling floor) and
+    ``a``; the last inputs ``u_steer, u_accel``; per stage the path's
     curvature and the reference speed at the end of each interval (``v_now`` now); the speed's
     bound is that plus ``speed_tolerance``, or what braking at the limit reaches from the car's
     speed where that is higher (no bound the car cannot meet); ``dist`` the lateral disturbance,
@@ -304,11 +317,12 @@ def assemble_joint_qp(  # type: ignore[no-untyped-def]
     xi0 = np.zeros(n)
     for i in range(n_l - 1):
         xi0[i] = x[i]
-    xi0[n_l - 1] = u_prev[0]
-    xi0[n_l] = x[n_l - 1]  # e_s
-    xi0[n_l + 1] = x[n_l]  # dv (below zero only under the scheduling floor)
-    xi0[n_l + 2] = x[n_l + 1]  # a
-    xi0[n_l + 3] = u_prev[1]
+    xi0[n_l - 1] = u_steer
+    xi0[n_l] = station_error
+    xi0[n_l + 1] = speed_offset
+    xi0[n_l + 2] = accel
+    xi0[n_l + 3] = u_accel
+    u_prev = np.array((u_steer, u_accel))
     g_dist = matvec(g_all, dist)
     # The lateral block's stage targets, as the E-MPC's (its E and G columns on that block).
     a_l = np.empty((n_l, n_l))
@@ -598,7 +612,7 @@ class JointMPC:
         """The weights of the six outputs at speed ``vx``: the E-MPC's four, the speed's and the
         station's (only under a timed plan)."""
         q_station = self.joint.q_station if timed else 0.0
-        return np.append(lateral_stage_weights(self.settings, vx), (self.joint.q_speed, q_station))
+        return np.array((*lateral_stage_weights(self.settings, vx), self.joint.q_speed, q_station))
 
     def build_qp(
         self,
@@ -628,11 +642,14 @@ class JointMPC:
         r_max = s.yaw_rate_friction_share * mu * GRAVITY_MPS2 / v0 if s.yaw_rate_friction_share > 0 else INF
         lateral_max = max(s.lateral_error_max_m, abs(float(x[LX.Y])))
         timed = station_error is not None
-        lon_state = np.array([0.0 if station_error is None else station_error, vx - v0, accel])
         tau = self.accel_lag(u_prev[1])
         h, f, g, bu, bl, pred_free, pred_move, next_state = assemble_joint_qp(
-            np.concatenate((np.asarray(x, dtype=float), lon_state)),
-            np.array(u_prev, dtype=float),
+            np.asarray(x, dtype=float),
+            0.0 if station_error is None else float(station_error),
+            float(vx - v0),
+            float(accel),
+            float(u_prev[0]),
+            float(u_prev[1]),
             np.asarray(kappa, dtype=float),
             np.asarray(v_ref, dtype=float),
             float(v_ref_now),

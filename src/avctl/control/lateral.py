@@ -58,10 +58,7 @@ class MPCSteering:
     """The QP holds the steering limits itself: the coordinator does not clip its answer again."""
 
     def __init__(self, settings: MPCSettings, car: VehicleParams, sample_time_s: float) -> None:
-        bicycle = BicycleParams(
-            car.mass_kg, car.yaw_inertia_kgm2, car.cg_to_front_axle_m, car.cg_to_rear_axle_m, car.steer_max_rad
-        )
-        self.mpc = LateralMPC(bicycle, settings)
+        self.mpc = LateralMPC(bicycle_of(car), settings)
         self.name = "e-mpc" if settings.cost == "enhanced" else "mpc"
         self.ts = sample_time_s
         tau = settings.disturbance_time_constant_s
@@ -90,6 +87,13 @@ class MPCSteering:
         """The last step's QP status, fallback flag, slack, time [us], iterations and disturbance
         estimate."""
         return self._info
+
+
+def bicycle_of(car: VehicleParams) -> BicycleParams:
+    """What the LPV model needs of the nominal car."""
+    return BicycleParams(
+        car.mass_kg, car.yaw_inertia_kgm2, car.cg_to_front_axle_m, car.cg_to_rear_axle_m, car.steer_max_rad
+    )
 
 
 def frenet_inputs(

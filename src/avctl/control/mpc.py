@@ -623,7 +623,7 @@ class LateralMPC:
 
     def stage_weights(self, vx: float) -> np.ndarray:
         """The diagonal weights on the cost's outputs at speed ``vx`` (:func:`lateral_stage_weights`)."""
-        return lateral_stage_weights(self.settings, vx)
+        return np.array(lateral_stage_weights(self.settings, vx))
 
     # ---- the step ------------------------------------------------------------------------------
 
@@ -718,10 +718,10 @@ def steering_limits_of(car: BicycleParams, s: MPCSettings) -> SteeringLimits:
     )  # fmt: skip
 
 
-def lateral_stage_weights(s: MPCSettings, vx: float) -> np.ndarray:
+def lateral_stage_weights(s: MPCSettings, vx: float) -> tuple[float, float, float, float]:
     """The diagonal weights on the cost's outputs ``[e_y, e_psi, r - r_ref, de_y/dt]`` at speed ``vx``,
     the heading's scheduled with speed (``heading_weight_speed_mps``)."""
     q_heading = s.q_heading
     if s.heading_weight_speed_mps > 0:
         q_heading *= 1.0 + (max(vx, s.min_speed_mps) / s.heading_weight_speed_mps) ** 2
-    return np.array([s.q_lateral, q_heading, s.q_yaw_rate, s.q_cross_track_rate])
+    return s.q_lateral, q_heading, s.q_yaw_rate, s.q_cross_track_rate
