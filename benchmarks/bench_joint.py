@@ -14,12 +14,13 @@ Per controller, one row:
   car arrived, 0 inside; the median over the files with a window).
 
 Both controllers' speed planners re-plan on the friction estimate (``SpeedControl.plan_with``).
-The joint MPC plans on the lowest friction the road has shown (``friction.planning_memory_s``, on
-for it by default); the pair's row ``e-mpc+memory`` runs with the same memory, so the comparison is
-fair on that count too.
+The joint MPC's estimate reads the road from the curve of each axle's recent forces and slips
+(``friction.observation = "curve"``) and plans on the lowest friction the road has shown
+(``friction.planning_memory_s``), both on for it by default; the pair's row ``e-mpc+estimate``
+runs with the same two, so the comparison is fair on that count too.
 
 Usage: ``python benchmarks/bench_joint.py [--workers N] [--quick] [--commonroad DIR]``. Last line:
-JSON, ``{"rows": {row: {...}}, "ratios": {joint over the pair with the memory}}``.
+JSON, ``{"rows": {row: {...}}, "ratios": {joint over the pair with its estimate}}``.
 """
 
 from __future__ import annotations
@@ -39,7 +40,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import bench_commonroad  # noqa: E402
 import bench_robustness  # noqa: E402
 
-CONTROLLERS = {"e-mpc": ("e-mpc", ()), "e-mpc+memory": ("e-mpc", ("friction.planning_memory_s=300",)),
+CONTROLLERS = {"e-mpc": ("e-mpc", ()),
+               "e-mpc+estimate": ("e-mpc", ("friction.planning_memory_s=300", "friction.observation='curve'")),
                "joint-mpc": ("joint-mpc", ())}  # fmt: skip
 """Each row: its controller and the settings it runs with."""
 FRICTIONS = (0.5, 0.6, 0.8, 1.0)
@@ -154,7 +156,7 @@ def main() -> None:
         timing = row.pop("_timing", [])
         row["dev_timing_error_median_s"] = float(np.median(timing)) if timing else None
         row["dev_timing_error_max_s"] = float(np.max(timing)) if timing else None
-    pair, joint = rows["e-mpc+memory"], rows["joint-mpc"]
+    pair, joint = rows["e-mpc+estimate"], rows["joint-mpc"]
     ratios = {k: joint[k] / pair[k] for k in pair if isinstance(pair[k], float) and pair[k] and k in joint
               and not k.endswith("_status") and isinstance(joint[k], float)}  # fmt: skip
     for name, row in rows.items():

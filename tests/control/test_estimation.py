@@ -191,6 +191,120 @@ def test_the_planning_memory_is_on_for_the_joint_mpc_and_off_for_the_pair_unless
     assert planning_memory_s(cfg, Pair()) == planning_memory_s(cfg, joint) == 60.0
 
 
+def _bend_entry(mu_road, share_max, stiffness_scale=1.0, steps=30):
+    """The measurements of the nominal car entering a left bend on a road of mu_road, its lateral
+    acceleration ramping up to ``share_max`` of the grip over ``steps`` steps; its tyres are the
+    nominal ones with the slip scaled by ``stiffness_scale`` (a stiffer or softer tyre)."""
+    from avctl.control.estimation import FrictionEstimator, axle_lateral_force
+    from avctl.vehicle.params import load_vehicle
+    from avctl.vehicle.plant import Measurement
+
+    car = load_vehicle()
+    est = FrictionEstimator(1.0, car)
+    front_share = car.cg_to_rear_axle_m / car.wheelbase_m
+
+    def slip_for(force, fz_l, fz_r):
+        lo, hi = 0.0, 0.5
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            below = axle_lateral_force(stiffness_scale * mid, fz_l, fz_r, mu_road, est.kernel) < force
+            lo, hi = (mid, hi) if below else (lo, mid)
+        return lo
+
+    out = []
+    for i in range(steps):
+        ay = share_max * (i + 1) / steps * mu_road * 9.81
+        (fl, fr), (rl, rr) = est.wheel_loads(0.0, ay)
+        ff, fr_ = car.mass_kg * ay * front_share, car.mass_kg * ay * (1 - front_share)
+        out.append(
+            Measurement(
+                t=0.1 * i, x_m=0.0, y_m=0.0, psi_rad=0.0, vx_mps=15.0, vy_mps=0.0, r_rad_s=ay / 15.0, ax_mps2=0.0,
+                ay_mps2=ay, delta_rad=0.0, fy_front_n=ff, fy_rear_n=fr_, alpha_front_rad=slip_for(ff, fl, fr),
+                alpha_rear_rad=slip_for(fr_, rl, rr), motor_torque_nm=0.0, battery_current_a=0.0,
+            )
+        )  # fmt: skip
+    return car, out
+
+
+def _estimate_after(car, measurements, observation, sensor_noise=(0.0, 0.0)):
+    from avctl.control.estimation import FrictionEstimator, FrictionSettings
+    from avctl.vehicle.tire import nominal_cornering_stiffness
+
+    settings = FrictionSettings(observation=observation)
+    steps = round(settings.curve_window_s / 0.1) if observation == "curve" else 0
+    est = FrictionEstimator(1.0, car, settings, curve_steps=steps, sensor_noise=sensor_noise)
+    for m in measurements:
+        est.update(m, nominal_cornering_stiffness(car), 0.1)
+    return est
+
+
+def test_the_slip_curve_tells_a_slippery_road_from_a_bend_well_inside_its_grip():
+    # Up to 45 % of the grip of a 0.6 road: each sample alone is in the nominal tyre's linear range
+    # on the assumed dry road (the point observation sees nothing), the curve's bend tells the road.
+    car, entry = _bend_entry(0.6, 0.45)
+    point = _estimate_after(car, entry, "point")
+    assert point.mu == 1.0 and point.observations == 0
+    curve = _estimate_after(car, entry, "curve")
+    assert curve.observations > 0
+    assert curve.mu == pytest.approx(0.6, abs=0.05)
+
+
+@pytest.mark.parametrize("scale", [0.8, 1.2])
+def test_the_slip_curve_takes_a_softer_or_stiffer_tyre_for_what_it_is(scale):
+    # The same bend on a dry road, on tyres 20 % softer or stiffer than the data sheet: the curve
+    # is the nominal one scaled, so the fit finds the scale and keeps the road dry.
+    car, entry = _bend_entry(1.0, 0.6, stiffness_scale=scale)
+    est = _estimate_after(car, entry, "curve")
+    assert est.mu > 0.95
+    assert est.curves is not None and est.curves[1].k == pytest.approx(scale, rel=0.03)
+
+
+def test_the_slip_curve_waits_for_stronger_evidence_under_sensor_noise():
+    # With the plant's sensor noise declared (50 N, 0.5 mrad), the mild bend's evidence is too weak
+    # to count; near the limit it counts.
+    car, mild = _bend_entry(0.6, 0.45)
+    assert _estimate_after(car, mild, "curve", sensor_noise=(50.0, 0.0005)).observations == 0
+    _, sharp = _bend_entry(0.6, 0.9)
+    est = _estimate_after(car, sharp, "curve", sensor_noise=(50.0, 0.0005))
+    assert est.observations > 0 and est.mu == pytest.approx(0.6, abs=0.05)
+
+
+def test_fit_slip_curve_recovers_the_stiffness_scale_and_the_road():
+    from avctl.control.estimation import FrictionSettings, axle_lateral_force, fit_slip_curve
+    from avctl.vehicle.dynamics import kernel_params
+    from avctl.vehicle.params import load_vehicle
+
+    params = kernel_params(load_vehicle())
+    alpha = np.linspace(0.004, 0.03, 20)
+    force = np.array([axle_lateral_force(0.9 * a, 3500.0, 4500.0, 0.7, params) for a in alpha])
+    samples = np.vstack([alpha, force, np.full(20, 3500.0), np.full(20, 4500.0), np.zeros(20), np.full(20, 15.0)])
+    k, mu, sd = fit_slip_curve(samples, 1.0, 1.0, 0.1, 1.0, params)
+    assert k == pytest.approx(0.9, rel=1e-3) and mu == pytest.approx(0.7, rel=1e-3)
+    assert sd < FrictionSettings().curve_sd_max  # sure enough to count
+    samples[5, 10:] = 0.0  # empty slots count for nothing
+    assert fit_slip_curve(samples, 1.0, 1.0, 0.1, 1.0, params)[1] == pytest.approx(0.7, rel=1e-3)
+
+
+def test_the_slip_curve_is_on_for_the_joint_mpc_and_off_for_the_pair_unless_set():
+    from avctl.api import load_config
+    from avctl.control.factory import friction_estimator, friction_observation
+    from avctl.control.joint import JointDriving
+
+    class Pair:
+        drives = False
+
+    joint = object.__new__(JointDriving)
+    cfg = load_config()
+    assert (friction_observation(cfg, Pair()), friction_observation(cfg, joint)) == ("point", "curve")
+    assert friction_estimator(cfg, Pair()).curves is None
+    assert friction_estimator(cfg, joint).curves[0].samples.shape == (6, 30)
+    cfg = load_config(overrides=["friction.observation='curve'", "plant.noise=true"])
+    est = friction_estimator(cfg, Pair())
+    assert est.curves is not None and est.sensor_noise == (cfg.plant.noise_force_n, cfg.plant.noise_slip_rad)
+    with pytest.raises(Exception, match="observation"):
+        load_config(overrides=["friction.observation='both'"])
+
+
 def test_friction_estimate_is_not_fooled_by_traction():
     # Accelerating at 1.5 m/s^2 (front drive) in a turn at 80 % of the grip: the front tyres need
     # more slip for their side force, but the road is the same; the friction ellipse gives back

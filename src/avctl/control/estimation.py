@@ -111,6 +111,88 @@ def axle_friction_observation(force, alpha, fz_left, fz_right, mu_hi, sensitivit
     return mu_explaining(force, alpha, fz_left, fz_right, mu_hi, params)
 
 
+@njit(cache=True)
+def _curve_force(k, mu, alpha, fz_left, fz_right, ux, params):  # type: ignore[no-untyped-def]
+    """The nominal tyre's axle force [N] at ``k`` times the slip ``alpha``, on a road of ``mu``
+    with the longitudinal share ``ux`` of it taken (the ellipse's ``mu_y``)."""
+    mu_y = math.sqrt(max(mu * mu - ux * ux, 1e-4))
+    return axle_lateral_force(k * alpha, fz_left, fz_right, mu_y, params)
+
+
+@njit(cache=True)
+def _curve_normal_equations(k, mu, samples, params):  # type: ignore[no-untyped-def]
+    """Gauss-Newton's ``J^T W J`` (a11, a12, a22) and ``J^T W r`` (g1, g2), chi^2 and the number
+    of samples at (k, mu); the Jacobian by forward differences (0.1 %). A sample of noise 0 is
+    an empty slot."""
+    a11 = a12 = a22 = g1 = g2 = chi2 = 0.0
+    n = 0
+    for i in range(samples.shape[1]):
+        alpha, force, fz_left, fz_right, ux, sigma = samples[:, i]
+        if sigma <= 0.0:
+            continue
+        f = _curve_force(k, mu, alpha, fz_left, fz_right, ux, params)
+        dk = (_curve_force(k * 1.001, mu, alpha, fz_left, fz_right, ux, params) - f) / (0.001 * k)
+        dm = (_curve_force(k, mu * 1.001, alpha, fz_left, fz_right, ux, params) - f) / (0.001 * mu)
+        w = 1.0 / (sigma * sigma)
+        r = force - f
+        a11 += w * dk * dk
+        a12 += w * dk * dm
+        a22 += w * dm * dm
+        g1 += w * dk * r
+        g2 += w * dm * r
+        chi2 += w * r * r
+        n += 1
+    return a11, a12, a22, g1, g2, chi2, n
+
+
+@njit(cache=True)
+def fit_slip_curve(samples, k0, mu0, mu_lo, mu_hi, params):  # type: ignore[no-untyped-def]
+    """Weighted least squares of an axle's samples (columns of |slip| [rad], |force| [N], the
+    two wheel loads [N], the longitudinal share of mu and the noise [N]) on the nominal tyre with
+    its slip scaled by ``k`` and the road's ``mu``. A softer tyre scales the whole curve and a
+    slippery road bends it earlier, so the two are told apart by the curve's shape. Gauss-Newton
+    from (k0, mu0), k in [0.5, 1.5], mu in [mu_lo, mu_hi]. Returns (k, mu, standard deviation of
+    mu): the Gauss-Newton covariance, scaled up by the reduced chi^2 where the residuals exceed
+    the noise (the model's own error)."""
+    k, mu = k0, mu0
+    for _ in range(6):
+        a11, a12, a22, g1, g2, _chi2, _n = _curve_normal_equations(k, mu, samples, params)
+        det = a11 * a22 - a12 * a12
+        if not det > 1e-12 * a11 * a22:
+            return k, mu, math.inf
+        step_k = (a22 * g1 - a12 * g2) / det
+        step_mu = (a11 * g2 - a12 * g1) / det
+        k = min(max(k + min(max(step_k, -0.2), 0.2), 0.5), 1.5)
+        mu = min(max(mu + min(max(step_mu, -0.2), 0.2), mu_lo), mu_hi)
+        if abs(step_k) < 1e-4 and abs(step_mu) < 1e-4:
+            break
+    a11, a12, a22, _g1, _g2, chi2, n = _curve_normal_equations(k, mu, samples, params)
+    det = a11 * a22 - a12 * a12
+    if not det > 1e-12 * a11 * a22 or n < 3:
+        return k, mu, math.inf
+    return k, mu, math.sqrt(a11 / det * max(chi2 / (n - 2), 1.0))
+
+
+class SlipCurve:
+    """An axle's force-slip samples of the last ``size`` steps (``FrictionSettings.observation =
+    "curve"``), and the stiffness scale of its last fit (the next fit starts there)."""
+
+    def __init__(self, size: int) -> None:
+        self.samples = np.zeros((6, size))  # |alpha|, |F|, F_z left, F_z right, u_x, noise (0: none)
+        self.head = 0
+        self.k = 1.0
+
+    def reset(self) -> None:
+        self.samples[:] = 0.0
+        self.head = 0
+        self.k = 1.0
+
+    def add(self, *sample: float) -> None:
+        """This step's sample, or ``add()`` for a step without one."""
+        self.samples[:, self.head] = sample if sample else 0.0
+        self.head = (self.head + 1) % self.samples.shape[1]
+
+
 class FrictionEstimator:
     """The road's mu from the axle forces and slips the RLS sees (ours).
 
@@ -130,12 +212,23 @@ class FrictionEstimator:
     """
 
     def __init__(
-        self, assumed_mu: float, car: VehicleParams, settings: FrictionSettings | None = None, memory_s: float = 0.0
+        self,
+        assumed_mu: float,
+        car: VehicleParams,
+        settings: FrictionSettings | None = None,
+        memory_s: float = 0.0,
+        curve_steps: int = 0,
+        sensor_noise: tuple[float, float] = (0.0, 0.0),
     ) -> None:
-        """``memory_s``: :attr:`FrictionSettings.planning_memory_s` resolved (0: none)."""
+        """``memory_s``: :attr:`FrictionSettings.planning_memory_s` resolved (0: none);
+        ``curve_steps``: the steps of the slip-curve window (0: each sample on its own, the
+        ``"point"`` observation); ``sensor_noise``: the force [N] and slip [rad] sensors' noise
+        (standard deviations), which the curve's fit weighs its evidence by."""
         self.settings = settings or FrictionSettings()
         self.assumed = assumed_mu
         self.memory_s = memory_s
+        self.curves = (SlipCurve(curve_steps), SlipCurve(curve_steps)) if curve_steps > 0 else None
+        self.sensor_noise = sensor_noise
         self.kernel = kernel_params(car)
         self.nominal_stiffness = nominal_cornering_stiffness(car)
         self.car = car
@@ -146,6 +239,8 @@ class FrictionEstimator:
         self.lowest = self.assumed
         """The lowest estimate, returning to the assumed mu in ``memory_s`` (with a memory)."""
         self.observations = 0
+        for curve in self.curves or ():
+            curve.reset()
 
     @property
     def mu_for_planning(self) -> float:
@@ -186,29 +281,36 @@ class FrictionEstimator:
         seen = False
         floor = s.mu_min
         ax, ay = m.ax_mps2, m.ay_mps2
-        if math.isfinite(ax) and math.isfinite(ay) and abs(ax) < s.longitudinal_accel_max_mps2:
-            axles = (
-                (m.fy_front_n, m.fy_rear_n),
-                (m.alpha_front_rad, m.alpha_rear_rad),
-                stiffness_n_rad,
-                self.nominal_stiffness,
-                self.wheel_loads(ax, ay),
-            )
-            for f, a, c, c_nominal, (fz_l, fz_r), fx in zip(*axles, self.longitudinal_forces(ax), strict=True):
-                if not (math.isfinite(f) and math.isfinite(a)) or min(fz_l, fz_r) <= 0 or abs(a) < s.slip_min_rad:
-                    continue
-                fz = fz_l + fz_r
-                ux = min(abs(fx) / fz, 0.99 * self.assumed)  # the longitudinal share of mu
+        usable = math.isfinite(ax) and math.isfinite(ay) and abs(ax) < s.longitudinal_accel_max_mps2
+        axles = (
+            (m.fy_front_n, m.fy_rear_n),
+            (m.alpha_front_rad, m.alpha_rear_rad),
+            stiffness_n_rad,
+            self.nominal_stiffness,
+            self.wheel_loads(ax, ay) if usable else ((0.0, 0.0), (0.0, 0.0)),
+            self.longitudinal_forces(ax) if usable else (0.0, 0.0),
+            self.curves or (None, None),
+        )
+        for f, a, c, c_nominal, (fz_l, fz_r), fx, curve in zip(*axles, strict=True):
+            if not (usable and math.isfinite(f) and math.isfinite(a)) or min(fz_l, fz_r) <= 0:
+                if curve is not None:
+                    curve.add()
+                continue
+            fz = fz_l + fz_r
+            ux = min(abs(fx) / fz, 0.99 * self.assumed)  # the longitudinal share of mu
+            if curve is not None:
+                mu_obs = self._curve_observation(curve, abs(f), abs(a), fz_l, fz_r, ux, c_nominal)
+            elif abs(a) >= s.slip_min_rad:
+                mu_obs = self._point_observation(f, abs(a) * c / c_nominal, fz_l, fz_r, ux)
+            else:
+                continue
+            if abs(a) >= s.slip_min_rad:
                 floor = max(floor, math.hypot(f, fx) / fz)
-                mu_y_hi = math.sqrt(self.assumed**2 - ux**2)  # lateral peak on the assumed road
-                a_eq = abs(a) * c / c_nominal  # the nominal tyre's slip that gives the same linear force
-                mu_y = axle_friction_observation(f, a_eq, fz_l, fz_r, mu_y_hi, s.sensitivity_min, self.kernel)
-                if mu_y < 0.0:
-                    continue
-                mu_obs = math.hypot(mu_y, ux)
-                self.mu += s.gain * (mu_obs - self.mu)
-                self.observations += 1
-                seen = True
+            if mu_obs < 0.0:
+                continue
+            self.mu += s.gain * (mu_obs - self.mu)
+            self.observations += 1
+            seen = True
         if not seen:
             self.mu += (self.assumed - self.mu) * min(dt_s / s.recovery_time_s, 1.0)
         self.mu = min(max(self.mu, floor), self.assumed)
@@ -216,3 +318,30 @@ class FrictionEstimator:
             self.lowest += (self.assumed - self.lowest) * min(dt_s / self.memory_s, 1.0)
             self.lowest = min(self.lowest, self.mu)
         return self.mu
+
+    def _point_observation(self, force: float, a_eq: float, fz_l: float, fz_r: float, ux: float) -> float:
+        """The road's mu from one sample at the nominal tyre's slip ``a_eq`` that gives the RLS's
+        linear force, or -1 in the linear range."""
+        mu_y_hi = math.sqrt(self.assumed**2 - ux**2)  # lateral peak on the assumed road
+        mu_y = axle_friction_observation(force, a_eq, fz_l, fz_r, mu_y_hi, self.settings.sensitivity_min, self.kernel)
+        return -1.0 if mu_y < 0.0 else math.hypot(mu_y, ux)
+
+    def _curve_observation(
+        self, curve: SlipCurve, force: float, alpha: float, fz_l: float, fz_r: float, ux: float, c_nominal: float
+    ) -> float:
+        """Adds the sample to the axle's window; the window's fitted mu while this sample's tyre
+        works (``slip_min_rad``) and the fit is sure of it (``curve_sd_max``), else -1."""
+        s = self.settings
+        if alpha < s.curve_slip_min_rad or ux > s.curve_longitudinal_share_max:
+            curve.add()
+            return -1.0
+        force_noise, slip_noise = self.sensor_noise
+        noise = math.sqrt(s.curve_model_error_n**2 + force_noise**2 + (2.0 * c_nominal * slip_noise) ** 2)
+        curve.add(alpha, force, fz_l, fz_r, ux, noise)
+        if alpha < s.slip_min_rad:
+            return -1.0
+        k, mu, sd = fit_slip_curve(curve.samples, curve.k, self.mu, s.mu_min, self.assumed, self.kernel)
+        if not sd <= s.curve_sd_max:
+            return -1.0
+        curve.k = k
+        return mu

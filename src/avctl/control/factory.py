@@ -226,7 +226,7 @@ def coordinated(
     observer = Observer(
         PoseFilter.from_sensors(ts, cfg.plant),
         StiffnessRLS(*nominal_cornering_stiffness(car), cfg.rls),
-        FrictionEstimator(cfg.nominal.mu, car, cfg.friction, planning_memory_s(cfg, lateral)),
+        friction_estimator(cfg, lateral),
         ts,
     )
     return CoordinatedController(scenario.path, observer, speed, lateral, configured_limits(cfg), name)
@@ -242,6 +242,24 @@ def planning_memory_s(cfg: RunConfig, lateral: object) -> float:
     if cfg.friction.planning_memory_s is not None:
         return cfg.friction.planning_memory_s
     return JOINT_PLANNING_MEMORY_S if getattr(lateral, "drives", False) else 0.0
+
+
+def friction_observation(cfg: RunConfig, lateral: object) -> str:
+    """:attr:`~avctl.settings.control.FrictionSettings.observation` resolved: unset, the slip
+    curve for the joint MPC and each sample on its own for the other laws (the pair does not move)."""
+    if cfg.friction.observation is not None:
+        return cfg.friction.observation
+    return "curve" if getattr(lateral, "drives", False) else "point"
+
+
+def friction_estimator(cfg: RunConfig, lateral: object) -> FrictionEstimator:
+    """The road-friction estimate of a run, its settings resolved for the law it serves; the
+    slip curve weighs its evidence by the sensors' noise when the plant adds it."""
+    ts, plant = cfg.sim.sample_time_s, cfg.plant
+    curve_steps = round(cfg.friction.curve_window_s / ts) if friction_observation(cfg, lateral) == "curve" else 0
+    noise = (plant.noise_force_n, plant.noise_slip_rad) if plant.noise else (0.0, 0.0)
+    memory = planning_memory_s(cfg, lateral)
+    return FrictionEstimator(cfg.nominal.mu, cfg.nominal.vehicle, cfg.friction, memory, max(curve_steps, 0), noise)
 
 
 def default_planner(scenario: Scenario) -> str:

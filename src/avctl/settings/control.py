@@ -187,12 +187,14 @@ class JointSettings:
     """Weight on the jerk of the acceleration command, ``(du_a / T_s)^2`` [s^6/m^2]."""
     jerk_max_mps3: float = 10.0
     """Bound on the acceleration command's rate [m/s^3] (the pedal logic limits the jerk felt)."""
-    friction_margin: float = 0.9
-    """The friction ellipse's radius is this share of ``mu_hat g``."""
-    friction_facet_spacing_deg: float = 45.0
+    friction_margin: float = 0.95
+    """The friction ellipse's radius is this share of ``mu_hat g``. Measured on the dry general
+    run: at 0.9 the facets bind in the sharp bend's transient and the lateral MSE is 1.13x the
+    E-MPC's, at 0.95 1.10x; at mu 0.6 untold the largest error is 0.029 m at either."""
+    friction_facet_spacing_deg: float = 30.0
     """The angle between the facets of the friction ellipse, tangents to its circle all around,
     one at each stage's reference point [deg]: the polygon is at most ``1 / cos(half of it)``
-    outside the circle (8 % at 45 deg, inside the margin)."""
+    outside the circle (3.5 % at 30 deg: with the margin, within ``0.98 mu_hat g``)."""
     speed_tolerance_mps: float = 0.2
     """The speed's bound is the planner's plus this [m/s] (what noise may add)."""
     disturbance_time_constant_s: float = 0.4
@@ -399,7 +401,35 @@ class FrictionSettings:
     Measured on the general run at mu 0.6 untold (after the first bend, which comes before any
     evidence): the pair's largest error 0.15 m with it against 1.1 m, the joint MPC's 0.026 m."""
 
+    observation: Literal["point", "curve"] | None = None
+    """How the tyres' evidence becomes an observation of mu (ours). ``"point"``: each sample on
+    its own, at the nominal tyre's slip that gives the RLS's linear force, once past the linear
+    range (``sensitivity_min``). ``"curve"``: the last ``curve_window_s`` of an axle's samples
+    fitted for both the stiffness scale and mu (:func:`~avctl.control.estimation.fit_slip_curve`):
+    a softer tyre scales the whole curve, a slippery road bends it earlier, so a bend well inside
+    the grip already tells the road, where the RLS would take the bend for a softer tyre. Unset:
+    ``"curve"`` under ``joint-mpc``, ``"point"`` under the other controllers, so that the paper's
+    pair does not move. Measured on the general run at mu 0.6 untold: the curve reads 0.59 in the
+    first mild bend (40 % of the grip, t = 13.5 s) where the point reads nothing until the tyres
+    slide in the first sharp one (t = 19 s)."""
+    curve_window_s: float = 3.0
+    """The curve's window [s]: a bend's entry, from the linear range into the one that tells."""
+    curve_slip_min_rad: float = 0.002
+    """Smaller slips are left out of the curve [rad] (the straight's noise)."""
+    curve_model_error_n: float = 15.0
+    """The nominal tyre and quasi-static loads' own error, as a noise on each axle force [N];
+    measured: the fit's rms residual on the dry general run is 1-17 N. The sensors' noise
+    (``plant.noise_force_n``, ``noise_slip_rad``, when ``plant.noise``) adds to it."""
+    curve_sd_max: float = 0.05
+    """A fit counts only where its standard deviation of mu is at most this [-]."""
+    curve_longitudinal_share_max: float = 0.05
+    """An axle's samples while its longitudinal force takes more than this share of its load are
+    left out of the curve [-]: combined slip bends the lateral curve more than the ellipse's
+    ``mu_y`` models (measured: the driving front axle reads 0.7 on a dry road)."""
+
     def __post_init__(self) -> None:
+        check_positive(self, "curve_window_s", "curve_model_error_n", "curve_sd_max")
+        check_nonnegative(self, "curve_slip_min_rad", "curve_longitudinal_share_max")
         check_range(self, "sensitivity_min", 0.0, 1.0)
         check_range(self, "plan_margin", 0.0, 0.9)
         check_positive(self, "slip_min_rad", "gain", "recovery_time_s", "mu_min", "longitudinal_accel_max_mps2")
