@@ -8,6 +8,7 @@ import math
 import numpy as np
 import pytest
 
+import avctl
 from avctl.control.estimation import RLSSettings, StiffnessRLS
 
 
@@ -269,6 +270,15 @@ def test_the_slip_curve_waits_for_stronger_evidence_under_sensor_noise():
     assert est.observations > 0 and est.mu == pytest.approx(0.6, abs=0.05)
 
 
+@pytest.mark.parametrize(("mu_road", "expected"), [(1.0, 1.0), (0.6, 0.6)])
+def test_the_slip_curve_reads_a_tight_slow_turn_by_each_wheels_slip(mu_road, expected):
+    # The S-bend's 10 m radii at 6 m/s: the inner front wheel's slip is near zero, the outer's
+    # twice the mean; taken at the mean slip, the dry road's forces read as mu 0.72.
+    result = avctl.simulate("s-bend", controller="joint-mpc", overrides=[f"scenario.mu={mu_road}"])
+    assert result.status == "ok"
+    assert result.trace["mu_hat"].min() == pytest.approx(expected, abs=0.03)
+
+
 def test_fit_slip_curve_recovers_the_stiffness_scale_and_the_road():
     from avctl.control.estimation import FrictionSettings, axle_lateral_force, fit_slip_curve
     from avctl.vehicle.dynamics import kernel_params
@@ -277,11 +287,13 @@ def test_fit_slip_curve_recovers_the_stiffness_scale_and_the_road():
     params = kernel_params(load_vehicle())
     alpha = np.linspace(0.004, 0.03, 20)
     force = np.array([axle_lateral_force(0.9 * a, 3500.0, 4500.0, 0.7, params) for a in alpha])
-    samples = np.vstack([alpha, force, np.full(20, 3500.0), np.full(20, 4500.0), np.zeros(20), np.full(20, 15.0)])
+    samples = np.vstack(
+        [alpha, np.zeros(20), force, np.full(20, 3500.0), np.full(20, 4500.0), np.zeros(20), np.full(20, 15.0)]
+    )
     k, mu, sd = fit_slip_curve(samples, 1.0, 1.0, 0.1, 1.0, params)
     assert k == pytest.approx(0.9, rel=1e-3) and mu == pytest.approx(0.7, rel=1e-3)
     assert sd < FrictionSettings().curve_sd_max  # sure enough to count
-    samples[5, 10:] = 0.0  # empty slots count for nothing
+    samples[6, 10:] = 0.0  # empty slots count for nothing
     assert fit_slip_curve(samples, 1.0, 1.0, 0.1, 1.0, params)[1] == pytest.approx(0.7, rel=1e-3)
 
 
@@ -297,7 +309,7 @@ def test_the_slip_curve_is_on_for_the_joint_mpc_and_off_for_the_pair_unless_set(
     cfg = load_config()
     assert (friction_observation(cfg, Pair()), friction_observation(cfg, joint)) == ("point", "curve")
     assert friction_estimator(cfg, Pair()).curves is None
-    assert friction_estimator(cfg, joint).curves[0].samples.shape == (6, 30)
+    assert friction_estimator(cfg, joint).curves[0].samples.shape == (7, 30)
     cfg = load_config(overrides=["friction.observation='curve'", "plant.noise=true"])
     est = friction_estimator(cfg, Pair())
     assert est.curves is not None and est.sensor_noise == (cfg.plant.noise_force_n, cfg.plant.noise_slip_rad)

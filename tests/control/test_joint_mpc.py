@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -76,10 +77,13 @@ def test_the_models_prediction_follows_the_plant(scenario, overrides, speed_tol,
     assert np.ptp(v) > 5.0 if scenario == "straight" else True
 
 
+HALF_FACET = math.radians(JointSettings().friction_facet_spacing_deg / 2)
+
+
 def test_the_friction_polygon_holds_in_a_braking_turn():
     """A bend at a speed well above the planner's, on mu_hat 0.6: the QP brakes and steers with
-    its predicted accelerations within the ellipse's facets (a polygon at most 1/cos(22.5 deg)
-    outside the circle)."""
+    its predicted accelerations within the ellipse's facets (a polygon at most 1/cos(half the
+    facets' spacing) outside the circle)."""
     mpc = joint()
     v, kappa = 16.0, np.full(9, 0.02)  # 5.1 m/s^2 of lateral acceleration at 16 m/s
     x = np.array([0.0, 0.0, v * 0.02, 0.0, 0.0])
@@ -88,11 +92,36 @@ def test_the_friction_polygon_holds_in_a_braking_turn():
     assert out.status.ok and not out.fallback
     grip = JointSettings().friction_margin * 0.6 * GRAVITY_MPS2
     total = np.hypot(out.predicted[:, 3], out.predicted[:, 4])
-    assert np.all(total <= grip / math.cos(math.radians(22.5)) + 1e-6)
+    assert np.all(total <= grip / math.cos(HALF_FACET) + 1e-6)
     assert out.accel_mps2 < -1.0  # it still brakes, within what the bend leaves
     # Without the polygon (a road of mu 5 would allow all of it) it brakes harder.
     free = joint().step(x, (0.08, -1.0), v, 8e4, 8e4, kappa, v_ref, 15.5, None, -1.0, None, 5.0)
     assert np.max(np.hypot(free.predicted[:, 3], free.predicted[:, 4])) > np.max(total) + 0.2
+
+
+def test_a_front_driven_car_leaves_its_front_tyres_the_side_force_when_it_accelerates_in_a_turn():
+    """Out of a bend on mu_hat 0.5 with the plan 4 m/s faster: the front tyres carry all the
+    traction on 4/7 of the weight (``axle_grip_share``: 1.75 driving), so the predicted
+    accelerations stay within the ellipse ``(1.75 a_x)^2 + a_y^2 <= grip^2``, not the circle."""
+    from avctl.control.joint_mpc import axle_grip_share
+    from avctl.vehicle import load_vehicle
+
+    share = axle_grip_share(load_vehicle())
+    assert share == pytest.approx((1.75, 1.05))  # front drive; 60 % of the braking on the front
+    v, kappa = 12.0, np.full(9, 0.025)  # 3.6 m/s^2 of lateral acceleration
+    x = np.array([0.0, 0.0, v * 0.025, 0.0, 0.0])
+    v_ref = np.linspace(12.5, 16.0, 9)
+    grip = JointSettings().friction_margin * 0.5 * GRAVITY_MPS2
+    steps = {}
+    for name, scale in (("axles", share), ("circle", (1.0, 1.0))):
+        limits = dataclasses.replace(LIMITS, grip_share=scale)
+        mpc = JointMPC(CAR, SETTINGS, JointSettings(), limits)
+        steps[name] = mpc.step(x, (0.06, 0.3), v, 8e4, 8e4, kappa, v_ref, 12.2, None, 0.3, None, 0.5)
+        assert steps[name].status.ok and not steps[name].fallback
+    ax, ay = steps["axles"].predicted[:, 3], steps["axles"].predicted[:, 4]
+    assert np.all(np.hypot(share[0] * np.maximum(ax, 0.0), ay) <= grip / math.cos(HALF_FACET) + 1e-6)
+    assert np.max(steps["circle"].predicted[:, 3]) > np.max(ax) + 0.3  # the circle would let it drive harder
+    assert np.max(ax) > 0.3  # and it still drives
 
 
 def test_the_slack_is_zero_when_the_hard_problem_is_feasible_and_the_speed_stays_below_the_plan():

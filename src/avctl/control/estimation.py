@@ -112,11 +112,13 @@ def axle_friction_observation(force, alpha, fz_left, fz_right, mu_hi, sensitivit
 
 
 @njit(cache=True)
-def _curve_force(k, mu, alpha, fz_left, fz_right, ux, params):  # type: ignore[no-untyped-def]
-    """The nominal tyre's axle force [N] at ``k`` times the slip ``alpha``, on a road of ``mu``
-    with the longitudinal share ``ux`` of it taken (the ellipse's ``mu_y``)."""
+def _curve_force(k, mu, alpha, spread, fz_left, fz_right, ux, params):  # type: ignore[no-untyped-def]
+    """The nominal tyres' axle force [N] at ``k`` times their slips, the axle's mean ``alpha`` plus
+    and minus the ``spread`` (left, right), on a road of ``mu`` with the longitudinal share ``ux``
+    of it taken (the ellipse's ``mu_y``)."""
     mu_y = math.sqrt(max(mu * mu - ux * ux, 1e-4))
-    return axle_lateral_force(k * alpha, fz_left, fz_right, mu_y, params)
+    left = combined_forces(0.0, k * (alpha + spread), fz_left, mu_y, params)[1]
+    return left + combined_forces(0.0, k * (alpha - spread), fz_right, mu_y, params)[1]
 
 
 @njit(cache=True)
@@ -127,12 +129,12 @@ def _curve_normal_equations(k, mu, samples, params):  # type: ignore[no-untyped-
     a11 = a12 = a22 = g1 = g2 = chi2 = 0.0
     n = 0
     for i in range(samples.shape[1]):
-        alpha, force, fz_left, fz_right, ux, sigma = samples[:, i]
+        alpha, spread, force, fz_left, fz_right, ux, sigma = samples[:, i]
         if sigma <= 0.0:
             continue
-        f = _curve_force(k, mu, alpha, fz_left, fz_right, ux, params)
-        dk = (_curve_force(k * 1.001, mu, alpha, fz_left, fz_right, ux, params) - f) / (0.001 * k)
-        dm = (_curve_force(k, mu * 1.001, alpha, fz_left, fz_right, ux, params) - f) / (0.001 * mu)
+        f = _curve_force(k, mu, alpha, spread, fz_left, fz_right, ux, params)
+        dk = (_curve_force(k * 1.001, mu, alpha, spread, fz_left, fz_right, ux, params) - f) / (0.001 * k)
+        dm = (_curve_force(k, mu * 1.001, alpha, spread, fz_left, fz_right, ux, params) - f) / (0.001 * mu)
         w = 1.0 / (sigma * sigma)
         r = force - f
         a11 += w * dk * dk
@@ -147,8 +149,9 @@ def _curve_normal_equations(k, mu, samples, params):  # type: ignore[no-untyped-
 
 @njit(cache=True)
 def fit_slip_curve(samples, k0, mu0, mu_lo, mu_hi, params):  # type: ignore[no-untyped-def]
-    """Weighted least squares of an axle's samples (columns of |slip| [rad], |force| [N], the
-    two wheel loads [N], the longitudinal share of mu and the noise [N]) on the nominal tyre with
+    """Weighted least squares of an axle's samples (columns of its mean slip and the half
+    difference of its wheels' [rad], its force [N], the two wheel loads [N], the longitudinal
+    share of mu and the noise [N]; see :class:`SlipCurve`) on the nominal tyre with
     its slip scaled by ``k`` and the road's ``mu``. A softer tyre scales the whole curve and a
     slippery road bends it earlier, so the two are told apart by the curve's shape. Gauss-Newton
     from (k0, mu0), k in [0.5, 1.5], mu in [mu_lo, mu_hi]. Returns (k, mu, standard deviation of
@@ -173,12 +176,16 @@ def fit_slip_curve(samples, k0, mu0, mu_lo, mu_hi, params):  # type: ignore[no-u
     return k, mu, math.sqrt(a11 / det * max(chi2 / (n - 2), 1.0))
 
 
+MIN_CURVE_SPEED_MPS = 3.0
+"""Below this the slip curve takes no samples: the slips are the kinematics' more than the tyres'."""
+
+
 class SlipCurve:
     """An axle's force-slip samples of the last ``size`` steps (``FrictionSettings.observation =
     "curve"``), and the stiffness scale of its last fit (the next fit starts there)."""
 
     def __init__(self, size: int) -> None:
-        self.samples = np.zeros((6, size))  # |alpha|, |F|, F_z left, F_z right, u_x, noise (0: none)
+        self.samples = np.zeros((7, size))  # alpha, spread, F, F_z left, F_z right, u_x, noise (0: none)
         self.head = 0
         self.k = 1.0
 
@@ -290,8 +297,9 @@ class FrictionEstimator:
             self.wheel_loads(ax, ay) if usable else ((0.0, 0.0), (0.0, 0.0)),
             self.longitudinal_forces(ax) if usable else (0.0, 0.0),
             self.curves or (None, None),
+            self.slip_spreads(m) if self.curves and usable else (math.nan, math.nan),
         )
-        for f, a, c, c_nominal, (fz_l, fz_r), fx, curve in zip(*axles, strict=True):
+        for f, a, c, c_nominal, (fz_l, fz_r), fx, curve, spread in zip(*axles, strict=True):
             if not (usable and math.isfinite(f) and math.isfinite(a)) or min(fz_l, fz_r) <= 0:
                 if curve is not None:
                     curve.add()
@@ -299,7 +307,7 @@ class FrictionEstimator:
             fz = fz_l + fz_r
             ux = min(abs(fx) / fz, 0.99 * self.assumed)  # the longitudinal share of mu
             if curve is not None:
-                mu_obs = self._curve_observation(curve, abs(f), abs(a), fz_l, fz_r, ux, c_nominal)
+                mu_obs = self._curve_observation(curve, f, a, spread, fz_l, fz_r, ux, c_nominal)
             elif abs(a) >= s.slip_min_rad:
                 mu_obs = self._point_observation(f, abs(a) * c / c_nominal, fz_l, fz_r, ux)
             else:
@@ -326,19 +334,49 @@ class FrictionEstimator:
         mu_y = axle_friction_observation(force, a_eq, fz_l, fz_r, mu_y_hi, self.settings.sensitivity_min, self.kernel)
         return -1.0 if mu_y < 0.0 else math.hypot(mu_y, ux)
 
+    def slip_spreads(self, m: Measurement) -> tuple[float, float]:
+        """Half the difference of the left and the right wheel's slip angle on each axle [rad], from
+        the measured motion as the plant's kinematics give it: in a tight turn the inner wheel's
+        slip is well below the outer one's (at 5.6 m/s on a 10 m radius: 0 and 0.04 rad about a
+        mean of 0.02), and the two on a curved force law sum to less than twice the mean's force.
+        NaN (no sample) below :data:`MIN_CURVE_SPEED_MPS` or without the motion."""
+        car, vx, vy, r = self.car, m.vx_mps, m.vy_mps, m.r_rad_s
+        if not (math.isfinite(vy) and math.isfinite(r) and math.isfinite(m.delta_rad)) or not vx >= MIN_CURVE_SPEED_MPS:
+            return math.nan, math.nan
+        out = []
+        for x_w, half_track, delta in (
+            (car.cg_to_front_axle_m, 0.5 * car.track_front_m, m.delta_rad),
+            (-car.cg_to_rear_axle_m, 0.5 * car.track_rear_m, 0.0),
+        ):
+            slips = []
+            for y_w in (half_track, -half_track):
+                vxw, vyw = vx - r * y_w, vy + r * x_w
+                cd, sd = math.cos(delta), math.sin(delta)
+                slips.append(-math.atan((-vxw * sd + vyw * cd) / (vxw * cd + vyw * sd)))
+            out.append(0.5 * (slips[0] - slips[1]))
+        return out[0], out[1]
+
     def _curve_observation(
-        self, curve: SlipCurve, force: float, alpha: float, fz_l: float, fz_r: float, ux: float, c_nominal: float
+        self,
+        curve: SlipCurve,
+        force: float,
+        alpha: float,
+        spread: float,
+        fz_l: float,
+        fz_r: float,
+        ux: float,
+        c_nominal: float,
     ) -> float:
         """Adds the sample to the axle's window; the window's fitted mu while this sample's tyre
         works (``slip_min_rad``) and the fit is sure of it (``curve_sd_max``), else -1."""
         s = self.settings
-        if alpha < s.curve_slip_min_rad or ux > s.curve_longitudinal_share_max:
+        if not math.isfinite(spread) or abs(alpha) < s.curve_slip_min_rad or ux > s.curve_longitudinal_share_max:
             curve.add()
             return -1.0
         force_noise, slip_noise = self.sensor_noise
         noise = math.sqrt(s.curve_model_error_n**2 + force_noise**2 + (2.0 * c_nominal * slip_noise) ** 2)
-        curve.add(alpha, force, fz_l, fz_r, ux, noise)
-        if alpha < s.slip_min_rad:
+        curve.add(alpha, spread, force, fz_l, fz_r, ux, noise)
+        if abs(alpha) < s.slip_min_rad:
             return -1.0
         k, mu, sd = fit_slip_curve(curve.samples, curve.k, self.mu, s.mu_min, self.assumed, self.kernel)
         if not sd <= s.curve_sd_max:

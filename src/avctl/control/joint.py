@@ -14,7 +14,7 @@ import numpy as np
 
 from avctl.control.disturbance import DisturbanceObserver
 from avctl.control.interfaces import LateralContext, LongitudinalContext
-from avctl.control.joint_mpc import JointLimits, JointMPC, JointStep
+from avctl.control.joint_mpc import JointLimits, JointMPC, JointStep, axle_grip_share
 from avctl.control.lateral import bicycle_of, frenet_inputs, step_diagnostics
 from avctl.control.pid import lag_share
 from avctl.settings.control import JointSettings, MPCSettings, PIDSettings
@@ -40,7 +40,7 @@ class JointDriving:
     ) -> None:
         limits = JointLimits(
             pid.accel_max_mps2, pid.decel_max_mps2, joint.jerk_max_mps3,
-            (car.throttle_time_constant_s, car.brake_time_constant_s),
+            (car.throttle_time_constant_s, car.brake_time_constant_s), axle_grip_share(car),
         )  # fmt: skip
         self.mpc = JointMPC(bicycle_of(car), mpc, joint, limits)
         self.horizon = mpc.horizon

@@ -60,7 +60,7 @@ from avctl.control.mpc import (
 from avctl.control.qp import QPStatus, solve_qp
 from avctl.control.stability import kinematic_sideslip_rad
 from avctl.settings.control import JointSettings, MPCSettings
-from avctl.vehicle.params import GRAVITY_MPS2
+from avctl.vehicle.params import GRAVITY_MPS2, VehicleParams
 
 N_OUT = 6
 """The cost's outputs: the E-MPC's four ``[e_y, e_psi, r - r_ref, de_y/dt]``, speed, station."""
@@ -76,6 +76,26 @@ class JointLimits:
     accel_lag_s: tuple[float, float]
     """The powertrain's and the brakes' lag [s]: the model takes the first while driving, the
     second while braking (scheduled on the last command's sign)."""
+    grip_share: tuple[float, float] = (1.0, 1.0)
+    """What driving and braking at ``a_x`` take of the most loaded axle's grip, per the share a
+    turn takes at ``a_y`` of the same size (:func:`axle_grip_share`): on a front-driven car the
+    front tyres carry all the traction on 58 % of the weight, so the friction ellipse in the
+    car's accelerations is 1 / 0.58 narrower driving than the circle."""
+
+
+def axle_grip_share(car: VehicleParams) -> tuple[float, float]:
+    """:attr:`JointLimits.grip_share` of the car: per axle, its share of the traction (by the
+    driven axles) or of the braking (by the brake split) over its share of the weight, the
+    largest of the two axles. A turn's side forces split as the weight does (each axle's
+    ``F_y = m a_y l_other / L``), so at that ratio the two take the same share of an axle's grip.
+    The load transfer is left out: the margin covers it (2 m/s^2 moves 4 % of the weight)."""
+    front_weight = car.cg_to_rear_axle_m / car.wheelbase_m
+    drive_front = {"front": 1.0, "rear": 0.0, "all": 0.5}[car.driven_axle]
+
+    def share(front: float) -> float:
+        return max(front / front_weight, (1.0 - front) / (1.0 - front_weight))
+
+    return share(drive_front), share(car.brake_front_share)
 
 
 class JointStep(NamedTuple):
@@ -290,6 +310,7 @@ def assemble_joint_qp(  # type: ignore[no-untyped-def]
     state_lim,
     grip,
     facets,
+    ax_scale,
 ):
     """One step's joint QP ``(H, f, G, bu, bl)`` and the pieces of its prediction.
 
@@ -299,19 +320,30 @@ def assemble_joint_qp(  # type: ignore[no-untyped-def]
     bound is that plus ``speed_tolerance``, or what braking at the limit reaches from the car's
     speed where that is higher (no bound the car cannot meet); ``dist`` the lateral disturbance,
     ``d_accel`` the longitudinal one; ``grip`` the friction ellipse's radius [m/s^2];
-    ``facets`` the facets' angles from each stage's reference point [rad]."""
+    ``facets`` the facets' angles from each stage's reference point [rad]; ``ax_scale`` what
+    driving and braking take of the grip per m/s^2 of ``a_x`` (:attr:`JointLimits.grip_share`)."""
     a0, b, e, g_all, lon, n_l = joint_model(v0, cf, cr, car, ts, zoh, lag, tau)
     n, n_p, n_c = a0.shape[0], kappa.shape[0], r_w.shape[0] // 2
     r_ref = np.empty(n_p)  # the path's yaw rate at v0
     v_mid = np.empty(n_p)
     v_max = np.empty(n_p)
     a_ref = np.empty(n_p)
+    # The speed to track: the planner's, where the grip the bend leaves can reach it (driving at
+    # most sqrt(grip^2 - a_y^2) / s from the car's speed); beyond that its cost would trade the
+    # path for speed. The bound stays the planner's.
+    v_target = np.empty(n_p)
+    reach = v0 + speed_offset
+    for j in range(n_p):
+        ay = v0 * v0 * kappa[j]
+        reach += ts * math.sqrt(max(grip * grip - ay * ay, 0.0)) / ax_scale[0]
+        v_max[j] = v_end[j] + speed_tolerance
+        v_target[j] = min(v_end[j], reach)
+    v_end = v_target
     for j in range(n_p):
         r_ref[j] = v0 * kappa[j]
         before = v_now if j == 0 else v_end[j - 1]
         v_mid[j] = 0.5 * (before + v_end[j])
         a_ref[j] = (v_end[j] - before) / ts
-        v_max[j] = v_end[j] + speed_tolerance
     n_mv = 2 * n_c
     n_z = n_mv + 3
     xi0 = np.zeros(n)
@@ -386,7 +418,7 @@ def assemble_joint_qp(  # type: ignore[no-untyped-def]
         f[n_mv + k] = rho_lin
     g, bu, bl = joint_rows(
         x_free, theta, u_prev, kappa, v_end, v_max, a_ref, v0, n_l, n_c, slack_max, du_max, steer_bound,
-        accel_bounds, jerk_step, state_idx, state_lim, grip, facets,
+        accel_bounds, jerk_step, state_idx, state_lim, grip, facets, ax_scale,
     )  # fmt: skip
     # The prediction's pieces: [e_y, e_psi, v, a_x, a_y] per stage, free and per move.
     pred_free = np.empty((n_p, 5))
@@ -417,7 +449,7 @@ def assemble_joint_qp(  # type: ignore[no-untyped-def]
 @njit(cache=True)
 def joint_rows(  # type: ignore[no-untyped-def]
     x_free, theta, u_prev, kappa, v_end, v_max, a_ref, v0, n_l, n_c, slack_max, du_max, steer_bound,
-    accel_bounds, jerk_step, state_idx, state_lim, grip, facets,
+    accel_bounds, jerk_step, state_idx, state_lim, grip, facets, ax_scale,
 ):  # fmt: skip
     """The joint QP's rows (G, bu, bl): the simple bounds of z, the steering's and the
     acceleration's N_c input rows, the lateral state rows (two a bound, softened by ``eps_lat``),
@@ -474,7 +506,7 @@ def joint_rows(  # type: ignore[no-untyped-def]
     u, du_brake = u_prev[1], np.zeros(n_c)
     for k in range(n_c):
         ay = v0 * v0 * kappa[k]
-        brake = 0.5 * min(accel_bounds[1], math.sqrt(max(grip * grip - ay * ay, 0.0)))
+        brake = 0.5 * min(accel_bounds[1], math.sqrt(max(grip * grip - ay * ay, 0.0)) / ax_scale[1])
         nxt = max(u - 0.5 * jerk_step, -brake) if u > -brake else u
         du_brake[k], u = nxt - u, nxt
     for j in range(n_p):
@@ -493,12 +525,15 @@ def joint_rows(  # type: ignore[no-untyped-def]
         bu[n_z + r], bl[n_z + r] = (v_max[j] - v0 - x_free[j, dv]) / scale, -INF
     row += n_p
     for j in range(n_p):
-        # Facets tangent to the friction circle around the stage's reference point.
+        # Facets tangent to the friction circle around the stage's reference point, in the
+        # coordinates (s a_x, a_y) where s is what driving or braking takes of the grip: each
+        # facet takes its side's s, exact on its side and looser than the ellipse on the other.
         ay_ref = v0 * v0 * kappa[j]
-        centre = math.atan2(ay_ref, a_ref[j])
+        centre = math.atan2(ay_ref, a_ref[j] * ax_scale[0 if a_ref[j] >= 0.0 else 1])
         for q in range(n_f):
             th = centre + facets[q]
             cx, cy = math.cos(th) / grip, math.sin(th) / grip
+            cx *= ax_scale[0 if cx >= 0.0 else 1]
             r = row + n_f * j + q
             free = cx * x_free[j, acc] + cy * (v0 * x_free[j, LX.R] + v0 * kappa[j] * x_free[j, dv])
             for k in range(n_mv):
@@ -576,6 +611,7 @@ class JointMPC:
         self.n_c = n_c
         self.n_z = 2 * n_c + 3
         self._accel_bounds = np.array([limits.accel_max_mps2, limits.decel_max_mps2])
+        self._ax_scale = np.array(limits.grip_share)
         self._p_lon: dict[tuple[float, bool], np.ndarray] = {}
         self.reset()
 
@@ -682,6 +718,7 @@ class JointMPC:
             np.array([vy_max, lateral_max, r_max]),
             j.friction_margin * mu * GRAVITY_MPS2,
             self.facets,
+            self._ax_scale,
         )
         return {"H": h, "f": f, "A": g, "bu": bu, "bl": bl, "pred_free": pred_free, "pred_move": pred_move,
                 "next": next_state, "steer_bound": ub}  # fmt: skip

@@ -191,10 +191,11 @@ class JointSettings:
     """The friction ellipse's radius is this share of ``mu_hat g``. Measured on the dry general
     run: at 0.9 the facets bind in the sharp bend's transient and the lateral MSE is 1.13x the
     E-MPC's, at 0.95 1.10x; at mu 0.6 untold the largest error is 0.029 m at either."""
-    friction_facet_spacing_deg: float = 30.0
+    friction_facet_spacing_deg: float = 36.0
     """The angle between the facets of the friction ellipse, tangents to its circle all around,
     one at each stage's reference point [deg]: the polygon is at most ``1 / cos(half of it)``
-    outside the circle (3.5 % at 30 deg: with the margin, within ``0.98 mu_hat g``)."""
+    outside the circle (5 % at 36 deg: with the margin, within ``mu_hat g``). Each facet is a row
+    of the QP: the step is 1.8x the lateral MPC's at 45 deg, 1.9x at 36, 1.95x at 30."""
     speed_tolerance_mps: float = 0.2
     """The speed's bound is the planner's plus this [m/s] (what noise may add)."""
     disturbance_time_constant_s: float = 0.4
