@@ -124,8 +124,9 @@ def fig_xy(results: Sequence[RunResult]) -> Figure:
 
 
 def fig_stiffness(results: Sequence[RunResult]) -> Figure:
-    """RLS estimates (eq. 9-11) against the plant's cornering stiffness at its current loads."""
-    fig, ax = subplots(2, 1, figsize=(9, 6), sharex=True, margins_in=RUN_MARGINS_IN)
+    """RLS estimates (eq. 9-11) against the plant's cornering stiffness at its current loads, and
+    the friction each controller plans with against the road's."""
+    fig, ax = subplots(3, 1, figsize=(9, 8), sharex=True, margins_in=RUN_MARGINS_IN)
     tr = results[0].trace
     for i, (hat, true, name) in enumerate(
         (("cf_hat_n_rad", "cf_true_n_rad", "front"), ("cr_hat_n_rad", "cr_true_n_rad", "rear"))
@@ -135,8 +136,13 @@ def fig_stiffness(results: Sequence[RunResult]) -> Figure:
             ax[i].plot(r.trace.t_s, r.trace[hat] / 1e3, label=f"RLS, {r.controller}")
         ax[i].set_ylabel(f"{name} c [kN/rad per tyre]")
         ax[i].legend(fontsize=8)
-    ax[1].set_xlabel("time [s]")
-    fig.suptitle(f"{results[0].title}: cornering stiffness estimates")
+    ax[2].plot(tr.t_s, tr.mu, **REF_STYLE, label="road (the plant's truth)")
+    for r in results:
+        ax[2].plot(r.trace.t_s, r.trace.mu_hat, label=f"planned with, {r.controller}")
+    ax[2].set_ylabel("friction mu [-]")
+    ax[2].legend(fontsize=8)
+    ax[2].set_xlabel("time [s]")
+    fig.suptitle(f"{results[0].title}: cornering stiffness and friction estimates")
     return fig
 
 
