@@ -240,9 +240,9 @@ def _estimate_after(car, measurements, observation, sensor_noise=(0.0, 0.0)):
 
 
 def test_the_slip_curve_tells_a_slippery_road_from_a_bend_well_inside_its_grip():
-    # Up to 45 % of the grip of a 0.6 road: each sample alone is in the nominal tyre's linear range
+    # Up to half the grip of a 0.6 road: each sample alone is in the nominal tyre's linear range
     # on the assumed dry road (the point observation sees nothing), the curve's bend tells the road.
-    car, entry = _bend_entry(0.6, 0.45)
+    car, entry = _bend_entry(0.6, 0.5)
     point = _estimate_after(car, entry, "point")
     assert point.mu == 1.0 and point.observations == 0
     curve = _estimate_after(car, entry, "curve")
@@ -277,6 +277,35 @@ def test_the_slip_curve_reads_a_tight_slow_turn_by_each_wheels_slip(mu_road, exp
     result = avctl.simulate("s-bend", controller="joint-mpc", overrides=[f"scenario.mu={mu_road}"])
     assert result.status == "ok"
     assert result.trace["mu_hat"].min() == pytest.approx(expected, abs=0.03)
+
+
+@pytest.mark.parametrize(("evidence_min", "false_lows_at_least", "false_lows_at_most"), [(16.0, 0, 0), (1e-9, 10, 40)])
+def test_under_sensor_noise_the_slip_curve_does_not_take_a_dry_road_for_a_wet_one(
+    evidence_min, false_lows_at_least, false_lows_at_most
+):
+    # Three bends at 35 % of a dry road's grip under the plant's sensor noise (50 N, 0.5 mrad), 40
+    # seeds. Near the linear range a low mu and a stiffer tyre explain noisy samples almost alike,
+    # and the fit's covariance calls the low mu sure; the likelihood ratio against the planning
+    # threshold does not (without it, most seeds read the road as 0.6-0.8).
+    from avctl.control.estimation import FrictionEstimator, FrictionSettings
+    from avctl.vehicle.tire import nominal_cornering_stiffness
+
+    car, entry = _bend_entry(1.0, 0.35)
+    stiffness = nominal_cornering_stiffness(car)
+    false_lows = 0
+    for seed in range(40):
+        rng = np.random.default_rng(seed)
+        settings = FrictionSettings(observation="curve", curve_evidence_min=evidence_min)
+        est = FrictionEstimator(1.0, car, settings, curve_steps=30, sensor_noise=(50.0, 0.0005))
+        for m in entry * 3:
+            force, slip = rng.normal(0, 50.0, 2), rng.normal(0, 0.0005, 2)
+            noisy = dataclasses.replace(
+                m, fy_front_n=m.fy_front_n + force[0], fy_rear_n=m.fy_rear_n + force[1],
+                alpha_front_rad=m.alpha_front_rad + slip[0], alpha_rear_rad=m.alpha_rear_rad + slip[1],
+            )  # fmt: skip
+            est.update(noisy, stiffness, 0.1)
+        false_lows += est.mu_for_planning < 1.0
+    assert false_lows_at_least <= false_lows <= false_lows_at_most
 
 
 def test_fit_slip_curve_recovers_the_stiffness_scale_and_the_road():

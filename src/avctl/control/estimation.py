@@ -176,6 +176,29 @@ def fit_slip_curve(samples, k0, mu0, mu_lo, mu_hi, params):  # type: ignore[no-u
     return k, mu, math.sqrt(a11 / det * max(chi2 / (n - 2), 1.0))
 
 
+@njit(cache=True)
+def curve_evidence_below(samples, k0, mu_best, mu_test, params):  # type: ignore[no-untyped-def]
+    """How much worse the samples fit a road of ``mu_test`` than the best fit at ``mu_best``:
+    the rise of chi^2 with the stiffness scale fitted again at ``mu_test`` (Gauss-Newton on
+    ``k`` alone), over the best fit's reduced chi^2 where that exceeds 1. A likelihood ratio,
+    which holds where the fit's covariance does not: near the linear range a low mu and a
+    stiffer tyre explain noisy samples almost alike, and the covariance calls the low mu sure."""
+    k = k0
+    for _ in range(6):
+        a11, _a12, _a22, g1, _g2, _chi2, _n = _curve_normal_equations(k, mu_test, samples, params)
+        if not a11 > 0.0:
+            return 0.0
+        step = g1 / a11
+        k = min(max(k + min(max(step, -0.2), 0.2), 0.5), 1.5)
+        if abs(step) < 1e-4:
+            break
+    chi2_test = _curve_normal_equations(k, mu_test, samples, params)[5]
+    _a11, _a12, _a22, _g1, _g2, chi2_best, n = _curve_normal_equations(k0, mu_best, samples, params)
+    if n < 3:
+        return 0.0
+    return (chi2_test - chi2_best) / max(chi2_best / (n - 2), 1.0)
+
+
 MIN_CURVE_SPEED_MPS = 3.0
 """Below this the slip curve takes no samples: the slips are the kinematics' more than the tyres'."""
 
@@ -368,7 +391,8 @@ class FrictionEstimator:
         c_nominal: float,
     ) -> float:
         """Adds the sample to the axle's window; the window's fitted mu while this sample's tyre
-        works (``slip_min_rad``) and the fit is sure of it (``curve_sd_max``), else -1."""
+        works (``slip_min_rad``) and the fit is sure of it (``curve_sd_max``, ``curve_z_min``; below
+        the planning threshold, also ``curve_evidence_min``), else -1."""
         s = self.settings
         if not math.isfinite(spread) or abs(alpha) < s.curve_slip_min_rad or ux > s.curve_longitudinal_share_max:
             curve.add()
@@ -379,7 +403,13 @@ class FrictionEstimator:
         if abs(alpha) < s.slip_min_rad:
             return -1.0
         k, mu, sd = fit_slip_curve(curve.samples, curve.k, self.mu, s.mu_min, self.assumed, self.kernel)
-        if not sd <= s.curve_sd_max:
+        # Sure of the value, or at least that the road is well below the assumed one; and a road
+        # slipperier than planning takes notice of must be clearly so: a road at that threshold
+        # must fit clearly worse (the covariance alone is fooled by noise).
+        if not (sd <= s.curve_sd_max or self.assumed - mu >= s.curve_z_min * sd):
+            return -1.0
+        threshold = (1.0 - s.plan_margin) * self.assumed
+        if mu < threshold and curve_evidence_below(curve.samples, k, mu, threshold, self.kernel) < s.curve_evidence_min:
             return -1.0
         curve.k = k
         return mu

@@ -422,14 +422,27 @@ class FrictionSettings:
     measured: the fit's rms residual on the dry general run is 1-17 N. The sensors' noise
     (``plant.noise_force_n``, ``noise_slip_rad``, when ``plant.noise``) adds to it."""
     curve_sd_max: float = 0.05
-    """A fit counts only where its standard deviation of mu is at most this [-]."""
+    """A fit counts where its standard deviation of mu is at most this [-], ..."""
+    curve_z_min: float = 3.0
+    """... or where it puts mu at least this many standard deviations below the assumed one [-]:
+    a mild bend on a road of 0.7-0.8 says that it is not dry before it says how wet it is
+    (measured on the general run at 13.6 s: 0.68 +- 0.055 on mu 0.7, 0.78 +- 0.08 on mu 0.8)."""
+    curve_evidence_min: float = 16.0
+    """A fit below the planning threshold (``1 - plan_margin`` of the assumed mu) counts only
+    where the samples fit a road at the threshold worse by at least this chi^2 (a likelihood
+    ratio, :func:`~avctl.control.estimation.curve_evidence_below`; 16 is four standard deviations
+    of a Gaussian) [-]. Measured on the dry general run under the plant's sensor noise: without
+    it, fits of mu 0.34 +- 0.07 count (their ratio is 8-9), and the estimate falls to 0.4; the
+    first mild bend on mu 0.6 without noise shows 18-20."""
     curve_longitudinal_share_max: float = 0.05
     """An axle's samples while its longitudinal force takes more than this share of its load are
     left out of the curve [-]: combined slip bends the lateral curve more than the ellipse's
     ``mu_y`` models (measured: the driving front axle reads 0.7 on a dry road)."""
 
     def __post_init__(self) -> None:
-        check_positive(self, "curve_window_s", "curve_model_error_n", "curve_sd_max")
+        check_positive(
+            self, "curve_window_s", "curve_model_error_n", "curve_sd_max", "curve_z_min", "curve_evidence_min"
+        )
         check_nonnegative(self, "curve_slip_min_rad", "curve_longitudinal_share_max")
         check_range(self, "sensitivity_min", 0.0, 1.0)
         check_range(self, "plan_margin", 0.0, 0.9)
