@@ -399,8 +399,9 @@ class FrictionSettings:
     returns in ``recovery_time_s``: the bends ahead are planned on what the road has shown, not on
     a dry road the estimate drifts back to between them. 0 plans on the estimate as it is. Unset:
     300 s under ``joint-mpc``, 0 under the other controllers, so that the paper's pair does not move.
-    Measured on the general run at mu 0.6 untold (after the first bend, which comes before any
-    evidence): the pair's largest error 0.15 m with it against 1.1 m, the joint MPC's 0.026 m."""
+    Measured on the general run at mu 0.6 untold, with the ``"point"`` observation (after the first
+    bend, which comes before its evidence): the pair's largest error 0.014 m with it against
+    0.76 m without (``benchmarks/bench_joint.py``)."""
 
     observation: Literal["point", "curve"] | None = None
     """How the tyres' evidence becomes an observation of mu (ours). ``"point"``: each sample on
