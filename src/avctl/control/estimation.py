@@ -1,4 +1,4 @@
-"""Recursive least squares for the cornering stiffnesses (eq. 9-11).
+"""Recursive least squares for the cornering stiffnesses (eq. 9-11), and the road's friction.
 
 One scalar RLS per axle on ``|F_y| / 2 = c |alpha|`` (eq. 9 per tyre; the axle force is split over
 its two tyres, the convention of the LPV model). Because the two axles' regressors are decoupled
@@ -239,6 +239,13 @@ class FrictionEstimator:
     longitudinal transfer, and the lateral transfer by the roll-stiffness share. Near the limit it
     is exactly as good as the tyre model: it needs the tyres to slide a little to see the limit, so
     the first bend on a slippery road is taken at the assumed friction.
+
+    That is the ``"point"`` observation, one sample at a time. The ``"curve"`` one
+    (``FrictionSettings.observation``) fits each axle's last few seconds of samples for both the
+    stiffness scale and mu (:func:`fit_slip_curve`, :class:`SlipCurve`), so that a bend well
+    inside the grip tells a slippery road (a curve that bends early) from a softer tyre (a curve
+    scaled); it trusts the data sheet's curve shape and the car's mass a little further from the
+    limit, and says so where it misreads (``docs/controllers.md``).
     """
 
     def __init__(
