@@ -217,3 +217,29 @@ def test_a_saturated_integral_unwinds_once_the_error_pulls_back(sign):
     state[0] = sign * 50.0
     pid_update(state, sign * 0.5, 0.0, 1.0, 1.0, 0.0, 0.1, 0.0, 0.1, -1.0, 1.0)
     assert state[0] == sign * 50.0
+
+
+def test_the_joint_pedals_release_at_once_the_pressure_a_slippery_road_does_not_take():
+    """Braking at full pressure (a dry road's 10 m/s^2) on a road whose ABS holds the car at
+    4 m/s^2, the command turns to driving: with the measured deceleration given, the pressure
+    above 4.5 m/s^2's goes at once, and the rest at the jerk limit; without it (the PID's own law)
+    the release starts from the full pressure. Where the car shows what the pressure asks, the
+    measurement changes nothing."""
+    from avctl.control.pid import BRAKE, BRAKE_EST, MODE, PID_STATE_SIZE, production_step
+
+    car = kernel_params(load_vehicle())
+    law = PIDSettings().law().copy()
+    law[1] = 1.0
+    per_mpa = car.brake_nm_per_mpa_car / car.wheel_radius  # N per MPa
+    full = 10.0 * car.mass_kg / per_mpa  # the pressure of 10 m/s^2
+
+    def brake_after(a_meas: float, pressure: float = full) -> float:
+        state = np.zeros(PID_STATE_SIZE)
+        state[MODE], state[BRAKE_EST] = BRAKE, pressure
+        return production_step(state, 0.0, 10.0, 1.0, 10.0, 0.0, 0.0, 0.0, 0.0, law, 0.1, car, a_meas)[1]
+
+    told, untold = brake_after(-4.0), brake_after(math.nan)
+    assert told * per_mpa / car.mass_kg < 4.5  # the pressure for 4.5 m/s^2, then the jerk-limited release
+    assert untold > 2.0 * told
+    moderate = 3.0 * car.mass_kg / per_mpa  # 3 m/s^2 asked, 3 shown: no tyre at its limit
+    assert brake_after(-3.0, moderate) == brake_after(math.nan, moderate)

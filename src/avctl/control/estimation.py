@@ -336,11 +336,12 @@ class FrictionEstimator:
                 continue
             fz = fz_l + fz_r
             ux = min(abs(fx) / fz, 0.99 * self.assumed)  # the longitudinal share of mu
-            if curve is not None:
-                mu_obs = self._curve_observation(curve, f, a, spread, fz_l, fz_r, ux, c_nominal)
-            elif abs(a) >= s.slip_min_rad:
+            # The curve where it is sure; at the limit, where it may not be (sliding tyres, a
+            # window too short to fit), the sample on its own as ever.
+            mu_obs = -1.0 if curve is None else self._curve_observation(curve, f, a, spread, fz_l, fz_r, ux, c_nominal)
+            if mu_obs < 0.0 and abs(a) >= s.slip_min_rad:
                 mu_obs = self._point_observation(f, abs(a) * c / c_nominal, fz_l, fz_r, ux)
-            else:
+            elif mu_obs < 0.0:
                 continue
             if abs(a) >= s.slip_min_rad:
                 floor = max(floor, math.hypot(f, fx) / fz)

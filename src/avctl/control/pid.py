@@ -63,6 +63,14 @@ STANDING_MPS = 0.05
 """A reference below this speed asks the car to stand [m/s]."""
 STOPPED_MPS = 0.3
 """Below this speed, with a standing reference, the brake holds the car [m/s]."""
+ABS_GAP_MPS2 = 2.0
+"""With the measured acceleration given: where the brake's pressure asks this much more
+deceleration than the car shows [m/s^2], the tyres are at their limit (ABS), ..."""
+ROAD_DECEL_MARGIN_MPS2 = 0.5
+"""... and pressure beyond that of the deceleration shown plus this [m/s^2] moves no force either
+and is released at once: else, from the pressure of a dry road's 10 m/s^2, the release at the
+jerk limit brakes a car on mu 0.5 at its limit for two more seconds (measured: the S-bend at mu
+0.5, entered 3.4 m/s fast, brakes to a standstill and the joint MPC loses the car pulling away)."""
 
 
 @njit(cache=True)
@@ -123,11 +131,13 @@ def _jerk_limited(cmd, est, tau, force_per_unit, mass, j_up, j_down):  # type: i
 
 
 @njit(cache=True)
-def production_step(state, error, v_ref, a_ref, v, grade, kp_, ki_, kd_, law, ts, car):  # type: ignore[no-untyped-def]
+def production_step(state, error, v_ref, a_ref, v, grade, kp_, ki_, kd_, law, ts, car, a_meas=math.nan):  # type: ignore[no-untyped-def]
     """One step of the production law; updates ``state`` and returns (throttle, brake MPa,
     acceleration demand m/s^2). ``law`` is :meth:`PIDSettings.law`, ``car`` the nominal car's
     :class:`~avctl.vehicle.dynamics.KernelParams`. The state carries the estimated throttle and
-    brake actuator states (the nominal car's lags, driven by the commands sent)."""
+    brake actuator states (the nominal car's lags, driven by the commands sent). ``a_meas``, the
+    measured acceleration [m/s^2] (NaN: not used, the PID's own law), bounds the deceleration the
+    brake's pressure is taken to give (:data:`ROAD_DECEL_MARGIN_MPS2`)."""
     tau_d, k_ff, a_max, d_max, j_up, j_down, emergency, band, hold, brake_max = law
     throttle, brake, u = 0.0, 0.0, 0.0
     r = car.wheel_radius
@@ -167,7 +177,12 @@ def production_step(state, error, v_ref, a_ref, v, grade, kp_, ki_, kd_, law, ts
             # Pressure beyond the largest deceleration's (a full stop, ABS at the tyres' peak)
             # moves no force along, so releasing it is no jerk: the limit counts from there.
             # Above it, the command brings the estimate down to it in one step (dead beat).
-            est, felt = state[BRAKE_EST], -wheel_force_demand(-d_max, v, grade, car) / brake_per_mpa
+            est, d_felt = state[BRAKE_EST], d_max
+            if a_meas < 0.0 and est * brake_per_mpa / car.mass_kg > ABS_GAP_MPS2 - a_meas:
+                # The pressure asks far more than the car shows: a road slipperier than the largest
+                # deceleration's, where ABS holds the tyres at less.
+                d_felt = min(d_max, ROAD_DECEL_MARGIN_MPS2 - a_meas)
+            felt = -wheel_force_demand(-d_felt, v, grade, car) / brake_per_mpa
             brake = _jerk_limited(brake, min(est, felt), car.brake_tau, brake_per_mpa, car.mass_kg, j_down, j_up)
             brake = max(brake, 0.0)
             if est > felt:
@@ -265,6 +280,6 @@ class AccelPedals:
         v = ctx.meas.vx_mps
         throttle, brake, _ = production_step(
             self.state, ctx.v_ref_mps - v, ctx.v_ref_mps, ctx.a_ref_mps2, v, ctx.grade_rad, 0.0, 0.0, 0.0,
-            self._law, self.ts, self._car,
+            self._law, self.ts, self._car, ctx.meas.ax_mps2,
         )  # fmt: skip
         return throttle, brake
