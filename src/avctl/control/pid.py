@@ -131,13 +131,14 @@ def _jerk_limited(cmd, est, tau, force_per_unit, mass, j_up, j_down):  # type: i
 
 
 @njit(cache=True)
-def production_step(state, error, v_ref, a_ref, v, grade, kp_, ki_, kd_, law, ts, car, a_meas=math.nan):  # type: ignore[no-untyped-def]
+def production_step(state, error, v_ref, a_ref, v, grade, kp_, ki_, kd_, law, ts, car, a_meas):  # type: ignore[no-untyped-def]
     """One step of the production law; updates ``state`` and returns (throttle, brake MPa,
     acceleration demand m/s^2). ``law`` is :meth:`PIDSettings.law`, ``car`` the nominal car's
     :class:`~avctl.vehicle.dynamics.KernelParams`. The state carries the estimated throttle and
     brake actuator states (the nominal car's lags, driven by the commands sent). ``a_meas``, the
     measured acceleration [m/s^2] (NaN: not used, the PID's own law), bounds the deceleration the
-    brake's pressure is taken to give (:data:`ROAD_DECEL_MARGIN_MPS2`)."""
+    brake's pressure is taken to give (:data:`ROAD_DECEL_MARGIN_MPS2`). No default: numba's cache
+    would not find a kernel whose omitted default is NaN (NaN is not equal to itself)."""
     tau_d, k_ff, a_max, d_max, j_up, j_down, emergency, band, hold, brake_max = law
     throttle, brake, u = 0.0, 0.0, 0.0
     r = car.wheel_radius
@@ -239,7 +240,19 @@ class SpeedPID:
         s = self.settings
         if s.mode == "production":
             throttle, brake, u = production_step(
-                self.state, v_ref - v, v_ref, a_ref, v, grade_rad, s.kp, s.ki, s.kd, self._law, self.ts, self._car
+                self.state,
+                v_ref - v,
+                v_ref,
+                a_ref,
+                v,
+                grade_rad,
+                s.kp,
+                s.ki,
+                s.kd,
+                self._law,
+                self.ts,
+                self._car,
+                math.nan,
             )
             return u, throttle, brake
         u = pid_update(

@@ -186,7 +186,7 @@ def swarm_outcomes(gains, v_ref, a_ref, headwind, grade, mu, v0, params, ts, h, 
                 thr_cmd, brk_cmd = pedal_split(u, brake_max)
             else:
                 thr_cmd, brk_cmd, _ = production_step(
-                    state, e, v_ref[k], a_ref[k], v, grade[k], kp_, ki_, kd_, law, ts, params
+                    state, e, v_ref[k], a_ref[k], v, grade[k], kp_, ki_, kd_, law, ts, params, math.nan
                 )
             pedal = (
                 1.0 if thr_cmd > PEDAL_DEADBAND else (-1.0 if brk_cmd > PEDAL_DEADBAND * params.brake_max_mpa else 0.0)
