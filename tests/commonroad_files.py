@@ -230,6 +230,10 @@ def write_road(path, lanes=1, length=300.0, dt=0.1, obstacles=(), problems=(Prob
     return _write(path, sc, PlanningProblemSet(pps))
 
 
+CHECKER_CRASHED = ("ChildCrashed", "the checker died of a signal")
+""":func:`checker_verdicts`' answer for a judge that crashed."""
+
+
 def checker_verdicts(file, solution_xml, processes=2):
     """``valid_solution`` of commonroad-drivability-checker and avctl's (its feasibility test over
     ``processes`` cores), on a file's solution, each as what a user sees of it: (valid, per planning
@@ -238,6 +242,7 @@ def checker_verdicts(file, solution_xml, processes=2):
     from commonroad.common.solution import CommonRoadSolutionReader
     from commonroad_dc.feasibility import solution_checker
 
+    from avctl.forking import ChildCrashed, contained
     from avctl.report import commonroad_verdict
 
     with warnings.catch_warnings():
@@ -253,15 +258,22 @@ def checker_verdicts(file, solution_xml, processes=2):
         finally:
             feasibility.cancel()
 
-    for judge in (solution_checker.valid_solution, ours):
+    def verdict_of(judge):  # type: ignore[no-untyped-def]
         try:
             valid, results = judge(cr, problems, solution)
         except solution_checker.SolutionCheckerException as exc:
-            out.append((type(exc).__name__, str(exc)))
-            continue
+            return type(exc).__name__, str(exc)
         inputs = {
             pid: (ok, [tuple(sorted(vars(u).items())) for u in checked.state_list])
             for pid, (ok, checked, _) in results.items()
         }
-        out.append((valid, inputs))
+        return valid, inputs
+
+    for judge in (solution_checker.valid_solution, ours):
+        # In a forked child, as avctl runs it: the checker can die of a segmentation fault
+        # building a generated map's road boundary, and would take the test's worker with it.
+        try:
+            out.append(contained(lambda judge=judge: verdict_of(judge)))
+        except ChildCrashed:
+            out.append(CHECKER_CRASHED)
     return out

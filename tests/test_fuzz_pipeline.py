@@ -37,7 +37,7 @@ from hypothesis import HealthCheck, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
 from avctl.cli import main  # noqa: E402
-from tests.commonroad_files import _write, checker_verdicts, lanelet  # noqa: E402
+from tests.commonroad_files import CHECKER_CRASHED, _write, checker_verdicts, lanelet  # noqa: E402
 
 FAST = settings(max_examples=8, deadline=None, suppress_health_check=list(HealthCheck), derandomize=True)
 SLOW_PARTS = 4
@@ -241,6 +241,8 @@ def check_run(case: Case, *extra: str) -> None:
             if solution.is_file():
                 theirs, ours = checker_verdicts(file, solution)
                 assert ours == theirs, case  # the verdict over two cores is the checker's own
+                if theirs == CHECKER_CRASHED:  # and avctl's run said so, and kept its results
+                    assert "solution verdict" in metrics.get("outputs_failed", {}), (case, metrics)
             on_road = all(abs(start.off_map_m) <= 1.0 for start in case.starts)
             if on_road and case.dt_s <= 0.25:
                 assert metrics.get("solution_feasible") is not False, (case, metrics.get("solution_invalid_reason"))
