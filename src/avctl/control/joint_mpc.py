@@ -23,12 +23,15 @@ each slack costs ``rho eps^2 + rho_linear eps`` (an exact penalty). Constraints:
 * hard: the steering bound (eq. 23 with eq. 15) and step, the acceleration bounds and the jerk;
 * softened by ``eps_lat`` (in units of each bound, as the E-MPC's): eq. 13's side slip on ``v_y``
   and the lateral error;
-* softened by ``eps_grip``: the friction ellipse ``a_x^2 + a_y^2 <= (margin mu_hat g)^2`` as tangent
-  facets around the circle, one at each stage's reference point (``a_x = a``, ``a_y = v0 r + v0 kappa dv``, linearised
-  about the path's ``v0^2 kappa``);
+* softened by ``eps_grip``: the friction ellipse ``(s a_x)^2 + a_y^2 <= (margin mu_hat g)^2`` as
+  tangent facets around it, one at each stage's reference point (``a_x = a``,
+  ``a_y = v0 r + v0 kappa dv``, linearised about the path's ``v0^2 kappa``), where ``s`` is what
+  driving or braking takes of the most loaded axle's grip (:func:`axle_grip_share`);
 * softened by ``eps_speed``: the speed never above the planner's (nor above what braking within
   the grip left by the bend reaches from the car's speed). A bound the lags cannot meet costs its
   own slack, not the grip's.
+
+The speed the cost tracks is the planner's where the grip the bend leaves can reach it.
 
 A failed solve re-plans without the softened rows, then falls back to the last good sequence.
 """
