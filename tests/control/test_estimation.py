@@ -319,7 +319,7 @@ def test_fit_slip_curve_recovers_the_stiffness_scale_and_the_road():
     samples = np.vstack(
         [alpha, np.zeros(20), force, np.full(20, 3500.0), np.full(20, 4500.0), np.zeros(20), np.full(20, 15.0)]
     )
-    k, mu, sd = fit_slip_curve(samples, 1.0, 1.0, 0.1, 1.0, params)
+    k, mu, sd, _chi2, _n = fit_slip_curve(samples, 1.0, 1.0, 0.1, 1.0, params)
     assert k == pytest.approx(0.9, rel=1e-3) and mu == pytest.approx(0.7, rel=1e-3)
     assert sd < FrictionSettings().curve_sd_max  # sure enough to count
     samples[6, 10:] = 0.0  # empty slots count for nothing

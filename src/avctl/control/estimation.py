@@ -155,14 +155,14 @@ def fit_slip_curve(samples, k0, mu0, mu_lo, mu_hi, params):  # type: ignore[no-u
     its slip scaled by ``k`` and the road's ``mu``. A softer tyre scales the whole curve and a
     slippery road bends it earlier, so the two are told apart by the curve's shape. Gauss-Newton
     from (k0, mu0), k in [0.5, 1.5], mu in [mu_lo, mu_hi]. Returns (k, mu, standard deviation of
-    mu): the Gauss-Newton covariance, scaled up by the reduced chi^2 where the residuals exceed
-    the noise (the model's own error)."""
+    mu, chi^2, samples): the Gauss-Newton covariance, scaled up by the reduced chi^2 where the
+    residuals exceed the noise (the model's own error)."""
     k, mu = k0, mu0
     for _ in range(6):
         a11, a12, a22, g1, g2, _chi2, _n = _curve_normal_equations(k, mu, samples, params)
         det = a11 * a22 - a12 * a12
         if not det > 1e-12 * a11 * a22:
-            return k, mu, math.inf
+            return k, mu, math.inf, 0.0, 0
         step_k = (a22 * g1 - a12 * g2) / det
         step_mu = (a11 * g2 - a12 * g1) / det
         k = min(max(k + min(max(step_k, -0.2), 0.2), 0.5), 1.5)
@@ -172,15 +172,16 @@ def fit_slip_curve(samples, k0, mu0, mu_lo, mu_hi, params):  # type: ignore[no-u
     a11, a12, a22, _g1, _g2, chi2, n = _curve_normal_equations(k, mu, samples, params)
     det = a11 * a22 - a12 * a12
     if not det > 1e-12 * a11 * a22 or n < 3:
-        return k, mu, math.inf
-    return k, mu, math.sqrt(a11 / det * max(chi2 / (n - 2), 1.0))
+        return k, mu, math.inf, chi2, n
+    return k, mu, math.sqrt(a11 / det * max(chi2 / (n - 2), 1.0)), chi2, n
 
 
 @njit(cache=True)
-def curve_evidence_below(samples, k0, mu_best, mu_test, params):  # type: ignore[no-untyped-def]
-    """How much worse the samples fit a road of ``mu_test`` than the best fit at ``mu_best``:
-    the rise of chi^2 with the stiffness scale fitted again at ``mu_test`` (Gauss-Newton on
-    ``k`` alone), over the best fit's reduced chi^2 where that exceeds 1. A likelihood ratio,
+def curve_evidence_below(samples, k0, mu_test, chi2_best, n, params):  # type: ignore[no-untyped-def]
+    """How much worse the samples fit a road of ``mu_test`` than the best fit (its ``chi2_best``
+    over ``n`` samples, the stiffness scale ``k0``; :func:`fit_slip_curve`): the rise of chi^2
+    with the stiffness scale fitted again at ``mu_test`` (Gauss-Newton on ``k`` alone), over the
+    best fit's reduced chi^2 where that exceeds 1. A likelihood ratio,
     which holds where the fit's covariance does not: near the linear range a low mu and a
     stiffer tyre explain noisy samples almost alike, and the covariance calls the low mu sure."""
     k = k0
@@ -193,7 +194,6 @@ def curve_evidence_below(samples, k0, mu_best, mu_test, params):  # type: ignore
         if abs(step) < 1e-4:
             break
     chi2_test = _curve_normal_equations(k, mu_test, samples, params)[5]
-    _a11, _a12, _a22, _g1, _g2, chi2_best, n = _curve_normal_equations(k0, mu_best, samples, params)
     if n < 3:
         return 0.0
     return (chi2_test - chi2_best) / max(chi2_best / (n - 2), 1.0)
@@ -410,14 +410,17 @@ class FrictionEstimator:
         curve.add(alpha, spread, force, fz_l, fz_r, ux, noise)
         if abs(alpha) < s.slip_min_rad:
             return -1.0
-        k, mu, sd = fit_slip_curve(curve.samples, curve.k, self.mu, s.mu_min, self.assumed, self.kernel)
+        k, mu, sd, chi2, n = fit_slip_curve(curve.samples, curve.k, self.mu, s.mu_min, self.assumed, self.kernel)
         # Sure of the value, or at least that the road is well below the assumed one; and a road
         # slipperier than planning takes notice of must be clearly so: a road at that threshold
         # must fit clearly worse (the covariance alone is fooled by noise).
         if not (sd <= s.curve_sd_max or self.assumed - mu >= s.curve_z_min * sd):
             return -1.0
         threshold = (1.0 - s.plan_margin) * self.assumed
-        if mu < threshold and curve_evidence_below(curve.samples, k, mu, threshold, self.kernel) < s.curve_evidence_min:
+        if (
+            mu < threshold
+            and curve_evidence_below(curve.samples, k, threshold, chi2, n, self.kernel) < s.curve_evidence_min
+        ):
             return -1.0
         curve.k = k
         return mu

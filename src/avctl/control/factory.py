@@ -259,7 +259,7 @@ def friction_estimator(cfg: RunConfig, lateral: object) -> FrictionEstimator:
     curve_steps = round(cfg.friction.curve_window_s / ts) if friction_observation(cfg, lateral) == "curve" else 0
     noise = (plant.noise_force_n, plant.noise_slip_rad) if plant.noise else (0.0, 0.0)
     memory = planning_memory_s(cfg, lateral)
-    return FrictionEstimator(cfg.nominal.mu, cfg.nominal.vehicle, cfg.friction, memory, max(curve_steps, 0), noise)
+    return FrictionEstimator(cfg.nominal.mu, cfg.nominal.vehicle, cfg.friction, memory, curve_steps, noise)
 
 
 def default_planner(scenario: Scenario) -> str:
