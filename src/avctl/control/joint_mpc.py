@@ -759,14 +759,15 @@ class JointMPC:
         ub = float(qp["steer_bound"])  # type: ignore[arg-type]
         if res.status.ok:
             z = res.x
-            du_s, du_a = z[:n_c].copy(), z[n_c : 2 * n_c].copy()
+            moves = z[: 2 * n_c].copy()
+            du_s, du_a = moves[:n_c], moves[n_c:]
             slack = float(max(z[2 * n_c], z[2 * n_c + 1], z[2 * n_c + 2]))
             self._last, self._last_age = (du_s, du_a), 0
         else:
             du_s, du_a = self._fallback(u_prev, ub)
+            moves = np.concatenate((du_s, du_a))
             slack = float("nan")
-        moves = np.concatenate((du_s, du_a))
-        predicted = qp["pred_free"] + qp["pred_move"] @ moves
+        predicted = qp["pred_free"] + qp["pred_move"].dot(moves)  # type: ignore[union-attr]
         nxt = qp["next"]
         return JointStep(
             float(u_prev[0] + du_s[0]),
