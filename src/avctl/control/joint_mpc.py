@@ -767,7 +767,7 @@ class JointMPC:
             du_s, du_a = self._fallback(u_prev, ub)
             moves = np.concatenate((du_s, du_a))
             slack = float("nan")
-        predicted = qp["pred_free"] + qp["pred_move"].dot(moves)  # type: ignore[union-attr]
+        predicted = qp["pred_free"] + qp["pred_move"].dot(moves)  # type: ignore[attr-defined]
         nxt = qp["next"]
         return JointStep(
             float(u_prev[0] + du_s[0]),
