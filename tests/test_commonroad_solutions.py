@@ -243,6 +243,7 @@ def _verdict_is_the_checkers(tmp_path, stem):
     out, m = _run(tmp_path, file)
     theirs, ours = checker_verdicts(file, out / "solution.xml")
     assert ours == theirs
+    assert checker_verdicts(file, out / "solution.xml", processes=1)[1] == theirs  # a batch's worker's
     assert m["solution_valid"] is (theirs[0] is True)
     assert m["verdict_s"] > 0.0
 

@@ -5,10 +5,12 @@ test, by construction: its tests are called as it calls them, in its order. Only
 test, which is most of its time (it reconstructs each step's input by a numerical minimisation, about
 10-45 ms a step), runs over the cores the run has: the steps are independent of each other, so the
 trajectory is cut into consecutive pieces, each piece is tested by the checker's own
-``trajectory_feasibility`` in a forked child (:class:`avctl.forking.ForkedMap`), and the pieces' answers
-are joined as its loop would have: feasible when every step is, else the inputs up to the first
-infeasible step. Where a piece raises, or the solution holds inputs rather than states, the checker's
-``solution_feasible`` runs as it is. The costs are computed meanwhile.
+``trajectory_feasibility`` in a forked child (:class:`avctl.forking.ForkedMap`; on one core, the whole
+trajectory here), and the pieces' answers are joined as its loop would have: feasible when every step
+is, else the inputs up to the first infeasible step. The declared model is the checker's own class
+with its right-hand side compiled, equal bit for bit (:mod:`avctl.report.checker_models`: a third of
+the test's time). Where a piece raises, or the solution holds inputs rather than states, the
+checker's ``solution_feasible`` runs as it is. The costs are computed meanwhile.
 """
 
 from __future__ import annotations
@@ -228,9 +230,9 @@ class Feasibility:
         self.solutions = solution.planning_problem_solutions
         inputs = any(s.trajectory_type in (TrajectoryType.Input, TrajectoryType.PMInput) for s in self.solutions)
         self.jobs: list[tuple[int, list[Any]]] = []  # (solution's index, its piece's states)
-        for i, pp in enumerate([] if inputs or processes <= 1 else self.solutions):
+        for i, pp in enumerate([] if inputs else self.solutions):
             states = pp.trajectory.state_list  # a piece shares its first state with the last one's end
-            n_pieces = max(1, min(PIECES_PER_PROCESS * processes, len(states) - 1))
+            n_pieces = max(1, min(PIECES_PER_PROCESS * processes if processes > 1 else 1, len(states) - 1))
             bounds = [round(j * (len(states) - 1) / n_pieces) for j in range(n_pieces + 1)]
             self.jobs += [(i, states[a : b + 1]) for a, b in zip(bounds[:-1], bounds[1:], strict=True) if b > a]
         self.pieces = ForkedMap(self._test, self.jobs, processes) if self.jobs else None
@@ -238,7 +240,8 @@ class Feasibility:
     def _test(self, pieces: list[tuple[int, list[Any]]]) -> list[tuple[bool, list[Any]] | None]:
         from commonroad.scenario.trajectory import Trajectory
         from commonroad_dc.feasibility import feasibility_checker
-        from commonroad_dc.feasibility.vehicle_dynamics import VehicleDynamics
+
+        from avctl.report.checker_models import checker_dynamics
 
         out: list[tuple[bool, list[Any]] | None] = []
         failed: set[int] = set()  # the solutions a piece of this share failed: their later pieces cannot matter
@@ -247,7 +250,7 @@ class Feasibility:
             if i in failed:
                 out.append(None)
                 continue
-            dynamics = VehicleDynamics.from_model(pp.vehicle_model, pp.vehicle_type)
+            dynamics = checker_dynamics(pp.vehicle_model, pp.vehicle_type)
             try:
                 ok, inputs = feasibility_checker.trajectory_feasibility(
                     Trajectory(states[0].time_step, states), dynamics, self.dt
@@ -278,6 +281,8 @@ class Feasibility:
                     return checker.solution_feasible(self.solution, self.dt, self.problems)
                 feasible, piece = answer
                 inputs += piece
+            if not inputs:  # a trajectory of one state: no step to test, the checker's own says how
+                return checker.solution_feasible(self.solution, self.dt, self.problems)
             results[pp.planning_problem_id] = (feasible, Trajectory(inputs[0].time_step, inputs), pp.trajectory)
         return results
 
