@@ -45,14 +45,16 @@ def _traffic(cr: Any, start: StartState, step0: int, others: tuple[Any, ...] = (
     obstacles of the same file's other planning problems' solutions), with the drivability
     checker's collision test; times relative to the scenario's step ``step0``."""
     users, shapes = [], []
-    for obstacle in [*cr.dynamic_obstacles, *others, *cr.static_obstacles]:
+    # Static by where it is listed (``in`` would compare it with each static obstacle: commonroad-io
+    # warns at each comparison of two kinds, a thousand lines in a run's log on a loading bay).
+    listed = [(o, False) for o in [*cr.dynamic_obstacles, *others]] + [(o, True) for o in cr.static_obstacles]
+    for obstacle, static in listed:
         if _is_the_ego(obstacle, start):
             LOG.info("obstacle %s starts where the car does: taken for the ego's own recording", obstacle.obstacle_id)
             continue
         shape = obstacle.obstacle_shape
         length = float(getattr(shape, "length", 2 * getattr(shape, "radius", 0.5)))
         width = float(getattr(shape, "width", 2 * getattr(shape, "radius", 0.5)))
-        static = obstacle in cr.static_obstacles
         rows = recorded_states(obstacle)
         kept = rows[:1] if static else rows
         x, y, psi, v = (np.array(c) for c in zip(*(state for _, state in kept), strict=True))
