@@ -234,9 +234,8 @@ def cmd_batch(args: argparse.Namespace) -> int:
     print_rows(*table_rows(summary), title, Console(width=None if sys.stdout.isatty() else 150))
     failed = [r for r in summary["files"] if r["status"] in ("invalid", "error", "worker-died")]
     for r in failed:
-        print(
-            f"avctl: {'error' if r['status'] == 'invalid' else r['status']}: {r['file']}: {r['error']}", file=sys.stderr
-        )
+        said = r["error"] if r["error"].startswith(r["file"]) else f"{r['file']}: {r['error']}"  # named once
+        print(f"avctl: {'error' if r['status'] == 'invalid' else r['status']}: {said}", file=sys.stderr)
     print(f"wrote {out}/ (NAME/ for each of {len(jobs)} files, as `avctl run FILE` writes them; summary.json)")
     if any(r["status"] != "invalid" for r in failed):
         return 1

@@ -81,6 +81,7 @@ def test_a_bad_file_in_a_batch_is_its_row_and_one_line_the_others_are_kept(folde
     err = capsys.readouterr().err
     lines = [line for line in err.splitlines() if line.startswith("avctl: error:")]
     assert len(lines) == 1 and "broken.xml" in lines[0] and "not a readable CommonRoad file" in lines[0]
+    assert lines[0].count("broken.xml") == 1, lines[0]  # the file named once
     s = _summary(out)
     assert s["total"]["failed"] == [str(folder / "broken.xml")]
     assert [r["status"] for r in s["files"]] == ["invalid", "ok", "ok"]
