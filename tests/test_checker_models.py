@@ -52,6 +52,8 @@ def test_the_compiled_right_hand_side_is_the_checkers_bit_for_bit(model, vehicle
         assert len(ours) == len(theirs)
         assert all(a == b for a, b in zip(theirs, ours, strict=True)), (xk, uk, np.array(theirs) - ours)
         assert compiled.violates_friction_circle(xk, uk) == own.violates_friction_circle(xk, uk)
+    with pytest.raises(IndexError):  # a state too short for the model fails as in the checker's own
+        compiled.dynamics(0.0, x[0][:4], u[0])
     assert list(compiled.input_bounds.lb) == list(own.input_bounds.lb)
     assert list(compiled.input_bounds.ub) == list(own.input_bounds.ub)
 

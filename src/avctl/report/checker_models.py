@@ -145,11 +145,14 @@ def checker_dynamics(vehicle_model: Any, vehicle_type: Any) -> Any:
         return own
     p: np.ndarray = vector
     bounds = own.input_bounds
+    size = 7 if rhs is st_rhs else 5
 
     class Compiled(type(own)):  # type: ignore[misc]
         input_bounds = bounds  # a property of the checker's, the same Bounds every time
 
-        def dynamics(self, t: float, x: Any, u: Any) -> np.ndarray:
+        def dynamics(self, t: float, x: Any, u: Any) -> Any:
+            if len(x) != size or len(u) != 2:  # not the model's: the checker's own says how it fails
+                return super().dynamics(t, x, u)
             return rhs(_floats(x), _floats(u), p)
 
     Compiled.__name__ = Compiled.__qualname__ = f"Compiled{type(own).__name__}"
