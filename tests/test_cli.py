@@ -47,6 +47,14 @@ def test_user_errors_are_one_line_and_exit_2(argv, message, capsys):
     assert message in err and err.count("\n") == 1 and "Traceback" not in err
 
 
+def test_a_missing_commonroad_file_is_one_line_and_exit_2_and_makes_no_output_directory(tmp_path, capsys):
+    out = tmp_path / "out"
+    assert main(["run", str(tmp_path / "nowhere.xml"), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "nowhere.xml: no such file" in err and err.count("\n") == 1
+    assert not out.exists()
+
+
 def test_malformed_config_file(tmp_path, capsys):
     bad = tmp_path / "bad.toml"
     bad.write_text("[pid\nkp = 1")

@@ -18,7 +18,7 @@ import traceback
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from avctl.errors import AvctlError
+from avctl.errors import AvctlError, ScenarioError
 
 if TYPE_CHECKING:
     from avctl.settings.run import RunConfig
@@ -185,6 +185,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     if len(args.scenario) > 1 or Path(args.scenario[0]).is_dir():
         return cmd_batch(args)
     args.scenario = args.scenario[0]
+    if is_commonroad(args.scenario) and not Path(args.scenario).is_file():
+        raise ScenarioError(f"{args.scenario}: no such file")  # before its output directory is made
 
     # Named after what runs: the resolved configuration's controller and plant, however set.
     cfg = _config(args, args.controller)
