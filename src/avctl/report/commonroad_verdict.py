@@ -2,15 +2,16 @@
 
 The verdict is ``valid_solution``'s of commonroad-drivability-checker, the benchmark's acceptance
 test, by construction: its tests are called as it calls them, in its order. Only its feasibility
-test, which is most of its time (it reconstructs each step's input by a numerical minimisation, about
-10-45 ms a step as the checker ships, 3-7 ms here), runs over the cores the run has: the steps are
-independent of each other, so the trajectory is cut into consecutive pieces, each piece is tested by the checker's own
-``trajectory_feasibility`` in a forked child (:class:`avctl.forking.ForkedMap`; on one core, the whole
-trajectory here), and the pieces' answers are joined as its loop would have: feasible when every step
-is, else the inputs up to the first infeasible step. The declared model is the checker's own class
-with its right-hand side compiled, equal bit for bit (:mod:`avctl.report.checker_models`: the test
-in a third of the time). Where a piece raises, or the solution holds inputs rather than states, the
-checker's ``solution_feasible`` runs as it is. The costs are computed meanwhile.
+test, which is most of its time (it reconstructs each step's input by a numerical minimisation,
+about 10-45 ms a step as the checker ships, 3-7 ms here), runs over the cores the run has: the steps
+are independent of each other, so the trajectory is cut into consecutive pieces, each piece is
+tested by the checker's own ``trajectory_feasibility`` in a forked child
+(:class:`avctl.forking.ForkedMap`; on one core, the whole trajectory here), and the pieces' answers
+are joined as its loop would have: feasible when every step is, else the inputs up to the first
+infeasible step. The declared model is the checker's own class with its right-hand side compiled,
+equal bit for bit (:mod:`avctl.report.checker_models`: the test in a third of the time). Where a
+piece raises, or the solution holds inputs rather than states, the checker's ``solution_feasible``
+runs as it is. The costs are computed meanwhile.
 """
 
 from __future__ import annotations
