@@ -17,6 +17,7 @@ The input bounds, which the checker builds anew at every integration, are built 
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import Any
 
@@ -130,30 +131,37 @@ def checker_dynamics(vehicle_model: Any, vehicle_type: Any) -> Any:
     """The checker's own dynamics object of ``VehicleDynamics.from_model(vehicle_model,
     vehicle_type)``, for ST and KS with the compiled right-hand side and bounds built once (see the
     module doc); other models, and vehicles missing a parameter, as they are."""
-    from commonroad_dc.feasibility.vehicle_dynamics import (
-        KinematicSingleTrackDynamics,
-        SingleTrackDynamics,
-        VehicleDynamics,
-    )
+    from commonroad_dc.feasibility.vehicle_dynamics import VehicleDynamics
 
     own = VehicleDynamics.from_model(vehicle_model, vehicle_type)
-    rhs: Any = {SingleTrackDynamics: st_rhs, KinematicSingleTrackDynamics: ks_rhs}.get(type(own))
-    if rhs is None:
-        return own
-    vector = parameter_vector(own.parameters)
-    if vector is None:
-        return own
-    p: np.ndarray = vector
-    bounds = own.input_bounds
-    size = 7 if rhs is st_rhs else 5
+    p = parameter_vector(own.parameters) if type(own).__name__ in _RHS else None
+    return own if p is None else _compiled(type(own).__name__)(vehicle_type, p)
 
-    class Compiled(type(own)):  # type: ignore[misc]
-        input_bounds = bounds  # a property of the checker's, the same Bounds every time
+
+_RHS = {"SingleTrackDynamics": (st_rhs, 7), "KinematicSingleTrackDynamics": (ks_rhs, 5)}
+"""The compiled right-hand side of each of the checker's model classes, and its state's size."""
+
+
+@functools.cache
+def _compiled(name: str) -> Any:
+    """The checker's model class ``name`` with the compiled right-hand side (one class a model)."""
+    from commonroad_dc.feasibility import vehicle_dynamics
+
+    base, (rhs, size) = getattr(vehicle_dynamics, name), _RHS[name]
+
+    class Compiled(base):  # type: ignore[misc, valid-type]
+        def __init__(self, vehicle_type: Any, p: np.ndarray) -> None:
+            super().__init__(vehicle_type)
+            self._p, self._bounds = p, super().input_bounds
+
+        @property
+        def input_bounds(self) -> Any:  # the checker's, built once: it builds them at every integration
+            return self._bounds
 
         def dynamics(self, t: float, x: Any, u: Any) -> Any:
             if len(x) != size or len(u) != 2:  # not the model's: the checker's own says how it fails
                 return super().dynamics(t, x, u)
-            return rhs(_floats(x), _floats(u), p)
+            return rhs(_floats(x), _floats(u), self._p)
 
-    Compiled.__name__ = Compiled.__qualname__ = f"Compiled{type(own).__name__}"
-    return Compiled(vehicle_type)
+    Compiled.__name__ = Compiled.__qualname__ = f"Compiled{name}"
+    return Compiled
