@@ -240,20 +240,9 @@ class SpeedPID:
         s = self.settings
         if s.mode == "production":
             throttle, brake, u = production_step(
-                self.state,
-                v_ref - v,
-                v_ref,
-                a_ref,
-                v,
-                grade_rad,
-                s.kp,
-                s.ki,
-                s.kd,
-                self._law,
-                self.ts,
-                self._car,
-                math.nan,
-            )
+                self.state, v_ref - v, v_ref, a_ref, v, grade_rad, s.kp, s.ki, s.kd, self._law, self.ts, self._car,
+                math.nan,  # the PID's own law: no measured acceleration
+            )  # fmt: skip
             return u, throttle, brake
         u = pid_update(
             self.state,
