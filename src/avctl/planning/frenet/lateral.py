@@ -1,0 +1,80 @@
+"""The lateral candidates of a plan: quintics ``d(s)`` of the offset from the route's reference
+path, from the car's offset, slope and curvature to the centre of the lane it is in, of the route's
+lane, or of a neighbour (``scenario.lanes``: one that runs the same way, or a two-way road's
+oncoming lane where the line may be crossed), each centre and ``planning.lane_offsets_m`` beside
+it, over ``planning.lateral_times_s`` at the current speed (and gentler ones at walking pace).
+Offsets as functions of the station, not of time: a standing car does not move sideways. Each is
+drawn as the Cartesian curve it makes (:func:`avctl.planning.profiles.lateral_geometry`), with
+where it leaves the drivable corridor and its cost (the jerk, the offset from the route's lane, a
+lane change, the goal region's centre).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from avctl.planning.frenet.goal import BEHIND_M
+from avctl.planning.frenet.setting import PlanSetting
+from avctl.planning.profiles import lateral_geometry, quintic_offsets
+
+SIGMA_STEP_M = 0.5
+"""Station spacing of the lateral candidates' geometry [m], at least (a fast car's reach is
+sampled at no more than ``SIGMA_POINTS`` stations)."""
+SIGMA_POINTS = 160
+
+
+def lateral_candidates(ps: PlanSetting, s0: float, d0: float, dp0: float, dpp0: float, v0: float, lon: dict) -> dict:
+    """The lateral candidates from (``d0``, ``dp0``, ``dpp0``) at route station ``s0``, over the
+    reach of the longitudinal candidates ``lon`` (see the module doc)."""
+    st, car, lanes = ps.settings, ps.car, ps.lanes
+    reach = float(lon["s_rel"][:, -1].max()) + car.front_m + 10.0
+    dsig = max(SIGMA_STEP_M, (max(reach, 20.0) + BEHIND_M) / SIGMA_POINTS)
+    sig = np.arange(-BEHIND_M, max(reach, 20.0) + dsig, dsig)
+    # The shortest manoeuvre too, whatever the speed: an evasive one, driven slower.
+    spans = {max(st.lateral_min_m, v0 * T) for T in st.lateral_times_s} | {st.lateral_min_m}
+    if v0 * min(st.lateral_times_s) < st.lateral_min_m:
+        # Slow, the short durations all give the shortest length: too sharp a turn out from
+        # behind a parked car or a queue. Gentler ones too.
+        spans |= {1.5 * st.lateral_min_m, 2.0 * st.lateral_min_m}
+    lengths = sorted(spans)
+    current = lanes.lane_of(s0, d0)
+    targets: list[tuple[float, float, int]] = []  # (end offset, length, lane row)
+    for length in lengths:
+        s_end = s0 + length
+        present = dict(lanes.lanes_at(s_end))
+        for row in sorted({0, current - 1, current, current + 1} & set(present)):
+            # Offsets within the lane it is in (room beside a parked car); another's centre.
+            for off in st.lane_offsets_m if row == current else (0.0,):
+                targets.append((present[row] + off, length, row))
+    targets.append((d0, lengths[0], current))  # hold the offset (the braking fallback's)
+    dT = np.array([x[0] for x in targets])
+    L = np.array([x[1] for x in targets])
+    rows = np.array([x[2] for x in targets])
+    c = quintic_offsets(d0, dp0, dpp0, dT, L)
+    s_abs = s0 + sig
+    xr, yr = ps.path.position(s_abs)
+    hr = ps.path.heading_at(s_abs)
+    kr = ps.path.curvature_at(s_abs)
+    dkr = np.interp(s_abs, ps.path.s, ps.dkappa_ref, left=0.0, right=0.0)
+    left, right = lanes.corridor(s_abs)
+    margin = st.road_margin_m
+    x, y, th, kappa, factor, d, jerk2, sig_out, clear = lateral_geometry(
+        c, L, sig, np.asarray(xr), np.asarray(yr), hr, kr, dkr, left, right, car.half_width_m + margin,
+        car.front_m + margin, car.rear_m + margin,
+    )  # fmt: skip
+    kappa_ok = clear & (np.abs(kappa).max(axis=1) <= car.curvature_max_1pm)
+    route_lane = {length: dict(lanes.lanes_at(s0 + length)).get(0, 0.0) for length in lengths}
+    pref = np.array([route_lane[length] for length in L])
+    cost = st.weight_lateral_jerk * jerk2
+    cost += st.weight_offset * (dT - pref) ** 2 + st.weight_lane_change * (rows != 0)
+    goal_offset = np.zeros(dT.size)
+    if ps.goal_sd is not None and sig[0] <= ps.goal_sd[0] - s0 <= sig[-1]:
+        # Through the goal region where its centre is (a goal in a lane is reached in that lane),
+        # for the candidates that get there (the planner's pairs).
+        q = int(round((ps.goal_sd[0] - s0 - sig[0]) / dsig))
+        goal_offset = st.weight_goal_offset * (d[:, q] - ps.goal_sd[1]) ** 2
+    return {
+        "sig": sig, "x": x, "y": y, "th": th, "kappa": kappa, "factor": factor,
+        "sig_out": sig_out, "kappa_ok": kappa_ok, "cost": cost, "rows": rows, "coeffs": c, "L": L,
+        "current": current, "d": d, "s0": s0, "goal_offset": goal_offset, "dsig": dsig,
+    }  # fmt: skip
