@@ -20,6 +20,17 @@ solutions no car can make valid, and why
 state, a goal region off the road); ``solutions_valid_of_possible`` counts against the others. A
 file with several planning problems counts once, by its summary.
 
+``--corpus DIR`` runs the folder as one batch, as a user runs it (``avctl run DIR``: a process
+pool, a time limit per file, ``summary.json``), and its JSON line measures the corpus: the files
+that admit a solution (``solution_impossible`` unset) and how many of those the checker judged
+(``admitting_judged``; ``unjudgeable`` counts the verdicts it could not give) and accepts
+(``valid``, ``valid_share``); each failure's class (``failures``: ``ours_into_road_user`` (at
+fault), ``road_user_from_behind``, ``road_user_from_side``, ``road_boundary``, ``goal_window``
+(``goal_windows`` by ``goal_miss_reason``), ``infeasible``, ``other``) with its files
+(``failed_files``); the collisions with the car at fault, the TR1 median of the valid solutions,
+and the plan median and p99 over every plan of every file (each run's first, which loads the
+compiled kernels, left out); ``rows`` (every file a row) and ``timeouts``.
+
 With ``--traffic sumo`` the road users are co-simulated in SUMO and each solution is judged
 against the traffic as simulated (``traffic.xml``); the JSON adds ``traffic_step_median_ms`` (the
 median over the runs of each run's median co-simulation cost per 0.1 s step: what SUMO adds to the
@@ -105,15 +116,131 @@ def _median(values: list) -> float:
     return float(np.median(finite)) if finite else math.nan
 
 
+FAILURE_CLASSES = ("ours_into_road_user", "road_user_from_behind", "road_user_from_side", "road_boundary",
+                   "goal_window", "infeasible", "other")  # fmt: skip
+
+
+def failure_class(summary_row: dict, runs: list[dict]) -> str:
+    """The class of a judged, invalid solution of a file that admits one (:data:`FAILURE_CLASSES`):
+    by the first of its runs (planning problems) that collided or missed its goal, else by the
+    checker's reason."""
+    reason = str(runs[0].get("solution_invalid_reason") or "")
+    for m in runs:
+        if m.get("status") == "collision":
+            if m.get("ego_at_fault"):
+                return "ours_into_road_user"
+            return "road_user_from_behind" if m.get("collision_from") == "behind" else "road_user_from_side"
+    if "lanelet boundaries" in reason:
+        return "road_boundary"
+    if reason.startswith("Infeasible"):
+        return "infeasible"
+    if any(m.get("goal_reached") is False for m in runs) or reason.startswith("GoalNotReached"):
+        return "goal_window"
+    if "CollisionException" in reason:  # the checker's collision that the run's judge did not see
+        return "road_user_from_side"
+    return "other"
+
+
+def goal_miss_kind(reason: str) -> str:
+    """``goal_miss_reason`` without its particulars (the road user's id, the times)."""
+    import re
+
+    return re.sub(r"\s+\d+$", "", reason.split(":")[0].split(" (")[0].strip())
+
+
+def corpus(folder: Path, traffic: str, sets: list[str], workers: int, controller: str = "e-mpc") -> dict:
+    """The corpus's figures (see the module doc), from one batch over ``folder``."""
+    import contextlib
+    import io
+
+    import pandas as pd
+
+    from avctl.cli import main as avctl
+
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "batch"
+        argv = ["run", str(folder), "--out", str(out), "--no-figures", "--traffic", traffic, "--workers", str(workers),
+                "--controller", controller]  # fmt: skip
+        err = io.StringIO()
+        with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(err):
+            code = avctl(argv + [a for kv in sets for a in ("--set", kv)])
+        summary = json.loads((out / "summary.json").read_text())
+        rows, plans, widened = [], [], 0
+        for r in summary["files"]:
+            d = out / r["directory"]
+            head = json.loads((d / "metrics.json").read_text()) if (d / "metrics.json").is_file() else {}
+            dirs = [d / p["directory"] for p in head["planning_problems"]] if "planning_problems" in head else [d]
+            runs = [json.loads((x / "metrics.json").read_text()) for x in dirs if (x / "metrics.json").is_file()]
+            for x in dirs:
+                if (x / "trace.parquet").is_file():
+                    plans.append(
+                        pd.read_parquet(x / "trace.parquet", columns=["plan_us"]).plan_us.dropna().to_numpy()[1:]
+                    )
+            widened += sum(int(m.get("plans_widened") or 0) for m in runs)
+            rows.append((r, runs))
+    admitting = [(r, runs) for r, runs in rows if not r["solution_impossible"] and r["status"] not in
+                 ("invalid", "error", "worker-died")]  # fmt: skip
+    judged = [(r, runs) for r, runs in admitting if r["solution_valid"] is not None]
+    failed: dict[str, list[str]] = {c: [] for c in FAILURE_CLASSES}
+    windows: Counter = Counter()
+    for r, runs in judged:
+        if r["solution_valid"]:
+            continue
+        kind = failure_class(r, runs)
+        failed[kind].append(r["directory"])
+        if kind == "goal_window":
+            windows[goal_miss_kind(next((m.get("goal_miss_reason") or "" for m in runs if m.get("goal_miss_reason")),
+                                        "reached, judged missed"))] += 1  # fmt: skip
+    ms = np.concatenate(plans) / 1e3 if plans else np.zeros(0)
+    valid = sum(bool(r["solution_valid"]) for r, _ in judged)
+    return {
+        "corpus": folder.name,
+        "traffic": traffic,
+        "exit_code": code,
+        "files": len(list(folder.glob("*.xml"))),
+        "rows": len(summary["files"]),
+        "admitting": len(admitting),
+        "admitting_judged": len(judged),
+        "valid": valid,
+        "valid_share": valid / len(judged) if judged else math.nan,
+        "unjudgeable": [r["directory"] for r, _ in admitting if r["solution_unjudgeable"]],
+        "impossible": sum(bool(r["solution_impossible"]) for r, _ in rows),
+        "not_run": [r["directory"] for r, _ in rows if r["status"] in ("invalid", "error", "worker-died")],
+        "timeouts": summary["total"].get("timeouts", []),
+        "failures": {c: len(files) for c, files in failed.items()},
+        "goal_windows": dict(windows),
+        "collisions_ego_at_fault": summary["total"]["collisions_ego_at_fault"],
+        "cost_tr1_median": _median([r["cost_tr1"] for r, _ in judged if r["solution_valid"]]),
+        "plans": int(ms.size),
+        "plan_median_ms": float(np.median(ms)) if ms.size else math.nan,
+        "plan_p99_ms": float(np.percentile(ms, 99)) if ms.size else math.nan,
+        "plans_widened": widened,
+        "wall_s": summary["total"]["wall_s"],
+        "failed_files": {c: files for c, files in failed.items() if files},
+        "stderr_warnings_unnamed": [
+            line for line in err.getvalue().splitlines() if line.startswith("avctl: warning:") and line.count(":") < 3
+        ],  # fmt: skip
+    }
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("folder", nargs="?", type=Path, default=DEFAULT_FOLDER)
+    ap.add_argument("--corpus", type=Path, metavar="DIR", help="run DIR as one batch and measure it (see the doc)")
     ap.add_argument("--controller", default="e-mpc")
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     ap.add_argument("--traffic", choices=("recorded", "sumo"), default="recorded")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="a setting for every run")
     ap.add_argument("--markdown", action="store_true", help="print the README's table")
     args = ap.parse_args()
+    if args.corpus is not None:
+        figures = corpus(args.corpus, args.traffic, args.set, args.workers, args.controller)
+        if args.markdown:
+            print("| class | files |\n|---|---|")
+            for c, files in figures["failed_files"].items():
+                print(f"| {c} | {len(files)}: {', '.join(files)} |")
+        print(json.dumps(figures))
+        return
     files = sorted(str(p) for p in args.folder.glob("*.xml"))
     with tempfile.TemporaryDirectory() as tmp, ProcessPoolExecutor(max_workers=args.workers) as pool:
         rows = list(pool.map(run_file, [(f, args.controller, tmp, args.traffic, args.set) for f in files], chunksize=1))

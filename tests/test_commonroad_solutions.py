@@ -137,6 +137,21 @@ def test_a_file_that_rules_out_every_solution_says_why(tmp_path, capsys):
     assert f"no solution of this file can be valid: {m['solution_impossible']}" in capsys.readouterr().out
 
 
+def test_a_goal_without_a_state_rules_out_every_solution_and_says_so(tmp_path):
+    # A planning problem whose goal region holds no state at all: nothing reaches it (its reason
+    # was "the goal region lies wholly off the lanelets").
+    import re
+    from pathlib import Path
+
+    file = Path(write_road(tmp_path / "road.xml", problems=[Problem(speed=10.0, goal_steps=(20, 20))]))
+    text = file.read_text()
+    assert "<goalState>" in text
+    file.write_text(re.sub(r"<goalState>.*?</goalState>", "", text, flags=re.S))
+    _, m = _run(tmp_path, file, "--set", "scenario.duration_s=3")
+    assert m["solution_valid"] is False and m["goal_reached"] is False
+    assert m["solution_impossible"] == "the goal of planning problem 1 has no state: nothing can reach it"
+
+
 @pytest.mark.parametrize(
     "problem",
     [

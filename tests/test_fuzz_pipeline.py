@@ -242,7 +242,7 @@ def check_run(case: Case, *extra: str) -> None:
                 theirs, ours = checker_verdicts(file, solution)
                 assert ours == theirs, case  # the verdict over two cores is the checker's own
                 if theirs == CHECKER_CRASHED:  # and avctl's run said so, and kept its results
-                    assert "solution verdict" in metrics.get("outputs_failed", {}), (case, metrics)
+                    assert "crashed" in metrics.get("solution_unjudgeable", ""), (case, metrics)
             on_road = all(abs(start.off_map_m) <= 1.0 for start in case.starts)
             if on_road and case.dt_s <= 0.25:
                 assert metrics.get("solution_feasible") is not False, (case, metrics.get("solution_invalid_reason"))

@@ -40,7 +40,7 @@ def test_a_renderer_that_fails_leaves_the_run_and_its_data(tmp_path, capsys, mon
     assert len(pd.read_parquet(out / "trace.parquet")) > 10 and (out / "config.toml").is_file()
     assert not (out / "scenario.png").exists()
     assert m["outputs_failed"]["scenario.png"].startswith("ValueError: The truth value")
-    assert "warning: scenario.png not written" in err and "Traceback" not in err
+    assert f"warning: {m['scenario']}: scenario.png not written" in err and "Traceback" not in err  # named
     assert "scenario.png not written" in (out / "run.log").read_text()
     assert (out / "xy.png").is_file()  # the other figures are there
 
@@ -59,7 +59,7 @@ def test_a_traffic_sign_layer_that_fails_is_left_out_and_said_so(tmp_path, capsy
     code, out, m, err = _run(tmp_path, capsys)
     assert code == 0 and (out / "scenario.png").stat().st_size > 10_000
     assert m["outputs_failed"]["scenario.png"].startswith("drawn without traffic signs and lights (ValueError")
-    assert "warning: scenario.png drawn without traffic signs" in err
+    assert f"warning: {m['scenario']}: scenario.png drawn without traffic signs" in err
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the checker is contained by a fork on Linux")
@@ -71,10 +71,9 @@ def test_a_checker_that_crashes_leaves_the_run_and_says_so(tmp_path, capsys, mon
     monkeypatch.setattr(checker, "boundary_collision", lambda *a, **k: os.kill(os.getpid(), signal.SIGSEGV))
     code, out, m, err = _run(tmp_path, capsys)
     assert code == 0 and m["status"] == "ok" and (out / "solution.xml").is_file()
-    assert m["outputs_failed"]["solution verdict"] == (
-        "ChildCrashed: CommonRoad's solution checker crashed with signal 11 (SIGSEGV)"
-    )
-    assert "solution_valid" not in m and "warning: solution verdict not written" in err
+    assert m["solution_unjudgeable"] == "CommonRoad's solution checker crashed with signal 11 (SIGSEGV)"
+    assert m["solution_valid"] is None and not m["solution_invalid_reason"]
+    assert f"warning: {m['scenario']}: solution not judged (CommonRoad's solution checker crashed" in err
 
 
 @pytest.mark.parametrize("processes", [1, 2, 3])

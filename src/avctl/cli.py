@@ -10,7 +10,6 @@ from __future__ import annotations
 import argparse
 import atexit
 import gc
-import json
 import os
 import sys
 import threading
@@ -18,6 +17,7 @@ import traceback
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from avctl import strict_json
 from avctl.errors import AvctlError, ScenarioError
 
 if TYPE_CHECKING:
@@ -25,6 +25,11 @@ if TYPE_CHECKING:
     from avctl.sim.result import RunResult
 
 BUG_REPORT = "this is a bug in avctl; please report it with the command line on the project's issue tracker"
+
+
+DEFAULT_FILE_TIMEOUT_S = 600.0
+"""``--file-timeout``'s default [s]: ten minutes, far beyond any file's run and verdict (about 1 s
+on the corpus of 101), short of letting one map stop a batch."""
 
 
 def _common(p: argparse.ArgumentParser) -> None:
@@ -72,6 +77,14 @@ def build_parser() -> argparse.ArgumentParser:
     batch.add_argument("--scheduler", help="run a batch on a Dask cluster, e.g. tcp://host:8786")
     run.add_argument(
         "--force", action="store_true", help="run a batch's files again even where their outputs are complete"
+    )
+    run.add_argument(
+        "--file-timeout",
+        type=float,
+        default=DEFAULT_FILE_TIMEOUT_S,
+        metavar="SECONDS",
+        help="a file's wall-clock limit, its run and its verdict together (default %(default)g s): past it, "
+        "status timeout, and a batch goes on",
     )
     _common(run)
 
@@ -191,12 +204,14 @@ def cmd_run(args: argparse.Namespace) -> int:
     # Named after what runs: the resolved configuration's controller and plant, however set.
     cfg = _config(args, args.controller)
     out = _out_dir(args, _label(cfg.run.controller), cfg.run.plant)
-    results = run_into(cfg, args.scenario, out, not args.no_figures, args.animate)
+    results = run_into(cfg, args.scenario, out, not args.no_figures, args.animate, time_limit_s=_file_timeout(args))
     print_table(results, labels=[_problem_label(r) for r in results] if len(results) > 1 else None)
     for r in results:
         who = f"{_problem_label(r)}: " if len(results) > 1 else ""
         print(f"{who}status: {r.status}{' (' + r.message + ')' if r.message else ''}")
     verdict = results[0].metrics.get("solution_valid")
+    if results[0].metrics.get("solution_unjudgeable"):
+        print(f"solution: not judged ({results[0].metrics['solution_unjudgeable']})")
     if verdict is not None:
         why = results[0].metrics.get("solution_invalid_reason", "")
         print("solution: valid (CommonRoad's solution checker accepts it)" if verdict else f"solution: invalid ({why})")
@@ -230,7 +245,8 @@ def cmd_batch(args: argparse.Namespace) -> int:
     workers = args.workers or cores()
     settings = settings_of(args.config, _overrides(args), args.controller, args.seed, not args.no_figures, args.animate)
     # The feasibility test of each file's verdict runs on the cores its worker leaves.
-    jobs = plan_batch(args.scenario, out, settings, 1 if args.scheduler else max(1, cores() // workers))
+    jobs = plan_batch(args.scenario, out, settings, 1 if args.scheduler else max(1, cores() // workers),
+                      _file_timeout(args))  # fmt: skip
     summary = run_batch(jobs, out, workers, args.scheduler, args.force, sumo=cfg.traffic.mode == "sumo")
     title = f"{len(jobs)} files, {summary['total']['workers']} workers"
     print_rows(*table_rows(summary), title, Console(width=None if sys.stdout.isatty() else 150))
@@ -242,6 +258,12 @@ def cmd_batch(args: argparse.Namespace) -> int:
     if any(r["status"] != "invalid" for r in failed):
         return 1
     return 2 if failed else 0
+
+
+def _file_timeout(args: argparse.Namespace) -> float:
+    if not args.file_timeout > 0:
+        raise AvctlError(f"--file-timeout must be > 0 seconds, got {args.file_timeout}")
+    return float(args.file_timeout)
 
 
 def _problem_label(result: RunResult) -> str:
@@ -280,7 +302,7 @@ def cmd_tune_pid(args: argparse.Namespace) -> int:
     summary = tune_and_write(
         args.scenario, args.optimizer, args.config, args.overrides, args.seed, out, args.objective, args.pareto
     )
-    print(json.dumps(summary, indent=2))
+    print(strict_json.dumps(summary, indent=2))
     extra = ", pareto.csv, pareto.png" if args.pareto else ""
     speed = "speed.png" if len(args.scenario) == 1 else "speed-NAME.png a scenario"
     print(f"wrote {out}/ (gains.toml, history.parquet, convergence.png, {speed}{extra})")

@@ -15,8 +15,10 @@ import contextlib
 import faulthandler
 import os
 import pickle
+import select
 import signal
 import sys
+import time
 from collections.abc import Callable, Sequence
 from functools import partial
 from typing import Generic, TypeVar
@@ -27,6 +29,10 @@ X = TypeVar("X")
 
 class ChildCrashed(RuntimeError):
     """The child doing the work died of a signal (a native library's crash), not of an exception."""
+
+
+class ChildTimedOut(RuntimeError):
+    """The child doing the work ran past its deadline, and was stopped (with its own children)."""
 
 
 def fork_pays() -> bool:
@@ -59,19 +65,41 @@ def child_succeeded(pid: int) -> bool:
     return os.waitstatus_to_exitcode(os.waitpid(pid, 0)[1]) == 0
 
 
-def contained(work: Callable[[], T]) -> T:
+def contained(work: Callable[[], T], deadline: float | None = None) -> T:
     """``work()`` in a forked child on Linux, so that a crash of native code (a segmentation fault)
     ends the child, not the process: its return value comes back pickled, an exception it raised is
     raised here (as ``RuntimeError`` with its type and message when it does not pickle), and a child
-    killed by a signal raises :class:`ChildCrashed`. Elsewhere, or when the fork fails, ``work()``
-    in this process."""
+    killed by a signal raises :class:`ChildCrashed`. With ``deadline`` (a ``time.monotonic()``
+    time), a child still working then is killed, with the children it forked (its own process
+    group), and :class:`ChildTimedOut` raised. Elsewhere, or when the fork fails, ``work()`` in
+    this process (no deadline kept)."""
     if sys.platform != "linux":
         return work()
     try:
-        child = _forked(work)
+        pid, read = _forked(work, own_group=deadline is not None)
     except OSError:
         return work()
-    return _collect(*child)
+    if deadline is not None:
+        try:
+            ready, _, _ = select.select([read], [], [], max(deadline - time.monotonic(), 0.0))
+        except BaseException:  # Ctrl-C while waiting: the child's group goes too
+            _kill_group(pid, read)
+            raise
+        if not ready:
+            _kill_group(pid, read)
+            raise ChildTimedOut("ran past its time limit and was stopped")
+    return _collect(pid, read)
+
+
+def _kill_group(pid: int, read: int) -> None:
+    """Kill the process group of child ``pid`` (itself and what it forked) and reap the child."""
+    try:
+        os.killpg(pid, signal.SIGKILL)
+    except OSError:
+        with contextlib.suppress(OSError):
+            os.kill(pid, signal.SIGKILL)
+    os.close(read)
+    os.waitpid(pid, 0)
 
 
 def cores() -> int:
@@ -127,8 +155,10 @@ def _padded(values: list[T], n: int) -> list[T]:
     return [*values, *([None] * (n - len(values)))]  # type: ignore[list-item]
 
 
-def _forked(work: Callable[[], T]) -> tuple[int, int]:
-    """Fork a child that pickles ``work()`` (or the exception it raised) into a pipe: (pid, read end)."""
+def _forked(work: Callable[[], T], own_group: bool = False) -> tuple[int, int]:
+    """Fork a child that pickles ``work()`` (or the exception it raised) into a pipe: (pid, read
+    end); with ``own_group``, the child leads a process group of its own (so that it can be killed
+    with what it forks)."""
     read, write = os.pipe()
     try:
         pid = os.fork()
@@ -138,6 +168,8 @@ def _forked(work: Callable[[], T]) -> tuple[int, int]:
         raise
     if pid == 0:
         os.close(read)
+        if own_group:
+            os.setpgid(0, 0)
         faulthandler.disable()  # a crash is the parent's to report, in one line
         code = 1
         try:
@@ -154,6 +186,9 @@ def _forked(work: Callable[[], T]) -> tuple[int, int]:
         finally:
             os._exit(code)
     os.close(write)
+    if own_group:  # here too, so that the group exists whichever of the two runs first
+        with contextlib.suppress(OSError):
+            os.setpgid(pid, pid)
     return pid, read
 
 

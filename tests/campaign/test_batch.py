@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import json
 import shutil
+import sys
+import time
 
 import pytest
 
@@ -155,3 +157,149 @@ def test_a_campaign_over_commonroad_files_judges_their_solutions_and_its_report_
     off = tmp_path / "off.toml"
     off.write_text(f'[campaign]\nname="off"\nscenario="{folder}/*.xml"\nverdict=false\n')
     assert not any(run.verdict for run in load_campaign(off).runs())
+
+
+def _forked_workers(monkeypatch):
+    """The pool's workers forked from this process, so that they see what the test patched (the
+    batch's own start method, forkserver, starts them clean)."""
+    import multiprocessing
+
+    from avctl.campaign import runner
+
+    monkeypatch.setattr(runner, "_mp_context", lambda preload=(): multiprocessing.get_context("fork"))
+
+
+def _strict(text):
+    """``text`` parsed as JSON that every reader takes: NaN, Infinity and -Infinity refused."""
+
+    def refuse(constant):
+        raise ValueError(f"not strict JSON: {constant}")
+
+    return json.loads(text, parse_constant=refuse)
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the verdict is stopped as a forked child")
+def test_a_verdict_that_hangs_stops_no_batch_and_its_row_says_timeout(folder, tmp_path, monkeypatch):
+    import commonroad_dc.feasibility.solution_checker as checker
+
+    boundary = checker.boundary_collision
+
+    def hangs_on_two_lanes(cr, problems, solution, *args, **kwargs):  # as one real map's test did, for ever
+        if cr.scenario_id.map_id == 2:
+            time.sleep(3600)
+        return boundary(cr, problems, solution, *args, **kwargs)
+
+    monkeypatch.setattr(checker, "boundary_collision", hangs_on_two_lanes)
+    _forked_workers(monkeypatch)
+    out = tmp_path / "batch"
+    t0 = time.monotonic()
+    argv = ["run", str(folder), "--no-figures", "--workers", "2", "--out", str(out), "--file-timeout", "25"]
+    assert main(argv) == 0
+    assert time.monotonic() - t0 < 100  # the limit and a margin, not the hour
+    s = _summary(out)
+    short, two = s["files"]
+    assert short["status"] == "ok" and short["solution_valid"] is True and short["solution_unjudgeable"] is None
+    assert two["status"] == "timeout" and two["solution_valid"] is None
+    assert "ran past its time limit" in two["solution_unjudgeable"]
+    assert s["total"]["timeouts"] == [two["file"]] and s["total"]["solutions_unjudgeable"] == 1
+    assert s["total"]["solutions_judged"] == 1 and s["total"]["failed"] == []
+    assert (out / "two" / "problem-2" / "trace.parquet").is_file()  # the runs' own data kept
+    # Done for this limit: a run with the same one resumes it, a longer one tries it again.
+    assert main(argv) == 0 and [r["resumed"] for r in _summary(out)["files"]] == [True, True]
+    monkeypatch.setattr(checker, "boundary_collision", boundary)
+    assert main([*argv[:-1], "60"]) == 0
+    assert [r["resumed"] for r in _summary(out)["files"]] == [True, False]
+    assert _summary(out)["files"][1]["solution_valid"] is True
+
+
+def test_a_run_past_its_time_limit_ends_timeout_its_trace_kept(tmp_path, capsys):
+    file = write_road(tmp_path / "long.xml", length=300.0, problems=[Problem(speed=10.0, goal_steps=(250, 250))])
+    out = tmp_path / "out"
+    assert main(["run", str(file), "--no-figures", "--out", str(out), "--file-timeout", "0.05"]) == 0
+    m = _strict((out / "metrics.json").read_text())
+    assert m["status"] == "timeout" and "ran past its time limit" in m["message"]
+    assert m["sim_time_s"] < 25.0 and (out / "trace.parquet").is_file()
+    assert m["solution_valid"] is None and "time limit" in m["solution_unjudgeable"]  # none left for it
+    assert "status: timeout" in capsys.readouterr().out
+
+
+def test_bad_file_timeout_is_one_line_and_exit_2(folder, tmp_path, capsys):
+    assert main(["run", str(folder), "--file-timeout", "0", "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--file-timeout must be > 0" in err[0]
+
+
+def test_a_batch_summary_with_a_nan_is_strict_json(tmp_path):
+    # The car starts touching a parked car: its run ends at its first step, which has no loop time
+    # (NaN before this issue wrote "loop_wall_s": NaN, which strict readers reject).
+    from tests.commonroad_files import car_obstacle
+
+    d = tmp_path / "files"
+    d.mkdir()
+    write_road(d / "touching.xml", obstacles=[car_obstacle(50, 12.0, 0.0, static=True)],
+               problems=[Problem(x=10.0, speed=5.0, goal_steps=(20, 20))])  # fmt: skip
+    write_road(d / "free.xml", problems=[Problem(speed=10.0, goal_steps=(20, 20))])
+    out = tmp_path / "batch"
+    assert main(["run", str(d), "--no-figures", "--workers", "1", "--out", str(out)]) == 0
+    text = (out / "summary.json").read_text()
+    s = _strict(text)
+    touching = next(r for r in s["files"] if r["directory"] == "touching")
+    assert touching["status"] == "collision" and touching["loop_wall_s"] == 0.0
+    assert "NaN" not in text and "Infinity" not in text
+    m = _strict((out / "touching" / "metrics.json").read_text())
+    assert m["wall_time_s"] is None and m["real_time_factor"] is None
+
+
+def _dies_on_one(job):
+    """A worker's task that kills its worker on run 1 (a native crash's stand-in), else a row."""
+    import os
+
+    if job.run_id == 1:
+        os._exit(1)
+    return {"run_id": job.run_id, "status": "ok"}
+
+
+def _hangs_on_one(job):
+    """A worker's task that never returns on run 1 (a native hang's stand-in), else a row."""
+    if job.run_id == 1:
+        time.sleep(3600)
+    time.sleep(0.5)
+    return {"run_id": job.run_id, "status": "ok"}
+
+
+def _jobs(n, tmp_path):
+    from avctl.campaign.batch import plan_batch, settings_of
+
+    for i in range(n):
+        write_road(tmp_path / f"f{i}.xml", problems=[Problem(speed=10.0, goal_steps=(20, 20))])
+    return plan_batch([str(tmp_path / f"f{i}.xml") for i in range(n)], tmp_path / "out",
+                      settings_of(None, [], None, None, False, False), 1, 5.0)  # fmt: skip
+
+
+def test_a_file_whose_worker_dies_is_tried_twice_then_its_row_says_worker_died(tmp_path):
+    from avctl.campaign import batch
+    from avctl.campaign.runner import run_local
+
+    rows = []
+    run_local(_jobs(3, tmp_path), 2, rows.append, task=_dies_on_one, died=batch._died, max_attempts=batch.MAX_ATTEMPTS)
+    by_id = {r["run_id"]: r for r in rows}
+    assert sorted(by_id) == [0, 1, 2] and len(rows) == 3  # every file a row, once
+    assert by_id[1]["status"] == "worker-died" and by_id[1]["attempts"] == 2 == batch.MAX_ATTEMPTS
+    assert "died 2 times" in by_id[1]["error"]
+    assert by_id[0]["status"] == by_id[2]["status"] == "ok"
+
+
+def test_a_file_that_hangs_its_worker_is_stopped_and_the_batch_goes_on(tmp_path):
+    from avctl.campaign import batch
+    from avctl.campaign.runner import run_local
+
+    rows = []
+    t0 = time.monotonic()
+    run_local(_jobs(4, tmp_path), 2, rows.append, task=_hangs_on_one, died=batch._died, hang_after_s=4.0,
+              hung=batch._hung)  # fmt: skip
+    assert time.monotonic() - t0 < 40
+    by_id = {r["run_id"]: r for r in rows}
+    assert sorted(by_id) == [0, 1, 2, 3] and len(rows) == 4
+    assert by_id[1]["status"] == "timeout" and "stopped with its worker" in by_id[1]["error"]
+    assert all(by_id[i]["status"] == "ok" for i in (0, 2, 3))
+    assert all(by_id[i]["attempts"] == 1 for i in (0, 2, 3))  # a stopped neighbour's try is not counted

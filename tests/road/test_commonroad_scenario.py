@@ -293,3 +293,27 @@ def test_recordings_that_repeat_their_first_step_or_are_unsorted_or_single_are_r
     assert main(["run", file, "--out", str(out), "--no-figures", "--traffic", traffic]) == 0
     m = json.loads((out / "metrics.json").read_text())
     assert m["goal_reached"] is True and m["solution_valid"] is True, m["solution_invalid_reason"]
+
+
+def test_a_route_run_on_along_a_successor_at_an_angle_is_blended_to_a_curve_a_car_can_steer():
+    # The route planner's line is smoothed, a successor's centre line is not: where they met at
+    # 22 deg (DEU_AAH-4), the path turned at 1.7 1/m, which no car steers, and no plan was found.
+    import math
+
+    from avctl.road.commonroad.route import BLEND_M, _blended
+    from avctl.road.path import Path
+
+    line = np.column_stack([np.linspace(0.0, 20.0, 81), np.zeros(81)])
+    turn = math.radians(22.0)
+    along = np.linspace(0.0, 20.0, 41)
+    onward = line[-1] + np.column_stack([along * math.cos(turn), -along * math.sin(turn)])
+    joined = _blended(line, onward)
+    assert np.allclose(joined[0], line[0]) and np.allclose(joined[-1], onward[-1])
+    steps = np.hypot(*np.diff(joined, axis=0).T)
+    assert steps.min() > 1e-3 and steps.max() < 0.6  # no point doubled back, no gap
+    path = Path(joined[:, 0], joined[:, 1], smoothing_m=0.01)
+    # A 22 deg turn over two blend lengths: about 0.38 rad / 6 m, well within a car's lock.
+    assert np.abs(path.curvature).max() < 0.2
+    assert np.abs(path.curvature).max() > 0.03  # and it does turn
+    kept = line[line[:, 0] < 20.0 - BLEND_M - 1e-6]
+    assert np.array_equal(joined[: len(kept)], kept)  # the line itself untouched before the blend

@@ -11,6 +11,13 @@ It resumes: a file whose outputs are complete (``OUT/NAME/done.json``, written l
 fingerprint of the file's bytes and of the settings it ran with) is skipped, its row read back;
 ``--force`` runs it again. A file that fails to load is a row with status ``invalid`` (a user
 error, one line) or ``error``; it is tried again on the next run.
+
+No file stops a batch: each has a wall-clock limit for its runs and its verdict together
+(``--file-timeout``): a run still going then ends with status ``timeout`` (its trace kept), a
+verdict still going is stopped and ``unjudgeable``, and the file's row says ``timeout`` (tried
+again on a later run only with a longer limit); a file whose worker hangs past the limit and a
+margin is stopped with its worker. A file whose worker dies is tried at most twice, then it is a
+row with status ``worker-died``.
 """
 
 from __future__ import annotations
@@ -24,6 +31,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from avctl import strict_json
 from avctl.errors import AvctlError, ConfigError
 
 if TYPE_CHECKING:
@@ -33,12 +41,17 @@ SUFFIXES = (".xml", ".pb", ".toml")
 """Scenario files a folder's batch takes (CommonRoad files and scenario TOML files)."""
 ROW_KEYS = (
     "file", "directory", "status", "error", "planning_problems", "solution_valid", "solution_impossible",
-    "goals_reached", "collisions", "collisions_ego_at_fault", "solution_cost", "cost_tr1", "sim_time_s",
-    "loop_wall_s", "verdict_s", "wall_s", "resumed",
+    "solution_unjudgeable", "goals_reached", "collisions", "collisions_ego_at_fault", "solution_cost", "cost_tr1",
+    "sim_time_s", "loop_wall_s", "verdict_s", "wall_s", "resumed",
 )  # fmt: skip
 """A file's row in ``summary.json`` (docs/results.md)."""
 DONE = "done.json"
 PRELOAD = ("avctl.campaign.batch", "avctl.runs", "avctl.road.commonroad", "avctl.report.commonroad_verdict")
+MAX_ATTEMPTS = 2
+"""A file whose worker dies is tried this often."""
+HANG_MARGIN_S = 60.0
+"""A file still running this long past its time limit (a hang in native code, which the run's own
+limit cannot stop) is stopped with its worker [s]."""
 
 
 @dataclass(frozen=True)
@@ -56,6 +69,8 @@ class FileRun:
     animate: bool
     verdict_processes: int
     fingerprint: str
+    time_limit_s: float | None = None
+    """The wall time the file's runs and its verdict have together [s] (None: no limit)."""
 
 
 def scenario_files(paths: list[str]) -> list[Path]:
@@ -103,7 +118,8 @@ def run_file(job: FileRun) -> dict[str, Any]:
     row = _row(job)
     try:
         cfg = load_run_config(job.config, list(job.overrides), job.scenario, job.controller, job.seed)
-        results = run_into(cfg, job.scenario, Path(job.out), job.figures, job.animate, job.verdict_processes)
+        results = run_into(cfg, job.scenario, Path(job.out), job.figures, job.animate, job.verdict_processes,
+                           job.time_limit_s)  # fmt: skip
         row.update(outcome(results))
     except AvctlError as exc:
         row["status"], row["error"] = "invalid", str(exc)
@@ -111,7 +127,7 @@ def run_file(job: FileRun) -> dict[str, Any]:
         row["status"], row["error"] = "error", f"{type(exc).__name__}: {exc}"
     row["wall_s"] = time.perf_counter() - t0
     if row["status"] not in ("invalid", "error"):
-        _write_done(Path(job.out), {"fingerprint": job.fingerprint, "row": row})
+        _write_done(Path(job.out), {"fingerprint": job.fingerprint, "row": row, "time_limit_s": job.time_limit_s})
     return row
 
 
@@ -119,36 +135,52 @@ def outcome(results: list[RunResult]) -> dict[str, Any]:
     """A file's row from its runs (one a planning problem): the file's status is the first run's
     that is not ok; its solution's verdict; goals and collisions counted; times summed."""
     first = results[0].metrics
+    status = next((r.status for r in results if r.status != "ok"), "ok")
     out: dict[str, Any] = {
-        "status": next((r.status for r in results if r.status != "ok"), "ok"),
+        "status": "timeout" if first.get("verdict_timed_out") else status,
         "planning_problems": len(results),
         "goals_reached": sum(bool(r.metrics.get("goal_reached")) for r in results),
         "collisions": sum(r.status == "collision" for r in results),
         "collisions_ego_at_fault": sum(bool(r.metrics.get("ego_at_fault")) for r in results),
-        "sim_time_s": sum(float(r.metrics.get("sim_time_s", 0.0)) for r in results),
-        "loop_wall_s": sum(float(r.metrics.get("wall_time_s", 0.0)) for r in results),
+        "sim_time_s": _total(r.metrics.get("sim_time_s") for r in results),
+        "loop_wall_s": _total(r.metrics.get("wall_time_s") for r in results),
     }
-    for key in ("solution_valid", "solution_impossible", "solution_cost", "cost_tr1", "verdict_s"):
+    for key in ("solution_valid", "solution_impossible", "solution_unjudgeable", "solution_cost", "cost_tr1",
+                "verdict_s"):  # fmt: skip
         value = first.get(key)
         out[key] = None if isinstance(value, float) and not math.isfinite(value) else value
     return out
 
 
+def _total(values: Any) -> float:
+    """The sum of the finite numbers among ``values`` (a run that ended at its first step has no
+    loop time: NaN)."""
+    return sum(float(v) for v in values if isinstance(v, (int, float)) and math.isfinite(v))
+
+
 def _write_done(directory: Path, record: dict[str, Any]) -> None:
     tmp = directory / (DONE + ".tmp")
-    tmp.write_text(json.dumps(record, indent=1, default=str) + "\n")
+    tmp.write_text(strict_json.dumps(record, indent=1, default=str) + "\n")
     os.replace(tmp, directory / DONE)  # atomic: complete or not there
 
 
-def _done_row(directory: Path, fingerprint: str) -> dict[str, Any] | None:
-    """The row of a file whose outputs are complete for this fingerprint, or None."""
+def _done_row(directory: Path, fingerprint: str, time_limit_s: float | None = None) -> dict[str, Any] | None:
+    """The row of a file whose outputs are complete for this fingerprint, or None; a file that ran
+    out of time counts as done only for a time limit no longer than the one it had."""
     try:
         record = json.loads((directory / DONE).read_text())
     except (OSError, ValueError):
         return None
     if record.get("fingerprint") != fingerprint or not (directory / "metrics.json").is_file():
         return None
+    if record["row"].get("status") == "timeout" and _longer(time_limit_s, record.get("time_limit_s")):
+        return None
     return {**record["row"], "resumed": True}
+
+
+def _longer(limit: float | None, than: float | None) -> bool:
+    """Whether time limit ``limit`` is longer than ``than`` (None: no limit)."""
+    return than is not None and (limit is None or limit > than)
 
 
 def _row(job: FileRun, status: str = "", error: str = "") -> dict[str, Any]:
@@ -161,13 +193,20 @@ def _died(job: FileRun, error: str) -> dict[str, Any]:
     return _row(job, "worker-died", error)
 
 
-def plan_batch(paths: list[str], out: Path, settings: dict[str, Any], verdict_processes: int) -> list[FileRun]:
-    """The batch's jobs, one a file (``settings``: config, overrides, controller, seed, figures, animate)."""
+def _hung(job: FileRun, seconds: float) -> dict[str, Any]:
+    why = f"still running {seconds:.0f} s after it started (its limit: {job.time_limit_s:g} s): stopped with its worker"
+    return _row(job, "timeout", why)
+
+
+def plan_batch(paths: list[str], out: Path, settings: dict[str, Any], verdict_processes: int,
+               time_limit_s: float | None = None) -> list[FileRun]:  # fmt: skip
+    """The batch's jobs, one a file (``settings``: config, overrides, controller, seed, figures,
+    animate; ``time_limit_s``: each file's, its runs and verdict together)."""
     files = scenario_files(paths)
     return [
         FileRun(i, str(f), str(out / name), settings["config"], tuple(settings["overrides"]), settings["controller"],
                 settings["seed"], settings["figures"], settings["animate"], verdict_processes,
-                fingerprint(f, settings))
+                fingerprint(f, settings), time_limit_s)
         for i, (f, name) in enumerate(zip(files, _names(files), strict=True))
     ]  # fmt: skip
 
@@ -183,7 +222,7 @@ def run_batch(
     rows: dict[int, dict[str, Any]] = {}
     pending = []
     for job in jobs:
-        done = None if force else _done_row(Path(job.out), job.fingerprint)
+        done = None if force else _done_row(Path(job.out), job.fingerprint, job.time_limit_s)
         if done is not None:
             rows[job.run_id] = {**done, "run_id": job.run_id}
         else:
@@ -199,10 +238,13 @@ def run_batch(
     if scheduler is not None:
         run_dask(pending, scheduler, on_row, task=run_file, died=_died, one_thread=SUMO_ONE_THREAD if sumo else "")
     elif pending:
-        run_local(pending, min(workers, len(pending)), on_row, task=run_file, died=_died, preload=PRELOAD)
+        limit = max((j.time_limit_s or 0.0 for j in pending), default=0.0)
+        run_local(pending, min(workers, len(pending)), on_row, task=run_file, died=_died, preload=PRELOAD,
+                  max_attempts=MAX_ATTEMPTS, hang_after_s=limit + HANG_MARGIN_S if limit else None,
+                  hung=_hung)  # fmt: skip
     summary = summarise([rows[j.run_id] for j in jobs if j.run_id in rows], workers, time.perf_counter() - t0)
     tmp = out / "summary.json.tmp"
-    tmp.write_text(json.dumps(summary, indent=2, default=str) + "\n")
+    tmp.write_text(strict_json.dumps(summary, indent=2, default=str) + "\n")
     os.replace(tmp, out / "summary.json")
     return summary
 
@@ -230,13 +272,16 @@ def summarise(rows: list[dict[str, Any]], workers: int, wall_s: float) -> dict[s
     """``summary.json``: each file's row (:data:`ROW_KEYS`) and the totals."""
     files = [{k: row.get(k) for k in ROW_KEYS} for row in rows]
     judged = [r for r in files if r["solution_valid"] is not None]
+    unjudgeable = [r for r in files if r["solution_unjudgeable"]]
     costs = sorted(r["solution_cost"] for r in judged if r["solution_valid"] and r["solution_cost"] is not None)
     total = {
         "files": len(files),
         "ok": sum(r["status"] == "ok" for r in files),
         "failed": [r["file"] for r in files if r["status"] in ("invalid", "error", "worker-died")],
+        "timeouts": [r["file"] for r in files if r["status"] == "timeout"],
         "solutions_valid": sum(bool(r["solution_valid"]) for r in judged),
         "solutions_judged": len(judged),
+        "solutions_unjudgeable": len(unjudgeable),
         "solutions_impossible": sum(bool(r["solution_impossible"]) for r in judged),
         "goals_reached": sum(r["goals_reached"] or 0 for r in files),
         "planning_problems": sum(r["planning_problems"] or 0 for r in files),
@@ -263,6 +308,7 @@ def table_rows(summary: dict[str, Any]) -> tuple[list[str], list[list[str]]]:
     body = []
     for r in summary["files"]:
         valid = "-" if r["solution_valid"] is None else ("yes" if r["solution_valid"] else "no")
+        valid = "not judged" if r["solution_unjudgeable"] else valid
         wall = fmt(r["wall_s"]) + (" (resumed)" if r["resumed"] else "")
         body.append([r["directory"], r["status"], valid, "yes" if r["solution_impossible"] else "",
                      f"{r['goals_reached'] or 0}/{r['planning_problems'] or 0}",

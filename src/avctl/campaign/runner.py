@@ -11,6 +11,7 @@ that keeps killing its worker becomes a row with status ``worker-died``.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import multiprocessing
 import os
@@ -62,7 +63,14 @@ def _row(spec: RunSpec, status: str = "", error: str = "") -> dict[str, Any]:
     }
 
 
-LABEL_METRICS = ("planner", "traffic", "traffic_fallback", "solution_invalid_reason", "solution_impossible")
+LABEL_METRICS = (
+    "planner",
+    "traffic",
+    "traffic_fallback",
+    "solution_invalid_reason",
+    "solution_impossible",
+    "solution_unjudgeable",
+)
 """The metrics a row keeps as text: what planned, who drove the traffic, why not SUMO, and why the
 solution is not valid."""
 
@@ -188,11 +196,16 @@ def run_local(
     task: Task | None = None,
     died: Callable[[Any, str], dict[str, Any]] = _died,
     preload: tuple[str, ...] = (),
+    max_attempts: int = MAX_ATTEMPTS,
+    hang_after_s: float | None = None,
+    hung: Callable[[Any, float], dict[str, Any]] | None = None,
 ) -> None:
     """Run on a local process pool, at most ``workers`` runs in flight; survive dying workers.
     ``task`` does one run (default :func:`execute`, keeping traces in ``trace_dir``); the runs have a
-    ``run_id``; ``died`` is the row of one that kept killing its worker; ``preload``: modules the
-    workers import before their first run."""
+    ``run_id``; ``died`` is the row of one that killed its worker ``max_attempts`` times; ``preload``:
+    modules the workers import before their first run. With ``hang_after_s``, a run still going
+    that long after it started is stopped with the pool's workers: its row is ``hung(run,
+    seconds)``, and the others in flight run again (no attempt of theirs counted)."""
     task = task or partial(execute, trace_dir=trace_dir)
     remaining = list(runs)
     attempts: dict[int, int] = {}
@@ -200,15 +213,29 @@ def run_local(
     while remaining:
         with ProcessPoolExecutor(max_workers=workers, mp_context=_mp_context(preload)) as pool:
             in_flight: dict[Any, RunSpec] = {}
+            started: dict[Any, float] = {}
             queue = list(remaining)
+            stopped: set[int] = set()  # runs whose pool was stopped for another's hang
             try:
                 while queue or in_flight:
                     while queue and len(in_flight) < workers:
                         spec = queue.pop(0)
-                        in_flight[pool.submit(task, spec)] = spec
-                    done, _ = wait(in_flight, return_when=FIRST_COMPLETED)
+                        fut = pool.submit(task, spec)
+                        in_flight[fut], started[fut] = spec, time.monotonic()
+                    done, _ = wait(in_flight, timeout=_next_hang(started, hang_after_s), return_when=FIRST_COMPLETED)
+                    if not done and hang_after_s is not None:
+                        overdue = [f for f in in_flight if time.monotonic() - started[f] >= hang_after_s]
+                        for fut in overdue:
+                            spec, seconds = in_flight.pop(fut), time.monotonic() - started.pop(fut)
+                            row = hung(spec, seconds) if hung else died(spec, f"stopped after {seconds:.0f} s")
+                            on_row({**row, "attempts": 1})
+                            remaining.remove(spec)
+                        stopped = {s.run_id for s in in_flight.values()}
+                        _stop_workers(pool)  # the others in flight: BrokenProcessPool below
+                        continue
                     for fut in done:
                         spec = in_flight.pop(fut)
+                        started.pop(fut, None)
                         try:
                             row = fut.result()
                         except BrokenProcessPool:
@@ -221,11 +248,27 @@ def run_local(
                             raise KeyboardInterrupt  # a test's stand-in for Ctrl-C
             except BrokenProcessPool:
                 for spec in in_flight.values():
+                    if spec.run_id in stopped:
+                        continue
                     attempts[spec.run_id] = attempts.get(spec.run_id, 0) + 1
-                    if attempts[spec.run_id] >= MAX_ATTEMPTS:
-                        why = f"the worker process died {MAX_ATTEMPTS} times running this run"
-                        on_row(died(spec, why) | {"attempts": MAX_ATTEMPTS})
+                    if attempts[spec.run_id] >= max_attempts:
+                        why = f"the worker process died {max_attempts} times running this run"
+                        on_row(died(spec, why) | {"attempts": max_attempts})
                         remaining.remove(spec)
+
+
+def _next_hang(started: dict[Any, float], hang_after_s: float | None) -> float | None:
+    """How long until the earliest run in flight has run ``hang_after_s`` [s] (None: no limit)."""
+    if hang_after_s is None or not started:
+        return None
+    return max(min(started.values()) + hang_after_s - time.monotonic(), 0.0) + 0.05
+
+
+def _stop_workers(pool: ProcessPoolExecutor) -> None:
+    """Kill the pool's worker processes (the pool then breaks: what was in flight raises)."""
+    for process in list(getattr(pool, "_processes", {}).values()):  # the executor's own table of them
+        with contextlib.suppress(OSError):
+            process.kill()
 
 
 def run_dask(

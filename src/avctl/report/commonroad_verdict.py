@@ -19,6 +19,7 @@ from __future__ import annotations
 import copy
 import logging
 import math
+import os
 import time
 import warnings
 from dataclasses import dataclass
@@ -39,8 +40,9 @@ PIECES_PER_PROCESS = 3
 class Verdict:
     """CommonRoad's own verdict on a solution, and what it costs (:func:`judge_solution`)."""
 
-    valid: bool
-    """``valid_solution`` accepts it: the benchmark's acceptance test."""
+    valid: bool | None
+    """``valid_solution`` accepts it: the benchmark's acceptance test; None where the checker could
+    not judge it (``unjudgeable`` says why)."""
     reason: str
     """Why not: the checker's exception class and message, or the first infeasible step ("" when valid)."""
     impossible: str
@@ -54,6 +56,12 @@ class Verdict:
     where the evaluator fails on the trajectory)."""
     seconds: float
     """The verdict's own wall time [s] (the feasibility test is most of it)."""
+    unjudgeable: str = ""
+    """Why the checker gave no verdict: it raised an error of its own (not one of its verdicts, as
+    GEOS's topology errors and Triangle's internal errors on some maps), crashed, or ran past the
+    file's time limit; "" when it judged."""
+    timed_out: bool = False
+    """The checker ran past the file's time limit (and was stopped)."""
 
     def metrics(self, cost_function: str) -> dict[str, Any]:
         """The run's metrics of this verdict (``solution_valid``, ``solution_feasible``,
@@ -63,26 +71,54 @@ class Verdict:
                                "cost_tr1": self.costs.get("TR1"), "verdict_s": self.seconds}  # fmt: skip
         if self.impossible:
             out["solution_impossible"] = self.impossible
+        if self.unjudgeable:
+            out["solution_unjudgeable"] = self.unjudgeable
         return out
 
 
-def judge_solution(result: RunResult, solution_xml: Path, processes: int | None = None) -> Verdict:
+def unjudgeable(why: str, seconds: float, costs: dict[str, float] | None = None, timed_out: bool = False) -> Verdict:
+    """The verdict the checker could not give, and ``why``."""
+    return Verdict(None, "", "", None, costs or {}, seconds, why, timed_out)
+
+
+def judge_solution(result: RunResult, solution_xml: Path, processes: int | None = None,
+                   deadline: float | None = None) -> Verdict:  # fmt: skip
     """CommonRoad's own verdict on a written solution (``valid_solution`` of
     commonroad-drivability-checker, the benchmark's acceptance test: every planning problem solved,
     each goal reached, the start at the initial state, no collision with a road user or the road
     boundary, every step feasible for the solution's vehicle model) against the scenario the run
     read, its feasibility test on its own, and its costs (:class:`Verdict`); the feasibility test on
     ``processes`` cores (default: all this process may run on; see the module doc). The checker runs
-    in a forked child (:func:`avctl.forking.contained`): it can die of a segmentation fault building
-    the road boundary, which then raises ``ChildCrashed``."""
-    from avctl.forking import ChildCrashed, contained
+    in a forked child (:func:`avctl.forking.contained`), stopped at ``deadline`` (a
+    ``time.monotonic()`` time; on one map of 200 its road-boundary test never returns). Where it
+    raises an error that is none of its verdicts, crashes (its road boundary's construction can die
+    of a segmentation fault) or runs out of time, the verdict is :func:`unjudgeable`, and why."""
+    from avctl.forking import ChildCrashed, ChildTimedOut, contained
 
     processes = cores() if processes is None else max(1, processes)
     solution_checker()  # here, not in the child: a batch's worker imports it once, not once a file
+    t0 = time.perf_counter()
+    parent = os.getpid()
+
+    def work() -> Verdict:
+        if os.getpid() != parent:  # in the child: Triangle's and GEOS's own prints name no file, and
+            _silence_native_output()  # what they say reaches the verdict as the error they raise
+        return _judge(result, solution_xml, processes)
+
     try:
-        return contained(lambda: _judge(result, solution_xml, processes))
+        return contained(work, deadline)
     except ChildCrashed as exc:
-        raise ChildCrashed(f"CommonRoad's solution checker {exc}") from None
+        return unjudgeable(f"CommonRoad's solution checker {exc}", time.perf_counter() - t0)
+    except ChildTimedOut as exc:
+        return unjudgeable(f"CommonRoad's solution checker {exc}", time.perf_counter() - t0, timed_out=True)
+
+
+def _silence_native_output() -> None:
+    """Point this process's C-level stdout and stderr at the null device."""
+    null = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(null, 1)
+    os.dup2(null, 2)
+    os.close(null)
 
 
 def _judge(result: RunResult, solution_xml: Path, processes: int) -> Verdict:
@@ -105,6 +141,9 @@ def _judge(result: RunResult, solution_xml: Path, processes: int) -> Verdict:
             # test a second a step: 196 s on ZAM_Loading_Bay).
             feasible = None if impossible else _feasible(feasibility)
             return Verdict(False, why, impossible, feasible, costs, time.perf_counter() - t0)
+        except Exception as exc:  # noqa: BLE001 - the checker's own failure on the map: no verdict, and why
+            why = f"CommonRoad's solution checker raised {type(exc).__name__}: {' '.join(str(exc).split())[:200]}"
+            return unjudgeable(why, time.perf_counter() - t0, costs)
     finally:
         feasibility.cancel()
     why = "" if valid else "Invalid: the checker gave no reason"
@@ -153,14 +192,14 @@ def _impossible(cr: Any, problems: Any, solution: Any) -> str:
     """Why CommonRoad's checker rejects every solution of the file, whatever the car does, or "":
     a planning problem's car touches a road user or leaves the road at its initial state (the
     checker's own collision and boundary tests of the solution cut to its first state, which the
-    checker requires to be the initial state), or its goal region lies wholly off the lanelets while
-    the car starts on them (on the way, at the speeds a car drives, the car's rectangle crosses the
-    road's boundary, which the checker collides)."""
+    checker requires to be the initial state), its goal has no state (the checker's goal test finds
+    none reached), or its goal region lies wholly off the lanelets while the car starts on them (on
+    the way, at the speeds a car drives, the car's rectangle crosses the road's boundary, which the
+    checker collides)."""
     from commonroad.common.solution import Solution
     from commonroad.scenario.trajectory import Trajectory
     from commonroad_dc.feasibility.solution_checker import CollisionException, boundary_collision, obstacle_collision
     from shapely.geometry import Point
-    from shapely.ops import unary_union
 
     first = []
     for pp in solution.planning_problem_solutions:
@@ -176,18 +215,32 @@ def _impossible(cr: Any, problems: Any, solution: Any) -> str:
         except CollisionException as exc:
             pid = str(exc).split()[-1]
             return f"at its initial state the car of planning problem {pid} {what} (the checker's {name} test)"
-    road = unary_union([lanelet.polygon.shapely_object for lanelet in cr.lanelet_network.lanelets])
+    road = _road_area(cr)
     for pid, problem in problems.planning_problem_dict.items():
+        if not problem.goal.state_list:
+            return f"the goal of planning problem {pid} has no state: nothing can reach it"
         goal = problem.goal.state_list  # reached in any one of them
         if not all(getattr(st, "position", None) is not None for st in goal):
             continue
-        if road.contains(Point(*problem.initial_state.position)):
+        if road is not None and road.contains(Point(*problem.initial_state.position)):
             if not any(s.intersects(road) for st in goal for s in _shapes(st.position)):
                 return (
                     f"the goal region of planning problem {pid} lies wholly off the lanelets, its car starts on "
                     "them: the way there crosses the road's boundary (the checker's road boundary test)"
                 )
     return ""
+
+
+def _road_area(cr: Any) -> Any:
+    """The union of the lanelets' polygons (each made valid first: a self-touching lanelet makes
+    GEOS's union raise), or None where GEOS cannot form it."""
+    from shapely import GEOSException, make_valid, union_all
+
+    try:
+        return union_all([make_valid(lanelet.polygon.shapely_object) for lanelet in cr.lanelet_network.lanelets])
+    except GEOSException as exc:
+        LOG.info("the road's area not formed (%s): the goal's place on it not judged", exc)
+        return None
 
 
 def _shapes(position: Any) -> list[Any]:

@@ -17,8 +17,9 @@ EGO_OBSTACLE_ID = 900_000_000
 """Obstacle ids of the egos of a file's other planning problems (clear of the file's own)."""
 
 
-def solve_file(file: str, cfg: RunConfig, controller: Any = None) -> list[RunResult]:
-    """Each planning problem's run of ``file`` under ``cfg`` (see the module doc)."""
+def solve_file(file: str, cfg: RunConfig, controller: Any = None, deadline: float | None = None) -> list[RunResult]:
+    """Each planning problem's run of ``file`` under ``cfg`` (see the module doc), each ending by
+    ``deadline`` (:func:`avctl.sim.loop.simulate`)."""
     from avctl.report.commonroad_output import ego_obstacle
     from avctl.road.commonroad import planning_problem_ids, read_once
     from avctl.sim.loop import scenario_for, simulate
@@ -30,7 +31,7 @@ def solve_file(file: str, cfg: RunConfig, controller: Any = None) -> list[RunRes
         egos: list[Any] = []
         for pid in ids:
             one = replace(cfg, scenario=replace(cfg.scenario, planning_problem=pid))
-            result = simulate(scenario_for(file, one, tuple(egos)), one, controller)
+            result = simulate(scenario_for(file, one, tuple(egos)), one, controller, deadline=deadline)
             result.metrics["planning_problem_id"] = pid
             results.append(result)
             egos.append(ego_obstacle(result, EGO_OBSTACLE_ID + len(egos)))

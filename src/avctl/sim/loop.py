@@ -199,12 +199,16 @@ def _collision(scenario: Scenario, cfg: RunConfig, t: float, truth: Measurement)
     toward = (truth.vx_mps * lon + truth.vy_mps * lat) / dist if dist > 0 else truth.vx_mps
     ahead_of_car = bool(lon > 0 and abs(lat) < lon)
     at_fault = ahead_of_car and toward > FAULT_SPEED_MPS
+    # Where the other was: ahead, behind (within 45 deg of either), or at the side (crossing, merging).
+    side = "ahead" if ahead_of_car else ("behind" if lon < 0 and abs(lat) < -lon else "side")
     facts = {"collision_time_s": t, "collision_obstacle_id": hit.id, "collision_obstacle_type": hit.kind,
-             "ego_at_fault": at_fault}  # fmt: skip
+             "ego_at_fault": at_fault, "collision_from": side}  # fmt: skip
     if at_fault:
         whose = " (ran into it from behind)"
+    elif ahead_of_car:
+        whose = " (the car stood; it was run into)"
     else:
-        whose = " (the car stood; it was run into)" if ahead_of_car else " (it was not ahead of the car)"
+        whose = f" (it was not ahead of the car: it came from {'behind' if side == 'behind' else 'the side'})"
     why = f"collision with {hit.kind} {hit.id} at t = {t:.2f} s" + whose
     return "collision", why, facts
 
@@ -315,7 +319,8 @@ class Referee:
         return {"goal_reached": reached, "time_to_goal_s": self.goal_time}, message
 
 
-def simulate(scenario: Scenario, cfg: RunConfig, controller: Any = None, planner: Any = None) -> RunResult:
+def simulate(scenario: Scenario, cfg: RunConfig, controller: Any = None, planner: Any = None,
+             deadline: float | None = None) -> RunResult:  # fmt: skip
     """Run a controller on the plant through the scenario: ``controller`` (a name, a plugin spec,
     a law or controller class or object; see :func:`avctl.control.factory.build_controller`), or
     the configuration's ``run.controller``; ``planner`` likewise (see
@@ -323,7 +328,10 @@ def simulate(scenario: Scenario, cfg: RunConfig, controller: Any = None, planner
 
     The planner plans every ``planning.replan_s`` (:class:`avctl.sim.replanning.Replanner`); a
     controller with ``follow(plan)`` tracks the latest plan, and the errors in the trace are
-    against the path it tracks (``route_lateral_m``: the offset from the route's centre line)."""
+    against the path it tracks (``route_lateral_m``: the offset from the route's centre line).
+
+    ``deadline`` (a ``time.monotonic()`` time): a run still going then ends with status
+    ``timeout``, its trace kept (a batch's time limit per file)."""
     if scenario.source is not None:  # a CommonRoad file: within the limits of the car its solution names
         cfg = within_declared(cfg)
     ts = cfg.sim.sample_time_s
@@ -334,7 +342,7 @@ def simulate(scenario: Scenario, cfg: RunConfig, controller: Any = None, planner
     try:
         if cosim is not None:
             scenario = replace(scenario, traffic=cosim.traffic)  # live: read by controller, planner, judge
-        result = _simulate(scenario, cfg, controller, planner, cosim)
+        result = _simulate(scenario, cfg, controller, planner, cosim, deadline)
     finally:
         if cosim is not None:
             cosim.close()
@@ -348,8 +356,9 @@ def simulate(scenario: Scenario, cfg: RunConfig, controller: Any = None, planner
 
 
 def _simulate(
-    scenario: Scenario, cfg: RunConfig, controller: Any, planner: Any, cosim: SumoTraffic | None
-) -> RunResult:
+    scenario: Scenario, cfg: RunConfig, controller: Any, planner: Any, cosim: SumoTraffic | None,
+    deadline: float | None = None,
+) -> RunResult:  # fmt: skip
     """The loop of :func:`simulate`, with the road users recorded, or co-simulated by ``cosim``."""
     plant = make_plant(cfg, np.random.default_rng(cfg.run.seed))
     _place(plant, scenario)
@@ -408,6 +417,8 @@ def _simulate(
         row["plan_us"] = 1e3 * replanner.times_ms[-1] if plan is not None else math.nan
         rows.append(row)
         end = referee.verdict(t, proj, truth, info)
+        if end is None and deadline is not None and time.monotonic() > deadline:
+            end = "timeout", f"ran past its time limit at t = {t:.2f} s (the run's wall clock)"
         if end is not None:
             status, message = end
             break

@@ -4,26 +4,20 @@ a directory (``metrics.json``, ``trace.parquet``, ``config.toml``)."""
 from __future__ import annotations
 
 import json
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import pandas as pd
 
+from avctl import strict_json
 from avctl.config import dumps_toml, read_toml
 
-STATUSES = ("ok", "diverged", "off-path", "lost-control", "sensor-fault", "collision", "road-end")
+STATUSES = ("ok", "diverged", "off-path", "lost-control", "sensor-fault", "collision", "road-end", "timeout")
 """``ok``: ran to the end (of its time or its path, or to its goal), possibly through recovered QP
 failures or short sensor faults (counted in the metrics); ``road-end``: stopped before the end of
-the mapped road without reaching its goal; the others end the run early, at the time in the
-message."""
-
-
-def _json_safe(v: Any) -> Any:
-    if isinstance(v, float) and not math.isfinite(v):
-        return None
-    return v
+the mapped road without reaching its goal; ``timeout``: ran past its wall-clock time limit (a
+batch's ``--file-timeout``); the others end the run early, at the time in the message."""
 
 
 @dataclass
@@ -78,9 +72,9 @@ class RunResult:
             "controller": self.controller,
             "status": self.status,
             "message": self.message,
-            **{k: _json_safe(v) for k, v in self.metrics.items()},
+            **self.metrics,
         }
-        (d / "metrics.json").write_text(json.dumps(payload, indent=2) + "\n")
+        (d / "metrics.json").write_text(strict_json.dumps(payload, indent=2) + "\n")
         return d
 
     @staticmethod

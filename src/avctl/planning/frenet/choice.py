@@ -73,8 +73,8 @@ def choose(ps: PlanSetting, ok: np.ndarray, cost: np.ndarray, lat: dict, lon: di
     # closing from behind (measured: rear-ended braking in mid lane change).
     brakes = np.flatnonzero(lon["brake"])
     steerable = lon["steerable"]  # (lateral x braking)
-    if not steerable.any():  # none: any lateral the car can steer at all
-        steerable = np.broadcast_to(lat["kappa_ok"][:, None], steerable.shape)
+    if not steerable.any():  # none: any lateral the car can steer at all, else any at all
+        steerable = np.broadcast_to(lat["kappa_ok"][:, None] | ~lat["kappa_ok"].any(), steerable.shape)
     bi, k = np.nonzero(steerable)
     bj = brakes[k]
     all_i, all_j = np.concatenate([pairs_i, bi]), np.concatenate([pairs_j, bj])

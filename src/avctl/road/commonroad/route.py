@@ -15,7 +15,7 @@ import numpy as np
 from avctl.errors import ConfigError, ScenarioError
 from avctl.imports import without
 from avctl.road.commonroad.reading import LOG, _quiet
-from avctl.road.commonroad.reference import _arc_lengths, _foot
+from avctl.road.commonroad.reference import _arc_lengths, _foot, _hermite
 from avctl.road.scenario import StartState
 
 ONWARD_M = 50.0
@@ -27,6 +27,12 @@ ROUTE_DECEL_MPS2 = 3.0
 when every route does (a firm but ordinary stop) [m/s^2]."""
 ROUTE_LATERAL_ACCEL_MPS2 = 4.0
 """Lateral acceleration at which the route choice takes the corners (a brisk driver's) [m/s^2]."""
+BLEND_M = 3.0
+"""Where the route's line and a successor's centre line meet at an angle, this much of each is
+replaced by a curve tangent to both [m] (the route planner's line is smoothed, the centre line is
+not: measured, a 22 deg corner on DEU_AAH-4, a curvature of 1.7 1/m no car can steer)."""
+BLEND_ANGLE_RAD = math.radians(3.0)
+"""A join turning more than this is blended."""
 
 
 def _lanelet_heading(lanelet: Any, xy: np.ndarray) -> tuple[float, float]:
@@ -161,8 +167,25 @@ def _onward(network: Any, ref_xy: np.ndarray, route_ids: list[int]) -> tuple[np.
         c = np.asarray(lanelet.center_vertices, dtype=float)
         if math.hypot(*(c[0] - end)) > 1.0 or len(c) < 2:  # not joined where the route ends
             break
-        points.append(c[1:])
+        if abs(math.remainder(math.atan2(*(c[1] - c[0])[::-1]) - heading, 2 * math.pi)) > BLEND_ANGLE_RAD:
+            points = [_blended(np.vstack(points), c)]
+        else:
+            points.append(c[1:])
         ids.append(int(lanelet.lanelet_id))
         added += float(_arc_lengths(c)[-1])
         end, heading = c[-1], math.atan2(*(c[-1] - c[-2])[::-1])
     return np.vstack(points), ids
+
+
+def _blended(line: np.ndarray, onward: np.ndarray) -> np.ndarray:
+    """``line`` run on along ``onward`` (which starts where it ends), the corner where they meet
+    replaced by a Hermite curve tangent to both ``BLEND_M`` either side (less where either is
+    shorter)."""
+    la, lb = _arc_lengths(line), _arc_lengths(onward)
+    cut_a, cut_b = min(BLEND_M, 0.5 * la[-1]), min(BLEND_M, 0.5 * lb[-1])
+    p0 = np.array([np.interp(la[-1] - cut_a, la, line[:, 0]), np.interp(la[-1] - cut_a, la, line[:, 1])])
+    p1 = np.array([np.interp(cut_b, lb, onward[:, 0]), np.interp(cut_b, lb, onward[:, 1])])
+    t0, t1 = line[-1] - p0, p1 - onward[0]
+    t0, t1 = t0 / max(float(np.hypot(*t0)), 1e-12), t1 / max(float(np.hypot(*t1)), 1e-12)
+    curve = _hermite(p0, t0, p1, t1)
+    return np.vstack([line[la < la[-1] - cut_a - 1e-6], curve, onward[lb > cut_b + 1e-6]])
