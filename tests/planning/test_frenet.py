@@ -89,20 +89,23 @@ def _first_plan(file, *overrides):
     scenario = scenario_for(str(file), cfg)
     planner = build_planner(scenario, cfg)
     weighed = {}
-    choose = FrenetPlanner._choose
+    weigh = FrenetPlanner._weigh
 
-    def spy(self, ok, cost, lat, lon, fut, near):  # type: ignore[no-untyped-def]
-        weighed.update(lat=lat, lon=lon)
-        return choose(self, ok, cost, lat, lon, fut, near)
+    def spy(self, ps, lim, start, *args):  # type: ignore[no-untyped-def]
+        w = weigh(self, ps, lim, start, *args)
+        weighed.setdefault("lat", w.lat)  # the first pass's: within the comfort caps, along the route
+        weighed.setdefault("lon", w.lon)
+        weighed.setdefault("passes", []).append(w)
+        return w
 
     plant = make_plant(cfg, np.random.default_rng(0))
     _place(plant, scenario)
     obs = Observation(0.0, plant.measure(), scenario, RecordedFutures(scenario.traffic), None)
     try:
-        FrenetPlanner._choose = spy  # type: ignore[method-assign]
+        FrenetPlanner._weigh = spy  # type: ignore[method-assign]
         plan = planner.plan(obs)
     finally:
-        FrenetPlanner._choose = choose  # type: ignore[method-assign]
+        FrenetPlanner._weigh = weigh  # type: ignore[method-assign]
     return plan, planner, cfg, weighed
 
 
@@ -116,7 +119,7 @@ def test_the_braking_fallback_steers_within_the_declared_cars_rate(tmp_path):
     # at 95 % and the planner's share of it, over the plan's window of 0.3 s.
     file = write_road(tmp_path / "close.xml", lanes=2, obstacles=[car_obstacle(50, 15.0, 0.0, static=True)],
                       problems=[Problem(x=5.0, speed=10.0, goal_steps=(0, 300), goal_x=200.0)])  # fmt: skip
-    plan, planner, cfg, w = _first_plan(file)
+    plan, planner, cfg, w = _first_plan(file, "planning.widen=false")  # the comfort caps' fallback alone
     assert plan.note.startswith("no collision-free candidate")
     assert cfg.nominal.vehicle.steer_rate_max_rad_s == pytest.approx(0.95 * 0.4)
     lat, lon = w["lat"], w["lon"]
@@ -175,7 +178,8 @@ def test_with_no_one_coming_the_pass_goes_at_once_and_never_over_a_solid_line(tm
 def test_a_window_that_needs_slowing_with_a_car_behind(tmp_path, lanes):
     # Ours at 10 m/s must slow to be in the region (145-155 m) within 12-14 s; a recorded car 30 m
     # behind at 12 m/s cannot brake for ours. With a neighbour lane ours makes way into it and is
-    # on time; on one lane it keeps pace rather than be run into, and says what kept it.
+    # on time; on one lane no plan within the comfort caps is both free and on time, and within
+    # the car's own limits (no headway) it arrives at the window's opening just ahead of the other.
     file = write_road(tmp_path / "behind.xml", lanes=lanes, obstacles=[car_obstacle(51, 5.0, 12.0)],
                       problems=[Problem(x=35.0, speed=10.0, goal_steps=(120, 140), goal_x=150.0)])  # fmt: skip
     m, tr = _run(tmp_path, file)
@@ -184,5 +188,6 @@ def test_a_window_that_needs_slowing_with_a_car_behind(tmp_path, lanes):
         assert m["solution_valid"] is True, m["solution_invalid_reason"]
         assert tr.y_m.max() > 1.75  # into the other lane, out of its way
     else:
-        assert m["goal_reached"] is False and m["goal_miss_reason"] == "blocked by road user 51"
+        assert m["solution_valid"] is True, m["solution_invalid_reason"]
+        assert m["plans_widened"] > 0 and m["time_to_goal_s"] == pytest.approx(12.0)
         assert tr.vx_mps.min() > 8.0  # kept pace

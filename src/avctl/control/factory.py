@@ -15,8 +15,10 @@ from __future__ import annotations
 import inspect
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Any
+
+import numpy as np
 
 from avctl.control.baselines import LQRSteering, PurePursuit, Stanley
 from avctl.control.coordinator import CoordinatedController
@@ -27,7 +29,7 @@ from avctl.control.joint import JointDriving
 from avctl.control.lateral import MPCSteering, mpc_settings_for, steering_limits
 from avctl.control.longitudinal import SpeedControl
 from avctl.control.observer import Observer
-from avctl.control.pid import AccelPedals, SpeedPID
+from avctl.control.pid import AccelPedals, SpeedPID, drive_accel_max
 from avctl.control.pose_filter import PoseFilter
 from avctl.control.speed_planner import SpeedPlanner, SteeringDemand
 from avctl.control.stability import SteeringLimits, understeer_gradient
@@ -37,7 +39,7 @@ from avctl.planning.interfaces import Planner, PlannerSetup
 from avctl.planning.lane import LanePlanner
 from avctl.plugins import load_plugin
 from avctl.road.scenario import Scenario
-from avctl.vehicle.params import VehicleParams
+from avctl.vehicle.params import GRAVITY_MPS2, VehicleParams
 from avctl.vehicle.tire import nominal_cornering_stiffness
 
 if TYPE_CHECKING:
@@ -297,7 +299,7 @@ def car_model(scenario: Scenario, cfg: RunConfig) -> CarModel:
     car = cfg.nominal.vehicle
     front = car.cg_to_front_axle_m + car.front_overhang_m
     rear, half_width = car.length_m - front, 0.5 * car.width_m
-    speed_max, accel_switch = math.inf, math.inf
+    speed_max, accel_max, accel_switch = math.inf, math.inf, math.inf
     if scenario.source is not None:
         from avctl.settings.run import declared_vehicle
         from avctl.vehicle.commonroad import declared_limits, outline
@@ -307,23 +309,55 @@ def car_model(scenario: Scenario, cfg: RunConfig) -> CarModel:
         front, rear, half_width = max(front, 0.5 * length), max(rear, 0.5 * length), max(half_width, 0.5 * width)
     if scenario.source is not None and cfg.commonroad.keep_declared_limits:
         declared = declared_limits(vehicle).scaled(cfg.commonroad.limit_share)
-        speed_max, accel_switch = declared.speed_max_mps, declared.accel_switch_mps
-        # Its acceleration bound falls as 1/v above the switching speed: from there on, the
-        # planner's bound (at most the declared car's) falls alike.
-        accel_switch *= declared.accel_max_mps2 / min(cfg.planning.accel_max_mps2, declared.accel_max_mps2)
+        speed_max, accel_max, accel_switch = declared.speed_max_mps, declared.accel_max_mps2, declared.accel_switch_mps
     lock = math.tan(car.steer_max_rad) / car.wheelbase_m
+    drive = DRIVE_SHARE * drive_accel_max(car, np.arange(0.0, 81.0))
     return CarModel(car.wheelbase_m, lock, car.steer_rate_max_rad_s / car.wheelbase_m, front, rear, half_width,
-                    cfg.nominal.mu, car.throttle_time_constant_s, speed_max, accel_switch)  # fmt: skip
+                    cfg.nominal.mu, car.throttle_time_constant_s, speed_max, accel_max, accel_switch,
+                    tuple(float(a) for a in drive))  # fmt: skip
+
+
+DRIVE_SHARE = 0.9
+"""The share of what its drive gives that the planner may ask of the car: the rest is the speed
+controller's, to correct its tracking."""
 
 
 def _frenet(scenario: Scenario, cfg: RunConfig) -> Planner:
-    # Its candidates' own curvature rate is checked (joint_feasible): the route's is no cap of its,
-    # for a candidate may ease a sharp turn's entry and exit within its lane.
-    speeds = nominal_planner(scenario, cfg, rate_capped=False)
-    road = RoadSpeed(speeds.s, speeds.v_corner, speeds.v_limit)
     gap = (cfg.follow.standstill_m, cfg.follow.time_gap_s)
     car = car_model(scenario, cfg)
-    return FrenetPlanner(scenario, cfg.planning, car, road, gap, cfg.sim.end_at_goal, cfg.sim.road_end_margin_m)
+    road, wide = _road_speeds(scenario, cfg)
+    others = tuple((alt, *_road_speeds(alt, cfg)) for alt in scenario.alternatives)
+    return FrenetPlanner(scenario, cfg.planning, car, road, gap, cfg.sim.end_at_goal, cfg.sim.road_end_margin_m, wide,
+                         others)  # fmt: skip
+
+
+def _road_speeds(scenario: Scenario, cfg: RunConfig) -> tuple[RoadSpeed, RoadSpeed]:
+    """The road's speed caps along the scenario's route for the sampling planner: within the
+    comfort caps (the speed planner's, without its cap of the steering rate the route's curvature
+    changes ask for: the candidates' own rate is checked, for a candidate may ease a sharp turn's
+    entry and exit within its lane), and within the car's own (:func:`widened_planner`)."""
+    speeds, wide = nominal_planner(scenario, cfg, rate_capped=False), widened_planner(scenario, cfg)
+    return RoadSpeed(speeds.s, speeds.v_corner, speeds.v_limit), RoadSpeed(wide.s, wide.v_corner, wide.v_limit)
+
+
+def widened_planner(scenario: Scenario, cfg: RunConfig) -> SpeedPlanner:
+    """The speed planner at the car's own limits (the sampling planner's widened pass,
+    ``planning.widen``; and the quickest drive :mod:`avctl.sim.goal_miss` calls reachable):
+    ``planning.widened_friction_share`` of the assumed friction for eq. 12, the lateral acceleration
+    and the friction circle, the whole steering bound, bends braked into at the planner's
+    deceleration, and ``WIDENED_RATE_SHARE`` of the steering rate the route's curvature changes ask
+    for (the candidates' own rate is checked at the whole of it: measured on DEU_Meckenheim-5, a
+    launch to a tight bend's friction cap entered it 6 % faster than the car can steer)."""
+    share = cfg.planning.widened_friction_share
+    wide = replace(cfg.planner, friction_utilisation=share, steer_utilisation=1.0,
+                   lateral_accel_max_mps2=share * cfg.nominal.mu * GRAVITY_MPS2,
+                   steer_rate_utilisation=WIDENED_RATE_SHARE,
+                   decel_max_mps2=max(cfg.planner.decel_max_mps2, cfg.planning.decel_max_mps2))  # fmt: skip
+    return nominal_planner(scenario, replace(cfg, planner=wide))
+
+
+WIDENED_RATE_SHARE = 0.9
+"""The share of the steering rate the road's widened caps leave the route's curvature changes."""
 
 
 def _reactive(scenario: Scenario, cfg: RunConfig) -> Planner:

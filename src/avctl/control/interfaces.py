@@ -80,6 +80,9 @@ class LongitudinalContext:
     """The reference's acceleration, a feed-forward (previewed by the pedal lag) [m/s^2]."""
     grade_rad: float = 0.0
     """The road's grade under the car, from the map (positive uphill) [rad]."""
+    widened: bool = False
+    """The plan followed is within the car's own limits, not the comfort caps (``planning.widen``):
+    its acceleration is what the drive gives, its throttle as fast as the lag lets it rise."""
 
 
 @runtime_checkable

@@ -92,13 +92,16 @@ class SpeedControl:
         """What the pedal law sees at station ``s`` [m] and time ``t`` [s]: the reference and its
         filtered feed-forward, and the map's grade."""
         v_ref, a_ff = self.reference(m, t, s, info)
-        self._a_ff = a_ff if self._a_ff is None else self._a_ff + (a_ff - self._a_ff) * self._ff_share
+        widened = self.plan is not None and bool(self.plan.extra.get("widened"))
+        # A plan within the car's own limits has the throttle's lag in it already: not filtered.
+        filtered = self._a_ff is not None and not widened
+        self._a_ff = self._a_ff + (a_ff - self._a_ff) * self._ff_share if filtered else a_ff  # type: ignore[operator]
         a_ff = self._a_ff
         # The map's grade, for slope compensation (an HD map carries it).
         grade = float(self.scenario.grade_rad(s))
         info.v_ref_mps = v_ref
         info.v_ref_scenario_mps = self.scenario.reference_speed(t, s)
-        return LongitudinalContext(m, t, v_ref, a_ff, grade)
+        return LongitudinalContext(m, t, v_ref, a_ff, grade, widened)
 
     def horizon(self, t: float, s: float, v_ref: float, n: int) -> np.ndarray:
         """The reference speed at the end of each of the next ``n`` sample intervals [m/s], from
@@ -208,4 +211,10 @@ class SpeedControl:
         plan = self.plan
         assert plan is not None
         self._v_ref_prev = plan.speed_at(t)
+        if plan.extra.get("widened"):
+            # Within the car's own limits the plan's acceleration is the throttle's lagged response
+            # (a launch rises as 1 - exp(-t / lag)): the command that gives it is a + lag da/dt,
+            # exactly (a pedal lag ahead reads only 1 - 1/e of a launch's step at its start).
+            a_now = plan.accel_at(t)
+            return self._v_ref_prev, a_now + self.preview_s * (plan.accel_at(t + self.ts) - a_now) / self.ts
         return self._v_ref_prev, plan.accel_at(t + self.preview_s)

@@ -119,6 +119,22 @@ def wheel_force_demand(a_cmd, v, grade, params):  # type: ignore[no-untyped-def]
     return m_eff * a_cmd + road_load + weight * math.sin(grade)
 
 
+def drive_accel_max(car: VehicleParams, speeds: np.ndarray) -> np.ndarray:
+    """The largest acceleration the car's drive gives at each of ``speeds`` on a level road in
+    still air [m/s^2]: the motor's torque limit through the gear (eq. 2-3), less drag and rolling
+    resistance, over the mass with the wheels' inertia (eq. 1, 4; :func:`wheel_force_demand`)."""
+    params = kernel_params(car)
+    r = params.wheel_radius
+    m_eff = params.mass_kg + 4.0 * params.wheel_inertia / (r * r)
+    out = np.empty(len(speeds))
+    for i, v in enumerate(speeds):
+        omega = params.gear_ratio * max(float(v), 0.0) / r
+        drive = params.gear_ratio * motor_torque_limit(omega, params.motor_max_torque, params.motor_max_power,
+                                                       params.motor_max_speed) / r  # fmt: skip
+        out[i] = (drive - wheel_force_demand(0.0, float(v), 0.0, params)) / m_eff
+    return out
+
+
 @njit(cache=True)
 def _jerk_limited(cmd, est, tau, force_per_unit, mass, j_up, j_down):  # type: ignore[no-untyped-def]
     """A pedal command held so close to the estimated actuator state ``est`` that the lagged
@@ -216,6 +232,7 @@ class SpeedPID:
         self.ts = sample_time_s
         self.state = np.zeros(PID_STATE_SIZE)
         self._law = self.settings.law()
+        self._law_widened = self.settings.law(widened=True)
         self._car: KernelParams | None = kernel_params(car) if car is not None else None
         if self.settings.mode == "production" and self._car is None:
             raise ValueError("the production pedal logic needs the nominal car (car=...)")
@@ -226,21 +243,25 @@ class SpeedPID:
 
     def pedals(self, ctx: LongitudinalContext) -> tuple[float, float]:
         """Throttle and brake [MPa] for one step (:class:`~avctl.control.interfaces.LongitudinalLaw`)."""
-        self.output, throttle, brake = self.step(ctx.v_ref_mps, ctx.meas.vx_mps, ctx.a_ref_mps2, ctx.grade_rad)
+        self.output, throttle, brake = self.step(ctx.v_ref_mps, ctx.meas.vx_mps, ctx.a_ref_mps2, ctx.grade_rad,
+                                                 ctx.widened)  # fmt: skip
         return throttle, brake
 
     def diagnostics(self) -> dict[str, float]:
         """The PID's output at the last step (acceleration demand, or the paper's signed pedal)."""
         return {"pid_output": self.output}
 
-    def step(self, v_ref: float, v: float, a_ref: float = 0.0, grade_rad: float = 0.0) -> tuple[float, float, float]:
+    def step(self, v_ref: float, v: float, a_ref: float = 0.0, grade_rad: float = 0.0,
+             widened: bool = False) -> tuple[float, float, float]:  # fmt: skip
         """Return (PID output, throttle, brake MPa) for reference ``v_ref`` and speed ``v`` [m/s],
-        the reference's acceleration ``a_ref`` [m/s^2] and the map's grade [rad]. The output is the
-        acceleration demand [m/s^2] in production mode, the signed pedal in paper mode."""
+        the reference's acceleration ``a_ref`` [m/s^2] and the map's grade [rad]; ``widened``: of a
+        plan within the car's own limits (:meth:`PIDSettings.law`). The output is the acceleration
+        demand [m/s^2] in production mode, the signed pedal in paper mode."""
         s = self.settings
         if s.mode == "production":
+            law = self._law_widened if widened else self._law
             throttle, brake, u = production_step(
-                self.state, v_ref - v, v_ref, a_ref, v, grade_rad, s.kp, s.ki, s.kd, self._law, self.ts, self._car,
+                self.state, v_ref - v, v_ref, a_ref, v, grade_rad, s.kp, s.ki, s.kd, law, self.ts, self._car,
                 math.nan,  # the PID's own law: no measured acceleration
             )  # fmt: skip
             return u, throttle, brake
@@ -272,6 +293,8 @@ class AccelPedals:
         self.ts = sample_time_s
         self._law = settings.law().copy()
         self._law[1] = 1.0  # the command itself, whatever the PID's feed-forward gain
+        self._law_widened = settings.law(widened=True)
+        self._law_widened[1] = 1.0
         self._car = kernel_params(car)
         self.state = np.zeros(PID_STATE_SIZE)
 
@@ -282,6 +305,6 @@ class AccelPedals:
         v = ctx.meas.vx_mps
         throttle, brake, _ = production_step(
             self.state, ctx.v_ref_mps - v, ctx.v_ref_mps, ctx.a_ref_mps2, v, ctx.grade_rad, 0.0, 0.0, 0.0,
-            self._law, self.ts, self._car, ctx.meas.ax_mps2,
+            self._law_widened if ctx.widened else self._law, self.ts, self._car, ctx.meas.ax_mps2,
         )  # fmt: skip
         return throttle, brake

@@ -66,20 +66,34 @@ def throttle_rise(a, want, jerk_up, lag, jerk, dt):  # type: ignore[no-untyped-d
 
 
 @njit(cache=True)
-def ramps(s0, v0, a0, accels, targets, jerk_up, lag, jerk, t):  # type: ignore[no-untyped-def]
+def accel_cap(cap, v):  # type: ignore[no-untyped-def]
+    """The largest acceleration at speed ``v`` [m/s^2] of a table ``cap`` at 0, 1, 2, ... m/s
+    (held beyond its end)."""
+    q = min(max(v, 0.0), cap.shape[0] - 1.0)
+    k = min(int(q), cap.shape[0] - 2) if cap.shape[0] > 1 else 0
+    if cap.shape[0] == 1:
+        return cap[0]
+    w = q - k
+    return cap[k] * (1.0 - w) + cap[k + 1] * w
+
+
+@njit(cache=True)
+def ramps(s0, v0, a0, accels, targets, jerk_up, lag, jerk, t, cap):  # type: ignore[no-untyped-def]
     """Speed changes at constant accelerations ``accels`` (signed) [m/s^2] to ``targets`` [m/s],
     entered from ``a0`` and left at ``jerk`` [m/s^3] (a positive acceleration rising as
-    :func:`throttle_rise` lets it), then held (a stop stands). A launch at the whole acceleration the car may
-    plan, or a stop at the braking fallback's: what a polynomial, whose peak is half as much again
-    as its mean, does not reach. Position, speed, acceleration, jerk (one row a ramp)."""
+    :func:`throttle_rise` lets it, and no more than ``cap`` gives at the speed: :func:`accel_cap`),
+    then held (a stop stands). A launch at the whole acceleration the car may plan, or a stop at
+    the braking fallback's: what a polynomial, whose peak is half as much again as its mean, does
+    not reach. Position, speed, acceleration, jerk (one row a ramp)."""
     n, m = accels.shape[0], t.shape[0]
     dt = t[1] - t[0] if m > 1 else 0.1
     P, V, A, J = np.zeros((n, m)), np.zeros((n, m)), np.zeros((n, m)), np.zeros((n, m))
     for r in range(n):
-        acc, target = accels[r], targets[r]
+        target = targets[r]
         s, v, a = s0, v0, a0
         for k in range(m):
             P[r, k], V[r, k], A[r, k] = s, v, a
+            acc = min(accels[r], accel_cap(cap, v)) if accels[r] > 0.0 else accels[r]
             left = target - v
             # Ease off as the target nears: ramping the acceleration out at the jerk gains a^2 / 2J.
             ease = a * a / (2.0 * jerk) + abs(a) * dt
@@ -99,12 +113,13 @@ def ramps(s0, v0, a0, accels, targets, jerk_up, lag, jerk, t):  # type: ignore[n
 
 
 @njit(cache=True)
-def tracking(s0, v0, a0, des_s, v_des, accels, decel, jerk_up, lag, jerk, t):  # type: ignore[no-untyped-def]
+def tracking(s0, v0, a0, des_s, v_des, accels, decel, jerk_up, lag, jerk, t, cap):  # type: ignore[no-untyped-def]
     """Drives that follow the desired speed along the route (``des_s``, ``v_des``), speeding up at
-    ``accels`` [m/s^2] and slowing at up to ``decel``, the acceleration changing at no more than
-    ``jerk`` [m/s^3] (a positive one rising as :func:`throttle_rise` lets it): the speed planner's
-    profile (braked into before each bend, no faster than the goal's timing) as a candidate, which
-    no single polynomial is. Position, speed, acceleration, jerk (one row a drive)."""
+    ``accels`` [m/s^2] (no more than ``cap`` gives at the speed: :func:`accel_cap`) and slowing at
+    up to ``decel``, the acceleration changing at no more than ``jerk`` [m/s^3] (a positive one
+    rising as :func:`throttle_rise` lets it): the speed planner's profile (braked into before each
+    bend, no faster than the goal's timing) as a candidate, which no single polynomial is.
+    Position, speed, acceleration, jerk (one row a drive)."""
     n, m = accels.shape[0], t.shape[0]
     dt = t[1] - t[0] if m > 1 else 0.1
     P, V, A, J = np.zeros((n, m)), np.zeros((n, m)), np.zeros((n, m)), np.zeros((n, m))
@@ -119,7 +134,7 @@ def tracking(s0, v0, a0, des_s, v_des, accels, decel, jerk_up, lag, jerk, t):  #
                 np.interp(s + 0.5 * v + 1.0, des_s, v_des),
                 np.interp(s + v + 2.0, des_s, v_des),
             )
-            a_want = min(max((want - v) / dt, -decel), accels[r])
+            a_want = min(max((want - v) / dt, -decel), accels[r], accel_cap(cap, v))
             a_next = a + min(max(a_want - a, -jerk * dt), throttle_rise(a, a_want, jerk_up, lag, jerk, dt))
             v_next = max(v + 0.5 * (a + a_next) * dt, 0.0)
             if v_next == 0.0:

@@ -155,6 +155,11 @@ class Scenario:
     source: Any = None
     """What the scenario was read from, for writers that need it (a CommonRoad file's
     ``(scenario, planning problem set, planning problem id)``)."""
+    alternatives: tuple[Scenario, ...] = ()
+    """Other routes the goal allows, each as this scenario along it (its path, lanes, speed, limits
+    and the goal as seen from it; the same start, map and road users), for a planner that searches
+    them when its route offers no way (a CommonRoad file: another branch at a junction for a goal
+    of time alone, another lane to a goal region)."""
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.duration_s) and self.duration_s > 0):

@@ -312,15 +312,18 @@ class PIDSettings:
             return self.feedforward_preview_s
         return car.throttle_time_constant_s if self.mode == "production" else 0.0
 
-    def law(self) -> np.ndarray:
-        """The production law's numbers, in :func:`production_step`'s order."""
+    def law(self, widened: bool = False) -> np.ndarray:
+        """The production law's numbers, in :func:`production_step`'s order; ``widened``: for a
+        plan within the car's own limits (``planning.widen``), whose acceleration is what the drive
+        gives and whose throttle rises as fast as its lag lets it: no acceleration cap of the law's
+        own, nor a jerk limit on the throttle."""
         return np.array(
             [
                 self.derivative_filter_s,
                 self.ff_gain,
-                self.accel_max_mps2,
+                math.inf if widened else self.accel_max_mps2,
                 self.decel_max_mps2,
-                self.jerk_max_mps3,
+                math.inf if widened else self.jerk_max_mps3,
                 self.brake_jerk_max_mps3,
                 self.emergency_decel_mps2,
                 self.coast_band_mps2,

@@ -135,6 +135,21 @@ class PlanningSettings:
     wins (up to the road's physical limits: curvature, steering, friction); the metrics report by
     how much the limit was exceeded (``speed_limit_excess_mps``). CommonRoad's checker judges the
     goal, not traffic rules. Off: the limit wins and the goal is missed."""
+    widen: bool = True
+    """Valid first: when no candidate within the comfort caps above is free of collision, or every
+    free one misses the goal's time window, plan again within the car's own limits (the declared
+    car's acceleration, no more than its drive gives, a throttle as fast as its lag, the whole of its
+    steering rate, ``widened_friction_share``, ``widened_headway_s`` and ``widened_clearance_m``),
+    with more candidates (launches along the road's caps, quicker lateral escapes, waits), before any
+    fallback; said in the plan's log and counted (``plans_widened``). Measured on a corpus of 101
+    files in recorded traffic that does not react: see ``benchmarks/bench_commonroad.py --corpus``."""
+    widened_friction_share: float = 0.9
+    """Share of the assumed friction's grip a widened plan may use, acceleration and lateral
+    acceleration together [-] (the road's caps at it too)."""
+    widened_headway_s: float = 0.0
+    """The collision test's headway in a widened plan [s]: none (what is ahead only must not be touched)."""
+    widened_clearance_m: float = 0.05
+    """The collision test's clearance in a widened plan [m]: the tracking error after settling (2-5 cm)."""
     max_collision_checks: int = 3000
     """Candidates tested for collision per plan, cheapest first, at most (a deterministic budget:
     past it the plan brakes; about 3 us each)."""
@@ -154,6 +169,8 @@ class PlanningSettings:
             "weight_obstacle_distance",
         )  # fmt: skip
         check_range(self, "friction_share", 0.0, 1.0, lo_open=True)
+        check_range(self, "widened_friction_share", 0.0, 1.0, lo_open=True)
+        check_nonnegative(self, "widened_headway_s", "widened_clearance_m")
         check_range(self, "steer_rate_share", 0.0, 1.0, lo_open=True)
         check_range(self, "step_s", 0.01, 1.0)
         for name in ("lateral_times_s", "longitudinal_times_s", "speed_fractions"):

@@ -85,6 +85,8 @@ class PlanRecord:
     note: str
     candidates: tuple[tuple[np.ndarray, np.ndarray], ...]
     held_by: int = -1
+    widened: bool = False
+    """The plan is within the car's own limits, not the comfort caps (``planning.widen``)."""
 
 
 @dataclass
@@ -132,8 +134,9 @@ class Replanner:
         if new.note:
             self.fallbacks += 1
         self.plan = new
-        held = int(new.extra.get("held_by", -1)) if isinstance(new.extra, dict) else -1
-        self.records.append(PlanRecord(t, new.x_m, new.y_m, new.kind, new.note, new.candidates, held))
+        extra = new.extra if isinstance(new.extra, dict) else {}
+        held, widened = int(extra.get("held_by", -1)), bool(extra.get("widened"))
+        self.records.append(PlanRecord(t, new.x_m, new.y_m, new.kind, new.note, new.candidates, held, widened))
         return new
 
     def _instead(self, obs: Observation, t: float, why: str) -> Plan:
@@ -149,7 +152,7 @@ class Replanner:
 
     def metrics(self) -> dict[str, Any]:
         """The planning figures of a run (``plans``, ``plan_median_ms``, ``plan_p99_ms``,
-        ``plan_failures``, ``plan_fallbacks``)."""
+        ``plan_failures``, ``plan_fallbacks``, ``plans_widened``)."""
         ms = np.array(self.times_ms[1:] or self.times_ms)  # the first plan compiles the kernels
         out: dict[str, Any] = {
             "planner": getattr(self.planner, "name", None) or type(self.planner).__name__,
@@ -158,6 +161,7 @@ class Replanner:
             "plan_p99_ms": float(np.percentile(ms, 99)) if ms.size else math.nan,
             "plan_failures": len(self.failures),
             "plan_fallbacks": self.fallbacks,
+            "plans_widened": sum(r.widened for r in self.records),
         }
         if self.failures:
             out["plan_failure_first"] = self.failures[0]

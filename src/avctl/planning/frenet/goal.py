@@ -15,7 +15,7 @@ import math
 
 import numpy as np
 
-from avctl.planning.frenet.setting import PlanSetting
+from avctl.planning.frenet.setting import Limits, PlanSetting
 from avctl.road.traffic import Goal
 
 BEHIND_M = 5.0
@@ -34,11 +34,11 @@ RESUME_ACCEL_MPS2 = 1.5
 this beyond it, for its arrival time at the goal [m/s^2]."""
 
 
-def speed_cap(ps: PlanSetting, t: float, s0: float, s: np.ndarray) -> np.ndarray:
-    """The hardest speed cap at route stations ``s`` [m/s]: the road's (curvature, steering,
-    friction: the speed planner's) and the posted limit, lifted where the goal asks for more
-    (:func:`goal_lift`)."""
-    cap = np.interp(s, ps.road.s_m, ps.road.road_mps)
+def speed_cap(ps: PlanSetting, lim: Limits, t: float, s0: float, s: np.ndarray) -> np.ndarray:
+    """The hardest speed cap at route stations ``s`` [m/s]: the road's at the limits ``lim``
+    (curvature, steering, friction: the speed planner's) and the posted limit, lifted where the
+    goal asks for more (:func:`goal_lift`)."""
+    cap = np.interp(s, lim.road.s_m, lim.road.road_mps)
     limit = ps.scenario.speed_limit_mps
     if limit is not None:
         cap = np.minimum(cap, np.maximum(limit(s), goal_lift(ps, t, s0, s)))
@@ -193,12 +193,18 @@ def goal_steps(ps: PlanSetting, t: float, p: np.ndarray, v: np.ndarray) -> np.nd
     return np.maximum(first, 1).astype(np.int64)
 
 
-def goal_time_cost(ps: PlanSetting, t: float, p: np.ndarray, v: np.ndarray, v_resume: float) -> np.ndarray:
+GOAL_MISS_S = 0.05
+"""A candidate that arrives this far outside the goal's time window, or farther, misses it [s]."""
+
+
+def goal_time_cost(ps: PlanSetting, t: float, p: np.ndarray, v: np.ndarray, v_resume: float
+                   ) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
     """The goal's timing: arriving at its station outside its time window, per s^2 (within the
-    horizon; beyond it, driving on back up to ``v_resume``: :func:`time_at`)."""
+    horizon; beyond it, driving on back up to ``v_resume``: :func:`time_at`); and which candidates
+    miss the window so (by ``GOAL_MISS_S`` or more)."""
     goal = ps.scenario.goal
     if goal is None or goal.s_m is None or not math.isfinite(goal.time_s[1]):
-        return np.zeros(p.shape[0])
+        return np.zeros(p.shape[0]), np.zeros(p.shape[0], dtype=bool)
     lo, hi = goal.time_s
     # Late: not inside the region (past its entry, by a margin) when the window closes; early:
     # through it (or past its centre, where its extent along the route is not known) before
@@ -209,7 +215,7 @@ def goal_time_cost(ps: PlanSetting, t: float, p: np.ndarray, v: np.ndarray, v_re
     late = np.maximum(t_enter - hi, 0.0)
     early = np.maximum(lo - t_centre, 0.0)
     weight = np.where(sure_in & sure_centre, 1.0, 0.3)
-    return ps.settings.weight_goal_time * weight * (late + early) ** 2
+    return ps.settings.weight_goal_time * weight * (late + early) ** 2, late + early >= GOAL_MISS_S
 
 
 def time_at(ps: PlanSetting, t: float, p: np.ndarray, v: np.ndarray, station: float,

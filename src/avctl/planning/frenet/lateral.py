@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from avctl.planning.frenet.goal import BEHIND_M
-from avctl.planning.frenet.setting import PlanSetting
+from avctl.planning.frenet.setting import Limits, PlanSetting
 from avctl.planning.profiles import lateral_geometry, quintic_offsets
 
 SIGMA_STEP_M = 0.5
@@ -23,15 +23,31 @@ sampled at no more than ``SIGMA_POINTS`` stations)."""
 SIGMA_POINTS = 160
 
 
-def lateral_candidates(ps: PlanSetting, s0: float, d0: float, dp0: float, dpp0: float, v0: float, lon: dict) -> dict:
+WIDENED_TIMES_S = (1.0, 1.3)
+"""Quicker lateral manoeuvres a widened plan samples too [s] (each at least ``WIDENED_MIN_SHARE``
+of ``planning.lateral_min_m`` long) ..."""
+WIDENED_MIN_SHARE = 0.6
+WIDENED_OFFSETS_M = (-1.5, -1.0, 1.0, 1.5)
+"""... and offsets from each lane's centre (room beside the lane, to let a road user by) [m]."""
+
+
+def lateral_candidates(ps: PlanSetting, lim: Limits, s0: float, d0: float, dp0: float, dpp0: float, v0: float,
+                       lon: dict) -> dict:  # fmt: skip
     """The lateral candidates from (``d0``, ``dp0``, ``dpp0``) at route station ``s0``, over the
-    reach of the longitudinal candidates ``lon`` (see the module doc)."""
+    reach of the longitudinal candidates ``lon`` (see the module doc); within the car's own limits
+    (``lim.widened``) quicker ones and more offsets too (``WIDENED_TIMES_S``, ``WIDENED_OFFSETS_M``)."""
     st, car, lanes = ps.settings, ps.car, ps.lanes
     reach = float(lon["s_rel"][:, -1].max()) + car.front_m + 10.0
     dsig = max(SIGMA_STEP_M, (max(reach, 20.0) + BEHIND_M) / SIGMA_POINTS)
     sig = np.arange(-BEHIND_M, max(reach, 20.0) + dsig, dsig)
     # The shortest manoeuvre too, whatever the speed: an evasive one, driven slower.
     spans = {max(st.lateral_min_m, v0 * T) for T in st.lateral_times_s} | {st.lateral_min_m}
+    offsets: tuple[float, ...] = tuple(st.lane_offsets_m)
+    others: tuple[float, ...] = (0.0,)
+    if lim.widened:
+        shortest = WIDENED_MIN_SHARE * st.lateral_min_m
+        spans |= {max(shortest, v0 * T) for T in WIDENED_TIMES_S} | {shortest}
+        offsets, others = (*offsets, *WIDENED_OFFSETS_M), (0.0, *WIDENED_OFFSETS_M)
     if v0 * min(st.lateral_times_s) < st.lateral_min_m:
         # Slow, the short durations all give the shortest length: too sharp a turn out from
         # behind a parked car or a queue. Gentler ones too.
@@ -44,7 +60,7 @@ def lateral_candidates(ps: PlanSetting, s0: float, d0: float, dp0: float, dpp0: 
         present = dict(lanes.lanes_at(s_end))
         for row in sorted({0, current - 1, current, current + 1} & set(present)):
             # Offsets within the lane it is in (room beside a parked car); another's centre.
-            for off in st.lane_offsets_m if row == current else (0.0,):
+            for off in offsets if row == current else others:
                 targets.append((present[row] + off, length, row))
     targets.append((d0, lengths[0], current))  # hold the offset (the braking fallback's)
     dT = np.array([x[0] for x in targets])

@@ -11,6 +11,7 @@ acceleration, the goal's timing, the gap behind the road user ahead).
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -22,7 +23,7 @@ from avctl.planning.frenet.goal import (
     goal_time_cost,
     speed_cap,
 )
-from avctl.planning.frenet.setting import PlanSetting
+from avctl.planning.frenet.setting import Limits, PlanSetting
 from avctl.planning.prediction import Futures
 from avctl.planning.profiles import polynomials, ramps, tracking
 from avctl.road.path import project_many
@@ -38,6 +39,21 @@ Track = tuple[np.ndarray, np.ndarray]
 Lead = tuple[float, float, int, bool, int]
 """The road user ahead in a lane: the station the car's reference point keeps behind its rear
 bumper, its speed along the route, its id, whether it is static, its row in the futures."""
+
+
+@dataclass
+class _Block:
+    """Longitudinal candidates of one kind: their position, speed, acceleration and jerk (a row
+    each), what each does, the lane it keeps to (-99: any) and the road user it follows (-1: none)."""
+
+    profile: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+    modes: list[str]
+    rows: list[int] = field(default_factory=list)
+    holders: list[int] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        self.rows = self.rows or [-99] * len(self.modes)
+        self.holders = self.holders or [-1] * len(self.modes)
 
 
 class _Polys:
@@ -88,49 +104,79 @@ def near_users(ps: PlanSetting, fut: Futures, x: float, y: float, v0: float) -> 
     return np.flatnonzero(close)
 
 
-def longitudinal_candidates(ps: PlanSetting, t: float, s0: float, v0: float, a0: float, desired: Desired,
-                            fut: Futures, near: np.ndarray) -> dict:  # fmt: skip
-    """The longitudinal candidates (see the module doc), their checks and costs; ``blocking``: the
-    static road users in a lane that the car may pass, (the station where its front would touch
-    one, its offset)."""
+def longitudinal_candidates(ps: PlanSetting, lim: Limits, t: float, s0: float, v0: float, a0: float,
+                            desired: Desired, fut: Futures, near: np.ndarray) -> dict:  # fmt: skip
+    """The longitudinal candidates (see the module doc) within ``lim``, their checks and costs;
+    ``blocking``: the static road users in a lane that the car may pass, (the station where its
+    front would touch one, its offset). Within the car's own limits (``lim.widened``), launches
+    along the road's caps too: to a few speeds above the present and to the caps themselves, each
+    braked into before a bend (a way out ahead of a road user closing from behind)."""
     st, car = ps.settings, ps.car
     des_s, v_des = desired
     times = np.array([x for x in st.longitudinal_times_s if x > 0], dtype=float)
     v_ahead = float(np.interp(s0 + v0 * st.horizon_s, des_s, v_des))
     polys, tracks, blocking = _polynomial_targets(ps, t, s0, v0, desired, times, v_ahead, fut, near)
     p1, v1, T1, quartic, hold = polys.arrays()
-    p, v, a, j = polynomials(0.0, v0, a0, p1, v1, T1, quartic, hold, ps.t_rel)
-    # Launches at the whole acceleration (a car closing from behind) to the desired speed and
-    # the road's cap; the desired speed followed at a comfortable and at the whole acceleration;
-    # the braking fallback: stops at comfort to emergency decelerations.
-    reach = s0 + np.linspace(0.0, (v0 + st.accel_max_mps2 * st.horizon_s) * st.horizon_s, 40)
-    caps = speed_cap(ps, t, s0, reach)
+    blocks = [_Block(polynomials(0.0, v0, a0, p1, v1, T1, quartic, hold, ps.t_rel), polys.modes, polys.rows,
+                     polys.holders)]  # fmt: skip
+    cap = car.accel_bound_mps2(lim.accel_max_mps2, np.arange(0.0, 81.0))  # at 0, 1, 2, ... m/s
+    a_top = float(cap[min(int(v0), cap.size - 1)])
+    lag, jerk = car.throttle_lag_s, lim.jerk_max_mps3
+    # The desired speed followed at a comfortable and at the whole acceleration.
+    follow_accels = np.array([1.5, lim.accel_max_mps2 * 0.95])
+    track = tracking(0.0, v0, a0, des_s - s0, v_des, follow_accels, COMFORT_DECEL_MPS2 * 1.5,
+                     lim.throttle_jerk_max_mps3, lag, jerk * 0.5, ps.t_rel, cap)  # fmt: skip
+    blocks.append(_Block(track, ["desired speed"] * follow_accels.size))
+    # Launches at the whole acceleration (a car closing from behind) to the desired speed and the
+    # road's cap.
+    reach = s0 + np.linspace(0.0, (v0 + min(a_top, st.accel_max_mps2) * st.horizon_s) * st.horizon_s, 40)
+    caps = speed_cap(ps, lim, t, s0, reach)
     wanted = {round(v_ahead, 3), round(float(caps.min()), 3), round(float(caps[-1]), 3)}
     launch_to = np.array(sorted(x for x in wanted if x > v0 + 0.5), dtype=float)
+    launch = 0.95 * car.accel_bound_mps2(lim.accel_max_mps2, launch_to)  # reachable at the speed launched to
+    blocks.append(_Block(ramps(0.0, v0, a0, launch, launch_to, lim.throttle_jerk_max_mps3, lag, jerk * 0.9,
+                                ps.t_rel, cap), ["launch"] * launch_to.size))  # fmt: skip
+    if lim.widened:
+        blocks += _launches_along_the_caps(ps, lim, t, s0, v0, a0, cap)
+    # The braking fallback: stops at comfort to emergency decelerations.
     decels = np.array([COMFORT_DECEL_MPS2, 0.5 * (COMFORT_DECEL_MPS2 + st.emergency_decel_mps2),
                        st.emergency_decel_mps2])  # fmt: skip
-    launch = 0.95 * car.accel_bound_mps2(st.accel_max_mps2, launch_to)  # reachable at the speed launched to
-    accels = np.concatenate([launch, -decels])
-    ramp = ramps(0.0, v0, a0, accels, np.concatenate([launch_to, np.zeros(decels.size)]),
-                 st.throttle_jerk_max_mps3, car.throttle_lag_s, st.jerk_max_mps3 * 0.9, ps.t_rel)  # fmt: skip
-    follow_accels = np.array([1.5, st.accel_max_mps2 * 0.95])
-    track = tracking(0.0, v0, a0, des_s - s0, v_des, follow_accels, COMFORT_DECEL_MPS2 * 1.5,
-                     st.throttle_jerk_max_mps3, car.throttle_lag_s, st.jerk_max_mps3 * 0.5, ps.t_rel)  # fmt: skip
-    p, v, a, j = (np.vstack(x) for x in zip((p, v, a, j), track, ramp, strict=True))
-    modes = polys.modes + ["desired speed"] * follow_accels.size + ["launch"] * launch_to.size
-    modes += ["brake"] * decels.size
-    rows = np.array(polys.rows + [-99] * (follow_accels.size + accels.size))
-    brake = np.zeros(len(modes), dtype=bool)
-    brake[-decels.size :] = True
+    blocks.append(_Block(ramps(0.0, v0, a0, -decels, np.zeros(decels.size), lim.throttle_jerk_max_mps3, lag,
+                                st.jerk_max_mps3 * 0.9, ps.t_rel, cap), ["brake"] * decels.size))  # fmt: skip
+    p, v, a, j = (np.vstack([b.profile[x] for b in blocks]) for x in range(4))
+    modes = [m for b in blocks for m in b.modes]
+    brake = np.array([m == "brake" for m in modes])
     k_end = goal_steps(ps, t, s0 + p, v)
-    ok = _drivable(ps, s0, p, v, a, j, brake, k_end)
-    cost = _cost(ps, t, s0, p, v, a, j, desired, brake)
+    ok = _drivable(ps, lim, s0, p, v, a, j, brake, k_end)
+    cost, misses = _cost(ps, t, s0, p, v, a, j, desired, brake)
     return {
         "s_rel": p, "sd": np.maximum(v, 0.0), "sdd": a, "cost": cost, "ok": ok, "mode": modes,
-        "lane_row": rows, "brake": brake, "k_end": k_end,
-        "holder": np.array(polys.holders + [-1] * (follow_accels.size + accels.size), dtype=np.int64),
-        "gap_cost": gap_costs(ps, tracks, s0, p, v, k_end), "blocking": blocking,
+        "lane_row": np.array([r for b in blocks for r in b.rows]), "brake": brake, "k_end": k_end,
+        "holder": np.array([h for b in blocks for h in b.holders], dtype=np.int64),
+        "gap_cost": gap_costs(ps, tracks, s0, p, v, k_end), "blocking": blocking, "misses": misses,
     }  # fmt: skip
+
+
+LAUNCH_GAINS_MPS = (2.0, 4.0, 7.0)
+"""A widened plan's launches along the road's caps speed up by these at most, or to the caps [m/s]."""
+
+
+def _launches_along_the_caps(ps: PlanSetting, lim: Limits, t: float, s0: float, v0: float, a0: float,
+                             cap: np.ndarray) -> list[_Block]:  # fmt: skip
+    """Drives at the car's whole acceleration to a few speeds above the present (``LAUNCH_GAINS_MPS``)
+    and to the road's caps, each braked into before a bend at the planner's deceleration: the
+    widened pass's way out ahead of a road user closing from behind."""
+    st = ps.settings
+    reach = (v0 + 0.5 * float(cap.max()) * st.horizon_s) * st.horizon_s + 30.0
+    s = s0 + np.arange(-5.0, reach, 1.0)
+    road = speed_cap(ps, lim, t, s0, s)
+    out = []
+    for top in (*(v0 + g for g in LAUNCH_GAINS_MPS), math.inf):
+        track = tracking(0.0, v0, a0, s - s0, np.minimum(road, top), np.array([lim.accel_max_mps2]),
+                         st.decel_max_mps2, lim.throttle_jerk_max_mps3, ps.car.throttle_lag_s, lim.jerk_max_mps3 * 0.5,
+                         ps.t_rel, cap)  # fmt: skip
+        out.append(_Block(track, ["launch along the road"]))
+    return out
 
 
 def _polynomial_targets(ps: PlanSetting, t: float, s0: float, v0: float, desired: Desired, times: np.ndarray,
@@ -175,19 +221,21 @@ def _polynomial_targets(ps: PlanSetting, t: float, s0: float, v0: float, desired
     return polys, tracks, blocking
 
 
-def _drivable(ps: PlanSetting, s0: float, p: np.ndarray, v: np.ndarray, a: np.ndarray, j: np.ndarray,
+def _drivable(ps: PlanSetting, lim: Limits, s0: float, p: np.ndarray, v: np.ndarray, a: np.ndarray, j: np.ndarray,
               brake: np.ndarray, k_end: np.ndarray) -> np.ndarray:  # fmt: skip
-    """Which longitudinal candidates the car can drive: no reversing, the acceleration bound that
-    falls with speed, the jerk, the throttle's lag, the deceleration (the braking fallback's own),
-    and no farther than the stop before the end of the mapped road while the run lasts."""
+    """Which longitudinal candidates the car can drive within ``lim``: no reversing, the
+    acceleration bound that falls with speed, the jerk, the throttle's lag, the deceleration (the
+    braking fallback's own), and no farther than the stop before the end of the mapped road while
+    the run lasts."""
     st, car = ps.settings, ps.car
-    ok = (v.min(axis=1) > -0.05) & np.all(a <= car.accel_bound_mps2(st.accel_max_mps2, v) + 1e-6, axis=1)
-    ok &= (np.abs(j).max(axis=1) <= st.jerk_max_mps3) | brake
+    bound = car.accel_bound_mps2(lim.accel_max_mps2, v)
+    ok = (v.min(axis=1) > -0.05) & np.all(a <= bound + 1e-6, axis=1)
+    ok &= (np.abs(j).max(axis=1) <= lim.jerk_max_mps3) | brake
     # A positive acceleration rises no faster than the throttle's lag follows.
     # ... nor faster than the throttle's lag lets it approach the whole acceleration.
-    lag_rise = (st.accel_max_mps2 - a) / car.throttle_lag_s if car.throttle_lag_s > 0 else np.inf
+    lag_rise = (bound - a) / car.throttle_lag_s if car.throttle_lag_s > 0 else np.inf
     rising = (j > 0) & (a > 0)
-    ok &= np.where(rising, j - np.minimum(st.throttle_jerk_max_mps3, lag_rise), -1.0).max(axis=1) <= 0.2
+    ok &= np.where(rising, j - np.minimum(lim.throttle_jerk_max_mps3, lag_rise), -1.0).max(axis=1) <= 0.2
     ok &= (a.min(axis=1) >= -st.decel_max_mps2 - 1e-6) | brake
     ok &= np.all(np.diff(p, axis=1) >= -1e-6, axis=1)
     if ps.stop_s is not None:  # before the end of the mapped road, while the run lasts
@@ -197,9 +245,10 @@ def _drivable(ps: PlanSetting, s0: float, p: np.ndarray, v: np.ndarray, a: np.nd
 
 
 def _cost(ps: PlanSetting, t: float, s0: float, p: np.ndarray, v: np.ndarray, a: np.ndarray, j: np.ndarray,
-          desired: Desired, brake: np.ndarray) -> np.ndarray:  # fmt: skip
+          desired: Desired, brake: np.ndarray) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
     """The longitudinal candidates' cost: the departure from the desired speed, the jerk, the
-    acceleration and the goal's timing; the braking fallback's a fallback, never a choice."""
+    acceleration and the goal's timing (the braking fallback's a fallback, never a choice); and
+    which miss the goal's time window."""
     st = ps.settings
     des_s, v_des = desired
     des = np.interp(p, des_s - s0, v_des)
@@ -209,8 +258,8 @@ def _cost(ps: PlanSetting, t: float, s0: float, p: np.ndarray, v: np.ndarray, a:
     cost += st.weight_accel * np.sum(a**2, axis=1) * dt
     # Beyond the horizon each drives on, back up to the desired speed (a stop behind a road user,
     # waiting for a gap, is a delay, not the end of the drive).
-    cost += goal_time_cost(ps, t, s0 + p, v, float(np.interp(s0 + p[:, -1].max(), des_s, v_des)))
-    return np.where(brake, cost + 1e3, cost)
+    timing, misses = goal_time_cost(ps, t, s0 + p, v, float(np.interp(s0 + p[:, -1].max(), des_s, v_des)))
+    return np.where(brake, cost + timing + 1e3, cost + timing), misses
 
 
 def passable(ps: PlanSetting, s_rear: float, d: float, width: float) -> bool:

@@ -69,9 +69,14 @@ def _routing_problem(network: Any, problem: Any, start: StartState, file: FsPath
     return moved
 
 
-def _route(network: Any, problem: Any, start: StartState, file: FsPath) -> Any:
-    """The reference path object of commonroad-route-planner for the planning problem: of its
-    candidates, the one :func:`_route_key` ranks first."""
+Route = tuple[np.ndarray, list[int]]
+"""A route: its centre line (points in driving order) and its lanelets' ids."""
+
+
+def _routes(network: Any, problem: Any, start: StartState, file: FsPath) -> list[Route]:
+    """commonroad-route-planner's reference paths for the planning problem, best first as
+    :func:`_route_key` ranks them (the first is the one the car drives; the others, where they
+    take other lanelets, are the routes a planner may search too)."""
     try:
         ReferencePathPlanner, RoutePlanner = _route_planners()
     except ImportError:
@@ -86,7 +91,88 @@ def _route(network: Any, problem: Any, start: StartState, file: FsPath) -> Any:
     candidates = [c for c in candidates if len(np.asarray(c.reference_path)) >= 2]
     if not candidates:
         raise ScenarioError(f"{file}: no route from the start to the goal")
-    return min(candidates, key=lambda c: _route_key(c, start))
+    ranked = sorted(candidates, key=lambda c: _route_key(c, start))
+    return [(np.asarray(c.reference_path, dtype=float), [int(i) for i in c.lanelet_ids]) for c in ranked]
+
+
+MAX_ALTERNATIVES = 3
+"""Other routes a planner may search, at most (each costs it a pass when the first finds no way)."""
+BRANCH_SLACK_M = 30.0
+"""A goal of time alone: branches are searched this far beyond what the car can reach before its
+window closes [m]."""
+BRANCH_ACCEL_MPS2 = 3.0
+"""... at this acceleration from its initial speed [m/s^2]."""
+BRANCH_LEAVES_MAX = 12
+"""Branches walked, at most."""
+
+
+def _alternatives(network: Any, candidates: list[Route], start: StartState, goal: Any) -> list[Route]:
+    """Other routes than the first that the goal allows, at most ``MAX_ALTERNATIVES``: for a goal
+    region, the route planner's other reference paths (other lanelets to it); for a goal of time
+    alone, where the car need only be on the road when it comes, every branch at a junction it can
+    reach before the window closes (:func:`_branches`)."""
+    first = candidates[0][1]
+    if goal.has_position:
+        others = [c for c in candidates[1:] if set(c[1]) != set(first)]
+    else:
+        t_end = goal.time_s[1] if math.isfinite(goal.time_s[1]) else 10.0
+        reach = (start.speed_mps + 0.5 * BRANCH_ACCEL_MPS2 * t_end) * t_end + BRANCH_SLACK_M
+        others = [(_centre_line(network, ids), ids) for ids in _branches(network, start, reach)]
+        # A branch the first route takes is no other route (its lanelets within reach are the first's).
+        others = [c for c in others if not set(c[1]) <= set(first)]
+    distinct: list[Route] = []
+    for c in others:
+        if all(set(c[1]) != set(d[1]) for d in distinct):
+            distinct.append(c)
+    return distinct[:MAX_ALTERNATIVES]
+
+
+def _branches(network: Any, start: StartState, reach_m: float) -> list[list[int]]:
+    """Every sequence of lanelets along their successors from the lanelet the car is on (running
+    its way), until ``reach_m`` ahead of it or the map's end: the ways a junction offers (at most
+    ``BRANCH_LEAVES_MAX``)."""
+    xy = np.array([start.x_m, start.y_m])
+    under = network.find_lanelet_by_position([xy])[0]
+
+    def its_way(i: int) -> bool:
+        heading = _lanelet_heading(network.find_lanelet_by_id(i), xy)[1]
+        return abs(math.remainder(heading - start.psi_rad, 2 * math.pi)) < ROUTE_HEADING_MAX_RAD
+
+    first = [i for i in under if its_way(i)]
+    leaves: list[list[int]] = []
+
+    def walk(ids: list[int], ahead: float) -> None:
+        lanelet = network.find_lanelet_by_id(ids[-1])
+        nexts = [i for i in (lanelet.successor or []) if i not in ids and network.find_lanelet_by_id(i) is not None]
+        if ahead >= reach_m or not nexts or len(leaves) >= BRANCH_LEAVES_MAX:
+            leaves.append(ids)
+            return
+        for i in nexts:
+            if len(leaves) < BRANCH_LEAVES_MAX:
+                walk(
+                    [*ids, int(i)],
+                    ahead + float(_arc_lengths(np.asarray(network.find_lanelet_by_id(i).center_vertices))[-1]),
+                )
+
+    for i in first:
+        c = np.asarray(network.find_lanelet_by_id(i).center_vertices, dtype=float)
+        s_car, _ = _foot(c, xy)
+        walk([int(i)], float(_arc_lengths(c)[-1]) - s_car)
+    return leaves
+
+
+def _centre_line(network: Any, ids: list[int]) -> np.ndarray:
+    """The centre line along lanelets ``ids`` (each a successor of the one before), the corners
+    where they meet blended (:func:`_blended`)."""
+    line = np.asarray(network.find_lanelet_by_id(ids[0]).center_vertices, dtype=float)
+    for i in ids[1:]:
+        c = np.asarray(network.find_lanelet_by_id(i).center_vertices, dtype=float)
+        heading = math.atan2(*(line[-1] - line[-2])[::-1])
+        if abs(math.remainder(math.atan2(*(c[1] - c[0])[::-1]) - heading, 2 * math.pi)) > BLEND_ANGLE_RAD:
+            line = _blended(line, c)
+        else:
+            line = np.vstack([line, c[1:]])
+    return line
 
 
 def _route_planners() -> tuple[Any, Any]:

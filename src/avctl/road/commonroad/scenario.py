@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from dataclasses import dataclass
 from pathlib import Path as FsPath
 from typing import Any
 
@@ -17,9 +18,11 @@ from avctl.road.commonroad.lanes import _lane_map
 from avctl.road.commonroad.reading import LOG, _exact, _open, _start_state
 from avctl.road.commonroad.reference import _eased, _path_points, _smoothed_path, _to_goal
 from avctl.road.commonroad.road_users import _traffic
-from avctl.road.commonroad.route import _onward, _route, _routing_problem
+from avctl.road.commonroad.route import _alternatives, _onward, _routes, _routing_problem
 from avctl.road.commonroad.speed import _limits, _reference_speed
-from avctl.road.scenario import Scenario
+from avctl.road.path import Path
+from avctl.road.scenario import Scenario, StartState
+from avctl.road.traffic import Goal
 
 
 def load_commonroad(
@@ -52,9 +55,73 @@ def load_commonroad(
     start = _start_state(file, problem.initial_state)
     step0 = int(_exact(getattr(problem.initial_state, "time_step", 0)))
     network = cr.lanelet_network
-    route = _route(network, _routing_problem(network, problem, start, file), start, file)
-    ref_xy, route_ids = _onward(network, np.asarray(route.reference_path, dtype=float), list(route.lanelet_ids))
-    goal = _goal(problem.goal, float(cr.dt), step0)
+    asked = _goal(problem.goal, float(cr.dt), step0)
+    candidates = _routes(network, _routing_problem(network, problem, start, file), start, file)
+    main = _along(network, candidates[0], problem, start, asked, file, turning_radius_m, speed_kph, car_width_m,
+                  car_front_m, ease)  # fmt: skip
+    path, lanes, speed, why, goal, route_ids = main.path, main.lanes, main.speed, main.why, main.goal, main.route_ids
+    v_min = max(float(np.min(speed.values)), 1.0)
+    duration = 1.3 * path.length_m / v_min + 10.0
+    if math.isfinite(goal.time_s[1]):
+        duration = max(duration, goal.time_s[1] + 5.0)
+    traffic = _traffic(cr, start, step0, others)
+    several = len(problems.planning_problem_dict) > 1
+    scenario = Scenario(
+        name=str(cr.scenario_id) + (f" #{problem_id}" if several else ""),
+        description=(
+            f"CommonRoad {file.name}"
+            + (f", planning problem {problem_id}" if several else "")
+            + f": lanelets {route_ids}, {len(traffic)} other road users, "
+            f"speed from {why}; goal {goal.description}"
+        ),
+        path=path,
+        speed_mps=speed,
+        speed_along="s",
+        duration_s=min(duration, 600.0),
+        initial_speed_mps=start.speed_mps,
+        start=start,
+        traffic=traffic,
+        goal=goal,
+        road_end_s=path.length_m,
+        lanes=lanes,
+        speed_limit_mps=main.limits,
+        options_used=("speed_kph",),
+        source=(cr, problems, problem.planning_problem_id),
+    )
+    parts = [_along(network, c, problem, start, asked, file, turning_radius_m, speed_kph, car_width_m, car_front_m,
+                    ease) for c in _alternatives(network, candidates, start, asked)]  # fmt: skip
+    alternatives = tuple(
+        dataclasses.replace(scenario, path=p.path, lanes=p.lanes, speed_mps=p.speed, goal=p.goal,
+                            road_end_s=p.path.length_m, speed_limit_mps=p.limits)
+        for p in parts
+    )  # fmt: skip
+    if alternatives:
+        LOG.info("%d other routes the goal allows: lanelets %s", len(alternatives), [p.route_ids for p in parts])
+    return dataclasses.replace(scenario, alternatives=alternatives) if alternatives else scenario
+
+
+@dataclass(frozen=True)
+class _RouteParts:
+    """A route made ready to drive: its reference path, lanes, speed reference (and where that
+    came from), the goal as seen along it, its lanelets and posted limits."""
+
+    path: Path
+    lanes: Any
+    speed: Any
+    why: str
+    goal: Goal
+    route_ids: list[int]
+    limits: Any
+
+
+def _along(network: Any, route: tuple[np.ndarray, list[int]], problem: Any, start: StartState, goal: Goal,
+           file: FsPath, turning_radius_m: float, speed_kph: float | None, car_width_m: float, car_front_m: float,
+           ease: bool) -> _RouteParts:  # fmt: skip
+    """A route (its centre line and lanelets) made ready to drive (:class:`_RouteParts`): run on
+    along the map, the reference path from behind the car (to a goal off every lanelet when there
+    is one), smoothed to the turning radius, its lanes, eased within them, the speed reference,
+    the goal's stations along it and the posted limits."""
+    ref_xy, route_ids = _onward(network, route[0], route[1])
     points, s_on_route = _path_points(ref_xy, start)
     if goal.centre_xy is not None and _off_the_road(network, points, goal.centre_xy):
         heading = _goal_heading(problem.goal)
@@ -75,31 +142,4 @@ def load_commonroad(
         on_path = path.project(*goal.centre_xy)
         if abs(on_path.lateral_error_m) < GOAL_ON_PATH_M:
             goal = dataclasses.replace(goal, s_m=on_path.s_m, entry_s_m=entry, exit_s_m=leave)
-    v_min = max(float(np.min(speed.values)), 1.0)
-    duration = 1.3 * path.length_m / v_min + 10.0
-    if math.isfinite(goal.time_s[1]):
-        duration = max(duration, goal.time_s[1] + 5.0)
-    traffic = _traffic(cr, start, step0, others)
-    several = len(problems.planning_problem_dict) > 1
-    return Scenario(
-        name=str(cr.scenario_id) + (f" #{problem_id}" if several else ""),
-        description=(
-            f"CommonRoad {file.name}"
-            + (f", planning problem {problem_id}" if several else "")
-            + f": lanelets {route_ids}, {len(traffic)} other road users, "
-            f"speed from {why}; goal {goal.description}"
-        ),
-        path=path,
-        speed_mps=speed,
-        speed_along="s",
-        duration_s=min(duration, 600.0),
-        initial_speed_mps=start.speed_mps,
-        start=start,
-        traffic=traffic,
-        goal=goal,
-        road_end_s=path.length_m,
-        lanes=lanes,
-        speed_limit_mps=_limits(network, route_ids, path),
-        options_used=("speed_kph",),
-        source=(cr, problems, problem.planning_problem_id),
-    )
+    return _RouteParts(path, lanes, speed, why, goal, route_ids, _limits(network, route_ids, path))
