@@ -5,6 +5,8 @@ commonroad-io is installed: the test modules skip without it).
   MAX_SPEED sign on the bend; one planning problem.
 * :func:`write_road`: a straight road of parallel lanes (adjacent, same direction), any time step,
   any number of planning problems.
+* :func:`write_junction`: a road that forks into branches; :func:`write_crossing`: two roads that
+  cross; :func:`path_obstacle`: a car along any polyline, speeding up or slowing down.
 """
 
 from __future__ import annotations
@@ -226,6 +228,98 @@ def write_road(path, lanes=1, length=300.0, dt=0.1, obstacles=(), problems=(Prob
             from commonroad.common.util import Interval
 
             goal.velocity = Interval(*p.goal_speed)
+        pps.append(PlanningProblem(p.problem_id, init, GoalRegion([goal])))
+    return _write(path, sc, PlanningProblemSet(pps))
+
+
+def path_obstacle(oid, points, speed, accel=0.0, top=math.inf, dt=0.1, steps=300, start_step=0):
+    """A car 4.5 x 1.8 m along the polyline ``points`` (in driving order) from its first point,
+    from ``speed`` at ``accel`` [m/s^2] to ``top`` [m/s] (down to a stop when ``accel`` < 0), its
+    states every ``dt`` from time step ``start_step``; it does not react to anyone."""
+    from commonroad.geometry.shape import Rectangle
+    from commonroad.prediction.prediction import TrajectoryPrediction
+    from commonroad.scenario.obstacle import DynamicObstacle, ObstacleType
+    from commonroad.scenario.state import InitialState, KSState
+    from commonroad.scenario.trajectory import Trajectory
+
+    pts = np.asarray(points, dtype=float)
+    arc = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))])
+    heading = np.arctan2(*np.diff(pts, axis=0).T[::-1])
+    s, v, states = 0.0, speed, []
+    for k in range(steps):
+        seg = min(int(np.searchsorted(arc, s, side="right")) - 1, len(heading) - 1)
+        xy = np.array([np.interp(s, arc, pts[:, 0]), np.interp(s, arc, pts[:, 1])])
+        states.append((xy, float(heading[max(seg, 0)]), v))
+        v_next = min(max(v + accel * dt, 0.0), top)
+        s, v = s + 0.5 * (v + v_next) * dt, v_next
+    shape = Rectangle(4.5, 1.8)
+    (xy0, h0, v0), rest = states[0], states[1:]
+    init = InitialState(time_step=start_step, position=xy0, orientation=h0, velocity=v0, yaw_rate=0.0, slip_angle=0.0)
+    trajectory = Trajectory(start_step + 1, [KSState(time_step=start_step + 1 + k, position=xy, orientation=h,
+                                                     velocity=vk, steering_angle=0.0)
+                                             for k, (xy, h, vk) in enumerate(rest)])  # fmt: skip
+    return DynamicObstacle(oid, ObstacleType.CAR, shape, init, TrajectoryPrediction(trajectory, shape))
+
+
+def arc_points(start, heading, radius, angle, step=1.0):
+    """Points along a circular arc from ``start`` leaving at ``heading`` [rad], turning ``angle``
+    [rad] (positive: to the left) on ``radius`` [m]."""
+    n = max(3, int(abs(angle) * radius / step) + 1)
+    a = np.linspace(0.0, angle, n)
+    side = 1.0 if angle > 0 else -1.0
+    cx = start[0] - side * radius * math.sin(heading)
+    cy = start[1] + side * radius * math.cos(heading)
+    phi = heading - side * math.pi / 2 + a
+    return np.column_stack([cx + radius * np.cos(phi), cy + radius * np.sin(phi)])
+
+
+def write_junction(path, branches, obstacles=(), problems=(Problem(),), width=3.5, dt=0.1, approach=60.0):
+    """A road along +x from x = 0 to ``approach``, then ``branches`` (each a polyline from its end,
+    as :func:`arc_points` and straight pieces make them: successors of the approach lanelet, lanelet
+    ids 201, 202, ...), ``width`` wide; lanelet 100 the approach."""
+    from commonroad.planning.goal import GoalRegion
+    from commonroad.planning.planning_problem import PlanningProblem, PlanningProblemSet
+    from commonroad.scenario.scenario import Scenario, ScenarioID
+    from commonroad.scenario.state import InitialState
+
+    sc = Scenario(dt=dt, scenario_id=ScenarioID(map_name="AvctlJunction", map_id=len(branches)))
+    x = np.linspace(0.0, approach, max(3, int(approach / 2.0) + 1))
+    ids = [201 + i for i in range(len(branches))]
+    sc.lanelet_network.add_lanelet(lanelet(np.stack([x, 0 * x], 1), width, 100, successor=ids))
+    for lid, centre in zip(ids, branches, strict=True):
+        sc.lanelet_network.add_lanelet(lanelet(np.asarray(centre, dtype=float), width, lid, predecessor=[100]))
+    for o in obstacles:
+        sc.add_objects(o)
+    pps = []
+    for p in problems:
+        init = InitialState(time_step=0, position=np.array([p.x, 0.0]), orientation=0.0, velocity=p.speed,
+                            yaw_rate=0.0, slip_angle=0.0)  # fmt: skip
+        pps.append(PlanningProblem(p.problem_id, init, GoalRegion([_goal_state(p.goal_steps)])))
+    return _write(path, sc, PlanningProblemSet(pps))
+
+
+def write_crossing(path, obstacles=(), problems=(Problem(),), width=3.5, dt=0.1, at=80.0, length=200.0,
+                   goal_box=None):  # fmt: skip
+    """A road along +x (lanelet 100, 0 to ``length``) crossed at x = ``at`` by a road along +y
+    (lanelet 300, from y = -60 to 60), neither the other's neighbour: a junction without a turn;
+    the goal a box (x, y) when given, else time alone."""
+    from commonroad.planning.goal import GoalRegion
+    from commonroad.planning.planning_problem import PlanningProblem, PlanningProblemSet
+    from commonroad.scenario.scenario import Scenario, ScenarioID
+    from commonroad.scenario.state import InitialState
+
+    sc = Scenario(dt=dt, scenario_id=ScenarioID(map_name="AvctlCrossing", map_id=1))
+    x = np.linspace(0.0, length, max(3, int(length / 2.0) + 1))
+    sc.lanelet_network.add_lanelet(lanelet(np.stack([x, 0 * x], 1), width, 100))
+    y = np.linspace(-60.0, 60.0, 61)
+    sc.lanelet_network.add_lanelet(lanelet(np.stack([np.full_like(y, at), y], 1), width, 300))
+    for o in obstacles:
+        sc.add_objects(o)
+    pps = []
+    for p in problems:
+        init = InitialState(time_step=0, position=np.array([p.x, 0.0]), orientation=0.0, velocity=p.speed,
+                            yaw_rate=0.0, slip_angle=0.0)  # fmt: skip
+        goal = _goal_state(p.goal_steps, goal_box, None, box_size=(10.0, width))
         pps.append(PlanningProblem(p.problem_id, init, GoalRegion([goal])))
     return _write(path, sc, PlanningProblemSet(pps))
 

@@ -292,13 +292,15 @@ def _lane(scenario: Scenario, cfg: RunConfig) -> Planner:
 
 
 def car_model(scenario: Scenario, cfg: RunConfig) -> CarModel:
-    """What the sampling planner knows of the car: the nominal car's steering, the friction the
-    controller assumes, and the footprint to keep clear: the nominal car's, and on a CommonRoad
-    file also the rectangle CommonRoad's checker collides for the car its solution names (centred
-    on the reference point the solution writes)."""
+    """What the sampling planner knows of the car: the nominal car's steering and drive, the
+    friction the controller assumes, and the footprint to keep clear of road users: the nominal
+    car's, and on a CommonRoad file also the rectangle CommonRoad's checker collides for the car
+    its solution names (centred on the reference point the solution writes), which alone is judged
+    against the road's boundary."""
     car = cfg.nominal.vehicle
     front = car.cg_to_front_axle_m + car.front_overhang_m
     rear, half_width = car.length_m - front, 0.5 * car.width_m
+    judged = (front, rear, half_width)
     speed_max, accel_max, accel_switch = math.inf, math.inf, math.inf
     if scenario.source is not None:
         from avctl.settings.run import declared_vehicle
@@ -306,6 +308,7 @@ def car_model(scenario: Scenario, cfg: RunConfig) -> CarModel:
 
         vehicle = declared_vehicle(cfg)
         length, width = outline(vehicle)
+        judged = (0.5 * length, 0.5 * length, 0.5 * width)
         front, rear, half_width = max(front, 0.5 * length), max(rear, 0.5 * length), max(half_width, 0.5 * width)
     if scenario.source is not None and cfg.commonroad.keep_declared_limits:
         declared = declared_limits(vehicle).scaled(cfg.commonroad.limit_share)
@@ -314,7 +317,7 @@ def car_model(scenario: Scenario, cfg: RunConfig) -> CarModel:
     drive = DRIVE_SHARE * drive_accel_max(car, np.arange(0.0, 81.0))
     return CarModel(car.wheelbase_m, lock, car.steer_rate_max_rad_s / car.wheelbase_m, front, rear, half_width,
                     cfg.nominal.mu, car.throttle_time_constant_s, speed_max, accel_max, accel_switch,
-                    tuple(float(a) for a in drive))  # fmt: skip
+                    tuple(float(a) for a in drive), judged)  # fmt: skip
 
 
 DRIVE_SHARE = 0.9

@@ -47,6 +47,7 @@ import numpy as np
 
 from avctl.config import check_positive, check_range, from_dict, read_toml
 from avctl.errors import ConfigError, ScenarioError
+from avctl.road.area import RoadArea
 from avctl.road.lanes import LaneMap
 from avctl.road.path import Path
 from avctl.road.profile import Profile
@@ -155,6 +156,10 @@ class Scenario:
     source: Any = None
     """What the scenario was read from, for writers that need it (a CommonRoad file's
     ``(scenario, planning problem set, planning problem id)``)."""
+    road_area: RoadArea | None = None
+    """Where a car may be on the map (the union of a CommonRoad file's lanelets, as its checker's
+    road boundary leaves it), for a planner's test of the footprint beyond its lanes; None: no
+    bound but the lanes."""
     alternatives: tuple[Scenario, ...] = ()
     """Other routes the goal allows, each as this scenario along it (its path, lanes, speed, limits
     and the goal as seen from it; the same start, map and road users), for a planner that searches

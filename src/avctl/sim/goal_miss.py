@@ -2,8 +2,8 @@
 
 * ``the run ended first (STATUS)``: a collision, leaving the road, losing control, ...;
 * ``unreachable ...``: the route does not pass through the goal region, or even the quickest drive
-  the road allows from the start (the planner's acceleration, the road's curvature and friction
-  caps, the car's top speed) reaches it after its time window has closed;
+  within the car's own limits from the start (its acceleration, the road's curvature, friction
+  and steering caps at those limits, its top speed) reaches it after its time window has closed;
 * ``in the region in time, outside its speed or orientation``: the car was inside the region during
   the window, but not as the goal asks;
 * ``blocked by road user N``: the plans before the window closed were held back by that road user
@@ -50,8 +50,11 @@ def goal_miss_reason(
     if entry is not None and math.isfinite(hi):
         earliest = earliest_arrival(scenario, cfg, entry + GOAL_INSIDE_M, posted_limits=False)
         if earliest > hi + 1e-9:
-            return (f"unreachable from the start: the quickest drive the road allows is in the region at "
-                    f"{earliest:.1f} s, its window closes at {hi:.1f} s")  # fmt: skip
+            declared = earliest_arrival(scenario, cfg, entry + GOAL_INSIDE_M, posted_limits=False, drive=False)
+            also = (f" (the declared car's limits alone would be there at {declared:.1f} s: the car's drive gives "
+                    "less)" if declared <= hi + 1e-9 else "")  # fmt: skip
+            return (f"unreachable from the start: the quickest drive within the car's own limits is in the region "
+                    f"at {earliest:.1f} s, its window closes at {hi:.1f} s{also}")  # fmt: skip
         in_window = (t_s >= lo - 1e-9) & (t_s <= hi + 1e-9)
         leave = math.inf if goal.exit_s_m is None else goal.exit_s_m - GOAL_INSIDE_M
         if np.any(in_window & (s_m >= entry + GOAL_INSIDE_M) & (s_m <= leave)):
@@ -74,26 +77,37 @@ def goal_miss_reason(
     return "late"
 
 
-def earliest_arrival(scenario: Scenario, cfg: RunConfig, station_m: float, posted_limits: bool = True) -> float:
+def earliest_arrival(scenario: Scenario, cfg: RunConfig, station_m: float, posted_limits: bool = True,
+                     drive: bool = True) -> float:  # fmt: skip
     """The earliest run time [s] at which the car, from its start, is at route station
-    ``station_m``: at the planner's largest acceleration from its initial speed, within the road's
-    caps (curvature, friction and steering angle, as the sampling planner reads them), the car's
-    top speed, and (``posted_limits``) the posted speed limits. No throttle lag: a bound from below."""
-    from avctl.control.factory import car_model, nominal_planner
+    ``station_m`` within its own limits, as the sampling planner's widened pass has them: at the
+    largest acceleration (the declared car's share, and with ``drive`` no more than the nominal
+    car's drive gives) from its initial speed, within the road's caps at the car's own limits
+    (curvature, friction, steering: :func:`avctl.control.factory.widened_planner`), the car's top
+    speed, and (``posted_limits``) the posted speed limits. No throttle lag: a bound from below."""
+    import dataclasses
 
-    speeds = nominal_planner(scenario, cfg, rate_capped=False)
+    from avctl.control.factory import car_model, widened_planner
+
+    speeds = widened_planner(scenario, cfg)
+    car = car_model(scenario, cfg)
+    if not drive:
+        car = dataclasses.replace(car, drive_accel_mps2=())
     x0, y0, _ = scenario.initial_pose()
     s0 = scenario.path.project(x0, y0).s_m
     if station_m <= s0:
         return 0.0
     s = np.linspace(s0, station_m, max(2, int((station_m - s0) / 0.5) + 1))
-    cap = np.minimum(np.interp(s, speeds.s, speeds.v_corner), car_model(scenario, cfg).speed_max_mps)
+    cap = np.minimum(np.interp(s, speeds.s, speeds.v_corner), car.speed_max_mps)
     if posted_limits and scenario.speed_limit_mps is not None:
         cap = np.minimum(cap, scenario.speed_limit_mps(s))
-    accel, ds = cfg.planning.accel_max_mps2, s[1] - s[0]
+    accel = max(car.accel_max_mps2, cfg.planning.accel_max_mps2) if math.isfinite(car.accel_max_mps2) else math.inf
+    ds = s[1] - s[0]
     v = np.empty_like(s)
     v[0] = scenario.v0
     for i in range(1, s.size):
-        v[i] = min(cap[i], math.sqrt(v[i - 1] ** 2 + 2.0 * accel * ds))
+        a = float(car.accel_bound_mps2(accel, np.array([v[i - 1]]))[0])
+        a = cfg.planning.accel_max_mps2 if not math.isfinite(a) else a
+        v[i] = min(cap[i], math.sqrt(v[i - 1] ** 2 + 2.0 * a * ds))
     mean = 0.5 * (v[1:] + v[:-1])
     return float(np.sum(ds / np.maximum(mean, 0.05)))

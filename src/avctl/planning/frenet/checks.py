@@ -29,7 +29,7 @@ def _lookup(table, i, q):  # type: ignore[no-untyped-def]
 @njit(cache=True)
 def joint_feasible(  # type: ignore[no-untyped-def]
     sig_min, dsig, kappa, factor, sig_out, s_rel, sd, sdd, v_cap, front, a_lat_max, grip, kappa_rate_max, tol,
-    rate_steps, dt,
+    rate_steps, dt, excess=0.0, relief_steps=1,
 ):  # fmt: skip
     """Which (lateral, longitudinal) pairs the car can drive: ``out[i, j]``.
 
@@ -40,7 +40,9 @@ def joint_feasible(  # type: ignore[no-untyped-def]
     cap there. The curvature may change by at most ``kappa_rate_max`` per second over every
     ``rate_steps`` steps: the steering rate the car has, over the time its controller's preview
     spreads a change across (a polynomial's brief peak of curvature rate at its ends is spread,
-    its change over that time is not).
+    its change over that time is not). A car that starts beyond the lateral limit by ``excess``
+    [m/s^2] (a recorded start into a bend at speed) may stay beyond it by as much, falling to none
+    over ``relief_steps``: the present is what it is.
     """
     n_lat, n_lon, n_t = kappa.shape[0], s_rel.shape[0], s_rel.shape[1]
     out = np.zeros((n_lat, n_lon), dtype=np.bool_)
@@ -62,7 +64,8 @@ def joint_feasible(  # type: ignore[no-untyped-def]
                 kap[k] = _lookup(kappa, i, q)
                 a_lat = v * v * abs(kap[k])
                 a_lon = sdd[j, k] * f
-                if a_lat > a_lat_max or a_lat * a_lat + a_lon * a_lon > grip * grip:
+                more = excess * max(0.0, 1.0 - k / relief_steps)
+                if a_lat > a_lat_max + more or a_lat * a_lat + a_lon * a_lon > (grip + more) ** 2:
                     ok = False
                     break
                 if k >= w and abs(kap[k] - kap[k - w]) > max_change:

@@ -12,10 +12,12 @@ lane change, the goal region's centre).
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 from avctl.planning.frenet.goal import BEHIND_M
 from avctl.planning.frenet.setting import Limits, PlanSetting
 from avctl.planning.profiles import lateral_geometry, quintic_offsets
+from avctl.road.area import outside_points
 
 SIGMA_STEP_M = 0.5
 """Station spacing of the lateral candidates' geometry [m], at least (a fast car's reach is
@@ -29,6 +31,26 @@ of ``planning.lateral_min_m`` long) ..."""
 WIDENED_MIN_SHARE = 0.6
 WIDENED_OFFSETS_M = (-1.5, -1.0, 1.0, 1.5)
 """... and offsets from each lane's centre (room beside the lane, to let a road user by) [m]."""
+
+
+@njit(cache=True)
+def road_exits(inside, x0, y0, cell, x, y, th, sig, front, rear, half):  # type: ignore[no-untyped-def]
+    """Per lateral candidate (its poses ``x``, ``y``, ``th`` at stations ``sig`` from the car), the
+    first station ahead where the footprint has more of its outline off the road's area than it
+    has at the car (:func:`avctl.road.area.outside_points`; no candidate is blamed for where the
+    car is), or inf."""
+    n, m = x.shape[0], x.shape[1]
+    out = np.full(n, np.inf)
+    here = 0
+    while here < m - 1 and sig[here] < 0.0:
+        here += 1
+    for i in range(n):
+        base = outside_points(inside, x0, y0, cell, x[i, here], y[i, here], th[i, here], front, rear, half)
+        for k in range(here + 1, m):
+            if outside_points(inside, x0, y0, cell, x[i, k], y[i, k], th[i, k], front, rear, half) > base:
+                out[i] = sig[k]
+                break
+    return out
 
 
 def lateral_candidates(ps: PlanSetting, lim: Limits, s0: float, d0: float, dp0: float, dpp0: float, v0: float,
@@ -78,6 +100,11 @@ def lateral_candidates(ps: PlanSetting, lim: Limits, s0: float, d0: float, dp0: 
         c, L, sig, np.asarray(xr), np.asarray(yr), hr, kr, dkr, left, right, car.half_width_m + margin,
         car.front_m + margin, car.rear_m + margin,
     )  # fmt: skip
+    if ps.road_area is not None:  # and off the road's own area, where the lanes do not say so
+        area = ps.road_area
+        front, rear, half = car.judged_outline_m or (car.front_m, car.rear_m, car.half_width_m)
+        sig_out = np.minimum(sig_out, road_exits(area.inside, area.x0, area.y0, area.cell_m, x, y, th, sig, front,
+                                                 rear, half))  # fmt: skip
     kappa_ok = clear & (np.abs(kappa).max(axis=1) <= car.curvature_max_1pm)
     route_lane = {length: dict(lanes.lanes_at(s0 + length)).get(0, 0.0) for length in lengths}
     pref = np.array([route_lane[length] for length in L])

@@ -31,6 +31,8 @@ CONSISTENT_M = 0.5
 """A plan starts from the last plan's lateral state where the car is within this of it [m]."""
 CONSISTENT_MPS = 1.5
 """A plan starts from the last plan's speed where the car is within this of it [m/s]."""
+RELIEF_S = 1.5
+"""A car that starts beyond the lateral limit may be beyond it, less and less, for this long [s]."""
 WINDOW_WITHIN_S = 1.0
 """A plan that misses the goal's time window is widened for once the window closes within the
 horizon and this [s]."""
@@ -180,10 +182,13 @@ class FrenetPlanner:
         v_cap = np.maximum(speed_cap(ps, lim, t, s0, s0 + lon["s_rel"]), v0 - COMFORT_DECEL_MPS2 * ps.t_rel[None, :])
         kappa_rate = car.curvature_rate_max_1pms * lim.steer_rate_share
         window = max(1, round(st.steer_rate_window_s / st.step_s))
+        # A start beyond the lateral limit (recorded into a bend at speed) is what it is: let it
+        # come back within it over RELIEF_S.
+        excess = max(v0 * v0 * abs(float(ps.path.curvature_at(s0))) - lim.lateral_accel_max_mps2, 0.0)
         ok = joint_feasible(
             sig_min, dsig, lat["kappa"], lat["factor"], lat["sig_out"], lon["s_rel"], lon["sd"], lon["sdd"], v_cap,
             car.front_m, lim.lateral_accel_max_mps2, lim.grip_mps2, kappa_rate, SPEED_TOLERANCE_MPS, window,
-            st.step_s,
+            st.step_s, excess, max(1, round(RELIEF_S / st.step_s)),
         )  # fmt: skip
         ok &= lat["kappa_ok"][:, None]
         b = lon["brake"]

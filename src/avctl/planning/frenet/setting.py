@@ -45,6 +45,10 @@ class CarModel:
     """The largest acceleration its drive gives at 0, 1, 2, ... m/s [m/s^2] (the nominal car's
     motor through its gear, less drag and rolling resistance, a share kept for the speed
     controller's corrections; empty: no bound of its own)."""
+    judged_outline_m: tuple[float, float, float] | None = None
+    """The footprint the road's boundary is judged on (ahead of and behind the reference point, and
+    to either side) [m]: on a CommonRoad file the declared car's rectangle, which its checker tests
+    (None: the footprint above)."""
 
     def accel_bound_mps2(self, accel_max: float, speed: np.ndarray) -> np.ndarray:
         """The largest acceleration at ``speed`` [m/s^2]: ``accel_max``, and no more than the car's:
@@ -142,6 +146,7 @@ class PlanSetting:
         self.ends_at_goal = ends_at_goal
         self.path = scenario.path
         self.lanes = scenario.lanes or LaneMap.single(scenario.path.length_m)
+        self.road_area = scenario.road_area
         self.oncoming_lines = oncoming_lines(self.lanes)
         self.standstill_m, self.time_gap_s = follow_gap
         self.n = int(round(settings.horizon_s / settings.step_s)) + 1

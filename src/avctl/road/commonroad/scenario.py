@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 
 from avctl.errors import ScenarioError
+from avctl.road.area import RoadArea
 from avctl.road.commonroad.goals import GOAL_ON_PATH_M, _goal, _goal_heading, _off_the_road, _region_span_s
 from avctl.road.commonroad.lanes import _lane_map
 from avctl.road.commonroad.reading import LOG, _exact, _open, _start_state
@@ -97,7 +98,26 @@ def load_commonroad(
     )  # fmt: skip
     if alternatives:
         LOG.info("%d other routes the goal allows: lanelets %s", len(alternatives), [p.route_ids for p in parts])
-    return dataclasses.replace(scenario, alternatives=alternatives) if alternatives else scenario
+    area = _road_area(network, [scenario.path, *(a.path for a in alternatives)])
+    alternatives = tuple(dataclasses.replace(a, road_area=area) for a in alternatives)
+    return dataclasses.replace(scenario, alternatives=alternatives, road_area=area)
+
+
+AREA_MARGIN_M = 30.0
+"""The road's area is rastered this far around the routes' paths [m] (farther than a plan reaches aside)."""
+
+
+def _road_area(network: Any, paths: list[Path]) -> RoadArea:
+    """The union of the lanelets near the routes' ``paths``, as a raster (:class:`RoadArea`)."""
+    xy = np.vstack([np.column_stack([p.x, p.y]) for p in paths])
+    (x0, y0), (x1, y1) = xy.min(axis=0) - AREA_MARGIN_M, xy.max(axis=0) + AREA_MARGIN_M
+    polygons = []
+    for lanelet in network.lanelets:
+        v = np.vstack([np.asarray(lanelet.left_vertices, dtype=float), np.asarray(lanelet.right_vertices)[::-1]])
+        lo, hi = v.min(axis=0), v.max(axis=0)
+        if hi[0] >= x0 and lo[0] <= x1 and hi[1] >= y0 and lo[1] <= y1:
+            polygons.append(v)
+    return RoadArea.of_polygons(polygons, (float(x0), float(x1), float(y0), float(y1)))
 
 
 @dataclass(frozen=True)
