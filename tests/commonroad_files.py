@@ -246,7 +246,7 @@ def path_obstacle(oid, points, speed, accel=0.0, top=math.inf, dt=0.1, steps=300
     arc = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))])
     heading = np.arctan2(*np.diff(pts, axis=0).T[::-1])
     s, v, states = 0.0, speed, []
-    for k in range(steps):
+    for _ in range(steps):
         seg = min(int(np.searchsorted(arc, s, side="right")) - 1, len(heading) - 1)
         xy = np.array([np.interp(s, arc, pts[:, 0]), np.interp(s, arc, pts[:, 1])])
         states.append((xy, float(heading[max(seg, 0)]), v))
