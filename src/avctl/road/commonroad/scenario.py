@@ -21,6 +21,7 @@ from avctl.road.commonroad.reference import _eased, _path_points, _smoothed_path
 from avctl.road.commonroad.road_users import _traffic
 from avctl.road.commonroad.route import _alternatives, _onward, _routes, _routing_problem
 from avctl.road.commonroad.speed import _limits, _reference_speed
+from avctl.road.lanes import DEFAULT_LANE_WIDTH_M
 from avctl.road.path import Path
 from avctl.road.scenario import Scenario, StartState
 from avctl.road.traffic import Goal
@@ -117,7 +118,28 @@ def _road_area(network: Any, paths: list[Path]) -> RoadArea:
         lo, hi = v.min(axis=0), v.max(axis=0)
         if hi[0] >= x0 and lo[0] <= x1 and hi[1] >= y0 and lo[1] <= y1:
             polygons.append(v)
-    return RoadArea.of_polygons(polygons, (float(x0), float(x1), float(y0), float(y1)))
+    box = (float(x0), float(x1), float(y0), float(y1))
+    area = RoadArea.of_polygons(polygons, box)
+    # Where a path leaves the lanelets (a start that joins its route, a goal off every lanelet),
+    # a lane's width around it is the road too, as the lanes have it.
+    strips = [strip for p in paths for strip in _off_the_lanelets(p, area)]
+    return RoadArea.of_polygons(polygons + strips, box) if strips else area
+
+
+def _off_the_lanelets(path: Path, area: RoadArea, step_m: float = 1.0) -> list[np.ndarray]:
+    """Quads a lane wide around each ``step_m`` of ``path`` whose ends are off ``area``."""
+    s = np.arange(0.0, path.length_m, step_m)
+    x, y = (np.asarray(c) for c in path.position(s))
+    h = np.asarray(path.heading_at(s))
+    off = np.array([not area.contains(float(a), float(b)) for a, b in zip(x, y, strict=True)])
+    half = 0.5 * DEFAULT_LANE_WIDTH_M
+    quads = []
+    for k in np.flatnonzero(off[:-1] | off[1:]):
+        n0 = np.array([-math.sin(h[k]), math.cos(h[k])]) * half
+        n1 = np.array([-math.sin(h[k + 1]), math.cos(h[k + 1])]) * half
+        p0, p1 = np.array([x[k], y[k]]), np.array([x[k + 1], y[k + 1]])
+        quads.append(np.array([p0 + n0, p1 + n1, p1 - n1, p0 - n0]))
+    return quads
 
 
 @dataclass(frozen=True)
