@@ -135,18 +135,19 @@ def cheapest_free(ps: PlanSetting, lim: Limits, ok: np.ndarray, cost: np.ndarray
 
 
 def least_bad(
-    ps: PlanSetting, passes: list[Weighed], fut: Futures, near: np.ndarray
+    ps: PlanSetting, passes: list[Weighed], fut: Futures, near: np.ndarray, others: tuple[bool, ...] = ()
 ) -> tuple[int, tuple[int, int], str]:
     """None free in any pass: of the pairs tested and the braking ones the car can steer, in every
     pass, the one whose first contact (without the headway, at the smallest clearance) comes last,
     or never; of those as late, the one that meets the road user at the smallest closing speed; then
-    the cheapest. Braking alone is no answer to a car closing from behind (measured: rear-ended
-    braking in mid lane change). (pass, pair, why)."""
+    one along the route the car is on (``others``: which passes take another); then the cheapest.
+    Braking alone is no answer to a car closing from behind (measured: rear-ended braking in mid
+    lane change). (pass, pair, why)."""
     car = ps.car
     clearance = min(w.lim.clearance_m for w in passes)
     users = _users(fut, near, clearance)
     ox, oy, op, ov, olen, owid = users
-    found = []  # (first contact step, closing speed, cost, pass, i, j)
+    found = []  # (first contact step, closing speed, another route, cost, pass, i, j)
     for p, w in enumerate(passes):
         lat, lon = w.lat, w.lon
         brakes = np.flatnonzero(lon["brake"])
@@ -163,8 +164,9 @@ def least_bad(
         for r in latest:
             i, j = int(all_i[r]), int(all_j[r])
             speed = _closing_speed(ps, w, i, j, int(hits[r]), users) if hits[r] < ps.n else 0.0
-            found.append((-int(hits[r]), speed, float(w.cost[i, j]), p, i, j))
-    step, speed, _, p, i, j = min(found)
+            other = bool(others[p]) if others else False
+            found.append((-int(hits[r]), speed, other, float(w.cost[i, j]), p, i, j))
+    step, speed, _, _, p, i, j = min(found)
     when = "never touches" if -step >= ps.n else f"first touches at +{ps.t_rel[-step]:.1f} s, {speed:.1f} m/s closing"
     tested = sum(w.feasible for w in passes)
     checked = sum(len(w.tested[0]) for w in passes)

@@ -33,12 +33,18 @@ WIDENED_OFFSETS_M = (-1.5, -1.0, 1.0, 1.5)
 """... and offsets from each lane's centre (room beside the lane, to let a road user by) [m]."""
 
 
+EXIT_SLACK_POINTS = 3
+"""A footprint already partly off the road's area may have this many more of its outline's points
+(a cell apart) off it on its way back (they come and go as the outline crosses the cells)."""
+
+
 @njit(cache=True)
 def road_exits(inside, x0, y0, cell, x, y, th, sig, front, rear, half):  # type: ignore[no-untyped-def]
     """Per lateral candidate (its poses ``x``, ``y``, ``th`` at stations ``sig`` from the car), the
     first station ahead where the footprint has more of its outline off the road's area than it
     has at the car (:func:`avctl.road.area.outside_points`; no candidate is blamed for where the
-    car is), or inf."""
+    car is: a car already partly off may be so by ``EXIT_SLACK_POINTS`` more on its way back), or
+    inf."""
     n, m = x.shape[0], x.shape[1]
     out = np.full(n, np.inf)
     here = 0
@@ -46,6 +52,8 @@ def road_exits(inside, x0, y0, cell, x, y, th, sig, front, rear, half):  # type:
         here += 1
     for i in range(n):
         base = outside_points(inside, x0, y0, cell, x[i, here], y[i, here], th[i, here], front, rear, half)
+        if base > 0:
+            base += EXIT_SLACK_POINTS
         for k in range(here + 1, m):
             if outside_points(inside, x0, y0, cell, x[i, k], y[i, k], th[i, k], front, rear, half) > base:
                 out[i] = sig[k]

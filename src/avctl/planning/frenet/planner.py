@@ -121,7 +121,8 @@ class FrenetPlanner:
             r, w = late[0]
             assert w.chosen is not None
             return self._plan(r, starts[r], w, w.chosen, "", self._widened_why(passes, w))
-        k, pair, why = least_bad(self.setting, [w for _, w in passes], futures, near)
+        others = tuple(r != self._current for r, _ in passes)
+        k, pair, why = least_bad(self.setting, [w for _, w in passes], futures, near, others)
         r, w = passes[k]
         return self._plan(r, starts[r], w, pair, why, "")
 
