@@ -1,13 +1,15 @@
 """Where a car may be: the road's area as a raster (:class:`RoadArea`), and a compiled test of a
 rectangular footprint against it (:func:`outside_points`).
 
-CommonRoad's checker judges a solution's car against the road's boundary: the area outside the
-union of the lanelets' polygons (triangulated). A planner that keeps to its route's lanes in the
-route's Frenet frame misses where that union is not what the lanes say: the gore between two
-lanelets that diverge, the corner a junction's route cuts, a lanelet that narrows. The raster is
-that union, sampled on a grid of ``cell_m``: closed by a cell (the hairline where two lanelets
-meet is road), then eroded by one (a sliver between two lanelets, which the checker's
-triangulation keeps, is no road here either; and the road's edge comes a cell nearer).
+CommonRoad's checker judges a solution's car against the road's boundary: triangles that cover
+the area outside the union of the lanelets (its drivability checker's ``triangulation``). A planner
+that keeps to its route's lanes in the route's Frenet frame misses where that boundary is not what
+the lanes say: the gore between two lanelets that diverge, the corner a junction's route cuts, a
+lanelet that narrows, a sliver where two lanelets do not quite meet. The raster is that boundary
+itself, where it can be built (:meth:`RoadArea.of_boundary`: a cell is off the road where a
+boundary triangle covers its centre or one of its edges crosses it, so that a sliver narrower than
+a cell is off too); else the lanelets' union (:meth:`RoadArea.of_polygons`: closed by a cell, the
+hairline where two lanelets meet is road, then eroded by one, so that a sliver between two is not).
 """
 
 from __future__ import annotations
@@ -19,8 +21,15 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-CELL_M = 0.2
-"""The raster's cell [m]: a tenth of a lane's width; a footprint's outline is sampled as finely."""
+CELL_M = 0.1
+"""The raster's cell [m]: the depth by which it may differ from the boundary."""
+MAX_CELLS = 20_000_000
+"""A raster of more cells than this (20 MB; a motorway's 2 km) takes cells twice as large."""
+UNION_EDGE_POINTS = 2
+"""The lanelets' union's raster lies a cell inside it: a footprint on the road may have this many
+of its outline's points off it."""
+OUTLINE_STEP_M = 0.2
+"""A footprint's outline is tested every this far, its corners included [m]."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -32,10 +41,13 @@ class RoadArea:
     y0: float
     cell_m: float
     inside: np.ndarray
+    edge_points: int = 0
+    """How many of a footprint's outline points may fall off the raster while the footprint is
+    on the road (the raster's edge a cell inside the lanelets': the lanelets' union's)."""
 
     @staticmethod
     def of_polygons(polygons: Sequence[np.ndarray], box: tuple[float, float, float, float],
-                    cell_m: float = CELL_M) -> RoadArea:  # fmt: skip
+                    cell_m: float = 2 * CELL_M) -> RoadArea:  # fmt: skip
         """The union of ``polygons`` (each an (n, 2) array of vertices) within ``box`` = (x min,
         x max, y min, y max), each cell road where its centre and its four neighbours' are."""
         x_min, x_max, y_min, y_max = box
@@ -46,7 +58,31 @@ class RoadArea:
         # Closed (a hairline between two lanelets that meet, which the cells' centres straddle, is
         # road), then eroded by a cell: a sliver between lanelets, which the checker keeps, is not.
         closed = _eroded(_dilated(covered))
-        return RoadArea(float(x_min), float(y_min), float(cell_m), _eroded(closed))
+        return RoadArea(float(x_min), float(y_min), float(cell_m), _eroded(closed), UNION_EDGE_POINTS)
+
+    @staticmethod
+    def of_boundary(triangles: Sequence[np.ndarray], box: tuple[float, float, float, float],
+                    cell_m: float = CELL_M) -> RoadArea:  # fmt: skip
+        """The road within ``box`` = (x min, x max, y min, y max) as the checker's road boundary
+        leaves it: off where one of its ``triangles`` (each 3 x 2 vertices) covers a cell's centre
+        or an edge of one crosses the cell."""
+        x_min, x_max, y_min, y_max = box
+        while (x_max - x_min) * (y_max - y_min) / cell_m**2 > MAX_CELLS:  # a long road: coarser
+            cell_m *= 2.0
+        nx, ny = int(math.ceil((x_max - x_min) / cell_m)) + 1, int(math.ceil((y_max - y_min) / cell_m)) + 1
+        off = np.zeros((ny, nx), dtype=np.bool_)
+        for vertices in triangles:
+            v = np.asarray(vertices, dtype=float)
+            _fill(off, v, float(x_min), float(y_min), float(cell_m))
+            _trace_edges(off, v, float(x_min), float(y_min), float(cell_m))
+        return RoadArea(float(x_min), float(y_min), float(cell_m), ~off)
+
+    def with_road(self, polygons: Sequence[np.ndarray]) -> RoadArea:
+        """This area with ``polygons`` (each an (n, 2) array of vertices) road too."""
+        inside = self.inside.copy()
+        for vertices in polygons:
+            _fill(inside, np.asarray(vertices, dtype=float), self.x0, self.y0, self.cell_m)
+        return RoadArea(self.x0, self.y0, self.cell_m, inside, self.edge_points)
 
     def contains(self, x: float, y: float) -> bool:
         """Whether the point (``x``, ``y``) [m] is on the road."""
@@ -99,6 +135,22 @@ def _fill(covered, v, x0, y0, cell):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True)
+def _trace_edges(cells, v, x0, y0, cell):  # type: ignore[no-untyped-def]
+    """Mark every cell that polygon ``v``'s edges cross (walked a quarter cell at a time)."""
+    n = v.shape[0]
+    for k in range(n):
+        ax, ay = v[k, 0], v[k, 1]
+        bx, by = v[(k + 1) % n, 0], v[(k + 1) % n, 1]
+        steps = int(math.ceil(math.hypot(bx - ax, by - ay) / (0.25 * cell))) + 1
+        for i in range(steps + 1):
+            w = i / steps
+            col = int(math.floor((ax + w * (bx - ax) - x0) / cell + 0.5))
+            row = int(math.floor((ay + w * (by - ay) - y0) / cell + 0.5))
+            if 0 <= row < cells.shape[0] and 0 <= col < cells.shape[1]:
+                cells[row, col] = True
+
+
+@njit(cache=True)
 def _on(inside, x0, y0, cell, x, y):  # type: ignore[no-untyped-def]
     """Whether the point (x, y) falls in a road cell (the nearest cell's centre)."""
     col = int(math.floor((x - x0) / cell + 0.5))
@@ -112,10 +164,10 @@ def _on(inside, x0, y0, cell, x, y):  # type: ignore[no-untyped-def]
 def outside_points(inside, x0, y0, cell, x, y, psi, front, rear, half):  # type: ignore[no-untyped-def]
     """How many points of the outline of a footprint reaching ``front`` ahead of (``x``, ``y``)
     along ``psi``, ``rear`` behind and ``half`` to either side [m] fall off the road (the outline
-    sampled every cell or closer, its corners included)."""
+    sampled every ``OUTLINE_STEP_M`` or closer, its corners included)."""
     c, s = math.cos(psi), math.sin(psi)
-    n_long = max(2, int(math.ceil((front + rear) / cell)) + 1)
-    n_wide = max(2, int(math.ceil(2.0 * half / cell)) + 1)
+    n_long = max(2, int(math.ceil((front + rear) / OUTLINE_STEP_M)) + 1)
+    n_wide = max(2, int(math.ceil(2.0 * half / OUTLINE_STEP_M)) + 1)
     count = 0
     for i in range(n_long):  # the two long sides
         ell = -rear + (front + rear) * i / (n_long - 1)
@@ -130,4 +182,4 @@ def outside_points(inside, x0, y0, cell, x, y, psi, front, rear, half):  # type:
     return count
 
 
-__all__ = ["CELL_M", "RoadArea", "outside_points"]
+__all__ = ["CELL_M", "OUTLINE_STEP_M", "RoadArea", "outside_points"]

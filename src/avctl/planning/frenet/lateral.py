@@ -35,16 +35,16 @@ WIDENED_OFFSETS_M = (-1.5, -1.0, 1.0, 1.5)
 
 EXIT_SLACK_POINTS = 3
 """A footprint already partly off the road's area may have this many more of its outline's points
-(a cell apart) off it on its way back (they come and go as the outline crosses the cells)."""
+off it on its way back (they come and go as the outline crosses the cells)."""
 
 
 @njit(cache=True)
-def road_exits(inside, x0, y0, cell, x, y, th, sig, front, rear, half):  # type: ignore[no-untyped-def]
+def road_exits(inside, x0, y0, cell, x, y, th, sig, front, rear, half, edge):  # type: ignore[no-untyped-def]
     """Per lateral candidate (its poses ``x``, ``y``, ``th`` at stations ``sig`` from the car), the
     first station ahead where the footprint has more of its outline off the road's area than it
     has at the car (:func:`avctl.road.area.outside_points`; no candidate is blamed for where the
-    car is: a car already partly off may be so by ``EXIT_SLACK_POINTS`` more on its way back), or
-    inf."""
+    car is: a car already partly off may be so by ``EXIT_SLACK_POINTS`` more on its way back; one
+    on the road, by ``edge`` points, as the raster allows: :attr:`RoadArea.edge_points`), or inf."""
     n, m = x.shape[0], x.shape[1]
     out = np.full(n, np.inf)
     here = 0
@@ -52,8 +52,7 @@ def road_exits(inside, x0, y0, cell, x, y, th, sig, front, rear, half):  # type:
         here += 1
     for i in range(n):
         base = outside_points(inside, x0, y0, cell, x[i, here], y[i, here], th[i, here], front, rear, half)
-        if base > 0:
-            base += EXIT_SLACK_POINTS
+        base = base + EXIT_SLACK_POINTS if base > edge else edge
         for k in range(here + 1, m):
             if outside_points(inside, x0, y0, cell, x[i, k], y[i, k], th[i, k], front, rear, half) > base:
                 out[i] = sig[k]
@@ -112,7 +111,7 @@ def lateral_candidates(ps: PlanSetting, lim: Limits, s0: float, d0: float, dp0: 
         area = ps.road_area
         front, rear, half = car.judged_outline_m or (car.front_m, car.rear_m, car.half_width_m)
         sig_out = np.minimum(sig_out, road_exits(area.inside, area.x0, area.y0, area.cell_m, x, y, th, sig, front,
-                                                 rear, half))  # fmt: skip
+                                                 rear, half, area.edge_points))  # fmt: skip
     kappa_ok = clear & (np.abs(kappa).max(axis=1) <= car.curvature_max_1pm)
     route_lane = {length: dict(lanes.lanes_at(s0 + length)).get(0, 0.0) for length in lengths}
     pref = np.array([route_lane[length] for length in L])

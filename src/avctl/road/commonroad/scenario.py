@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import time
 from dataclasses import dataclass
 from pathlib import Path as FsPath
 from typing import Any
@@ -13,10 +14,11 @@ from typing import Any
 import numpy as np
 
 from avctl.errors import ScenarioError
+from avctl.imports import solution_checker
 from avctl.road.area import RoadArea
 from avctl.road.commonroad.goals import GOAL_ON_PATH_M, _goal, _goal_heading, _off_the_road, _region_span_s
 from avctl.road.commonroad.lanes import _lane_map
-from avctl.road.commonroad.reading import LOG, _exact, _open, _start_state
+from avctl.road.commonroad.reading import LOG, _exact, _open, _quiet, _start_state
 from avctl.road.commonroad.reference import _eased, _path_points, _smoothed_path, _to_goal
 from avctl.road.commonroad.road_users import _traffic
 from avctl.road.commonroad.route import _alternatives, _onward, _routes, _routing_problem
@@ -99,31 +101,66 @@ def load_commonroad(
     )  # fmt: skip
     if alternatives:
         LOG.info("%d other routes the goal allows: lanelets %s", len(alternatives), [p.route_ids for p in parts])
-    area = _road_area(network, [scenario.path, *(a.path for a in alternatives)])
+    area = _road_area(cr, [scenario.path, *(a.path for a in alternatives)])
     alternatives = tuple(dataclasses.replace(a, road_area=area) for a in alternatives)
     return dataclasses.replace(scenario, alternatives=alternatives, road_area=area)
 
 
 AREA_MARGIN_M = 30.0
 """The road's area is rastered this far around the routes' paths [m] (farther than a plan reaches aside)."""
+BOUNDARY_TIME_S = 20.0
+"""The checker's road boundary is given this long to build (20-90 ms on the corpus; on one map of
+200 it never returned) [s]; past it, or where it fails, the lanelets' union stands in."""
 
 
-def _road_area(network: Any, paths: list[Path]) -> RoadArea:
-    """The union of the lanelets near the routes' ``paths``, as a raster (:class:`RoadArea`)."""
+def _road_area(cr: Any, paths: list[Path]) -> RoadArea:
+    """The road near the routes' ``paths`` as CommonRoad's checker has it (its road boundary's
+    triangles, built in a forked child within ``BOUNDARY_TIME_S``: :meth:`RoadArea.of_boundary`),
+    else the lanelets' union (:meth:`RoadArea.of_polygons`); and where a path leaves the lanelets
+    (a start that joins its route, a goal off every lanelet), a lane's width around it."""
+    from avctl.forking import contained
+
     xy = np.vstack([np.column_stack([p.x, p.y]) for p in paths])
     (x0, y0), (x1, y1) = xy.min(axis=0) - AREA_MARGIN_M, xy.max(axis=0) + AREA_MARGIN_M
+    box = (float(x0), float(x1), float(y0), float(y1))
+    try:
+        solution_checker()  # its modules, imported here, not in the child each time
+        triangles = contained(lambda: _boundary_triangles(cr, box), time.monotonic() + BOUNDARY_TIME_S)
+        area = RoadArea.of_boundary(triangles, box)
+    except Exception as exc:  # noqa: BLE001 - the checker's own failure on the map: the lanelets instead
+        LOG.info("the road boundary not built (%s: %s): the lanelets' union instead", type(exc).__name__, exc)
+        area = RoadArea.of_polygons(_lanelet_polygons(cr.lanelet_network, box), box)
+    strips = [strip for p in paths for strip in _off_the_lanelets(p, area)]
+    return area.with_road(strips) if strips else area
+
+
+def _boundary_triangles(cr: Any, box: tuple[float, float, float, float]) -> list[np.ndarray]:
+    """The triangles of CommonRoad's road boundary (the drivability checker's, as its solution
+    checker builds it) that reach into ``box``."""
+    from commonroad_dc.boundary import construction
+
+    with _quiet():
+        boundary = construction.construct(cr, ["section_triangles", "triangulation"])
+    x0, x1, y0, y1 = box
+    out = []
+    for triangle in boundary["triangulation"].unpack():
+        v = np.asarray(triangle.vertices(), dtype=float)
+        lo, hi = v.min(axis=0), v.max(axis=0)
+        if hi[0] >= x0 and lo[0] <= x1 and hi[1] >= y0 and lo[1] <= y1:
+            out.append(v)
+    return out
+
+
+def _lanelet_polygons(network: Any, box: tuple[float, float, float, float]) -> list[np.ndarray]:
+    """The lanelets' polygons that reach into ``box``."""
+    x0, x1, y0, y1 = box
     polygons = []
     for lanelet in network.lanelets:
         v = np.vstack([np.asarray(lanelet.left_vertices, dtype=float), np.asarray(lanelet.right_vertices)[::-1]])
         lo, hi = v.min(axis=0), v.max(axis=0)
         if hi[0] >= x0 and lo[0] <= x1 and hi[1] >= y0 and lo[1] <= y1:
             polygons.append(v)
-    box = (float(x0), float(x1), float(y0), float(y1))
-    area = RoadArea.of_polygons(polygons, box)
-    # Where a path leaves the lanelets (a start that joins its route, a goal off every lanelet),
-    # a lane's width around it is the road too, as the lanes have it.
-    strips = [strip for p in paths for strip in _off_the_lanelets(p, area)]
-    return RoadArea.of_polygons(polygons + strips, box) if strips else area
+    return polygons
 
 
 def _off_the_lanelets(path: Path, area: RoadArea, step_m: float = 1.0) -> list[np.ndarray]:
