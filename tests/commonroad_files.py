@@ -277,10 +277,7 @@ def write_junction(path, branches, obstacles=(), problems=(Problem(),), width=3.
     """A road along +x from x = 0 to ``approach``, then ``branches`` (each a polyline from its end,
     as :func:`arc_points` and straight pieces make them: successors of the approach lanelet, lanelet
     ids 201, 202, ...), ``width`` wide; lanelet 100 the approach."""
-    from commonroad.planning.goal import GoalRegion
-    from commonroad.planning.planning_problem import PlanningProblem, PlanningProblemSet
     from commonroad.scenario.scenario import Scenario, ScenarioID
-    from commonroad.scenario.state import InitialState
 
     sc = Scenario(dt=dt, scenario_id=ScenarioID(map_name="AvctlJunction", map_id=len(branches)))
     x = np.linspace(0.0, approach, max(3, int(approach / 2.0) + 1))
@@ -288,14 +285,7 @@ def write_junction(path, branches, obstacles=(), problems=(Problem(),), width=3.
     sc.lanelet_network.add_lanelet(lanelet(np.stack([x, 0 * x], 1), width, 100, successor=ids))
     for lid, centre in zip(ids, branches, strict=True):
         sc.lanelet_network.add_lanelet(lanelet(np.asarray(centre, dtype=float), width, lid, predecessor=[100]))
-    for o in obstacles:
-        sc.add_objects(o)
-    pps = []
-    for p in problems:
-        init = InitialState(time_step=0, position=np.array([p.x, 0.0]), orientation=0.0, velocity=p.speed,
-                            yaw_rate=0.0, slip_angle=0.0)  # fmt: skip
-        pps.append(PlanningProblem(p.problem_id, init, GoalRegion([_goal_state(p.goal_steps)])))
-    return _write(path, sc, PlanningProblemSet(pps))
+    return _write_along_x(path, sc, obstacles, problems, lambda p: _goal_state(p.goal_steps))
 
 
 def write_crossing(path, obstacles=(), problems=(Problem(),), width=3.5, dt=0.1, at=80.0, length=200.0,
@@ -303,24 +293,31 @@ def write_crossing(path, obstacles=(), problems=(Problem(),), width=3.5, dt=0.1,
     """A road along +x (lanelet 100, 0 to ``length``) crossed at x = ``at`` by a road along +y
     (lanelet 300, from y = -60 to 60), neither the other's neighbour: a junction without a turn;
     the goal a box (x, y) when given, else time alone."""
-    from commonroad.planning.goal import GoalRegion
-    from commonroad.planning.planning_problem import PlanningProblem, PlanningProblemSet
     from commonroad.scenario.scenario import Scenario, ScenarioID
-    from commonroad.scenario.state import InitialState
 
     sc = Scenario(dt=dt, scenario_id=ScenarioID(map_name="AvctlCrossing", map_id=1))
     x = np.linspace(0.0, length, max(3, int(length / 2.0) + 1))
     sc.lanelet_network.add_lanelet(lanelet(np.stack([x, 0 * x], 1), width, 100))
     y = np.linspace(-60.0, 60.0, 61)
     sc.lanelet_network.add_lanelet(lanelet(np.stack([np.full_like(y, at), y], 1), width, 300))
+    return _write_along_x(path, sc, obstacles, problems,
+                          lambda p: _goal_state(p.goal_steps, goal_box, None, box_size=(10.0, width)))  # fmt: skip
+
+
+def _write_along_x(path, sc, obstacles, problems, goal_of):
+    """``sc`` with ``obstacles``, and ``problems`` whose cars start on y = 0 heading +x, each goal
+    ``goal_of(problem)``, written to ``path``."""
+    from commonroad.planning.goal import GoalRegion
+    from commonroad.planning.planning_problem import PlanningProblem, PlanningProblemSet
+    from commonroad.scenario.state import InitialState
+
     for o in obstacles:
         sc.add_objects(o)
     pps = []
     for p in problems:
         init = InitialState(time_step=0, position=np.array([p.x, 0.0]), orientation=0.0, velocity=p.speed,
                             yaw_rate=0.0, slip_angle=0.0)  # fmt: skip
-        goal = _goal_state(p.goal_steps, goal_box, None, box_size=(10.0, width))
-        pps.append(PlanningProblem(p.problem_id, init, GoalRegion([goal])))
+        pps.append(PlanningProblem(p.problem_id, init, GoalRegion([goal_of(p)])))
     return _write(path, sc, PlanningProblemSet(pps))
 
 
