@@ -29,7 +29,7 @@ def _lookup(table, i, q):  # type: ignore[no-untyped-def]
 @njit(cache=True)
 def joint_feasible(  # type: ignore[no-untyped-def]
     sig_min, dsig, kappa, factor, sig_out, s_rel, sd, sdd, v_cap, front, a_lat_max, grip, kappa_rate_max, tol,
-    rate_steps, dt, excess=0.0, relief_steps=1,
+    rate_steps, dt, excess=0.0, relief_steps=1, kappa_max=np.inf,
 ):  # fmt: skip
     """Which (lateral, longitudinal) pairs the car can drive: ``out[i, j]``.
 
@@ -40,7 +40,10 @@ def joint_feasible(  # type: ignore[no-untyped-def]
     cap there. The curvature may change by at most ``kappa_rate_max`` per second over every
     ``rate_steps`` steps: the steering rate the car has, over the time its controller's preview
     spreads a change across (a polynomial's brief peak of curvature rate at its ends is spread,
-    its change over that time is not). A car that starts beyond the lateral limit by ``excess``
+    its change over that time is not), and be no tighter than ``kappa_max`` (the lock) where the
+    pair drives (a lateral candidate tighter only beyond a slow pair's reach is no reason to drop
+    it: measured, in DEU_Muc's 5 m turns the pairs a creeping car could drive were 3 of 1000). A
+    car that starts beyond the lateral limit by ``excess``
     [m/s^2] (a recorded start into a bend at speed) may stay beyond it by as much, falling to none
     over ``relief_steps``: the present is what it is.
     """
@@ -62,6 +65,9 @@ def joint_feasible(  # type: ignore[no-untyped-def]
                     ok = False
                     break
                 kap[k] = _lookup(kappa, i, q)
+                if abs(kap[k]) > kappa_max:
+                    ok = False
+                    break
                 a_lat = v * v * abs(kap[k])
                 a_lon = sdd[j, k] * f
                 more = excess * max(0.0, 1.0 - k / relief_steps)

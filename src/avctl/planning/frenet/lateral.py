@@ -112,7 +112,7 @@ def lateral_candidates(ps: PlanSetting, lim: Limits, s0: float, d0: float, dp0: 
         front, rear, half = car.judged_outline_m or (car.front_m, car.rear_m, car.half_width_m)
         sig_out = np.minimum(sig_out, road_exits(area.inside, area.x0, area.y0, area.cell_m, x, y, th, sig, front,
                                                  rear, half, area.edge_points))  # fmt: skip
-    kappa_ok = clear & (np.abs(kappa).max(axis=1) <= car.curvature_max_1pm)
+    kappa_ok = clear  # the lock is judged where each pair drives (joint_feasible)
     route_lane = {length: dict(lanes.lanes_at(s0 + length)).get(0, 0.0) for length in lengths}
     pref = np.array([route_lane[length] for length in L])
     cost = st.weight_lateral_jerk * jerk2

@@ -189,13 +189,14 @@ class FrenetPlanner:
         ok = joint_feasible(
             sig_min, dsig, lat["kappa"], lat["factor"], lat["sig_out"], lon["s_rel"], lon["sd"], lon["sdd"], v_cap,
             car.front_m, lim.lateral_accel_max_mps2, lim.grip_mps2, kappa_rate, SPEED_TOLERANCE_MPS, window,
-            st.step_s, excess, max(1, round(RELIEF_S / st.step_s)),
+            st.step_s, excess, max(1, round(RELIEF_S / st.step_s)), car.curvature_max_1pm,
         )  # fmt: skip
         ok &= lat["kappa_ok"][:, None]
         b = lon["brake"]
         lon["steerable"] = lat["kappa_ok"][:, None] & joint_feasible(
             sig_min, dsig, lat["kappa"], lat["factor"], lat["sig_out"], lon["s_rel"][b], lon["sd"][b], lon["sdd"][b],
-            v_cap[b], car.front_m, math.inf, math.inf, kappa_rate, SPEED_TOLERANCE_MPS, window, st.step_s,
+            v_cap[b], car.front_m, math.inf, math.inf, kappa_rate, SPEED_TOLERANCE_MPS, window, st.step_s, 0.0, 1,
+            car.curvature_max_1pm,
         )  # fmt: skip
         return ok
 
