@@ -163,15 +163,28 @@ def _lanelet_polygons(network: Any, box: tuple[float, float, float, float]) -> l
     return polygons
 
 
+OFF_REACH_M = 5.0
+"""Where a path leaves the lanelets, its lane-wide strip starts and ends this much sooner and
+later [m], and runs on this far past a path's end off them: a car's corners leave before its
+reference point does (measured: a path to a bay beside the road had its car's front corner off the
+road's area 4 m before its centre line left the lane)."""
+
+
 def _off_the_lanelets(path: Path, area: RoadArea, step_m: float = 1.0) -> list[np.ndarray]:
-    """Quads a lane wide around each ``step_m`` of ``path`` whose ends are off ``area``."""
-    s = np.arange(0.0, path.length_m, step_m)
-    x, y = (np.asarray(c) for c in path.position(s))
-    h = np.asarray(path.heading_at(s))
+    """Quads a lane wide around each ``step_m`` of ``path`` within ``OFF_REACH_M`` of where it is
+    off ``area`` (and past its end, where that is off)."""
+    s = np.arange(0.0, path.length_m + OFF_REACH_M, step_m)
+    x, y = (np.asarray(c) for c in path.position(np.minimum(s, path.length_m)))
+    h = np.asarray(path.heading_at(np.minimum(s, path.length_m)))
+    beyond = np.maximum(s - path.length_m, 0.0)  # past the end, straight on along its heading
+    x, y = x + beyond * np.cos(h), y + beyond * np.sin(h)
     off = np.array([not area.contains(float(a), float(b)) for a, b in zip(x, y, strict=True)])
+    reach = int(math.ceil(OFF_REACH_M / step_m))
+    off = np.convolve(off, np.ones(2 * reach + 1), mode="same") > 0  # within the reach of one off
+    off &= (s <= path.length_m) | off[np.flatnonzero(s <= path.length_m)[-1]]  # past the end: where it ends off
     half = 0.5 * DEFAULT_LANE_WIDTH_M
     quads = []
-    for k in np.flatnonzero(off[:-1] | off[1:]):
+    for k in np.flatnonzero(off[:-1] & off[1:]):
         n0 = np.array([-math.sin(h[k]), math.cos(h[k])]) * half
         n1 = np.array([-math.sin(h[k + 1]), math.cos(h[k + 1])]) * half
         p0, p1 = np.array([x[k], y[k]]), np.array([x[k + 1], y[k + 1]])
