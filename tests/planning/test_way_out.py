@@ -90,3 +90,18 @@ def test_at_a_fork_where_one_branch_is_blocked_the_free_one_is_taken(tmp_path):
     m, tr = _run(tmp_path, file)
     assert m["solution_valid"] is True, m["solution_invalid_reason"]
     assert tr.y_m.min() < -8.0 and tr.vx_mps.min() > 8.0  # down the right branch, without stopping
+
+
+def test_boxed_in_between_a_stopped_car_and_one_closing_from_behind_ours_never_runs_into_the_one_ahead(tmp_path):
+    # One lane: a car stands 30 m ahead of ours (10 m/s), another closes from 20 m behind at
+    # 16 m/s and does not react. No plan is free of both; the least bad is the one that is not
+    # ours at fault: ours stops behind the one standing, and is run into (driving on into the
+    # one ahead would delay the first contact: 2.5 s, against 2 s stopping in the room there is).
+    ahead = car_obstacle(51, 40.0, 0.0, static=True)
+    behind = path_obstacle(52, [(-10.0, 0.0), (400.0, 0.0)], 16.0)
+    file = write_road(tmp_path / "boxed.xml", obstacles=[ahead, behind],
+                      problems=[Problem(x=10.0, speed=10.0, goal_steps=(60, 60))])  # fmt: skip
+    m, tr = _run(tmp_path, file)
+    assert m["status"] == "collision" and m["collision_obstacle_id"] == 52, m["message"]
+    assert m["collision_from"] == "behind" and m["ego_at_fault"] is False
+    assert tr.x_m.max() + 2.3 < 40.0 - 2.25  # ours never reached the standing car's rear

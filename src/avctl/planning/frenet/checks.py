@@ -98,15 +98,18 @@ def candidate_poses(i, s_rel, sd, sdd, sig_min, dsig, xs, ys, th, kappa, factor)
 @njit(cache=True)
 def collision_steps(  # type: ignore[no-untyped-def]
     pairs_i, pairs_j, s_rel, sd, sdd, k_end, sig_min, dsig, xs, ys, th, kappa, factor, front, rear, half_w, ox, oy,
-    op, ov, olen, owid,
+    op, ov, olen, owid, headway, ramp,
 ):  # fmt: skip
-    """Each pair's first step touching a road user up to its step ``k_end[j]`` (no headway), or -1."""
+    """Each pair's first step touching a road user up to its step ``k_end[j]`` (within ``headway``
+    [s] of it, ramped in over ``ramp`` steps: :func:`~avctl.planning.collision.first_collision`), or -1."""
     out = np.full(pairs_i.shape[0], -1, dtype=np.int64)
     for r in range(pairs_i.shape[0]):
         i, j = pairs_i[r], pairs_j[r]
         x, y, h, v, _, _ = candidate_poses(i, s_rel[j], sd[j], sdd[j], sig_min, dsig, xs, ys, th, kappa, factor)
         n = k_end[j] + 1
-        out[r] = first_collision(x[:n], y[:n], h[:n], v[:n], front, rear, half_w, 0.0, 1.0, ox, oy, op, ov, olen, owid)
+        out[r] = first_collision(
+            x[:n], y[:n], h[:n], v[:n], front, rear, half_w, headway, ramp, ox, oy, op, ov, olen, owid
+        )
     return out
 
 

@@ -126,7 +126,7 @@ def cheapest_free(ps: PlanSetting, lim: Limits, ok: np.ndarray, cost: np.ndarray
         if compile_fallback:  # the first plan, not timed, compiles the fallback's kernel too
             collision_steps(pairs_i[:0], pairs_j[:0], lon["s_rel"], lon["sd"], lon["sdd"], lon["k_end"], sig_min,
                             lat["dsig"], *tables, car.front_m, car.rear_m, car.half_width_m, ox, oy, op, ov, olen,
-                            owid)  # fmt: skip
+                            owid, 0.0, 1.0)  # fmt: skip
         chosen: tuple[int, int] | None = (int(pairs_i[rank]), int(pairs_j[rank]))
         tested = (pairs_i[:rank], pairs_j[:rank])
     else:
@@ -137,36 +137,42 @@ def cheapest_free(ps: PlanSetting, lim: Limits, ok: np.ndarray, cost: np.ndarray
 def least_bad(
     ps: PlanSetting, passes: list[Weighed], fut: Futures, near: np.ndarray, others: tuple[bool, ...] = ()
 ) -> tuple[int, tuple[int, int], str]:
-    """None free in any pass: of the pairs tested and the braking ones the car can steer, in every
-    pass, the one whose first contact (without the headway, at the smallest clearance) comes last,
-    or never; of those as late, the one that meets the road user at the smallest closing speed; then
-    one along the route the car is on (``others``: which passes take another); then the cheapest.
-    Braking alone is no answer to a car closing from behind (measured: rear-ended braking in mid
-    lane change). (pass, pair, why)."""
-    car = ps.car
+    """None free in any pass: of the pairs tested and the braking ones the car can steer and that
+    stay on the road (none such: those that leave it last; measured: a car beside the road's edge
+    after a swerve drove off it along any lateral), in every pass, the one that runs into a road
+    user ahead of it last, or never (ours at fault is the worst outcome: measured, a car creeping
+    into a stopped car ahead to delay one predicted from behind); of those, the one whose first
+    contact with anyone (without the headway, at the smallest clearance) comes last, or never; of
+    those as late, the one that meets the road user at the smallest closing speed; then one along
+    the route the car is on (``others``: which passes take another); then the cheapest. Braking
+    alone is no answer to a car closing from behind (measured: rear-ended braking in mid lane
+    change). (pass, pair, why)."""
     clearance = min(w.lim.clearance_m for w in passes)
     users = _users(fut, near, clearance)
-    ox, oy, op, ov, olen, owid = users
-    found = []  # (first contact step, closing speed, another route, cost, pass, i, j)
+    ahead, headway = _ahead(passes[0], users), passes[0].lim.headway_s
+    found = []  # (contact ahead, first contact step, closing speed, another route, cost, pass, i, j)
     for p, w in enumerate(passes):
         lat, lon = w.lat, w.lon
         brakes = np.flatnonzero(lon["brake"])
         steerable = lon["steerable"]  # (lateral x braking)
-        if not steerable.any():  # none: any lateral the car can steer at all, else any at all
-            steerable = np.broadcast_to(lat["kappa_ok"][:, None] | ~lat["kappa_ok"].any(), steerable.shape)
+        if not steerable.any():  # none: of the laterals the car can steer at all (else any), those off the road last
+            rows = lat["kappa_ok"] | ~lat["kappa_ok"].any()
+            rows &= lat["sig_out"] >= lat["sig_out"][rows].max()
+            steerable = np.broadcast_to(rows[:, None], steerable.shape)
         bi, k = np.nonzero(steerable)
         all_i, all_j = np.concatenate([w.tested[0], bi]), np.concatenate([w.tested[1], brakes[k]])
-        hits = collision_steps(all_i, all_j, lon["s_rel"], lon["sd"], lon["sdd"], lon["k_end"], lat["sig"][0],
-                               lat["dsig"], *_tables(lat), car.front_m, car.rear_m, car.half_width_m, ox, oy, op, ov,
-                               olen, owid)  # fmt: skip
-        hits = np.where(hits < 0, ps.n, hits)
-        latest = np.lexsort((w.cost[all_i, all_j], -hits))[:LATEST_KEPT]
+        # Into a road user ahead judged with the headway too (one that only just clears a car
+        # braking ahead is not clear of it); the first contact with anyone, without.
+        into = _first_contacts(ps, w, all_i, all_j, users, ahead, headway)
+        hits = np.minimum(_first_contacts(ps, w, all_i, all_j, users, ahead, 0.0),
+                          _first_contacts(ps, w, all_i, all_j, users, ~ahead, 0.0))  # fmt: skip
+        latest = np.lexsort((w.cost[all_i, all_j], -hits, -into))[:LATEST_KEPT]
         for r in latest:
             i, j = int(all_i[r]), int(all_j[r])
             speed = _closing_speed(ps, w, i, j, int(hits[r]), users) if hits[r] < ps.n else 0.0
             other = bool(others[p]) if others else False
-            found.append((-int(hits[r]), speed, other, float(w.cost[i, j]), p, i, j))
-    step, speed, _, _, p, i, j = min(found)
+            found.append((-int(into[r]), -int(hits[r]), speed, other, float(w.cost[i, j]), p, i, j))
+    _, step, speed, _, _, p, i, j = min(found)
     when = "never touches" if -step >= ps.n else f"first touches at +{ps.t_rel[-step]:.1f} s, {speed:.1f} m/s closing"
     tested = sum(w.feasible for w in passes)
     checked = sum(len(w.tested[0]) for w in passes)
@@ -175,6 +181,29 @@ def least_bad(
     why = f"no collision-free candidate{widened} ({counted}): the least bad ({when} without the headway)"
     LOG.info("plan at s = %.1f m: %s", passes[0].lat["s0"], why)
     return p, (i, j), why
+
+
+def _first_contacts(ps: PlanSetting, w: Weighed, pairs_i: np.ndarray, pairs_j: np.ndarray, users: Users,
+                    which: np.ndarray, headway_s: float) -> np.ndarray:  # fmt: skip
+    """Each pair's first step touching one of the road users ``which`` within ``headway_s`` (else ``ps.n``)."""
+    lat, lon, car = w.lat, w.lon, ps.car
+    ox, oy, op, ov, olen, owid = (u[which] for u in users)
+    k = collision_steps(pairs_i, pairs_j, lon["s_rel"], lon["sd"], lon["sdd"], lon["k_end"], lat["sig"][0], lat["dsig"],
+                        *_tables(lat), car.front_m, car.rear_m, car.half_width_m, ox, oy, op, ov, olen, owid, headway_s,
+                        HEADWAY_RAMP_S / ps.settings.step_s)  # fmt: skip
+    return np.where(k < 0, ps.n, k)
+
+
+def _ahead(w: Weighed, users: Users) -> np.ndarray:
+    """Which road users are ahead of the car now, within 45 deg of its heading (running into one
+    of those is the car's fault: :func:`avctl.sim.loop._collision`'s test)."""
+    lat, lon = w.lat, w.lon
+    x, y, h, _, _, _ = candidate_poses(0, lon["s_rel"][0], lon["sd"][0], lon["sdd"][0], lat["sig"][0], lat["dsig"],
+                                       *_tables(lat))  # fmt: skip
+    ox, oy = users[0][:, 0], users[1][:, 0]
+    c, s = math.cos(h[0]), math.sin(h[0])
+    along, across = (ox - x[0]) * c + (oy - y[0]) * s, -(ox - x[0]) * s + (oy - y[0]) * c
+    return np.isfinite(along) & (along > 0.0) & (np.abs(across) < along)
 
 
 def _closing_speed(ps: PlanSetting, w: Weighed, i: int, j: int, k: int, users: Users) -> float:
