@@ -185,6 +185,27 @@ def test_the_intent_prediction_follows_the_recording_from_where_a_delayed_car_is
     np.testing.assert_allclose(fut.y_m[0], 0.3)
 
 
+def test_a_road_user_ahead_of_ours_is_predicted_no_quicker_than_it_goes_now():
+    from avctl.planning.prediction import IntentFutures
+
+    # Recorded: it drives at 8 m/s. Simulated: at 3 s it has slowed to 1 m/s, 0.2 m short of the
+    # place the recording passed at 2.9 s (it brakes for something ours cannot see).
+    t = np.arange(0, 8.01, 0.1)
+    recorded = Traffic((_user(t, 8.0 * t, np.full_like(t, 8.0)),))
+    x_live = np.where(t <= 3.0, 23.0 + 1.0 * (t - 3.0), np.nan)
+    live = Traffic((_user(t, x_live, np.where(t <= 3.0, 1.0, np.nan)),))
+    pred = IntentFutures(live, recorded, 0.1)
+    as_recorded = pred.over(3.0, 30, 0.1)
+    pred.ego = (10.0, 0.0, 0.0)  # ours 13 m behind it, in its lane: it is ahead of ours
+    ahead = pred.over(3.0, 30, 0.1)
+    # Its intention gives the path, its present the pace: 1 m/s held, not the recording's 8.
+    np.testing.assert_allclose(ahead.x_m[0], 23.0 + 1.0 * 0.1 * np.arange(30), atol=1e-9)
+    assert np.all(ahead.v_mps[0] <= 1.0 + 1e-9)
+    assert as_recorded.x_m[0, -1] == pytest.approx(23.0 + 8.0 * 2.9, abs=0.01)  # the recording's pace
+    pred.ego = (10.0, 4.0, 0.0)  # ours in the next lane: the recording's pace again
+    np.testing.assert_allclose(pred.over(3.0, 30, 0.1).x_m, as_recorded.x_m)
+
+
 def test_the_intent_prediction_never_reads_the_simulated_future():
     from avctl.planning.prediction import IntentFutures
 

@@ -154,16 +154,22 @@ class PresentFutures:
         """Our car's (x, y, heading) now, set by the loop: a road user behind it, going its way, is
         not extrapolated to speed up into it (it sees our car, as SUMO's drivers do)."""
 
-    def _behind(self, x0: np.ndarray, y0: np.ndarray, psi0: np.ndarray) -> np.ndarray:
-        """Which road users are behind our car, within a lane's width of its line, heading its way."""
+    def _in_lane(self, x0: np.ndarray, y0: np.ndarray, psi0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Which road users are within a lane's width of our car's line, heading its way: (behind
+        it, ahead of it)."""
         if self.ego is None:
-            return np.zeros(x0.shape[0], dtype=bool)
+            none = np.zeros(x0.shape[0], dtype=bool)
+            return none, none
         ex, ey, epsi = self.ego
         c, s = math.cos(epsi), math.sin(epsi)
         lon = (x0[:, 0] - ex) * c + (y0[:, 0] - ey) * s
         lat = -(x0[:, 0] - ex) * s + (y0[:, 0] - ey) * c
-        same_way = np.cos(psi0[:, 0] - epsi) > math.cos(math.pi / 4)
-        return (lon < 0.0) & (np.abs(lat) < BEHIND_LATERAL_M) & same_way
+        in_lane = (np.abs(lat) < BEHIND_LATERAL_M) & (np.cos(psi0[:, 0] - epsi) > math.cos(math.pi / 4))
+        return in_lane & (lon < 0.0), in_lane & (lon >= 0.0)
+
+    def _behind(self, x0: np.ndarray, y0: np.ndarray, psi0: np.ndarray) -> np.ndarray:
+        """Which road users are behind our car, within a lane's width of its line, heading its way."""
+        return self._in_lane(x0, y0, psi0)[0]
 
     def over(self, t0: float, n: int, dt: float) -> Futures:
         return self._extrapolated(t0, n, dt)[0]
@@ -248,7 +254,30 @@ class IntentFutures(PresentFutures):
         same = (px - px[r, best][:, None]) ** 2 + (py - py[r, best][:, None]) ** 2 <= INTENT_SAME_PLACE_M**2
         at = t_grid[np.argmin(np.where(same, np.abs(t_grid - t0), np.inf), axis=1)]  # nearest now
         x, y, psi, v = rec.sample(j, at[:, None] + dt * np.arange(n))
+        ahead = self._in_lane(fut.x_m[i, :1], fut.y_m[i, :1], fut.psi_rad[i, :1])[1]
+        if ahead.any():  # no quicker along its intended path than it goes now
+            k = i[ahead]
+            x[ahead], y[ahead], psi[ahead], v[ahead] = _paced(x[ahead], y[ahead], psi[ahead], v[ahead], fut.x_m[k],
+                                                              fut.y_m[k], fut.v_mps[k])  # fmt: skip
         fut.x_m[i] = x + (fut.x_m[i, :1] - x[:, :1])
         fut.y_m[i] = y + (fut.y_m[i, :1] - y[:, :1])
         fut.psi_rad[i], fut.v_mps[i] = psi, v
         return fut
+
+
+def _paced(x: np.ndarray, y: np.ndarray, psi: np.ndarray, v: np.ndarray, px: np.ndarray, py: np.ndarray,
+           pv: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
+    """Recorded futures (rows of poses and speeds) slowed to the pace of their present
+    extrapolation (``px``, ``py``, ``pv``): along the recorded path, no farther at each step than
+    the extrapolation has come."""
+    x, y, psi, v = x.copy(), y.copy(), psi.copy(), v.copy()
+    for r in range(x.shape[0]):
+        s_rec = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(x[r]), np.diff(y[r])))])
+        s_now = np.hypot(px[r] - px[r, 0], py[r] - py[r, 0])
+        s = np.minimum(s_rec, s_now)
+        if np.all(s >= s_rec - 1e-9) or s_rec[-1] <= 0.0:
+            continue
+        x[r], y[r] = np.interp(s, s_rec, x[r]), np.interp(s, s_rec, y[r])
+        psi[r] = np.interp(s, s_rec, np.unwrap(psi[r]))
+        v[r] = np.minimum(v[r], pv[r])
+    return x, y, psi, v
