@@ -16,11 +16,12 @@ Per controller, one row:
 Both controllers' speed planners re-plan on the friction estimate (``SpeedControl.plan_with``).
 The joint MPC's estimate reads the road from the curve of each axle's recent forces and slips
 (``friction.observation = "curve"``) and plans on the lowest friction the road has shown
-(``friction.planning_memory_s``), both on for it by default; the pair's row ``e-mpc+estimate``
-runs with the same two, so the comparison is fair on that count too.
+(``friction.planning_memory_s``); both are on for every controller by default (issue 47). The row
+``e-mpc-no-estimate`` runs the pair with both off (``"point"``, memory 0), as it ran before: what
+the estimate buys on a road the controller is not told of.
 
 Usage: ``python benchmarks/bench_joint.py [--workers N] [--quick] [--commonroad DIR]``. Last line:
-JSON, ``{"rows": {row: {...}}, "ratios": {joint over the pair with its estimate}}``.
+JSON, ``{"rows": {row: {...}}, "ratios": {joint over the pair (e-mpc)}}``.
 """
 
 from __future__ import annotations
@@ -41,7 +42,7 @@ import bench_commonroad  # noqa: E402
 import bench_robustness  # noqa: E402
 
 CONTROLLERS = {"e-mpc": ("e-mpc", ()),
-               "e-mpc+estimate": ("e-mpc", ("friction.planning_memory_s=300", "friction.observation='curve'")),
+               "e-mpc-no-estimate": ("e-mpc", ("friction.planning_memory_s=0", "friction.observation='point'")),
                "joint-mpc": ("joint-mpc", ())}  # fmt: skip
 """Each row: its controller and the settings it runs with."""
 FRICTIONS = (0.5, 0.6, 0.8, 1.0)
@@ -156,7 +157,7 @@ def main() -> None:
         timing = row.pop("_timing", [])
         row["dev_timing_error_median_s"] = float(np.median(timing)) if timing else None
         row["dev_timing_error_max_s"] = float(np.max(timing)) if timing else None
-    pair, joint = rows["e-mpc+estimate"], rows["joint-mpc"]
+    pair, joint = rows["e-mpc"], rows["joint-mpc"]
     ratios = {k: joint[k] / pair[k] for k in pair if isinstance(pair[k], float) and pair[k] and k in joint
               and not k.endswith("_status") and isinstance(joint[k], float)}  # fmt: skip
     for name, row in rows.items():

@@ -94,6 +94,7 @@ CASES: dict[str, Case] = {
         for c in ("e-mpc", "mpc")
     },
     **_robust("lane change, mu 0.5", "paper-lane-change", "scenario.mu=0.5"),
+    **_robust("general, mu 0.6", "paper-general", "scenario.mu=0.6"),
     **_robust("lane change, mass +30%", "paper-lane-change", "vehicle.mass_kg=2047.5"),
     **_robust("junction turn 6 m", "junction-turn", "scenario.radius_m=6"),
     **_robust("S-bend 10 m", "s-bend", "scenario.radius_m=10"),

@@ -176,20 +176,15 @@ def test_a_planning_memory_keeps_the_low_the_road_has_shown_while_the_estimate_r
     assert plans[300.0] == pytest.approx(0.5 + 0.5 * (1 - math.exp(-30 / 300)), abs=0.04)
 
 
-def test_the_planning_memory_is_on_for_the_joint_mpc_and_off_for_the_pair_unless_set():
+def test_the_planning_memory_is_on_for_every_controller_and_one_setting_turns_it_off():
     from avctl.api import load_config
-    from avctl.control.factory import JOINT_PLANNING_MEMORY_S, planning_memory_s
-    from avctl.control.joint import JointDriving
+    from avctl.control.factory import friction_estimator
 
-    class Pair:
-        drives = False
-
-    joint = object.__new__(JointDriving)
-    cfg = load_config()
-    assert planning_memory_s(cfg, Pair()) == 0.0
-    assert planning_memory_s(cfg, joint) == JOINT_PLANNING_MEMORY_S
-    cfg = load_config(overrides=["friction.planning_memory_s=60"])
-    assert planning_memory_s(cfg, Pair()) == planning_memory_s(cfg, joint) == 60.0
+    assert load_config().friction.planning_memory_s == 300.0
+    assert friction_estimator(load_config()).memory_s == 300.0
+    assert friction_estimator(load_config(overrides=["friction.planning_memory_s=0"])).memory_s == 0.0
+    with pytest.raises(Exception, match="planning_memory_s"):
+        load_config(overrides=["friction.planning_memory_s=-1"])
 
 
 def _bend_entry(mu_road, share_max, stiffness_scale=1.0, steps=30):
@@ -326,21 +321,16 @@ def test_fit_slip_curve_recovers_the_stiffness_scale_and_the_road():
     assert fit_slip_curve(samples, 1.0, 1.0, 0.1, 1.0, params)[1] == pytest.approx(0.7, rel=1e-3)
 
 
-def test_the_slip_curve_is_on_for_the_joint_mpc_and_off_for_the_pair_unless_set():
+def test_the_slip_curve_is_on_for_every_controller_and_one_setting_turns_it_off():
     from avctl.api import load_config
-    from avctl.control.factory import friction_estimator, friction_observation
-    from avctl.control.joint import JointDriving
+    from avctl.control.factory import friction_estimator
 
-    class Pair:
-        drives = False
-
-    joint = object.__new__(JointDriving)
     cfg = load_config()
-    assert (friction_observation(cfg, Pair()), friction_observation(cfg, joint)) == ("point", "curve")
-    assert friction_estimator(cfg, Pair()).curves is None
-    assert friction_estimator(cfg, joint).curves[0].samples.shape == (7, 30)
-    cfg = load_config(overrides=["friction.observation='curve'", "plant.noise=true"])
-    est = friction_estimator(cfg, Pair())
+    assert cfg.friction.observation == "curve"
+    assert friction_estimator(cfg).curves[0].samples.shape == (7, 30)
+    assert friction_estimator(load_config(overrides=["friction.observation='point'"])).curves is None
+    cfg = load_config(overrides=["plant.noise=true"])
+    est = friction_estimator(cfg)
     assert est.curves is not None and est.sensor_noise == (cfg.plant.noise_force_n, cfg.plant.noise_slip_rad)
     with pytest.raises(Exception, match="observation"):
         load_config(overrides=["friction.observation='both'"])

@@ -257,7 +257,7 @@ class FrictionEstimator:
         curve_steps: int = 0,
         sensor_noise: tuple[float, float] = (0.0, 0.0),
     ) -> None:
-        """``memory_s``: :attr:`FrictionSettings.planning_memory_s` resolved (0: none);
+        """``memory_s``: :attr:`FrictionSettings.planning_memory_s` (0: none);
         ``curve_steps``: the steps of the slip-curve window (0: each sample on its own, the
         ``"point"`` observation); ``sensor_noise``: the force [N] and slip [rad] sensors' noise
         (standard deviations), which the curve's fit weighs its evidence by."""

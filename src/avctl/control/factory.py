@@ -228,40 +228,19 @@ def coordinated(
     observer = Observer(
         PoseFilter.from_sensors(ts, cfg.plant),
         StiffnessRLS(*nominal_cornering_stiffness(car), cfg.rls),
-        friction_estimator(cfg, lateral),
+        friction_estimator(cfg),
         ts,
     )
     return CoordinatedController(scenario.path, observer, speed, lateral, configured_limits(cfg), name)
 
 
-JOINT_PLANNING_MEMORY_S = 300.0
-"""``friction.planning_memory_s`` unset, under a law of both axes (the joint MPC) [s]."""
-
-
-def planning_memory_s(cfg: RunConfig, lateral: object) -> float:
-    """:attr:`~avctl.settings.control.FrictionSettings.planning_memory_s` resolved: unset, on for
-    the joint MPC and off for the other laws (the paper's pair does not move)."""
-    if cfg.friction.planning_memory_s is not None:
-        return cfg.friction.planning_memory_s
-    return JOINT_PLANNING_MEMORY_S if getattr(lateral, "drives", False) else 0.0
-
-
-def friction_observation(cfg: RunConfig, lateral: object) -> str:
-    """:attr:`~avctl.settings.control.FrictionSettings.observation` resolved: unset, the slip
-    curve for the joint MPC and each sample on its own for the other laws (the pair does not move)."""
-    if cfg.friction.observation is not None:
-        return cfg.friction.observation
-    return "curve" if getattr(lateral, "drives", False) else "point"
-
-
-def friction_estimator(cfg: RunConfig, lateral: object) -> FrictionEstimator:
-    """The road-friction estimate of a run, its settings resolved for the law it serves; the
+def friction_estimator(cfg: RunConfig) -> FrictionEstimator:
+    """The road-friction estimate of a run (``[friction]``, the same for every controller); the
     slip curve weighs its evidence by the sensors' noise when the plant adds it."""
-    ts, plant = cfg.sim.sample_time_s, cfg.plant
-    curve_steps = round(cfg.friction.curve_window_s / ts) if friction_observation(cfg, lateral) == "curve" else 0
+    ts, plant, st = cfg.sim.sample_time_s, cfg.plant, cfg.friction
+    curve_steps = round(st.curve_window_s / ts) if st.observation == "curve" else 0
     noise = (plant.noise_force_n, plant.noise_slip_rad) if plant.noise else (0.0, 0.0)
-    memory = planning_memory_s(cfg, lateral)
-    return FrictionEstimator(cfg.nominal.mu, cfg.nominal.vehicle, cfg.friction, memory, curve_steps, noise)
+    return FrictionEstimator(cfg.nominal.mu, cfg.nominal.vehicle, st, st.planning_memory_s, curve_steps, noise)
 
 
 def default_planner(scenario: Scenario) -> str:

@@ -396,27 +396,27 @@ class FrictionSettings:
     longitudinal_accel_max_mps2: float = 4.0
     """Only while |a_x| is below this [m/s^2]: in harder braking the ABS and the brake split make
     the longitudinal share of each axle's grip too uncertain to separate from the road's."""
-    planning_memory_s: float | None = None
+    planning_memory_s: float = 300.0
     """The friction the speed planner and the MPC plan with keeps the lowest the tyres have shown,
     returning to the assumed mu with this time constant [s] (ours), while the estimate itself
     returns in ``recovery_time_s``: the bends ahead are planned on what the road has shown, not on
-    a dry road the estimate drifts back to between them. 0 plans on the estimate as it is. Unset:
-    300 s under ``joint-mpc``, 0 under the other controllers, so that the paper's pair does not move.
+    a dry road the estimate drifts back to between them. 0 plans on the estimate as it is.
     Measured on the general run at mu 0.6 untold, with the ``"point"`` observation (after the first
     bend, which comes before its evidence): the pair's largest error 0.014 m with it against
     0.76 m without (``benchmarks/bench_joint.py``)."""
 
-    observation: Literal["point", "curve"] | None = None
+    observation: Literal["point", "curve"] = "curve"
     """How the tyres' evidence becomes an observation of mu (ours). ``"point"``: each sample on
     its own, at the nominal tyre's slip that gives the RLS's linear force, once past the linear
     range (``sensitivity_min``). ``"curve"``: the last ``curve_window_s`` of an axle's samples
     fitted for both the stiffness scale and mu (:func:`~avctl.control.estimation.fit_slip_curve`):
     a softer tyre scales the whole curve, a slippery road bends it earlier, so a bend well inside
-    the grip already tells the road, where the RLS would take the bend for a softer tyre. Unset:
-    ``"curve"`` under ``joint-mpc``, ``"point"`` under the other controllers, so that the paper's
-    pair does not move. Measured on the general run at mu 0.6 untold: the curve reads 0.59 in the
-    first mild bend (40 % of the grip, t = 13.5 s) where the point reads nothing until the tyres
-    slide in the first sharp one (t = 19 s)."""
+    the grip already tells the road, where the RLS would take the bend for a softer tyre. Measured
+    on the general run at mu 0.6 untold: the curve reads 0.59 in the first mild bend (40 % of the
+    grip, t = 13.5 s) where the point reads nothing until the tyres slide in the first sharp one
+    (t = 19 s); the paper's E-MPC's largest error there is 0.030 m with the curve and the planning
+    memory, 1.10 m with neither (``"point"`` and ``planning_memory_s = 0``: the paper's pair as it
+    was, one ``--set`` each)."""
     curve_window_s: float = 3.0
     """The curve's window [s]: a bend's entry, from the linear range into the one that tells."""
     curve_slip_min_rad: float = 0.002
@@ -451,7 +451,7 @@ class FrictionSettings:
         check_range(self, "sensitivity_min", 0.0, 1.0)
         check_range(self, "plan_margin", 0.0, 0.9)
         check_positive(self, "slip_min_rad", "gain", "recovery_time_s", "mu_min", "longitudinal_accel_max_mps2")
-        if self.planning_memory_s is not None and not self.planning_memory_s >= 0:
+        if not self.planning_memory_s >= 0:
             raise ValueError(f"planning_memory_s must be >= 0, got {self.planning_memory_s}")
 
 
