@@ -165,6 +165,18 @@ def test_options_apply_and_unknown_ones_are_refused():
     assert load_scenario("paper-lane-change", ScenarioOptions(wind_scale=0.0)).wind.velocity(1.0) == (0.0, 0.0)
 
 
+def test_a_crosswind_blows_from_the_start_headings_left_on_any_road_and_scales():
+    assert load_scenario("iso3888-1", ScenarioOptions()).wind.velocity(1.0) == (0.0, 0.0)
+    wx, wy = load_scenario("iso3888-1", ScenarioOptions(crosswind_kph=36.0)).wind.velocity(5.0)
+    assert wx == pytest.approx(0.0, abs=1e-3) and wy == pytest.approx(-10.0)  # heading +X: air to the right
+    circle = load_scenario("circle", ScenarioOptions(crosswind_kph=36.0, wind_scale=2.0))
+    assert circle.wind.velocity(0.0) == pytest.approx((0.0, -20.0), abs=1e-2)
+    lane = load_scenario("paper-lane-change", ScenarioOptions(crosswind_kph=18.0))
+    assert math.hypot(*lane.wind.velocity(3.0)) == pytest.approx(5.0)  # in place of the paper's own
+    with pytest.raises(ConfigError, match="crosswind_kph"):
+        from_dict(ScenarioOptions, {"crosswind_kph": -1.0}, "run.toml: [scenario]")
+
+
 def test_scenario_file_round_trip(tmp_path):
     f = tmp_path / "road.toml"
     f.write_text(

@@ -71,6 +71,9 @@ class ScenarioOptions:
     """Road friction override, in (0, 1.5]."""
     wind_scale: float = 1.0
     """Multiplier on the scenario's wind speed (0 = calm)."""
+    crosswind_kph: float | None = None
+    """A steady wind [km/h] from the left of the start's heading, in place of the scenario's own
+    (then scaled by ``wind_scale``): the paper's crosswind test on any road."""
     duration_s: float | None = None
     """Override of the scenario's duration [s]."""
     radius_m: float | None = None
@@ -87,6 +90,8 @@ class ScenarioOptions:
         if self.mu is not None:
             check_range(self, "mu", 0.0, 1.5, lo_open=True)
         check_range(self, "wind_scale", 0.0, 10.0)
+        if self.crosswind_kph is not None:
+            check_range(self, "crosswind_kph", 0.0, 200.0)
         if self.duration_s is not None:
             check_positive(self, "duration_s")
         if self.radius_m is not None:
@@ -217,7 +222,7 @@ class Scenario:
             value = getattr(opts, f.name)
             if value is None or (f.name == "wind_scale" and value == 1.0):
                 continue
-            if f.name in ("mu", "wind_scale", "duration_s", "lateral_offset_m", "planning_problem"):
+            if f.name in ("mu", "wind_scale", "crosswind_kph", "duration_s", "lateral_offset_m", "planning_problem"):
                 continue  # every scenario takes these
             if f.name not in self.options_used:
                 raise ConfigError(
@@ -226,13 +231,19 @@ class Scenario:
                 )
         if opts.mu is not None:
             changes["mu"] = Profile.constant(opts.mu, "mu")
-        if opts.wind_scale != 1.0:
-            changes["wind"] = dataclasses.replace(self.wind, scale=opts.wind_scale)
+        wind = self.wind if opts.crosswind_kph is None else self.crosswind(opts.crosswind_kph / 3.6)
+        if opts.wind_scale != 1.0 or wind is not self.wind:
+            changes["wind"] = dataclasses.replace(wind, scale=opts.wind_scale)
         if opts.duration_s is not None:
             changes["duration_s"] = opts.duration_s
         if opts.lateral_offset_m is not None:
             changes["initial_lateral_offset_m"] = opts.lateral_offset_m
         return dataclasses.replace(self, **changes) if changes else self
+
+    def crosswind(self, speed_mps: float) -> Wind:
+        """A steady wind from the left of the start's heading (``from_rad``: CCW from ground X)."""
+        heading = self.initial_pose()[2]
+        return Wind(Profile.constant(speed_mps, "wind speed"), Profile.constant(heading + math.pi / 2, "wind direction"))
 
     def summary(self) -> dict[str, float]:
         """Lengths and ranges, for listings and tests."""

@@ -8,7 +8,7 @@ Sections (each a table in a ``--config`` file, each key settable by ``--set sect
                data sheet on a CommonRoad plant), any VehicleParams field, and mu, the friction the
                controllers assume (default 1.0)
     [plant]    PlantSettings: integration step, sensor noise
-    [scenario] ScenarioOptions: speed_kph, mu, wind_scale, duration_s, radius_m
+    [scenario] ScenarioOptions: speed_kph, mu, wind_scale, crosswind_kph, duration_s, radius_m
     [pid]      PIDSettings
     [mpc]      MPCSettings
     [joint]    JointSettings: the joint MPC's longitudinal half (--controller joint-mpc)
