@@ -242,8 +242,8 @@ class Scenario:
 
     def crosswind(self, speed_mps: float) -> Wind:
         """A steady wind from the left of the start's heading (``from_rad``: CCW from ground X)."""
-        heading = self.initial_pose()[2]
-        return Wind(Profile.constant(speed_mps, "wind speed"), Profile.constant(heading + math.pi / 2, "wind direction"))
+        from_left = self.initial_pose()[2] + math.pi / 2
+        return Wind(Profile.constant(speed_mps, "wind speed"), Profile.constant(from_left, "wind direction"))
 
     def summary(self) -> dict[str, float]:
         """Lengths and ranges, for listings and tests."""
