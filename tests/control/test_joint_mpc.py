@@ -124,6 +124,39 @@ def test_a_front_driven_car_leaves_its_front_tyres_the_side_force_when_it_accele
     assert np.max(ax) > 0.3  # and it still drives
 
 
+def test_path_first_the_ellipse_limits_the_pedals_and_never_the_steering():
+    """0.2 m outside a bend that takes 5.4 m/s^2 at 16 m/s, on mu_hat 0.6 (5.6 m/s^2 of grip):
+    the steering is what it is on a road of ample grip, and the grip comes out of the speed (it
+    drives less), not out of the path. (Facets on the model's ``v r`` steered 0.11 rad here
+    against 0.18 with ample grip, and drove as hard.)"""
+    v, kappa = 16.0, np.full(9, 0.021)
+    x = np.array([0.0, 0.0, v * 0.021, -0.2, 0.0])  # e_y: outside the bend
+    v_ref = np.full(9, 16.5)  # the plan would have it speed up
+    out = {mu: joint().step(x, (0.07, 0.5), v, 8e4, 8e4, kappa, v_ref, 16.2, None, 0.5, None, mu)
+           for mu in (0.6, 5.0)}  # fmt: skip
+    assert all(o.status.ok and not o.fallback for o in out.values())
+    assert out[0.6].steer_rad == pytest.approx(out[5.0].steer_rad, abs=1e-3)
+    assert out[0.6].steer_rad < out[0.6].steer_bound_rad - 0.05  # not held by the bound either
+    assert out[0.6].accel_mps2 < out[5.0].accel_mps2 - 0.2
+    assert out[0.6].predicted[-1, 2] < out[5.0].predicted[-1, 2] - 0.1  # slower by the horizon's end
+
+
+def test_the_speed_disturbance_is_held_while_the_tyres_are_near_their_grip():
+    """Conditional integration: a speed the car misses at the grip is the tyres' limit, which a
+    raised command would only spin away; on a light step it is learnt as before."""
+    cfg = avctl.load_config(scenario="circle")
+    sc = avctl.load_scenario("circle", cfg)
+    setup = ControllerSetup(sc, cfg, cfg.nominal.vehicle, cfg.sim.sample_time_s)
+    law: JointDriving = LATERAL_LAWS["joint-mpc"](setup)  # type: ignore[assignment]
+    hold = law.mpc.joint.disturbance_hold_grip_share
+    for use, learns in ((hold + 0.1, False), (hold - 0.1, True)):
+        law.reset()
+        law.d_accel, law._speed_predicted = 0.2, 15.0
+        law._update_speed_disturbance(14.99, use)  # 1 m/s^2 less than predicted
+        assert (law.d_accel < 0.2) is learns, use
+        assert law.d_accel == 0.2 or learns
+
+
 def test_the_slack_is_zero_when_the_hard_problem_is_feasible_and_the_speed_stays_below_the_plan():
     mpc = joint()
     rng = np.random.default_rng(1)
@@ -189,3 +222,5 @@ def test_joint_settings_out_of_range_are_refused():
         JointSettings(r_jerk=0.0)
     with pytest.raises(ValueError, match="friction_margin"):
         JointSettings(friction_margin=-1.0)
+    with pytest.raises(ValueError, match="disturbance_hold_grip_share"):
+        JointSettings(disturbance_hold_grip_share=-0.1)

@@ -18,11 +18,12 @@ from avctl.control.joint_mpc import JointLimits, JointMPC, JointStep, axle_grip_
 from avctl.control.lateral import bicycle_of, frenet_inputs, step_diagnostics
 from avctl.control.pid import lag_share
 from avctl.settings.control import JointSettings, MPCSettings, PIDSettings
-from avctl.vehicle.params import VehicleParams
+from avctl.vehicle.params import GRAVITY_MPS2, VehicleParams
 
 SPEED_DISTURBANCE_MAX_MPS2 = 3.0
 """The bound of the missed acceleration's estimate [m/s^2]: a 10 % grade, or a gale head on."""
 SPEED_DISTURBANCE_MIN_SPEED_MPS = 2.0
+"""Below this the estimate decays (a standing car's speed says nothing of a missed push)."""
 """Below this the estimate decays (a standing car's speed says nothing of a missed push)."""
 
 
@@ -72,7 +73,7 @@ class JointDriving:
         m = ctx.meas
         vx, kappa, x, y_ref = frenet_inputs(ctx, s, self.ts)
         d = None if self.observer is None else self.observer.update(x, ctx.steer_prev_rad, m.vx_mps)
-        self._update_speed_disturbance(m.vx_mps)
+        self._update_speed_disturbance(m.vx_mps, self._grip_use(ctx.mu))
         out = self.mpc.step(
             x, (ctx.steer_prev_rad, self.accel_cmd), m.vx_mps, ctx.cf, ctx.cr, kappa, v_ref, lon.v_ref_mps,
             station_error, self.accel_model, y_ref, ctx.mu, d, self.d_accel,
@@ -90,10 +91,24 @@ class JointDriving:
         self._info = {**step_diagnostics(out, d), "pid_output": accel}
         return steer, accel
 
-    def _update_speed_disturbance(self, v: float) -> None:
-        """The missed acceleration from the last step's one-step speed prediction error."""
+    def _grip_use(self, mu: float) -> float:
+        """The share of the friction ellipse the last step planned to use now (its first stage's
+        accelerations, ``(s a_x)^2 + a_y^2`` against ``(margin mu g)^2``; 0 before the first)."""
+        if self.last_step is None:
+            return 0.0
+        ax, ay = self.last_step.predicted[0, 3], self.last_step.predicted[0, 4]
+        drive, brake = self.mpc.lon.grip_share
+        grip = self.mpc.joint.friction_margin * mu * GRAVITY_MPS2
+        return math.hypot((drive if ax >= 0.0 else brake) * ax, ay) / grip
+
+    def _update_speed_disturbance(self, v: float, grip_use: float) -> None:
+        """The missed acceleration from the last step's one-step speed prediction error; held while
+        the tyres are near their grip (conditional integration): what the car then misses is the
+        tyres' limit, and a command raised to make it up would take the grip the path needs."""
         if self._speed_predicted is None or v < SPEED_DISTURBANCE_MIN_SPEED_MPS or not math.isfinite(v):
             self.d_accel *= 1.0 - self._speed_gain
+            return
+        if grip_use > self.mpc.joint.disturbance_hold_grip_share:
             return
         miss = (v - self._speed_predicted) / self.ts  # d_a's drive of the speed is ts
         d = self.d_accel + self._speed_gain * miss

@@ -24,9 +24,10 @@ each slack costs ``rho eps^2 + rho_linear eps`` (an exact penalty). Constraints:
 * softened by ``eps_lat`` (in units of each bound, as the E-MPC's): eq. 13's side slip on ``v_y``
   and the lateral error;
 * softened by ``eps_grip``: the friction ellipse ``(s a_x)^2 + a_y^2 <= (margin mu_hat g)^2`` as
-  tangent facets around it, one at each stage's reference point (``a_x = a``,
-  ``a_y = v0 r + v0 kappa dv``, linearised about the path's ``v0^2 kappa``), where ``s`` is what
-  driving or braking takes of the most loaded axle's grip (:func:`axle_grip_share`);
+  tangent facets around it, one at each stage's reference point (``a_x = a``, ``a_y`` the path's
+  need at the predicted speed, ``v0^2 kappa + 2 v0 kappa dv``: path first, the ellipse limits
+  the pedals, never the steering), where ``s`` is what driving or braking takes of the most
+  loaded axle's grip (:func:`axle_grip_share`);
 * softened by ``eps_speed``: the speed never above the planner's (nor above what braking within
   the grip left by the bend reaches from the car's speed). A bound the lags cannot meet costs its
   own slack, not the grip's.
@@ -411,10 +412,11 @@ def assemble_joint_qp(  # type: ignore[no-untyped-def]
         for o in range(N_OUT):
             q_stack[j, o] = w_out[j] * weights[o]
         # Near the grip's limit in a bend the speed yields to the path: its weight falls with the
-        # share of the grip the path's lateral acceleration takes, ``1 - share^4`` (dry, at half
-        # the grip, 0.94; at 0.9 of it, 0.34).
+        # share of the grip the path's lateral acceleration takes, ``1 - share^2`` (at half the
+        # grip 0.75, at 0.9 of it 0.19; ``bench_limits.py``: worse than the pair on 46 cases of
+        # 120 against 48 with ``1 - share^4``).
         share = min(abs(v0 * v0 * kappa[j]) / grip, 1.0)
-        q_stack[j, 4] *= max(1.0 - share**4, 0.05)
+        q_stack[j, 4] *= max(1.0 - share**2, 0.05)
     h, f = cost_terms(y_free, y_ref_all, gamma, theta, x_free, q_stack, r_w, p_terminal, xi_terminal, n_z)
     for k in range(3):
         h[n_mv + k, n_mv + k] = 2.0 * rho
@@ -531,6 +533,11 @@ def joint_rows(  # type: ignore[no-untyped-def]
         # Facets tangent to the friction circle around the stage's reference point, in the
         # coordinates (s a_x, a_y) where s is what driving or braking takes of the grip: each
         # facet takes its side's s, exact on its side and looser than the ellipse on the other.
+        # Path first: a_y is what the path needs at the predicted speed, v^2 kappa to first
+        # order in dv, not the model's v r: the ellipse then decides how much the car may brake
+        # or drive, never how far it may steer. With v r the facets held back the steering where
+        # the linear tyre overstates the side force (the 70 km/h circle's entry: 0.71 m against
+        # the pair's 0.36; with the path's need 0.39).
         ay_ref = v0 * v0 * kappa[j]
         centre = math.atan2(ay_ref, a_ref[j] * ax_scale[0 if a_ref[j] >= 0.0 else 1])
         for q in range(n_f):
@@ -538,9 +545,9 @@ def joint_rows(  # type: ignore[no-untyped-def]
             cx, cy = math.cos(th) / grip, math.sin(th) / grip
             cx *= ax_scale[0 if cx >= 0.0 else 1]
             r = row + n_f * j + q
-            free = cx * x_free[j, acc] + cy * (v0 * x_free[j, LX.R] + v0 * kappa[j] * x_free[j, dv])
+            free = cx * x_free[j, acc] + cy * (ay_ref + 2.0 * v0 * kappa[j] * x_free[j, dv])
             for k in range(n_mv):
-                g[r, k] = cx * theta[j, acc, k] + cy * (v0 * theta[j, LX.R, k] + v0 * kappa[j] * theta[j, dv, k])
+                g[r, k] = cx * theta[j, acc, k] + cy * 2.0 * v0 * kappa[j] * theta[j, dv, k]
             g[r, eps_grip] = -1.0
             bu[n_z + r], bl[n_z + r] = 1.0 - free, -INF
     return rows_that_can_bind(g, bu, bl, n_z, n_mv, 2 * n_c)

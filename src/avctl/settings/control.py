@@ -202,8 +202,17 @@ class JointSettings:
     """Time constant of the estimate of the acceleration the model misses [s] (offset-free speed):
     the pedal logic's coasting band and jerk limits are outside the model, and 0.4 s tracks the
     paper runs' speed 10-25 % closer than 1 s."""
+    disturbance_hold_grip_share: float = 0.5
+    """That estimate is held while the step plans to use more than this share of the friction
+    ellipse (conditional integration, ours): near the grip, what the car misses is the tyres'
+    limit, and a command raised to make it up spins the driven wheels and takes the side force
+    the path needs. Measured on ``benchmarks/bench_limits.py``'s 120 cases: without the hold
+    (above 1) the joint MPC ended 104 of them ok and was worse than the pair on 48 (with the
+    facets on the path's need), at 0.7 105 and 40, at 0.5 108 and 32, at 0.3 108 and 32; the dry
+    general run's lateral MSE 1.67e-04 -> 1.61e-04, its speed MSE 0.0111 -> 0.0174."""
 
     def __post_init__(self) -> None:
+        check_range(self, "disturbance_hold_grip_share", 0.0, 10.0)
         check_positive(self, "jerk_max_mps3", "friction_margin", "friction_facet_spacing_deg",
                        "disturbance_time_constant_s")  # fmt: skip
         check_nonnegative(self, "q_speed", "q_station", "speed_tolerance_mps")
