@@ -18,7 +18,7 @@ the joint MPC's largest error is over both 1.1x the better pair controller's and
 Usage: ``python benchmarks/bench_limits.py [--workers N] [--quick] [--markdown] [--plot DIR]
 [--outcomes FILE] [--set section.key=value ...]``. ``--plot`` writes one figure per manoeuvre (the largest error
 against friction, a panel per mass and wind); ``--markdown`` prints the worst five cases per
-controller. Last line: JSON.
+controller, of all runs and of those that ended ``ok``. Last line: JSON.
 """
 
 from __future__ import annotations
@@ -163,11 +163,12 @@ def summary(outcomes: list[Outcome], controllers: tuple[str, ...] = CONTROLLERS)
     }
 
 
-def markdown(outcomes: list[Outcome], controllers: tuple[str, ...], n: int = 5) -> str:
-    """The worst ``n`` cases per controller, by the largest error."""
+def markdown(outcomes: list[Outcome], controllers: tuple[str, ...], n: int = 5, ok_only: bool = False) -> str:
+    """The worst ``n`` cases per controller, by the largest error (of the runs that ended ``ok``)."""
     lines = ["| controller | case | status | largest error [m] | cones | finish [s] |", "|---|---|---|---|---|---|"]
     for c in controllers:
-        for o in sorted((o for o in outcomes if o.controller == c), key=_error, reverse=True)[:n]:
+        mine = (o for o in outcomes if o.controller == c and (o.status == "ok" or not ok_only))
+        for o in sorted(mine, key=_error, reverse=True)[:n]:
             cones = "-" if o.cones_hit is None else str(o.cones_hit)
             finish = f"{o.finish_s:.1f}" if math.isfinite(o.finish_s) else "-"
             lines.append(f"| {c} | {o.case} | {o.status} | {o.lateral_max_m:.3g} | {cones} | {finish} |")
@@ -239,6 +240,7 @@ def main() -> None:
             print(f"{o.case}/{o.controller}: {o.status}: {o.message}", file=sys.stderr)
     if args.markdown:
         print(markdown(outcomes, controllers), file=sys.stderr)
+        print("\nOf the runs that ended ok:\n\n" + markdown(outcomes, controllers, ok_only=True), file=sys.stderr)
     if args.plot:
         for path in plot(cases, outcomes, controllers, args.plot):
             print(f"wrote {path}", file=sys.stderr)

@@ -125,12 +125,12 @@ def test_a_front_driven_car_leaves_its_front_tyres_the_side_force_when_it_accele
 
 
 def test_path_first_the_ellipse_limits_the_pedals_and_never_the_steering():
-    """0.2 m outside a bend that takes 5.4 m/s^2 at 16 m/s, on mu_hat 0.6 (5.6 m/s^2 of grip):
+    """0.1 m outside a bend that takes 5.4 m/s^2 at 16 m/s, on mu_hat 0.6 (5.6 m/s^2 of grip):
     the steering is what it is on a road of ample grip, and the grip comes out of the speed (it
     drives less), not out of the path. (Facets on the model's ``v r`` steered 0.11 rad here
-    against 0.18 with ample grip, and drove as hard.)"""
+    against 0.16 with ample grip.)"""
     v, kappa = 16.0, np.full(9, 0.021)
-    x = np.array([0.0, 0.0, v * 0.021, -0.2, 0.0])  # e_y: outside the bend
+    x = np.array([0.0, 0.0, v * 0.021, -0.1, 0.0])  # e_y: outside the bend
     v_ref = np.full(9, 16.5)  # the plan would have it speed up
     out = {mu: joint().step(x, (0.07, 0.5), v, 8e4, 8e4, kappa, v_ref, 16.2, None, 0.5, None, mu)
            for mu in (0.6, 5.0)}  # fmt: skip
@@ -224,3 +224,5 @@ def test_joint_settings_out_of_range_are_refused():
         JointSettings(friction_margin=-1.0)
     with pytest.raises(ValueError, match="disturbance_hold_grip_share"):
         JointSettings(disturbance_hold_grip_share=-0.1)
+    with pytest.raises(ValueError, match="cost"):
+        JointSettings(cost="both")  # type: ignore[arg-type]

@@ -16,7 +16,8 @@ a sample: ``kappa`` changes along the horizon, so the model is time-varying over
 ``xi = [v_y, e_psi, r, e_y, delta, u_s, e_s, dv, a, u_a]`` carries both last inputs (eq. 21's
 incremental form); the moves are ``z = [du_s (N_c), du_a (N_c), eps_lat, eps_grip, eps_speed]``.
 
-Cost: eq. 25's on both axes, stage weights ``beta^-j``: the E-MPC's outputs and steering increments,
+Cost: eq. 20's stage weights, all alike (``joint.cost = "standard"``), or eq. 25's ``beta^-j``
+(``"enhanced"``), on both axes: the E-MPC's outputs and steering increments,
 and ``q_speed (v - v_ref)^2``, ``q_station e_s^2`` (timed plans) and ``r_jerk (du_a / T_s)^2``;
 each slack costs ``rho eps^2 + rho_linear eps`` (an exact penalty). Constraints:
 
@@ -419,8 +420,8 @@ def assemble_joint_qp(  # type: ignore[no-untyped-def]
         q_stack[j, 4] *= max(1.0 - share**2, 0.05)
     h, f = cost_terms(y_free, y_ref_all, gamma, theta, x_free, q_stack, r_w, p_terminal, xi_terminal, n_z)
     for k in range(3):
-        h[n_mv + k, n_mv + k] = 2.0 * rho
-        f[n_mv + k] = rho_lin
+        h[n_mv + k, n_mv + k] = 2.0 * rho[k]
+        f[n_mv + k] = rho_lin[k]
     g, bu, bl = joint_rows(
         x_free, theta, u_prev, kappa, v_end, v_max, a_ref, v0, n_l, n_c, slack_max, du_max, steer_bound,
         accel_bounds, jerk_step, state_idx, state_lim, grip, facets, ax_scale,
@@ -606,8 +607,15 @@ class JointMPC:
         s = mpc
         self.limits = steering_limits_of(car, s)
         n_p, n_c = s.horizon, s.control_horizon
-        self.w_out = s.beta ** -np.arange(1.0, n_p + 1)
-        w_in = s.beta ** -np.arange(1.0, n_c + 1) if s.input_decay else np.full(n_c, 1.0 / s.beta)
+        if joint.cost == "enhanced":  # eq. 25's decay
+            self.w_out = s.beta ** -np.arange(1.0, n_p + 1)
+            w_in = s.beta ** -np.arange(1.0, n_c + 1) if s.input_decay else np.full(n_c, 1.0 / s.beta)
+        else:  # eq. 20's stages, all alike
+            self.w_out, w_in = np.ones(n_p), np.ones(n_c)
+        # The slacks' exact penalty scales with the stages' total weight: above the multipliers
+        # of the softened rows, which grow with the cost (eq. 25's stages sum to about 1).
+        scale = float(self.w_out.sum() / (s.beta ** -np.arange(1.0, n_p + 1)).sum())
+        self._slack_weights = np.full(3, scale)
         self.r_accel = joint.r_jerk / s.sample_time_s**2  # per (m/s^2)^2 of increment
         self.r_w = np.concatenate([s.r_steer_rate * w_in, self.r_accel * w_in])
         self._terminal_scale = float(self.w_out[0]) if s.terminal_cost else 0.0
@@ -717,8 +725,8 @@ class JointMPC:
             self._terminal_scale,
             s.r_steer_rate,
             self.longitudinal_cost_to_go(tau, timed),
-            s.rho,
-            s.rho_linear,
+            s.rho * self._slack_weights,
+            s.rho_linear * self._slack_weights,
             s.slack_max,
             s.steer_step_max_rad,
             ub,

@@ -173,7 +173,18 @@ class MPCSettings:
 @dataclass(frozen=True)
 class JointSettings:
     """The joint LPV-MPC's longitudinal half (``--controller joint-mpc``; its lateral half takes
-    ``[mpc]``'s settings with the enhanced cost). Ours: the paper's future work."""
+    ``[mpc]``'s settings, its constraints softened as the enhanced cost's). Ours: the paper's
+    future work."""
+
+    cost: Literal["standard", "enhanced"] = "standard"
+    """The stage weights of its cost: eq. 20's, all alike (``standard``), or eq. 25's decay
+    ``beta^-j`` (``enhanced``); the constraints are softened by slacks either way (the friction
+    ellipse needs them), their exact penalty scaled by the stages' total weight. Measured: with
+    eq. 20's stages the dry paper runs' lateral MSE is 8.7e-06 (lane change) and 1.19e-04
+    (general) against 1.66e-05 and 1.61e-04 with eq. 25's, the general run's speed MSE 0.0099
+    against 0.0174; on ``benchmarks/bench_limits.py``'s 120 cases it is worse than the better
+    pair controller on 25 against 32, smaller in 64 of them and larger in 29 (both never
+    failing where the pair ends ok); least closed-loop damping 0.529 against 0.525."""
 
     q_speed: float = 35.0
     """Weight on the speed error [1/(m/s)^2]. Measured on the two paper runs (dry): 20 tracks the
@@ -212,6 +223,8 @@ class JointSettings:
     general run's lateral MSE 1.67e-04 -> 1.61e-04, its speed MSE 0.0111 -> 0.0174."""
 
     def __post_init__(self) -> None:
+        if self.cost not in ("standard", "enhanced"):
+            raise ValueError(f"cost must be 'standard' or 'enhanced', got {self.cost!r}")
         check_range(self, "disturbance_hold_grip_share", 0.0, 10.0)
         check_positive(self, "jerk_max_mps3", "friction_margin", "friction_facet_spacing_deg",
                        "disturbance_time_constant_s")  # fmt: skip
