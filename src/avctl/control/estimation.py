@@ -205,17 +205,20 @@ MIN_CURVE_SPEED_MPS = 3.0
 
 class SlipCurve:
     """An axle's force-slip samples of the last ``size`` steps (``FrictionSettings.observation =
-    "curve"``), and the stiffness scale of its last fit (the next fit starts there)."""
+    "curve"``), the stiffness scale of its last accepted fit and the mu of its last fit (the next
+    fit starts there)."""
 
     def __init__(self, size: int) -> None:
         self.samples = np.zeros((7, size))  # alpha, spread, F, F_z left, F_z right, u_x, noise (0: none)
         self.head = 0
         self.k = 1.0
+        self.mu = 1.0
 
     def reset(self) -> None:
         self.samples[:] = 0.0
         self.head = 0
         self.k = 1.0
+        self.mu = 1.0
 
     def add(self, *sample: float) -> None:
         """This step's sample, or ``add()`` for a step without one."""
@@ -410,7 +413,8 @@ class FrictionEstimator:
         curve.add(alpha, spread, force, fz_l, fz_r, ux, noise)
         if abs(alpha) < s.slip_min_rad:
             return -1.0
-        k, mu, sd, chi2, n = fit_slip_curve(curve.samples, curve.k, self.mu, s.mu_min, self.assumed, self.kernel)
+        k, mu, sd, chi2, n = fit_slip_curve(curve.samples, curve.k, curve.mu, s.mu_min, self.assumed, self.kernel)
+        curve.mu = mu  # the next fit starts here: a window one sample on barely moves it
         # Sure of the value, or at least that the road is well below the assumed one; and a road
         # slipperier than planning takes notice of must be clearly so: a road at that threshold
         # must fit clearly worse (the covariance alone is fooled by noise).
