@@ -184,18 +184,25 @@ class JointSettings:
     (general) against 1.66e-05 and 1.61e-04 with eq. 25's, the general run's speed MSE 0.0099
     against 0.0174; on ``benchmarks/bench_limits.py``'s 120 cases it is worse than the better
     pair controller on 25 against 32, smaller in 64 of them and larger in 29 (both never
-    failing where the pair ends ok); least closed-loop damping 0.529 against 0.525."""
+    failing where the pair ends ok); least closed-loop damping 0.529 against 0.525 (with
+    ``r_jerk`` 0.07, as the figures before)."""
 
     q_speed: float = 35.0
     """Weight on the speed error [1/(m/s)^2]. Measured on the two paper runs (dry): 20 tracks the
     lane change's speed 23 % worse than the PID, 50 the general run's path 20 % worse than the
-    E-MPC (the speed then follows the plan's every step); 35 with ``r_jerk`` 0.07 sits between."""
+    E-MPC (the speed then follows the plan's every step); 35 with ``r_jerk`` 0.07 sat between
+    (with eq. 25's stage weights; for ``r_jerk`` now, see there)."""
     q_station: float = 2.0
     """Weight on the station error to a timed plan [1/m^2] (none without one). The station and the
     speed close a slow loop through the powertrain's lag; at 2 its slowest pole is 0.95 (0.98 at
     0.2), its damping above the lateral loop's (``benchmarks/mpc_damping.py``)."""
-    r_jerk: float = 0.07
-    """Weight on the jerk of the acceleration command, ``(du_a / T_s)^2`` [s^6/m^2]."""
+    r_jerk: float = 0.15
+    """Weight on the jerk of the acceleration command, ``(du_a / T_s)^2`` [s^6/m^2]. Measured with
+    eq. 20's stage weights: at 0.07 the dry runs' speed MSE is 0.0142 (lane change) and 0.0099
+    (general), the lane change's jerk RMS 0.98, and on ``bench_limits.py`` the joint MPC is worse
+    than the better pair controller on 25 cases (median largest error 0.151 m); at 0.15 0.0163,
+    0.0141, 0.94, 24 cases and 0.114 m; at 0.6 19 cases, but 3 runs fail where the pair's do not
+    and the lane change's speed MSE is 0.050."""
     jerk_max_mps3: float = 10.0
     """Bound on the acceleration command's rate [m/s^3] (the pedal logic limits the jerk felt)."""
     friction_margin: float = 0.95
