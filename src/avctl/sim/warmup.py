@@ -18,7 +18,7 @@ import warnings
 
 import numpy as np
 
-from avctl.control.estimation import axle_friction_observation
+from avctl.control.estimation import axle_friction_observation, curve_evidence_below, fit_slip_curve
 from avctl.control.lpv_model import BicycleParams, scheduled_model
 from avctl.control.mpc import (
     LateralMPC,
@@ -65,7 +65,14 @@ def _compile_the_rest(scenario: str, cfg: RunConfig) -> None:
     warnings.simplefilter("ignore")
     scheduled_model(10.0, 5e4, 5e4, 1500.0, 2500.0, 1.2, 1.5, 0.05, True, 0.05)
     # The friction estimate's kernel runs once the tyres slide: later than a brief run.
-    axle_friction_observation(3000.0, 0.05, 4000.0, 4000.0, 1.0, 0.05, kernel_params(cfg.nominal.vehicle))
+    params = kernel_params(cfg.nominal.vehicle)
+    axle_friction_observation(3000.0, 0.05, 4000.0, 4000.0, 1.0, 0.05, params)
+    # So do the slip curve's fit and its likelihood ratio (``friction.observation = "curve"``).
+    samples = np.zeros((7, 4))
+    samples[:, :3] = np.array([[0.02, 0.04, 0.06], [0.0] * 3, [2000.0, 3500.0, 4200.0], [4000.0] * 3,
+                               [4000.0] * 3, [0.0] * 3, [100.0] * 3])  # fmt: skip
+    k, _mu, _sd, chi2, n = fit_slip_curve(samples, 1.0, 1.0, 0.1, 1.0, params)
+    curve_evidence_below(samples, k, 0.5, chi2, n, params)
     _simulate_briefly(scenario, cfg)
 
 
