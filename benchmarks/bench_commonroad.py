@@ -80,10 +80,12 @@ def run_file(job: tuple[str, str, str]) -> dict:
     first = out / f"problem-{metrics['planning_problems'][0]['planning_problem_id']}" if several else out
     detail = json.loads((first / "metrics.json").read_text())
     trace = pd.read_parquet(first / "trace.parquet")
-    from avctl.road.commonroad.reading import _open, _start_state
+    from avctl.road.commonroad.reading import open_scenario, start_state_of
 
-    _, problems = _open(Path(file))
-    start = _start_state(Path(file), problems.planning_problem_dict[min(problems.planning_problem_dict)].initial_state)
+    _, problems = open_scenario(Path(file))
+    start = start_state_of(
+        Path(file), problems.planning_problem_dict[min(problems.planning_problem_dict)].initial_state
+    )
     reached = [p["goal_reached"] for p in metrics["planning_problems"]] if several else None
     row.update(
         status=metrics["status"],

@@ -118,3 +118,25 @@ def test_the_layers_hold():
 def test_the_layer_check_sees_an_import_through_another_module():
     graph = {"a.x": {"b.y"}, "b.y": {"c.z"}, "c.z": set()}
     assert reachable(graph, "a.x") == {"b.y", "c.z"}
+
+
+def private_imports(source: str) -> list[str]:
+    """The underscore names a module's source imports from another avctl module."""
+    return [
+        f"{node.module}.{alias.name}"
+        for node in ast.walk(ast.parse(source))
+        if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("avctl")
+        for alias in node.names
+        if alias.name.startswith("_") and not alias.name.startswith("__")
+    ]
+
+
+def test_each_modules_underscore_names_are_its_own():
+    """What a sibling uses has a public name in the module where it belongs."""
+    found = {module_name(p): private_imports(p.read_text()) for p in ROOT.rglob("*.py")}
+    assert {m: names for m, names in found.items() if names} == {}
+
+
+def test_the_private_import_check_sees_one_in_parentheses():
+    source = "from avctl.road.commonroad.reading import (\n    LOG,\n    _quiet,\n)\nfrom avctl import __version__\n"
+    assert private_imports(source) == ["avctl.road.commonroad.reading._quiet"]

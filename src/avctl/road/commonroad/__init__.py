@@ -11,11 +11,11 @@ Read with ``commonroad-io``; the first planning problem poses the question:
   that runs the car's way; the car drives onto it.
 * **Reference path.** The route's centre line, from just behind the car (a car more than
   ``JOIN_DISTANCE_M`` off it first joins it along a tangent curve; a goal off every lanelet is
-  left for along another, :func:`_to_goal`, unless it faces back), smoothed until its radius
+  left for along another, :func:`path_to_goal`, unless it faces back), smoothed until its radius
   is nowhere below the car's turning radius (least smoothing first, up to ``SMOOTHING_MAX_M`` RMS);
   what is still tighter is reported by the run (:meth:`avctl.road.path.Path.tighter_than`). Then,
   for the declared car's limits (``commonroad.keep_declared_limits``), eased within its lanes
-  (:func:`_eased`): where the centre line's
+  (:func:`eased_path`): where the centre line's
   curvature steps (a junction's turn into a straight, a lanelet joint), the line the car drives
   leaves it by up to a few decimetres, so that its curvature changes at half the rate and a car
   whose steering is slow (the declared car's 0.4 rad/s) takes the turn at a driver's speed.

@@ -33,7 +33,7 @@ def _release_at_exit(objects: list[Any]) -> None:
     _CHECKER_OBJECTS.append(objects)
 
 
-def _collision_test(obstacles: list[Any], users: list[RoadUser], dt: float, step0: int):  # type: ignore[no-untyped-def]
+def collision_test(obstacles: list[Any], users: list[RoadUser], dt: float, step0: int):  # type: ignore[no-untyped-def]
     """``collision(t, x, y, psi, length, width)`` with commonroad-drivability-checker, or None
     without it (the run then judges no collisions and says so)."""
     try:

@@ -9,8 +9,8 @@ from typing import Any
 
 import numpy as np
 
-from avctl.road.commonroad.reading import _exact, solution_state
-from avctl.road.commonroad.reference import _foot
+from avctl.road.commonroad.reading import exact_value, solution_state
+from avctl.road.commonroad.reference import foot_on_polyline
 from avctl.road.path import Path
 from avctl.road.traffic import Goal
 
@@ -36,7 +36,7 @@ def _outer_bounds(goal_state: Any) -> tuple[float, float, float, float, float, f
     return (t0, t1, *box)
 
 
-def _goal(goal_region: Any, dt: float, step0: int) -> Goal:
+def goal_of(goal_region: Any, dt: float, step0: int) -> Goal:
     """The planning problem's goal as a :class:`~avctl.road.traffic.Goal`: its own test, of the
     state :func:`solution_state` writes, at the file's time steps (``step0`` at run time 0)."""
 
@@ -77,7 +77,7 @@ def _goal(goal_region: Any, dt: float, step0: int) -> Goal:
     return Goal(reached, (lo, hi), centre, ", ".join(parts), speeds, has_position=has_position, dt_s=dt, step0=step0)
 
 
-def _region_span_s(goal_region: Any, path: Path, step_m: float = 0.5) -> tuple[float | None, float | None]:
+def region_span_s(goal_region: Any, path: Path, step_m: float = 0.5) -> tuple[float | None, float | None]:
     """Where along the path [m] it first enters the goal region's position and leaves it again
     (the last station of that stretch inside), or (None, None) (no position given, or one the path
     misses)."""
@@ -94,16 +94,16 @@ def _region_span_s(goal_region: Any, path: Path, step_m: float = 0.5) -> tuple[f
     return entry, None if entry is None else float(stations[-1])
 
 
-def _off_the_road(network: Any, points: np.ndarray, centre: tuple[float, float]) -> bool:
+def off_the_road(network: Any, points: np.ndarray, centre: tuple[float, float]) -> bool:
     """Whether a goal centre lies on no lanelet and farther than ``GOAL_ON_PATH_M`` from the path."""
     if network.find_lanelet_by_position([np.asarray(centre, dtype=float)])[0]:
         return False
-    return _foot(points, np.asarray(centre, dtype=float))[1] > GOAL_ON_PATH_M
+    return foot_on_polyline(points, np.asarray(centre, dtype=float))[1] > GOAL_ON_PATH_M
 
 
-def _goal_heading(goal_region: Any) -> float | None:
+def goal_heading_of(goal_region: Any) -> float | None:
     """The middle of the goal's orientation interval, if it gives one [rad]."""
     for st in goal_region.state_list:
         if getattr(st, "orientation", None) is not None:
-            return _exact(st.orientation)
+            return exact_value(st.orientation)
     return None

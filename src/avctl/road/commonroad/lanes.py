@@ -65,14 +65,14 @@ def _neighbours(network: Any, lanelet: Any, side: str) -> list[tuple[Any, bool]]
     return out
 
 
-def _lane_map(network: Any, route_ids: list[int], path: Path, eased: tuple[np.ndarray, np.ndarray] | None = None
+def build_lane_map(network: Any, route_ids: list[int], path: Path, eased: tuple[np.ndarray, np.ndarray] | None = None
               ) -> LaneMap:  # fmt: skip
     """The file's lanes along ``path`` (:class:`~avctl.road.lanes.LaneMap`): at each station the
     route's lanelet that runs under the path, its neighbours that run the same way and beyond them
     the first that runs the other way where the line to it may be crossed (:func:`_neighbours`:
     their centres and outer boundaries, projected on the path), the corridor never narrower than a lane around
     the path itself (a start that joins the route, a goal off the lanelets). ``eased``: (stations,
-    offsets) by which ``path`` leaves its lanelets' centre line (:func:`_eased`): the own lane's
+    offsets) by which ``path`` leaves its lanelets' centre line (:func:`eased_path`): the own lane's
     centre is the path there, the line the car drives in it."""
     stations = np.arange(0.0, path.length_m + LANE_STEP_M, LANE_STEP_M)
     half = 0.5 * DEFAULT_LANE_WIDTH_M

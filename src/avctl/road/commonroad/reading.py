@@ -22,7 +22,7 @@ LOG = logging.getLogger("avctl.commonroad")
 
 
 @contextlib.contextmanager
-def _quiet() -> Iterator[None]:
+def quietly() -> Iterator[None]:
     """commonroad-io prints and warns about old formats; keep that off the console, in the log."""
     out = io.StringIO()
     with warnings.catch_warnings(record=True) as caught, contextlib.redirect_stdout(out):
@@ -54,7 +54,7 @@ def read_once() -> Iterator[None]:
             _PARSED.clear()
 
 
-def _open(path: FsPath):  # type: ignore[no-untyped-def]
+def open_scenario(path: FsPath):  # type: ignore[no-untyped-def]
     """The file's (scenario, planning problem set); parsed once within :func:`read_once`."""
     if not _READ_ONCE[0]:
         return _parse(path)
@@ -74,13 +74,13 @@ def _parse(path: FsPath):  # type: ignore[no-untyped-def]
     if not path.is_file():
         raise ScenarioError(f"{path}: no such file")
     try:
-        with _quiet():
+        with quietly():
             return CommonRoadFileReader(str(path)).open()
     except Exception as exc:  # noqa: BLE001 - the reader raises many kinds for a bad file
         raise ScenarioError(f"{path}: not a readable CommonRoad file ({type(exc).__name__}: {exc})") from None
 
 
-def _start_state(file: FsPath, init: Any) -> StartState:
+def start_state_of(file: FsPath, init: Any) -> StartState:
     try:
         position = np.asarray(init.position, dtype=float).reshape(2)
         heading, speed = float(init.orientation), float(init.velocity)
@@ -98,7 +98,7 @@ def _start_state(file: FsPath, init: Any) -> StartState:
     )
 
 
-def _exact(value: Any, default: float = 0.0) -> float:
+def exact_value(value: Any, default: float = 0.0) -> float:
     """A state attribute as a number: an interval's middle, or ``default`` when absent."""
     if value is None:
         return default
@@ -107,7 +107,7 @@ def _exact(value: Any, default: float = 0.0) -> float:
     return float(value)
 
 
-def _xy(position: Any) -> tuple[float, float]:
+def xy_of(position: Any) -> tuple[float, float]:
     """A state's position: the point, or the centre of an uncertain position's (first) shape."""
     shape = getattr(position, "shapes", [position])[0]
     centre = getattr(shape, "center", shape)
@@ -116,7 +116,7 @@ def _xy(position: Any) -> tuple[float, float]:
 
 def planning_problem_ids(file: str | FsPath) -> list[int]:
     """The ids of a CommonRoad file's planning problems, in order (each is one run)."""
-    _, problems = _open(FsPath(file))
+    _, problems = open_scenario(FsPath(file))
     return sorted(problems.planning_problem_dict)
 
 

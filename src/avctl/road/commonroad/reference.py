@@ -1,6 +1,6 @@
 """The reference path: the route's centre line from just behind the car (joined along a tangent
 curve from a start off it; left for a goal off every lanelet), smoothed to the car's turning
-radius, and eased within its lanes for the declared car's slow steering (:func:`_eased`).
+radius, and eased within its lanes for the declared car's slow steering (:func:`eased_path`).
 """
 
 from __future__ import annotations
@@ -35,7 +35,7 @@ GOAL_PAST_M = 10.0
 """The path runs on this far past such a goal's centre, along its orientation [m]."""
 
 
-def _smoothed_path(xy: np.ndarray, turning_radius_m: float, file: FsPath) -> Path:
+def smoothed_path(xy: np.ndarray, turning_radius_m: float, file: FsPath) -> Path:
     """The least smoothed path through ``xy`` whose radius stays above the turning radius."""
     keep = np.concatenate([[True], np.hypot(*np.diff(xy, axis=0).T) > 1e-3])
     xy = xy[keep]
@@ -53,11 +53,11 @@ def _smoothed_path(xy: np.ndarray, turning_radius_m: float, file: FsPath) -> Pat
     return path
 
 
-def _arc_lengths(xy: np.ndarray) -> np.ndarray:
+def arc_lengths(xy: np.ndarray) -> np.ndarray:
     return np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(xy, axis=0).T))])
 
 
-def _foot(ref_xy: np.ndarray, xy: np.ndarray) -> tuple[float, float]:
+def foot_on_polyline(ref_xy: np.ndarray, xy: np.ndarray) -> tuple[float, float]:
     """(arc length of the point of the polyline nearest ``xy``, its distance) [m]."""
     seg = np.diff(ref_xy, axis=0)
     rel = xy - ref_xy[:-1]
@@ -65,14 +65,14 @@ def _foot(ref_xy: np.ndarray, xy: np.ndarray) -> tuple[float, float]:
     foot = ref_xy[:-1] + u[:, None] * seg
     d = np.hypot(*(foot - xy).T)
     i = int(np.argmin(d))
-    return float(_arc_lengths(ref_xy)[i] + u[i] * math.hypot(*seg[i])), float(d[i])
+    return float(arc_lengths(ref_xy)[i] + u[i] * math.hypot(*seg[i])), float(d[i])
 
 
 def _at(ref_xy: np.ndarray, length: np.ndarray, s: float) -> np.ndarray:
     return np.array([np.interp(s, length, ref_xy[:, 0]), np.interp(s, length, ref_xy[:, 1])])
 
 
-def _hermite(p0: np.ndarray, t0: np.ndarray, p1: np.ndarray, t1: np.ndarray) -> np.ndarray:
+def hermite_segment(p0: np.ndarray, t0: np.ndarray, p1: np.ndarray, t1: np.ndarray) -> np.ndarray:
     """Points every ~0.5 m of the cubic Hermite curve from ``p0`` to ``p1`` leaving and meeting
     the unit tangents ``t0`` and ``t1``, scaled by the chord."""
     chord = float(np.hypot(*(p1 - p0)))
@@ -81,7 +81,7 @@ def _hermite(p0: np.ndarray, t0: np.ndarray, p1: np.ndarray, t1: np.ndarray) -> 
     return h00 * p0 + h10 * chord * t0 + h01 * p1 + h11 * chord * t1
 
 
-def _to_goal(
+def path_to_goal(
     points: np.ndarray, s_on_route: float, start: StartState, centre: np.ndarray, heading: float | None
 ) -> np.ndarray | None:
     """The path's points with a last leg that leaves the route for a goal off every lanelet: a
@@ -91,8 +91,8 @@ def _to_goal(
     (else along the chord), then straight on past it. None when a forward drive cannot take it:
     the goal lies behind the leaving point, or faces back against the chord (a bay to reverse into,
     or a U-turn)."""
-    length = _arc_lengths(points)
-    s_foot, off = _foot(points, centre)
+    length = arc_lengths(points)
+    s_foot, off = foot_on_polyline(points, centre)
     s_leave = s_foot - GOAL_LEAVE_RATIO * off
     if s_leave > s_on_route + 1.0:
         p0 = _at(points, length, s_leave)
@@ -108,18 +108,18 @@ def _to_goal(
     if float(chord @ t0) < 0.0 or float(chord @ t1) < 0.0:
         return None
     past = centre + t1 * np.arange(0.5, GOAL_PAST_M + 0.25, 0.5)[:, None]
-    return np.vstack([kept, _hermite(p0, t0, centre, t1), past])
+    return np.vstack([kept, hermite_segment(p0, t0, centre, t1), past])
 
 
-def _path_points(ref_xy: np.ndarray, start: StartState) -> tuple[np.ndarray, float]:
+def path_points(ref_xy: np.ndarray, start: StartState) -> tuple[np.ndarray, float]:
     """The reference path's points, and where along them the car is on its route [m]: the route's
     centre line from ``BEHIND_START_M`` behind the car's nearest point on it. A car more than
     ``JOIN_DISTANCE_M`` off the route first joins it: a cubic Hermite curve from the car's pose to
     the route, meeting it tangentially twice as far ahead as the car is off it, or ``JOIN_TIME_S``
     of its initial speed ahead, at least 10 m."""
     xy = np.array([start.x_m, start.y_m])
-    length = _arc_lengths(ref_xy)
-    s_car, off = _foot(ref_xy, xy)
+    length = arc_lengths(ref_xy)
+    s_car, off = foot_on_polyline(ref_xy, xy)
     if off > JOIN_DISTANCE_M:
         s_join = min(s_car + max(2.0 * off, 10.0, JOIN_TIME_S * start.speed_mps), length[-1])
         p1 = _at(ref_xy, length, s_join)
@@ -127,8 +127,8 @@ def _path_points(ref_xy: np.ndarray, start: StartState) -> tuple[np.ndarray, flo
         t1 /= max(np.hypot(*t1), 1e-12)
         t0 = np.array([math.cos(start.psi_rad), math.sin(start.psi_rad)])
         LOG.info("the car starts %.1f m off its route: a curve joins it", off)
-        joint = np.vstack([xy - t0 * BEHIND_START_M, _hermite(xy, t0, p1, t1)])
-        return np.vstack([joint, ref_xy[length > s_join + 0.25]]), float(_arc_lengths(joint)[-1])
+        joint = np.vstack([xy - t0 * BEHIND_START_M, hermite_segment(xy, t0, p1, t1)])
+        return np.vstack([joint, ref_xy[length > s_join + 0.25]]), float(arc_lengths(joint)[-1])
     s0 = s_car - BEHIND_START_M
     if s0 < 0.0:  # the route begins ahead of the car: extend it back along its first direction
         d = (ref_xy[1] - ref_xy[0]) / max(math.hypot(*(ref_xy[1] - ref_xy[0])), 1e-12)
@@ -141,7 +141,7 @@ EASE_MARGIN_M = 0.3
 corners, which a turn swings out by ``l^2 / 2R``)."""
 
 
-def _eased(path: Path, lanes: LaneMap, half_width_m: float, front_m: float) -> tuple[Path, np.ndarray, np.ndarray]:
+def eased_path(path: Path, lanes: LaneMap, half_width_m: float, front_m: float) -> tuple[Path, np.ndarray, np.ndarray]:
     """The path eased within its own lane (:func:`avctl.road.path.eased_offsets`): (the eased path,
     its stations, its offsets from ``path`` there). Held on the path where the lane leaves the car
     no room, and over the first and last ``EASE_HELD_M`` (the start, the road's end)."""
@@ -161,7 +161,7 @@ def _eased(path: Path, lanes: LaneMap, half_width_m: float, front_m: float) -> t
         return path, grid, np.zeros_like(grid)
     eased = offset_path(path, grid, d)
     x, y = eased.points  # each station's offset, at the eased path's own arc length there
-    return eased, _arc_lengths(np.column_stack([x, y])), d
+    return eased, arc_lengths(np.column_stack([x, y])), d
 
 
 EASE_HELD_M = 8.0

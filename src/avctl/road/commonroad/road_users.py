@@ -9,8 +9,8 @@ from typing import Any
 
 import numpy as np
 
-from avctl.road.commonroad.collision import _collision_test
-from avctl.road.commonroad.reading import LOG, _exact, _xy
+from avctl.road.commonroad.collision import collision_test
+from avctl.road.commonroad.reading import LOG, exact_value, xy_of
 from avctl.road.scenario import StartState
 from avctl.road.traffic import RoadUser, Traffic
 
@@ -19,10 +19,12 @@ def _is_the_ego(obstacle: Any, start: StartState) -> bool:
     """An obstacle that starts where and as the planning problem's car does is the ego's own
     recording (files converted from other formats often keep it)."""
     init = obstacle.initial_state
-    if _exact(getattr(init, "time_step", 0)) != 0 or getattr(init, "position", None) is None:
+    if exact_value(getattr(init, "time_step", 0)) != 0 or getattr(init, "position", None) is None:
         return False
-    x, y = _xy(init.position)
-    same_heading = abs(math.remainder(_exact(getattr(init, "orientation", None)) - start.psi_rad, 2 * math.pi)) < 0.1
+    x, y = xy_of(init.position)
+    same_heading = (
+        abs(math.remainder(exact_value(getattr(init, "orientation", None)) - start.psi_rad, 2 * math.pi)) < 0.1
+    )
     return math.hypot(x - start.x_m, y - start.y_m) < 0.5 and same_heading
 
 
@@ -34,13 +36,13 @@ def recorded_states(obstacle: Any) -> list[tuple[int, tuple[float, float, float,
     if trajectory is not None:
         states += list(trajectory.state_list)
     return [
-        (int(_exact(s.time_step)), (*_xy(s.position), _exact(getattr(s, "orientation", None)),
-                                    _exact(getattr(s, "velocity", None))))
+        (int(exact_value(s.time_step)), (*xy_of(s.position), exact_value(getattr(s, "orientation", None)),
+                                    exact_value(getattr(s, "velocity", None))))
         for s in states
     ]  # fmt: skip
 
 
-def _traffic(cr: Any, start: StartState, step0: int, others: tuple[Any, ...] = ()) -> Traffic:
+def recorded_traffic(cr: Any, start: StartState, step0: int, others: tuple[Any, ...] = ()) -> Traffic:
     """Every dynamic and static obstacle (but the ego's own recording) and ``others`` (dynamic
     obstacles of the same file's other planning problems' solutions), with the drivability
     checker's collision test; times relative to the scenario's step ``step0``."""
@@ -61,4 +63,4 @@ def _traffic(cr: Any, start: StartState, step0: int, others: tuple[Any, ...] = (
         t = np.array([0.0 if static else (k - step0) * cr.dt for k, _ in kept])
         users.append(RoadUser(int(obstacle.obstacle_id), obstacle.obstacle_type.value, length, width, t, x, y, psi, v))
         shapes.append(obstacle)
-    return Traffic(tuple(users), _collision_test(shapes, users, cr.dt, step0) if users else None)
+    return Traffic(tuple(users), collision_test(shapes, users, cr.dt, step0) if users else None)

@@ -14,8 +14,8 @@ import numpy as np
 
 from avctl.errors import ConfigError, ScenarioError
 from avctl.imports import without
-from avctl.road.commonroad.reading import LOG, _quiet
-from avctl.road.commonroad.reference import _arc_lengths, _foot, _hermite
+from avctl.road.commonroad.reading import LOG, quietly
+from avctl.road.commonroad.reference import arc_lengths, foot_on_polyline, hermite_segment
 from avctl.road.scenario import StartState
 
 ONWARD_M = 50.0
@@ -48,7 +48,7 @@ def _lanelet_heading(lanelet: Any, xy: np.ndarray) -> tuple[float, float]:
     return float(d[i]), math.atan2(seg[i, 1], seg[i, 0])
 
 
-def _routing_problem(network: Any, problem: Any, start: StartState, file: FsPath) -> Any:
+def routing_problem(network: Any, problem: Any, start: StartState, file: FsPath) -> Any:
     """The planning problem to route with: as given when the start is on a lanelet; else a copy
     whose start is moved onto the nearest lanelet that runs within 90 deg of the car's heading."""
     xy = np.array([start.x_m, start.y_m])
@@ -73,7 +73,7 @@ Route = tuple[np.ndarray, list[int]]
 """A route: its centre line (points in driving order) and its lanelets' ids."""
 
 
-def _routes(network: Any, problem: Any, start: StartState, file: FsPath) -> list[Route]:
+def candidate_routes(network: Any, problem: Any, start: StartState, file: FsPath) -> list[Route]:
     """commonroad-route-planner's reference paths for the planning problem, best first as
     :func:`_route_key` ranks them (the first is the one the car drives; the others, where they
     take other lanelets, are the routes a planner may search too)."""
@@ -82,7 +82,7 @@ def _routes(network: Any, problem: Any, start: StartState, file: FsPath) -> list
     except ImportError:
         raise ConfigError("CommonRoad routes need commonroad-route-planner: pip install 'avctl[commonroad]'") from None
     try:
-        with _quiet():
+        with quietly():
             routes = RoutePlanner(network, problem, logging_level=logging.CRITICAL).plan_routes()
             planner = ReferencePathPlanner(network, problem, routes, logging_level=logging.CRITICAL)
             candidates = planner.plan_all_reference_paths()[0]
@@ -106,7 +106,7 @@ BRANCH_LEAVES_MAX = 12
 """Branches walked, at most."""
 
 
-def _alternatives(network: Any, candidates: list[Route], start: StartState, goal: Any) -> list[Route]:
+def alternative_routes(network: Any, candidates: list[Route], start: StartState, goal: Any) -> list[Route]:
     """Other routes than the first that the goal allows, at most ``MAX_ALTERNATIVES``: for a goal
     region, the route planner's other reference paths (other lanelets to it); for a goal of time
     alone, where the car need only be on the road when it comes, every branch at a junction it can
@@ -151,13 +151,13 @@ def _branches(network: Any, start: StartState, reach_m: float) -> list[list[int]
             if len(leaves) < BRANCH_LEAVES_MAX:
                 walk(
                     [*ids, int(i)],
-                    ahead + float(_arc_lengths(np.asarray(network.find_lanelet_by_id(i).center_vertices))[-1]),
+                    ahead + float(arc_lengths(np.asarray(network.find_lanelet_by_id(i).center_vertices))[-1]),
                 )
 
     for i in first:
         c = np.asarray(network.find_lanelet_by_id(i).center_vertices, dtype=float)
-        s_car, _ = _foot(c, xy)
-        walk([int(i)], float(_arc_lengths(c)[-1]) - s_car)
+        s_car, _ = foot_on_polyline(c, xy)
+        walk([int(i)], float(arc_lengths(c)[-1]) - s_car)
     return leaves
 
 
@@ -192,8 +192,8 @@ def _route_key(route: Any, start: StartState) -> tuple[bool, bool, int, float]:
     second test a goal that is only a time interval picks the shortest route, even a hairpin that
     begins under a fast car."""
     xy = np.asarray(route.reference_path, dtype=float)
-    length = _arc_lengths(xy)
-    s_car, _ = _foot(xy, np.array([start.x_m, start.y_m]))
+    length = arc_lengths(xy)
+    s_car, _ = foot_on_polyline(xy, np.array([start.x_m, start.y_m]))
     i = int(np.clip(np.searchsorted(length, s_car), 1, len(xy) - 1))
     heading = math.atan2(*(xy[i] - xy[i - 1])[::-1])
     wrong_way = abs(math.remainder(heading - start.psi_rad, 2 * math.pi)) > ROUTE_HEADING_MAX_RAD
@@ -228,11 +228,11 @@ def _entry_decel(xy: np.ndarray, length: np.ndarray, s_car: float, v0: float) ->
 def _turn(lanelet: Any, heading: float) -> float:
     """How far a lanelet's first 10 m turn from ``heading`` [rad]."""
     c = np.asarray(lanelet.center_vertices, dtype=float)
-    ahead = c[min(len(c) - 1, int(np.searchsorted(_arc_lengths(c), 10.0)))]
+    ahead = c[min(len(c) - 1, int(np.searchsorted(arc_lengths(c), 10.0)))]
     return abs(math.remainder(math.atan2(*(ahead - c[0])[::-1]) - heading, 2 * math.pi))
 
 
-def _onward(network: Any, ref_xy: np.ndarray, route_ids: list[int]) -> tuple[np.ndarray, list[int]]:
+def onward_route(network: Any, ref_xy: np.ndarray, route_ids: list[int]) -> tuple[np.ndarray, list[int]]:
     """The route's centre line and lanelets run on along the map's successors, each the one that
     turns least, for ``ONWARD_M`` or to the end of the map: the road does not end where the route
     planner's route does (measured: on USA_Peach the route stops 5 m into a goal region that runs
@@ -258,7 +258,7 @@ def _onward(network: Any, ref_xy: np.ndarray, route_ids: list[int]) -> tuple[np.
         else:
             points.append(c[1:])
         ids.append(int(lanelet.lanelet_id))
-        added += float(_arc_lengths(c)[-1])
+        added += float(arc_lengths(c)[-1])
         end, heading = c[-1], math.atan2(*(c[-1] - c[-2])[::-1])
     return np.vstack(points), ids
 
@@ -267,11 +267,11 @@ def _blended(line: np.ndarray, onward: np.ndarray) -> np.ndarray:
     """``line`` run on along ``onward`` (which starts where it ends), the corner where they meet
     replaced by a Hermite curve tangent to both ``BLEND_M`` either side (less where either is
     shorter)."""
-    la, lb = _arc_lengths(line), _arc_lengths(onward)
+    la, lb = arc_lengths(line), arc_lengths(onward)
     cut_a, cut_b = min(BLEND_M, 0.5 * la[-1]), min(BLEND_M, 0.5 * lb[-1])
     p0 = np.array([np.interp(la[-1] - cut_a, la, line[:, 0]), np.interp(la[-1] - cut_a, la, line[:, 1])])
     p1 = np.array([np.interp(cut_b, lb, onward[:, 0]), np.interp(cut_b, lb, onward[:, 1])])
     t0, t1 = line[-1] - p0, p1 - onward[0]
     t0, t1 = t0 / max(float(np.hypot(*t0)), 1e-12), t1 / max(float(np.hypot(*t1)), 1e-12)
-    curve = _hermite(p0, t0, p1, t1)
+    curve = hermite_segment(p0, t0, p1, t1)
     return np.vstack([line[la < la[-1] - cut_a - 1e-6], curve, onward[lb > cut_b + 1e-6]])

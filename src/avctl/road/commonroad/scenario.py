@@ -16,13 +16,13 @@ import numpy as np
 from avctl.errors import ScenarioError
 from avctl.imports import solution_checker
 from avctl.road.area import RoadArea
-from avctl.road.commonroad.goals import GOAL_ON_PATH_M, _goal, _goal_heading, _off_the_road, _region_span_s
-from avctl.road.commonroad.lanes import _lane_map
-from avctl.road.commonroad.reading import LOG, _exact, _open, _quiet, _start_state
-from avctl.road.commonroad.reference import _eased, _path_points, _smoothed_path, _to_goal
-from avctl.road.commonroad.road_users import _traffic
-from avctl.road.commonroad.route import _alternatives, _onward, _routes, _routing_problem
-from avctl.road.commonroad.speed import _limits, _reference_speed
+from avctl.road.commonroad.goals import GOAL_ON_PATH_M, goal_heading_of, goal_of, off_the_road, region_span_s
+from avctl.road.commonroad.lanes import build_lane_map
+from avctl.road.commonroad.reading import LOG, exact_value, open_scenario, quietly, start_state_of
+from avctl.road.commonroad.reference import eased_path, path_points, path_to_goal, smoothed_path
+from avctl.road.commonroad.road_users import recorded_traffic
+from avctl.road.commonroad.route import alternative_routes, candidate_routes, onward_route, routing_problem
+from avctl.road.commonroad.speed import reference_speed_profile, speed_limits
 from avctl.road.lanes import DEFAULT_LANE_WIDTH_M
 from avctl.road.path import Path
 from avctl.road.scenario import Scenario, StartState
@@ -44,10 +44,10 @@ def load_commonroad(
     controller's car's (the smoothing's target) [m], ``speed_kph`` overrides the reference speed,
     ``others`` are dynamic obstacles beside the file's own (the solutions of its other planning
     problems, driven before this one); ``car_width_m`` and ``car_front_m`` (the car's front end
-    ahead of its reference point) [m] bound the eased line within the lanes (:func:`_eased`; off
+    ahead of its reference point) [m] bound the eased line within the lanes (:func:`eased_path`; off
     with ``ease=False``: the route's centre line as mapped)."""
     file = FsPath(file)
-    cr, problems = _open(file)
+    cr, problems = open_scenario(file)
     if not problems.planning_problem_dict:
         raise ScenarioError(f"{file}: no planning problem (where does the car start?)")
     if problem_id is None:
@@ -56,11 +56,11 @@ def load_commonroad(
         ids = ", ".join(map(str, sorted(problems.planning_problem_dict)))
         raise ScenarioError(f"{file}: no planning problem {problem_id} (it has: {ids})")
     problem = problems.planning_problem_dict[problem_id]
-    start = _start_state(file, problem.initial_state)
-    step0 = int(_exact(getattr(problem.initial_state, "time_step", 0)))
+    start = start_state_of(file, problem.initial_state)
+    step0 = int(exact_value(getattr(problem.initial_state, "time_step", 0)))
     network = cr.lanelet_network
-    asked = _goal(problem.goal, float(cr.dt), step0)
-    candidates = _routes(network, _routing_problem(network, problem, start, file), start, file)
+    asked = goal_of(problem.goal, float(cr.dt), step0)
+    candidates = candidate_routes(network, routing_problem(network, problem, start, file), start, file)
     main = _along(network, candidates[0], problem, start, asked, file, turning_radius_m, speed_kph, car_width_m,
                   car_front_m, ease)  # fmt: skip
     path, lanes, speed, why, goal, route_ids = main.path, main.lanes, main.speed, main.why, main.goal, main.route_ids
@@ -68,7 +68,7 @@ def load_commonroad(
     duration = 1.3 * path.length_m / v_min + 10.0
     if math.isfinite(goal.time_s[1]):
         duration = max(duration, goal.time_s[1] + 5.0)
-    traffic = _traffic(cr, start, step0, others)
+    traffic = recorded_traffic(cr, start, step0, others)
     several = len(problems.planning_problem_dict) > 1
     scenario = Scenario(
         name=str(cr.scenario_id) + (f" #{problem_id}" if several else ""),
@@ -93,7 +93,7 @@ def load_commonroad(
         source=(cr, problems, problem.planning_problem_id),
     )
     parts = [_along(network, c, problem, start, asked, file, turning_radius_m, speed_kph, car_width_m, car_front_m,
-                    ease) for c in _alternatives(network, candidates, start, asked)]  # fmt: skip
+                    ease) for c in alternative_routes(network, candidates, start, asked)]  # fmt: skip
     alternatives = tuple(
         dataclasses.replace(scenario, path=p.path, lanes=p.lanes, speed_mps=p.speed, goal=p.goal,
                             road_end_s=p.path.length_m, speed_limit_mps=p.limits)
@@ -139,7 +139,7 @@ def _boundary_triangles(cr: Any, box: tuple[float, float, float, float]) -> list
     checker builds it) that reach into ``box``."""
     from commonroad_dc.boundary import construction
 
-    with _quiet():
+    with quietly():
         boundary = construction.construct(cr, ["section_triangles", "triangulation"])
     x0, x1, y0, y1 = box
     out = []
@@ -213,25 +213,25 @@ def _along(network: Any, route: tuple[np.ndarray, list[int]], problem: Any, star
     along the map, the reference path from behind the car (to a goal off every lanelet when there
     is one), smoothed to the turning radius, its lanes, eased within them, the speed reference,
     the goal's stations along it and the posted limits."""
-    ref_xy, route_ids = _onward(network, route[0], route[1])
-    points, s_on_route = _path_points(ref_xy, start)
-    if goal.centre_xy is not None and _off_the_road(network, points, goal.centre_xy):
-        heading = _goal_heading(problem.goal)
-        leg = _to_goal(points, s_on_route, start, np.asarray(goal.centre_xy), heading)
+    ref_xy, route_ids = onward_route(network, route[0], route[1])
+    points, s_on_route = path_points(ref_xy, start)
+    if goal.centre_xy is not None and off_the_road(network, points, goal.centre_xy):
+        heading = goal_heading_of(problem.goal)
+        leg = path_to_goal(points, s_on_route, start, np.asarray(goal.centre_xy), heading)
         if leg is not None:
             LOG.info("the goal lies off every lanelet: the path leaves the route for it")
             points = leg
-    path = _smoothed_path(points, turning_radius_m, file)
-    lanes = _lane_map(network, route_ids, path)
+    path = smoothed_path(points, turning_radius_m, file)
+    lanes = build_lane_map(network, route_ids, path)
     if ease:
         centre_line = path
-        path, on, eased = _eased(path, lanes, 0.5 * car_width_m, car_front_m)
+        path, on, eased = eased_path(path, lanes, 0.5 * car_width_m, car_front_m)
         if path is not centre_line:  # the lanes, as seen from the eased line
-            lanes = _lane_map(network, route_ids, path, (on, eased))
-    entry, leave = _region_span_s(problem.goal, path)
-    speed, why = _reference_speed(network, route_ids, path, start, goal, speed_kph, entry)
+            lanes = build_lane_map(network, route_ids, path, (on, eased))
+    entry, leave = region_span_s(problem.goal, path)
+    speed, why = reference_speed_profile(network, route_ids, path, start, goal, speed_kph, entry)
     if goal.centre_xy is not None:
         on_path = path.project(*goal.centre_xy)
         if abs(on_path.lateral_error_m) < GOAL_ON_PATH_M:
             goal = dataclasses.replace(goal, s_m=on_path.s_m, entry_s_m=entry, exit_s_m=leave)
-    return _RouteParts(path, lanes, speed, why, goal, route_ids, _limits(network, route_ids, path))
+    return _RouteParts(path, lanes, speed, why, goal, route_ids, speed_limits(network, route_ids, path))

@@ -78,7 +78,7 @@ def _lanelet_limits(network: Any, route_ids: list[int], path: Path) -> list[tupl
     return out
 
 
-def _limits(network: Any, route_ids: list[int], path: Path) -> Profile | None:
+def speed_limits(network: Any, route_ids: list[int], path: Path) -> Profile | None:
     """The posted speed limit along the path (``NO_LIMIT_MPS`` where none), or None when the map
     posts none anywhere on the route."""
     pieces = [(s_at, min(limit, NO_LIMIT_MPS)) for s_at, limit in _lanelet_limits(network, route_ids, path)]
@@ -91,7 +91,7 @@ def _limits(network: Any, route_ids: list[int], path: Path) -> Profile | None:
     return Profile(np.array(knots), np.array(values), "speed limit")
 
 
-def _reference_speed(
+def reference_speed_profile(
     network: Any,
     route_ids: list[int],
     path: Path,
