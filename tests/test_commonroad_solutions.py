@@ -205,6 +205,37 @@ def test_the_solution_declares_the_configured_car_model_and_cost_function(tmp_pa
     assert 0 < m["verdict_s"] < 60
 
 
+def test_a_benchmark_id_sets_the_car_the_model_and_the_cost_together(tmp_path, capsys):
+    from avctl.errors import ConfigError
+    from avctl.settings.run import declared_metrics, load_run_config
+
+    cfg = load_run_config(None, ["commonroad.benchmark=KS1:TR1"], "file.xml")
+    assert declared_metrics(cfg) == {"solution_vehicle": "FORD_ESCORT", "solution_vehicle_model": "KS",
+                                     "solution_cost_function": "TR1"}  # fmt: skip
+    same = load_run_config(None, ["commonroad.benchmark=st2:jb1", "commonroad.vehicle_type=2"], "file.xml")
+    assert (same.commonroad.vehicle_type, same.commonroad.vehicle_model) == (2, "ST")  # agrees: no error
+    bench = "commonroad.benchmark="
+    cases = [
+        ([bench + "KS4:TR1"], "TYPE 1-3"),
+        ([bench + "MB1:TR1"], "ST or KS"),
+        ([bench + "KS1"], "MODEL TYPE:COST"),
+        ([bench + "KS1:XX1"], "one of"),
+        ([bench + "KS1:TR1", "commonroad.cost_function=SM1"], "is 'SM1'"),
+    ]
+    for bad, says in cases:
+        with pytest.raises(ConfigError, match=says):
+            load_run_config(None, bad, "file.xml")
+    # On the command line: the solution declares it, and a bad id is a one-line error, exit 2.
+    file = write_road(tmp_path / "road.xml", problems=[Problem(speed=12.0, goal_steps=(0, 100), goal_x=60.0)])
+    out, m = _run(tmp_path, file, "--set", "commonroad.benchmark=KS1:SM1")
+    assert _solution(out).vehicle_ids == ["KS1"] and _solution(out).cost_ids == ["SM1"]
+    assert m["solution_valid"] is True, m["solution_invalid_reason"]
+    capsys.readouterr()
+    assert main(["run", str(file), "--out", str(tmp_path / "bad"), "--set", "commonroad.benchmark=KS9:TR1"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "benchmark" in err and len(err.splitlines()) == 1, err
+
+
 def test_by_default_the_solution_is_the_bmw_single_track_costed_by_time():
     from avctl.settings.run import declared_metrics, load_run_config
 

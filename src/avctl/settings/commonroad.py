@@ -31,6 +31,10 @@ class CommonRoadSettings:
     cost_function: Literal["JB1", "SA1", "WX1", "SM1", "SM2", "SM3", "MW1", "TR1"] = "JB1"
     """The cost function the solution declares, which the benchmark ranks it by and the run reports
     (``solution_cost``; ``cost_tr1`` always)."""
+    benchmark: str | None = None
+    """The three above at once, as CommonRoad names a benchmark: ``MODEL TYPE : COST``, e.g.
+    ``"KS1:TR1"`` (the competition's: the kinematic single-track model of the Ford Escort, ranked
+    by TR1) or ``"ST2:JB1"``. A value of the three set apart that disagrees with it is an error."""
     keep_declared_limits: bool = True
     """Keep the controller and the planner within the declared car's limits (``limit_share``). Off:
     the nominal car's own, as on any road (the robustness suite tracks the files' roads so: the
@@ -44,6 +48,32 @@ class CommonRoadSettings:
     (``planning.steer_rate_share``)."""
 
     def __post_init__(self) -> None:
+        if self.benchmark is not None:
+            self._take_benchmark(self.benchmark)
         if self.vehicle_type not in (0, *VEHICLE_TYPES):
             raise ValueError(f"vehicle_type must be 0 (the plant's), 1, 2 or 3, got {self.vehicle_type}")
         check_range(self, "limit_share", 0.0, 1.0, lo_open=True)
+
+    def _take_benchmark(self, benchmark: str) -> None:
+        """Sets the car, the model and the cost from ``benchmark`` (see :attr:`benchmark`)."""
+        model, vehicle, cost = parse_benchmark(benchmark)
+        defaults = CommonRoadSettings()
+        for name, value in (("vehicle_type", vehicle), ("vehicle_model", model), ("cost_function", cost)):
+            own = getattr(self, name)
+            if own != getattr(defaults, name) and own != value:
+                raise ValueError(f"benchmark {benchmark!r} sets {name} to {value!r}, but {name} is {own!r}")
+            object.__setattr__(self, name, value)
+
+
+def parse_benchmark(benchmark: str) -> tuple[str, int, str]:
+    """``"KS1:TR1"`` -> ``("KS", 1, "TR1")``: the vehicle model, the car's id and the cost function
+    of a CommonRoad benchmark id."""
+    vehicle, sep, cost = benchmark.strip().upper().partition(":")
+    model, car = vehicle[:2], vehicle[2:]
+    if not sep or model not in ("ST", "KS") or not car.isdigit() or int(car) not in VEHICLE_TYPES:
+        raise ValueError(
+            f"benchmark must be MODEL TYPE:COST with MODEL ST or KS and TYPE 1-3, e.g. 'KS1:TR1', got {benchmark!r}"
+        )
+    if cost not in COST_FUNCTIONS:
+        raise ValueError(f"benchmark {benchmark!r}: cost function must be one of {', '.join(COST_FUNCTIONS)}")
+    return model, int(car), cost
