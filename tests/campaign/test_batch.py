@@ -303,3 +303,21 @@ def test_a_file_that_hangs_its_worker_is_stopped_and_the_batch_goes_on(tmp_path)
     assert by_id[1]["status"] == "timeout" and "stopped with its worker" in by_id[1]["error"]
     assert all(by_id[i]["status"] == "ok" for i in (0, 2, 3))
     assert all(by_id[i]["attempts"] == 1 for i in (0, 2, 3))  # a stopped neighbour's try is not counted
+
+
+def test_valid_solutions_are_ranked_by_their_declared_cost_as_the_competition_ranks_them():
+    from avctl.campaign.batch import ROW_KEYS, summarise, table_rows
+
+    def row(name, valid, cost):  # type: ignore[no-untyped-def]
+        return {**dict.fromkeys(ROW_KEYS), "file": f"{name}.xml", "directory": name, "status": "ok",
+                "solution_valid": valid, "solution_cost": cost, "solution_cost_function": "TR1",
+                "resumed": False}  # fmt: skip
+
+    rows = [row("a", True, 3.0), row("b", False, 1.0), row("c", True, 2.0), row("d", True, None), row("e", True, 2.0)]
+    s = summarise(rows, 1, 1.0)
+    assert [r["directory"] for r in s["files"]] == ["a", "b", "c", "d", "e"]  # the rows stay in the order given
+    assert s["ranking"] == ["c", "e", "a"]  # an invalid or uncosted solution is not ranked; ties keep the order
+    assert [r["rank"] for r in s["files"]] == [3, None, 1, None, 2]
+    header, body = table_rows(s)
+    assert header[0] == "rank" and [b[1] for b in body[:-1]] == ["c", "e", "a", "b", "d"]
+    assert body[0][0] == "1" and body[0][header.index("cost")].endswith("TR1")

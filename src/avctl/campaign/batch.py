@@ -41,8 +41,8 @@ SUFFIXES = (".xml", ".pb", ".toml")
 """Scenario files a folder's batch takes (CommonRoad files and scenario TOML files)."""
 ROW_KEYS = (
     "file", "directory", "status", "error", "planning_problems", "solution_valid", "solution_impossible",
-    "solution_unjudgeable", "goals_reached", "collisions", "collisions_ego_at_fault", "solution_cost", "cost_tr1",
-    "sim_time_s", "loop_wall_s", "verdict_s", "wall_s", "resumed",
+    "solution_unjudgeable", "goals_reached", "collisions", "collisions_ego_at_fault", "solution_cost",
+    "solution_cost_function", "cost_tr1", "rank", "sim_time_s", "loop_wall_s", "verdict_s", "wall_s", "resumed",
 )  # fmt: skip
 """A file's row in ``summary.json`` (docs/results.md)."""
 DONE = "done.json"
@@ -145,8 +145,8 @@ def outcome(results: list[RunResult]) -> dict[str, Any]:
         "sim_time_s": _total(r.metrics.get("sim_time_s") for r in results),
         "loop_wall_s": _total(r.metrics.get("wall_time_s") for r in results),
     }
-    for key in ("solution_valid", "solution_impossible", "solution_unjudgeable", "solution_cost", "cost_tr1",
-                "verdict_s"):  # fmt: skip
+    for key in ("solution_valid", "solution_impossible", "solution_unjudgeable", "solution_cost",
+                "solution_cost_function", "cost_tr1", "verdict_s"):  # fmt: skip
         value = first.get(key)
         out[key] = None if isinstance(value, float) and not math.isfinite(value) else value
     return out
@@ -271,6 +271,7 @@ def _warm_up(job: FileRun) -> None:
 def summarise(rows: list[dict[str, Any]], workers: int, wall_s: float) -> dict[str, Any]:
     """``summary.json``: each file's row (:data:`ROW_KEYS`) and the totals."""
     files = [{k: row.get(k) for k in ROW_KEYS} for row in rows]
+    ranking = rank_by_cost(files)
     judged = [r for r in files if r["solution_valid"] is not None]
     unjudgeable = [r for r in files if r["solution_unjudgeable"]]
     costs = sorted(r["solution_cost"] for r in judged if r["solution_valid"] and r["solution_cost"] is not None)
@@ -296,26 +297,43 @@ def summarise(rows: list[dict[str, Any]], workers: int, wall_s: float) -> dict[s
         "workers": workers,
         "wall_s": wall_s,
     }
-    return {"files": files, "total": total}
+    return {"files": files, "ranking": ranking, "total": total}
+
+
+def rank_by_cost(files: list[dict[str, Any]]) -> list[str]:
+    """The valid solutions' directories from the lowest declared cost up, as the CommonRoad
+    competition ranks them (ties in the order given); sets each row's ``rank`` (1 the best; None
+    for a file without a valid, costed solution)."""
+    costed = [r for r in files if r.get("solution_valid") and r.get("solution_cost") is not None]
+    ranked = sorted(costed, key=lambda r: r["solution_cost"])  # stable: ties keep the order given
+    for r in files:
+        r["rank"] = None
+    for i, r in enumerate(ranked, 1):
+        r["rank"] = i
+    return [r["directory"] for r in ranked]
 
 
 def table_rows(summary: dict[str, Any]) -> tuple[list[str], list[list[str]]]:
-    """The terminal table: a row a file, then the total."""
+    """The terminal table: a row a file, the valid solutions first from the lowest cost up (their
+    rank), the rest in the order given; then the total."""
     from avctl.report.tables import fmt
 
-    header = ["file", "status", "valid", "impossible", "goals", "collisions (at fault)", "cost", "sim [s]",
+    header = ["rank", "file", "status", "valid", "impossible", "goals", "collisions (at fault)", "cost", "sim [s]",
               "wall [s]"]  # fmt: skip
     body = []
-    for r in summary["files"]:
+    by_rank = sorted(summary["files"], key=lambda r: (r.get("rank") is None, r.get("rank") or 0))
+    for r in by_rank:
         valid = "-" if r["solution_valid"] is None else ("yes" if r["solution_valid"] else "no")
         valid = "not judged" if r["solution_unjudgeable"] else valid
         wall = fmt(r["wall_s"]) + (" (resumed)" if r["resumed"] else "")
-        body.append([r["directory"], r["status"], valid, "yes" if r["solution_impossible"] else "",
-                     f"{r['goals_reached'] or 0}/{r['planning_problems'] or 0}",
-                     f"{r['collisions'] or 0} ({r['collisions_ego_at_fault'] or 0})", fmt(r["solution_cost"]),
+        cost = fmt(r["solution_cost"]) + (f" {r['solution_cost_function']}" if r.get("solution_cost_function") else "")
+        goals = f"{r['goals_reached'] or 0}/{r['planning_problems'] or 0}"
+        body.append([str(r.get("rank") or ""), r["directory"], r["status"], valid,
+                     "yes" if r["solution_impossible"] else "", goals,
+                     f"{r['collisions'] or 0} ({r['collisions_ego_at_fault'] or 0})", cost,
                      fmt(r["sim_time_s"]), wall])  # fmt: skip
     t = summary["total"]
-    body.append([f"total: {t['files']} files", f"{t['ok']} ok", f"{t['solutions_valid']}/{t['solutions_judged']}",
+    body.append(["", f"total: {t['files']} files", f"{t['ok']} ok", f"{t['solutions_valid']}/{t['solutions_judged']}",
                  str(t["solutions_impossible"]), f"{t['goals_reached']}/{t['planning_problems']}",
                  f"{t['collisions']} ({t['collisions_ego_at_fault']})", fmt(t["solution_cost_median_valid"]),
                  fmt(t["sim_time_s"]), fmt(t["wall_s"])])  # fmt: skip
