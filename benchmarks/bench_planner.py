@@ -2,7 +2,9 @@
 --planner NAME`` (the E-MPC tracking), judged by CommonRoad's own checker.
 
 Usage: ``python benchmarks/bench_planner.py [FOLDER] [--planners frenet,lane,reactive]
-[--workers N] [--markdown]`` (default folder ``../shared/data/commonroad/``). For each planner:
+[--workers N] [--markdown] [--benchmark KS1:TR1]`` (default folder ``../shared/data/commonroad/``;
+``--benchmark`` runs every planner in a CommonRoad benchmark's setting, ``commonroad.benchmark``:
+the competition's KS1:TR1 declares the Ford Escort's kinematic single-track model, ranked by TR1). For each planner:
 ``solutions_valid`` (``valid_solution`` accepts ``solution.xml``), ``goals``, ``collisions`` (and
 those with the ego at fault), the time per plan over every plan of every file (``plan_median_ms``,
 ``plan_p99_ms``; the first plan of a run, which loads the compiled kernels, left out) and the
@@ -37,7 +39,7 @@ PEER_BUDGET_S = 5.0
 in pure Python, 0.1-5 s a plan; past the budget the loop drives the last plan or brakes."""
 
 
-def run_file(job: tuple[str, str, str]) -> dict:
+def run_file(job: tuple[str, str, str, str | None]) -> dict:
     import contextlib
     import io
 
@@ -45,11 +47,12 @@ def run_file(job: tuple[str, str, str]) -> dict:
 
     from avctl.cli import main
 
-    file, planner, out_root = job
+    file, planner, out_root, benchmark = job
     out = Path(out_root) / planner / Path(file).stem
     err = io.StringIO()
     with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(err):
         extra = ["--set", f"planning.budget_s={PEER_BUDGET_S}"] if planner == "reactive" else []
+        extra += ["--set", f"commonroad.benchmark={benchmark}"] if benchmark else []
         code = main(["run", file, "--planner", planner, "--out", str(out), "--no-figures", *extra])
     row: dict = {"file": Path(file).stem, "planner": planner, "exit": code, "stderr": err.getvalue().strip()[-300:]}
     if code != 0 or not (out / "metrics.json").is_file():
@@ -154,14 +157,23 @@ def main() -> None:
     ap.add_argument("--planners", default="frenet,lane,reactive")
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     ap.add_argument("--markdown", action="store_true", help="print the docs' table")
+    ap.add_argument("--benchmark", metavar="ID", help="a CommonRoad benchmark's setting for every run, e.g. KS1:TR1")
     args = ap.parse_args()
+    if args.benchmark:
+        from avctl.settings.commonroad import parse_benchmark
+
+        try:
+            parse_benchmark(args.benchmark)
+        except ValueError as exc:
+            ap.error(str(exc))
     planners = [p.strip() for p in args.planners.split(",") if p.strip()]
     if "reactive" in planners and importlib.util.find_spec("commonroad_rp") is None:
         print("reactive: not installed (pip install 'avctl[reactive]'): left out", file=sys.stderr)
         planners.remove("reactive")
     files = sorted(str(p) for p in args.folder.glob("*.xml"))
     with tempfile.TemporaryDirectory() as tmp, ProcessPoolExecutor(max_workers=args.workers) as pool:
-        rows = list(pool.map(run_file, [(f, p, tmp) for p in planners for f in files], chunksize=1))
+        jobs = [(f, p, tmp, args.benchmark) for p in planners for f in files]
+        rows = list(pool.map(run_file, jobs, chunksize=1))
     for r in rows:
         if r["exit"] != 0:
             print(f"{r['planner']} {r['file']}: exit {r['exit']}: {r['stderr']}", file=sys.stderr)
@@ -196,8 +208,8 @@ def main() -> None:
         peer = {"valid_more_than_reactive": first["solutions_valid"] - theirs["solutions_valid"],
                 "plan_median_speedup_vs_reactive": theirs["plan_median_ms"] / first["plan_median_ms"],
                 "cost_ratio_vs_reactive": ratios}  # fmt: skip
-    print(json.dumps({"planner": planners[0], **{k: v for k, v in first.items() if k != "valid_files"}, **peer,
-                      "by_planner": by}))  # fmt: skip
+    print(json.dumps({"planner": planners[0], "benchmark": args.benchmark,
+                      **{k: v for k, v in first.items() if k != "valid_files"}, **peer, "by_planner": by}))  # fmt: skip
 
 
 if __name__ == "__main__":
