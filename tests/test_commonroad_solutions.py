@@ -205,6 +205,37 @@ def test_the_solution_declares_the_configured_car_model_and_cost_function(tmp_pa
     assert 0 < m["verdict_s"] < 60
 
 
+def test_ks_states_pass_the_checkers_feasibility_test_in_a_bend_at_speed():
+    """A car on a 50 m circle at 15 m/s that slips (-0.03 rad at its centre of gravity): as the
+    kinematic model's states (the point ``b`` behind the centre of gravity moves along the
+    orientation written) the Ford Escort's KS model follows it; the body's yaw and centre of
+    gravity, written as they are, it does not."""
+    from commonroad.common.solution import VehicleType
+    from commonroad.scenario.state import KSState
+    from commonroad.scenario.trajectory import Trajectory
+    from commonroad_dc.feasibility.feasibility_checker import trajectory_feasibility
+    from commonroad_dc.feasibility.vehicle_dynamics import VehicleDynamics
+
+    from avctl.report.commonroad_output import declared_steering, kinematic_states
+
+    dt, v, radius, beta = 0.1, 15.0, 50.0, -0.03
+    t = np.arange(0.0, 4.0 + 1e-9, dt)
+    course = v * t / radius  # the direction the centre of gravity moves
+    x, y, psi = radius * np.sin(course), radius * (1 - np.cos(course)), course - beta
+    vx, vy, r = np.full_like(t, v * np.cos(beta)), np.full_like(t, v * np.sin(beta)), np.full_like(t, v / radius)
+
+    def feasible(xs, ys, headings, speeds, yaw_rates):  # type: ignore[no-untyped-def]
+        delta = declared_steering(1, "KS", dt, speeds, yaw_rates, np.zeros_like(t), np.zeros_like(t))
+        states = [KSState(time_step=k, position=np.array([xs[k], ys[k]]), orientation=headings[k],
+                          velocity=speeds[k], steering_angle=delta[k]) for k in range(t.size)]  # fmt: skip
+        return trajectory_feasibility(Trajectory(0, states), VehicleDynamics.KS(VehicleType.FORD_ESCORT), dt)[0]
+
+    assert feasible(*kinematic_states(1, dt, x, y, psi, vx, vy, r))
+    assert not feasible(x, y, psi, np.hypot(vx, vy), r)
+    still = kinematic_states(1, dt, x[:1], y[:1], psi[:1], np.zeros(1), np.zeros(1), np.zeros(1))
+    assert (still[0][0], still[1][0], still[2][0]) == pytest.approx((x[0], y[0], psi[0]))  # a standing car as it is
+
+
 def test_a_benchmark_id_sets_the_car_the_model_and_the_cost_together(tmp_path, capsys):
     from avctl.errors import ConfigError
     from avctl.settings.run import declared_metrics, load_run_config

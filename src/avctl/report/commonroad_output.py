@@ -183,9 +183,36 @@ def solution_states(result: RunResult) -> list[Any]:
     delta = np.interp(t, tr.t_s, tr.delta_rad)
     r = np.interp(t, tr.t_s, tr.r_rad_s)
     slip = np.interp(t, tr.t_s, np.arctan2(tr.vy_mps, tr.vx_mps))
+    if model == "KS":
+        vx, vy = np.interp(t, tr.t_s, tr.vx_mps), np.interp(t, tr.t_s, tr.vy_mps)
+        x, y, psi, v, r = kinematic_states(_VEHICLE_IDS[vehicle], dt, x, y, psi, vx, vy, r)
     delta = declared_steering(_VEHICLE_IDS[vehicle], model, dt, v, r, slip, delta)
     return [solution_state(step0 + int(k), float(x[k]), float(y[k]), float(psi[k]), float(v[k]), float(delta[k]),
                            float(r[k]), float(slip[k]), model) for k in steps]  # fmt: skip
+
+
+def kinematic_states(vehicle_id: int, dt: float, x: np.ndarray, y: np.ndarray, psi: np.ndarray, vx: np.ndarray,
+                     vy: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, ...]:  # fmt: skip
+    """The car's motion as states of CommonRoad's kinematic model (KS) of car ``vehicle_id``:
+    ``(x, y, orientation, speed, yaw rate)``. The checker reads a KS state's rear axle ``b``
+    behind its position along its orientation and moves that axle along the orientation
+    (:func:`~avctl.vehicle.commonroad.rear_axle_distance`, ``commonroad_dc.feasibility``). A car
+    whose tyres slip moves the point ``b`` behind its centre of gravity sideways too (``v_y - b r``):
+    the orientation written is the direction that point moves, the speed its speed, and the
+    position ``b`` ahead of it along that orientation. The body's yaw and centre of gravity would
+    leave the checker's kinematic model behind in a bend at speed. Without side motion the state
+    is the car's own; below walking pace, where the direction of motion says nothing, the body's
+    yaw."""
+    from avctl.vehicle.commonroad import rear_axle_distance
+
+    b = rear_axle_distance(vehicle_id)
+    rear_x, rear_y = x - b * np.cos(psi), y - b * np.sin(psi)
+    vy_rear = vy - b * r
+    speed = np.hypot(vx, vy_rear)
+    moving = speed >= KS_STEER_MIN_SPEED_MPS
+    heading = psi + np.where(moving, np.arctan2(vy_rear, np.maximum(vx, 1e-6)), 0.0)
+    yaw_rate = np.gradient(np.unwrap(heading), dt) if heading.size > 1 else r
+    return rear_x + b * np.cos(heading), rear_y + b * np.sin(heading), heading, speed, yaw_rate
 
 
 def declared_steering(vehicle_id: int, model: str, dt: float, v: np.ndarray, r: np.ndarray, slip: np.ndarray,

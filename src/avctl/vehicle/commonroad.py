@@ -183,6 +183,13 @@ def outline(vehicle_id: int = 2) -> tuple[float, float]:
     return float(p.l), float(p.w)
 
 
+def rear_axle_distance(vehicle_id: int = 2) -> float:
+    """The distance from the reference point of CommonRoad's car ``vehicle_id`` to its rear axle
+    [m] (``b``): its kinematic model's states move the rear axle, their position lies this far
+    ahead of it along the orientation (``commonroad_dc.feasibility.vehicle_dynamics``)."""
+    return float(_sheet(vehicle_id).b)
+
+
 def wheelbase(vehicle_id: int = 2) -> float:
     """The wheelbase of CommonRoad's car ``vehicle_id`` [m]."""
     p = _sheet(vehicle_id)

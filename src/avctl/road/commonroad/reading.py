@@ -128,10 +128,9 @@ def solution_state(
     judges it: by default a state of CommonRoad's single-track model (ST, the dynamic bicycle: its
     reference point the centre of gravity), position [m], heading [rad], speed [m/s], road-wheel
     angle [rad], yaw rate [rad/s] and side slip [rad]; with ``model="KS"`` one of the kinematic
-    model (position, heading, speed and ``steering_rad``, at the same reference point, CommonRoad's
-    convention for every model). A dynamic car's states are not those of the kinematic model: its
-    side slip and a start's yaw rate and slip angle have no kinematic explanation, and CommonRoad's
-    checker may find them infeasible by more than its 2 cm."""
+    model (position, orientation, speed and ``steering_rad``): the checker reads its rear axle
+    ``b`` behind the position along the orientation, so a slipping car's motion is first turned
+    into the kinematic model's (:func:`avctl.report.commonroad_output.kinematic_states`)."""
     from commonroad.scenario.state import KSState, STState
 
     if model == "KS":
