@@ -24,7 +24,6 @@ SPEED_DISTURBANCE_MAX_MPS2 = 3.0
 """The bound of the missed acceleration's estimate [m/s^2]: a 10 % grade, or a gale head on."""
 SPEED_DISTURBANCE_MIN_SPEED_MPS = 2.0
 """Below this the estimate decays (a standing car's speed says nothing of a missed push)."""
-"""Below this the estimate decays (a standing car's speed says nothing of a missed push)."""
 
 
 class JointDriving:

@@ -420,8 +420,8 @@ def assemble_joint_qp(  # type: ignore[no-untyped-def]
         q_stack[j, 4] *= max(1.0 - share**2, 0.05)
     h, f = cost_terms(y_free, y_ref_all, gamma, theta, x_free, q_stack, r_w, p_terminal, xi_terminal, n_z)
     for k in range(3):
-        h[n_mv + k, n_mv + k] = 2.0 * rho[k]
-        f[n_mv + k] = rho_lin[k]
+        h[n_mv + k, n_mv + k] = 2.0 * rho
+        f[n_mv + k] = rho_lin
     g, bu, bl = joint_rows(
         x_free, theta, u_prev, kappa, v_end, v_max, a_ref, v0, n_l, n_c, slack_max, du_max, steer_bound,
         accel_bounds, jerk_step, state_idx, state_lim, grip, facets, ax_scale,
@@ -615,7 +615,7 @@ class JointMPC:
         # The slacks' exact penalty scales with the stages' total weight: above the multipliers
         # of the softened rows, which grow with the cost (eq. 25's stages sum to about 1).
         scale = float(self.w_out.sum() / (s.beta ** -np.arange(1.0, n_p + 1)).sum())
-        self._slack_weights = np.full(3, scale)
+        self._rho, self._rho_linear = s.rho * scale, s.rho_linear * scale
         self.r_accel = joint.r_jerk / s.sample_time_s**2  # per (m/s^2)^2 of increment
         self.r_w = np.concatenate([s.r_steer_rate * w_in, self.r_accel * w_in])
         self._terminal_scale = float(self.w_out[0]) if s.terminal_cost else 0.0
@@ -725,8 +725,8 @@ class JointMPC:
             self._terminal_scale,
             s.r_steer_rate,
             self.longitudinal_cost_to_go(tau, timed),
-            s.rho * self._slack_weights,
-            s.rho_linear * self._slack_weights,
+            self._rho,
+            self._rho_linear,
             s.slack_max,
             s.steer_step_max_rad,
             ub,
