@@ -7,6 +7,7 @@ import json
 import shutil
 import sys
 import time
+from pathlib import Path
 
 import pytest
 
@@ -254,8 +255,16 @@ def _dies_on_one(job):
     """A worker's task that kills its worker on run 1 (a native crash's stand-in), else a row."""
     import os
 
-    if job.run_id == 1:
+    marker = Path(job.out).parent / "run-0-started"
+    if job.run_id == 1:  # dies while run 0 is in flight on the other worker: 0 must not be blamed
+        t0 = time.monotonic()
+        while not marker.exists() and time.monotonic() - t0 < 10.0:
+            time.sleep(0.02)
         os._exit(1)
+    if job.run_id == 0:
+        marker.parent.mkdir(parents=True, exist_ok=True)
+        marker.touch()
+        time.sleep(1.5)
     return {"run_id": job.run_id, "status": "ok"}
 
 
@@ -276,16 +285,19 @@ def _jobs(n, tmp_path):
                       settings_of(None, [], None, None, False, False), 1, 5.0)  # fmt: skip
 
 
-def test_a_file_whose_worker_dies_is_tried_twice_then_its_row_says_worker_died(tmp_path):
+@pytest.mark.parametrize("max_attempts", [2, 1])
+def test_a_file_whose_worker_dies_is_tried_again_then_its_row_says_worker_died(tmp_path, max_attempts):
+    """The file that kills its worker ends worker-died; the one in flight beside it at a death is
+    never given up for it (with one attempt allowed, a neighbour lost once would be)."""
     from avctl.campaign import batch
     from avctl.campaign.runner import run_local
 
     rows = []
-    run_local(_jobs(3, tmp_path), 2, rows.append, task=_dies_on_one, died=batch._died, max_attempts=batch.MAX_ATTEMPTS)
+    run_local(_jobs(3, tmp_path), 2, rows.append, task=_dies_on_one, died=batch._died, max_attempts=max_attempts)
     by_id = {r["run_id"]: r for r in rows}
     assert sorted(by_id) == [0, 1, 2] and len(rows) == 3  # every file a row, once
-    assert by_id[1]["status"] == "worker-died" and by_id[1]["attempts"] == 2 == batch.MAX_ATTEMPTS
-    assert "died 2 times" in by_id[1]["error"]
+    assert by_id[1]["status"] == "worker-died" and max_attempts <= by_id[1]["attempts"] <= max_attempts + 1
+    assert f"died {by_id[1]['attempts']} times" in by_id[1]["error"]
     assert by_id[0]["status"] == by_id[2]["status"] == "ok"
 
 

@@ -205,20 +205,23 @@ def run_local(
     ``run_id``; ``died`` is the row of one that killed its worker ``max_attempts`` times; ``preload``:
     modules the workers import before their first run. With ``hang_after_s``, a run still going
     that long after it started is stopped with the pool's workers: its row is ``hung(run,
-    seconds)``, and the others in flight run again (no attempt of theirs counted)."""
+    seconds)``, and the others in flight run again (no attempt of theirs counted). A run is
+    given up only after a death it had its worker to itself for: a worker that dies with several
+    runs in flight makes each of them a suspect that runs alone from then on."""
     task = task or partial(execute, trace_dir=trace_dir)
     remaining = list(runs)
     attempts: dict[int, int] = {}
+    suspects: set[int] = set()  # in flight with others when a worker died: each now runs alone
     finished = 0
     while remaining:
         with ProcessPoolExecutor(max_workers=workers, mp_context=_mp_context(preload)) as pool:
             in_flight: dict[Any, RunSpec] = {}
             started: dict[Any, float] = {}
-            queue = list(remaining)
+            queue = sorted(remaining, key=lambda s: s.run_id not in suspects)  # suspects first
             stopped: set[int] = set()  # runs whose pool was stopped for another's hang
             try:
                 while queue or in_flight:
-                    while queue and len(in_flight) < workers:
+                    while queue and len(in_flight) < workers and _may_start(queue[0], in_flight, suspects):
                         spec = queue.pop(0)
                         fut = pool.submit(task, spec)
                         in_flight[fut], started[fut] = spec, time.monotonic()
@@ -247,14 +250,23 @@ def run_local(
                         if stop_after is not None and finished >= stop_after:
                             raise KeyboardInterrupt  # a test's stand-in for Ctrl-C
             except BrokenProcessPool:
-                for spec in in_flight.values():
-                    if spec.run_id in stopped:
-                        continue
+                lost = [spec for spec in in_flight.values() if spec.run_id not in stopped]
+                for spec in lost:
                     attempts[spec.run_id] = attempts.get(spec.run_id, 0) + 1
-                    if attempts[spec.run_id] >= max_attempts:
-                        why = f"the worker process died {max_attempts} times running this run"
-                        on_row(died(spec, why) | {"attempts": max_attempts})
-                        remaining.remove(spec)
+                if len(lost) > 1:  # which one killed the worker is unknown: each now runs alone
+                    suspects.update(spec.run_id for spec in lost)
+                elif lost and attempts[lost[0].run_id] >= max_attempts:  # it died alone: its own
+                    n = attempts[lost[0].run_id]
+                    on_row(died(lost[0], f"the worker process died {n} times running this run") | {"attempts": n})
+                    remaining.remove(lost[0])
+
+
+def _may_start(spec: Any, in_flight: dict[Any, Any], suspects: set[int]) -> bool:
+    """Whether ``spec`` may join the runs in flight: a suspect of a worker's death runs alone, so
+    that a second death is its own and not a neighbour's."""
+    if not in_flight:
+        return True
+    return spec.run_id not in suspects and not any(s.run_id in suspects for s in in_flight.values())
 
 
 def _next_hang(started: dict[Any, float], hang_after_s: float | None) -> float | None:
