@@ -193,11 +193,15 @@ def _config(args: argparse.Namespace, controller: str | None) -> RunConfig:
 
 def cmd_run(args: argparse.Namespace) -> int:
     from avctl.report.tables import print_table
+    from avctl.road.commonroad.interactive import interactive_overrides, is_interactive, scenario_in
     from avctl.runs import is_commonroad, run_into
 
-    if len(args.scenario) > 1 or Path(args.scenario[0]).is_dir():
+    if len(args.scenario) > 1 or (Path(args.scenario[0]).is_dir() and not is_interactive(args.scenario[0])):
         return cmd_batch(args)
     args.scenario = args.scenario[0]
+    if is_interactive(args.scenario):  # a competition folder: its .cr.xml, with SUMO's traffic of the folder
+        args.overrides = [*interactive_overrides(args.scenario, args.overrides), *args.overrides]
+        args.scenario = str(scenario_in(args.scenario))
     if is_commonroad(args.scenario) and not Path(args.scenario).is_file():
         raise ScenarioError(f"{args.scenario}: no such file")  # before its output directory is made
 
@@ -247,7 +251,8 @@ def cmd_batch(args: argparse.Namespace) -> int:
     # The feasibility test of each file's verdict runs on the cores its worker leaves.
     jobs = plan_batch(args.scenario, out, settings, 1 if args.scheduler else max(1, cores() // workers),
                       _file_timeout(args))  # fmt: skip
-    summary = run_batch(jobs, out, workers, args.scheduler, args.force, sumo=cfg.traffic.mode == "sumo")
+    sumo = cfg.traffic.mode == "sumo" or any(j.overrides[:1] == ("traffic.mode=sumo",) for j in jobs)
+    summary = run_batch(jobs, out, workers, args.scheduler, args.force, sumo=sumo)
     title = f"{len(jobs)} files, {summary['total']['workers']} workers"
     print_rows(*table_rows(summary), title, Console(width=None if sys.stdout.isatty() else 150))
     failed = [r for r in summary["files"] if r["status"] in ("invalid", "error", "worker-died")]

@@ -33,6 +33,7 @@ from typing import TYPE_CHECKING, Any
 
 from avctl import strict_json
 from avctl.errors import AvctlError, ConfigError
+from avctl.road.commonroad.interactive import folder_of, interactive_overrides, is_interactive, scenario_in
 
 if TYPE_CHECKING:
     from avctl.sim.result import RunResult
@@ -78,10 +79,13 @@ def scenario_files(paths: list[str]) -> list[Path]:
     files: list[Path] = []
     for given in paths:
         p = Path(given)
-        if p.is_dir():
+        if is_interactive(p):
+            files.append(scenario_in(p))
+        elif p.is_dir():
             found = sorted(f for f in p.iterdir() if f.suffix in SUFFIXES and f.is_file())
+            found += [scenario_in(d) for d in sorted(p.iterdir()) if is_interactive(d)]
             if not found:
-                raise ConfigError(f"{p}: no scenario files (*.xml, *.pb, *.toml) in this folder")
+                raise ConfigError(f"{p}: no scenario files (*.xml, *.pb, *.toml) or competition folders in this folder")
             files += found
         elif p.is_file():
             files.append(p)
@@ -95,14 +99,19 @@ def _names(files: list[Path]) -> list[str]:
     seen: dict[str, int] = {}
     out = []
     for f in files:
-        seen[f.stem] = seen.get(f.stem, 0) + 1
-        out.append(f.stem if seen[f.stem] == 1 else f"{f.stem}-{seen[f.stem]}")
+        stem = folder.name if (folder := folder_of(f)) is not None else f.stem
+        seen[stem] = seen.get(stem, 0) + 1
+        out.append(stem if seen[stem] == 1 else f"{stem}-{seen[stem]}")
     return out
 
 
 def fingerprint(file: Path, settings: dict[str, Any]) -> str:
     """What a file's outputs depend on: its bytes, the settings it ran with (and the config file's bytes)."""
     h = hashlib.sha256(file.read_bytes())
+    if (folder := folder_of(file)) is not None:  # a competition folder: its network, routes, settings too
+        for f in sorted(folder.iterdir()):
+            if f.is_file():
+                h.update(f.name.encode() + f.read_bytes())
     if settings.get("config"):
         h.update(Path(settings["config"]).read_bytes())
     h.update(json.dumps(settings, sort_keys=True).encode())
@@ -204,11 +213,17 @@ def plan_batch(paths: list[str], out: Path, settings: dict[str, Any], verdict_pr
     animate; ``time_limit_s``: each file's, its runs and verdict together)."""
     files = scenario_files(paths)
     return [
-        FileRun(i, str(f), str(out / name), settings["config"], tuple(settings["overrides"]), settings["controller"],
-                settings["seed"], settings["figures"], settings["animate"], verdict_processes,
+        FileRun(i, str(f), str(out / name), settings["config"], _overrides_of(f, settings["overrides"]),
+                settings["controller"], settings["seed"], settings["figures"], settings["animate"], verdict_processes,
                 fingerprint(f, settings), time_limit_s)
         for i, (f, name) in enumerate(zip(files, _names(files), strict=True))
     ]  # fmt: skip
+
+
+def _overrides_of(file: Path, overrides: list[str]) -> tuple[str, ...]:
+    """A file's overrides: a competition folder's own (SUMO's traffic, its benchmark), then the user's."""
+    folder = folder_of(file)
+    return tuple([*interactive_overrides(folder, overrides), *overrides] if folder is not None else overrides)
 
 
 def run_batch(

@@ -26,6 +26,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from avctl.forking import ForkedMap, cores
 from avctl.imports import solution_checker
 from avctl.report.commonroad_output import declared
@@ -128,6 +130,7 @@ def _judge(result: RunResult, solution_xml: Path, processes: int) -> Verdict:
     t0 = time.perf_counter()
     cr, problems, _ = result.extras["scenario"].source
     solution = CommonRoadSolutionReader.open(str(solution_xml))
+    cr, problems, solution = near_origin(cr, problems, solution)
     feasibility = Feasibility(solution, cr.dt, problems, processes)  # on the other cores from now
     try:
         costs = solution_costs(cr, problems, solution, (declared(result)[2], "TR1"))
@@ -154,6 +157,29 @@ def _judge(result: RunResult, solution_xml: Path, processes: int) -> Verdict:
             break
     feasible = all(ok for ok, _, _ in checked.values())
     return Verdict(bool(valid), why, "", feasible, costs, time.perf_counter() - t0)
+
+
+FAR_FROM_ORIGIN_M = 1e5
+"""A map whose planning problems start farther than this from its origin (UTM coordinates) is
+judged moved to the first start: the checker's road-boundary triangulation crashes (SIGSEGV) on
+such coordinates (DEU_Frankfurt of the competition's interactive set), and every test it makes
+is the same for a map, its problems and a solution moved together."""
+
+
+def near_origin(cr: Any, problems: Any, solution: Any) -> tuple[Any, Any, Any]:
+    """The scenario, planning problems and solution moved together by the first start's position
+    where that is beyond :data:`FAR_FROM_ORIGIN_M`, else as they are."""
+    starts = [np.asarray(p.initial_state.position, dtype=float) for p in problems.planning_problem_dict.values()]
+    if not starts or np.max(np.abs(starts[0])) <= FAR_FROM_ORIGIN_M:
+        return cr, problems, solution
+    shift = -starts[0]
+    cr, problems, solution = copy.deepcopy(cr), copy.deepcopy(problems), copy.deepcopy(solution)
+    cr.translate_rotate(shift, 0.0)
+    problems.translate_rotate(shift, 0.0)
+    for pp in solution.planning_problem_solutions:
+        for state in pp.trajectory.state_list:
+            state.position = np.asarray(state.position, dtype=float) + shift
+    return cr, problems, solution
 
 
 def _feasible(feasibility: Feasibility) -> bool | None:

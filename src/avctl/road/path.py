@@ -29,8 +29,10 @@ def wrap_angle(a):  # type: ignore[no-untyped-def]
     return (a + np.pi) % (2.0 * np.pi) - np.pi
 
 
-MAX_COORDINATE_M = 1e6
-"""Largest coordinate a path point may have [m]."""
+MAX_COORDINATE_M = 2e7
+"""Largest coordinate a path point may have [m]: a UTM northing (to 1e7 m, as CommonRoad maps
+in UTM give them) passes; a path given in millimetres, or further from its origin than any point
+on Earth, does not."""
 MAX_LENGTH_M = 200e3
 """Longest path (along its points) [m]; the 5 cm table of a longer one would not fit in memory."""
 COARSE_M = 0.5

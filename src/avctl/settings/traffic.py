@@ -48,6 +48,10 @@ class TrafficSettings:
     ``intent``, their recordings as their drivers' intentions, from where they are now
     (:class:`avctl.planning.prediction.IntentFutures`; measured: 12 of the 14 dev files valid,
     against 11 with ``present``)."""
+    sumo_folder: str = ""
+    """A CommonRoad competition folder whose own network, routes and settings SUMO simulates (set by
+    ``avctl run FOLDER``; :mod:`avctl.road.commonroad.interactive`). Empty: the file's recorded
+    vehicles, handed to SUMO."""
     map_match_m: float = 3.0
     """A vehicle whose first state is farther than this from every SUMO lane stays recorded [m]."""
     route_extension_m: float = 300.0

@@ -370,7 +370,7 @@ def _simulate(
     prediction: RecordedFutures | PresentFutures = RecordedFutures(scenario.traffic)
     if cosim is not None:
         prediction = PresentFutures(scenario.traffic, ts)
-        if cfg.traffic.prediction == "intent":
+        if cfg.traffic.prediction == "intent" and not cfg.traffic.sumo_folder:  # a folder records no intent
             prediction = IntentFutures(scenario.traffic, cosim.recorded, ts)
     replanner = Replanner(
         _planner(scenario, cfg, planner), scenario, prediction,

@@ -108,7 +108,7 @@ def _sumo() -> Any:
 _NETWORKS: dict[tuple[str, int], Path] = {}
 
 
-def _network(cr: Any) -> Path:
+def sumo_network(cr: Any) -> Path:
     """The SUMO network of a CommonRoad map, converted once per process (0.2-1.6 s)."""
     key = (str(cr.scenario_id), len(cr.lanelet_network.lanelets))
     if key in _NETWORKS and _NETWORKS[key].is_file():
@@ -166,7 +166,7 @@ class SumoTraffic:
             raise TrafficUnavailable("SUMO traffic needs a CommonRoad file")
         self.ls = _sumo()
         t0 = time.perf_counter()
-        net = _network(scenario.source[0])
+        net = sumo_network(scenario.source[0])
         self.convert_s = time.perf_counter() - t0
         self.settings, self.ts = settings, ts
         self.car = (car_length_m, car_width_m, car_front_m)
@@ -531,6 +531,165 @@ class SumoTraffic:
         }
 
 
+class FolderTraffic(SumoTraffic):
+    """A competition folder's own traffic (:mod:`avctl.road.commonroad.interactive`): SUMO runs the
+    folder's network and routes, its presimulation first; every vehicle and pedestrian its routes
+    insert is a live road user, read from SUMO each step; our car is co-simulated as in
+    :class:`SumoTraffic`. The ``.cr.xml``'s vehicles (SUMO's at the start, as the competition wrote
+    them) are replaced by SUMO's; its other obstacles stay as given. A road user keeps its
+    ``.cr.xml`` id where SUMO's id is one, else takes a new one above the file's ids."""
+
+    def __init__(self, scenario: Scenario, settings: TrafficSettings, seed: int, ts: float,
+                 car_length_m: float, car_width_m: float, car_front_m: float) -> None:  # fmt: skip
+        from avctl.errors import ScenarioError
+        from avctl.road.commonroad.interactive import interactive_folder, route_users
+
+        folder = interactive_folder(settings.sumo_folder)
+        self.ls = _sumo()
+        self.settings, self.ts, self.convert_s = settings, ts, 0.0
+        self.car = (car_length_m, car_width_m, car_front_m)
+        self.recorded = scenario.traffic
+        self._joins = None
+        try:
+            self._start_folder(folder, seed if folder.seed is None else folder.seed)
+        except self.ls.TraCIException as exc:
+            why = " ".join(str(exc).split())
+            raise ScenarioError(f"{folder.sumo_cfg}: SUMO does not start on it ({why})"[:300]) from None
+        self.n = int(math.ceil(scenario.duration_s / ts - 1e-9)) + 2
+        self.grid = np.arange(self.n) * ts
+        cr = scenario.source[0] if scenario.source is not None else None
+        vehicles = {int(o.obstacle_id) for o in cr.dynamic_obstacles
+                    if o.obstacle_type.value.lower() in VEHICLE_KINDS} if cr is not None else set()  # fmt: skip
+        taken = _ids_in(cr) | {u.id for u in self.recorded.users}
+        fresh = max(taken, default=0) + 1
+        self.driven = []
+        self.persons: set[str] = set()  # SUMO's ids of the pedestrians
+        self.removed: set[str] = set()  # SUMO's ids of the vehicles cleared off our car's start
+        nan = np.full(self.n, np.nan)
+        for ru in route_users(folder):
+            uid = int(ru.sumo_id) if ru.sumo_id.isdigit() and int(ru.sumo_id) in vehicles else None
+            if uid is None:
+                uid, fresh = fresh, fresh + 1
+            live = RoadUser(uid, ru.kind, ru.length_m, ru.width_m, self.grid, nan.copy(), nan.copy(), nan.copy(),
+                            nan.copy())  # fmt: skip
+            self.driven.append(_Driven(live, live, 0, 0.0, ru.sumo_id, entered=True))
+            if ru.person:
+                self.persons.add(ru.sumo_id)
+        kept = [u for u in self.recorded.users if u.id not in vehicles]
+        self.skip = frozenset(vehicles | {d.live.id for d in self.driven})
+        self.traffic = Traffic((*kept, *(d.live for d in self.driven)), self._collision, self.skip)
+        self.step_ms = []
+        self.failure = ""
+        for _ in range(folder.presimulation_steps):  # SUMO's traffic up to the planning problem's time 0
+            self.ls.simulationStep()
+        self.cleared = self._clear_start(scenario, folder.protection_margin_m)
+        self._read_all(0)
+        self.ego_in_sumo = self._add_ego(scenario)
+
+    def _clear_start(self, scenario: Scenario, margin_m: float) -> int:
+        """Take out of SUMO the vehicles its presimulation left on our car's start or within
+        ``margin_m`` ahead of or behind it (SUMO's random departures need not match the
+        ``.cr.xml``'s snapshot); how many."""
+        x, y, psi = scenario.initial_pose()
+        length, width, front = self.car
+        ahead = front - 0.5 * length  # the footprint's centre ahead of the CG [m]
+        cx, cy = x + ahead * math.cos(psi), y + ahead * math.sin(psi)
+        ls, n = self.ls, 0
+        for d in self.driven:
+            if d.sumo_id in self.persons or d.sumo_id not in set(ls.vehicle.getIDList()):
+                continue
+            fx, fy = ls.vehicle.getPosition(d.sumo_id)
+            opsi = math.radians(90.0 - ls.vehicle.getAngle(d.sumo_id))
+            half = 0.5 * d.live.length_m
+            ox, oy = fx - half * math.cos(opsi), fy - half * math.sin(opsi)
+            if footprint_overlaps(cx, cy, psi, length + 2.0 * margin_m, width, ox, oy, opsi, d.live.length_m,
+                                  d.live.width_m):  # fmt: skip
+                ls.vehicle.remove(d.sumo_id)
+                self.removed.add(d.sumo_id)
+                n += 1
+        return n
+
+    def _start_folder(self, folder: Any, seed: int) -> None:
+        ls = self.ls
+        with contextlib.suppress(Exception):  # fault 8: one simulation a process; a left-over one ends
+            ls.close()
+        # As the competition's sumocr ran them: routes SUMO 1.28 finds disconnected (netconvert 1.8's
+        # networks) are driven as far as they go, not refused at load.
+        ours = {"--step-length": f"{self.ts}", "--seed": str(seed % 2**31), "--no-step-log": "true",
+                "--no-warnings": "true", "--collision.action": "none", "--ignore-route-errors": "true",
+                "--error-log": os.devnull}  # fmt: skip  # its departure notices: not on our console
+        sublanes_set = {"--lateral-resolution", "--lanechange.duration"} & set(folder.options[::2])  # exclusive in SUMO
+        if folder.lateral_resolution_m > 0 and not sublanes_set:
+            ours["--lateral-resolution"] = f"{folder.lateral_resolution_m}"
+        theirs = [o for i in range(0, len(folder.options), 2) if folder.options[i] not in ours
+                  for o in folder.options[i : i + 2]]  # fmt: skip
+        ls.start(["sumo", *theirs, *(o for kv in ours.items() for o in kv)])
+
+    def step(self, k: int, x: float, y: float, psi: float, v: float) -> None:
+        """Our car at step ``k`` into SUMO, SUMO on to step ``k + 1``. Should SUMO fail, its road
+        users are not known from then on: the failure is the run's ``traffic_failure``."""
+        if self.failure:
+            return
+        w0 = time.perf_counter()
+        try:
+            if self.ego_in_sumo:
+                self._move_ego(x + v * self.ts * math.cos(psi), y + v * self.ts * math.sin(psi), psi, v)
+            self.ls.simulationStep()
+            self._read_all(k + 1)
+        except Exception as exc:  # noqa: BLE001 - SUMO's failure: recorded in the run, never its end
+            self.failure = f"at t = {(k + 1) * self.ts:.2f} s: {type(exc).__name__}: {exc}"[:300]
+            LOG.warning("SUMO failed %s; its road users are unknown from then on", self.failure)
+            self.close()
+        self.step_ms.append(1e3 * (time.perf_counter() - w0))
+
+    def _read_all(self, k: int) -> None:
+        """Every road user SUMO has on its map now, as its state at step ``k`` (fault 8: only those
+        SUMO lists as there)."""
+        if k >= self.n:
+            return
+        ls = self.ls
+        running = set(ls.vehicle.getIDList())
+        walking = set(ls.person.getIDList()) if self.persons else set()
+        for d in self.driven:
+            person = d.sumo_id in self.persons
+            if d.sumo_id not in (walking if person else running) or d.sumo_id in self.removed:
+                continue
+            domain = ls.person if person else ls.vehicle
+            fx, fy = domain.getPosition(d.sumo_id)
+            psi = math.remainder(math.radians(90.0 - domain.getAngle(d.sumo_id)), 2 * math.pi)
+            half = 0.5 * d.live.length_m  # SUMO's position: the front bumper's middle
+            live = d.live
+            live.x_m[k], live.y_m[k] = fx - half * math.cos(psi), fy - half * math.sin(psi)
+            live.psi_rad[k], live.v_mps[k] = psi, domain.getSpeed(d.sumo_id)
+
+    def metrics(self) -> dict[str, Any]:
+        return {
+            **super().metrics(),
+            "traffic_sumo_vehicles": len(self.driven) - len(self.persons),
+            "traffic_sumo_pedestrians": len(self.persons),
+            "traffic_recorded_users": len(self.traffic) - len(self.driven),
+            "traffic_cleared_at_start": self.cleared,
+        }
+
+
+def _ids_in(cr: Any) -> set[int]:
+    """Every id a CommonRoad scenario uses (lanelets, obstacles, signs, lights, intersections): the ids
+    of new road users must not clash with any."""
+    if cr is None:
+        return set()
+    net = cr.lanelet_network
+    incomings = [i for section in net.intersections for i in section.incomings]
+    groups = (net.lanelets, net.traffic_signs, net.traffic_lights, net.intersections, incomings, cr.obstacles)
+    ids = set()
+    for group in groups:
+        for item in group:
+            for name in ("lanelet_id", "traffic_sign_id", "traffic_light_id", "intersection_id", "incoming_id",
+                         "obstacle_id"):  # fmt: skip
+                if hasattr(item, name):
+                    ids.add(int(getattr(item, name)))
+    return ids
+
+
 def _states(user: RoadUser, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """A recording's (x, y, psi, v) at times ``t``, linearly interpolated between its states [m, rad, m/s]."""
     psi = np.unwrap(user.psi_rad)
@@ -554,6 +713,8 @@ def open_traffic(scenario: Scenario, settings: TrafficSettings, seed: int, ts: f
         why = "not a CommonRoad file: no vehicles to co-simulate"
         LOG.warning("SUMO traffic unavailable, recorded traffic instead: %s", why)
         return None, {"traffic": "recorded", "traffic_fallback": why}
+    if settings.sumo_folder:  # a competition folder: its traffic is SUMO's or there is no run
+        return FolderTraffic(scenario, settings, seed, ts, *car), {}
     try:
         sim = SumoTraffic(scenario, settings, seed, ts, *car)
     except Exception as exc:  # noqa: BLE001 - SUMO not installed, a map it cannot take: recorded instead
@@ -569,8 +730,9 @@ def simulated_scenario(cr: Any, traffic: Traffic, driven: frozenset[int], step0:
     """The CommonRoad scenario ``cr`` with each vehicle of ``driven`` as ``traffic`` has it: its
     recorded states before SUMO took it over, the simulated ones after, on the file's time steps
     (what ``traffic.xml`` holds, and CommonRoad's checker judges the solution against)."""
+    from commonroad.geometry.shape import Rectangle
     from commonroad.prediction.prediction import TrajectoryPrediction
-    from commonroad.scenario.obstacle import DynamicObstacle
+    from commonroad.scenario.obstacle import DynamicObstacle, ObstacleType
     from commonroad.scenario.state import CustomState, InitialState
     from commonroad.scenario.trajectory import Trajectory
 
@@ -582,10 +744,12 @@ def simulated_scenario(cr: Any, traffic: Traffic, driven: frozenset[int], step0:
     for oid in sorted(driven):
         old = out.obstacle_by_id(oid)
         user = users.get(oid)
-        if old is None or user is None or user.t_s.size < 1:
+        if user is None or user.t_s.size < 1:  # simulated, never on the map: not in the traffic
+            if old is not None:
+                out.remove_obstacle(old)
             continue
         t_first = float(user.t_s[0])
-        before = [(k, st) for k, st in recorded_states(old) if (k - step0) * dt < t_first - 1e-9]
+        before = [(k, st) for k, st in recorded_states(old) if (k - step0) * dt < t_first - 1e-9] if old else []
         k_from = step0 + int(math.ceil(t_first / dt - 1e-9))
         k_to = step0 + int(math.floor(float(user.t_s[-1]) / dt + 1e-9))
         rows = list(before)
@@ -598,11 +762,19 @@ def simulated_scenario(cr: Any, traffic: Traffic, driven: frozenset[int], step0:
         k, (x, y, psi, v) = rows[0]
         init = InitialState(time_step=k, position=np.array([x, y]), orientation=psi, velocity=v, yaw_rate=0.0,
                             slip_angle=0.0, acceleration=0.0)  # fmt: skip
-        shape = old.obstacle_shape
+        shape = old.obstacle_shape if old else Rectangle(user.length_m, user.width_m)
+        kind = old.obstacle_type if old else _obstacle_type(ObstacleType, user.kind)
         prediction = TrajectoryPrediction(Trajectory(states[1].time_step, states[1:]), shape)
-        out.remove_obstacle(old)
-        out.add_objects(DynamicObstacle(oid, old.obstacle_type, shape, init, prediction))
+        if old is not None:
+            out.remove_obstacle(old)
+        out.add_objects(DynamicObstacle(oid, kind, shape, init, prediction))
     return out
+
+
+def _obstacle_type(types: Any, kind: str) -> Any:
+    """CommonRoad's obstacle type named ``kind`` (case aside), else ``car``."""
+    by_name = {t.value.lower(): t for t in types}
+    return by_name.get(kind.lower(), types.CAR)
 
 
 def with_simulated_traffic(scenario: Scenario, sim: SumoTraffic) -> Scenario:

@@ -8,6 +8,7 @@ import contextlib
 import io
 import logging
 import math
+import tempfile
 import warnings
 from collections.abc import Iterator
 from pathlib import Path as FsPath
@@ -77,7 +78,38 @@ def _parse(path: FsPath):  # type: ignore[no-untyped-def]
         with quietly():
             return CommonRoadFileReader(str(path)).open()
     except Exception as exc:  # noqa: BLE001 - the reader raises many kinds for a bad file
+        repaired = _unique_incoming_ids(path) if "is already used" in str(exc) else None
+        if repaired is not None:
+            with quietly(), tempfile.TemporaryDirectory(prefix="avctl-cr-") as tmp:
+                fixed = FsPath(tmp) / path.name
+                fixed.write_bytes(repaired)
+                LOG.info("%s: its intersections' incoming ids renumbered to be unique (%s)", path, exc)
+                with contextlib.suppress(Exception):
+                    return CommonRoadFileReader(str(fixed)).open()
         raise ScenarioError(f"{path}: not a readable CommonRoad file ({type(exc).__name__}: {exc})") from None
+
+
+def _unique_incoming_ids(path: FsPath) -> bytes | None:
+    """The file with each intersection's incoming ids made unique in the file (files of the 2020a
+    format number them per intersection, 0, 1, ...; commonroad-io wants every id unique), their
+    ``isLeftOf`` references renumbered with them; None if it has no such clash."""
+    import xml.etree.ElementTree as ET
+
+    root = ET.parse(path).getroot()
+    numbered = [el for el in root.iter() if el.get("id", "").lstrip("-").isdigit()]
+    fresh, changed = max((int(el.get("id", "")) for el in numbered), default=0) + 1, False
+    seen = {int(el.get("id", "")) for el in numbered if el.tag != "incoming"}
+    for section in root.iter("intersection"):
+        renamed: dict[str, str] = {}
+        for incoming in section.iter("incoming"):
+            old = incoming.get("id", "")
+            if old.lstrip("-").isdigit() and int(old) in seen:
+                renamed[old], fresh, changed = str(fresh), fresh + 1, True
+                incoming.set("id", renamed[old])
+            seen.add(int(incoming.get("id", "0")))
+        for ref in section.iter("isLeftOf"):
+            ref.set("ref", renamed.get(ref.get("ref", ""), ref.get("ref", "")))
+    return ET.tostring(root, encoding="utf-8", xml_declaration=True) if changed else None
 
 
 def start_state_of(file: FsPath, init: Any) -> StartState:
