@@ -65,7 +65,7 @@ def _edge(net: Path) -> str:
 def folder(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A competition folder: a straight two-lane road, a car ahead of ours (in the .cr.xml as the
     competition writes it, its first two states, and in SUMO's routes), and a car SUMO inserts 3 s
-    in, behind ours in the other lane."""
+    in, behind ours in the other lane (its route's one road listed twice, which SUMO 1.28 refuses)."""
     from commonroad.common.file_reader import CommonRoadFileReader
 
     from avctl.traffic.sumo import sumo_network
@@ -83,7 +83,9 @@ def folder(tmp_path_factory: pytest.TempPathFactory) -> Path:
   <vType id="passenger" vClass="passenger" length="4.5" width="1.8" accel="2.6" decel="4.5" sigma="0"/>
   <route id="along" edges="{edge}"/>
   <vehicle id="51" type="passenger" route="along" depart="0.0" departLane="0" departPos="62.05" departSpeed="8"/>
-  <vehicle id="90" type="passenger" route="along" depart="3.2" departLane="1" departPos="5" departSpeed="12"/>
+  <vehicle id="90" type="passenger" depart="3.2" departLane="1" departPos="5" departSpeed="12">
+    <route edges="{edge} {edge}"/>
+  </vehicle>
 </routes>
 """)
     (d / f"{NAME}.sumo.cfg").write_text(f"""<?xml version="1.0" ?>
@@ -111,6 +113,7 @@ def test_a_competition_folder_runs_with_its_own_sumo_traffic_in_ks1_tr1(folder, 
     assert main(["run", str(folder), "--out", str(out), "--no-figures"]) == 0
     m = json.loads((out / "metrics.json").read_text())
     assert m["traffic"] == "sumo" and m["traffic_sumo_vehicles"] == 2 and m["traffic_xml"] == "simulated"
+    assert m["traffic_routes_repaired"] == 1  # car 90's road listed twice in a row, as the competition's routes do
     assert (m["solution_vehicle"], m["solution_vehicle_model"], m["solution_cost_function"]) == ("FORD_ESCORT", "KS",
                                                                                                  "TR1")  # fmt: skip
     assert m["status"] == "ok" and m["solution_valid"] is True, m.get("solution_invalid_reason")

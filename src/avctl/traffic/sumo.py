@@ -188,6 +188,8 @@ class SumoTraffic:
         self.traffic = Traffic((*kept, *(d.live for d in self.driven)), self._collision, self.skip)
         self.step_ms: list[float] = []
         self.failure = ""
+        self.ego_lane = ""  # the lane SUMO has our car on
+        self.stretches: dict[str, float] = {}  # lanes' length over their shape's (:meth:`_stretch`)
         self.ego_in_sumo = self._add_ego(scenario)
         self._enter_at(0)
 
@@ -343,6 +345,29 @@ class SumoTraffic:
         self._move_ego(x + v * self.ts * math.cos(psi), y + v * self.ts * math.sin(psi), psi, v)
         return True
 
+    def _ego_length_in_lane_units(self, running: set[str]) -> None:
+        """Our car's length in SUMO as its lane measures it: SUMO places vehicles by lane position,
+        and a lane whose ``length`` is not its shape's (netconvert's custom shapes: up to 1.9x on
+        the competition's CHN_Cho maps) stretches every gap along it. At the shape's scale, SUMO's
+        drivers behind our car saw its rear metres ahead of where it was, and stopped into it."""
+        if not self.ego_in_sumo or EGO not in running:  # fault 8: only a vehicle SUMO lists
+            return
+        lane = self.ls.vehicle.getLaneID(EGO)
+        if lane == self.ego_lane:
+            return
+        self.ego_lane = lane
+        stretch = self._stretch(lane) if lane else 1.0
+        self.ls.vehicle.setLength(EGO, self.car[0] * stretch)
+
+    def _stretch(self, lane: str) -> float:
+        """A lane's length over its shape's [-] (1 on a network whose lanes are drawn to length)."""
+        cache = self.stretches
+        if lane not in cache:
+            shape = np.asarray(self.ls.lane.getShape(lane), dtype=float)
+            drawn = float(np.sum(np.hypot(*np.diff(shape, axis=0).T))) if len(shape) > 1 else 0.0
+            cache[lane] = self.ls.lane.getLength(lane) / drawn if drawn > 1.0 else 1.0
+        return float(cache[lane])
+
     def _move_ego(self, x: float, y: float, psi: float, v: float) -> None:
         """Our car where the plant put it: on its route where it is on it, anywhere on the map else."""
         front = self.car[2]
@@ -389,6 +414,7 @@ class SumoTraffic:
             self._move_ego(x + v * self.ts * math.cos(psi), y + v * self.ts * math.sin(psi), psi, v)
         ls.simulationStep()
         running = set(ls.vehicle.getIDList())
+        self._ego_length_in_lane_units(running)
         for d in self.driven:
             if d.entered and not d.gone and d.enter_step <= k and d.sumo_id in running:
                 self._read(d, k + 1)
@@ -551,6 +577,7 @@ class FolderTraffic(SumoTraffic):
         self.recorded = scenario.traffic
         self._joins = None
         try:
+            folder, self.repaired = self._repaired(folder)
             self._start_folder(folder, seed if folder.seed is None else folder.seed)
         except self.ls.TraCIException as exc:
             why = " ".join(str(exc).split())
@@ -580,6 +607,7 @@ class FolderTraffic(SumoTraffic):
         self.traffic = Traffic((*kept, *(d.live for d in self.driven)), self._collision, self.skip)
         self.step_ms = []
         self.failure = ""
+        self.ego_lane, self.stretches = "", {}  # as in SumoTraffic
         for _ in range(folder.presimulation_steps):  # SUMO's traffic up to the planning problem's time 0
             self.ls.simulationStep()
         self.cleared = self._clear_start(scenario, folder.protection_margin_m)
@@ -609,6 +637,68 @@ class FolderTraffic(SumoTraffic):
                 n += 1
         return n
 
+    def _repaired(self, folder: Any) -> tuple[Any, int]:
+        """The folder with its routes as SUMO 1.28 loads them, and how many were repaired: an edge
+        repeated in a row once (the competition's routes list a road once per lanelet of it), a
+        gap between two roads filled with SUMO's shortest connection, a route cut where none is.
+        SUMO 1.28 refuses such routes, and ``--ignore-route-errors`` leaves the vehicle standing
+        at the gap for ever (no teleports): a jam the competition's traffic did not have."""
+        import xml.etree.ElementTree as ET
+
+        ls, net = self.ls, folder.options[folder.options.index("--net-file") + 1]
+        with contextlib.suppress(Exception):
+            ls.close()
+        ls.start(["sumo", "-n", net, "--no-step-log", "true", "--no-warnings", "true", "--error-log", os.devnull])
+        out = Path(tempfile.mkdtemp(prefix="avctl-routes-"))
+        import atexit
+
+        atexit.register(shutil.rmtree, out, True)
+        files, n = [], 0
+        try:
+            for f in folder.route_files:
+                tree = ET.parse(f)
+                for el in tree.getroot().iter():
+                    if el.get("edges") is not None:
+                        edges = el.get("edges", "").split()
+                        fixed = self._connected(edges)
+                        if fixed != edges:
+                            el.set("edges", " ".join(fixed))
+                            n += 1
+                files.append(out / Path(f).name)
+                tree.write(files[-1])
+        finally:
+            ls.close()
+        options = list(folder.options)
+        if "--route-files" in options:
+            options[options.index("--route-files") + 1] = ",".join(str(f) for f in files)
+        return replace(folder, options=tuple(options), route_files=tuple(files)), n
+
+    def _connected(self, edges: list[str]) -> list[str]:
+        """A route's edges with repeats in a row dropped and gaps filled (see :meth:`_repaired`)."""
+        ls = self.ls
+        route: list[str] = []
+        for e in edges:
+            if route and route[-1] == e:
+                continue
+            if route and e not in self._successors(route[-1]):
+                try:
+                    leg = list(ls.simulation.findRoute(route[-1], e).edges)
+                except ls.TraCIException:
+                    leg = []
+                if not leg:  # no way on: the route ends here
+                    break
+                route += leg[1:-1]
+            route.append(e)
+        return route
+
+    def _successors(self, edge: str) -> set[str]:
+        ls = self.ls
+        try:
+            lanes = [f"{edge}_{i}" for i in range(ls.edge.getLaneNumber(edge))]
+        except ls.TraCIException:
+            return set()
+        return {ls.lane.getEdgeID(link[0]) for lane in lanes for link in ls.lane.getLinks(lane)}
+
     def _start_folder(self, folder: Any, seed: int) -> None:
         ls = self.ls
         with contextlib.suppress(Exception):  # fault 8: one simulation a process; a left-over one ends
@@ -635,6 +725,7 @@ class FolderTraffic(SumoTraffic):
             if self.ego_in_sumo:
                 self._move_ego(x + v * self.ts * math.cos(psi), y + v * self.ts * math.sin(psi), psi, v)
             self.ls.simulationStep()
+            self._ego_length_in_lane_units(set(self.ls.vehicle.getIDList()))
             self._read_all(k + 1)
         except Exception as exc:  # noqa: BLE001 - SUMO's failure: recorded in the run, never its end
             self.failure = f"at t = {(k + 1) * self.ts:.2f} s: {type(exc).__name__}: {exc}"[:300]
@@ -669,6 +760,7 @@ class FolderTraffic(SumoTraffic):
             "traffic_sumo_pedestrians": len(self.persons),
             "traffic_recorded_users": len(self.traffic) - len(self.driven),
             "traffic_cleared_at_start": self.cleared,
+            "traffic_routes_repaired": self.repaired,
         }
 
 
@@ -752,7 +844,10 @@ def simulated_scenario(cr: Any, traffic: Traffic, driven: frozenset[int], step0:
         before = [(k, st) for k, st in recorded_states(old) if (k - step0) * dt < t_first - 1e-9] if old else []
         k_from = step0 + int(math.ceil(t_first / dt - 1e-9))
         k_to = step0 + int(math.floor(float(user.t_s[-1]) / dt + 1e-9))
-        rows = list(before)
+        # A trajectory's states are one a step: the recorded ones only where they run on into the
+        # simulated ones (a competition folder's vehicle SUMO inserts later than the file's
+        # snapshot has it is SUMO's alone).
+        rows = list(before) if before and before[-1][0] == k_from - 1 else []
         for k in range(k_from, k_to + 1):
             rows.append((k, _interp(user, (k - step0) * dt)))
         if len(rows) < 2:
