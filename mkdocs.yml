@@ -16,6 +16,7 @@ nav:
   - Plants: plants.md
   - Scenarios: scenarios.md
   - Reactive traffic: traffic.md
+  - The CommonRoad competition: competition.md
   - Controllers: controllers.md
   - Robustness: robustness.md
   - Campaigns: campaigns.md
