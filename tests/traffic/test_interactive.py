@@ -143,6 +143,15 @@ def test_a_folder_whose_network_is_missing_is_one_line_and_exit_2_and_a_batch_go
     assert broken_row["status"] == "invalid" and "net.xml is missing" in broken_row["error"]
 
 
+def test_a_folder_whose_scenario_has_no_planning_problem_is_one_line_and_exit_2(folder, tmp_path, capsys):
+    bare = tmp_path / NAME
+    shutil.copytree(folder, bare)
+    write_road(bare / f"{NAME}.cr.xml", lanes=2, length=300.0, problems=())
+    assert main(["run", str(bare), "--out", str(tmp_path / "out"), "--no-figures"]) == 2
+    err = [line for line in capsys.readouterr().err.splitlines() if line.strip()]
+    assert len(err) == 1 and "planning problem" in err[0], err
+
+
 def test_the_settings_pickle_is_read_as_plain_data_and_any_other_class_refused(folder, tmp_path):
     assert read_simulation_config(folder / "simulation_config.p")["presimulation_steps"] == 2
     for shipped in sorted(INTERACTIVE.glob("*/simulation_config.p")):  # the competition's own, where present

@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import replace
 from typing import Any
 
+from avctl.errors import ScenarioError
 from avctl.settings.run import RunConfig
 from avctl.sim.result import RunResult
 
@@ -27,6 +28,8 @@ def solve_file(file: str, cfg: RunConfig, controller: Any = None, deadline: floa
     with read_once():  # one parse of the file for all its planning problems
         pick = cfg.scenario.planning_problem
         ids = [pick] if pick is not None else planning_problem_ids(file)
+        if not ids:
+            raise ScenarioError(f"{file}: no planning problem in this file: nothing to drive")
         results: list[RunResult] = []
         egos: list[Any] = []
         for pid in ids:
