@@ -29,7 +29,9 @@ fault), ``road_user_from_behind``, ``road_user_from_side``, ``road_boundary``, `
 (``goal_windows`` by ``goal_miss_reason``), ``infeasible``, ``other``) with its files
 (``failed_files``); the collisions with the car at fault, the TR1 median of the valid solutions,
 and the plan median and p99 over every plan of every file (each run's first, which loads the
-compiled kernels, left out); ``rows`` (every file a row) and ``timeouts``.
+compiled kernels, left out); ``rows`` (every file a row) and ``timeouts``. A folder of the
+CommonRoad competition's interactive folders runs as one too, each folder a file (with
+``--traffic sumo``: their own SUMO traffic; ``recorded``, their ``.cr.xml`` alone).
 
 With ``--traffic sumo`` the road users are co-simulated in SUMO and each solution is judged
 against the traffic as simulated (``traffic.xml``); the JSON adds ``traffic_step_median_ms`` (the
@@ -157,6 +159,7 @@ def corpus(folder: Path, traffic: str, sets: list[str], workers: int, controller
 
     import pandas as pd
 
+    from avctl.campaign.batch import scenario_files
     from avctl.cli import main as avctl
 
     with tempfile.TemporaryDirectory() as tmp:
@@ -199,7 +202,7 @@ def corpus(folder: Path, traffic: str, sets: list[str], workers: int, controller
         "corpus": folder.name,
         "traffic": traffic,
         "exit_code": code,
-        "files": len(list(folder.glob("*.xml"))),
+        "files": len(scenario_files([str(folder)])),  # files, and competition folders
         "rows": len(summary["files"]),
         "admitting": len(admitting),
         "admitting_judged": len(judged),
