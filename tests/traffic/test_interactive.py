@@ -5,6 +5,7 @@ in one line, and the folder's pickled settings read without running their code."
 from __future__ import annotations
 
 import json
+import math
 import pickle
 import shutil
 import sys
@@ -168,3 +169,31 @@ def test_the_settings_pickle_is_read_as_plain_data_and_any_other_class_refused(f
     with pytest.raises(ScenarioError, match=r"names the class pathlib\.Path\.touch"):
         read_simulation_config(bad)
     assert not marker.exists()  # refused before anything of it ran
+
+
+def test_our_car_across_two_lanes_is_seen_on_both(folder):
+    """Without SUMO's sublane model a vehicle holds one lane: where our car's footprint reaches
+    over its lane's edge, its shadow goes onto the lane beside (left +1, right -1, none: 0)."""
+    from avctl.traffic.sumo import SumoTraffic, _sumo
+
+    ls = _sumo()
+    ls.start(["sumo", "-n", str(folder / f"{NAME}.net.xml"), "--no-step-log", "true", "--no-warnings", "true"])
+    try:
+        edge = _edge(folder / f"{NAME}.net.xml")
+        probe = types.SimpleNamespace(ls=ls, car=(4.5, 1.8, 2.0))
+        width = ls.lane.getWidth(f"{edge}_0")
+        spare = 0.5 * width - 0.5 * 1.8  # how far off its lane's centre the car still fits in it [m]
+        ahead = math.radians(90.0 - ls.lane.getAngle(f"{edge}_0", 100.0))
+        left = (-math.sin(ahead), math.cos(ahead))
+
+        def reaches(offset: float, index: int = 0) -> int:  # our front at offset [m] left of lane index's centre
+            cx, cy = ls.simulation.convert2D(edge, 100.0, index)
+            fx, fy = cx + offset * left[0], cy + offset * left[1]
+            return SumoTraffic._reaches_into(probe, edge, 100.0, index, fx, fy)  # type: ignore[arg-type]
+
+        assert reaches(0.0) == 0 and reaches(spare) == 0  # within its lane
+        assert reaches(spare + 0.3) == 1  # over its left edge: into lane 1
+        assert reaches(-(spare + 0.3)) == 0  # over its right edge: no lane there
+        assert reaches(-(spare + 0.3), index=1) == -1  # from lane 1, over its right edge: lane 0
+    finally:
+        ls.close()

@@ -15,7 +15,9 @@ the loop drives SUMO through libsumo, one SUMO step per control step (``sim.samp
 * **Our car** is a SUMO vehicle on the roads its path runs on, moved every step to where the plant
   will have put it one step on (``moveToXY``), so SUMO's drivers brake for it, inside junctions
   too. SUMO's reply to our step ``k`` is the road users' state at ``k + 1``: a reaction time of one
-  control step.
+  control step. Its shadow stands on the lane beside that its footprint reaches into, and its
+  length is in its lane's units (:meth:`SumoTraffic._move_shadow`,
+  :meth:`SumoTraffic._ego_length_in_lane_units`).
 * **What is known in advance.** Nothing of the simulation: the live
   :class:`~avctl.road.traffic.Traffic` holds each vehicle's states up to the present only. The
   planner predicts from the present and the file's recordings
@@ -76,6 +78,13 @@ VEHICLE_KINDS = ("car", "truck", "bus", "motorcycle", "taxi", "priorityvehicle")
 
 EGO = "avctl-ego"
 """Our car's id in SUMO."""
+
+SHADOW = "avctl-ego-shadow"
+"""Our car's second SUMO vehicle: on the neighbouring lane its footprint reaches into, else beside
+it on its own (:meth:`SumoTraffic._move_shadow`)."""
+
+INTO_LANE_M = 0.1
+"""A footprint this far over its lane's edge reaches into the next lane [m]."""
 
 EGO_ROUTE_STEP_M = 2.0
 """Our car's path is matched to SUMO's roads at points this far apart [m]."""
@@ -341,6 +350,11 @@ class SumoTraffic:
         ls.vehicle.setWidth(EGO, width)
         ls.vehicle.setSpeedMode(EGO, 0)
         ls.vehicle.setLaneChangeMode(EGO, 0)
+        ls.vehicle.add(SHADOW, "route-ego", typeID="avctl-ego", depart="now")
+        ls.vehicle.setLength(SHADOW, length)
+        ls.vehicle.setWidth(SHADOW, width)
+        ls.vehicle.setSpeedMode(SHADOW, 0)
+        ls.vehicle.setLaneChangeMode(SHADOW, 0)
         v = scenario.v0
         self._move_ego(x + v * self.ts * math.cos(psi), y + v * self.ts * math.sin(psi), psi, v)
         return True
@@ -358,6 +372,7 @@ class SumoTraffic:
         self.ego_lane = lane
         stretch = self._stretch(lane) if lane else 1.0
         self.ls.vehicle.setLength(EGO, self.car[0] * stretch)
+        self.ls.vehicle.setLength(SHADOW, self.car[0] * stretch)
 
     def _stretch(self, lane: str) -> float:
         """A lane's length over its shape's [-] (1 on a network whose lanes are drawn to length)."""
@@ -377,9 +392,48 @@ class SumoTraffic:
             try:
                 ls.vehicle.moveToXY(EGO, "", -1, fx, fy, _sumo_angle(psi), keep_route)
                 ls.vehicle.setSpeed(EGO, max(v, 0.0))
+                self._move_shadow(fx, fy, psi, v)
                 return
             except ls.TraCIException as exc:  # off SUMO's lanes for now: they do not see it there
                 LOG.debug("our car not moved in SUMO (keepRoute %d): %s", keep_route, exc)
+
+    def _move_shadow(self, fx: float, fy: float, psi: float, v: float) -> None:
+        """Our car's shadow (:data:`SHADOW`) on the lane beside its own that its footprint reaches
+        into (a lane change, a car off its lane's centre), at its front bumper's place along the
+        road; else at our car itself. Without SUMO's sublane model a vehicle holds one lane: our
+        car across two was seen on one only, and a car passing on the other drove into it
+        (CHN_Cho-1_4, our car 2.4 m off its lane's centre)."""
+        ls = self.ls
+        sx, sy, lane = fx, fy, -1
+        try:
+            edge, pos, index = ls.simulation.convertRoad(fx, fy, False, "passenger")
+            if edge and not edge.startswith(":"):
+                side = self._reaches_into(edge, pos, index, fx, fy)
+                if side:
+                    lane = index + side
+                    sx, sy = ls.simulation.convert2D(edge, pos, lane)
+        except ls.TraCIException:
+            lane = -1
+        try:
+            ls.vehicle.moveToXY(SHADOW, "", lane, sx, sy, _sumo_angle(psi), 1)
+            ls.vehicle.setSpeed(SHADOW, max(v, 0.0))
+        except ls.TraCIException as exc:
+            LOG.debug("our car's shadow not moved in SUMO: %s", exc)
+
+    def _reaches_into(self, edge: str, pos: float, index: int, fx: float, fy: float) -> int:
+        """+1 (left) or -1 (right): the lane of ``edge`` beside lane ``index`` that our car's
+        footprint, its front bumper's middle at (fx, fy), reaches :data:`INTO_LANE_M` into; else 0."""
+        ls = self.ls
+        lane = f"{edge}_{index}"
+        cx, cy = ls.simulation.convert2D(edge, pos, index)
+        along = math.radians(90.0 - ls.lane.getAngle(lane, pos))
+        offset = -(fx - cx) * math.sin(along) + (fy - cy) * math.cos(along)  # left of the lane's centre [m]
+        spare = 0.5 * ls.lane.getWidth(lane) - 0.5 * self.car[1] + INTO_LANE_M
+        if offset > spare and index + 1 < ls.edge.getLaneNumber(edge):
+            return 1
+        if offset < -spare and index > 0:
+            return -1
+        return 0
 
     # -- the run --------------------------------------------------------------------------------
 
