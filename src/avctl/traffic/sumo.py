@@ -58,6 +58,7 @@ import logging
 import math
 import os
 import shutil
+import sys
 import tempfile
 import time
 from dataclasses import dataclass, replace
@@ -662,8 +663,9 @@ class FolderTraffic(SumoTraffic):
         self.step_ms = []
         self.failure = ""
         self.ego_lane, self.stretches = "", {}  # as in SumoTraffic
-        for _ in range(folder.presimulation_steps):  # SUMO's traffic up to the planning problem's time 0
-            self.ls.simulationStep()
+        with _native_stderr_muted():
+            for _ in range(folder.presimulation_steps):  # SUMO's traffic up to the planning problem's time 0
+                self.ls.simulationStep()
         self.cleared = self._clear_start(scenario, folder.protection_margin_m)
         self._read_all(0)
         self.ego_in_sumo = self._add_ego(scenario)
@@ -778,7 +780,8 @@ class FolderTraffic(SumoTraffic):
         try:
             if self.ego_in_sumo:
                 self._move_ego(x + v * self.ts * math.cos(psi), y + v * self.ts * math.sin(psi), psi, v)
-            self.ls.simulationStep()
+            with _native_stderr_muted():
+                self.ls.simulationStep()
             self._ego_length_in_lane_units(set(self.ls.vehicle.getIDList()))
             self._read_all(k + 1)
         except Exception as exc:  # noqa: BLE001 - SUMO's failure: recorded in the run, never its end
@@ -816,6 +819,23 @@ class FolderTraffic(SumoTraffic):
             "traffic_cleared_at_start": self.cleared,
             "traffic_routes_repaired": self.repaired,
         }
+
+
+@contextlib.contextmanager
+def _native_stderr_muted() -> Any:
+    """SUMO's console off for a block: it prints each vehicle that cannot depart yet ("Error: Vehicle
+    '38' will not be able to depart ...", the competition's routes on SUMO 1.28) on the process's
+    stderr, whatever ``--error-log`` says; SUMO's failures still reach us as exceptions."""
+    sys.stderr.flush()
+    saved = os.dup(2)
+    null = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(null, 2)
+        yield
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+        os.close(null)
 
 
 def _ids_in(cr: Any) -> set[int]:
