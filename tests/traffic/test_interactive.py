@@ -12,6 +12,7 @@ import sys
 import types
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 pytest.importorskip("commonroad")
@@ -158,6 +159,11 @@ def test_the_settings_pickle_is_read_as_plain_data_and_any_other_class_refused(f
     for shipped in sorted(INTERACTIVE.glob("*/simulation_config.p")):  # the competition's own, where present
         conf = read_simulation_config(shipped)
         assert isinstance(conf["presimulation_steps"], int) and conf["dt"] == pytest.approx(0.1)
+    numbers = tmp_path / "numbers.p"  # numpy numbers and a set, as an older protocol pickles them
+    numbers.write_bytes(_settings_pickle(dt=np.float64(0.1), presimulation_steps=np.int64(3), kinds={"car", "bus"}))
+    conf = read_simulation_config(numbers)
+    assert conf["dt"] == 0.1 and conf["presimulation_steps"] == 3 and conf["kinds"] == {"car", "bus"}
+    assert type(conf["dt"]) is float and type(conf["presimulation_steps"]) is int
     marker = tmp_path / "ran"
 
     class Payload:

@@ -12,8 +12,9 @@ SUMO simulates the traffic from the folder's own network, routes and settings, r
   sublane width and the protection margin (SUMO's vehicles that the presimulation left on our car's
   start, or within the margin ahead of or behind it, are taken out as it enters):
   ``simulation_config.p``, a pickle of the older ``sumocr`` package's settings. Loading a pickle runs
-  code: :func:`read_simulation_config` maps the few classes such files name to plain data and
-  refuses any other. Without the file: no presimulation, the run's seed.
+  code: :func:`read_simulation_config` maps the classes such files name (sumocr's and
+  commonroad-io's, numpy numbers, sets) to plain data, never importing or calling them, and refuses
+  any other. Without the file: no presimulation, the run's seed.
 * **The benchmark**: the competition's, KS1:TR1 (``interactive_overrides``), unless the user sets
   ``commonroad.benchmark`` or the vehicle and cost themselves.
 """
@@ -73,10 +74,52 @@ def _plain(value: Any) -> Any:
     return value
 
 
+DATA_NAMESPACES = ("sumocr.", "commonroad.")
+"""Packages whose classes a settings pickle may name besides :data:`SIMULATION_CLASSES` (a newer
+sumocr's settings, an enum of commonroad-io): read as plain data, never imported nor called."""
+
+SAFE_BUILTINS = {("builtins", "set"): set, ("builtins", "frozenset"): frozenset,
+                 ("__builtin__", "set"): set, ("__builtin__", "frozenset"): frozenset}  # fmt: skip
+"""Containers an older protocol pickles by name: the real ones (they run nothing of the file)."""
+
+NUMPY_SCALAR = (("numpy.core.multiarray", "scalar"), ("numpy._core.multiarray", "scalar"))
+NUMPY_DTYPE = ("numpy", "dtype")
+
+
+class _Dtype(_Plain):
+    """A pickled numpy dtype, as plain data: its type code and byte order."""
+
+    def numpy(self) -> Any:
+        import re
+
+        import numpy as np
+
+        code = str(self.args[0]) if self.args else ""
+        order = self.state[1] if isinstance(self.state, tuple) and len(self.state) > 1 else "="
+        if not re.fullmatch(r"[biuf]\d{1,2}|\?", code) or order not in ("<", ">", "=", "|"):
+            raise pickle.UnpicklingError(f"it holds a numpy value of type {code!r}: settings hold numbers only")
+        return np.dtype((order if order != "|" else "=") + code)
+
+
+def _numpy_scalar(dtype: Any, data: bytes) -> Any:
+    """A numpy number of the settings as the Python number it holds (decoded from its bytes)."""
+    import numpy as np
+
+    if not isinstance(dtype, _Dtype) or not isinstance(data, bytes):
+        raise pickle.UnpicklingError("it holds a numpy value that is not a number")
+    return np.frombuffer(data, dtype=dtype.numpy(), count=1)[0].item()
+
+
 class _Restricted(pickle.Unpickler):
     def find_class(self, module: str, name: str) -> Any:
-        if (module, name) in SIMULATION_CLASSES:
+        if (module, name) in SIMULATION_CLASSES or module.startswith(DATA_NAMESPACES):
             return _Plain
+        if (module, name) in SAFE_BUILTINS:
+            return SAFE_BUILTINS[(module, name)]
+        if (module, name) in NUMPY_SCALAR:
+            return _numpy_scalar
+        if (module, name) == NUMPY_DTYPE:
+            return _Dtype
         raise pickle.UnpicklingError(f"it names the class {module}.{name}, which a simulation's settings never hold")
 
 
