@@ -67,7 +67,8 @@ def _edge(net: Path) -> str:
 def folder(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A competition folder: a straight two-lane road, a car ahead of ours (in the .cr.xml as the
     competition writes it, its first two states, and in SUMO's routes), and a car SUMO inserts 3 s
-    in, behind ours in the other lane (its route's one road listed twice, which SUMO 1.28 refuses)."""
+    in, behind ours in the other lane (its route's one road listed twice, which SUMO 1.28 refuses),
+    and a pedestrian walking beside the road."""
     from commonroad.common.file_reader import CommonRoadFileReader
 
     from avctl.traffic.sumo import sumo_network
@@ -85,6 +86,7 @@ def folder(tmp_path_factory: pytest.TempPathFactory) -> Path:
   <vType id="passenger" vClass="passenger" length="4.5" width="1.8" accel="2.6" decel="4.5" sigma="0"/>
   <route id="along" edges="{edge}"/>
   <vehicle id="51" type="passenger" route="along" depart="0.0" departLane="0" departPos="62.05" departSpeed="8"/>
+  <person id="p1" depart="0"><walk edges="{edge}" arrivalPos="250"/></person>
   <vehicle id="90" type="passenger" depart="3.2" departLane="1" departPos="5" departSpeed="12">
     <route edges="{edge} {edge}"/>
   </vehicle>
@@ -126,8 +128,13 @@ def test_a_competition_folder_runs_with_its_own_sumo_traffic_in_ks1_tr1(folder, 
     xs = [s.position[0] for s in ahead.prediction.trajectory.state_list]
     assert len(xs) > 50 and xs[-1] - xs[0] > 0.8 * 8.0 * 0.1 * (len(xs) - 1)
     assert abs(ahead.initial_state.position[0] - 60.0) < 1.0  # where the .cr.xml has it at time 0
-    new = [o for o in sc.dynamic_obstacles if o.obstacle_id != 51]  # the car SUMO inserted at 3.2 s
-    assert len(new) == 1 and new[0].initial_state.time_step >= 30
+    new = [o for o in sc.dynamic_obstacles if o.obstacle_id != 51 and o.obstacle_type.value == "car"]
+    assert len(new) == 1 and new[0].initial_state.time_step >= 30  # the car SUMO inserted at 3.2 s
+    assert m["traffic_sumo_pedestrians"] == 1  # the pedestrian SUMO walked, at a walker's pace
+    walker = next(o for o in sc.dynamic_obstacles if o.obstacle_type.value == "pedestrian")
+    steps = walker.prediction.trajectory.state_list
+    pace = abs(steps[-1].position[0] - walker.initial_state.position[0]) / (0.1 * len(steps))  # [m/s]
+    assert len(steps) > 50 and 0.5 < pace < 2.0
 
 
 def test_a_folder_whose_network_is_missing_is_one_line_and_exit_2_and_a_batch_goes_on(folder, tmp_path, capsys):

@@ -714,7 +714,7 @@ class FolderTraffic(SumoTraffic):
             for f in folder.route_files:
                 tree = ET.parse(f)
                 for el in tree.getroot().iter():
-                    if el.get("edges") is not None:
+                    if el.tag.rsplit("}", 1)[-1] == "route" and el.get("edges") is not None:  # a walk's are not a car's
                         edges = el.get("edges", "").split()
                         fixed = self._connected(edges)
                         if fixed != edges:
