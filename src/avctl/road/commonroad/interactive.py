@@ -30,14 +30,6 @@ from typing import Any
 
 from avctl.errors import ScenarioError
 
-SIMULATION_CLASSES = frozenset({
-    ("sumocr.sumo_config.default", "DefaultConfig"),
-    ("sumocr.sumo_config.default", "InteractiveSumoConfigDefault"),
-    ("commonroad.common.util", "Interval"),
-    ("commonroad.scenario.obstacle", "ObstacleType"),
-})  # fmt: skip
-"""The classes a competition's ``simulation_config.p`` may name (module, class); each is read as plain data."""
-
 BENCHMARK = "KS1:TR1"
 """The competition's benchmark for its interactive scenarios."""
 
@@ -49,7 +41,7 @@ KEPT_SECTIONS = ("input", "time", "processing")
 
 
 class _Plain:
-    """A class of :data:`SIMULATION_CLASSES` as plain data: its constructor's arguments and its state."""
+    """A class of :data:`DATA_NAMESPACES` as plain data: its constructor's arguments and its state."""
 
     def __init__(self, *args: Any) -> None:
         self.args = args
@@ -75,8 +67,9 @@ def _plain(value: Any) -> Any:
 
 
 DATA_NAMESPACES = ("sumocr.", "commonroad.")
-"""Packages whose classes a settings pickle may name besides :data:`SIMULATION_CLASSES` (a newer
-sumocr's settings, an enum of commonroad-io): read as plain data, never imported nor called."""
+"""Packages whose classes a settings pickle may name (the competition's: sumocr's ``DefaultConfig``,
+commonroad-io's ``Interval`` and ``ObstacleType``; a newer sumocr's): read as plain data, never
+imported nor called."""
 
 SAFE_BUILTINS = {("builtins", "set"): set, ("builtins", "frozenset"): frozenset,
                  ("__builtin__", "set"): set, ("__builtin__", "frozenset"): frozenset}  # fmt: skip
@@ -112,7 +105,7 @@ def _numpy_scalar(dtype: Any, data: bytes) -> Any:
 
 class _Restricted(pickle.Unpickler):
     def find_class(self, module: str, name: str) -> Any:
-        if (module, name) in SIMULATION_CLASSES or module.startswith(DATA_NAMESPACES):
+        if module.startswith(DATA_NAMESPACES):
             return _Plain
         if (module, name) in SAFE_BUILTINS:
             return SAFE_BUILTINS[(module, name)]
@@ -124,8 +117,9 @@ class _Restricted(pickle.Unpickler):
 
 
 def read_simulation_config(path: str | Path) -> dict[str, Any]:
-    """A ``simulation_config.p`` as a plain dict (see the module doc); a pickle that names any
-    other class than :data:`SIMULATION_CLASSES` is refused with :class:`ScenarioError`."""
+    """A ``simulation_config.p`` as a plain dict (see the module doc); a pickle that names a class
+    outside :data:`DATA_NAMESPACES`, other than numpy's numbers and the sets, is refused with
+    :class:`ScenarioError`."""
     try:
         with open(path, "rb") as f:
             obj = _Restricted(f).load()
