@@ -200,7 +200,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         return cmd_batch(args)
     args.scenario = args.scenario[0]
     if is_interactive(args.scenario):  # a competition folder: its .cr.xml, with SUMO's traffic of the folder
-        args.overrides = [*interactive_overrides(args.scenario, args.overrides), *args.overrides]
+        args.overrides = interactive_overrides(args.scenario, args.overrides)
         args.scenario = str(scenario_in(args.scenario))
     if is_commonroad(args.scenario) and not Path(args.scenario).is_file():
         raise ScenarioError(f"{args.scenario}: no such file")  # before its output directory is made
@@ -237,6 +237,7 @@ def cmd_batch(args: argparse.Namespace) -> int:
     from avctl.campaign.batch import plan_batch, run_batch, scenario_files, settings_of, table_rows
     from avctl.forking import cores
     from avctl.report.tables import print_rows
+    from avctl.road.commonroad.interactive import folder_of
     from avctl.settings.run import load_run_config
 
     files = scenario_files(args.scenario)
@@ -251,7 +252,7 @@ def cmd_batch(args: argparse.Namespace) -> int:
     # The feasibility test of each file's verdict runs on the cores its worker leaves.
     jobs = plan_batch(args.scenario, out, settings, 1 if args.scheduler else max(1, cores() // workers),
                       _file_timeout(args))  # fmt: skip
-    sumo = cfg.traffic.mode == "sumo" or any(j.overrides[:1] == ("traffic.mode=sumo",) for j in jobs)
+    sumo = cfg.traffic.mode == "sumo" or any(folder_of(j.scenario) is not None for j in jobs)
     summary = run_batch(jobs, out, workers, args.scheduler, args.force, sumo=sumo)
     title = f"{len(jobs)} files, {summary['total']['workers']} workers"
     print_rows(*table_rows(summary), title, Console(width=None if sys.stdout.isatty() else 150))

@@ -223,7 +223,7 @@ def plan_batch(paths: list[str], out: Path, settings: dict[str, Any], verdict_pr
 def _overrides_of(file: Path, overrides: list[str]) -> tuple[str, ...]:
     """A file's overrides: a competition folder's own (SUMO's traffic, its benchmark), then the user's."""
     folder = folder_of(file)
-    return tuple([*interactive_overrides(folder, overrides), *overrides] if folder is not None else overrides)
+    return tuple(interactive_overrides(folder, overrides) if folder is not None else overrides)
 
 
 def run_batch(

@@ -546,16 +546,18 @@ class SumoTraffic:
             out[k0:] = np.nan
             out[inside] = values
 
-    def _read(self, d: _Driven, k: int) -> None:
+    def _read(self, d: _Driven, k: int, domain: Any = None) -> None:
+        """A road user's state at step ``k`` from SUMO (``domain``: libsumo's ``vehicle``, the
+        default, or ``person``); SUMO's position is the front bumper's middle."""
         if k >= self.n:
             return
-        ls, live = self.ls, d.live
-        fx, fy = ls.vehicle.getPosition(d.sumo_id)
-        psi = math.radians(90.0 - ls.vehicle.getAngle(d.sumo_id))
+        domain, live = domain or self.ls.vehicle, d.live
+        fx, fy = domain.getPosition(d.sumo_id)
+        psi = math.radians(90.0 - domain.getAngle(d.sumo_id))
         psi = math.remainder(psi, 2 * math.pi)
         half = 0.5 * live.length_m
         live.x_m[k], live.y_m[k] = fx - half * math.cos(psi), fy - half * math.sin(psi)
-        live.psi_rad[k], live.v_mps[k] = psi, ls.vehicle.getSpeed(d.sumo_id)
+        live.psi_rad[k], live.v_mps[k] = psi, domain.getSpeed(d.sumo_id)
 
     def _collision(self, t: float, x: float, y: float, psi: float, length: float, width: float,
                    skip: frozenset[int] = frozenset()) -> RoadUser | None:  # fmt: skip
@@ -667,7 +669,7 @@ class FolderTraffic(SumoTraffic):
             for _ in range(folder.presimulation_steps):  # SUMO's traffic up to the planning problem's time 0
                 self.ls.simulationStep()
         self.cleared = self._clear_start(scenario, folder.protection_margin_m)
-        self._read_all(0)
+        self._read_all(0, set(self.ls.vehicle.getIDList()))
         self.ego_in_sumo = self._add_ego(scenario)
 
     def _clear_start(self, scenario: Scenario, margin_m: float) -> int:
@@ -679,8 +681,9 @@ class FolderTraffic(SumoTraffic):
         ahead = front - 0.5 * length  # the footprint's centre ahead of the CG [m]
         cx, cy = x + ahead * math.cos(psi), y + ahead * math.sin(psi)
         ls, n = self.ls, 0
+        running = set(ls.vehicle.getIDList())
         for d in self.driven:
-            if d.sumo_id in self.persons or d.sumo_id not in set(ls.vehicle.getIDList()):
+            if d.sumo_id in self.persons or d.sumo_id not in running:
                 continue
             fx, fy = ls.vehicle.getPosition(d.sumo_id)
             opsi = math.radians(90.0 - ls.vehicle.getAngle(d.sumo_id))
@@ -762,8 +765,7 @@ class FolderTraffic(SumoTraffic):
         # As the competition's sumocr ran them: routes SUMO 1.28 finds disconnected (netconvert 1.8's
         # networks) are driven as far as they go, not refused at load.
         ours = {"--step-length": f"{self.ts}", "--seed": str(seed % 2**31), "--no-step-log": "true",
-                "--no-warnings": "true", "--collision.action": "none", "--ignore-route-errors": "true",
-                "--error-log": os.devnull}  # fmt: skip  # its departure notices: not on our console
+                "--no-warnings": "true", "--collision.action": "none", "--ignore-route-errors": "true"}  # fmt: skip
         sublanes_set = {"--lateral-resolution", "--lanechange.duration"} & set(folder.options[::2])  # exclusive in SUMO
         if folder.lateral_resolution_m > 0 and not sublanes_set:
             ours["--lateral-resolution"] = f"{folder.lateral_resolution_m}"
@@ -782,33 +784,26 @@ class FolderTraffic(SumoTraffic):
                 self._move_ego(x + v * self.ts * math.cos(psi), y + v * self.ts * math.sin(psi), psi, v)
             with _native_stderr_muted():
                 self.ls.simulationStep()
-            self._ego_length_in_lane_units(set(self.ls.vehicle.getIDList()))
-            self._read_all(k + 1)
+            running = set(self.ls.vehicle.getIDList())
+            self._ego_length_in_lane_units(running)
+            self._read_all(k + 1, running)
         except Exception as exc:  # noqa: BLE001 - SUMO's failure: recorded in the run, never its end
             self.failure = f"at t = {(k + 1) * self.ts:.2f} s: {type(exc).__name__}: {exc}"[:300]
             LOG.warning("SUMO failed %s; its road users are unknown from then on", self.failure)
             self.close()
         self.step_ms.append(1e3 * (time.perf_counter() - w0))
 
-    def _read_all(self, k: int) -> None:
-        """Every road user SUMO has on its map now, as its state at step ``k`` (fault 8: only those
-        SUMO lists as there)."""
+    def _read_all(self, k: int, running: set[str]) -> None:
+        """Every road user SUMO has on its map now (``running``: its vehicles), as its state at
+        step ``k`` (fault 8: only those SUMO lists as there)."""
         if k >= self.n:
             return
         ls = self.ls
-        running = set(ls.vehicle.getIDList())
         walking = set(ls.person.getIDList()) if self.persons else set()
         for d in self.driven:
             person = d.sumo_id in self.persons
-            if d.sumo_id not in (walking if person else running) or d.sumo_id in self.removed:
-                continue
-            domain = ls.person if person else ls.vehicle
-            fx, fy = domain.getPosition(d.sumo_id)
-            psi = math.remainder(math.radians(90.0 - domain.getAngle(d.sumo_id)), 2 * math.pi)
-            half = 0.5 * d.live.length_m  # SUMO's position: the front bumper's middle
-            live = d.live
-            live.x_m[k], live.y_m[k] = fx - half * math.cos(psi), fy - half * math.sin(psi)
-            live.psi_rad[k], live.v_mps[k] = psi, domain.getSpeed(d.sumo_id)
+            if d.sumo_id in (walking if person else running) and d.sumo_id not in self.removed:
+                self._read(d, k, ls.person if person else ls.vehicle)
 
     def metrics(self) -> dict[str, Any]:
         return {

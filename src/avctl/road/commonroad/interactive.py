@@ -235,14 +235,14 @@ def folder_of(scenario_file: str | Path) -> Path | None:
 
 
 def interactive_overrides(folder: str | Path, user_overrides: list[str] | tuple[str, ...] = ()) -> list[str]:
-    """The settings a folder runs with before the user's own: SUMO's traffic from the folder, and
-    the competition's benchmark unless the user names the vehicle, model, cost or benchmark."""
+    """The overrides a folder runs with: its own (SUMO's traffic from the folder, the competition's
+    benchmark unless the user names the vehicle, model, cost or benchmark), then the user's."""
     out = ["traffic.mode=sumo", f"traffic.sumo_folder={json.dumps(str(Path(folder).resolve()))}"]
     declared = ("commonroad.benchmark", "commonroad.vehicle_type", "commonroad.vehicle_model",
                 "commonroad.cost_function")  # fmt: skip
     if not any(o.split("=", 1)[0].strip() in declared for o in user_overrides):
         out.append(f"commonroad.benchmark={BENCHMARK}")
-    return out
+    return [*out, *user_overrides]
 
 
 KINDS = {"passenger": "car", "private": "car", "taxi": "taxi", "truck": "truck", "trailer": "truck",
