@@ -32,21 +32,26 @@ import json
 
 import numpy as np
 
+from avctl.control.damping import (
+    PAPER_SEDAN,
+    PAPER_SEDAN_STIFFNESS,
+    SPEEDS,
+    STIFFNESS_SCALES,
+    damping_of,
+    loop_matrix,
+    unconstrained,
+)
 from avctl.control.disturbance import DisturbanceObserver
 from avctl.control.joint_mpc import JointLimits, JointMPC, joint_model
-from avctl.control.lpv_model import LX, BicycleParams
+from avctl.control.lpv_model import LX
 from avctl.control.mpc import LateralMPC, MPCSettings
 from avctl.settings.control import JointSettings
 from avctl.vehicle.params import load_vehicle
 
-CAR = BicycleParams(1575.0, 2875.0, 1.2, 1.6)
-CF, CR = 78600.0, 69700.0
+CAR = PAPER_SEDAN
+CF, CR = PAPER_SEDAN_STIFFNESS
 PLANT_LAG_S = 0.05
 STEERING_MODELS = {"exact_lag": 0.05, "rate_limited_lag": 0.1}
-SLOW_POLE = 0.5
-"""Complex poles at least this large (in the z-plane) count; faster ones halve within a step."""
-SPEEDS = (1.0, 2.0, 3.0, 5.0, 7.5, 10.0, 15.0, 20.0, 25.0, 30.0, 35.0, 40.0)
-STIFFNESS_SCALES = (0.5, 0.75, 1.0, 1.25, 1.5)
 TYRE_MISMATCH = (0.6, 0.8, 1.25, 1.6)
 """The car's tyres against the model's, for ``tyre_mismatch_spectral_radius`` (< 1: stable)."""
 
@@ -65,54 +70,8 @@ OVERRIDES: dict[str, float] = {}
 
 
 def settings(cost: str, lag: float, paper: bool) -> MPCSettings:
-    return MPCSettings(
-        **{**OVERRIDES, **(PAPER_COST if paper else {})},
-        cost=cost,
-        steering_lag_s=lag,
-        steer_max_rad=10.0,
-        steer_step_max_rad=10.0,
-        sideslip_steer_bound=False,
-        sideslip_state_bound=False,
-        lateral_error_max_m=1e6,
-    )
-
-
-def feedback_gain(mpc: LateralMPC, n: int, vx: float, cf: float, cr: float) -> np.ndarray:
-    """The unconstrained first move's gain, du_0 = -k [x; u_prev; d], by linearity (``d``, the
-    disturbance estimate, only when the MPC has one)."""
-    nc = mpc.settings.control_horizon
-    n_d = 2 if mpc.settings.disturbance_time_constant_s > 0 else 0
-    k = np.zeros(n + 1 + n_d)
-    for i in range(n + 1 + n_d):
-        z = np.zeros(n + 1 + n_d)
-        z[i] = 1e-3
-        d = z[n + 1 :] if n_d else None
-        qp = mpc.build_qp(z[:n], z[n], vx, cf, cr, np.zeros(mpc.settings.horizon), disturbance=d)
-        k[i] = np.linalg.solve(qp["H"][:nc, :nc], qp["f"][:nc])[0] / 1e-3
-    return k
-
-
-def loop_matrix(
-    mpc: LateralMPC, plant: LateralMPC, vx: float, cf: float, cr: float, plant_scale: float = 1.0
-) -> np.ndarray:
-    """The closed loop's state matrix on ``[xi; d]``: the plant ``xi+ = A_p xi + B_p du`` (its tyres
-    ``plant_scale`` x the model's), the MPC's move, and the estimate
-    ``d+ = d + L G_s^-1 S (xi+ - A_m xi - B_m du - G_m d)``."""
-    a_p, b_p, _, _ = plant.model(vx, cf * plant_scale, cr * plant_scale)
-    k = feedback_gain(mpc, a_p.shape[0] - 1, vx, cf, cr)
-    n = a_p.shape[0]
-    if k.size == n:
-        return a_p - b_p @ k[None, :]
-    a_m, b_m, _, _, g_m = mpc.scheduled(vx, cf, cr)
-    rows = [LX.VY, LX.R]
-    gain = DisturbanceObserver(mpc.settings.disturbance_time_constant_s, mpc.settings.sample_time_s).gain
-    est = gain * np.linalg.solve(g_m[rows], np.eye(n)[rows])  # L G_s^-1 S
-    move = -k[None, :]  # du = move @ [xi; d]
-    state = np.hstack([np.eye(n), np.zeros((n, 2))])
-    xi_next = a_p @ state + b_p @ move
-    predicted = a_m @ state + b_m @ move + g_m @ np.hstack([np.zeros((2, n)), np.eye(2)])
-    d_next = np.hstack([np.zeros((2, n)), np.eye(2)]) + est @ (xi_next - predicted)
-    return np.vstack([xi_next, d_next])
+    base = MPCSettings(**{**OVERRIDES, **(PAPER_COST if paper else {})})
+    return unconstrained(base, cost=cost, steering_lag_s=lag)
 
 
 def closed_loop(
@@ -194,22 +153,6 @@ def joint_damping(paper: bool) -> dict[str, object]:
                     )
     return {"joint_min_damping": round(worst[0], 4), "joint_worst_at": worst[1],
             "joint_spectral_radius": round(radius_max, 4)}  # fmt: skip
-
-
-def damping_of(ev: np.ndarray, ts: float) -> tuple[float, float, float]:
-    """(damping ratio of the least damped lasting complex pair, its frequency [Hz], spectral radius)
-    of the poles ``ev``; 0 when unstable, 1 where none is complex."""
-    radius = float(np.max(np.abs(ev)))
-    # Every oscillatory mode that lasts: complex poles that lose less than half their size a step.
-    pairs = ev[(ev.imag > 1e-9) & (np.abs(ev) >= SLOW_POLE)]
-    if radius >= 1.0:
-        return 0.0, 0.0, radius
-    if pairs.size == 0:
-        return 1.0, 0.0, radius
-    s = np.log(pairs) / ts
-    zeta = -s.real / np.abs(s)
-    i = int(np.argmin(zeta))
-    return float(zeta[i]), float(abs(s[i].imag) / (2 * np.pi)), radius
 
 
 def main() -> None:
