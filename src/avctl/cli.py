@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from avctl import strict_json
-from avctl.errors import AvctlError, ScenarioError
+from avctl.errors import AvctlError, ConfigError, ScenarioError
 
 if TYPE_CHECKING:
     from avctl.settings.run import RunConfig
@@ -96,17 +96,36 @@ def build_parser() -> argparse.ArgumentParser:
     cmp_.add_argument("--out", help="output directory (default runs/SCENARIO-compare[-PLANT])")
     _common(cmp_)
 
-    tune = sub.add_parser("tune-pid", help="tune the speed PID's gains with a particle swarm")
-    tune.add_argument("scenario", nargs="+", help="one or more: several are tuned on at once (one set of gains)")
-    tune.add_argument("--optimizer", choices=("improved-pso", "pso"), default="improved-pso")
+    tune = sub.add_parser(
+        "tune",
+        aliases=["tune-pid"],
+        help="tune a controller's settings on a set of cases, judged on held-out ones (the PID's gains "
+        "when no --param is given)",
+    )
+    tune.add_argument("scenario", nargs="*", help="the PID's gains (no --param): the scenarios to tune them on")
+    tune.add_argument("--train", help="the training set: a campaign spec (.toml) or CommonRoad files (a folder)")
+    tune.add_argument("--test", action="append", default=[], help="a held-out test set (repeatable); without "
+                      "one, the training set is split by location")  # fmt: skip
+    tune.add_argument("--test-share", type=float, default=0.5, help="the share held out by the split (0.5)")
+    tune.add_argument("--param", action="append", default=[], metavar="SECTION.KEY=LOW:HIGH[:lin|log|int]",
+                      help="a setting to tune, its range and scale (repeatable)")  # fmt: skip
+    tune.add_argument("--controller", help="the controller every case runs (default: the set's own, or e-mpc)")
+    tune.add_argument("--optimizer", choices=("improved-pso", "pso", "cma", "nsga2"), default="improved-pso")
     tune.add_argument(
         "--objective",
-        choices=("comfort", "mse"),
-        default="comfort",
-        help="comfort: speed error, jerk, reversals and energy (default); mse: the paper's speed MSE",
+        action="append",
+        default=[],
+        help="with --param: '[W*]METRIC[@mean|worst|median|qNN] + ...' (repeat for a Pareto front, nsga2); "
+        "the PID's gains: comfort (speed error, jerk, reversals, energy; default) or mse (the paper's)",
     )
-    tune.add_argument("--pareto", action="store_true", help="also compute the NSGA-II trade-off front (pymoo)")
-    tune.add_argument("--out", help="output directory (default runs/SCENARIO-tune-pid)")
+    tune.add_argument("--budget", type=int, default=40, help="candidates to evaluate (the defaults not counted)")
+    tune.add_argument("--population", type=int, default=8, help="candidates a generation")
+    tune.add_argument("--min-damping", type=float, help="the least closed-loop damping of an MPC's candidate "
+                      "(default 0.5 when mpc.* is tuned; 0: no constraint)")  # fmt: skip
+    tune.add_argument("--workers", type=int, help="local worker processes (default: one a core)")
+    tune.add_argument("--scheduler", help="a Dask scheduler address (tcp://host:8786) instead of the local pool")
+    tune.add_argument("--pareto", action="store_true", help="the PID's gains: also the NSGA-II front (pymoo)")
+    tune.add_argument("--out", help="output directory (default runs/NAME-tune)")
     _common(tune)
 
     camp = sub.add_parser("campaign", help="run a Monte Carlo / sweep campaign from a spec file")
@@ -301,12 +320,47 @@ def cmd_compare(args: argparse.Namespace) -> int:
     return 0
 
 
-def cmd_tune_pid(args: argparse.Namespace) -> int:
+def cmd_tune(args: argparse.Namespace) -> int:
+    if not args.param:
+        return _tune_pid(args)
+    from avctl.report.tables import print_rows
+    from avctl.tuning.tune_command import TuneRequest, run_tuning, table_rows
+
+    if not args.train or args.scenario:
+        raise ConfigError("avctl tune --param ...: give the training set as --train SPEC.toml|FOLDER, not a scenario")
+    out = Path(args.out or f"runs/{Path(args.train).stem}-tune")
+    request = TuneRequest(
+        args.train, args.param, args.objective, args.test, args.controller, args.config, args.overrides,
+        args.optimizer, args.budget, args.population, args.seed if args.seed is not None else 0, args.test_share,
+        args.min_damping, args.workers, args.scheduler,
+    )  # fmt: skip
+    summary = run_tuning(request, out)
+    from rich.console import Console
+
+    title = f"avctl tune: {summary['candidates']} candidates, {summary['optimizer']}"
+    print_rows(*table_rows(summary), title, Console(width=None if sys.stdout.isatty() else 150))
+    print(
+        f"wrote {out}/ (best.toml, history.parquet, report.md, summary.json, convergence.png, worst_test.png"
+        + (", pareto.png" if summary["front"] else "")
+        + f"); use: avctl run SCENARIO --config {out}/best.toml"
+    )
+    return 0
+
+
+def _tune_pid(args: argparse.Namespace) -> int:
+    """The speed PID's gains on the fast longitudinal model (``avctl tune-pid``)."""
     from avctl.tuning.command import tune_and_write
 
+    if not args.scenario:
+        raise ConfigError("avctl tune: give scenarios to tune the PID's gains on, or --param and --train")
+    if args.optimizer not in ("improved-pso", "pso"):
+        raise ConfigError(f"--optimizer {args.optimizer}: the PID's gains take improved-pso or pso")
+    objective = args.objective[-1] if args.objective else "comfort"
+    if objective not in ("comfort", "mse") or len(args.objective) > 1:
+        raise ConfigError(f"--objective {objective!r}: the PID's gains take comfort or mse (once)")
     out = _out_dir(args, "tune-pid")
     summary = tune_and_write(
-        args.scenario, args.optimizer, args.config, args.overrides, args.seed, out, args.objective, args.pareto
+        args.scenario, args.optimizer, args.config, args.overrides, args.seed, out, objective, args.pareto
     )
     print(strict_json.dumps(summary, indent=2))
     extra = ", pareto.csv, pareto.png" if args.pareto else ""
@@ -337,7 +391,8 @@ COMMANDS = {
     "scenarios": cmd_scenarios,
     "run": cmd_run,
     "compare": cmd_compare,
-    "tune-pid": cmd_tune_pid,
+    "tune": cmd_tune,
+    "tune-pid": cmd_tune,
     "campaign": cmd_campaign,
     "report": cmd_report,
 }

@@ -94,7 +94,7 @@ def scenario_files(paths: list[str]) -> list[Path]:
     return list(dict.fromkeys(files))
 
 
-def _names(files: list[Path]) -> list[str]:
+def file_names(files: list[Path]) -> list[str]:
     """A directory name for each file: its stem, numbered where two files share one."""
     seen: dict[str, int] = {}
     out = []
@@ -213,14 +213,14 @@ def plan_batch(paths: list[str], out: Path, settings: dict[str, Any], verdict_pr
     animate; ``time_limit_s``: each file's, its runs and verdict together)."""
     files = scenario_files(paths)
     return [
-        FileRun(i, str(f), str(out / name), settings["config"], _overrides_of(f, settings["overrides"]),
+        FileRun(i, str(f), str(out / name), settings["config"], overrides_of(f, settings["overrides"]),
                 settings["controller"], settings["seed"], settings["figures"], settings["animate"], verdict_processes,
                 fingerprint(f, settings), time_limit_s)
-        for i, (f, name) in enumerate(zip(files, _names(files), strict=True))
+        for i, (f, name) in enumerate(zip(files, file_names(files), strict=True))
     ]  # fmt: skip
 
 
-def _overrides_of(file: Path, overrides: list[str]) -> tuple[str, ...]:
+def overrides_of(file: Path, overrides: list[str]) -> tuple[str, ...]:
     """A file's overrides: a competition folder's own (SUMO's traffic, its benchmark), then the user's."""
     folder = folder_of(file)
     return tuple(interactive_overrides(folder, overrides) if folder is not None else overrides)

@@ -5,7 +5,8 @@ Format (TOML)::
     [campaign]
     name = "lane-change-robustness"
     scenario = "paper-lane-change"      # built-in name or scenario file (relative to the spec), or
-                                        # a glob of files, "commonroad/*.xml": a scenario axis
+                                        # a glob of files, "commonroad/*.xml", or a list of them:
+                                        # a scenario axis
     controller = "e-mpc"
     samples = 200                       # random draws per grid point (1 without [random])
     seed = 2026                         # every run's seed derives from it
@@ -197,9 +198,12 @@ def _campaign_table(c: Any, where: str) -> dict[str, Any]:
     bad = sorted(set(c) - _CAMPAIGN_KEYS)
     if bad:
         raise ConfigError(f"{where}: [campaign] unknown key {bad[0]!r} (known: {', '.join(sorted(_CAMPAIGN_KEYS))})")
-    for key in ("name", "scenario"):
-        if not isinstance(c.get(key), str) or not c[key]:
-            raise ConfigError(f"{where}: [campaign].{key}: missing or not a string")
+    if not isinstance(c.get("name"), str) or not c["name"]:
+        raise ConfigError(f"{where}: [campaign].name: missing or not a string")
+    scenario = c.get("scenario")
+    entries = scenario if isinstance(scenario, list) else [scenario]
+    if not entries or not all(isinstance(e, str) and e for e in entries):
+        raise ConfigError(f"{where}: [campaign].scenario: missing, or not a string or a list of strings")
     samples, seed = c.get("samples", 1), c.get("seed", 0)
     if not _is_int(samples) or not 1 <= samples <= 1_000_000:
         raise ConfigError(f"{where}: [campaign].samples: expected an integer in 1 .. 1000000, got {samples!r}")
@@ -225,9 +229,12 @@ def _relative(file: str, spec: Path) -> str:
     return str(q if q.is_absolute() else (spec.parent / q))
 
 
-def _scenarios(scenario: str, spec: Path, where: str) -> tuple[str, tuple[str, ...]]:
+def _scenarios(scenario: str | list[str], spec: Path, where: str) -> tuple[str, tuple[str, ...]]:
     """The spec's scenario entry (files made relative to the spec) and the scenarios it runs: one,
-    or every file a glob matches."""
+    every file a glob matches, or those of each entry of a list."""
+    if isinstance(scenario, list):
+        found = [_scenarios(e, spec, where) for e in scenario]
+        return ", ".join(e for e, _ in found), tuple(dict.fromkeys(s for _, runs in found for s in runs))
     if any(ch in scenario for ch in "*?["):
         root = Path(scenario) if Path(scenario).is_absolute() else spec.parent / scenario
         scenarios = tuple(sorted(str(p) for p in root.parent.glob(root.name)))
