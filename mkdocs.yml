@@ -20,6 +20,7 @@ nav:
   - Controllers: controllers.md
   - Robustness: robustness.md
   - Campaigns: campaigns.md
+  - Tuning a controller: tuning.md
   - Command line: cli.md
   - Results, trace and metrics: results.md
   - Benchmarks: benchmarks.md

@@ -4,7 +4,8 @@ Implements Kebbati et al., "Coordinated PSO-PID based longitudinal control with 
 lateral control for autonomous vehicles" (ECC 2022), around a nonlinear two-track vehicle plant.
 
 The public API (:mod:`avctl.api`) is importable from here: ``avctl.simulate``, ``avctl.compare``,
-``avctl.load_config``, ``avctl.load_scenario``, ``avctl.tune_pid``, ``avctl.run_campaign``, and the
+``avctl.load_config``, ``avctl.load_scenario``, ``avctl.tune``, ``avctl.tune_pid``,
+``avctl.run_campaign``, and the
 protocols of your own controller (``avctl.LateralLaw``, ``avctl.LongitudinalLaw``,
 ``avctl.Controller``). It loads on first use, so that ``avctl --help`` stays quick.
 """
@@ -37,6 +38,7 @@ if TYPE_CHECKING:
         scenarios,
         simulate,
         solve,
+        tune,
         tune_pid,
     )
 
@@ -62,6 +64,7 @@ __all__ = [
     "scenarios",
     "simulate",
     "solve",
+    "tune",
     "tune_pid",
 ]
 

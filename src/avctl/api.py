@@ -55,6 +55,7 @@ __all__ = [
     "scenarios",
     "simulate",
     "solve",
+    "tune",
     "tune_pid",
 ]
 
@@ -287,6 +288,61 @@ def tune_pid(
         pareto,
         progress=False,
     )
+
+
+def tune(
+    train: str | Path,
+    params: Iterable[str],
+    out: str | Path,
+    *,
+    objectives: Iterable[str] = ("lateral_max_abs_m@worst",),
+    tests: Iterable[str | Path] = (),
+    controller: str | None = None,
+    optimizer: str = "improved-pso",
+    budget: int = 40,
+    population: int = 8,
+    seed: int = 0,
+    min_damping: float | None = None,
+    config_file: str | Path | None = None,
+    overrides: Iterable[str] = (),
+    workers: int | None = None,
+    scheduler: Any = None,
+) -> dict[str, Any]:
+    """Tune any settings of a controller on a training set, judged on held-out ones (``avctl tune``).
+
+    ``train``: a campaign spec or CommonRoad files (a folder). ``params``:
+    ``"section.key=LOW:HIGH[:lin|log|int]"``. ``objectives``: ``"[W*]METRIC[@mean|worst|median|qNN]
+    + ..."`` (several make a Pareto front: ``optimizer="nsga2"``). ``tests``: held-out sets (none:
+    ``train`` split by location). Writes ``best.toml``, ``history.parquet``, ``report.md``,
+    ``summary.json`` and figures into ``out`` and returns the summary; run again into the same
+    ``out``, it resumes from its cache.
+
+    Examples
+    --------
+    >>> import pathlib, tempfile, avctl
+    >>> d = pathlib.Path(tempfile.mkdtemp())
+    >>> _ = (d / "wet.toml").write_text('''
+    ... [campaign]
+    ... name = "wet"
+    ... scenario = "falcone-dlc"
+    ... samples = 2
+    ... [base]
+    ... "scenario.duration_s" = 3.0
+    ... [random]
+    ... "scenario.mu" = { uniform = [0.5, 0.8] }
+    ... ''')
+    >>> s = avctl.tune(d / "wet.toml", ["mpc.q_lateral=5:80:log"], d / "out", budget=4, population=2, workers=1)
+    >>> sorted(s["sets"]), s["candidates"], s["best_damping"] >= 0.5
+    (['test: held out', 'train'], 4, True)
+    """
+    from avctl.tuning.tune_command import TuneRequest, run_tuning
+
+    request = TuneRequest(
+        str(train), list(params), list(objectives), [str(t) for t in tests], controller,
+        None if config_file is None else str(config_file), list(overrides), optimizer, budget, population, seed,
+        min_damping=min_damping, workers=workers, scheduler=scheduler,
+    )  # fmt: skip
+    return run_tuning(request, Path(out), progress=False)
 
 
 def run_campaign(

@@ -16,10 +16,10 @@ import pytest
 from avctl.campaign.spec import RunSpec
 from avctl.cli import main
 from avctl.errors import ConfigError
-from avctl.tuning.cases import Case, location_of, split_by_location
+from avctl.tuning.cases import Case, load_cases, location_of, split_by_location
 from avctl.tuning.objective import FAIL_FACTOR, parse_objective
 from avctl.tuning.space import Param, Space, as_toml, parse_param
-from avctl.tuning.tune_command import TIMING, TuneRequest, run_tuning
+from avctl.tuning.tune_command import TIMING, TuneRequest, convergence_figure, pareto_figure, run_tuning
 from avctl.tuning.tuner import INFEASIBLE, Tuning, tune
 
 # --- the search space and the objective ---------------------------------------------------------
@@ -63,6 +63,8 @@ def test_candidate_overrides_and_best_toml_round_trip():
 
 
 def test_objective_terms_weights_and_aggregates():
+    g = parse_objective("x@gmean")
+    assert g.score([{"status": "ok", "x": v} for v in (0.1, 10.0)]) == pytest.approx(1.0)
     o = parse_objective("lateral_max_abs_m@worst + 0.5*speed_mse_mps2 + 2e+1*failed@mean + x@q75")
     assert [(t.weight, t.metric, t.agg) for t in o.terms] == [
         (1.0, "lateral_max_abs_m", "worst"), (0.5, "speed_mse_mps2", "mean"), (20.0, "failed", "mean"),
@@ -84,6 +86,27 @@ def test_a_failed_run_scores_the_metrics_worst_value():
     crashed = [{"status": "error", "error": "RuntimeError"}]  # no metric at all
     assert o.score(crashed) == pytest.approx(FAIL_FACTOR * 0.4 + 1.0)
     assert o.score(lost) > o.score(defaults) and math.isfinite(o.score(crashed))
+
+
+def test_a_ratio_term_is_the_largest_change_against_the_defaults_case_by_case():
+    o = parse_objective("lateral_max_abs_m@worst + lateral_mse_m2@ratio")
+    defaults = [{"status": "ok", "lateral_max_abs_m": 1.0, "lateral_mse_m2": m} for m in (0.1, 0.001)]
+    o.calibrate(defaults)
+    assert o.score(defaults, defaults) == pytest.approx(1.0 + 1.0)
+    # The worst case halved, the gentle one's error tripled: the guard sees the gentle case.
+    traded = [{"status": "ok", "lateral_max_abs_m": 0.5, "lateral_mse_m2": m} for m in (0.05, 0.003)]
+    assert o.breakdown(traded, defaults) == pytest.approx({"lateral_max_abs_m@worst": 0.5, "lateral_mse_m2@ratio": 3.0})
+    with pytest.raises(ValueError, match="defaults"):
+        o.score(traded)
+
+
+def test_tr1_counts_a_valid_solution_and_an_invalid_one_as_worst():
+    o = parse_objective("tr1@median + 10*invalid")
+    defaults = [{"status": "ok", "solution_valid": 1.0, "cost_tr1": c} for c in (0.4, 0.6)]
+    o.calibrate(defaults)
+    assert o.score(defaults) == pytest.approx(0.5)
+    one_invalid = [defaults[0], {"status": "ok", "solution_valid": 0.0, "cost_tr1": 0.1}]
+    assert o.score(one_invalid) == pytest.approx((0.4 + FAIL_FACTOR * 0.6) / 2 + 5.0)
 
 
 # --- the split by location ----------------------------------------------------------------------
@@ -167,8 +190,11 @@ def test_a_two_parameter_toy_converges(optimizer):
     assert [c.values for c in again.candidates] == [c.values for c in t.candidates]  # the seed decides
 
 
-def test_nsga2_finds_the_front_between_two_objectives():
+def test_nsga2_finds_the_front_between_two_objectives(tmp_path):
     t = _toy("nsga2", ["f@mean", "g@mean"], budget=240, population=24)
+    pareto_figure(t, tmp_path / "pareto.png")
+    convergence_figure(t, tmp_path / "convergence.png")
+    assert (tmp_path / "pareto.png").stat().st_size > 10_000 and (tmp_path / "convergence.png").stat().st_size > 10_000
     front = t.front()
     assert len(front) >= 5
     a = np.array([c.values["toy.a"] for c in front])
@@ -318,3 +344,14 @@ def test_cli_tune_and_its_one_line_errors(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "train: defaults" in out and "lateral_max_abs_m@worst [m]" in out
     assert json.loads((tmp_path / "o" / "summary.json").read_text())["candidates"] == 4
+
+
+def test_the_shipped_example_sets_load_and_hold_out_other_draws():
+    root = Path(__file__).resolve().parents[2] / "examples" / "tuning"
+    train = load_cases(str(root / "empc_wet_heavy_train.toml"), None, [], 0)
+    test = load_cases(str(root / "empc_wet_heavy_test.toml"), None, [], 0)
+    dry = load_cases(str(root / "paper_dry.toml"), None, [], 0)
+    assert (len(train), len(test), len(dry)) == (8, 12, 2)
+    assert {c.spec.scenario for c in train} < {c.spec.scenario for c in test}  # and two it never sees
+    assert not {c.spec.fingerprint for c in train} & {c.spec.fingerprint for c in test}
+    assert all(c.spec.controller == "e-mpc" and not c.spec.overrides for c in dry)

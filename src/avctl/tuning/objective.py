@@ -2,7 +2,10 @@
 
 ``--objective "lateral_max_abs_m@worst + 0.1*speed_mse_mps2@mean"``: a term is
 ``[WEIGHT*]METRIC[@AGG]``, with ``AGG`` one of ``mean`` (the default), ``worst`` (the largest),
-``median`` or ``qNN`` (the NN-th percentile, ``q90``). ``METRIC`` is any numeric metric of a run
+``median``, ``gmean`` (the geometric mean: each case's relative change counts alike, as for
+costs that span decades, TR1's 0.1 to 20), ``qNN`` (the NN-th percentile, ``q90``) or ``ratio``: the largest, over the cases, of
+the run's value over the defaults' on the same case (1: no case worse than with the defaults; a
+guard against trading a few cases for the others). ``METRIC`` is any numeric metric of a run
 (docs/results.md) or one of :data:`DERIVED`. Every metric is smaller-is-better; weights are
 non-negative.
 
@@ -28,12 +31,14 @@ from avctl.errors import ConfigError
 DERIVED = {
     "failed": "1 for a run whose status is not ok",
     "invalid": "1 for a CommonRoad solution the checker does not accept (1 - solution_valid)",
-    "tr1": "the solution's TR1 cost (cost_tr1)",
+    "tr1": "a valid solution's TR1 cost (cost_tr1); an invalid one scores the worst, as it ranks nowhere",
 }
 FAIL_FACTOR = 10.0
 """A failed run's value of a metric: this times the largest the defaults took (see the module)."""
 FAIL_FLOOR = 1.0
 """The worst value of a metric the defaults never gave a positive value of."""
+RATIO_FLOOR = 1e-12
+"""The least reference a ratio divides by (a metric the defaults held at 0)."""
 _TERM = re.compile(r"^\s*(?:(?P<w>[0-9.eE+-]+)\s*\*\s*)?(?P<m>[A-Za-z_][A-Za-z0-9_]*)\s*(?:@\s*(?P<a>\w+))?\s*$")
 
 
@@ -48,15 +53,22 @@ class Term:
         w = "" if self.weight == 1.0 else f"{self.weight:g}*"
         return f"{w}{self.metric}@{self.agg}"
 
-    def aggregate(self, values: np.ndarray) -> float:
+    def aggregate(self, values: np.ndarray, reference: np.ndarray | None = None) -> float:
+        """The term's value over the cases (``reference``: the defaults' values, for ``ratio``)."""
         if values.size == 0:
             return math.nan
+        if self.agg == "ratio":
+            if reference is None or reference.shape != values.shape:
+                raise ValueError("a ratio term needs the defaults' value of every case")
+            return float(np.max(values / np.maximum(reference, RATIO_FLOOR)))
         if self.agg == "mean":
             return float(np.mean(values))
         if self.agg == "worst":
             return float(np.max(values))
         if self.agg == "median":
             return float(np.median(values))
+        if self.agg == "gmean":
+            return float(np.exp(np.mean(np.log(np.maximum(values, RATIO_FLOOR)))))
         return float(np.percentile(values, float(self.agg[1:])))
 
 
@@ -71,8 +83,8 @@ def _term(text: str, where: str) -> Term:
     if not (math.isfinite(weight) and weight >= 0):
         raise ConfigError(f"{where}: term {text.strip()!r}: the weight must be finite and >= 0")
     agg = (m["a"] or "mean").lower()
-    if agg not in ("mean", "worst", "median") and not re.fullmatch(r"q(\d{1,2}(\.\d+)?|100)", agg):
-        raise ConfigError(f"{where}: term {text.strip()!r}: the aggregate must be mean, worst, median or qNN")
+    if agg not in ("mean", "worst", "median", "gmean", "ratio") and not re.fullmatch(r"q(\d{1,2}(\.\d+)?|100)", agg):
+        raise ConfigError(f"{where}: term {text.strip()!r}: the aggregate must be mean, worst, median, gmean, qNN or ratio")
     return Term(weight, m["m"], agg)
 
 
@@ -104,12 +116,19 @@ class Objective:
         worst = self.worst.get(metric, math.inf)
         return np.array([value_of(r, metric, worst) for r in rows], dtype=float)
 
-    def breakdown(self, rows: Sequence[dict[str, Any]]) -> dict[str, float]:
-        """Each term's aggregate (unweighted), by label."""
-        return {t.label: t.aggregate(self.values(rows, t.metric)) for t in self.terms}
+    def _aggregate(self, t: Term, rows: Sequence[dict[str, Any]], defaults: Sequence[dict[str, Any]] | None) -> float:
+        reference = None if defaults is None else self.values(defaults, t.metric)
+        return t.aggregate(self.values(rows, t.metric), reference)
 
-    def score(self, rows: Sequence[dict[str, Any]]) -> float:
-        return float(sum(t.weight * t.aggregate(self.values(rows, t.metric)) for t in self.terms))
+    def breakdown(
+        self, rows: Sequence[dict[str, Any]], defaults: Sequence[dict[str, Any]] | None = None
+    ) -> dict[str, float]:
+        """Each term's aggregate (unweighted), by label; ``defaults``: the defaults' rows of the
+        same cases (what a ratio term divides by)."""
+        return {t.label: self._aggregate(t, rows, defaults) for t in self.terms}
+
+    def score(self, rows: Sequence[dict[str, Any]], defaults: Sequence[dict[str, Any]] | None = None) -> float:
+        return float(sum(t.weight * self._aggregate(t, rows, defaults) for t in self.terms))
 
 
 def _raw(row: dict[str, Any], metric: str) -> float:
@@ -118,6 +137,8 @@ def _raw(row: dict[str, Any], metric: str) -> float:
     if metric == "invalid":
         v = row.get("solution_valid")
         return 1.0 - float(v) if isinstance(v, (int, float)) and math.isfinite(v) else math.nan
+    if metric == "tr1" and row.get("solution_valid") != 1.0:
+        return math.nan
     v = row.get("cost_tr1" if metric == "tr1" else metric)
     return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else math.nan
 

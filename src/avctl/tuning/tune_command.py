@@ -154,9 +154,7 @@ def run_tuning(req: TuneRequest, out: Path, progress: bool = True) -> dict[str, 
     _warm_up(first, req.scheduler)
     with _Bar(progress, req.budget * len(train)) as bar:
         evaluator = Evaluator(out, workers, req.scheduler, bar.advance)
-        default_rows = evaluator.rows([evaluator.specs((), train)])[0]
-        check_metrics(objectives, default_rows)
-        tune(t, evaluator, lambda g, tt: bar.note(g, tt))
+        tune(t, evaluator, lambda g, tt: bar.note(g, tt), check=lambda rows: check_metrics(objectives, rows))
         best = t.best()
         chosen = _chosen(t, best)
         test_rows = {name: judge(evaluator, cases, chosen) for name, cases in tests.items()}
@@ -215,13 +213,14 @@ class _Bar:
             self.bar.update(self.task, gen=generation + 1, best=" ".join(f"{s:.4g}" for s in best))
 
 
-def _side(objectives: list[Objective], rows: list[dict[str, Any]]) -> dict[str, Any]:
-    """A set's figures for one candidate: each objective, each term, the runs failed."""
+def _side(objectives: list[Objective], rows: list[dict[str, Any]], defaults: list[dict[str, Any]]) -> dict[str, Any]:
+    """A set's figures for one candidate: each objective, each term, the runs failed (``defaults``:
+    the defaults' rows of the set)."""
     out: dict[str, Any] = {"cases": len(rows), "failed_runs": sum(r.get("status") != "ok" for r in rows)}
     for o in objectives:
-        out[f"objective: {o.text}"] = o.score(rows)
+        out[f"objective: {o.text}"] = o.score(rows, defaults)
         if len(o.terms) > 1:
-            out.update(o.breakdown(rows))
+            out.update(o.breakdown(rows, defaults))
     if any("solution_valid" in r for r in rows):
         out["solutions_valid"] = int(sum(r.get("solution_valid") == 1.0 for r in rows))
     return out
@@ -230,11 +229,12 @@ def _side(objectives: list[Objective], rows: list[dict[str, Any]]) -> dict[str, 
 def _summary(t: Tuning, best: Candidate, chosen: list[Candidate], tests: dict[str, list[Case]],
              test_rows: dict[str, list[list[dict[str, Any]]]], ev: Evaluator) -> dict[str, Any]:  # fmt: skip
     by = {c.index: i for i, c in enumerate(chosen)}
-    sets: dict[str, Any] = {"train": {"defaults": _side(t.objectives, t.rows[0]),
-                                      "best": _side(t.objectives, t.rows[best.index])}}  # fmt: skip
+    sets: dict[str, Any] = {"train": {"defaults": _side(t.objectives, t.rows[0], t.rows[0]),
+                                      "best": _side(t.objectives, t.rows[best.index], t.rows[0])}}  # fmt: skip
     for name, rows in test_rows.items():
-        sets[f"test: {name}"] = {"defaults": _side(t.objectives, rows[by[0]]),
-                                 "best": _side(t.objectives, rows[by[best.index]])}  # fmt: skip
+        base = rows[by[0]]
+        sets[f"test: {name}"] = {"defaults": _side(t.objectives, base, base),
+                                 "best": _side(t.objectives, rows[by[best.index]], base)}  # fmt: skip
     return {
         "optimizer": t.optimizer,
         "seed": t.seed,
@@ -339,7 +339,11 @@ UNITS = {"_m2": "m^2", "_mps2": "(m/s)^2", "_m": "m", "_mps3": "m/s^3", "_rad2":
 
 
 def _unit_label(key: str) -> str:
-    metric = key.split("@")[0].split("*")[-1]
+    if "@ratio" in key:
+        return f"{key} [-]"
+    if key.startswith("objective:") and "+" in key:
+        return key
+    metric = key.split("@")[0].split("*")[-1].removeprefix("objective: ")
     for suffix, unit in sorted(UNITS.items(), key=lambda kv: -len(kv[0])):
         if metric.endswith(suffix):
             return f"{key} [{unit}]"
@@ -455,6 +459,6 @@ def worst_cases_figure(t: Tuning, chosen: list[Candidate], best: Candidate, case
     ax.set_yticks(y, [cases[i].name for i in order], fontsize=7)
     ax.invert_yaxis()
     ax.set_xlabel(_unit_label(metric))
-    ax.set_title(f"test set {name}: the worst cases for the tuned settings")
+    ax.set_title(f"{name}: the worst test cases, tuned", fontsize=10)
     ax.legend(fontsize=8)
     fig.savefig(path, dpi=110)

@@ -31,6 +31,9 @@ from avctl.tuning.objective import Objective
 from avctl.tuning.space import Space
 
 OPTIMIZERS = ("improved-pso", "pso", "cma", "nsga2")
+HANG_AFTER_S = 600.0
+"""A run still going after this long [s] is stopped, and scores as failed (``avctl run FOLDER``'s
+``--file-timeout`` default: no run of a built-in scenario or of the corpus comes near it)."""
 INFEASIBLE = 1e6
 """The score of a candidate that breaks a constraint (plus its shortfall): worse than any run."""
 
@@ -93,8 +96,14 @@ class Evaluator:
                 sumo = any(_is_sumo(s) for s in runs)
                 run_dask(runs, self.scheduler, on_row, one_thread=SUMO_ONE_THREAD if sumo else "")
             else:
-                run_local(runs, self.workers, on_row, stop_after=self.stop_after)
+                run_local(runs, self.workers, on_row, stop_after=self.stop_after, hang_after_s=HANG_AFTER_S,
+                          hung=_hung)  # fmt: skip
         return [[json.loads(self._path(s).read_text()) for s in specs] for specs in batch]
+
+
+def _hung(spec: RunSpec, seconds: float) -> dict[str, Any]:
+    return {"run_id": spec.run_id, "seed": spec.seed, "status": "hung", "error": f"stopped after {seconds:.0f} s",
+            "command": spec.command()}  # fmt: skip
 
 
 def _is_sumo(spec: RunSpec) -> bool:
@@ -134,6 +143,7 @@ class Tuning:
             raise ConfigError(f"--budget {self.budget}: must hold {what} of --population {self.population} ({least})")
         if not self.train:
             raise ConfigError("avctl tune: the training set has no case")
+        _check_available(self.optimizer)
 
     def best(self) -> Candidate:
         """The feasible candidate of the least first objective (the defaults if none beats them);
@@ -148,15 +158,32 @@ class Tuning:
         return [c for c in feasible if not any(_dominates(o.scores, c.scores) for o in feasible)]
 
 
+def _check_available(optimizer: str) -> None:
+    """CMA-ES and NSGA-II come with the ``tuning`` extra: say so before anything runs."""
+    module = {"cma": "cma", "nsga2": "pymoo"}.get(optimizer)
+    if module is None:
+        return
+    try:
+        __import__(module)
+    except ImportError:
+        raise ConfigError(f"--optimizer {optimizer} needs {module}: pip install 'avctl[tuning]'") from None
+
+
 def _dominates(a: Sequence[float], b: Sequence[float]) -> bool:
     return all(x <= y for x, y in zip(a, b, strict=True)) and any(x < y for x, y in zip(a, b, strict=True))
 
 
-def tune(t: Tuning, evaluator: Evaluator, on_generation: Callable[[int, Tuning], None] | None = None) -> Tuning:
-    """Evaluate the defaults, then run the optimiser within the budget (candidates, the defaults'
-    not counted); fills ``t.candidates`` and ``t.rows``."""
+def tune(
+    t: Tuning,
+    evaluator: Evaluator,
+    on_generation: Callable[[int, Tuning], None] | None = None,
+    check: Callable[[list[dict[str, Any]]], None] | None = None,
+) -> Tuning:
+    """Evaluate the defaults (``check`` sees their rows first: a metric no run has is a user's
+    error), then run the optimiser within the budget (candidates, the defaults' not counted);
+    fills ``t.candidates`` and ``t.rows``."""
     defaults = Candidate(0, -1, dict(t.defaults), ())
-    _evaluate(t, evaluator, [defaults], calibrate=True)
+    _evaluate(t, evaluator, [defaults], calibrate=True, check=check)
     generation = [0]
 
     def batch(u: np.ndarray) -> np.ndarray:
@@ -175,7 +202,13 @@ def tune(t: Tuning, evaluator: Evaluator, on_generation: Callable[[int, Tuning],
     return t
 
 
-def _evaluate(t: Tuning, evaluator: Evaluator, cands: list[Candidate], calibrate: bool = False) -> None:
+def _evaluate(
+    t: Tuning,
+    evaluator: Evaluator,
+    cands: list[Candidate],
+    calibrate: bool = False,
+    check: Callable[[list[dict[str, Any]]], None] | None = None,
+) -> None:
     runnable = []
     for c in cands:
         if t.constraint is not None and t.min_damping > 0:
@@ -189,10 +222,12 @@ def _evaluate(t: Tuning, evaluator: Evaluator, cands: list[Candidate], calibrate
     if calibrate:
         if not runnable:
             raise ConfigError(f"the defaults break the constraint: damping {cands[0].damping:.3f} < {t.min_damping}")
+        if check is not None:
+            check(rows[0])
         for o in t.objectives:
             o.calibrate(rows[0])
     for c, r in zip(runnable, rows, strict=True):
-        c.scores = [o.score(r) for o in t.objectives]
+        c.scores = [o.score(r, t.rows[0] if t.rows else r) for o in t.objectives]
         t.rows[c.index] = r
     t.candidates.extend(cands)
 
