@@ -39,6 +39,7 @@ from avctl.control.damping import (
     STIFFNESS_SCALES,
     damping_of,
     loop_matrix,
+    mismatch_radius,
     unconstrained,
 )
 from avctl.control.disturbance import DisturbanceObserver
@@ -52,8 +53,6 @@ CAR = PAPER_SEDAN
 CF, CR = PAPER_SEDAN_STIFFNESS
 PLANT_LAG_S = 0.05
 STEERING_MODELS = {"exact_lag": 0.05, "rate_limited_lag": 0.1}
-TYRE_MISMATCH = (0.6, 0.8, 1.25, 1.6)
-"""The car's tyres against the model's, for ``tyre_mismatch_spectral_radius`` (< 1: stable)."""
 
 
 PAPER_COST = {
@@ -185,13 +184,7 @@ def main() -> None:
                 overall, radius_max = min(overall, worst[0]), max(radius_max, radius_case)
     # Robust stability: the car's tyres 0.6-1.6 x what the model (the RLS) has, the estimate in the
     # loop reading the difference as a push (what sets the estimate's time constant).
-    radius_mismatch = 0.0
-    for cost in ("enhanced", "standard"):
-        mpc = LateralMPC(CAR, settings(cost, PLANT_LAG_S, args.paper))
-        for vx in SPEEDS:
-            for scale in TYRE_MISMATCH:
-                ev = np.linalg.eigvals(loop_matrix(mpc, mpc, vx, CF, CR, scale))
-                radius_mismatch = max(radius_mismatch, float(np.max(np.abs(ev))))
+    radius_mismatch = max(mismatch_radius(settings(cost, PLANT_LAG_S, args.paper)) for cost in ("enhanced", "standard"))
     out["tyre_mismatch_spectral_radius"] = round(radius_mismatch, 4)
     out["min_damping_ratio"] = round(overall, 4)
     out["max_spectral_radius"] = round(radius_max, 5)

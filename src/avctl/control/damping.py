@@ -112,3 +112,23 @@ def least_damping(
                 worst = (zeta, {"speed_mps": vx, "stiffness_scale": scale, "freq_hz": round(freq, 3),
                                 "spectral_radius": round(radius, 4)})  # fmt: skip
     return worst
+
+
+TYRE_MISMATCH = (0.6, 0.8, 1.25, 1.6)
+"""The car's tyres against the model's, for :func:`mismatch_radius`."""
+
+
+def mismatch_radius(
+    settings: MPCSettings,
+    car: BicycleParams = PAPER_SEDAN,
+    stiffness: tuple[float, float] = PAPER_SEDAN_STIFFNESS,
+) -> float:
+    """The largest closed-loop pole over :data:`SPEEDS` with the car's tyres :data:`TYRE_MISMATCH`
+    x the model's, the disturbance estimate reading the difference as a push (< 1: stable)."""
+    mpc = LateralMPC(car, unconstrained(settings))
+    radius = 0.0
+    for vx in SPEEDS:
+        for scale in TYRE_MISMATCH:
+            ev = np.linalg.eigvals(loop_matrix(mpc, mpc, vx, stiffness[0], stiffness[1], scale))
+            radius = max(radius, float(np.max(np.abs(ev))))
+    return radius

@@ -3,11 +3,11 @@
 ``--objective "lateral_max_abs_m@worst + 0.1*speed_mse_mps2@mean"``: a term is
 ``[WEIGHT*]METRIC[@AGG]``, with ``AGG`` one of ``mean`` (the default), ``worst`` (the largest),
 ``median``, ``gmean`` (the geometric mean: each case's relative change counts alike, as for
-costs that span decades, TR1's 0.1 to 20), ``qNN`` (the NN-th percentile, ``q90``) or ``ratio``: the largest, over the cases, of
-the run's value over the defaults' on the same case (1: no case worse than with the defaults; a
-guard against trading a few cases for the others). ``METRIC`` is any numeric metric of a run
-(docs/results.md) or one of :data:`DERIVED`. Every metric is smaller-is-better; weights are
-non-negative.
+costs that span decades, TR1's 0.1 to 20), ``qNN`` (the NN-th percentile, ``q90``) or
+``ratio``: the largest, over the cases, of the run's value over the defaults' on the same case
+(1: no case worse than with the defaults; a guard against trading a few cases for the others).
+``METRIC`` is any numeric metric of a run (docs/results.md) or one of :data:`DERIVED`. Every
+metric is smaller-is-better; weights are non-negative.
 
 A run that failed (its status not ``ok``: lost control, a QP failure, a crash) or that has no value
 of the metric scores the metric's worst value, never an exception: 1 for the shares of
@@ -84,7 +84,9 @@ def _term(text: str, where: str) -> Term:
         raise ConfigError(f"{where}: term {text.strip()!r}: the weight must be finite and >= 0")
     agg = (m["a"] or "mean").lower()
     if agg not in ("mean", "worst", "median", "gmean", "ratio") and not re.fullmatch(r"q(\d{1,2}(\.\d+)?|100)", agg):
-        raise ConfigError(f"{where}: term {text.strip()!r}: the aggregate must be mean, worst, median, gmean, qNN or ratio")
+        raise ConfigError(
+            f"{where}: term {text.strip()!r}: the aggregate must be mean, worst, median, gmean, qNN or ratio"
+        )
     return Term(weight, m["m"], agg)
 
 

@@ -104,24 +104,32 @@ def _check_range(space: Space, case: Case) -> None:
                 raise ConfigError(f"--param {p.key}={p.low:g}:{p.high:g}: {str(exc).removeprefix('--set: ')}") from None
 
 
-def damping_constraint(case: Case) -> Any:
-    """The least damping of the MPC's closed loop for a candidate's settings, in the first case's
-    configuration (:func:`avctl.control.damping.least_damping`, on the nominal car)."""
-    from avctl.control.damping import least_damping
+def _mpc_settings_of(case: Case, values: dict[str, Any]) -> tuple[Any, Any]:
+    """The MPC's settings and nominal car of a candidate, in the case's configuration."""
     from avctl.control.lateral import bicycle_of, mpc_settings_for
     from avctl.settings.run import load_run_config
 
     s = case.spec
-    cost = MPC_CONTROLLERS[s.controller]
+    extra = [f"{k}={v!r}" for k, v in values.items()]
+    cfg = load_run_config(s.config, [*s.overrides, *extra], s.scenario, s.controller, s.seed)
+    car = cfg.nominal.vehicle
+    return mpc_settings_for(cfg.mpc, MPC_CONTROLLERS[s.controller], car, cfg.sim.sample_time_s), bicycle_of(car)
 
-    def damping(values: dict[str, Any]) -> float:
-        extra = [f"{k}={v!r}" for k, v in values.items()]
-        cfg = load_run_config(s.config, [*s.overrides, *extra], s.scenario, s.controller, s.seed)
-        car = cfg.nominal.vehicle
-        settings = mpc_settings_for(cfg.mpc, cost, car, cfg.sim.sample_time_s)
-        return least_damping(settings, bicycle_of(car))[0]
 
-    return damping
+def damping_constraint(case: Case) -> Any:
+    """The least damping of the MPC's closed loop for a candidate's settings, in the first case's
+    configuration (:func:`avctl.control.damping.least_damping`, on the nominal car)."""
+    from avctl.control.damping import least_damping
+
+    return lambda values: least_damping(*_mpc_settings_of(case, values))[0]
+
+
+def mismatch_radius_of(case: Case, values: dict[str, Any]) -> float:
+    """The largest pole of the candidate's loop with the car's tyres 0.6-1.6x the model's and the
+    estimate frozen (:func:`avctl.control.damping.mismatch_radius`): reported, not constrained."""
+    from avctl.control.damping import mismatch_radius
+
+    return mismatch_radius(*_mpc_settings_of(case, values))
 
 
 def _min_damping(req: TuneRequest, space: Space, controller: str) -> float:
@@ -159,6 +167,9 @@ def run_tuning(req: TuneRequest, out: Path, progress: bool = True) -> dict[str, 
         chosen = _chosen(t, best)
         test_rows = {name: judge(evaluator, cases, chosen) for name, cases in tests.items()}
     summary = _summary(t, best, chosen, tests, test_rows, evaluator)
+    if min_damping > 0:
+        summary["defaults_mismatch_radius"] = mismatch_radius_of(first, t.candidates[0].values)
+        summary["best_mismatch_radius"] = mismatch_radius_of(first, best.values)
     write_outputs(t, best, chosen, tests, test_rows, summary, req, out)
     return summary
 
@@ -339,10 +350,10 @@ UNITS = {"_m2": "m^2", "_mps2": "(m/s)^2", "_m": "m", "_mps3": "m/s^3", "_rad2":
 
 
 def _unit_label(key: str) -> str:
-    if "@ratio" in key:
-        return f"{key} [-]"
     if key.startswith("objective:") and "+" in key:
         return key
+    if "@ratio" in key:
+        return f"{key} [-]"
     metric = key.split("@")[0].split("*")[-1].removeprefix("objective: ")
     for suffix, unit in sorted(UNITS.items(), key=lambda kv: -len(kv[0])):
         if metric.endswith(suffix):
@@ -381,6 +392,7 @@ def report_markdown(summary: dict[str, Any], t: Tuning) -> str:
         + ", ".join(f"{k} ({v} cases)" for k, v in summary["test_cases"].items())
         + f". Runs: {summary['runs']} now, {summary['runs_from_cache']} from the cache.",
         "",
+        *_stability_lines(summary),
         "| setting | defaults | tuned |",
         "|---|---|---|",
         *[f"| `{k}` | {_fmt(summary['defaults'][k])} | {_fmt(v)} |" for k, v in summary["best"].items()],
@@ -400,7 +412,22 @@ def report_markdown(summary: dict[str, Any], t: Tuning) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _stability_lines(summary: dict[str, Any]) -> list[str]:
+    """The MPC's loop, the defaults against the best: the damping kept, the mismatch reported."""
+    if "best_mismatch_radius" not in summary:
+        return []
+    return [
+        f"The closed loop's least damping (kept >= {summary['min_damping']:g}): defaults "
+        f"{summary['defaults_damping']:.3f}, tuned {summary['best_damping']:.3f}. Its largest pole with the "
+        f"car's tyres 0.6-1.6x the model's and the estimate frozen (< 1: stable; reported, not kept): "
+        f"defaults {summary['defaults_mismatch_radius']:.3f}, tuned {summary['best_mismatch_radius']:.3f}.",
+        "",
+    ]
+
+
 def convergence_figure(t: Tuning, path: Path) -> None:
+    from matplotlib.ticker import MaxNLocator
+
     from avctl.report.canvas import subplots
 
     fig, axes = subplots(1, len(t.objectives), figsize=(7 * len(t.objectives), 4), squeeze=False)
@@ -417,6 +444,7 @@ def convergence_figure(t: Tuning, path: Path) -> None:
         ax.plot(gens, mean, ".--", label="generation's median (feasible)")
         ax.axhline(t.candidates[0].scores[i], color="k", lw=0.8, ls=":", label="defaults")
         ax.set_xlabel("generation")
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
         ax.set_ylabel(o.text)
         ax.set_title(f"{t.optimizer}: training objective")
         ax.legend(fontsize=8)
@@ -451,7 +479,9 @@ def worst_cases_figure(t: Tuning, chosen: list[Candidate], best: Candidate, case
     metric = o.metrics[0]
     by = {c.index: i for i, c in enumerate(chosen)}
     tuned, base = o.values(rows[by[best.index]], metric), o.values(rows[by[0]], metric)
-    order = np.argsort(-tuned)[:n]
+    worst = o.worst.get(metric, math.inf)
+    both_failed = (tuned >= worst) & (base >= worst)  # failed or invalid either way: nothing to compare
+    order = [i for i in np.argsort(-tuned) if not both_failed[i]][:n]
     fig, ax = subplots(figsize=(8, 0.45 * len(order) + 1.5))
     y = np.arange(len(order))
     ax.barh(y - 0.2, base[order], 0.4, label="defaults")
@@ -459,6 +489,7 @@ def worst_cases_figure(t: Tuning, chosen: list[Candidate], best: Candidate, case
     ax.set_yticks(y, [cases[i].name for i in order], fontsize=7)
     ax.invert_yaxis()
     ax.set_xlabel(_unit_label(metric))
-    ax.set_title(f"{name}: the worst test cases, tuned", fontsize=10)
+    left_out = f" ({int(both_failed.sum())} failed with both, left out)" if both_failed.any() else ""
+    ax.set_title(f"{name}: the worst test cases, tuned{left_out}", fontsize=10)
     ax.legend(fontsize=8)
     fig.savefig(path, dpi=110)
