@@ -115,7 +115,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--objective",
         action="append",
         default=[],
-        help="with --param: '[W*]METRIC[@mean|worst|median|qNN] + ...' (repeat for a Pareto front, nsga2); "
+        help="with --param: '[W*]METRIC[@mean|worst|median|gmean|qNN|ratio] + ...' (repeat for a Pareto front, nsga2); "
         "the PID's gains: comfort (speed error, jerk, reversals, energy; default) or mse (the paper's)",
     )
     tune.add_argument("--budget", type=int, default=40, help="candidates to evaluate (the defaults not counted)")
