@@ -335,6 +335,11 @@ def run_dask(
 SUMO_ONE_THREAD = "the runs co-simulate their traffic in SUMO, which holds one simulation a process"
 
 
+def co_simulates(runs: Iterable[RunSpec]) -> bool:
+    """Whether a run's overrides put its traffic in SUMO (``traffic.mode=sumo``, quoted or not)."""
+    return any(o.replace(" ", "").replace('"', "") == "traffic.mode=sumo" for r in runs for o in r.overrides)
+
+
 def _one_thread_a_worker(client: Any, why: str) -> None:
     """Raise ConfigError unless every worker of the cluster runs one thread (``why`` it must)."""
     workers = client.scheduler_info().get("workers", {})
@@ -372,8 +377,7 @@ def run_campaign(
     sumo = ""
     if pending:
         name, first = _check_first_run(pending[0])
-        if first.traffic.mode == "sumo" or any("traffic.mode=sumo" in o.replace(" ", "") for r in pending
-                                               for o in r.overrides):  # fmt: skip
+        if first.traffic.mode == "sumo" or co_simulates(pending):
             sumo = SUMO_ONE_THREAD
         if scheduler is None:  # the workers share this machine's kernel cache: fill it on two cores
             from avctl.sim.warmup import compile_first_run

@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from avctl.campaign.runner import SUMO_ONE_THREAD, run_dask, run_local
+from avctl.campaign.runner import SUMO_ONE_THREAD, co_simulates, run_dask, run_local
 from avctl.campaign.spec import RunSpec
 from avctl.errors import ConfigError
 from avctl.tuning.cases import Case
@@ -93,8 +93,7 @@ class Evaluator:
 
             runs = sorted(pending.values(), key=lambda s: s.run_id)
             if self.scheduler is not None:
-                sumo = any(_is_sumo(s) for s in runs)
-                run_dask(runs, self.scheduler, on_row, one_thread=SUMO_ONE_THREAD if sumo else "")
+                run_dask(runs, self.scheduler, on_row, one_thread=SUMO_ONE_THREAD if co_simulates(runs) else "")
             else:
                 run_local(runs, self.workers, on_row, stop_after=self.stop_after, hang_after_s=HANG_AFTER_S,
                           hung=_hung)  # fmt: skip
@@ -104,11 +103,6 @@ class Evaluator:
 def _hung(spec: RunSpec, seconds: float) -> dict[str, Any]:
     return {"run_id": spec.run_id, "seed": spec.seed, "status": "hung", "error": f"stopped after {seconds:.0f} s",
             "command": spec.command()}  # fmt: skip
-
-
-def _is_sumo(spec: RunSpec) -> bool:
-    return any(o.replace(" ", "") == 'traffic.mode="sumo"' or o.replace(" ", "") == "traffic.mode=sumo"
-               for o in spec.overrides)  # fmt: skip
 
 
 @dataclass
