@@ -354,6 +354,9 @@ def checker_verdicts(file, solution_xml, processes=2):
             valid, results = judge(cr, problems, solution)
         except solution_checker.SolutionCheckerException as exc:
             return type(exc).__name__, str(exc)
+        except Exception as exc:  # noqa: BLE001 - the checker's own failure (its feasibility optimiser
+            # raises on some generated cars) is no verdict: both judges must fail alike
+            return "checker raised", type(exc).__name__
         inputs = {
             pid: (ok, [tuple(sorted(vars(u).items())) for u in checked.state_list])
             for pid, (ok, checked, _) in results.items()
