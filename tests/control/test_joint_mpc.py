@@ -175,6 +175,36 @@ def test_the_slack_is_zero_when_the_hard_problem_is_feasible_and_the_speed_stays
         assert np.all(out.predicted[:, 2] <= np.maximum(v_ref + tol, v) + 1e-6)
 
 
+def test_the_speed_bound_never_asks_the_car_to_brake():
+    """2 m/s above the plan on a straight, with no weight on the speed: the bound keeps the car
+    from speeding up past the plan, it does not brake it (the planner lowering its speed on a
+    falling friction estimate had the bound brake the car past the grip mid-manoeuvre)."""
+    out = joint(q_speed=0.0).step(np.zeros(5), (0.0, 0.0), 17.0, 8e4, 8e4, np.zeros(9), np.full(9, 15.0), 15.0)
+    assert out.status.ok and out.slack == pytest.approx(0.0, abs=1e-9)
+    assert abs(out.accel_mps2) < 0.01
+    assert np.all(out.predicted[:, 2] <= 17.0 + 1e-6)  # nor does it let the car speed up
+
+
+def test_the_speed_loop_asks_for_accelerations_in_proportion_to_the_grip():
+    """The same 2 m/s above the plan on roads of mu_hat 1, 0.5 and 0.3: the braking it plans
+    falls with the grip (``joint.speed_weight_friction_power`` 4: the loop's bandwidth scales
+    with mu), and with the power 0 it is the same on every road."""
+
+    def peak_decel(mu: float, **kw) -> float:  # type: ignore[no-untyped-def]
+        out = joint(**kw).step(np.zeros(5), (0.0, 0.0), 17.0, 8e4, 8e4, np.zeros(9), np.full(9, 15.0), 15.0,
+                               None, 0.0, None, mu)  # fmt: skip
+        assert out.status.ok
+        return -float(np.min(out.predicted[:, 3]))
+
+    dry, wet, icy = peak_decel(1.0), peak_decel(0.5), peak_decel(0.3)
+    assert dry > 2.0
+    assert 0.4 < wet / dry < 0.75 and icy < 0.6 * wet
+    assert peak_decel(0.5, speed_weight_friction_power=0.0) == pytest.approx(dry)
+    mpc = joint()
+    assert mpc.speed_weight(0.5) == pytest.approx(JointSettings().q_speed / 16)
+    assert mpc.speed_weight(1.3) == JointSettings().q_speed  # an estimate above 1 is a dry road
+
+
 def test_every_sequence_respects_the_steering_acceleration_and_jerk_limits():
     mpc = joint()
     rng = np.random.default_rng(2)

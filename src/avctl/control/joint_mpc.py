@@ -29,9 +29,9 @@ each slack costs ``rho eps^2 + rho_linear eps`` (an exact penalty). Constraints:
   need at the predicted speed, ``v0^2 kappa + 2 v0 kappa dv``: path first, the ellipse limits
   the pedals, never the steering), where ``s`` is what driving or braking takes of the most
   loaded axle's grip (:func:`axle_grip_share`);
-* softened by ``eps_speed``: the speed never above the planner's (nor above what braking within
-  the grip left by the bend reaches from the car's speed). A bound the lags cannot meet costs its
-  own slack, not the grip's.
+* softened by ``eps_speed``: the speed never above the planner's, unless the car is faster now
+  (the bound never asks for braking: it keeps the car from speeding up past the plan, and the cost
+  slows it down). A bound the lags cannot meet costs its own slack, not the grip's.
 
 The speed the cost tracks is the planner's where the grip the bend leaves can reach it.
 
@@ -424,7 +424,7 @@ def assemble_joint_qp(  # type: ignore[no-untyped-def]
         f[n_mv + k] = rho_lin
     g, bu, bl = joint_rows(
         x_free, theta, u_prev, kappa, v_end, v_max, a_ref, v0, n_l, n_c, slack_max, du_max, steer_bound,
-        accel_bounds, jerk_step, state_idx, state_lim, grip, facets, ax_scale,
+        accel_bounds, jerk_step, state_idx, state_lim, grip, facets, ax_scale, v0 + speed_offset,
     )  # fmt: skip
     # The prediction's pieces: [e_y, e_psi, v, a_x, a_y] per stage, free and per move.
     pred_free = np.empty((n_p, 5))
@@ -455,7 +455,7 @@ def assemble_joint_qp(  # type: ignore[no-untyped-def]
 @njit(cache=True)
 def joint_rows(  # type: ignore[no-untyped-def]
     x_free, theta, u_prev, kappa, v_end, v_max, a_ref, v0, n_l, n_c, slack_max, du_max, steer_bound,
-    accel_bounds, jerk_step, state_idx, state_lim, grip, facets, ax_scale,
+    accel_bounds, jerk_step, state_idx, state_lim, grip, facets, ax_scale, v_car,
 ):  # fmt: skip
     """The joint QP's rows (G, bu, bl): the simple bounds of z, the steering's and the
     acceleration's N_c input rows, the lateral state rows (two a bound, softened by ``eps_lat``),
@@ -505,9 +505,14 @@ def joint_rows(  # type: ignore[no-untyped-def]
             bu[n_z + r2], bl[n_z + r2] = 1.0 + free / limit, -INF
     row += n_lat
     dv, acc = n_l + 1, n_l + 2
-    # The lowest speed the model reaches braking at half the jerk and half the grip, from now: no
-    # bound below it (a bound the car cannot meet from where it is, or only at its limits, would
-    # price the slack above its exact penalty).
+    # The bound never asks the car to brake: it is never below the car's speed now, nor below the
+    # lowest speed the model reaches braking at half the jerk and half the grip from now (a car
+    # still speeding up behind the lag). It keeps the car from speeding up past the planner's
+    # speed; slowing down to it is the cost's, whose weight yields to the path near the grip.
+    # Measured on ``bench_limits.py``: with the bound at the planner's speed, a planner that
+    # lowered its speed on a falling friction estimate had the car brake past the grip in a lane
+    # change's transition (the Falcone double lane change at mu 0.5: 0.39 m against the pair's
+    # 0.02 m; 0.04 m with this bound).
     lowest = np.empty(n_p)
     u, du_brake = u_prev[1], np.zeros(n_c)
     for k in range(n_c):
@@ -519,7 +524,7 @@ def joint_rows(  # type: ignore[no-untyped-def]
         lowest[j] = x_free[j, dv]
         for k in range(n_c):
             lowest[j] += theta[j, dv, n_c + k] * du_brake[k]
-        v_max[j] = max(v_max[j], v0 + lowest[j])
+        v_max[j] = max(v_max[j], v0 + lowest[j], v_car)
     for j in range(n_p):
         # The speed bound, per m/s: v - v_max <= eps_speed (in units of the bound itself, a slack
         # of 0.01 would be 0.15 m/s at 15 m/s, and its multiplier above the exact penalty).
@@ -630,14 +635,15 @@ class JointMPC:
         self.n_z = 2 * n_c + 3
         self._accel_bounds = np.array([limits.accel_max_mps2, limits.decel_max_mps2])
         self._ax_scale = np.array(limits.grip_share)
-        self._p_lon: dict[tuple[float, bool], np.ndarray] = {}
+        self._p_lon: dict[tuple[float, bool, float], np.ndarray] = {}
         self.reset()
 
-    def longitudinal_cost_to_go(self, tau: float, timed: bool) -> np.ndarray:
-        """The longitudinal block's Riccati cost-to-go (4 x 4) at the lag ``tau``: it depends on
-        neither the speed nor the stiffnesses, so each lag's (and with or without a timed plan's
-        station weight) is solved once."""
-        key = (tau, timed)
+    def longitudinal_cost_to_go(self, tau: float, timed: bool, mu: float = 1.0) -> np.ndarray:
+        """The longitudinal block's Riccati cost-to-go (4 x 4) at the lag ``tau`` and the speed
+        weight at friction ``mu`` (:meth:`speed_weight`, read at hundredths of mu): it depends on
+        neither the speed nor the stiffnesses, so each is solved once."""
+        mu = round(min(max(mu, 0.0), 1.0), 2)
+        key = (tau, timed, mu)
         p = self._p_lon.get(key)
         if p is None:
             s = self.settings
@@ -645,7 +651,7 @@ class JointMPC:
             a, b, _, _, _, n_l = joint_model(v, 1.0, 1.0, self._car, s.sample_time_s, True, s.steering_lag_s, tau)
             c = joint_outputs(a.shape[0], n_l, v)
             p = self._p_lon[key] = block_cost_to_go(
-                a, b, n_l, 4, 1, c, self.stage_weights(v, timed), 4, 2, self.r_accel
+                a, b, n_l, 4, 1, c, self.stage_weights(v, timed, mu), 4, 2, self.r_accel
             )
         return p
 
@@ -662,11 +668,18 @@ class JointMPC:
         drive, brake = self.lon.accel_lag_s
         return drive if a_prev >= 0.0 else brake
 
-    def stage_weights(self, vx: float, timed: bool) -> np.ndarray:
-        """The weights of the six outputs at speed ``vx``: the E-MPC's four, the speed's and the
-        station's (only under a timed plan)."""
+    def speed_weight(self, mu: float) -> float:
+        """The speed error's weight on a road of friction ``mu``: ``q_speed min(mu, 1)^p``
+        (``joint.speed_weight_friction_power``). The speed loop is about a double integrator from
+        the jerk, whose LQ bandwidth is ``(q / r)^(1/4)``: at ``p = 4`` it, and with it the
+        accelerations the loop asks for, scale with the grip, and the path keeps its share of it."""
+        return self.joint.q_speed * min(max(mu, 0.0), 1.0) ** self.joint.speed_weight_friction_power
+
+    def stage_weights(self, vx: float, timed: bool, mu: float = 1.0) -> np.ndarray:
+        """The weights of the six outputs at speed ``vx`` on a road of friction ``mu``: the E-MPC's
+        four, the speed's (:meth:`speed_weight`) and the station's (only under a timed plan)."""
         q_station = self.joint.q_station if timed else 0.0
-        return np.array((*lateral_stage_weights(self.settings, vx), self.joint.q_speed, q_station))
+        return np.array((*lateral_stage_weights(self.settings, vx), self.speed_weight(mu), q_station))
 
     def build_qp(
         self,
@@ -719,12 +732,12 @@ class JointMPC:
             s.discretisation == "zoh",
             s.steering_lag_s,
             tau,
-            self.stage_weights(vx, timed),
+            self.stage_weights(vx, timed, mu),
             self.w_out,
             self.r_w,
             self._terminal_scale,
             s.r_steer_rate,
-            self.longitudinal_cost_to_go(tau, timed),
+            self.longitudinal_cost_to_go(tau, timed, mu),
             self._rho,
             self._rho_linear,
             s.slack_max,

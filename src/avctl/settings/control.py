@@ -214,6 +214,14 @@ class JointSettings:
     one at each stage's reference point [deg]: the polygon is at most ``1 / cos(half of it)``
     outside the circle (5 % at 36 deg: with the margin, within ``mu_hat g``). Each facet is a row
     of the QP: the step is 1.8x the lateral MPC's at 45 deg, 1.9x at 36, 1.95x at 30."""
+    speed_weight_friction_power: float = 4.0
+    """The speed error's weight is ``q_speed min(mu_hat, 1)^this`` (ours): on a road of less grip
+    the speed loop asks for proportionally gentler accelerations (at 4 its bandwidth scales with
+    mu; see :meth:`~avctl.control.joint_mpc.JointMPC.speed_weight`). 0 keeps ``q_speed`` on every
+    road. On a dry road (``mu_hat`` 1) nothing changes. Measured on ``benchmarks/bench_limits.py``
+    (with the speed bound that never brakes): worse than the better pair controller on 16 cases
+    of 120 at 0, 9 at 2, 11 at 3, 10 at 4 and at 5; the geometric mean of its largest error over
+    the pair's 0.96, 0.95, 0.91, 0.91 and 0.92."""
     speed_tolerance_mps: float = 0.2
     """The speed's bound is the planner's plus this [m/s] (what noise may add)."""
     disturbance_time_constant_s: float = 0.4
@@ -235,7 +243,7 @@ class JointSettings:
         check_range(self, "disturbance_hold_grip_share", 0.0, 10.0)
         check_positive(self, "jerk_max_mps3", "friction_margin", "friction_facet_spacing_deg",
                        "disturbance_time_constant_s")  # fmt: skip
-        check_nonnegative(self, "q_speed", "q_station", "speed_tolerance_mps")
+        check_nonnegative(self, "q_speed", "q_station", "speed_tolerance_mps", "speed_weight_friction_power")
         if not self.r_jerk > 0:
             raise ValueError(f"r_jerk must be > 0 (the QP needs it), got {self.r_jerk}")
         check_range(self, "friction_facet_spacing_deg", 10.0, 90.0)
