@@ -2,7 +2,11 @@
 
 The machines are shared and noisy, so the two trees are timed in alternation, each round in a fresh
 process per tree (one package of one name per process), on the same machine, and the ratios of
-the medians over the rounds are reported. ``--ref`` is any git revision (default ``HEAD``: the
+the best rounds are reported: the least of the rounds' median MPC steps and the highest of their
+real-time factors. A process's timings here are bimodal (the same tree's median step is 35 us in
+one process and 57 us in the next, whichever tree it is), so a median over a few rounds is
+decided by how many of each tree's rounds drew the slow mode; the best round is the undisturbed
+one (as ``timeit`` advises). ``--ref`` is any git revision (default ``HEAD``: the
 working tree against its last commit); it is checked out in a temporary worktree and removed after.
 
     python benchmarks/bench_vs_release.py --ref 77d7f1e --rounds 5
@@ -90,7 +94,9 @@ def main() -> None:
                     rows[name].append(probe(trees[name], args.steps, Path(tmp) / f"cache-{name}"))
         finally:
             subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(tree)], check=False)
-    med = {name: {key: statistics.median(r[key] for r in rows[name]) for key in rows[name][0]} for name in rows}
+    best = {"mpc_step_median_us": min, "lane_change_rtf": max, "general_rtf": max}
+    med = {name: {key: best.get(key, statistics.median)([r[key] for r in rows[name]]) for key in rows[name][0]}
+           for name in rows}  # fmt: skip
     out: dict[str, object] = {"ref": args.ref, "rounds": args.rounds}
     ratios = {"mpc_step_median_us": "mpc_step_ratio", "lane_change_rtf": "lane_change_rtf_ratio",
               "general_rtf": "general_rtf_ratio"}  # fmt: skip
