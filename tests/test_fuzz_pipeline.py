@@ -41,10 +41,10 @@ from tests.commonroad_files import CHECKER_CRASHED, _write, checker_verdicts, la
 
 FAST = settings(max_examples=8, deadline=None, suppress_health_check=list(HealthCheck), derandomize=True)
 SLOW_PARTS = 4
-"""The 200 slow cases in parts (each its own cases: hypothesis seeds each parametrization apart),
-which pytest-xdist runs on any core."""
+"""The 120 slow cases in parts (each its own cases: hypothesis seeds each parametrization apart),
+which pytest-xdist runs on any core (200 took 4 of the 15 minutes ``.ci/run`` may take here)."""
 SLOW = settings(
-    max_examples=200 // SLOW_PARTS, deadline=None, suppress_health_check=list(HealthCheck), derandomize=True
+    max_examples=120 // SLOW_PARTS, deadline=None, suppress_health_check=list(HealthCheck), derandomize=True
 )
 GOAL_KINDS = ("time", "box", "orientation", "speed", "inside")
 RECORDINGS = ("steps", "repeats", "unsorted", "single")
@@ -258,7 +258,7 @@ def test_generated_files_run_or_are_refused_in_one_line(case):  # type: ignore[n
 @pytest.mark.parametrize("part", range(SLOW_PARTS))
 @given(case=cases())
 @SLOW
-def test_generated_files_200(part, case):  # type: ignore[no-untyped-def]
+def test_generated_files_120(part, case):  # type: ignore[no-untyped-def]
     check_run(case)
 
 
