@@ -25,6 +25,8 @@ SPEEDS = (1.0, 2.0, 3.0, 5.0, 7.5, 10.0, 15.0, 20.0, 25.0, 30.0, 35.0, 40.0)
 """The operating range [m/s] the damping is the least over."""
 STIFFNESS_SCALES = (0.5, 0.75, 1.0, 1.25, 1.5)
 """Cornering stiffness against nominal (the RLS tracks it, so the MPC's model has the same)."""
+TYRE_MISMATCH = (0.6, 0.8, 1.25, 1.6)
+"""The car's tyres against the model's, for :func:`mismatch_radius`."""
 PAPER_SEDAN = BicycleParams(1575.0, 2875.0, 1.2, 1.6)
 PAPER_SEDAN_STIFFNESS = (78600.0, 69700.0)
 """The paper sedan's front and rear cornering stiffness [N/rad]."""
@@ -112,10 +114,6 @@ def least_damping(
                 worst = (zeta, {"speed_mps": vx, "stiffness_scale": scale, "freq_hz": round(freq, 3),
                                 "spectral_radius": round(radius, 4)})  # fmt: skip
     return worst
-
-
-TYRE_MISMATCH = (0.6, 0.8, 1.25, 1.6)
-"""The car's tyres against the model's, for :func:`mismatch_radius`."""
 
 
 def mismatch_radius(
