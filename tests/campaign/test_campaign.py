@@ -297,3 +297,38 @@ def test_a_local_campaign_first_fills_the_kernel_cache_with_its_first_run(tmp_pa
     spec = load_campaign(spec_file(tmp_path, samples=1))
     run_campaign(spec, tmp_path / "out", workers=1, progress=False)
     assert calls == [("paper-lane-change", "e-mpc")]  # once, before the workers, with the first run's settings
+
+
+@dataclasses.dataclass(frozen=True)
+class _Job:
+    run_id: int
+    die: bool = False
+
+
+def _pid_row(job: _Job) -> dict:
+    """A worker's task: its process id, or the death of its process."""
+    if job.die:
+        os._exit(9)
+    return {"run_id": job.run_id, "pid": os.getpid()}
+
+
+def test_a_shared_pool_keeps_its_workers_across_calls_and_replaces_a_broken_one():
+    """The tuner's generations are run_local calls on one LocalPool: the second call runs in the
+    first's worker processes; after a worker dies the pool is replaced and every job still ends."""
+    from avctl.campaign.runner import LocalPool, run_local
+
+    def pids(jobs, pool):  # type: ignore[no-untyped-def]
+        rows: list[dict] = []
+        run_local(jobs, 2, rows.append, task=_pid_row, pool=pool, max_attempts=1,
+                  died=lambda job, error: {"run_id": job.run_id, "status": "worker-died"})  # fmt: skip
+        return rows
+
+    with LocalPool(2) as pool:
+        first = {r["pid"] for r in pids([_Job(i) for i in range(6)], pool)}
+        second = {r["pid"] for r in pids([_Job(i) for i in range(6, 12)], pool)}
+        assert second <= first and os.getpid() not in first
+        broken = pids([_Job(12, die=True), _Job(13)], pool)
+        assert {r["run_id"]: r.get("status") for r in broken}[12] == "worker-died"
+        after = pids([_Job(i) for i in range(14, 18)], pool)
+        assert sorted(r["run_id"] for r in after) == [14, 15, 16, 17]
+        assert not {r["pid"] for r in after} & first  # new workers

@@ -179,6 +179,47 @@ def _mp_context(preload: tuple[str, ...] = ()) -> multiprocessing.context.BaseCo
     return multiprocessing.get_context("spawn")
 
 
+class LocalPool:
+    """A process pool kept across :func:`run_local` calls, so that its workers start (and load
+    the compiled kernels) once, not once a call: a tuner's generations are many short calls.
+    A pool that breaks (a worker died or was stopped) is replaced at the next call."""
+
+    def __init__(self, workers: int, preload: tuple[str, ...] = ()) -> None:
+        self.workers, self.preload = workers, preload
+        self._pool: ProcessPoolExecutor | None = None
+
+    def executor(self) -> ProcessPoolExecutor:
+        if self._pool is None:
+            self._pool = ProcessPoolExecutor(max_workers=self.workers, mp_context=_mp_context(self.preload))
+        return self._pool
+
+    def discard(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=False, cancel_futures=True)
+            self._pool = None
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
+
+    def __enter__(self) -> LocalPool:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+@contextlib.contextmanager
+def _executor(shared: LocalPool | None, workers: int, preload: tuple[str, ...]) -> Any:
+    """The shared pool's executor, or a pool of this call's own, shut down when it ends."""
+    if shared is not None:
+        yield shared.executor()
+        return
+    with ProcessPoolExecutor(max_workers=workers, mp_context=_mp_context(preload)) as pool:
+        yield pool
+
+
 Task = Callable[[Any], dict[str, Any]]
 """What a worker does with one job: its row (a module-level function, or a partial of one: pickled)."""
 
@@ -199,6 +240,7 @@ def run_local(
     max_attempts: int = MAX_ATTEMPTS,
     hang_after_s: float | None = None,
     hung: Callable[[Any, float], dict[str, Any]] | None = None,
+    pool: LocalPool | None = None,
 ) -> None:
     """Run on a local process pool, at most ``workers`` runs in flight; survive dying workers.
     ``task`` does one run (default :func:`execute`, keeping traces in ``trace_dir``); the runs have a
@@ -207,14 +249,15 @@ def run_local(
     that long after it started is stopped with the pool's workers: its row is ``hung(run,
     seconds)``, and the others in flight run again (no attempt of theirs counted). A run is
     given up only after a death it had its worker to itself for: a worker that dies with several
-    runs in flight makes each of them a suspect that runs alone from then on."""
+    runs in flight makes each of them a suspect that runs alone from then on. ``pool``: a
+    :class:`LocalPool` to run on (of ``workers`` workers), left open for the next call."""
     task = task or partial(execute, trace_dir=trace_dir)
     remaining = list(runs)
     attempts: dict[int, int] = {}
     suspects: set[int] = set()  # in flight with others when a worker died: each now runs alone
     finished = 0
     while remaining:
-        with ProcessPoolExecutor(max_workers=workers, mp_context=_mp_context(preload)) as pool:
+        with _executor(pool, workers, preload) as executor:
             in_flight: dict[Any, RunSpec] = {}
             started: dict[Any, float] = {}
             queue = sorted(remaining, key=lambda s: s.run_id not in suspects)  # suspects first
@@ -223,7 +266,7 @@ def run_local(
                 while queue or in_flight:
                     while queue and len(in_flight) < workers and _may_start(queue[0], in_flight, suspects):
                         spec = queue.pop(0)
-                        fut = pool.submit(task, spec)
+                        fut = executor.submit(task, spec)
                         in_flight[fut], started[fut] = spec, time.monotonic()
                     done, _ = wait(in_flight, timeout=_next_hang(started, hang_after_s), return_when=FIRST_COMPLETED)
                     if not done and hang_after_s is not None:
@@ -234,7 +277,7 @@ def run_local(
                             on_row({**row, "attempts": 1})
                             remaining.remove(spec)
                         stopped = {s.run_id for s in in_flight.values()}
-                        _stop_workers(pool)  # the others in flight: BrokenProcessPool below
+                        _stop_workers(executor)  # the others in flight: BrokenProcessPool below
                         continue
                     for fut in done:
                         spec = in_flight.pop(fut)
@@ -250,6 +293,8 @@ def run_local(
                         if stop_after is not None and finished >= stop_after:
                             raise KeyboardInterrupt  # a test's stand-in for Ctrl-C
             except BrokenProcessPool:
+                if pool is not None:
+                    pool.discard()
                 lost = [spec for spec in in_flight.values() if spec.run_id not in stopped]
                 for spec in lost:
                     attempts[spec.run_id] = attempts.get(spec.run_id, 0) + 1

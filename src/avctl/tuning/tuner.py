@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from avctl.campaign.runner import SUMO_ONE_THREAD, co_simulates, run_dask, run_local
+from avctl.campaign.runner import SUMO_ONE_THREAD, LocalPool, co_simulates, run_dask, run_local
 from avctl.campaign.spec import RunSpec
 from avctl.errors import ConfigError
 from avctl.tuning.cases import Case
@@ -58,11 +58,23 @@ class Evaluator:
         self.cache = out / "cache"
         self.cache.mkdir(parents=True, exist_ok=True)
         self.workers, self.scheduler, self.progress = workers, scheduler, progress
+        self.pool = LocalPool(workers) if scheduler is None else None
+        """One pool for every generation: its workers start once (close() ends it)."""
         self._next_id = 0
         self.runs_done = 0
         self.runs_cached = 0
         self.stop_after: int | None = None
         """Stop (KeyboardInterrupt) after this many runs of a batch: a test's Ctrl-C."""
+
+    def close(self) -> None:
+        if self.pool is not None:
+            self.pool.close()
+
+    def __enter__(self) -> Evaluator:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
 
     def _path(self, spec: RunSpec) -> Path:
         return self.cache / f"{spec.fingerprint}.json"
@@ -96,7 +108,7 @@ class Evaluator:
                 run_dask(runs, self.scheduler, on_row, one_thread=SUMO_ONE_THREAD if co_simulates(runs) else "")
             else:
                 run_local(runs, self.workers, on_row, stop_after=self.stop_after, hang_after_s=HANG_AFTER_S,
-                          hung=_hung)  # fmt: skip
+                          hung=_hung, pool=self.pool)  # fmt: skip
         return [[json.loads(self._path(s).read_text()) for s in specs] for specs in batch]
 
 
