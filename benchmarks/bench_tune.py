@@ -63,7 +63,8 @@ def main(rounds: int = 3) -> None:
                 out["evaluations"] = summary["runs"]
                 out["best"] = summary["best"]
         for workers in (1, 2):
-            out[f"evals_per_s_{workers}_worker{'s' if workers > 1 else ''}"] = round(out["evaluations"] / walls[workers], 3)  # type: ignore[operator]
+            runs_per_s = summary["runs"] / walls[workers]
+            out[f"evals_per_s_{workers}_worker{'s' if workers > 1 else ''}"] = round(runs_per_s, 3)
         out["speedup_2_workers"] = round(walls[1] / walls[2], 3)
         out["same_history"] = all(
             history(Path(tmp) / "w1-0").equals(history(Path(tmp) / f"w{w}-{r}")) for w in (1, 2) for r in range(rounds)

@@ -103,8 +103,8 @@ def test_a_front_driven_car_leaves_its_front_tyres_the_side_force_when_it_accele
     """Out of a bend on mu_hat 0.5 with the plan 4 m/s faster: the front tyres carry all the
     traction on 4/7 of the weight (``axle_grip_share``: 1.75 driving), so the predicted
     accelerations stay within the ellipse ``(1.75 a_x)^2 + a_y^2 <= grip^2``, not the circle."""
-    from avctl.control.joint_mpc import axle_grip_share
     from avctl.vehicle import load_vehicle
+    from avctl.vehicle.params import axle_grip_share
 
     share = axle_grip_share(load_vehicle())
     assert share == pytest.approx((1.75, 1.05))  # front drive; 60 % of the braking on the front

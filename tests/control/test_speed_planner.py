@@ -126,6 +126,34 @@ def test_friction_circle_limits_acceleration_in_bends():
     assert np.max(ax) > 2.9 and ax[-1] < 1.0  # full acceleration while slow, little near the cap
 
 
+def test_the_passes_keep_inside_the_driven_and_the_braked_axles_circle():
+    """With ``grip_share`` (s_drive, s_brake), each pass's acceleration in the bend is the point
+    mass circle's over the share, exactly: ``a_x = sqrt(grip^2 - (v^2 kappa)^2) / s``, so that the
+    axle carrying the traction (front-driven: all of it on 58 % of the weight) or the braking
+    stays inside its own circle. The nominal car's shares are the joint MPC's."""
+    from avctl.vehicle.params import axle_grip_share, load_vehicle
+
+    s = np.linspace(0.0, 100.0, 201)
+    kappa = np.full(s.size, 1 / 50.0)
+    grip = np.full(s.size, 0.6 * G)
+    share = axle_grip_share(load_vehicle())
+    assert share[0] == pytest.approx(load_vehicle().wheelbase_m / load_vehicle().cg_to_rear_axle_m)  # front-driven
+    up = np.full(s.size, 30.0)
+    up[0] = 5.0
+    narrow = limit_accelerations(s, up, accel=9.0, decel=9.0, kappa=kappa, grip=grip, grip_share=share)
+    ax = np.diff(narrow**2) / (2 * np.diff(s))
+    room = np.sqrt(np.maximum(grip[0] ** 2 - (narrow[:-1] ** 2 * kappa[:-1]) ** 2, 0.0))
+    moving = room / share[0] > 0.2  # above the passes' floor
+    assert np.allclose(ax[moving], room[moving] / share[0], rtol=1e-9)
+    down = np.full(s.size, 30.0)
+    down[-1] = 5.0
+    braked = limit_accelerations(s, down, accel=9.0, decel=9.0, kappa=kappa, grip=grip, grip_share=share)
+    dx = -np.diff(braked**2) / (2 * np.diff(s))
+    room = np.sqrt(np.maximum(grip[0] ** 2 - (braked[1:] ** 2 * kappa[1:]) ** 2, 0.0))
+    slowing = (room / share[1] > 0.2) & (braked[1:] < 30.0 - 1e-9)
+    assert slowing.sum() > 10 and np.allclose(dx[slowing], room[slowing] / share[1], rtol=1e-9)
+
+
 def test_a_car_starting_faster_than_its_reference_slows_at_the_planned_deceleration():
     """20 m/s on a straight road whose reference is 10 m/s: v(s) = sqrt(v0^2 - 2 d s) until it
     meets the reference, d = decel_max (2 m/s^2): 75 m to get there."""
@@ -188,3 +216,15 @@ def test_the_planners_scalar_lookup_is_numpys_interp():
     rng = np.random.default_rng(2)
     for s in np.concatenate([[-3.0, 0.0, planner.s[-1], planner.s[-1] + 5.0], rng.uniform(0, planner.s[-1], 200)]):
         assert planner.limit(float(s)) == pytest.approx(np.interp(s, planner.s, planner.v_limit), rel=1e-12, abs=1e-12)
+
+
+def test_the_loops_planner_plans_on_the_nominal_cars_axle_circles():
+    from avctl.control.factory import nominal_planner
+    from avctl.settings.run import load_run_config
+    from avctl.vehicle.params import axle_grip_share
+
+    cfg = load_run_config(None, [], "paper-general")
+    car = cfg.nominal.vehicle  # the paper's sedan: front-driven
+    planner = nominal_planner(load_scenario("paper-general"), cfg)
+    assert planner.grip_share == axle_grip_share(car)
+    assert planner.grip_share[0] == pytest.approx(car.wheelbase_m / car.cg_to_rear_axle_m)

@@ -39,7 +39,7 @@ from avctl.planning.interfaces import Planner, PlannerSetup
 from avctl.planning.lane import LanePlanner
 from avctl.plugins import load_plugin
 from avctl.road.scenario import Scenario
-from avctl.vehicle.params import GRAVITY_MPS2, VehicleParams
+from avctl.vehicle.params import GRAVITY_MPS2, VehicleParams, axle_grip_share
 from avctl.vehicle.tire import nominal_cornering_stiffness
 
 if TYPE_CHECKING:
@@ -115,7 +115,7 @@ def nominal_planner(scenario: Scenario, cfg: RunConfig, rate_capped: bool = True
         configured_limits(cfg).bound,
         car.steer_rate_max_rad_s if rate_capped else math.inf,
     )
-    return SpeedPlanner(scenario, cfg.planner, cfg.nominal.mu, steering)
+    return SpeedPlanner(scenario, cfg.planner, cfg.nominal.mu, steering, grip_share=axle_grip_share(car))
 
 
 def controller_name(obj: object) -> str:

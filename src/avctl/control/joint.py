@@ -14,11 +14,11 @@ import numpy as np
 
 from avctl.control.disturbance import DisturbanceObserver
 from avctl.control.interfaces import LateralContext, LongitudinalContext
-from avctl.control.joint_mpc import JointLimits, JointMPC, JointStep, axle_grip_share
+from avctl.control.joint_mpc import JointLimits, JointMPC, JointStep
 from avctl.control.lateral import bicycle_of, frenet_inputs, step_diagnostics
 from avctl.control.pid import lag_share
 from avctl.settings.control import JointSettings, MPCSettings, PIDSettings
-from avctl.vehicle.params import GRAVITY_MPS2, VehicleParams
+from avctl.vehicle.params import GRAVITY_MPS2, VehicleParams, axle_grip_share
 
 SPEED_DISTURBANCE_MAX_MPS2 = 3.0
 """The bound of the missed acceleration's estimate [m/s^2]: a 10 % grade, or a gale head on."""

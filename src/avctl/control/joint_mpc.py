@@ -28,7 +28,7 @@ each slack costs ``rho eps^2 + rho_linear eps`` (an exact penalty). Constraints:
   tangent facets around it, one at each stage's reference point (``a_x = a``, ``a_y`` the path's
   need at the predicted speed, ``v0^2 kappa + 2 v0 kappa dv``: path first, the ellipse limits
   the pedals, never the steering), where ``s`` is what driving or braking takes of the most
-  loaded axle's grip (:func:`axle_grip_share`);
+  loaded axle's grip (:func:`~avctl.vehicle.params.axle_grip_share`);
 * softened by ``eps_speed``: the speed never above the planner's, unless the car is faster now
   (the bound never asks for braking: it keeps the car from speeding up past the plan, and the cost
   slows it down). A bound the lags cannot meet costs its own slack, not the grip's.
@@ -65,7 +65,7 @@ from avctl.control.mpc import (
 from avctl.control.qp import QPStatus, solve_qp
 from avctl.control.stability import kinematic_sideslip_rad
 from avctl.settings.control import JointSettings, MPCSettings
-from avctl.vehicle.params import GRAVITY_MPS2, VehicleParams
+from avctl.vehicle.params import GRAVITY_MPS2
 
 N_OUT = 6
 """The cost's outputs: the E-MPC's four ``[e_y, e_psi, r - r_ref, de_y/dt]``, speed, station."""
@@ -83,24 +83,9 @@ class JointLimits:
     second while braking (scheduled on the last command's sign)."""
     grip_share: tuple[float, float] = (1.0, 1.0)
     """What driving and braking at ``a_x`` take of the most loaded axle's grip, per the share a
-    turn takes at ``a_y`` of the same size (:func:`axle_grip_share`): on a front-driven car the
+    turn takes at ``a_y`` of the same size (:func:`~avctl.vehicle.params.axle_grip_share`): on a front-driven car the
     front tyres carry all the traction on 58 % of the weight, so the friction ellipse in the
     car's accelerations is 1 / 0.58 narrower driving than the circle."""
-
-
-def axle_grip_share(car: VehicleParams) -> tuple[float, float]:
-    """:attr:`JointLimits.grip_share` of the car: per axle, its share of the traction (by the
-    driven axles) or of the braking (by the brake split) over its share of the weight, the
-    largest of the two axles. A turn's side forces split as the weight does (each axle's
-    ``F_y = m a_y l_other / L``), so at that ratio the two take the same share of an axle's grip.
-    The load transfer is left out: the margin covers it (2 m/s^2 moves 4 % of the weight)."""
-    front_weight = car.cg_to_rear_axle_m / car.wheelbase_m
-    drive_front = {"front": 1.0, "rear": 0.0, "all": 0.5}[car.driven_axle]
-
-    def share(front: float) -> float:
-        return max(front / front_weight, (1.0 - front) / (1.0 - front_weight))
-
-    return share(drive_front), share(car.brake_front_share)
 
 
 class JointStep(NamedTuple):

@@ -17,7 +17,14 @@ Ours, beyond eq. 12, each read off the controller's nominal car (:class:`Steerin
   ``d delta/dt = (dkappa/ds) v (L / (1 + (L kappa)^2) + K v^2)``, within a share of the actuator's rate.
 
 A forward pass then limits acceleration and a backward pass deceleration, so the car slows down
-*before* a bend; the planned speed is the smaller of the scenario's reference and that limit.
+*before* a bend; the planned speed is the smaller of the scenario's reference and that limit. In a
+bend both passes keep inside the friction circle of the axle that carries the traction or the
+braking (``a_x s <= sqrt(grip^2 - a_y^2)``, ``s`` from
+:func:`~avctl.vehicle.params.axle_grip_share`, as the joint MPC's ellipse): a front-driven car's
+front tyres carry all of the drive on 58 % of the weight. Measured on ``bench_limits.py`` with the
+point-mass circle (``s = 1``): the pair accelerated out of the general run's bends at mu 0.6 and
+0.5 into the front tyres' limit and ran wide (up to 1.7 m); with the axle's circle the pair's
+largest errors over the grid fell 5-7 % (geometric mean), none rose by more than 10 %.
 """
 
 from __future__ import annotations
@@ -109,12 +116,16 @@ def limit_accelerations(
     decel: float,
     kappa: np.ndarray | None = None,
     grip: np.ndarray | None = None,
+    grip_share: tuple[float, float] = (1.0, 1.0),
 ) -> np.ndarray:
     """Forward pass with ``v[i+1]^2 <= v[i]^2 + 2 a ds``, backward with the deceleration.
 
     With ``kappa`` and ``grip`` (the usable ``mu g`` [m/s^2] at each station) the longitudinal
     acceleration is also held inside the friction circle, ``a_x <= sqrt(grip^2 - (v^2 kappa)^2)``:
-    no full throttle or full braking in a bend (a front-driven car would push wide).
+    no full throttle or full braking in a bend (a front-driven car would push wide). ``grip_share``:
+    what driving and braking take of the most loaded axle's grip per m/s^2, against a turn's
+    share (:func:`~avctl.vehicle.params.axle_grip_share`): the circle is that much narrower in
+    ``a_x``.
     """
     v = np.array(v, dtype=float)
     s = np.asarray(s, dtype=float)
@@ -127,21 +138,23 @@ def limit_accelerations(
         float(decel),
         np.abs(np.asarray(kappa, dtype=float)),
         np.asarray(grip, dtype=float) * np.ones_like(v),
+        float(grip_share[0]),
+        float(grip_share[1]),
     )
     return v
 
 
 @njit(cache=True)
-def _passes(s, v, accel, decel, kappa, grip):  # type: ignore[no-untyped-def]
+def _passes(s, v, accel, decel, kappa, grip, drive_share, brake_share):  # type: ignore[no-untyped-def]
     """The two passes of :func:`limit_accelerations`, in place."""
     n = v.shape[0]
     for i in range(n - 1):
-        a = min(max(math.sqrt(max(grip[i] ** 2 - (v[i] ** 2 * kappa[i]) ** 2, 0.0)), ACCEL_FLOOR_MPS2), accel)
+        room = math.sqrt(max(grip[i] ** 2 - (v[i] ** 2 * kappa[i]) ** 2, 0.0))
+        a = min(max(room / drive_share, ACCEL_FLOOR_MPS2), accel)
         v[i + 1] = min(v[i + 1], math.sqrt(v[i] ** 2 + 2.0 * a * (s[i + 1] - s[i])))
     for i in range(n - 2, -1, -1):
-        d = min(
-            max(math.sqrt(max(grip[i + 1] ** 2 - (v[i + 1] ** 2 * kappa[i + 1]) ** 2, 0.0)), ACCEL_FLOOR_MPS2), decel
-        )
+        room = math.sqrt(max(grip[i + 1] ** 2 - (v[i + 1] ** 2 * kappa[i + 1]) ** 2, 0.0))
+        d = min(max(room / brake_share, ACCEL_FLOOR_MPS2), decel)
         v[i] = min(v[i], math.sqrt(v[i + 1] ** 2 + 2.0 * d * (s[i + 1] - s[i])))
 
 
@@ -155,10 +168,12 @@ class SpeedPlanner:
         mu: float = 1.0,
         steering: SteeringDemand | None = None,
         ds: float = 0.5,
+        grip_share: tuple[float, float] = (1.0, 1.0),
     ) -> None:
         """``mu``: the friction the controller assumes; ``steering``: the nominal car's steering
         (None: no steering caps)."""
         self.settings = settings or PlannerSettings()
+        self.grip_share = grip_share
         self.scenario = scenario
         path = scenario.path
         self.s = np.linspace(0.0, path.length_m, max(2, int(path.length_m / ds) + 1))
@@ -198,7 +213,8 @@ class SpeedPlanner:
         self.mu = mu
         mu_used = np.full_like(self.s, mu * self.settings.friction_utilisation)
         limit = np.minimum(curvature_speed_limit(self._kappa, mu_used, self._bank), self._other_limit)
-        passes = (self.settings.accel_max_mps2, self.settings.decel_max_mps2, self._kappa, mu_used * GRAVITY_MPS2)
+        passes = (self.settings.accel_max_mps2, self.settings.decel_max_mps2, self._kappa, mu_used * GRAVITY_MPS2,
+                  self.grip_share)  # fmt: skip
         self.v_road = limit_accelerations(self.s, limit, *passes)
         # The same braked into before each bend, but left at whatever acceleration the friction
         # circle allows: the cap a planner that samples its own accelerations checks against.

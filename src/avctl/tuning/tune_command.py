@@ -160,7 +160,10 @@ def run_tuning(req: TuneRequest, out: Path, progress: bool = True) -> dict[str, 
                _defaults(space, first))  # fmt: skip
     out.mkdir(parents=True, exist_ok=True)
     _warm_up(first, req.scheduler)
-    with _Bar(progress, req.budget * len(train)) as bar, Evaluator(out, workers, req.scheduler, bar.advance) as evaluator:
+    with (
+        _Bar(progress, req.budget * len(train)) as bar,
+        Evaluator(out, workers, req.scheduler, bar.advance) as evaluator,
+    ):
         tune(t, evaluator, lambda g, tt: bar.note(g, tt), check=lambda rows: check_metrics(objectives, rows))
         best = t.best()
         chosen = _chosen(t, best)

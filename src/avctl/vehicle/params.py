@@ -229,6 +229,24 @@ class VehicleParams:
         return w * self.cg_to_rear_axle_m / self.wheelbase_m, w * self.cg_to_front_axle_m / self.wheelbase_m
 
 
+def axle_grip_share(car: VehicleParams) -> tuple[float, float]:
+    """What driving and braking at ``a_x`` take of the most loaded axle's grip, per the share a
+    turn takes at ``a_y`` of the same size, (driving, braking) [-]: the friction circle in the
+    car's accelerations is that much narrower in ``a_x`` (the speed planner's passes, the joint
+    MPC's ellipse). Per axle, its share of the traction (by the
+    driven axles) or of the braking (by the brake split) over its share of the weight, the
+    largest of the two axles. A turn's side forces split as the weight does (each axle's
+    ``F_y = m a_y l_other / L``), so at that ratio the two take the same share of an axle's grip.
+    The load transfer is left out: the margin covers it (2 m/s^2 moves 4 % of the weight)."""
+    front_weight = car.cg_to_rear_axle_m / car.wheelbase_m
+    drive_front = {"front": 1.0, "rear": 0.0, "all": 0.5}[car.driven_axle]
+
+    def share(front: float) -> float:
+        return max(front / front_weight, (1.0 - front) / (1.0 - front_weight))
+
+    return share(drive_front), share(car.brake_front_share)
+
+
 def preset_path(name: str) -> Path:
     """The file of a shipped vehicle preset, such as ``paper_sedan``."""
     base = resources.files("avctl") / "data" / "vehicles"
