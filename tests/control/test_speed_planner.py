@@ -228,3 +228,13 @@ def test_the_loops_planner_plans_on_the_nominal_cars_axle_circles():
     planner = nominal_planner(load_scenario("paper-general"), cfg)
     assert planner.grip_share == axle_grip_share(car)
     assert planner.grip_share[0] == pytest.approx(car.wheelbase_m / car.cg_to_rear_axle_m)
+    # The sampling planner's caps stay on the point mass's circle: its candidates check their own
+    # accelerations against it (planning.friction_share).
+    from avctl.control.factory import _road_speeds
+
+    road, wide = _road_speeds(load_scenario("paper-general"), cfg)
+    point = nominal_planner(load_scenario("paper-general"), cfg, rate_capped=False, axle_circles=False)
+    assert point.grip_share == (1.0, 1.0)
+    np.testing.assert_array_equal(road.road_mps, point.v_corner)
+    axles = nominal_planner(load_scenario("paper-general"), cfg, rate_capped=False)
+    assert np.all(axles.v_road <= point.v_road + 1e-9) and np.any(axles.v_road < point.v_road - 0.1)

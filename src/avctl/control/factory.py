@@ -102,11 +102,17 @@ def configured_limits(cfg: RunConfig) -> SteeringLimits:
     return steering_limits(cfg.mpc, cfg.nominal.vehicle, cfg.sim.sample_time_s)
 
 
-def nominal_planner(scenario: Scenario, cfg: RunConfig, rate_capped: bool = True) -> SpeedPlanner:
+def nominal_planner(
+    scenario: Scenario, cfg: RunConfig, rate_capped: bool = True, axle_circles: bool = True
+) -> SpeedPlanner:
     """The speed planner on the controller's knowledge: the nominal car's steering and steering
-    bound, the assumed friction. The PID tuning plans with the same one. ``rate_capped=False``
-    leaves out the cap of the steering rate the route's curvature changes ask for (for a planner
-    that checks its own trajectories' curvature rate instead)."""
+    bound, the assumed friction, the friction circles of its driven and braked axles. The PID
+    tuning plans with the same one. ``rate_capped=False`` leaves out the cap of the steering rate
+    the route's curvature changes ask for, ``axle_circles=False`` plans on the point mass's
+    friction circle: the caps of a planner that checks its own trajectories' curvature rate and
+    accelerations (the sampling planner's candidates keep ``planning.friction_share`` of the point
+    mass's circle; measured, the axles' circle in its caps cost the competition's interactive
+    folders a valid solution, 13 -> 12, and their TR1 median 0.84 -> 3.2)."""
     car = cfg.nominal.vehicle
     lf, lr = car.cg_to_front_axle_m, car.cg_to_rear_axle_m
     steering = SteeringDemand(
@@ -115,7 +121,8 @@ def nominal_planner(scenario: Scenario, cfg: RunConfig, rate_capped: bool = True
         configured_limits(cfg).bound,
         car.steer_rate_max_rad_s if rate_capped else math.inf,
     )
-    return SpeedPlanner(scenario, cfg.planner, cfg.nominal.mu, steering, grip_share=axle_grip_share(car))
+    share = axle_grip_share(car) if axle_circles else (1.0, 1.0)
+    return SpeedPlanner(scenario, cfg.planner, cfg.nominal.mu, steering, grip_share=share)
 
 
 def controller_name(obj: object) -> str:
@@ -318,7 +325,7 @@ def _road_speeds(scenario: Scenario, cfg: RunConfig) -> tuple[RoadSpeed, RoadSpe
     comfort caps (the speed planner's, without its cap of the steering rate the route's curvature
     changes ask for: the candidates' own rate is checked, for a candidate may ease a sharp turn's
     entry and exit within its lane), and within the car's own (:func:`widened_planner`)."""
-    speeds, wide = nominal_planner(scenario, cfg, rate_capped=False), widened_planner(scenario, cfg)
+    speeds, wide = nominal_planner(scenario, cfg, rate_capped=False, axle_circles=False), widened_planner(scenario, cfg)
     return RoadSpeed(speeds.s, speeds.v_corner, speeds.v_limit), RoadSpeed(wide.s, wide.v_corner, wide.v_limit)
 
 
@@ -335,7 +342,7 @@ def widened_planner(scenario: Scenario, cfg: RunConfig) -> SpeedPlanner:
                    lateral_accel_max_mps2=share * cfg.nominal.mu * GRAVITY_MPS2,
                    steer_rate_utilisation=WIDENED_RATE_SHARE,
                    decel_max_mps2=max(cfg.planner.decel_max_mps2, cfg.planning.decel_max_mps2))  # fmt: skip
-    return nominal_planner(scenario, replace(cfg, planner=wide))
+    return nominal_planner(scenario, replace(cfg, planner=wide), axle_circles=False)
 
 
 WIDENED_RATE_SHARE = 0.9

@@ -24,7 +24,9 @@ braking (``a_x s <= sqrt(grip^2 - a_y^2)``, ``s`` from
 front tyres carry all of the drive on 58 % of the weight. Measured on ``bench_limits.py`` with the
 point-mass circle (``s = 1``): the pair accelerated out of the general run's bends at mu 0.6 and
 0.5 into the front tyres' limit and ran wide (up to 1.7 m); with the axle's circle the pair's
-largest errors over the grid fell 5-7 % (geometric mean), none rose by more than 10 %.
+largest errors over the grid fell 5-7 % (geometric mean), none rose by more than 10 %. The caps a
+sampling planner checks its own candidates against stay on the point mass's circle
+(:func:`avctl.control.factory.nominal_planner`).
 """
 
 from __future__ import annotations
