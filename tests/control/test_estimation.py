@@ -370,3 +370,64 @@ def test_the_friction_estimates_wheel_loads_are_the_quasi_static_transfer():
     x = np.zeros(N_STATES)
     x[State.AX_LT], x[State.AY_LT] = -3.0, 4.0
     assert wheel_loads(x, m * GRAVITY_MPS2, kernel_params(car)) == pytest.approx((fl, fr, rl, rr), rel=1e-9)
+
+
+def _speeding_up(car, mass_kg, ax, v=15.0, ay=0.0, torque_scale=1.0):
+    """The measurement of a car of ``mass_kg`` speeding up at ``ax`` on a flat road in still air:
+    the motor's torque is what its drive needs, ``m (a_x + c_rr g) + drag``."""
+    from avctl.vehicle.params import GRAVITY_MPS2
+    from avctl.vehicle.plant import Measurement
+
+    drag = 0.5 * car.air_density_kgm3 * car.drag_coefficient * car.frontal_area_m2 * v * v
+    drive = mass_kg * (ax + car.rolling_resistance_coefficient * GRAVITY_MPS2) + drag
+    return Measurement(
+        t=0.0, x_m=0.0, y_m=0.0, psi_rad=0.0, vx_mps=v, vy_mps=0.0, r_rad_s=ay / v, ax_mps2=ax, ay_mps2=ay,
+        delta_rad=0.0, fy_front_n=0.0, fy_rear_n=0.0, alpha_front_rad=0.0, alpha_rear_rad=0.0,
+        motor_torque_nm=torque_scale * drive * car.wheel_radius_m / car.gear_ratio, battery_current_a=0.0,
+    )  # fmt: skip
+
+
+def test_the_mass_estimate_reads_a_car_heavier_than_declared_from_its_drive():
+    """Speeding up on a straight, the drive less the drag is m (a_x + c_rr g): the estimate leaves
+    the declared mass for the car's own. Turning, braking (the motor's torque below zero), coasting
+    gently and a missing torque teach it nothing."""
+    from avctl.control.estimation import MASS_RANGE, MassEstimate
+    from avctl.vehicle.params import load_vehicle
+
+    car = load_vehicle()
+    heavy = 1.3 * car.mass_kg
+    est = MassEstimate(car)
+    for m in (
+        _speeding_up(car, heavy, 1.5, ay=2.0),  # turning
+        _speeding_up(car, heavy, 1.5, torque_scale=-1.0),  # braking by the motor
+        _speeding_up(car, heavy, 0.2),  # too gentle to tell the mass from the wind
+        dataclasses.replace(_speeding_up(car, heavy, 1.5), motor_torque_nm=math.nan),
+    ):
+        assert est.update(m) == car.mass_kg
+    for i in range(400):  # 40 s of speeding up: the declared mass's prior has all but gone
+        est.update(_speeding_up(car, heavy, 0.5 + 0.005 * i, v=8.0 + 0.05 * i))
+    assert est.mass_kg == pytest.approx(heavy, rel=0.01)
+    for _ in range(100):
+        est.update(_speeding_up(car, 5.0 * car.mass_kg, 1.0))
+    assert est.mass_kg == pytest.approx(MASS_RANGE[1] * car.mass_kg)  # bounded
+
+
+def test_the_friction_estimates_loads_are_of_the_estimated_mass():
+    """The loads the tyres' forces are divided by sum to the estimated mass's weight (the declared
+    one's with ``friction.estimate_mass = false``), so a heavier car's forces read the same road."""
+    from avctl.control.estimation import FrictionEstimator
+    from avctl.settings.control import FrictionSettings
+    from avctl.vehicle.params import GRAVITY_MPS2, load_vehicle
+
+    car = load_vehicle()
+    heavy = 1.3 * car.mass_kg
+    learning, declared = FrictionEstimator(1.0, car), FrictionEstimator(1.0, car, FrictionSettings(estimate_mass=False))
+    stiffness = (1.0e5, 1.0e5)
+    for i in range(400):
+        m = _speeding_up(car, heavy, 0.6 + 0.004 * i)
+        learning.update(m, stiffness, 0.1)
+        declared.update(m, stiffness, 0.1)
+    loads = [sum(axle) for axle in learning.wheel_loads(0.0, 3.0)]
+    assert sum(loads) == pytest.approx(heavy * GRAVITY_MPS2, rel=0.01)
+    assert sum(sum(axle) for axle in declared.wheel_loads(0.0, 3.0)) == pytest.approx(car.mass_kg * GRAVITY_MPS2)
+    assert learning.longitudinal_forces(1.0)[0] == pytest.approx(heavy, rel=0.01)  # front-driven

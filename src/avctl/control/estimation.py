@@ -19,7 +19,7 @@ from numba import njit
 
 from avctl.settings.control import FrictionSettings, RLSSettings
 from avctl.vehicle.dynamics import kernel_params
-from avctl.vehicle.params import VehicleParams
+from avctl.vehicle.params import GRAVITY_MPS2, VehicleParams
 from avctl.vehicle.plant import Measurement
 from avctl.vehicle.tire import combined_forces, nominal_cornering_stiffness
 
@@ -226,6 +226,53 @@ class SlipCurve:
         self.head = (self.head + 1) % self.samples.shape[1]
 
 
+MASS_ACCEL_MIN_MPS2 = 0.4
+"""The mass learns only while the car speeds up at least this hard [m/s^2]: there ``m a_x`` is most of
+the drive, and the unknown wind and grade are a small share of it."""
+MASS_LATERAL_MAX_MPS2 = 1.0
+"""... and turns less than this [m/s^2] (the steering's drag on the front tyres is left out)."""
+MASS_PRIOR_SAMPLES = 5.0
+"""The declared mass counts as this many samples at 1 m/s^2 (half a second of a firm start)."""
+MASS_FORGETTING = 0.998
+"""Per sample: the mass remembers about 500 samples (50 s of speeding up)."""
+MASS_RANGE = (0.7, 1.6)
+"""The estimate's bounds, as multiples of the declared mass."""
+
+
+class MassEstimate:
+    """The car's mass from its drive (ours): speeding up on a straight, the motor's force at the
+    driven wheels ``F = i T_m / r_w`` (the measured torque) less the declared car's drag is
+    ``m (a_x + c_rr g)``; least squares with forgetting, starting from the declared mass. The
+    friction estimate needs it: it divides the tyres' forces by the loads, and a car 30 % heavier
+    than declared, loaded as declared, reads a road 30 % grippier than it is. The wind and the
+    grade it does not know bias it by their share of the drive (measured: +2 % on the dry general
+    run, +5 % in the lane change's wind; the wheels' inertia is in it too)."""
+
+    def __init__(self, car: VehicleParams) -> None:
+        self.car = car
+        self.reset()
+
+    def reset(self) -> None:
+        self._s_phi2 = MASS_PRIOR_SAMPLES
+        self._s_zphi = MASS_PRIOR_SAMPLES * self.car.mass_kg
+        self.mass_kg = self.car.mass_kg
+
+    def update(self, m: Measurement) -> float:
+        """One step; the estimate [kg]."""
+        car = self.car
+        drive = car.gear_ratio * m.motor_torque_nm / car.wheel_radius_m
+        speeding_up = drive > 0.0 and m.ax_mps2 >= MASS_ACCEL_MIN_MPS2 and abs(m.ay_mps2) <= MASS_LATERAL_MAX_MPS2
+        if not (speeding_up and m.vx_mps >= MIN_CURVE_SPEED_MPS):  # NaNs fail the comparisons
+            return self.mass_kg
+        phi = m.ax_mps2 + car.rolling_resistance_coefficient * GRAVITY_MPS2
+        z = drive - 0.5 * car.air_density_kgm3 * car.drag_coefficient * car.frontal_area_m2 * m.vx_mps**2
+        self._s_phi2 = MASS_FORGETTING * self._s_phi2 + phi * phi
+        self._s_zphi = MASS_FORGETTING * self._s_zphi + z * phi
+        lo, hi = MASS_RANGE
+        self.mass_kg = min(max(self._s_zphi / self._s_phi2, lo * car.mass_kg), hi * car.mass_kg)
+        return self.mass_kg
+
+
 class FrictionEstimator:
     """The road's mu from the axle forces and slips the RLS sees (ours).
 
@@ -239,7 +286,8 @@ class FrictionEstimator:
     (``m a_x`` on the driven axle, or split as the brakes split it) leaves the lateral tyre the
     friction ellipse's ``mu_y = sqrt(mu^2 - (F_x / F_z)^2)``, so the lateral observation is of
     ``mu_y`` and the road's mu is ``sqrt(mu_y^2 + (F_x / F_z)^2)``. Loads: static, with the
-    longitudinal transfer, and the lateral transfer by the roll-stiffness share. Near the limit it
+    longitudinal transfer, and the lateral transfer by the roll-stiffness share, all of the mass the
+    car's drive shows (:class:`MassEstimate`). Near the limit it
     is exactly as good as the tyre model: it needs the tyres to slide a little to see the limit, so
     the first bend on a slippery road is taken at the assumed friction.
 
@@ -272,9 +320,12 @@ class FrictionEstimator:
         self.kernel = kernel_params(car)
         self.nominal_stiffness = nominal_cornering_stiffness(car)
         self.car = car
+        self.mass = MassEstimate(car) if self.settings.estimate_mass else None
         self.reset()
 
     def reset(self) -> None:
+        if self.mass is not None:
+            self.mass.reset()
         self.mu = self.assumed
         self.lowest = self.assumed
         """The lowest estimate, returning to the assumed mu in ``memory_s`` (with a memory)."""
@@ -290,23 +341,30 @@ class FrictionEstimator:
         return mu if mu < (1.0 - self.settings.plan_margin) * self.assumed else self.assumed
 
     def wheel_loads(self, ax_mps2: float, ay_mps2: float) -> tuple[tuple[float, float], tuple[float, float]]:
-        """(left, right) loads of the front and rear axle [N] (quasi-static transfer)."""
+        """(left, right) loads of the front and rear axle [N] (quasi-static transfer), of the
+        estimated mass (:class:`MassEstimate`) or the declared one."""
         car = self.car
-        front, rear = car.static_axle_loads_n
-        shift = car.mass_kg * car.cg_height_m / car.wheelbase_m * ax_mps2
+        mass = self.mass_kg
+        front, rear = (w * mass / car.mass_kg for w in car.static_axle_loads_n)
+        shift = mass * car.cg_height_m / car.wheelbase_m * ax_mps2
         front, rear = front - shift, rear + shift
-        roll = car.mass_kg * ay_mps2 * car.cg_height_m
+        roll = mass * ay_mps2 * car.cg_height_m
         d_front = roll * car.roll_stiffness_front_share / car.track_front_m
         d_rear = roll * (1.0 - car.roll_stiffness_front_share) / car.track_rear_m
         # A left turn (a_y > 0) loads the right wheels.
         return (0.5 * front - d_front, 0.5 * front + d_front), (0.5 * rear - d_rear, 0.5 * rear + d_rear)
+
+    @property
+    def mass_kg(self) -> float:
+        """The car's mass the loads are of [kg]: estimated, or the declared one."""
+        return self.car.mass_kg if self.mass is None else self.mass.mass_kg
 
     def longitudinal_forces(self, ax_mps2: float) -> tuple[float, float]:
         """Front and rear axle longitudinal forces [N]: ``m a_x`` on the driven axles when
         accelerating, split as the brakes split it when slowing (drag and rolling resistance are
         left out: a few hundred newtons that only make the estimate a little conservative)."""
         car = self.car
-        total = car.mass_kg * ax_mps2
+        total = self.mass_kg * ax_mps2
         if total >= 0:
             front = {"front": 1.0, "rear": 0.0, "all": 0.5}[car.driven_axle]
         else:
@@ -318,6 +376,8 @@ class FrictionEstimator:
         s = self.settings
         if not s.enabled:
             return self.mu
+        if self.mass is not None:
+            self.mass.update(m)
         seen = False
         floor = s.mu_min
         ax, ay = m.ax_mps2, m.ay_mps2

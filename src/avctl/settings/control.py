@@ -475,6 +475,10 @@ class FrictionSettings:
     of a Gaussian) [-]. Measured on the dry general run under the plant's sensor noise: without
     it, fits of mu 0.34 +- 0.07 count (their ratio is 8-9), and the estimate falls to 0.4; the
     first mild bend on mu 0.6 without noise shows 18-20."""
+    estimate_mass: bool = True
+    """The loads the tyres' forces are divided by are of the car's mass as its drive shows it
+    (:class:`~avctl.control.estimation.MassEstimate`; ours), not of the declared one. Measured on
+    ``bench_limits.py``: see ``docs/controllers.md``."""
     curve_longitudinal_share_max: float = 0.05
     """An axle's samples while its longitudinal force takes more than this share of its load are
     left out of the curve [-]: combined slip bends the lateral curve more than the ellipse's
