@@ -60,7 +60,9 @@ class Observer:
         return Estimate(m, fault, cf, cr, self.friction.mu_for_planning)
 
     def _axle_loads(self, m: Measurement) -> tuple[float, float]:
-        """Front and rear axle loads of the nominal car, with the longitudinal transfer [N]."""
+        """Front and rear axle loads of the nominal car at the mass its drive shows (the friction
+        estimate's, :class:`~avctl.control.estimation.MassEstimate`), with the longitudinal
+        transfer [N]."""
         ax = m.ax_mps2 if math.isfinite(m.ax_mps2) else 0.0
         front, rear = self.friction.wheel_loads(ax, 0.0)
         return sum(front), sum(rear)
