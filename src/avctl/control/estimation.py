@@ -21,6 +21,7 @@ from avctl.settings.control import FrictionSettings, RLSSettings
 from avctl.vehicle.dynamics import kernel_params
 from avctl.vehicle.params import GRAVITY_MPS2, VehicleParams
 from avctl.vehicle.plant import Measurement
+from avctl.vehicle.road_load import drag_n
 from avctl.vehicle.tire import combined_forces, nominal_cornering_stiffness
 
 
@@ -250,6 +251,7 @@ class MassEstimate:
 
     def __init__(self, car: VehicleParams) -> None:
         self.car = car
+        self.kernel = kernel_params(car)
         self.reset()
 
     def reset(self) -> None:
@@ -265,7 +267,7 @@ class MassEstimate:
         if not (speeding_up and m.vx_mps >= MIN_CURVE_SPEED_MPS):  # NaNs fail the comparisons
             return self.mass_kg
         phi = m.ax_mps2 + car.rolling_resistance_coefficient * GRAVITY_MPS2
-        z = drive - 0.5 * car.air_density_kgm3 * car.drag_coefficient * car.frontal_area_m2 * m.vx_mps**2
+        z = drive - drag_n(m.vx_mps, self.kernel)
         self._s_phi2 = MASS_FORGETTING * self._s_phi2 + phi * phi
         self._s_zphi = MASS_FORGETTING * self._s_zphi + z * phi
         lo, hi = MASS_RANGE
@@ -366,7 +368,7 @@ class FrictionEstimator:
         car = self.car
         total = self.mass_kg * ax_mps2
         if total >= 0:
-            front = {"front": 1.0, "rear": 0.0, "all": 0.5}[car.driven_axle]
+            front = car.drive_front_share
         else:
             front = car.brake_front_share
         return total * front, total * (1.0 - front)

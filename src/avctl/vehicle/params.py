@@ -223,6 +223,12 @@ class VehicleParams:
         return self.cg_to_front_axle_m + self.cg_to_rear_axle_m
 
     @property
+    def drive_front_share(self) -> float:
+        """The front axle's share of the drive [-] (an open differential between the axles of an
+        all-wheel drive: half)."""
+        return {"front": 1.0, "rear": 0.0, "all": 0.5}[self.driven_axle]
+
+    @property
     def static_axle_loads_n(self) -> tuple[float, float]:
         """Static (front, rear) axle loads on a flat road [N]."""
         w = self.mass_kg * GRAVITY_MPS2
@@ -239,12 +245,11 @@ def axle_grip_share(car: VehicleParams) -> tuple[float, float]:
     ``F_y = m a_y l_other / L``), so at that ratio the two take the same share of an axle's grip.
     The load transfer is left out: the margin covers it (2 m/s^2 moves 4 % of the weight)."""
     front_weight = car.cg_to_rear_axle_m / car.wheelbase_m
-    drive_front = {"front": 1.0, "rear": 0.0, "all": 0.5}[car.driven_axle]
 
     def share(front: float) -> float:
         return max(front / front_weight, (1.0 - front) / (1.0 - front_weight))
 
-    return share(drive_front), share(car.brake_front_share)
+    return share(car.drive_front_share), share(car.brake_front_share)
 
 
 def preset_path(name: str) -> Path:
