@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -374,12 +375,14 @@ def test_the_friction_estimates_wheel_loads_are_the_quasi_static_transfer():
 
 def _speeding_up(car, mass_kg, ax, v=15.0, ay=0.0, torque_scale=1.0):
     """The measurement of a car of ``mass_kg`` speeding up at ``ax`` on a flat road in still air:
-    the motor's torque is what its drive needs, ``m (a_x + c_rr g) + drag``."""
+    the motor's torque is what its drive needs, ``m (a_x + c_rr g) + drag``, and what spins the four
+    wheels up, ``4 I_w a_x / r_w^2``."""
     from avctl.vehicle.params import GRAVITY_MPS2
     from avctl.vehicle.plant import Measurement
 
     drag = 0.5 * car.air_density_kgm3 * car.drag_coefficient * car.frontal_area_m2 * v * v
-    drive = mass_kg * (ax + car.rolling_resistance_coefficient * GRAVITY_MPS2) + drag
+    wheels = 4.0 * car.wheel_inertia_kgm2 / car.wheel_radius_m**2 * ax
+    drive = mass_kg * (ax + car.rolling_resistance_coefficient * GRAVITY_MPS2) + drag + wheels
     return Measurement(
         t=0.0, x_m=0.0, y_m=0.0, psi_rad=0.0, vx_mps=v, vy_mps=0.0, r_rad_s=ay / v, ax_mps2=ax, ay_mps2=ay,
         delta_rad=0.0, fy_front_n=0.0, fy_rear_n=0.0, alpha_front_rad=0.0, alpha_rear_rad=0.0,
@@ -410,6 +413,30 @@ def test_the_mass_estimate_reads_a_car_heavier_than_declared_from_its_drive():
     for _ in range(100):
         est.update(_speeding_up(car, 5.0 * car.mass_kg, 1.0))
     assert est.mass_kg == pytest.approx(MASS_RANGE[1] * car.mass_kg)  # bounded
+
+
+def test_the_mass_estimate_reads_the_declared_car_on_the_simulator():
+    """On the simulator (its motor, wheels with their spin inertia, tyres that slip, a road load),
+    the declared car speeding up in still air on the flat: the estimate stays on the declared
+    mass (within 0.5 %; before the wheels' inertia was taken out, it read 1.8 % heavy), and on a car
+    30 % heavier than declared reads that one (within 1.5 %: the declared mass's prior still
+    weighs in after the 66 samples of the run's three starts)."""
+
+    from avctl.control.estimation import MassEstimate
+    from avctl.vehicle.params import load_vehicle
+
+    car = load_vehicle()
+    for scale, tolerance in ((1.0, 0.005), (1.3, 0.015)):
+        result = avctl.simulate("straight", overrides=[f"vehicle.mass_kg={scale * car.mass_kg:.6g}"])
+        est = MassEstimate(car)
+        learned = 0
+        for row in result.trace.itertuples():
+            before = est.mass_kg
+            est.update(SimpleNamespace(motor_torque_nm=row.motor_torque_nm, ax_mps2=row.ax_mps2, ay_mps2=row.ay_mps2,
+                                       vx_mps=row.vx_mps))  # fmt: skip
+            learned += est.mass_kg != before
+        assert learned > 20  # the speed steps' starts teach it
+        assert est.mass_kg == pytest.approx(scale * car.mass_kg, rel=tolerance)
 
 
 def test_the_friction_estimates_loads_are_of_the_estimated_mass():

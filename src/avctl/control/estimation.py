@@ -242,16 +242,19 @@ MASS_RANGE = (0.7, 1.6)
 
 class MassEstimate:
     """The car's mass from its drive (ours): speeding up on a straight, the motor's force at the
-    driven wheels ``F = i T_m / r_w`` (the measured torque) less the declared car's drag is
-    ``m (a_x + c_rr g)``; least squares with forgetting, starting from the declared mass. The
-    friction estimate needs it: it divides the tyres' forces by the loads, and a car 30 % heavier
-    than declared, loaded as declared, reads a road 30 % grippier than it is. The wind and the
-    grade it does not know bias it by their share of the drive (measured: +2 % on the dry general
-    run, +5 % in the lane change's wind; the wheels' inertia is in it too)."""
+    driven wheels ``F = i T_m / r_w`` (the measured torque) less the declared car's drag and the
+    wheels' spin-up ``4 I_w a_x / r_w^2`` is ``m (a_x + c_rr g)``; least squares with forgetting,
+    starting from the declared mass. The friction estimate needs it: it divides the tyres' forces
+    by the loads, and a car 30 % heavier than declared, loaded as declared, reads a road 30 %
+    grippier than it is. The wind and the grade it does not know bias it by their share of the
+    drive (measured: +0.5 % on the dry general run, +2 % in the lane change's wind)."""
 
     def __init__(self, car: VehicleParams) -> None:
         self.car = car
         self.kernel = kernel_params(car)
+        self.wheels_equivalent_mass_kg = 4.0 * car.wheel_inertia_kgm2 / car.wheel_radius_m**2
+        """The four wheels' spin inertia as a mass [kg] (``4 I_w / r_w^2``): the drive speeds them up
+        too (2 % of the paper's car, which the estimate read as mass before it took this out)."""
         self.reset()
 
     def reset(self) -> None:
@@ -267,7 +270,7 @@ class MassEstimate:
         if not (speeding_up and m.vx_mps >= MIN_CURVE_SPEED_MPS):  # NaNs fail the comparisons
             return self.mass_kg
         phi = m.ax_mps2 + car.rolling_resistance_coefficient * GRAVITY_MPS2
-        z = drive - drag_n(m.vx_mps, self.kernel)
+        z = drive - drag_n(m.vx_mps, self.kernel) - self.wheels_equivalent_mass_kg * m.ax_mps2
         self._s_phi2 = MASS_FORGETTING * self._s_phi2 + phi * phi
         self._s_zphi = MASS_FORGETTING * self._s_zphi + z * phi
         lo, hi = MASS_RANGE
