@@ -20,7 +20,7 @@ import dataclasses
 from avctl.control.interfaces import LateralContext, LateralLaw, StepInfo
 from avctl.control.longitudinal import SpeedControl
 from avctl.control.observer import Observer
-from avctl.control.stability import SteeringLimits, kinematic_sideslip_rad
+from avctl.control.stability import SteeringLimits, TractionCut, kinematic_sideslip_rad
 from avctl.planning.interfaces import Plan
 from avctl.road.path import Path
 from avctl.vehicle.plant import Command, Measurement
@@ -45,9 +45,11 @@ class CoordinatedController:
         lateral: LateralLaw,
         limits: SteeringLimits,
         name: str,
+        traction: TractionCut | None = None,
     ) -> None:
+        """``traction``: the throttle's cut while a driven axle slides (None: none)."""
         self.path, self.observer, self.longitudinal, self.lateral = path, observer, longitudinal, lateral
-        self.limits, self.name = limits, name
+        self.limits, self.name, self.traction = limits, name, traction
         self.ts = observer.ts
         self.lf, self.lr = limits.lf_m, limits.lr_m
         self.drives = bool(getattr(lateral, "drives", False))
@@ -124,6 +126,8 @@ class CoordinatedController:
             else:
                 steer = self.limits.apply(raw, self.u_prev, bound)
         merge_diagnostics(info, self.lateral)
+        if throttle > 0.0 and self.traction is not None and self.traction.sliding(m, est.mu):
+            throttle = 0.0
         self.u_prev = steer
         self.last = info
         self.last_command = Command(throttle=throttle, brake_mpa=brake, steer_rad=steer)

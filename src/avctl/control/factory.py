@@ -32,7 +32,7 @@ from avctl.control.observer import Observer
 from avctl.control.pid import AccelPedals, SpeedPID, drive_accel_max
 from avctl.control.pose_filter import PoseFilter
 from avctl.control.speed_planner import SpeedPlanner, SteeringDemand
-from avctl.control.stability import SteeringLimits, understeer_gradient
+from avctl.control.stability import SteeringLimits, TractionCut, understeer_gradient
 from avctl.errors import ConfigError
 from avctl.planning.frenet import CarModel, FrenetPlanner, RoadSpeed
 from avctl.planning.interfaces import Planner, PlannerSetup
@@ -238,7 +238,8 @@ def coordinated(
         friction_estimator(cfg),
         ts,
     )
-    return CoordinatedController(scenario.path, observer, speed, lateral, configured_limits(cfg), name)
+    traction = TractionCut.of(car) if cfg.pid.traction_cut else None
+    return CoordinatedController(scenario.path, observer, speed, lateral, configured_limits(cfg), name, traction)
 
 
 def friction_estimator(cfg: RunConfig) -> FrictionEstimator:

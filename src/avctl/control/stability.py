@@ -16,6 +16,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from avctl.vehicle.dynamics import KernelParams, kernel_params
+from avctl.vehicle.params import VehicleParams
+from avctl.vehicle.plant import Measurement
+from avctl.vehicle.tire import lateral_peak_slip_rad
+
 BETA_FLOOR_DEG = 0.5
 """Eq. 13 falls to zero near 96 m/s; we keep at least this bound [deg]."""
 
@@ -105,3 +110,44 @@ def understeer_gradient(mass_kg: float, lf_m: float, lr_m: float, cf_n_rad: floa
     """
     wheelbase = lf_m + lr_m
     return mass_kg / wheelbase * (lr_m / (2.0 * cf_n_rad) - lf_m / (2.0 * cr_n_rad))
+
+
+TRACTION_CUT_MIN_SPEED_MPS = 3.0
+"""Below this the traction cut never fires: the measured slip angles are then the kinematics' more
+than the tyres' (a tight turn at walking pace)."""
+
+
+@dataclass(frozen=True)
+class TractionCut:
+    """No throttle while a driven axle's tyres slide sideways (ours; ``pid.traction_cut``): the
+    measured slip angle past the slip at which the nominal tyre's side force peaks on the road the
+    estimate reads (:func:`~avctl.vehicle.tire.lateral_peak_slip_rad`, at the static loads). Past
+    that peak a driven tyre has no side force to spare, and under drive it spins, which the
+    normalised-slip combined force (:mod:`avctl.vehicle.tire`) charges to its side force first: on
+    the lane change on mu 0.4, untold, the front tyres of a front-driven car, still driven at
+    0.3 of their load, reached a slip angle of 0.17 rad for a peak at 0.076 and gave 0.2 of their
+    load sideways. What a car's stability control does on understeer, minus the wheel brakes we do
+    not command one by one. On a dry road the peak is at 0.19 rad, which the paper's runs never
+    reach."""
+
+    driven: tuple[bool, bool]
+    """Whether the (front, rear) axle is driven."""
+    tyre_loads_n: tuple[float, float]
+    """A (front, rear) tyre's static load [N]."""
+    kernel: KernelParams
+
+    @classmethod
+    def of(cls, car: VehicleParams) -> TractionCut:
+        share = car.drive_front_share
+        front, rear = car.static_axle_loads_n
+        return cls((share > 0.0, share < 1.0), (0.5 * front, 0.5 * rear), kernel_params(car))
+
+    def sliding(self, m: Measurement, mu: float) -> bool:
+        """A driven axle's measured slip angle is past its tyres' peak on a road of ``mu``."""
+        if not m.vx_mps >= TRACTION_CUT_MIN_SPEED_MPS:  # NaN too
+            return False
+        slips = (m.alpha_front_rad, m.alpha_rear_rad)
+        return any(
+            driven and abs(alpha) > lateral_peak_slip_rad(fz, mu, self.kernel)
+            for driven, alpha, fz in zip(self.driven, slips, self.tyre_loads_n, strict=True)
+        )

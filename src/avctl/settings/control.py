@@ -286,6 +286,11 @@ class PIDSettings:
     to 0.0143 and the general run's pedal reversals from 26 to 20 (measured 0.2-0.4 s alike)."""
     brake_max_mpa: float = 5.0
     """Brake pressure at the negative saturation [MPa]. [code]."""
+    traction_cut: bool = True
+    """No throttle while a driven axle's measured slip angle is past its tyres' peak on the road
+    the friction estimate reads (:class:`~avctl.control.stability.TractionCut`; ours, in both
+    modes, for every controller). It never fires on the paper's dry runs. Measured on
+    ``benchmarks/bench_limits.py``: see ``docs/controllers.md``."""
     accel_max_mps2: float = 3.0
     """Production: largest acceleration demand [m/s^2]."""
     decel_max_mps2: float = 10.0

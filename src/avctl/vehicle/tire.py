@@ -55,6 +55,28 @@ def lateral_stiffness(fz: float, k1_fz0: float, p_ky2: float, fz0: float) -> flo
 
 
 @njit(cache=True)
+def lateral_peak_and_shape(fz, mu, params):  # type: ignore[no-untyped-def]
+    """The lateral curve's peak ``D_y`` (of the load, per unit of it) and its ``B_y`` [1/rad] at load
+    ``fz`` [N] on a road of ``mu``: degressive stiffness, load-sensitive peak."""
+    dfz = (fz - params.tire_nominal_load_n) / params.tire_nominal_load_n
+    dy = mu * params.tire_lat_d * (1.0 + params.tire_lat_friction_load_sensitivity * dfz)
+    dy = max(dy, 0.05 * mu)
+    ky = lateral_stiffness(
+        fz, params.tire_lat_k1_fz0, params.tire_lat_stiffness_load_curvature, params.tire_nominal_load_n
+    )
+    return dy, ky / (params.tire_lat_c * dy * fz)
+
+
+@njit(cache=True)
+def lateral_peak_slip_rad(fz, mu, params):  # type: ignore[no-untyped-def]
+    """The slip angle at which the pure lateral force peaks [rad] (``B_y alpha`` at eq. 5's peak
+    argument) at load ``fz`` [N] on a road of ``mu``: the stiffness does not change with mu and
+    the peak does, so the peak slip is proportional to mu (0.19 rad dry, 0.076 at mu 0.4 for the
+    paper's car's front tyres)."""
+    return params.tire_lat_peak_x / lateral_peak_and_shape(fz, mu, params)[1]
+
+
+@njit(cache=True)
 def combined_forces(kappa, alpha, fz, mu, params):  # type: ignore[no-untyped-def]
     """Longitudinal and lateral force of one tyre [N] at slip ratio ``kappa`` and slip angle
     ``alpha`` [rad] (positive alpha gives a positive lateral force), load ``fz`` [N], road ``mu``.
@@ -66,14 +88,7 @@ def combined_forces(kappa, alpha, fz, mu, params):  # type: ignore[no-untyped-de
     # Longitudinal: stiffness B C D F_z fixed at mu = 1; peak scales with mu.
     dx = mu * params.tire_long_d
     bx = params.tire_long_b * params.tire_long_d / dx
-    # Lateral: degressive stiffness and load-sensitive peak.
-    dfz = (fz - params.tire_nominal_load_n) / params.tire_nominal_load_n
-    dy = mu * params.tire_lat_d * (1.0 + params.tire_lat_friction_load_sensitivity * dfz)
-    dy = max(dy, 0.05 * mu)
-    ky = lateral_stiffness(
-        fz, params.tire_lat_k1_fz0, params.tire_lat_stiffness_load_curvature, params.tire_nominal_load_n
-    )
-    by = ky / (params.tire_lat_c * dy * fz)
+    dy, by = lateral_peak_and_shape(fz, mu, params)
     sx = kappa * bx / params.tire_long_peak_x
     sy = alpha * by / params.tire_lat_peak_x
     s = math.sqrt(sx * sx + sy * sy)
