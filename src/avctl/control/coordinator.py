@@ -4,7 +4,8 @@ At each step the :class:`~avctl.control.observer.Observer` filters the pose and 
 friction and stiffness estimates; the pose is projected on the path (cross-track and heading
 errors); the :class:`~avctl.control.longitudinal.SpeedControl` plans the speed and works the
 pedals, re-planning when the friction estimate moves; the lateral law steers, and its answer is
-held within the side-slip-tightened steering bound (eq. 15) and the actuator's rate. When not even
+held within the side-slip-tightened steering bound (eq. 15) and the actuator's rate; no throttle
+while a driven axle slides (:class:`~avctl.control.stability.TractionCut`). When not even
 the motion sensors are usable, the last command is held. The parts are built by
 :func:`avctl.control.factory.build_controller`.
 

@@ -1,4 +1,5 @@
-"""The side-slip criterion (eq. 13), the steering bound it implies (eq. 14-15), and where it applies.
+"""The side-slip criterion (eq. 13), the steering bound it implies (eq. 14-15) and where it applies;
+and the throttle's cut while a driven axle slides (:class:`TractionCut`, ours).
 
 Eq. 15 is a high-speed stability limit: it keeps the kinematic side slip below beta_max. The paper
 applies it at every speed, where at 5 m/s it leaves the car a turning radius of about 9 m, and a
