@@ -46,7 +46,7 @@ def test_the_cut_watches_the_driven_axles_past_their_peak():
     front_driven = load_vehicle()
     assert front_driven.driven_axle == "front"
     cut = TractionCut.of(front_driven)
-    peak = lateral_peak_slip_rad(cut.tyre_loads_n[0], 0.4, cut.kernel)
+    peak = lateral_peak_slip_rad(0.5 * front_driven.static_axle_loads_n[0], 0.4, kernel_params(front_driven))
     assert cut.sliding(_measured(front=1.05 * peak), 0.4)
     assert cut.sliding(_measured(front=-1.05 * peak), 0.4)
     assert not cut.sliding(_measured(front=0.95 * peak), 0.4)
@@ -63,9 +63,10 @@ def test_the_cut_watches_the_driven_axles_past_their_peak():
 
 def _throttle_while_sliding(result):
     """The steps whose throttle command is up while the driven front tyres slide (on the estimate)."""
-    cut = TractionCut.of(load_vehicle())
+    car = load_vehicle()
     t = result.trace
-    peak = np.array([lateral_peak_slip_rad(cut.tyre_loads_n[0], mu, cut.kernel) for mu in t.mu_hat])
+    fz, kernel = 0.5 * car.static_axle_loads_n[0], kernel_params(car)
+    peak = np.array([lateral_peak_slip_rad(fz, mu, kernel) for mu in t.mu_hat])
     sliding = (t.vx_mps >= TRACTION_CUT_MIN_SPEED_MPS) & (t.alpha_front_rad.abs() > peak)
     return int(sliding.sum()), int((sliding & (t.throttle_cmd > 0.0)).sum())
 

@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from avctl.vehicle.dynamics import KernelParams, kernel_params
+from avctl.vehicle.dynamics import kernel_params
 from avctl.vehicle.params import VehicleParams
 from avctl.vehicle.plant import Measurement
 from avctl.vehicle.tire import lateral_peak_slip_rad
@@ -133,15 +133,16 @@ class TractionCut:
 
     driven: tuple[bool, bool]
     """Whether the (front, rear) axle is driven."""
-    tyre_loads_n: tuple[float, float]
-    """A (front, rear) tyre's static load [N]."""
-    kernel: KernelParams
+    peak_slip_dry_rad: tuple[float, float]
+    """A (front, rear) tyre's peak slip on a road of mu 1 at its static load [rad]; on a road of
+    mu it is mu times that (:func:`~avctl.vehicle.tire.lateral_peak_slip_rad`), so a step costs
+    no call of the compiled tyre model."""
 
     @classmethod
     def of(cls, car: VehicleParams) -> TractionCut:
-        share = car.drive_front_share
-        front, rear = car.static_axle_loads_n
-        return cls((share > 0.0, share < 1.0), (0.5 * front, 0.5 * rear), kernel_params(car))
+        share, kernel = car.drive_front_share, kernel_params(car)
+        peaks = tuple(lateral_peak_slip_rad(0.5 * axle, 1.0, kernel) for axle in car.static_axle_loads_n)
+        return cls((share > 0.0, share < 1.0), (peaks[0], peaks[1]))
 
     def sliding(self, m: Measurement, mu: float) -> bool:
         """A driven axle's measured slip angle is past its tyres' peak on a road of ``mu``."""
@@ -149,6 +150,6 @@ class TractionCut:
             return False
         slips = (m.alpha_front_rad, m.alpha_rear_rad)
         return any(
-            driven and abs(alpha) > lateral_peak_slip_rad(fz, mu, self.kernel)
-            for driven, alpha, fz in zip(self.driven, slips, self.tyre_loads_n, strict=True)
+            driven and abs(alpha) > mu * peak
+            for driven, alpha, peak in zip(self.driven, slips, self.peak_slip_dry_rad, strict=True)
         )
