@@ -40,11 +40,12 @@ from avctl.cli import main  # noqa: E402
 from tests.commonroad_files import CHECKER_CRASHED, _write, checker_verdicts, lanelet  # noqa: E402
 
 FAST = settings(max_examples=8, deadline=None, suppress_health_check=list(HealthCheck), derandomize=True)
-SLOW_PARTS = 4
-"""The 120 slow cases in parts (each its own cases: hypothesis seeds each parametrization apart),
-which pytest-xdist runs on any core (200 took 4 of the 15 minutes ``.ci/run`` may take here)."""
+SLOW_PARTS = 2
+"""The 60 slow cases in parts of 30 (each its own cases: hypothesis seeds each parametrization
+apart), which pytest-xdist runs on any core. 120 in four parts made ``.ci/run`` 17.6 minutes on
+CI, past the 15 it may take; the parts kept are the first two of those, the same cases."""
 SLOW = settings(
-    max_examples=120 // SLOW_PARTS, deadline=None, suppress_health_check=list(HealthCheck), derandomize=True
+    max_examples=30, deadline=None, suppress_health_check=list(HealthCheck), derandomize=True
 )
 GOAL_KINDS = ("time", "box", "orientation", "speed", "inside")
 RECORDINGS = ("steps", "repeats", "unsorted", "single")
@@ -258,12 +259,12 @@ def test_generated_files_run_or_are_refused_in_one_line(case):  # type: ignore[n
 @pytest.mark.parametrize("part", range(SLOW_PARTS))
 @given(case=cases())
 @SLOW
-def test_generated_files_120(part, case):  # type: ignore[no-untyped-def]
+def test_generated_files_60(part, case):  # type: ignore[no-untyped-def]
     check_run(case)
 
 
 SUMO_FAST = settings(max_examples=4, deadline=None, suppress_health_check=list(HealthCheck), derandomize=True)
-SUMO_SLOW = settings(max_examples=30, deadline=None, suppress_health_check=list(HealthCheck))
+SUMO_SLOW = settings(max_examples=20, deadline=None, suppress_health_check=list(HealthCheck))
 
 
 @given(cases())
@@ -276,6 +277,6 @@ def test_generated_files_run_with_sumo_traffic(case):  # type: ignore[no-untyped
 @pytest.mark.slow
 @given(cases())
 @SUMO_SLOW
-def test_generated_files_30_with_sumo_traffic(case):  # type: ignore[no-untyped-def]
+def test_generated_files_20_with_sumo_traffic(case):  # type: ignore[no-untyped-def]
     pytest.importorskip("commonroad_sumo")
     check_run(case, "--traffic", "sumo")
