@@ -243,3 +243,35 @@ def test_the_joint_pedals_release_at_once_the_pressure_a_slippery_road_does_not_
     assert untold > 2.0 * told
     moderate = 3.0 * car.mass_kg / per_mpa  # 3 m/s^2 asked, 3 shown: no tyre at its limit
     assert brake_after(-3.0, moderate) == brake_after(math.nan, moderate)
+
+
+def test_a_car_above_its_plan_brakes_no_harder_than_the_jerk_limited_release_takes_back():
+    """The feedback's braking beyond the plan's is at most ``sqrt(2 j e)`` (or the free 2 m/s^2):
+    4 m/s too fast, 4.9 m/s^2, not the PID's saturation at 10 (an emergency stop, released at
+    3 m/s^3 over 3 s, 15 m/s of speed). A stop is not capped; the joint MPC's command, the
+    feed-forward of gains of zero, never is."""
+    from avctl.control.pid import APPROACH_FREE_DECEL_MPS2, approach_decel
+
+    assert approach_decel(4.0, 3.0) == pytest.approx(math.sqrt(24.0))
+    assert approach_decel(0.1, 3.0) == APPROACH_FREE_DECEL_MPS2
+    pid = production(kp=10.0, ki=0.0, kd=0.0)
+    assert pid.step(10.0, 14.0)[0] == pytest.approx(-math.sqrt(24.0))
+    pid = production(kp=10.0, ki=0.0, kd=0.0)
+    assert pid.step(10.0, 14.0, a_ref=-1.5)[0] == pytest.approx(-1.5 - math.sqrt(24.0))  # beyond the plan's own
+    pid = production(kp=10.0, ki=0.0, kd=0.0)
+    assert pid.step(10.0, 10.1)[0] == pytest.approx(-1.0)  # within the free deceleration: the PID's own
+    stop = production(kp=10.0, ki=0.0, kd=0.0)
+    assert stop.step(0.0, 4.0)[0] == -stop.settings.decel_max_mps2  # a stop at the PID's saturation
+    command = production(kp=0.0, ki=0.0, kd=0.0, feedforward_gain=1.0)
+    assert command.step(10.0, 14.0, a_ref=-9.0)[0] == -9.0
+
+
+def test_the_iso_double_lane_change_entered_too_fast_slows_to_its_plan_not_to_a_stop():
+    """ISO 3888-2 starts at 70 km/h, 4 m/s above the speed the planner asks for there: the car
+    brakes down to the plan and keeps to it (before the approach cap it stood still 24 m on)."""
+    from avctl.sim.loop import run
+
+    res = run("iso3888-2", "e-mpc", None, [], 0)
+    v, v_ref = res.trace["vx_mps"].to_numpy(), res.trace["v_ref_mps"].to_numpy()
+    assert res.status == "ok"
+    assert np.min(v - v_ref) > -2.0 and np.min(v) > 4.0

@@ -28,7 +28,9 @@ Two modes (``pid.mode``):
   lags) that the wheel force it leads to changes no faster than ``mass x jerk_max`` (applying) or
   ``mass x brake_jerk_max`` (releasing the throttle, applying the brake), unless the demand is an
   emergency stop. Pressure above the largest deceleration's moves no force (ABS holds the tyres
-  at their peak), so it is released at once and the jerk limit counts from below it. One pedal
+  at their peak), so it is released at once and the jerk limit counts from below it. Since the
+  brake's release is jerk limited, the PID's feedback brakes a car above its plan no harder than
+  a release at that limit takes off before the speed meets the plan (:func:`approach_decel`, ours). One pedal
   at a time: a pedal is commanded only once the other's (jerk limited) command is back to zero
   (an emergency drops the throttle at once). At a standstill with a standing
   reference the brake holds the car.
@@ -66,6 +68,10 @@ STOPPED_MPS = 0.3
 ABS_GAP_MPS2 = 2.0
 """With the measured acceleration given: where the brake's pressure asks this much more
 deceleration than the car shows [m/s^2], the tyres are at their limit (ABS), ..."""
+APPROACH_FREE_DECEL_MPS2 = 2.0
+"""The PID's feedback may always brake this much beyond the plan's own deceleration [m/s^2]
+(:func:`approach_decel`): released at the jerk limit in under a second, it costs a short dip;
+capped below it, the paper's general run tracks its speed 8 % worse (measured)."""
 ROAD_DECEL_MARGIN_MPS2 = 0.5
 """... and pressure beyond that of the deceleration shown plus this [m/s^2] moves no force either
 and is released at once: else, from the pressure of a dry road's 10 m/s^2, the release at the
@@ -136,6 +142,18 @@ def drive_accel_max(car: VehicleParams, speeds: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True)
+def approach_decel(overspeed, jerk):  # type: ignore[no-untyped-def]
+    """The most the PID's feedback brakes beyond the plan's deceleration with the car
+    ``overspeed`` [m/s] above the plan: ``sqrt(2 j e)`` [m/s^2], what a release at the jerk limit
+    ``jerk`` takes off before the speed meets the plan (the speed lost in a release from ``d`` at
+    ``j`` is ``d^2 / 2j``), or :data:`APPROACH_FREE_DECEL_MPS2` if that is more. Without it, a car
+    4 m/s above its plan (ISO 3888-2 entered at 70 km/h) braked at the PID's saturation, an
+    emergency stop, and the release from there at 3 m/s^3 took 3 s: it stood still 24 m on,
+    where the plan asked for 11.7 m/s (the run's speed MSE 23 (m/s)^2; 0.93 with it)."""
+    return max(math.sqrt(2.0 * jerk * overspeed), APPROACH_FREE_DECEL_MPS2)
+
+
+@njit(cache=True)
 def _jerk_limited(cmd, est, tau, force_per_unit, mass, j_up, j_down):  # type: ignore[no-untyped-def]
     """A pedal command held so close to the estimated actuator state ``est`` that the lagged
     actuator (first order, ``tau`` [s]) moves the wheel force no faster than ``mass x j``:
@@ -173,6 +191,8 @@ def production_step(state, error, v_ref, a_ref, v, grade, kp_, ki_, kd_, law, ts
         brake = min(hold + state[THROTTLE_EST] * drive_max / brake_per_mpa, brake_max)
     else:
         u = pid_update(state, error, a_ref, kp_, ki_, kd_, tau_d, k_ff, ts, -d_max, a_max)
+        if error < 0.0 and v_ref >= STANDING_MPS:  # (a stop has nothing to undershoot)
+            u = max(u, k_ff * a_ref - approach_decel(-error, j_up))
         force = wheel_force_demand(u, v, grade, car)
         threshold = band * car.mass_kg
         mode = state[MODE]
