@@ -44,9 +44,7 @@ SLOW_PARTS = 2
 """The 60 slow cases in parts of 30 (each its own cases: hypothesis seeds each parametrization
 apart), which pytest-xdist runs on any core. 120 in four parts made ``.ci/run`` 17.6 minutes on
 CI, past the 15 it may take; the parts kept are the first two of those, the same cases."""
-SLOW = settings(
-    max_examples=30, deadline=None, suppress_health_check=list(HealthCheck), derandomize=True
-)
+SLOW = settings(max_examples=30, deadline=None, suppress_health_check=list(HealthCheck), derandomize=True)
 GOAL_KINDS = ("time", "box", "orientation", "speed", "inside")
 RECORDINGS = ("steps", "repeats", "unsorted", "single")
 """How a driving car's recording is written: one state a step after its initial one; a prediction
