@@ -205,6 +205,29 @@ def test_the_speed_loop_asks_for_accelerations_in_proportion_to_the_grip():
     assert mpc.speed_weight(1.3) == JointSettings().q_speed  # an estimate above 1 is a dry road
 
 
+def test_a_hard_braking_is_planned_to_end_no_faster_than_the_pedals_release_the_brake():
+    """Braking at 8 m/s^2 with the car 1 m/s above a plan that holds its speed: the predicted
+    acceleration rises at most 3 m/s^3 (the pedal logic's limit on the wheel force's rise), where
+    the model alone would release it within the brakes' lag; on ISO 3888-2, entered 4 m/s above
+    the plan, the car kept to within 2 m/s of it (it fell to 1.5 m/s against a plan of 8.4)."""
+    rise = dataclasses.replace(LIMITS, rise_jerk_mps3=3.0)
+
+    def accelerations(limits: JointLimits) -> np.ndarray:
+        mpc = JointMPC(CAR, SETTINGS, JointSettings(), limits)
+        out = mpc.step(np.zeros(5), (0.0, -8.0), 16.0, 8e4, 8e4, np.zeros(9), np.full(9, 15.0), 15.0, None, -8.0)
+        assert out.status.ok
+        return np.concatenate(([-8.0], out.predicted[:, 3]))
+
+    ts = SETTINGS.sample_time_s
+    assert np.max(np.diff(accelerations(rise))) <= 3.0 * ts * (1 + 1e-6)
+    assert np.max(np.diff(accelerations(LIMITS))) > 2.0 * 3.0 * ts
+    from avctl.sim.loop import run
+
+    res = run("iso3888-2", "joint-mpc", None, [], 0)
+    assert res.status == "ok"
+    assert np.min(res.trace["vx_mps"].to_numpy() - res.trace["v_ref_mps"].to_numpy()) > -2.0
+
+
 def test_every_sequence_respects_the_steering_acceleration_and_jerk_limits():
     mpc = joint()
     rng = np.random.default_rng(2)

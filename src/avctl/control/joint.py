@@ -41,6 +41,7 @@ class JointDriving:
         limits = JointLimits(
             pid.accel_max_mps2, pid.decel_max_mps2, joint.jerk_max_mps3,
             (car.throttle_time_constant_s, car.brake_time_constant_s), axle_grip_share(car),
+            pid.jerk_max_mps3 if joint.pedal_rise_rows else 0.0,
         )  # fmt: skip
         self.mpc = JointMPC(bicycle_of(car), mpc, joint, limits)
         self.horizon = mpc.horizon

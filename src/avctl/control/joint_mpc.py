@@ -31,7 +31,9 @@ each slack costs ``rho eps^2 + rho_linear eps`` (an exact penalty). Constraints:
   loaded axle's grip (:func:`~avctl.vehicle.params.axle_grip_share`);
 * softened by ``eps_speed``: the speed never above the planner's, unless the car is faster now
   (the bound never asks for braking: it keeps the car from speeding up past the plan, and the cost
-  slows it down). A bound the lags cannot meet costs its own slack, not the grip's.
+  slows it down). A bound the lags cannot meet costs its own slack, not the grip's. And the
+  acceleration rises (the brake released, the throttle applied) no faster than the pedal logic
+  lets the wheel force rise (:attr:`JointLimits.rise_jerk_mps3`).
 
 The speed the cost tracks is the planner's where the grip the bend leaves can reach it.
 
@@ -86,6 +88,9 @@ class JointLimits:
     turn takes at ``a_y`` of the same size (:func:`~avctl.vehicle.params.axle_grip_share`): on a front-driven car the
     front tyres carry all the traction on 58 % of the weight, so the friction ellipse in the
     car's accelerations is 1 / 0.58 narrower driving than the circle."""
+    rise_jerk_mps3: float = 0.0
+    """The pedal logic's limit on the rise of the wheel force over the mass [m/s^3]
+    (``pid.jerk_max_mps3``): the predicted acceleration rises no faster (0: no such rows)."""
 
 
 class JointStep(NamedTuple):
@@ -301,6 +306,7 @@ def assemble_joint_qp(  # type: ignore[no-untyped-def]
     grip,
     facets,
     ax_scale,
+    rise_step,
 ):
     """One step's joint QP ``(H, f, G, bu, bl)`` and the pieces of its prediction.
 
@@ -409,7 +415,7 @@ def assemble_joint_qp(  # type: ignore[no-untyped-def]
         f[n_mv + k] = rho_lin
     g, bu, bl = joint_rows(
         x_free, theta, u_prev, kappa, v_end, v_max, a_ref, v0, n_l, n_c, slack_max, du_max, steer_bound,
-        accel_bounds, jerk_step, state_idx, state_lim, grip, facets, ax_scale, v0 + speed_offset,
+        accel_bounds, jerk_step, state_idx, state_lim, grip, facets, ax_scale, v0 + speed_offset, accel, rise_step,
     )  # fmt: skip
     # The prediction's pieces: [e_y, e_psi, v, a_x, a_y] per stage, free and per move.
     pred_free = np.empty((n_p, 5))
@@ -440,7 +446,7 @@ def assemble_joint_qp(  # type: ignore[no-untyped-def]
 @njit(cache=True)
 def joint_rows(  # type: ignore[no-untyped-def]
     x_free, theta, u_prev, kappa, v_end, v_max, a_ref, v0, n_l, n_c, slack_max, du_max, steer_bound,
-    accel_bounds, jerk_step, state_idx, state_lim, grip, facets, ax_scale, v_car,
+    accel_bounds, jerk_step, state_idx, state_lim, grip, facets, ax_scale, v_car, accel_now, rise_step,
 ):  # fmt: skip
     """The joint QP's rows (G, bu, bl): the simple bounds of z, the steering's and the
     acceleration's N_c input rows, the lateral state rows (two a bound, softened by ``eps_lat``),
@@ -452,7 +458,7 @@ def joint_rows(  # type: ignore[no-untyped-def]
     n_con = state_idx.shape[0]
     n_f = facets.shape[0]
     n_lat = 2 * n_con * n_p
-    n_general = 2 * n_c + n_lat + n_p + n_f * n_p
+    n_general = 2 * n_c + n_lat + n_p + n_f * n_p + n_p
     g = np.zeros((n_general, n_z))
     bu = np.empty(n_z + n_general)
     bl = np.empty(n_z + n_general)
@@ -541,6 +547,16 @@ def joint_rows(  # type: ignore[no-untyped-def]
                 g[r, k] = cx * theta[j, acc, k] + cy * 2.0 * v0 * kappa[j] * theta[j, dv, k]
             g[r, eps_grip] = -1.0
             bu[n_z + r], bl[n_z + r] = 1.0 - free, -INF
+    row += n_f * n_p
+    for j in range(n_p):
+        # The acceleration rises (the brake released, the throttle applied) no faster than the
+        # pedal logic lets the wheel force rise, per step in units of that step.
+        r = row + j
+        before = accel_now if j == 0 else x_free[j - 1, acc]
+        for k in range(n_mv):
+            g[r, k] = (theta[j, acc, k] - (0.0 if j == 0 else theta[j - 1, acc, k])) / rise_step
+        g[r, eps_speed] = -1.0
+        bu[n_z + r], bl[n_z + r] = 1.0 - (x_free[j, acc] - before) / rise_step, -INF
     return rows_that_can_bind(g, bu, bl, n_z, n_mv, 2 * n_c)
 
 
@@ -735,6 +751,7 @@ class JointMPC:
             j.friction_margin * mu * GRAVITY_MPS2,
             self.facets,
             self._ax_scale,
+            self.lon.rise_jerk_mps3 * s.sample_time_s if self.lon.rise_jerk_mps3 > 0 else INF,
         )
         return {"H": h, "f": f, "A": g, "bu": bu, "bl": bl, "pred_free": pred_free, "pred_move": pred_move,
                 "next": next_state, "steer_bound": ub}  # fmt: skip

@@ -222,6 +222,14 @@ class JointSettings:
     (with the speed bound that never brakes): worse than the better pair controller on 16 cases
     of 120 at 0, 9 at 2, 11 at 3, 10 at 4 and at 5; the geometric mean of its largest error over
     the pair's 0.96, 0.95, 0.91, 0.91 and 0.92."""
+    pedal_rise_rows: bool = True
+    """The QP knows the pedal logic's limit on the rise of the wheel force (``pid.jerk_max_mps3``:
+    releasing the brake, applying the throttle): the predicted acceleration rises no faster,
+    softened by the speed's slack (ours). Without it the model releases a hard braking within the
+    brakes' lag, the pedals take seconds, and the car falls far below the plan: on ISO 3888-2,
+    entered 4 m/s above it, to 1.5 m/s where the plan asked for 8.4 (speed MSE 7.3 (m/s)^2, 2.1
+    with it); on ``bench_limits.py`` it is 1.05 m wide there on mu 0.4 against 0.07 m with it. The
+    paper's dry runs never bind it."""
     speed_tolerance_mps: float = 0.2
     """The speed's bound is the planner's plus this [m/s] (what noise may add)."""
     disturbance_time_constant_s: float = 0.4
