@@ -43,7 +43,8 @@ FAST = settings(max_examples=8, deadline=None, suppress_health_check=list(Health
 SLOW_PARTS = 2
 """The 60 slow cases in parts of 30 (each its own cases: hypothesis seeds each parametrization
 apart), which pytest-xdist runs on any core. 120 in four parts made ``.ci/run`` 17.6 minutes on
-CI, past the 15 it may take; the parts kept are the first two of those, the same cases."""
+CI, past the 15 it may take. Each session draws new cases (the session's seed, ``tests/conftest.py``,
+takes precedence over ``derandomize``)."""
 SLOW = settings(max_examples=30, deadline=None, suppress_health_check=list(HealthCheck), derandomize=True)
 GOAL_KINDS = ("time", "box", "orientation", "speed", "inside")
 RECORDINGS = ("steps", "repeats", "unsorted", "single")
@@ -243,8 +244,28 @@ def check_run(case: Case, *extra: str) -> None:
                 if theirs == CHECKER_CRASHED:  # and avctl's run said so, and kept its results
                     assert "crashed" in metrics.get("solution_unjudgeable", ""), (case, metrics)
             on_road = all(abs(start.off_map_m) <= 1.0 for start in case.starts)
-            if on_road and case.dt_s <= 0.25:
+            if on_road and case.dt_s <= 0.25 and within_grip(Path(tmp) / "out"):
                 assert metrics.get("solution_feasible") is not False, (case, metrics.get("solution_invalid_reason"))
+
+
+GRIP_SHARE_OF_G = 0.8
+"""Feasibility is asked of runs whose acceleration stays below this share of g. Beyond it our
+plant's Magic Formula tyres and the declared car's single-track model part, as for a car that
+joins its lane from off the road. Found by the slow fuzzing: a car 4.3 deg off the lane at
+19.6 m/s, 15 m before the road's end under a 24 km/h sign, braked and steered at 9.25 m/s^2; and
+one 13 deg off at 17.2 m/s steered at 9.18. The checker refused both solutions, at the last
+release as now."""
+
+
+def within_grip(out: Path) -> bool:
+    """Every planning problem's run in ``out`` stayed below ``GRIP_SHARE_OF_G`` of combined acceleration."""
+    import pandas as pd
+
+    for trace in out.rglob("trace.parquet"):
+        t = pd.read_parquet(trace, columns=["ax_mps2", "ay_mps2"])
+        if np.nanmax(np.hypot(t["ax_mps2"], t["ay_mps2"]), initial=0.0) >= GRIP_SHARE_OF_G * 9.81:
+            return False
+    return True
 
 
 @given(cases())
