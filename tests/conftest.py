@@ -1,6 +1,7 @@
 """The session's fuzzing: random property tests draw new cases on each run from one seed, printed
-in the header (replay with ``AVCTL_FUZZ_SEED=N`` or ``--hypothesis-seed=N``; the derandomized ones
-are the same on every run); and the fuzz tests run under a memory cap, so that a runaway case (a
+in the header (replay with ``AVCTL_FUZZ_SEED=N`` or ``--hypothesis-seed=N``; the seed takes
+precedence over a test's ``derandomize``: measured, the slow fuzzing drew other cases on each of
+four seeds); and the fuzz tests run under a memory cap, so that a runaway case (a
 spline of 24 GB, once) fails as a MemoryError with its example instead of being killed."""
 
 from __future__ import annotations
