@@ -37,6 +37,7 @@ from hypothesis import HealthCheck, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
 from avctl.cli import main  # noqa: E402
+from avctl.vehicle.params import GRAVITY_MPS2  # noqa: E402
 from tests.commonroad_files import CHECKER_CRASHED, _write, checker_verdicts, lanelet  # noqa: E402
 
 FAST = settings(max_examples=8, deadline=None, suppress_health_check=list(HealthCheck), derandomize=True)
@@ -263,7 +264,7 @@ def within_grip(out: Path) -> bool:
 
     for trace in out.rglob("trace.parquet"):
         t = pd.read_parquet(trace, columns=["ax_mps2", "ay_mps2"])
-        if np.nanmax(np.hypot(t["ax_mps2"], t["ay_mps2"]), initial=0.0) >= GRIP_SHARE_OF_G * 9.81:
+        if np.nanmax(np.hypot(t["ax_mps2"], t["ay_mps2"]), initial=0.0) >= GRIP_SHARE_OF_G * GRAVITY_MPS2:
             return False
     return True
 

@@ -636,6 +636,8 @@ class JointMPC:
         self.n_z = 2 * n_c + 3
         self._accel_bounds = np.array([limits.accel_max_mps2, limits.decel_max_mps2])
         self._ax_scale = np.array(limits.grip_share)
+        # The acceleration's largest rise a step (no rows without it).
+        self._rise_step = limits.rise_jerk_mps3 * s.sample_time_s if limits.rise_jerk_mps3 > 0 else INF
         self._p_lon: dict[tuple[float, bool, float], np.ndarray] = {}
         self.reset()
 
@@ -751,7 +753,7 @@ class JointMPC:
             j.friction_margin * mu * GRAVITY_MPS2,
             self.facets,
             self._ax_scale,
-            self.lon.rise_jerk_mps3 * s.sample_time_s if self.lon.rise_jerk_mps3 > 0 else INF,
+            self._rise_step,
         )
         return {"H": h, "f": f, "A": g, "bu": bu, "bl": bl, "pred_free": pred_free, "pred_move": pred_move,
                 "next": next_state, "steer_bound": ub}  # fmt: skip
