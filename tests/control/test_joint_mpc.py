@@ -205,6 +205,26 @@ def test_the_speed_loop_asks_for_accelerations_in_proportion_to_the_grip():
     assert mpc.speed_weight(1.3) == JointSettings().q_speed  # an estimate above 1 is a dry road
 
 
+def test_a_plan_braking_at_a_steady_rate_is_followed_without_lag_on_a_wet_road():
+    """The car on a plan that brakes at 2 m/s^2 through the horizon and on, already braking so, on
+    mu_hat 0.4 (the speed weight a 40th of the dry one): the horizon ends on the plan's ramp, so
+    the prediction stays on the plan. With the terminal cost's steady speed the prediction let go
+    of the brake and ran 0.39 m/s above the plan by its end (on the general run at mu 0.4, 0.54
+    m/s above the plan through every braking into a bend, and 2.35 m off the path in the last)."""
+    n = SETTINGS.horizon
+
+    def prediction(**kw) -> tuple[np.ndarray, np.ndarray]:  # type: ignore[no-untyped-def]
+        plan = 15.0 - 2.0 * SETTINGS.sample_time_s * np.arange(1, n + 1)
+        out = joint(**kw).step(np.zeros(5), (0.0, -2.0), 15.0, 8e4, 8e4, np.zeros(n), plan, 15.0, None, -2.0, None, 0.4)
+        assert out.status.ok
+        return out.predicted[:, 2] - plan, out.predicted[:, 3]
+
+    over, accel = prediction()
+    assert np.max(np.abs(over)) < 0.02 and np.allclose(accel, -2.0, atol=0.05)
+    over, accel = prediction(plan_terminal=False)
+    assert over[-1] > 0.2 and accel[-1] > -1.5
+
+
 def test_a_hard_braking_is_planned_to_end_no_faster_than_the_pedals_release_the_brake():
     """Braking at 8 m/s^2 with the car 1 m/s above a plan that holds its speed: the predicted
     acceleration rises at most 3 m/s^3 (the pedal logic's limit on the wheel force's rise), where
@@ -225,7 +245,7 @@ def test_a_hard_braking_is_planned_to_end_no_faster_than_the_pedals_release_the_
 
     res = run("iso3888-2", "joint-mpc", None, [], 0)
     assert res.status == "ok"
-    assert np.min(res.trace["vx_mps"].to_numpy() - res.trace["v_ref_mps"].to_numpy()) > -2.0
+    assert np.min(res.trace["vx_mps"].to_numpy() - res.trace["v_ref_mps"].to_numpy()) > -1.5
 
 
 def test_every_sequence_respects_the_steering_acceleration_and_jerk_limits():

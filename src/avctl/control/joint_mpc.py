@@ -307,6 +307,7 @@ def assemble_joint_qp(  # type: ignore[no-untyped-def]
     facets,
     ax_scale,
     rise_step,
+    plan_terminal,
 ):
     """One step's joint QP ``(H, f, G, bu, bl)`` and the pieces of its prediction.
 
@@ -317,7 +318,8 @@ def assemble_joint_qp(  # type: ignore[no-untyped-def]
     speed where that is higher (no bound the car cannot meet); ``dist`` the lateral disturbance,
     ``d_accel`` the longitudinal one; ``grip`` the friction ellipse's radius [m/s^2];
     ``facets`` the facets' angles from each stage's reference point [rad]; ``ax_scale`` what
-    driving and braking take of the grip per m/s^2 of ``a_x`` (:attr:`JointLimits.grip_share`)."""
+    driving and braking take of the grip per m/s^2 of ``a_x`` (:attr:`JointLimits.grip_share`);
+    ``plan_terminal``: the horizon ends on the plan's acceleration (else at a steady speed)."""
     a0, b, e, g_all, lon, n_l = joint_model(v0, cf, cr, car, ts, zoh, lag, tau)
     n, n_p, n_c = a0.shape[0], kappa.shape[0], r_w.shape[0] // 2
     r_ref = np.empty(n_p)  # the path's yaw rate at v0
@@ -379,8 +381,11 @@ def assemble_joint_qp(  # type: ignore[no-untyped-def]
     for i in range(n_l):
         xi_terminal[i] = targets[n_p - 1, i]
     xi_terminal[n_l + 1] = v_end[n_p - 1] - v0
-    xi_terminal[n_l + 2] = -d_accel
-    xi_terminal[n_l + 3] = -d_accel
+    # The terminal cost's steady state: the plan's acceleration at the horizon's end (a steady
+    # speed has the loop let go of every braking ramp the horizon ends in).
+    a_end = a_ref[n_p - 1] if plan_terminal else 0.0
+    xi_terminal[n_l + 2] = a_end - d_accel
+    xi_terminal[n_l + 3] = a_end - d_accel
     if y_ref.shape[0] > 0:
         for j in range(n_p):
             y_ref_all[j, 0] = y_ref[j, 0]
@@ -390,6 +395,17 @@ def assemble_joint_qp(  # type: ignore[no-untyped-def]
     c = joint_outputs(n, n_l, v0)
     p_terminal = terminal_weight(a0, b, n_l, c, weights, r_steer, p_lon, terminal_scale)
     x_free, theta = ltv_response(a0, b, kappa, w, xi0, n_c, n_l, v0, ts)
+    if plan_terminal and rise_step < INF:
+        # Braking harder than the plan at the horizon's end, the car loses (a_end - a)^2 / (2 j)
+        # more speed while the pedals release at their jerk ``j`` (the terminal cost's model
+        # releases at once): it is to end that much above the plan, read on the free response,
+        # and no further above than the horizon's fastest release reaches (a target it cannot
+        # meet would buy the release rows' slack).
+        short = a_end - (x_free[n_p - 1, n_l + 2] + d_accel)
+        if short > 0.0:
+            loss = 0.5 * short * short * ts / rise_step
+            reach = x_free[n_p - 1, n_l + 1] + 0.5 * n_p * (n_p + 1) * rise_step * ts - xi_terminal[n_l + 1]
+            xi_terminal[n_l + 1] += min(loss, max(reach, 0.0))
     y_free = np.zeros((n_p, N_OUT))
     gamma = np.zeros((n_p, N_OUT, n_mv))
     for j in range(n_p):
@@ -754,6 +770,7 @@ class JointMPC:
             self.facets,
             self._ax_scale,
             self._rise_step,
+            j.plan_terminal,
         )
         return {"H": h, "f": f, "A": g, "bu": bu, "bl": bl, "pred_free": pred_free, "pred_move": pred_move,
                 "next": next_state, "steer_bound": ub}  # fmt: skip

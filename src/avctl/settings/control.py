@@ -230,6 +230,16 @@ class JointSettings:
     entered 4 m/s above it, to 1.5 m/s where the plan asked for 8.4 (speed MSE 7.3 (m/s)^2, 2.1
     with it); on ``bench_limits.py`` it is 1.05 m wide there on mu 0.4 against 0.07 m with it. The
     paper's dry runs never bind it."""
+    plan_terminal: bool = True
+    """The terminal cost's steady state is the plan's acceleration at the horizon's end, and the
+    horizon is to end above the plan by what the pedals' release will lose where the free
+    response brakes harder than the plan there (``(a_plan - a)^2 / (2 j)`` at
+    ``pid.jerk_max_mps3``; ours). Off: a steady speed, whose pull to end every braking ramp
+    within the horizon left the car 0.54 m/s above the plan through the brakings of the general
+    run at mu 0.4 in wind x2 (2.35 m off the path in its last bend, 0.72 m with it). Measured on
+    ``benchmarks/bench_limits.py``: worse than the better pair controller on 13 cases against 15,
+    the geometric mean of its largest error 0.98 of that without; with the release's loss left
+    out, ISO 3888-2 (entered 4 m/s above the plan) fell 6.2 m/s below it."""
     speed_tolerance_mps: float = 0.2
     """The speed's bound is the planner's plus this [m/s] (what noise may add)."""
     disturbance_time_constant_s: float = 0.4
