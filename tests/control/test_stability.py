@@ -76,9 +76,10 @@ def test_no_throttle_while_the_driven_tyres_slide_and_the_lane_change_on_ice_hol
     """The paper's lane change on mu 0.4, untold: the first lane change is taken at the assumed
     friction and the front tyres slide. With the cut no step drives them then, and the joint MPC
     stays closer to the path (0.22 -> 0.12 m); without it the throttle is up in the slide (the
-    joint MPC 9 of its 22 sliding steps, the E-MPC 1 of 6).
+    joint MPC 9 of its 22 sliding steps, the E-MPC 1 of 6). The car's own traction control is off
+    here: it keeps the driven wheels from spinning, and the E-MPC's front tyres then do not slide.
     The dry run never cuts."""
-    wet = ["scenario.mu=0.4"]
+    wet = ["scenario.mu=0.4", "vehicle.traction_control=false"]
     on = avctl.simulate("paper-lane-change", controller=controller, overrides=wet)
     off = avctl.simulate("paper-lane-change", controller=controller, overrides=[*wet, "pid.traction_cut=false"])
     sliding, driven = _throttle_while_sliding(on)

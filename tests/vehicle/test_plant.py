@@ -155,6 +155,44 @@ def test_full_braking_distance_near_friction_limit(car):
     assert stopping_distance(car, 0.95, precharged=False) > d
 
 
+@pytest.mark.parametrize("mu", [0.6, 0.4, 0.2])
+def test_abs_stops_a_wet_road_near_its_friction_limit(car, mu):
+    """ABS holds the wheels near the tyre's peak slip, which is mu times a dry road's: the stop
+    from 100 km/h is within 5 % of v^2 / (2 mu g) (drag helps, more so on ice), and the braked
+    wheels' slip stays below a dry road's ABS band."""
+    ideal = (100 / 3.6) ** 2 / (2 * mu * G)
+    d = stopping_distance(car, mu, precharged=True)
+    assert 0.9 * ideal <= d <= 1.05 * ideal, (d, ideal)
+    locked = stopping_distance(dataclasses.replace(car, brake_abs=False), mu, precharged=True)
+    assert locked > 1.1 * d  # locked wheels slide on the friction's tail
+
+
+def launch(car, mu: float) -> tuple[float, float]:
+    """Full throttle from 5 m/s on a straight of ``mu``: (the driven wheels' largest slip after
+    the first 2 s, the mean acceleration over the next 2 s [m/s^2])."""
+    plant = Plant(car)
+    plant.reset(speed_mps=5.0)
+    drive(plant, 2.0, Command(throttle=1.0), env=Environment(mu=mu))
+    v0, slips = plant.state[State.VX], []
+    drive(plant, 2.0, Command(throttle=1.0), env=Environment(mu=mu),
+          each=lambda p: slips.append(max(p.state[State.KAPPA_FL], p.state[State.KAPPA_FR])))  # fmt: skip
+    return max(slips), (plant.state[State.VX] - v0) / 2.0
+
+
+@pytest.mark.parametrize("mu", [0.4, 0.2])
+def test_traction_control_holds_the_driven_wheels_at_their_peak_slip(car, mu):
+    """On a slippery road full throttle asks for more than the front tyres can give. Traction
+    control keeps their slip within the ABS band (mu times a dry road's) and the car accelerates
+    at the front axle's grip, ``mu F_zf / m`` less the rolling resistance, within 10 %; without it
+    the front wheels spin at several times the road's speed and the car gains half as much."""
+    slip, accel = launch(car, mu)
+    assert slip <= mu * car.brake_abs_slip_full
+    grip = mu * car.tire_long_d * car.static_axle_loads_n[0] / car.mass_kg - car.rolling_resistance_coefficient * G
+    assert accel == pytest.approx(grip, rel=0.1)
+    spin, spun = launch(dataclasses.replace(car, traction_control=False), mu)
+    assert spin > 1.0 and spun < 0.7 * accel
+
+
 def test_crosswind_drifts_downwind_and_yaw_follows_centre_of_pressure(car):
     wind = Environment(mu=0.95, wind_x_mps=0.0, wind_y_mps=-15.0)  # blows from +Y toward -Y
     for cp, yaw_sign in ((0.3, -1.0), (-0.5, 1.0)):

@@ -355,13 +355,14 @@ class CommonRoadPlant:
         if not self.params.brake_abs or vx < 1.0:
             return 1.0
         p, (start, full) = self.p, (self.params.brake_abs_slip_start, self.params.brake_abs_slip_full)
+        mu = float(self._env.mu)
         if self.model == "mb":
             ground, wheels = _mb_ground_speeds(x, p), x[MB_WHEELS]
             shares = [0.5 * p.T_sb, 0.5 * p.T_sb, 0.5 * (1 - p.T_sb), 0.5 * (1 - p.T_sb)]
         else:
             ground, wheels, shares = _std_ground_speeds(x, p), x[STD_WHEELS], [p.T_sb, 1 - p.T_sb]
         return sum(
-            share * abs_factor(-(1.0 - omega * float(p.R_w) / max(u, 0.5)), start, full)
+            share * abs_factor(-(1.0 - omega * float(p.R_w) / max(u, 0.5)), mu, start, full)
             for omega, u, share in zip(wheels, ground, shares, strict=True)
         )
 

@@ -168,6 +168,7 @@ class KernelParams(NamedTuple):
     brake_nm_per_mpa_car: float
     regen_on: float
     abs_on: float
+    tcs_on: float
 
 
 RENAMED = {
@@ -225,6 +226,7 @@ def _drive_and_brakes(p: VehicleParams) -> dict[str, float]:
         "brake_nm_per_mpa_car": 4.0 * t_per_mpa,
         "regen_on": 1.0 if p.regen_braking else 0.0,
         "abs_on": 1.0 if p.brake_abs else 0.0,
+        "tcs_on": 1.0 if p.traction_control else 0.0,
     }
 
 
@@ -239,6 +241,7 @@ DERIVED = (
     "brake_nm_per_mpa_car",
     "regen_on",
     "abs_on",
+    "tcs_on",
 )
 """What :func:`_tyre_derived` and :func:`_drive_and_brakes` compute."""
 
@@ -284,24 +287,28 @@ def wheel_loads(x, weight, params):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True)
-def motor_and_brakes(x, vx, params):  # type: ignore[no-untyped-def]
+def motor_and_brakes(x, vx, mu, params):  # type: ignore[no-untyped-def]
     """Motor torque [N m] and speed [rad/s] (eq. 2-3: the driven wheels' mean speed, the open
     differential's split), and the brake pressure [MPa] with the friction brakes' share of it (the
-    motor takes what it can of the demand; ABS on a driven wheel cuts that)."""
+    motor takes what it can of the demand; ABS on a driven wheel cuts that). Traction control
+    fades the drive as ABS the brake, on the driven wheel of most drive slip."""
     omega_driven = params.drive_front * (x[State.OMEGA_FL] + x[State.OMEGA_FR]) + params.drive_rear * (
         x[State.OMEGA_RL] + x[State.OMEGA_RR]
     )
     omega_m = params.gear_ratio * omega_driven
     brake_mpa = max(x[State.BRAKE_MPA], 0.0)
     abs_driven = 1.0
-    if params.abs_on > 0.0:
-        for i in range(4):
-            if (params.drive_front if i < 2 else params.drive_rear) > 0.0:
-                kappa = x[State.KAPPA_FL + i]
-                abs_driven = min(abs_driven, abs_factor(kappa, params.abs_slip_start, params.abs_slip_full))
+    tcs = 1.0
+    for i in range(4):
+        if (params.drive_front if i < 2 else params.drive_rear) > 0.0:
+            kappa = x[State.KAPPA_FL + i]
+            if params.abs_on > 0.0:
+                abs_driven = min(abs_driven, abs_factor(kappa, mu, params.abs_slip_start, params.abs_slip_full))
+            if params.tcs_on > 0.0:
+                tcs = min(tcs, abs_factor(-kappa, mu, params.abs_slip_start, params.abs_slip_full))
     t_regen, friction_share = brake_blend(brake_mpa, omega_m, vx, abs_driven, params)
     t_limit = motor_torque_limit(omega_m, params.motor_max_torque, params.motor_max_power, params.motor_max_speed)
-    return x[State.THROTTLE] * t_limit - t_regen, omega_m, brake_mpa, friction_share
+    return x[State.THROTTLE] * t_limit * tcs - t_regen, omega_m, brake_mpa, friction_share
 
 
 @njit(cache=True)
@@ -313,7 +320,7 @@ def forces(x, u, env, params, out):  # type: ignore[no-untyped-def]
     m, g = params.mass_kg, GRAVITY_MPS2
     weight = m * g * math.cos(grade) * math.cos(bank)
     loads = wheel_loads(x, weight, params)
-    t_motor, omega_m, brake_mpa, friction_share = motor_and_brakes(x, vx, params)
+    t_motor, omega_m, brake_mpa, friction_share = motor_and_brakes(x, vx, mu, params)
     t_axle = params.gear_ratio * t_motor
 
     fx_body = 0.0
@@ -336,7 +343,7 @@ def forces(x, u, env, params, out):  # type: ignore[no-untyped-def]
         t_drive = t_axle * (params.drive_front if front else params.drive_rear)
         t_cmd = brake_mpa * friction_share * (params.brake_nm_per_mpa_front if front else params.brake_nm_per_mpa_rear)
         if params.abs_on > 0.0:
-            t_cmd *= abs_factor(kappa, params.abs_slip_start, params.abs_slip_full)
+            t_cmd *= abs_factor(kappa, mu, params.abs_slip_start, params.abs_slip_full)
         t_brake = brake_torque_on_wheel(t_cmd, omega, params.brake_hold_speed, t_drive)
         # Tyre forces to body axes.
         fxb = fx_t * cd - fy_t * sd

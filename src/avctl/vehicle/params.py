@@ -138,9 +138,11 @@ class VehicleParams:
     brake_abs: bool
     """Anti-lock: brake torque fades out between the two ABS slips below. Assumed: on."""
     brake_abs_slip_start: float
-    """Longitudinal slip at which ABS starts to release [-]. Assumed."""
+    """Longitudinal slip at which ABS starts to release on a dry road (mu 1) [-]; on a road of mu,
+    mu times it, as the tyre's peak slip (:func:`~avctl.vehicle.brakes.abs_factor`). Assumed."""
     brake_abs_slip_full: float
-    """Longitudinal slip at which ABS has released the brake entirely [-]. Assumed."""
+    """Longitudinal slip at which ABS has released the brake entirely on a dry road [-]; scaled by
+    mu as the start. Assumed."""
     brake_hold_speed_rad_s: float
     """Wheel speed below which brake torque is regularised (static friction) [rad/s]. Assumed."""
     # --- steering actuator --------------------------------------------------------------------
@@ -150,6 +152,13 @@ class VehicleParams:
     """Road-wheel angle rate limit of the actuator [rad/s]. Assumed."""
     steer_time_constant_s: float
     """First-order lag of the steering actuator [s]. Assumed."""
+    # --- stability electronics ----------------------------------------------------------------
+    traction_control: bool = True
+    """Traction control: the motor's torque fades out while a driven wheel's drive slip is between
+    the two ABS slips above (the same tyre's peak), as ABS fades a wheel's brake. Assumed: on, as
+    in every car with stability control. Without it, an open differential lets a lifted inner
+    wheel spin: on the paper's lane change on mu 0.4, untold, the inner front wheel ran at twice
+    the road's speed through the first lane change (slip 1.2) and gave its side force away."""
 
     def __post_init__(self) -> None:
         check_positive(
