@@ -384,3 +384,39 @@ def test_the_top_views_name_our_car_the_road_users_by_kind_the_plans_and_the_goa
             labels
         ), labels
     assert legend.kind_colour("parkedVehicle") != legend.kind_colour("car") != legend.OUR_CAR
+
+
+def test_a_car_at_rest_keeps_its_side_slip_and_its_stop_passes_the_single_track_check():
+    """The step into rest of a hard stop that a corpus file's run wrote (BEL_Aarschot-3_1, from
+    0.48 m/s; its states as written): the car rocks back a hair at rest, and ``atan2(v_y, v_x)``
+    reads its side slip as -2.94 rad there. The declared steering, which follows the slip's rate
+    (:func:`~avctl.report.commonroad_output.declared_steering`), then turns the step before
+    otherwise, and the checker finds no input for the step; with the slip held at the last moving
+    value it does. A moving car's slip is its own."""
+    from commonroad.common.solution import VehicleType
+    from commonroad.scenario.state import STState
+    from commonroad_dc.feasibility.feasibility_checker import state_transition_feasibility
+    from commonroad_dc.feasibility.vehicle_dynamics import VehicleDynamics
+
+    from avctl.report.commonroad_output import REST_SPEED_MPS, held_at_rest
+
+    speed = np.array([0.4776593628665112, 0.014668719623690377])
+    raw = np.array([0.22419021984881363, -2.944348074908042])
+    held = held_at_rest(raw, speed)
+    assert speed[1] < REST_SPEED_MPS and held[1] == raw[0]
+    moving = np.array([0.3, 0.2])
+    assert np.array_equal(held_at_rest(moving, np.array([0.5, 0.4])), moving)
+
+    def step_feasible(slip, steer_before):  # type: ignore[no-untyped-def]
+        before = STState(time_step=26, position=np.array([-263.74297496797294, -203.6026466107516]),
+                         orientation=-3.277018050868551,
+                         velocity=speed[0], steering_angle=steer_before, yaw_rate=0.07138868605102221,
+                         slip_angle=slip[0])  # fmt: skip
+        after = STState(time_step=27, position=np.array([-263.7582050668929, -203.60404403588205]),
+                        orientation=-3.2749172184551494, velocity=speed[1], steering_angle=0.3779476338980299,
+                        yaw_rate=-0.00229863845616872, slip_angle=slip[1])  # fmt: skip
+        return bool(state_transition_feasibility(before, after, VehicleDynamics.ST(VehicleType.BMW_320i), 0.1)[0])
+
+    # (the steering before is what declared_steering makes of each slip's course)
+    assert step_feasible(held, 0.39922511225711)
+    assert not step_feasible(raw, 0.38755736530774254)

@@ -42,6 +42,8 @@ from avctl.settings.commonroad import VEHICLE_TYPES
 from avctl.sim.result import RunResult
 
 LOG = logging.getLogger("avctl.commonroad")
+REST_SPEED_MPS = 0.05
+"""Below this speed [m/s] a written state is the car at rest (:func:`held_at_rest`)."""
 KS_STEER_MIN_SPEED_MPS = 0.5
 """Below this speed a KS solution's kinematic steering angle divides by it instead [m/s]."""
 _VEHICLE_IDS = {name: vid for vid, name in VEHICLE_TYPES.items()}
@@ -182,13 +184,27 @@ def solution_states(result: RunResult) -> list[Any]:
     v = np.interp(t, tr.t_s, np.hypot(tr.vx_mps, tr.vy_mps))
     delta = np.interp(t, tr.t_s, tr.delta_rad)
     r = np.interp(t, tr.t_s, tr.r_rad_s)
-    slip = np.interp(t, tr.t_s, np.arctan2(tr.vy_mps, tr.vx_mps))
+    slip = held_at_rest(np.interp(t, tr.t_s, np.arctan2(tr.vy_mps, tr.vx_mps)), v)
     if model == "KS":
         vx, vy = np.interp(t, tr.t_s, tr.vx_mps), np.interp(t, tr.t_s, tr.vy_mps)
         x, y, psi, v, r = kinematic_states(_VEHICLE_IDS[vehicle], dt, x, y, psi, vx, vy, r)
     delta = declared_steering(_VEHICLE_IDS[vehicle], model, dt, v, r, slip, delta)
     return [solution_state(step0 + int(k), float(x[k]), float(y[k]), float(psi[k]), float(v[k]), float(delta[k]),
                            float(r[k]), float(slip[k]), model) for k in steps]  # fmt: skip
+
+
+def held_at_rest(slip: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """The side slip with each state at rest (below ``REST_SPEED_MPS``) holding the last one's
+    before: at rest ``atan2(v_y, v_x)`` is the angle of the tyres' millimetre rocking, near +-pi
+    where the car rolls back a hair. The single-track model carries the slip as a state, and the
+    declared steering follows its rate (:func:`declared_steering`): a jump of 3 rad into rest
+    turned the step before otherwise, and the checker found the stop infeasible (measured: the
+    stop from 3.6 m/s on BEL_Aarschot-3_1, its slip 0.22 -> -2.94 rad at rest)."""
+    out = slip.copy()
+    for k in range(1, out.size):
+        if v[k] < REST_SPEED_MPS:
+            out[k] = out[k - 1]
+    return out
 
 
 def kinematic_states(vehicle_id: int, dt: float, x: np.ndarray, y: np.ndarray, psi: np.ndarray, vx: np.ndarray,
