@@ -237,9 +237,10 @@ class JointSettings:
     ``pid.jerk_max_mps3``; ours). Off: a steady speed, whose pull to end every braking ramp
     within the horizon left the car 0.54 m/s above the plan through the brakings of the general
     run at mu 0.4 in wind x2 (2.35 m off the path in its last bend, 0.72 m with it). Measured on
-    ``benchmarks/bench_limits.py``: worse than the better pair controller on 13 cases against 15,
-    the geometric mean of its largest error 0.98 of that without; with the release's loss left
-    out, ISO 3888-2 (entered 4 m/s above the plan) fell 6.2 m/s below it."""
+    ``benchmarks/bench_limits.py``, before the plant's ABS acted at the road's own peak slip:
+    worse than the better pair controller on 13 cases against 15, the geometric mean of its
+    largest error 0.98 of that without; with the release's loss left out, ISO 3888-2 (entered
+    4 m/s above the plan) fell 6.2 m/s below it."""
     speed_tolerance_mps: float = 0.2
     """The speed's bound is the planner's plus this [m/s] (what noise may add)."""
     disturbance_time_constant_s: float = 0.4
